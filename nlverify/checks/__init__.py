@@ -1,0 +1,1 @@
+"""Checks: one interface, one registry; ``nlverify check`` runs the registry."""

@@ -1,0 +1,63 @@
+"""The registry of checks. Each check declares its options model and what it applies to.
+
+A check module registers itself with :func:`register`; :func:`load_all` imports every
+check module so the registry is complete.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import pydantic
+
+from nlverify.model.system import System
+from nlverify.verdicts import CheckResult
+
+Progress = Callable[[str, float], None]
+
+
+def no_progress(message: str, fraction: float) -> None:
+    """The default progress callback: does nothing."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunContext:
+    """What a check may use beyond the system: the seed and a progress callback."""
+
+    seed: int = 0
+    progress: Progress = no_progress
+
+
+class Check(Protocol):
+    """The interface every check implements."""
+
+    name: str
+    description: str
+    Options: type[pydantic.BaseModel]
+
+    def applies(self, system: System) -> bool: ...
+
+    def run(self, system: System, options: Any, context: RunContext) -> list[CheckResult]: ...
+
+
+_CHECKS: dict[str, Check] = {}
+CHECK_MODULES = ("structure",)
+
+
+def register(check: Check) -> Check:
+    _CHECKS[check.name] = check
+    return check
+
+
+def load_all() -> dict[str, Check]:
+    """Every registered check, by name, in registration order."""
+    for module in CHECK_MODULES:
+        importlib.import_module(f"nlverify.checks.{module}")
+    return dict(_CHECKS)
+
+
+def get_check(name: str) -> Check | None:
+    return load_all().get(name)

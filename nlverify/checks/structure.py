@@ -1,0 +1,94 @@
+"""The ``structure`` check: well-posedness, the inverse of M, and stability of S(P, C_P)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nlverify.checks.options import CheckOptions
+from nlverify.checks.registry import RunContext, register
+from nlverify.expr.compile import compile_vector
+from nlverify.model.lti import StateSpaceMatrices, feedback_poles
+from nlverify.model.system import System
+from nlverify.verdicts import CheckResult, Verdict
+
+
+class StructureOptions(CheckOptions):
+    """``samples``: random points for the M(M⁻¹(z)) = z test; ``radius``: their box."""
+
+    samples: int = 2000
+    radius: float = 100.0
+    tolerance: float = 1e-9
+
+
+class StructureCheck:
+    name = "structure"
+    description = "well-posedness, M(M^-1(z)) = z on samples, closed-loop poles of S(P, C_P)"
+    Options = StructureOptions
+
+    def applies(self, system: System) -> bool:
+        return True
+
+    def run(self, system: System, options: StructureOptions, context: RunContext
+            ) -> list[CheckResult]:
+        loop = system.loop
+        results = [CheckResult(
+            "structure", "loop", Verdict.PROVED,
+            f"well posed: {len(loop.states)} states, {len(loop.w)} disturbance signals, "
+            "no algebraic loop",
+            metrics={"n_states": len(loop.states), "n_disturbances": len(loop.w)},
+            evidence={"states": list(loop.state_names), "disturbances": list(loop.w_names),
+                      "controller": system.controller_form},
+        )]
+        s = system.structure
+        if s is not None and not s.M_is_identity:
+            results.append(_inverse_residual(system, options, context.seed))
+        if s is not None and isinstance(s.C_P, StateSpaceMatrices):
+            results.append(_poles_result("S(P, C_P)", s.P, s.C_P))
+        return results
+
+
+def _inverse_residual(system: System, options: StructureOptions, seed: int) -> CheckResult:
+    s = system.structure
+    assert s is not None
+    z = s.M_inverse.inputs
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED]))
+    points = rng.uniform(-options.radius, options.radius, size=(options.samples, len(z)))
+    inverse = compile_vector(s.M_inverse.outputs, z)
+    forward = compile_vector(s.M.outputs, s.M.inputs)
+    with np.errstate(all="ignore"):
+        y = inverse(*points.T)
+        back = forward(*y).T
+    scale = 1.0 + np.abs(points)
+    residual = np.abs(back - points) / scale
+    finite = np.isfinite(residual).all(axis=1)
+    worst = float(np.max(residual[finite])) if finite.any() else float("inf")
+    metrics = {"max_relative_residual": worst, "samples": options.samples,
+               "non_finite": int((~finite).sum())}
+    if finite.all() and worst <= options.tolerance:
+        return CheckResult("structure", "M", Verdict.PROVED,
+                           f"M(M^-1(z)) = z on {options.samples} samples in "
+                           f"|z| <= {options.radius:g} (max relative residual {worst:.1e})",
+                           metrics=metrics)
+    k = int(np.argmax(np.where(finite, residual.max(axis=1), np.inf)))
+    return CheckResult("structure", "M", Verdict.FALSIFIED,
+                       f"M(M^-1(z)) != z: relative residual {residual[k].max():.2e} at "
+                       f"z = {np.round(points[k], 6).tolist()}",
+                       metrics=metrics, evidence={"z": points[k].tolist()})
+
+
+def _poles_result(target: str, plant: StateSpaceMatrices, controller: StateSpaceMatrices
+                  ) -> CheckResult:
+    poles = feedback_poles(plant, controller)
+    spectral_abscissa = float(np.max(poles.real)) if poles.size else -np.inf
+    evidence = {"poles": [[float(p.real), float(p.imag)] for p in poles]}
+    metrics = {"spectral_abscissa": spectral_abscissa, "n_poles": int(poles.size)}
+    listed = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" if abs(p.imag) > 1e-12 else f"{p.real:.4g}"
+                       for p in poles)
+    if spectral_abscissa < 0:
+        return CheckResult("structure", target, Verdict.PROVED,
+                           f"stable: closed-loop poles {listed}", metrics, evidence)
+    return CheckResult("structure", target, Verdict.FALSIFIED,
+                       f"not stable: closed-loop poles {listed}", metrics, evidence)
+
+
+register(StructureCheck())

@@ -1,0 +1,195 @@
+"""Command-line interface: parses arguments, calls one library function, renders."""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import sys
+import traceback
+from collections.abc import Sequence
+
+import click
+
+from nlverify import __version__, render
+from nlverify.errors import NlverifyError, UsageError
+from nlverify.verdicts import Outcome
+
+
+def _parse_sets(values: Sequence[str]) -> dict[str, float]:
+    out = {}
+    for item in values:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            number = float(value)
+        except ValueError:
+            raise UsageError(f"--set {item}: expected NAME=NUMBER, e.g. --set theta_hat=1.5"
+                             ) from None
+        if number != number or number in (float("inf"), float("-inf")):
+            raise UsageError(f"--set {item}: the value must be a finite number")
+        out[name.strip()] = number
+    return out
+
+
+db_option = click.option(
+    "--db", "db_path", metavar="PATH", default=None,
+    help="Results database (default: $NLVERIFY_DB or ./nlverify.db).")
+json_option = click.option("--json", "as_json", is_flag=True,
+                           help="Print one JSON object instead of tables.")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="nlverify")
+@click.option("--debug", is_flag=True, help="Show tracebacks for errors.")
+def cli(debug: bool) -> None:
+    """Analyse and verify nonlinear feedback designs.
+
+    A spec (YAML) describes a plant of the class L(M, P, F) or an ODE, the bounds on the
+    actuator (u1) and sensor (u2) disturbances and a controller. `nlverify check` runs
+    the spec's checks and stores the run in SQLite.
+
+    \b
+    Example:
+      nlverify check specs/example11.yaml
+      nlverify validate specs/*.yaml
+    """
+
+
+@cli.command()
+@click.argument("specs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@json_option
+def validate(specs: tuple[str, ...], as_json: bool) -> None:
+    """Validate spec files (YAML, schema, expressions, model) without running checks.
+
+    \b
+    Example:
+      nlverify validate specs/*.yaml
+    """
+    from nlverify.pipeline import prepare
+
+    names = []
+    for path in specs:
+        prepared = prepare(path)
+        names.append({"file": path, "name": prepared.loaded.spec.name,
+                      "hash": prepared.loaded.hash})
+    if as_json:
+        render.print_json({"valid": names})
+    else:
+        for item in names:
+            render.console().print(f"[green]ok[/] {item['file']} ({item['name']})")
+
+
+@cli.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@db_option
+@json_option
+@click.option("--only", metavar="CHECK", help="Run only this check.")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
+              help="Override a spec parameter (repeatable).")
+@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
+          sets: tuple[str, ...], no_store: bool) -> None:
+    """Run a spec's checks, print the verdict table and store the run.
+
+    Exit codes: 0 every check passed (or every `expect:` held), 1 a check failed or an
+    expectation did not hold, 2 bad spec or arguments, 3 inconclusive, 4 runtime failure.
+
+    \b
+    Example:
+      nlverify check specs/example11.yaml
+      nlverify check specs/appendixA-model-follower.yaml --set theta_hat=2 --json
+    """
+    from nlverify.pipeline import check_spec
+    from nlverify.store.db import default_db_path
+
+    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    run = check_spec(spec, db_path=db_path or default_db_path(), command=command, only=only,
+                     overrides=_parse_sets(sets), store_results=not no_store)
+    if as_json:
+        render.print_json(run.to_json())
+    else:
+        loaded = run.prepared.loaded
+        title = f"{loaded.spec.name}: {loaded.spec.title}" if loaded.spec.title else \
+            loaded.spec.name
+        con = render.console()
+        con.print(render.verdict_table(title, run.results, run.expectations))
+        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+        con.print(f"verdict: {run.outcome.word} ({stored})")
+    raise SystemExit(int(run.outcome))
+
+
+@cli.command()
+@json_option
+def specs(as_json: bool) -> None:
+    """List the shipped catalog of specs (specs/*.yaml) with titles and sources.
+
+    \b
+    Example:
+      nlverify specs
+    """
+    from nlverify.catalog import catalog
+
+    entries = catalog()
+    if as_json:
+        render.print_json(entries)
+        return
+    from rich.table import Table
+
+    table = Table(title="nlverify catalog")
+    for col in ("file", "title", "source"):
+        table.add_column(col, overflow="fold")
+    for e in entries:
+        table.add_row(e["file"], e["title"], e["source"])
+    render.console().print(table)
+
+
+@cli.command()
+def schema() -> None:
+    """Print the JSON Schema of the spec format (for editors with a YAML language server).
+
+    \b
+    Example:
+      nlverify schema > nlverify.schema.json
+    """
+    from nlverify.spec.models import Spec
+
+    data = Spec.model_json_schema()
+    data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    data["title"] = "nlverify spec, format 1"
+    sys.stdout.write(json.dumps(data, indent=2) + "\n")
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Entry point: maps every error to its exit code in one place."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args or bool(os.environ.get("NLVERIFY_DEBUG"))
+    as_json = "--json" in args
+    try:
+        cli.main(args=args, prog_name="nlverify", standalone_mode=False)
+    except SystemExit as exc:
+        raise SystemExit(exc.code) from None
+    except click.exceptions.Abort:
+        render.print_error("interrupted")
+        raise SystemExit(int(Outcome.INTERRUPTED)) from None
+    except click.ClickException as exc:
+        exc.show()
+        raise SystemExit(int(Outcome.USER_ERROR)) from None
+    except NlverifyError as exc:
+        if debug:
+            traceback.print_exc()
+        if as_json:
+            render.print_json(exc.to_json())
+        else:
+            render.print_error(str(exc))
+        raise SystemExit(exc.exit_code) from None
+    except KeyboardInterrupt:
+        render.print_error("interrupted; nothing of this run was stored")
+        raise SystemExit(int(Outcome.INTERRUPTED)) from None
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, exit 4
+        if debug:
+            traceback.print_exc()
+        render.print_error(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug "
+                           "for the traceback)")
+        raise SystemExit(int(Outcome.RUNTIME_ERROR)) from None

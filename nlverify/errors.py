@@ -1,0 +1,109 @@
+"""The tool's exceptions. Each owns its exit code; user errors exit 2, runtime ones 4."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+
+class NlverifyError(Exception):
+    """Base of every error the tool raises on purpose."""
+
+    exit_code = 4
+
+    def to_json(self) -> dict[str, Any]:
+        return {"error": type(self).__name__, "message": str(self)}
+
+
+class UserError(NlverifyError):
+    """The spec or the command line is wrong; nothing was run or written."""
+
+    exit_code = 2
+
+
+@dataclasses.dataclass
+class Location:
+    """Where in a spec file something stands (1-based line and column)."""
+
+    file: str = "<spec>"
+    line: int | None = None
+    col: int | None = None
+
+    def __str__(self) -> str:
+        parts = [self.file]
+        if self.line is not None:
+            parts.append(str(self.line))
+            if self.col is not None:
+                parts.append(str(self.col))
+        return ":".join(parts)
+
+
+class SpecError(UserError):
+    """A spec file is malformed or inconsistent: carries file, line, column and field path."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str = "<spec>",
+        line: int | None = None,
+        col: int | None = None,
+        field: str = "",
+        hint: str = "",
+    ) -> None:
+        self.message = message
+        self.location = Location(file, line, col)
+        self.field = field
+        self.hint = hint
+        super().__init__(self.render())
+
+    def render(self) -> str:
+        head = f"{self.location}: "
+        if self.field:
+            head += f"{self.field}: "
+        text = head + self.message
+        if self.hint:
+            text += f" ({self.hint})"
+        return text
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "error": "SpecError",
+            "file": self.location.file,
+            "line": self.location.line,
+            "col": self.location.col,
+            "field": self.field,
+            "message": self.message,
+            "hint": self.hint,
+        }
+
+
+class ExpressionError(UserError):
+    """An expression in a spec uses something outside the expression language."""
+
+    def __init__(self, message: str, *, expression: str = "", token: str = "") -> None:
+        self.message = message
+        self.expression = expression
+        self.token = token
+        super().__init__(message)
+
+
+class ModelError(UserError):
+    """The spec is syntactically valid but describes an ill-posed system."""
+
+    def __init__(self, message: str, *, field: str = "") -> None:
+        self.message = message
+        self.field = field
+        super().__init__(message)
+
+
+class UsageError(UserError):
+    """A command-line argument is wrong."""
+
+
+class SolverError(NlverifyError):
+    """A numerical solver failed in a way that is not a verdict."""
+
+
+class StoreError(NlverifyError):
+    """The results database cannot be opened, read or written."""

@@ -1,0 +1,1 @@
+"""From a spec to a closed-loop system: realizations, controllers, interconnection."""

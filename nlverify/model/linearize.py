@@ -1,0 +1,97 @@
+"""Input-output feedback linearization of a SISO plant, derived symbolically.
+
+For x' = f(x, u), y = h(x) with relative degree n (the number of states), the coordinates
+ξ_k = L_f^{k-1} h give ξ' = A ξ + B (a(x) + b(x) u), A, B the chain of integrators.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import sympy as sp
+
+from nlverify.errors import ModelError
+
+
+@dataclasses.dataclass(frozen=True)
+class Linearization:
+    """ξ = Φ(x), ξ_n' = a(x) + b(x) u, and the same terms in ξ coordinates."""
+
+    states: tuple[sp.Symbol, ...]
+    phi: tuple[sp.Expr, ...]
+    a: sp.Expr
+    b: sp.Expr
+    xi: tuple[sp.Symbol, ...]
+    phi_inverse: tuple[sp.Expr, ...]  # x as expressions of ξ
+    a_xi: sp.Expr
+    b_xi: sp.Expr
+
+
+def linearize(states: tuple[sp.Symbol, ...], u: sp.Symbol, dynamics: tuple[sp.Expr, ...],
+              output: sp.Expr, xi_prefix: str = "xi") -> Linearization:
+    """Derive the linearizing coordinates and terms; refuse a relative degree below n.
+
+    Raises
+    ------
+    ModelError
+        When the relative degree is below the number of states, the last derivative is not
+        affine in u, or Φ cannot be inverted symbolically.
+    """
+    n = len(states)
+    phi = [sp.expand(output)]
+    for k in range(1, n + 1):
+        derivative = sp.expand(sum(sp.diff(phi[-1], x) * f for x, f in
+                                   zip(states, dynamics, strict=True)))
+        if k < n:
+            if derivative.has(u):
+                raise ModelError(
+                    f"the output has relative degree {k} < {n} (the number of states): the "
+                    "plant has zero dynamics and is not feedback linearizable from this "
+                    "output; write the control law explicitly (controller.map or ode)")
+            phi.append(derivative)
+        else:
+            b = sp.simplify(sp.diff(derivative, u))
+            if b.has(u):
+                raise ModelError("the plant is not affine in the input u")
+            if b == 0:
+                raise ModelError("the input does not reach the output (b(x) = 0)")
+            a = sp.expand(derivative.subs(u, 0))
+    xi = tuple(sp.Symbol(f"{xi_prefix}{k + 1}", real=True) for k in range(n))
+    inverse = solve_triangular(tuple(phi), states, xi)
+    sub = dict(zip(states, inverse, strict=True))
+    return Linearization(states, tuple(phi), a, b, xi, inverse,
+                         sp.expand(a.xreplace(sub)), sp.simplify(b.xreplace(sub)))
+
+
+def solve_triangular(maps: tuple[sp.Expr, ...], unknowns: tuple[sp.Symbol, ...],
+                     values: tuple[sp.Symbol, ...]) -> tuple[sp.Expr, ...]:
+    """Solve maps(unknowns) = values symbolically, one unknown at a time where possible.
+
+    Raises
+    ------
+    ModelError
+        When no unique symbolic solution is found.
+    """
+    solved: dict[sp.Symbol, sp.Expr] = {}
+    remaining = list(zip(maps, values, strict=True))
+    while remaining:
+        for i, (expr, value) in enumerate(remaining):
+            e = expr.xreplace(solved)
+            free = [x for x in unknowns if x not in solved and e.has(x)]
+            if len(free) != 1:
+                continue
+            roots = sp.solve(sp.Eq(e, value), free[0], dict=False)
+            if len(roots) == 1:
+                solved[free[0]] = sp.expand(roots[0])
+                remaining.pop(i)
+                break
+        else:
+            break
+    if remaining:
+        equations = [sp.Eq(m, v) for m, v in zip(maps, values, strict=True)]
+        roots = sp.solve(equations, list(unknowns), dict=True)
+        if len(roots) != 1 or set(roots[0]) != set(unknowns):
+            raise ModelError("the map has no unique symbolic inverse; give it explicitly "
+                             "(M.inverse)")
+        solved = roots[0]
+    return tuple(solved[x] for x in unknowns)

@@ -1,0 +1,149 @@
+"""The `check` pipeline: spec file -> System -> checks -> one stored run."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import pydantic
+
+from nlverify import __version__
+from nlverify.checks.registry import Check, Progress, RunContext, load_all, no_progress
+from nlverify.errors import ModelError, UsageError
+from nlverify.model.build import build_system
+from nlverify.model.system import System
+from nlverify.spec.load import LoadedSpec, load_spec_file
+from nlverify.store.db import RunRecord, Store, now
+from nlverify.verdicts import CheckResult, Expectation, Outcome, judge
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannedCheck:
+    """A check to run with its validated options."""
+
+    check: Check
+    options: Any
+
+
+@dataclasses.dataclass(frozen=True)
+class Prepared:
+    """A validated spec, its built system and the checks it asks for."""
+
+    loaded: LoadedSpec
+    system: System
+    plan: tuple[PlannedCheck, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckRun:
+    """The outcome of `nlverify check` on one spec."""
+
+    prepared: Prepared
+    results: list[CheckResult]
+    outcome: Outcome
+    expectations: list[Expectation]
+    run_id: str | None
+
+    def to_json(self) -> dict[str, Any]:
+        loaded = self.prepared.loaded
+        return {
+            "run_id": self.run_id,
+            "spec": {"name": loaded.spec.name, "hash": loaded.hash, "file": loaded.file},
+            "verdict": self.outcome.word,
+            "exit_code": int(self.outcome),
+            "checks": [r.to_json() for r in self.results],
+            "expectations": [e.to_json() for e in self.expectations],
+        }
+
+
+def prepare(path: str, overrides: Mapping[str, float] | None = None,
+            only: str | None = None) -> Prepared:
+    """Load, validate and build a spec and plan its checks (no check is run).
+
+    Raises
+    ------
+    SpecError, UsageError
+        For anything wrong in the spec or the arguments.
+    """
+    loaded = load_spec_file(path)
+    try:
+        system = build_system(loaded, overrides)
+    except ModelError as exc:
+        raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
+                           ) from None
+    return Prepared(loaded, system, tuple(plan_checks(loaded, only)))
+
+
+def plan_checks(loaded: LoadedSpec, only: str | None = None) -> list[PlannedCheck]:
+    """Resolve the spec's check names and options against the registry."""
+    registry = load_all()
+    requested = loaded.spec.check_options()
+    for name in requested:
+        if name not in registry:
+            raise loaded.error(f"unknown check '{name}' (available: {', '.join(registry)})",
+                               ("checks", name) if isinstance(loaded.spec.checks, dict)
+                               else ("checks", list(requested).index(name)))
+    for key in loaded.spec.expect:
+        name = key.partition(":")[0]
+        if name not in requested:
+            raise loaded.error(f"expects a verdict of '{name}', which the spec does not run "
+                               f"(checks: {', '.join(requested)})", ("expect", key))
+    if only is not None:
+        if only not in registry:
+            raise UsageError(f"--only {only}: no such check (available: {', '.join(registry)})")
+        requested = {only: requested.get(only, {})}
+    plan = []
+    for name, raw in requested.items():
+        check = registry[name]
+        try:
+            options = check.Options.model_validate(raw)
+        except pydantic.ValidationError as exc:
+            error = exc.errors(include_url=False)[0]
+            field = tuple(str(p) for p in error["loc"])
+            message = str(error["msg"]).removeprefix("Value error, ")
+            raise loaded.error(message, ("checks", name, *field)) from None
+        plan.append(PlannedCheck(check, options))
+    return plan
+
+
+def run_checks(prepared: Prepared, context: RunContext) -> list[CheckResult]:
+    """Run every planned check that applies; results in plan order."""
+    results: list[CheckResult] = []
+    for planned in prepared.plan:
+        if planned.check.applies(prepared.system):
+            results.extend(planned.check.run(prepared.system, planned.options, context))
+    return results
+
+
+def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
+               overrides: Mapping[str, float] | None = None, progress: Progress = no_progress,
+               store_results: bool = True) -> CheckRun:
+    """Run a spec's checks and store the run in one transaction.
+
+    Nothing is written unless every check has finished: a bad spec, an exception inside a
+    check or an interrupt leave the database as it was.
+    """
+    prepared = prepare(path, overrides, only)
+    store = Store.open(db_path) if store_results else None  # fail early on a bad --db
+    started = now()
+    context = RunContext(seed=prepared.loaded.spec.seed, progress=progress)
+    try:
+        results = run_checks(prepared, context)
+        expect = {k: v for k, v in prepared.loaded.spec.expect.items()
+                  if only is None or k.partition(":")[0] == only}
+        outcome, expectations = judge(results, expect)
+        run_id = None
+        if store is not None:
+            loaded = prepared.loaded
+            record = RunRecord(
+                spec_hash=loaded.hash, spec_name=loaded.spec.name, spec_text=loaded.text,
+                spec_path=loaded.file, command=command, tool_version=__version__,
+                started=started, finished=now(), status=outcome.word,
+                seed=loaded.spec.seed, exit_code=int(outcome),
+                expectations=[e.to_json() for e in expectations])
+            run_id = store.write_run(record, results)
+    finally:
+        if store is not None:
+            store.close()
+    return CheckRun(prepared, results, outcome, expectations, run_id)

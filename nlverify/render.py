@@ -1,0 +1,45 @@
+"""Rendering for the terminal (rich). The only module besides cli.py that knows about rich."""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from nlverify.verdicts import CheckResult, Expectation, Verdict
+
+_STYLE = {Verdict.PROVED: "green", Verdict.NO_COUNTEREXAMPLE: "green",
+          Verdict.FALSIFIED: "red", Verdict.INCONCLUSIVE: "yellow"}
+
+
+def console(stderr: bool = False) -> Console:
+    return Console(stderr=stderr, highlight=False, soft_wrap=False)
+
+
+def print_json(data: Any) -> None:
+    sys.stdout.write(json.dumps(data, indent=2, default=str) + "\n")
+
+
+def verdict_table(title: str, results: list[CheckResult], expectations: list[Expectation]
+                  ) -> Table:
+    table = Table(title=title, title_justify="left")
+    table.add_column("check")
+    table.add_column("target")
+    table.add_column("verdict")
+    table.add_column("evidence", overflow="fold")
+    for r in results:
+        table.add_row(r.check, r.target, f"[{_STYLE[r.verdict]}]{r.verdict}[/]", r.summary)
+    if expectations:
+        for e in expectations:
+            mark = "[green]as expected[/]" if e.met else "[red]NOT as expected[/]"
+            table.add_row("expect", e.key, mark,
+                          f"expected {e.expected}, got {e.actual or 'no result'}")
+    return table
+
+
+def print_error(message: str) -> None:
+    console(stderr=True).print(f"[red]error:[/] {message}", markup=True, highlight=False,
+                               soft_wrap=True)

@@ -1,0 +1,1 @@
+"""The spec format: safe YAML loading with line marks, pydantic models, validation."""

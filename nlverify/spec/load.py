@@ -1,0 +1,185 @@
+"""Load a spec file: safe YAML, pydantic validation, errors mapped to file:line:col."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+from pathlib import Path as FsPath
+from typing import Any
+
+import pydantic
+
+from nlverify.errors import SpecError
+from nlverify.spec.models import Spec
+from nlverify.spec.yamlsafe import Marks, Path, format_path, load_yaml
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadedSpec:
+    """A validated spec with the text it came from, its content hash and line marks."""
+
+    spec: Spec
+    text: str
+    file: str
+    marks: Marks
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
+
+    def locate(self, path: Path) -> tuple[int | None, int | None]:
+        """Line and column of the longest known prefix of ``path``."""
+        for end in range(len(path), -1, -1):
+            mark = self.marks.get(tuple(path[:end]))
+            if mark is not None:
+                return mark
+        return None, None
+
+    def error(self, message: str, path: Path, hint: str = "") -> SpecError:
+        line, col = self.locate(path)
+        return SpecError(message, file=self.file, line=line, col=col, field=format_path(path),
+                         hint=hint)
+
+
+def load_spec_file(path: str | FsPath) -> LoadedSpec:
+    """Read and validate a spec file.
+
+    Raises
+    ------
+    SpecError
+        With the file, line, column and field of the first problem.
+    """
+    file = str(path)
+    try:
+        data = FsPath(path).read_bytes()
+    except IsADirectoryError:
+        raise SpecError("is a directory, not a spec file", file=file) from None
+    except FileNotFoundError:
+        raise SpecError("no such file", file=file) from None
+    except OSError as exc:
+        raise SpecError(f"cannot read the file ({exc.strerror})", file=file) from None
+    return load_spec_text(data, file)
+
+
+def load_spec_text(data: bytes | str, file: str = "<spec>") -> LoadedSpec:
+    """Validate spec text (bytes or str) as if read from ``file``."""
+    tree, marks = load_yaml(data, file)
+    text = data.decode("utf-8") if isinstance(data, bytes) else data
+    if "nlverify" not in tree:
+        raise SpecError("missing the format version: add 'nlverify: 1' at the top",
+                        file=file, line=1, field="nlverify")
+    if tree["nlverify"] != 1:
+        raise SpecError(f"unsupported format version {tree['nlverify']!r}; this tool reads "
+                        "'nlverify: 1'", file=file, line=marks.get(("nlverify",), (1, 1))[0],
+                        field="nlverify")
+    try:
+        spec = Spec.model_validate(tree)
+    except pydantic.ValidationError as exc:
+        raise _first_error(exc, tree, marks, file) from None
+    return LoadedSpec(spec=spec, text=text, file=file, marks=marks)
+
+
+def _first_error(exc: pydantic.ValidationError, tree: Any, marks: Marks, file: str) -> SpecError:
+    errors = exc.errors(include_url=False)
+    # Prefer the error on the deepest real path: union branches report noise at shallower ones.
+    error = max(errors, key=lambda e: (_real_depth(e["loc"], tree), -errors.index(e)))
+    loc = _clean_loc(error["loc"], tree)
+    line, col = None, None
+    for end in range(len(loc), -1, -1):
+        if tuple(loc[:end]) in marks:
+            line, col = marks[tuple(loc[:end])]
+            break
+    message, hint = _message(error, loc, tree)
+    return SpecError(message, file=file, line=line, col=col, field=format_path(loc), hint=hint)
+
+
+def _clean_loc(loc: tuple[Any, ...], tree: Any) -> Path:
+    """Drop pydantic's union-branch labels ('L', 'ode', 'list[...]', 'str', ...)."""
+    out: list[str | int] = []
+    node = tree
+    for part in loc:
+        if isinstance(node, dict) and isinstance(part, str) and part in node:
+            out.append(part)
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            out.append(part)
+            node = node[part]
+        elif isinstance(node, dict) and isinstance(part, str) and not _is_branch_label(part):
+            out.append(part)  # a missing or misspelled field
+            node = None
+    return tuple(out)
+
+
+def _is_branch_label(part: str) -> bool:
+    return (part in {"L", "ode", "str", "float", "int", "function-after", "literal"}
+            or "[" in part or part.startswith(("function-", "literal[", "Annotated")))
+
+
+def _real_depth(loc: tuple[Any, ...], tree: Any) -> int:
+    return len(_clean_loc(loc, tree))
+
+
+
+def _message(error: dict[str, Any], loc: Path, tree: Any) -> tuple[str, str]:
+    kind = error["type"]
+    hint = ""
+    if kind == "extra_forbidden":
+        name = loc[-1] if loc else "?"
+        siblings = _allowed_siblings(loc)
+        close = difflib.get_close_matches(str(name), siblings, n=1)
+        hint = f"did you mean '{close[0]}'?" if close else (
+            f"allowed here: {', '.join(sorted(siblings))}" if siblings else "")
+        return f"unknown field '{name}'", hint
+    if kind == "missing":
+        return f"missing required field '{loc[-1] if loc else '?'}'", ""
+    msg = str(error["msg"])
+    msg = msg.removeprefix("Value error, ").removeprefix("Assertion failed, ")
+    if kind == "string_pattern_mismatch":
+        msg = "expected a plain name (letters, digits and _, not starting with a digit)"
+    if kind in ("float_type", "float_parsing") or kind.startswith("finite"):
+        msg = f"expected a finite number, got {_describe_input(error.get('input'))}"
+    if kind == "literal_error":
+        msg = f"{msg}, got {_describe_input(error.get('input'))}"
+    if kind in ("list_type", "dict_type", "model_type", "model_attributes_type"):
+        msg = f"{msg}, got {_describe_input(error.get('input'))}"
+    return msg, hint
+
+
+def _describe_input(value: Any) -> str:
+    if isinstance(value, str):
+        return f"'{value}'"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    return repr(value)
+
+
+def _allowed_siblings(loc: Path) -> list[str]:
+    from nlverify.spec import models
+
+    model: type[pydantic.BaseModel] | None = models.Spec
+    for part in loc[:-1]:
+        if model is None or isinstance(part, int):
+            continue
+        field = model.model_fields.get(str(part))
+        if field is None:
+            by_alias = {f.alias: f for f in model.model_fields.values() if f.alias}
+            field = by_alias.get(str(part))
+        model = _model_of(field.annotation) if field else None
+    if model is None:
+        return []
+    return [f.alias or n for n, f in model.model_fields.items()]
+
+
+def _model_of(annotation: Any) -> type[pydantic.BaseModel] | None:
+    import typing
+
+    if isinstance(annotation, type) and issubclass(annotation, pydantic.BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _model_of(arg)
+        if found is not None:
+            return found
+    return None

@@ -1,0 +1,319 @@
+"""The spec format v1 as pydantic models: frozen, unknown keys refused, numbers finite.
+
+Expressions stay text here; they are parsed (and their symbols resolved) when the system is
+built, with the field path kept so errors point at the YAML line.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    StrictInt,
+    Tag,
+    model_validator,
+)
+
+from nlverify.verdicts import Verdict
+
+
+def _number_only(value: Any) -> Any:
+    # pydantic's lax mode would read "1.5" or true as numbers; a spec must write numbers.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"expected a number, got {_kind(value)}")
+    return value
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, str):
+        return f"the text '{value}'"
+    if value is None:
+        return "nothing (null)"
+    return {list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
+
+
+def _expression(value: Any) -> Any:
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
+        raise ValueError(f"expected an expression (text or number), got {_kind(value)}")
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_number_only), Field(allow_inf_nan=False)]
+PositiveNumber = Annotated[float, BeforeValidator(_number_only),
+                           Field(gt=0, allow_inf_nan=False)]
+NonNegativeNumber = Annotated[float, BeforeValidator(_number_only),
+                              Field(ge=0, allow_inf_nan=False)]
+Expr = Annotated[str | float, BeforeValidator(_expression)]
+Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$", max_length=64)]
+Matrix = list[list[Number]]
+
+
+class Strict(BaseModel):
+    """Base of every spec model: frozen, unknown keys refused."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              populate_by_name=True)
+
+
+# ---------------------------------------------------------------- LTI systems
+
+class TransferFunction(Strict):
+    """``num``/``den`` coefficients, highest power of s first."""
+
+    num: list[Number] = Field(min_length=1)
+    den: list[Number] = Field(min_length=1)
+
+
+class ZerosPolesGain(Strict):
+    """Real roots as numbers; a complex pair re ± j·im as ``[re, im]``."""
+
+    zeros: list[Number | list[Number]] = []
+    poles: list[Number | list[Number]]
+    gain: Number
+
+
+class StateSpace(Strict):
+    """``A``, ``B``, ``C`` and optional ``D`` matrices (lists of rows)."""
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix | None = None
+
+
+class LTI(Strict):
+    """An LTI operator given by exactly one of gain, tf, zpk or ss."""
+
+    gain: Number | Matrix | None = None
+    tf: TransferFunction | None = None
+    zpk: ZerosPolesGain | None = None
+    ss: StateSpace | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> LTI:
+        given = [k for k in ("gain", "tf", "zpk", "ss") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one of gain, tf, zpk or ss"
+                + (f" (got {', '.join(given)})" if given else "")
+            )
+        return self
+
+
+class Operator(LTI):
+    """An operator: LTI (gain, tf, zpk, ss) or an algebraic ``map`` of its input ``e``."""
+
+    map: list[Expr] | Expr | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> Operator:
+        given = [k for k in ("gain", "tf", "zpk", "ss", "map") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one of gain, tf, zpk, ss or map"
+                + (f" (got {', '.join(given)})" if given else "")
+            )
+        return self
+
+
+# ---------------------------------------------------------------- plants
+
+class FunctionDef(Strict):
+    """A user function with named arguments, e.g. ``{args: [a, b], expr: "a*b"}``."""
+
+    args: list[Name] = Field(min_length=1)
+    expr: Expr
+
+
+class AlgebraicMap(Strict):
+    """M as a map of the outputs, with an optional explicit inverse in ``z1 … zp``."""
+
+    map: list[Expr] = Field(min_length=1)
+    inverse: list[Expr] | None = None
+
+
+class LPlant(Strict):
+    """A plant of the class L(M, P, F): M y = P v, v = u + F y."""
+
+    plant_class: Literal["L"] = Field(alias="class")
+    output: list[Name] = ["y"]
+    input: list[Name] | None = None
+    M: Literal["identity"] | AlgebraicMap = "identity"
+    P: LTI
+    F: list[Expr] | Expr
+    x0: list[Number] | None = None
+    parameters: dict[Name, Number] = {}
+    functions: dict[str, Expr | FunctionDef] = {}
+
+
+class ODEPlant(Strict):
+    """A plant as an ODE: named states with initial values, inputs, outputs, dynamics."""
+
+    states: dict[Name, Number] = Field(min_length=1)
+    inputs: list[Name] = ["u"]
+    outputs: dict[Name, Expr] = Field(min_length=1)
+    dynamics: dict[Name, Expr] = Field(min_length=1)
+    parameters: dict[Name, Number] = {}
+    functions: dict[str, Expr | FunctionDef] = {}
+
+
+def _plant_kind(value: Any) -> str:
+    if isinstance(value, dict):
+        return "L" if "class" in value else "ode"
+    if isinstance(value, LPlant):
+        return "L"
+    return "ode"
+
+
+Plant = Annotated[
+    Annotated[LPlant, Tag("L")] | Annotated[ODEPlant, Tag("ode")],
+    Discriminator(_plant_kind),
+]
+
+
+# ---------------------------------------------------------------- controllers
+
+class Sampling(Strict):
+    """Run the controller as a sampled-data controller at ``rate_hz`` with ZOH on u."""
+
+    rate_hz: PositiveNumber
+    method: Literal["zoh", "tustin", "euler", "rk4"] = "rk4"
+
+
+class ControllerODE(Strict):
+    """A controller ODE in its own states, the measured outputs, ``r`` and ``t``."""
+
+    states: dict[Name, Number] = {}
+    dynamics: dict[Name, Expr] = {}
+    output: list[Expr] | Expr
+
+
+class Undo(Strict):
+    """The undo design C = C_P M + F for an L plant: u = C_P(M r − M ŷ) − F(ŷ)."""
+
+    C_P: Operator
+
+
+class Linearizing(Strict):
+    """Common fields of the feedback-linearization structures (derived from the plant)."""
+
+    estimate: dict[Name, Expr] = {}  # plant parameter -> the value the controller assumes
+    C: LTI  # tracking compensator for the linear chain v -> y, acting on r − y
+
+
+class StateFeedback(Linearizing):
+    """Certainty-equivalence linearizing law on the measured state x."""
+
+    coordinates: Literal["x"] = "x"
+
+
+class Observer(Linearizing):
+    """Certainty-equivalence law on an observer's estimate, in x or in ξ coordinates."""
+
+    coordinates: Literal["x", "xi"]
+    L: list[Number] = Field(min_length=1)
+
+
+class ModelFollower(Linearizing):
+    """Feedforward from a linearized model (ξ_m) plus feedback C_P(y_m − ŷ)."""
+
+    C_P: LTI | Literal["same_as_C"] = "same_as_C"
+
+
+class Controller(Operator):
+    """Exactly one controller form; LTI forms and ``map`` act on e = r − ŷ."""
+
+    ode: ControllerODE | None = None
+    undo: Undo | None = None
+    state_feedback: StateFeedback | None = None
+    observer: Observer | None = None
+    model_follower: ModelFollower | None = None
+    sampling: Sampling | None = None
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> Controller:
+        kinds = ("gain", "tf", "zpk", "ss", "map", "ode", "undo", "state_feedback", "observer",
+                 "model_follower")
+        given = [k for k in kinds if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                f"give exactly one controller form of {', '.join(kinds)}"
+                + (f" (got {', '.join(given)})" if given else "")
+            )
+        return self
+
+    @property
+    def form(self) -> str:
+        return next(k for k in ("gain", "tf", "zpk", "ss", "map", "ode", "undo",
+                                "state_feedback", "observer", "model_follower")
+                    if getattr(self, k) is not None)
+
+
+# ---------------------------------------------------------------- signals
+
+class Disturbance(Strict):
+    """A disturbance channel: a free signal with a sup-norm ``bound`` (scalar or per
+    channel), or a generated one, ``dynamics`` in its own name, with ``initial_bound``."""
+
+    bound: NonNegativeNumber | list[NonNegativeNumber] | None = None
+    dynamics: Expr | None = None
+    initial_bound: NonNegativeNumber | None = None
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> Disturbance:
+        if (self.bound is None) == (self.dynamics is None):
+            raise ValueError("give either 'bound' (a bounded signal) or 'dynamics' with "
+                             "'initial_bound' (a generated signal such as d' = -d)")
+        if self.dynamics is not None and self.initial_bound is None:
+            raise ValueError("a generated disturbance needs 'initial_bound', the bound on d(0)")
+        if self.dynamics is None and self.initial_bound is not None:
+            raise ValueError("'initial_bound' goes with 'dynamics'")
+        return self
+
+
+class Reference(Strict):
+    """The reference r(t): a ``step`` at t = 0 or an expression of ``t``."""
+
+    step: Number | None = None
+    expr: Expr | None = None
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> Reference:
+        if (self.step is None) == (self.expr is None):
+            raise ValueError("give exactly one of 'step' or 'expr'")
+        return self
+
+
+CheckOptions = dict[str, Any]
+
+
+class Spec(Strict):
+    """A whole design spec (format version 1)."""
+
+    nlverify: Literal[1] = Field(description="format version; always 1")
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]+$", max_length=80)]
+    title: str = ""
+    source: str = ""
+    description: str = ""
+    parameters: dict[Name, Number] = {}
+    plant: Plant
+    controller: Controller
+    disturbances: dict[Name, Disturbance] = {}
+    reference: Reference | None = None
+    checks: list[Name] | dict[Name, CheckOptions | None] = ["structure"]
+    expect: dict[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(:[^\s]+)?$")],
+                 Verdict] = {}
+    seed: StrictInt = Field(0, ge=0)
+
+    def check_options(self) -> dict[str, CheckOptions]:
+        """The checks to run, in order, with their options."""
+        if isinstance(self.checks, list):
+            return {name: {} for name in self.checks}
+        return {name: dict(opts or {}) for name, opts in self.checks.items()}

@@ -1,0 +1,196 @@
+"""Read YAML into plain Python data, remembering where every value stands.
+
+Only the safe composer is used; nodes are turned into data here, not by a constructor, so
+that tags, anchors, merge keys and duplicate keys can be refused with their position, and
+YAML 1.1 scalar ambiguities never coerce a value silently.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any
+
+import yaml
+
+from nlverify.errors import SpecError
+
+Path = tuple[str | int, ...]
+Marks = dict[Path, tuple[int, int]]
+
+MAX_BYTES = 1_000_000
+MAX_DEPTH = 40
+
+_INT = re.compile(r"[-+]?[0-9]+\Z")
+_LEADING_ZERO = re.compile(r"[-+]?0[0-9]+\Z")
+_HEX = re.compile(r"[-+]?0x[0-9a-fA-F]+\Z")
+_FLOAT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?\Z")
+_SPECIAL_FLOAT = re.compile(r"[-+]?\.(inf|Inf|INF)\Z|\.(nan|NaN|NAN)\Z")
+_SEXAGESIMAL = re.compile(r"[-+]?[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?\Z")
+_DATE = re.compile(r"[0-9]{4}-[0-9]{1,2}-[0-9]{1,2}([Tt ].*)?\Z")
+_YAML11_BOOL = frozenset(
+    {"y", "Y", "yes", "Yes", "YES", "n", "N", "no", "No", "NO", "on", "On", "ON", "off", "Off",
+     "OFF"}
+)
+_STR_TAG = "tag:yaml.org,2002:str"
+
+
+def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
+    """Parse one YAML document into dicts, lists and scalars plus a map path -> (line, col).
+
+    Raises
+    ------
+    SpecError
+        For syntax errors and every construct the spec format refuses, with its position.
+    """
+    text = _decode(data, file)
+    if not text.strip():
+        raise SpecError("the file is empty; a spec starts with 'nlverify: 1'", file=file, line=1)
+    try:
+        _refuse_anchors_and_tags(text, file)
+        nodes = list(yaml.compose_all(text, Loader=yaml.SafeLoader))
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
+        problem = exc.problem or exc.context or "invalid YAML"
+        raise SpecError(f"YAML syntax error: {problem}", file=file, line=line, col=col) from None
+    except yaml.YAMLError as exc:
+        raise SpecError(f"YAML error: {exc}", file=file) from None
+    if len(nodes) != 1:
+        raise SpecError(
+            f"the file holds {len(nodes)} YAML documents; a spec is exactly one", file=file,
+            line=1,
+        )
+    root = nodes[0]
+    if not isinstance(root, yaml.MappingNode):
+        raise SpecError(
+            "the top level of a spec must be a mapping (key: value lines), not a "
+            f"{'list' if isinstance(root, yaml.SequenceNode) else 'single value'}",
+            file=file, line=root.start_mark.line + 1, col=root.start_mark.column + 1,
+        )
+    marks: Marks = {}
+    return _Converter(file, marks).convert(root, (), 0), marks
+
+
+def _decode(data: bytes | str, file: str) -> str:
+    raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
+    if len(raw) > MAX_BYTES:
+        raise SpecError(f"the file has {len(raw)} bytes, more than the limit of {MAX_BYTES}",
+                        file=file)
+    if b"\x00" in raw:
+        line = raw[: raw.index(b"\x00")].count(b"\n") + 1
+        raise SpecError("the file contains a NUL byte; is it a text file?", file=file, line=line)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise SpecError(f"the file is not valid UTF-8 (byte {exc.start})", file=file,
+                        line=line) from None
+    return text.removeprefix("\ufeff")
+
+
+def _refuse_anchors_and_tags(text: str, file: str) -> None:
+    # At the event level, before any node graph exists: an alias bomb is refused at once.
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        mark = event.start_mark
+        where = {"file": file, "line": mark.line + 1, "col": mark.column + 1}
+        if isinstance(event, yaml.AliasEvent):
+            raise SpecError(f"YAML alias '*{event.anchor}' is not allowed in a spec; "
+                            "write the value out", **where)
+        anchor = getattr(event, "anchor", None)
+        if anchor is not None:
+            raise SpecError(f"YAML anchor '&{anchor}' is not allowed in a spec; "
+                            "write the value out", **where)
+        tag = getattr(event, "tag", None)
+        if tag is not None:  # untagged nodes carry None; every explicit tag is refused
+            raise SpecError(f"YAML tag '{tag}' is not allowed in a spec", **where)
+
+
+class _Converter:
+    def __init__(self, file: str, marks: Marks) -> None:
+        self.file = file
+        self.marks = marks
+
+    def error(self, node: yaml.Node, message: str, path: Path) -> SpecError:
+        return SpecError(message, file=self.file, line=node.start_mark.line + 1,
+                         col=node.start_mark.column + 1, field=format_path(path))
+
+    def convert(self, node: yaml.Node, path: Path, depth: int) -> Any:
+        if depth > MAX_DEPTH:
+            raise self.error(node, f"nested deeper than {MAX_DEPTH} levels", path)
+        self.marks.setdefault(path, (node.start_mark.line + 1, node.start_mark.column + 1))
+        if isinstance(node, yaml.MappingNode):
+            return self.mapping(node, path, depth)
+        if isinstance(node, yaml.SequenceNode):
+            return [self.convert(item, (*path, i), depth + 1) for i, item in enumerate(node.value)]
+        return self.scalar(node, path)
+
+    def mapping(self, node: yaml.MappingNode, path: Path, depth: int) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        first: dict[str, yaml.Node] = {}
+        for key_node, value_node in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                raise self.error(key_node, "YAML merge keys ('<<') are not allowed in a spec",
+                                 path)
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise self.error(key_node, "mapping keys must be plain names", path)
+            key = self.scalar(key_node, path)
+            if not isinstance(key, str):
+                key = str(key)
+            if key in first:
+                line = first[key].start_mark.line + 1
+                raise self.error(key_node, f"duplicate key '{key}' (first given on line {line})",
+                                 (*path, key))
+            first[key] = key_node
+            self.marks[(*path, key)] = (key_node.start_mark.line + 1,
+                                        key_node.start_mark.column + 1)
+            out[key] = self.convert(value_node, (*path, key), depth + 1)
+        return out
+
+    def scalar(self, node: yaml.Node, path: Path) -> Any:
+        value = node.value
+        if node.style is not None and node.style in "'\"|>":
+            return value
+        if node.tag not in (_STR_TAG,) and node.tag.startswith("tag:yaml.org,2002:"):
+            kind = node.tag.rsplit(":", 1)[1]
+        else:
+            kind = "str"
+        if kind == "null":
+            return None
+        if kind == "bool":
+            if value in _YAML11_BOOL:
+                raise self.error(
+                    node, f"'{value}' is ambiguous (YAML 1.1 reads it as a boolean); write "
+                    f"true or false, or quote it if you meant the text", path)
+            return value.lower() == "true"
+        if _DATE.match(value):
+            raise self.error(node, f"'{value}' looks like a date; quote it if it is text", path)
+        if _SEXAGESIMAL.match(value):
+            raise self.error(
+                node, f"'{value}' is ambiguous (YAML 1.1 reads it as a base-60 number); quote "
+                "it if it is text, or write the number", path)
+        if _LEADING_ZERO.match(value):
+            raise self.error(
+                node, f"'{value}' is ambiguous (YAML 1.1 reads a leading 0 as octal); write "
+                "the number without leading zeros, or quote it", path)
+        if _INT.match(value):
+            return int(value)
+        if _HEX.match(value):
+            return int(value, 16)
+        if _FLOAT.match(value):
+            number = float(value)
+            if not math.isfinite(number):
+                raise self.error(node, f"'{value}' overflows to infinity; numbers must be finite",
+                                 path)
+            return number
+        if _SPECIAL_FLOAT.match(value):
+            raise self.error(node, f"'{value}' is not a finite number", path)
+        return value
+
+
+def format_path(path: Path) -> str:
+    """``('plant', 'P', 'den', 2)`` -> ``plant.P.den[2]``."""
+    text = ""
+    for part in path:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text

@@ -1,0 +1,1 @@
+"""The SQLite results store (sqlite-utils, WAL, one transaction per run)."""

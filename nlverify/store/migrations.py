@@ -1,0 +1,40 @@
+"""Schema of the results store, as numbered migrations applied in order."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import sqlite_utils
+
+SCHEMA_VERSION = 1
+
+
+def _v1(db: sqlite_utils.Database) -> None:
+    db["specs"].create({"hash": str, "name": str, "text": str, "first_path": str,
+                        "first_seen": str}, pk="hash")
+    db["runs"].create({"id": str, "spec_hash": str, "spec_name": str, "command": str,
+                       "tool_version": str, "started": str, "finished": str, "status": str,
+                       "seed": int, "exit_code": int, "expectations": str}, pk="id",
+                      foreign_keys=[("spec_hash", "specs", "hash")])
+    db["check_results"].create({"id": int, "run_id": str, "position": int, "check_name": str,
+                                "target": str, "verdict": str, "summary": str, "metrics": str,
+                                "evidence": str},
+                               pk="id", foreign_keys=[("run_id", "runs", "id")])
+    db["runs"].create_index(["spec_hash"])
+    db["check_results"].create_index(["run_id"])
+
+
+MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_v1]
+
+
+def migrate(db: sqlite_utils.Database) -> None:
+    """Bring the database to SCHEMA_VERSION, each migration in its own transaction."""
+    with db.conn:
+        db.execute("create table if not exists meta (key text primary key, value text)")
+    row = db.execute("select value from meta where key = 'schema_version'").fetchone()
+    version = int(row[0]) if row else 0
+    for number, step in enumerate(MIGRATIONS[version:], start=version + 1):
+        with db.conn:
+            step(db)
+            db.execute("insert or replace into meta (key, value) values ('schema_version', ?)",
+                       [str(number)])
