@@ -1,0 +1,317 @@
+"""Batches of bounded disturbance signals w_k(t), one per trajectory, replayable.
+
+Every family is written in one common form, so that one evaluator (numpy here, numba in
+the compiled kernel) serves them all::
+
+    w_j(t) = offset_j + decay_j e^(-rate t) + sum_i amplitude_ij sin(2 pi frequency_ij t
+             + phase_ij) + levels[floor(t / hold), j]
+
+Each family fills only the keys it needs; the others are zero. Each family's draw keeps
+|w_j(t)| <= bounds_j for all t (amplitudes of sums of sines add up to at most the bound).
+Trajectory k is drawn from ``np.random.SeedSequence([seed, start + k])``, so it is the
+same whatever batch it is computed in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from nlverify.errors import UsageError
+
+#: The keys of the common form, with the trailing shape of each after the leading N:
+#: "m" channels, "km" components by channels, "" a scalar per trajectory.
+KEYS: dict[str, str] = {
+    "offset": "m", "decay": "m", "rate": "", "amplitude": "km", "frequency": "km",
+    "phase": "km", "levels": "km", "hold": "",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class DisturbanceBatch:
+    """N disturbance signals w_k(t) (shape (N, m) at each t), each inside the sup-norm
+    bounds system.loop.w_bound, with a replayable description per trajectory.
+
+    Parameters
+    ----------
+    family
+        The family name (``zero``, ``constant``, ``sinusoid``, ...; ``mixed`` after
+        :func:`from_cases` of several families).
+    params
+        Arrays of the common form (see the module docstring), leading dimension N.
+    """
+
+    family: str
+    params: dict[str, np.ndarray]
+    n_channels: int = 0
+
+    def __post_init__(self) -> None:
+        if self.params:
+            sizes = {len(v) for v in self.params.values()}
+            if len(sizes) != 1:
+                raise ValueError(f"disturbance parameters disagree on N: {sorted(sizes)}")
+
+    def __len__(self) -> int:
+        return len(next(iter(self.params.values()))) if self.params else 0
+
+    def full(self) -> dict[str, np.ndarray]:
+        """Every key of the common form, zero-filled, as float arrays (for the kernels)."""
+        n, m = len(self), self.n_channels
+        k = self.params["amplitude"].shape[1] if "amplitude" in self.params else 0
+        lv = self.params["levels"].shape[1] if "levels" in self.params else 0
+        shapes = {"m": (n, m), "km": (n, k, m), "": (n,)}
+        out = {}
+        for key, kind in KEYS.items():
+            shape = (n, lv, m) if key == "levels" else shapes[kind]
+            default = 1.0 if key in ("rate", "hold") else 0.0
+            value = self.params.get(key)
+            out[key] = (np.full(shape, default) if value is None else
+                        np.ascontiguousarray(value, dtype=float))
+        return out
+
+    def evaluate(self, t: float | np.ndarray) -> np.ndarray:
+        """The N signal values at time t (a float, or one time per trajectory), (N, m)."""
+        p = self.params
+        n, m = len(self), self.n_channels
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
+        w = np.zeros((n, m))
+        if "offset" in p:
+            w += p["offset"]
+        if "decay" in p:
+            rate = p.get("rate", np.ones(n))
+            w += p["decay"] * np.exp(-rate * tt)[:, None]
+        if "amplitude" in p:
+            w += np.sum(p["amplitude"] * np.sin(2 * np.pi * p["frequency"] * tt[:, None, None]
+                                                + p["phase"]), axis=1)
+        if "levels" in p:
+            levels = p["levels"]
+            index = np.minimum(np.floor(tt / p["hold"]).astype(int), levels.shape[1] - 1)
+            w += levels[np.arange(n), np.maximum(index, 0)]
+        return w
+
+    def case(self, k: int) -> dict[str, Any]:
+        """Trajectory k as JSON-able data: ``{"family": ..., "params": {...}}``."""
+        return {"family": self.family, "n_channels": self.n_channels,
+                "params": {key: np.asarray(v[k]).tolist() for key, v in self.params.items()}}
+
+    def select(self, index: slice | Sequence[int] | np.ndarray) -> DisturbanceBatch:
+        """The sub-batch of the given trajectories."""
+        return DisturbanceBatch(self.family, {k: v[index] for k, v in self.params.items()},
+                                self.n_channels)
+
+    def sup_norm(self, t: np.ndarray) -> np.ndarray:
+        """max over the given times of |w_k(t)|, shape (N, m) (for tests and reports)."""
+        return np.max([np.abs(self.evaluate(float(s))) for s in t], axis=0)
+
+
+def _uniform(rng: np.random.Generator, bounds: np.ndarray) -> np.ndarray:
+    return rng.uniform(-1.0, 1.0, size=bounds.shape) * bounds
+
+
+def _split(rng: np.random.Generator, k: int, m: int) -> np.ndarray:
+    """k nonnegative weights per channel summing to 1 (so sums of sines stay bounded)."""
+    weights = rng.exponential(size=(k, m))
+    return weights / weights.sum(axis=0, keepdims=True)
+
+
+def _sines(rng: np.random.Generator, bounds: np.ndarray, freqs: np.ndarray,
+           weights: np.ndarray) -> dict[str, np.ndarray]:
+    return {"amplitude": weights * bounds, "frequency": freqs,
+            "phase": rng.uniform(0.0, 2 * np.pi, size=freqs.shape)}
+
+
+def _constant(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+              ) -> dict[str, np.ndarray]:
+    return {"offset": _uniform(rng, b)}
+
+
+def _sinusoid(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+              ) -> dict[str, np.ndarray]:
+    m = len(b)
+    # Frequencies log-uniform between fmin and fmax (Hz): slow and fast both get drawn.
+    f = np.exp(rng.uniform(math.log(o["fmin"]), math.log(o["fmax"]), size=(1, m)))
+    return _sines(rng, b, f, rng.uniform(0.0, 1.0, size=(1, m)))
+
+
+def _multisine(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+               ) -> dict[str, np.ndarray]:
+    k, m = int(o["components"]), len(b)
+    f = np.outer(np.arange(1, k + 1), np.ones(m)) * o["f0"]
+    return _sines(rng, b, f, _split(rng, k, m))
+
+
+def _noise(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+           ) -> dict[str, np.ndarray]:
+    # Band-limited noise: many sines at random frequencies below the bandwidth.
+    k, m = int(o["components"]), len(b)
+    f = rng.uniform(0.0, o["bandwidth"], size=(k, m))
+    return _sines(rng, b, f, _split(rng, k, m))
+
+
+def _piecewise(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+               ) -> dict[str, np.ndarray]:
+    count = int(math.ceil(o["horizon"] / o["hold"])) + 1
+    return {"levels": rng.uniform(-1.0, 1.0, size=(count, len(b))) * b,
+            "hold": np.asarray(o["hold"])}
+
+
+def _decaying(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+              ) -> dict[str, np.ndarray]:
+    return {"decay": _uniform(rng, b), "rate": np.asarray(o["rate"])}
+
+
+Family = Callable[[np.random.Generator, np.ndarray, dict[str, float]], dict[str, np.ndarray]]
+
+FAMILIES: dict[str, tuple[Family | None, dict[str, float]]] = {
+    "zero": (None, {}),
+    "constant": (_constant, {}),
+    "sinusoid": (_sinusoid, {"fmin": 0.01, "fmax": 2.0}),
+    "multisine": (_multisine, {"components": 5, "f0": 0.1}),
+    "piecewise": (_piecewise, {"hold": 1.0, "horizon": 20.0}),
+    "noise": (_noise, {"bandwidth": 5.0, "components": 32}),
+    "decaying": (_decaying, {"rate": 1.0}),
+    "vertex": (None, {}),
+}
+"""Each family's draw function and its options with their defaults; every family also
+takes ``scale`` (fraction of the bound used, default 1)."""
+
+
+def _options(family: str, given: dict[str, Any]) -> tuple[dict[str, float], float]:
+    if family not in FAMILIES:
+        raise UsageError(f"unknown disturbance family '{family}' (families: "
+                         f"{', '.join(FAMILIES)})")
+    defaults = FAMILIES[family][1]
+    unknown = sorted(set(given) - set(defaults) - {"scale"})
+    if unknown:
+        allowed = ", ".join([*defaults, "scale"])
+        raise UsageError(f"disturbance family '{family}' has no option '{unknown[0]}' "
+                         f"(options: {allowed})")
+    options = {**defaults, **{k: float(v) for k, v in given.items() if k != "scale"}}
+    scale = float(given.get("scale", 1.0))
+    positive = [k for k in ("fmin", "fmax", "components", "f0", "hold", "horizon",
+                            "bandwidth") if k in options and not options[k] > 0]
+    if positive or not 0 <= scale <= 1 or options.get("fmin", 0) > options.get("fmax", 1):
+        raise UsageError(f"disturbance family '{family}': options must be positive, "
+                         "fmin <= fmax and 0 <= scale <= 1")
+    return options, scale
+
+
+def draw(family: str, n: int, bounds: np.ndarray, *, seed: int, start: int = 0,
+         **options: Any) -> DisturbanceBatch:
+    """Draw n signals of a family inside the sup-norm bounds (one per channel).
+
+    Parameters
+    ----------
+    family
+        One of :data:`FAMILIES`.
+    n
+        Number of trajectories.
+    bounds
+        Sup-norm bound of each channel, shape (m,).
+    seed, start
+        Trajectory k uses ``SeedSequence([seed, start + k])``.
+    **options
+        Family options (see :data:`FAMILIES`), and ``scale``.
+
+    Example
+    -------
+    >>> batch = draw("sinusoid", 4, np.array([0.5]), seed=1)
+    >>> batch.evaluate(0.3).shape
+    (4, 1)
+    """
+    opts, scale = _options(family, options)
+    b = np.asarray(bounds, dtype=float).reshape(-1) * scale
+    m = len(b)
+    if family == "zero":
+        return DisturbanceBatch(family, {"offset": np.zeros((n, m))}, m)
+    if family == "vertex":
+        # Vertex j of the box: bit i of j chooses the sign of channel i (deterministic).
+        index = (start + np.arange(n))[:, None] % (2 ** m) if m else np.zeros((n, 0), int)
+        signs = 1.0 - 2.0 * ((index >> np.arange(m)) & 1)
+        return DisturbanceBatch(family, {"offset": signs * b}, m)
+    make = FAMILIES[family][0]
+    assert make is not None
+    rows = [make(np.random.default_rng(np.random.SeedSequence([seed, start + k])), b, opts)
+            for k in range(n)]
+    if not rows:
+        return DisturbanceBatch(family, {key: np.zeros((0,)) for key in ("offset",)}, m)
+    params = {key: np.stack([np.asarray(r[key], dtype=float) for r in rows])
+              for key in rows[0]}
+    return DisturbanceBatch(family, params, m)
+
+
+def constant(values: np.ndarray) -> DisturbanceBatch:
+    """Explicit constant biases, one row per trajectory, shape (N, m)."""
+    v = np.atleast_2d(np.asarray(values, dtype=float))
+    return DisturbanceBatch("constant", {"offset": v}, v.shape[1])
+
+
+def from_cases(cases: list[dict[str, Any]]) -> DisturbanceBatch:
+    """Rebuild a batch from :meth:`DisturbanceBatch.case` records (for replay).
+
+    Cases of different families are merged into one ``mixed`` batch in the common form.
+    """
+    if not cases:
+        raise UsageError("no disturbance cases to replay")
+    m = {int(c.get("n_channels", np.size(c["params"].get("offset", [])))) for c in cases}
+    if len(m) != 1:
+        raise UsageError("the disturbance cases have different numbers of channels")
+    n_channels = m.pop()
+    batches = [DisturbanceBatch(str(c["family"]), {k: np.asarray(v, dtype=float)[None]
+                                                   for k, v in c["params"].items()},
+                                n_channels) for c in cases]
+    families = {b.family for b in batches}
+    keys = {tuple(sorted(b.params)) for b in batches}
+    shapes = {tuple((k, v.shape) for k, v in sorted(b.params.items())) for b in batches}
+    if len(families) == 1 and len(keys) == 1 and len(shapes) == 1:
+        return DisturbanceBatch(families.pop(), {k: np.concatenate([b.params[k] for b in
+                                                                    batches]) for k in
+                                                 batches[0].params}, n_channels)
+    return _merge(batches, n_channels)
+
+
+def _merge(batches: list[DisturbanceBatch], m: int) -> DisturbanceBatch:
+    """Several single-trajectory batches of any families as one batch in the common form."""
+    full = [b.full() for b in batches]
+    k = max(f["amplitude"].shape[1] for f in full)
+    lv = max(f["levels"].shape[1] for f in full)
+    params: dict[str, list[np.ndarray]] = {key: [] for key in KEYS}
+    for f in full:
+        for key in KEYS:
+            value = f[key]
+            if key in ("amplitude", "frequency", "phase"):
+                value = np.pad(value, ((0, 0), (0, k - value.shape[1]), (0, 0)))
+            elif key == "levels":
+                # Pad with the last level (or zeros): the signal holds its final level.
+                pad = lv - value.shape[1]
+                value = (np.concatenate([value, np.repeat(value[:, -1:], pad, axis=1)], axis=1)
+                         if value.shape[1] else np.zeros((1, lv, m)))
+            params[key].append(value)
+    return DisturbanceBatch("mixed", {key: np.concatenate(v) for key, v in params.items()}, m)
+
+
+def parse_family(text: str) -> tuple[str, dict[str, float]]:
+    """Parse ``FAMILY[:k=v,...]`` (the CLI's ``--disturbance``).
+
+    Example
+    -------
+    >>> parse_family("sinusoid:fmax=1,scale=0.5")
+    ('sinusoid', {'fmax': 1.0, 'scale': 0.5})
+    """
+    family, _, rest = text.partition(":")
+    options: dict[str, float] = {}
+    for item in filter(None, (s.strip() for s in rest.split(","))):
+        key, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            options[key.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--disturbance {text}: expected FAMILY[:key=number,...], e.g. "
+                             "sinusoid:fmax=1,scale=0.5") from None
+    _options(family.strip(), options)
+    return family.strip(), options

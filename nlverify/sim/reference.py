@@ -1,0 +1,181 @@
+"""The reference engine: scipy ``solve_ivp`` (adaptive), one trajectory at a time.
+
+Continuous loops are integrated in one call; sampled loops are restarted at every sample
+instant with the controller output held (the controller itself is advanced exactly as in
+the fast engine: that is the algorithm being simulated, not an approximation of it).
+A terminal event stops the integration where max |x_i| reaches the divergence threshold,
+and the right-hand side refuses states far beyond it (non-finite, or ten times the
+threshold), so that a finite escape time never makes a solver hang.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.integrate
+
+from nlverify.errors import UsageError
+from nlverify.sim import vectorized
+from nlverify.sim.disturbances import DisturbanceBatch
+from nlverify.sim.model import SimModel
+from nlverify.sim.scalar import scalar_functions
+from nlverify.sim.stepping import Grid, Metrics
+from nlverify.sim.vectorized import Trace
+
+METHODS = ("RK45", "DOP853", "RK23", "Radau", "BDF", "LSODA")
+
+
+class _Escape(Exception):
+    """Raised by the guarded right-hand side when the state has left the bound."""
+
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+
+def _path_metrics(m: Metrics, k: int, model: SimModel, grid: Grid, t: np.ndarray,
+                  x: np.ndarray, sig: np.ndarray) -> None:
+    """Reduce one trajectory's path (rows = instants) into row k of the metrics."""
+    if len(t) == 0:
+        return
+    n_y, n_u = model.n_y, model.n_u
+    m.sup_state[k] = np.max(np.abs(x), axis=0)
+    m.sup_y[k] = np.max(np.abs(sig[:, :n_y]), axis=0)
+    m.sup_u[k] = np.max(np.abs(sig[:, n_y:n_y + n_u]), axis=0)
+    error = sig[:, -1] - sig[:, 0]
+    late = t >= grid.transient - 1e-12
+    m.sup_error[k] = np.max(np.abs(error[late])) if late.any() else 0.0
+    m.final_error[k] = error[-1]
+    m.final_state[k] = x[-1]
+
+
+class _Trajectory:
+    """One trajectory's integration with the reference solver."""
+
+    def __init__(self, model: SimModel, disturbance: DisturbanceBatch, p: np.ndarray,
+                 grid: Grid, rtol: float, atol: float, method: str) -> None:
+        self.model, self.grid, self.p = model, grid, p
+        self.w = disturbance
+        self.options: dict[str, Any] = {"rtol": rtol, "atol": atol, "method": method}
+        self.f = scalar_functions(model)["rhs"]
+        limit = grid.threshold
+
+        def crossing(t: float, x: np.ndarray, *args: Any) -> float:
+            return float(limit - np.max(np.abs(x))) if len(x) else 1.0
+
+        crossing.terminal = True  # type: ignore[attr-defined]
+        self.event = crossing
+
+    def rhs(self, held: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
+        f, p, w, limit = self.f, self.p, self.w, 10 * self.grid.threshold
+
+        def guarded(t: float, x: np.ndarray) -> np.ndarray:
+            if not np.all(np.isfinite(x)) or (len(x) and np.max(np.abs(x)) > limit):
+                raise _Escape(t)
+            return np.array(f(t, x, held, w.evaluate(t)[0], p), dtype=float)
+
+        return guarded
+
+    def solve(self, t0: float, t1: float, x: np.ndarray, held: np.ndarray,
+              t_eval: np.ndarray) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """States at t_eval up to an escape, and the escape time (None if none)."""
+        try:
+            with np.errstate(all="ignore"):
+                sol = scipy.integrate.solve_ivp(self.rhs(held), (t0, t1), x, t_eval=t_eval,
+                                                events=self.event, **self.options)
+        except _Escape as exc:
+            return t_eval[:0], np.zeros((0, len(x))), exc.t
+        if sol.status == 1 and len(sol.t_events[0]):
+            return sol.t, sol.y.T, float(sol.t_events[0][0])
+        if sol.status < 0:
+            # The solver gave up (step size underflow): the state blew up at sol.t[-1].
+            return sol.t, sol.y.T, float(sol.t[-1] if len(sol.t) else t0)
+        return sol.t, sol.y.T, None
+
+
+def _run_continuous(tr: _Trajectory, x0: np.ndarray, times: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, float | None]:
+    return tr.solve(0.0, float(times[-1]), x0, np.zeros(0), times)
+
+
+def _run_sampled(tr: _Trajectory, x0: np.ndarray, times: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
+    model, grid, p = tr.model, tr.grid, tr.p
+    fns = vectorized.functions(model)
+    fast, ctrl = model.fast_index, model.control_index
+    xs, xc = x0[fast].copy(), x0[ctrl].copy()
+    held = np.zeros(model.n_u)
+    rows_t, rows_x, rows_held = [], [], []
+    full = x0.copy()
+    for k in range(grid.samples):
+        lo = k * grid.substeps
+        t_k = float(times[lo])
+        w_k = tr.w.evaluate(t_k)
+        yh = fns["measure"](t_k, xs[None], held[None], w_k, p[None])
+        held = fns["control_out"](t_k, xc[None], yh, w_k, p[None])[0]
+        xc_next = vectorized.control_step(fns, model, t_k, xc[None], yh, w_k, p[None])[0]
+        if k == 0:
+            rows_t.append(times[:1]), rows_x.append(x0[None]), rows_held.append(held[None])
+        if len(xc_next) and (not np.all(np.isfinite(xc_next))
+                             or np.max(np.abs(xc_next)) > grid.threshold):
+            return (np.concatenate(rows_t), np.concatenate(rows_x),
+                    np.concatenate(rows_held), float(times[lo + grid.substeps]))
+        t_eval = times[lo + 1:lo + grid.substeps + 1]
+        t, xs_path, escape = tr.solve(t_k, float(t_eval[-1]), xs, held, t_eval)
+        block = np.tile(full, (len(t), 1))
+        block[:, fast] = xs_path
+        block[:, ctrl] = xc
+        if escape is None:
+            block[-1, ctrl] = xc_next
+        rows_t.append(t), rows_x.append(block), rows_held.append(np.tile(held, (len(t), 1)))
+        if escape is not None:
+            return (np.concatenate(rows_t), np.concatenate(rows_x),
+                    np.concatenate(rows_held), escape)
+        xs, xc = xs_path[-1], xc_next
+        full = block[-1]
+    return np.concatenate(rows_t), np.concatenate(rows_x), np.concatenate(rows_held), None
+
+
+def runner(rtol: float = 1e-9, atol: float = 1e-12, method: str = "DOP853"
+           ) -> Callable[..., tuple[Metrics, list[Trace] | None]]:
+    """A chunk runner (the engine interface) that integrates with solve_ivp."""
+    if method not in METHODS:
+        raise UsageError(f"unknown solve_ivp method '{method}' (methods: {', '.join(METHODS)})")
+    if not (rtol > 0 and atol > 0):
+        raise UsageError("the reference engine's rtol and atol must be positive")
+
+    def run_chunk(model: SimModel, disturbance: DisturbanceBatch, x0: np.ndarray,
+                  p: np.ndarray, grid: Grid, traces: bool = False
+                  ) -> tuple[Metrics, list[Trace] | None]:
+        n = len(x0)
+        metrics = Metrics.empty(n, model)
+        kept: list[Trace] = []
+        fns = vectorized.functions(model)
+        times = grid.times()
+        for k in range(n):
+            one = disturbance.select([k])
+            tr = _Trajectory(model, one, p[k], grid, rtol, atol, method)
+            if model.mode == "sampled":
+                t, x, held, escape = _run_sampled(tr, np.asarray(x0[k], dtype=float), times)
+            else:
+                t, x, escape = _run_continuous(tr, np.asarray(x0[k], dtype=float), times)
+                held = np.zeros((len(t), 0))
+            if escape is not None:
+                # Like the fast engine: the sups stop at the last instant below the bound.
+                inside = (np.max(np.abs(x), axis=1) <= grid.threshold) if x.shape[1] else \
+                    np.ones(len(t), bool)
+                t, x, held = t[inside], x[inside], held[inside]
+                metrics.escape_time[k] = escape
+            w = one.select(np.zeros(len(t), dtype=int)).evaluate(t)
+            sig = fns["signals"](t, x[:, model.fast_index], held, w,
+                                 np.tile(p[k], (len(t), 1)))
+            _path_metrics(metrics, k, model, grid, t, x, sig)
+            if traces:
+                s = slice(None, None, grid.stride)
+                kept.append(Trace(t[s], x[s], sig[s, :model.n_y],
+                                  sig[s, model.n_y:model.n_y + model.n_u]))
+        metrics.finish()
+        return metrics, kept if traces else None
+
+    return run_chunk
