@@ -2,8 +2,10 @@
 
 Spec text is never evaluated: ``ast.parse`` only builds a syntax tree (no code object is
 made or run), and every node outside the whitelist is refused with the offending token.
-Numeric subtrees are folded with guarded float arithmetic before sympy sees them, so
-``9**9**9`` is refused instead of computed.
+Every all-numeric subexpression is first evaluated in guarded float arithmetic and refused
+when it leaves [1e-300, 1e300] (or 0), before sympy computes it exactly, so ``9**9**9``,
+``2**2**2**2**2**2`` or ``0.5**(10**200)`` are refused at once instead of computed. Chains
+of + - * / are built iteratively, so a long sum is not mistaken for deep nesting.
 """
 
 from __future__ import annotations
@@ -22,7 +24,10 @@ from nlverify.expr.functions import KNOWN_FUNCTIONS, RESERVED_NAMES
 MAX_LENGTH = 2000
 MAX_DEPTH = 60
 MAX_MAGNITUDE = 1e300  # of any all-numeric subexpression
+MIN_MAGNITUDE = 1e-300  # of any nonzero all-numeric subexpression (below: underflow)
 MAX_SYMBOLIC_EXPONENT = 64
+MAX_NUMERIC_EXPONENT = 1024  # exact rational powers beyond this take unbounded time
+MAX_TREE_SIZE = 20_000  # nodes of a built expression, counted as printed (no sharing)
 PARSE_FILENAME = "<nlverify-expression>"  # marks the AST-only parse for audit hooks
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -78,15 +83,17 @@ def parse_expression(text: str | int | float, namespace: Namespace) -> sp.Expr:
     if not isinstance(text, str):
         raise ExpressionError(f"expected an expression, got {type(text).__name__}")
     _precheck(text)
+    text = text.strip()
     try:
-        tree = ast.parse(text.strip(), filename=PARSE_FILENAME, mode="eval")
+        tree = ast.parse(text, filename=PARSE_FILENAME, mode="eval")
     except SyntaxError as exc:
         raise ExpressionError(
             f"'{text}' is not a valid expression ({exc.msg})", expression=text
         ) from None
     except (RecursionError, MemoryError, ValueError):
         raise ExpressionError(f"'{_short(text)}' is too deeply nested", expression=text) from None
-    return _Builder(text, namespace).build(tree.body, 0)
+    builder = _Builder(text, namespace)
+    return builder.sized(builder.build(tree.body, 0))
 
 
 def _short(text: str) -> str:
@@ -115,24 +122,36 @@ def _precheck(text: str) -> None:
             )
     depth = 0
     for ch in text:
-        depth += ch == "("
-        depth -= ch == ")"
+        depth += ch in "([{"
+        depth -= ch in ")]}"
         if depth > MAX_DEPTH:
             raise ExpressionError(
                 f"'{_short(text)}' nests parentheses deeper than {MAX_DEPTH}", expression=text
             )
 
 
+_NONZERO_MANTISSA = re.compile(r"[^eE]*[1-9]")
+
+
 def _number(value: int | float, literal: str) -> sp.Expr:
     if isinstance(value, float):
         if not math.isfinite(value):
-            raise ExpressionError(f"'{literal}' is not a finite number", expression=literal)
+            raise ExpressionError(f"'{_short(literal)}' is not a finite number",
+                                  expression=literal)
         if abs(value) > MAX_MAGNITUDE:
-            raise ExpressionError(f"'{literal}' is too large", expression=literal)
+            raise ExpressionError(f"'{_short(literal)}' is too large (limit {MAX_MAGNITUDE:g})",
+                                  expression=literal)
+        # 1e-400 would silently read as 0: refuse underflow instead of changing the number.
+        if (value == 0.0 and _NONZERO_MANTISSA.match(literal)) or \
+                0.0 < abs(value) < MIN_MAGNITUDE:
+            raise ExpressionError(f"'{_short(literal)}' is too small for a float (below "
+                                  f"{MIN_MAGNITUDE:g}); write 0 if you mean zero",
+                                  expression=literal)
         # Exact rationals keep symbolic cancellation exact (y**3 - (y + d)**3).
         return sp.Rational(repr(value))
     if abs(value) > MAX_MAGNITUDE:
-        raise ExpressionError(f"'{literal}' is too large", expression=literal)
+        raise ExpressionError(f"'{_short(literal)}' is too large (limit {MAX_MAGNITUDE:g})",
+                              expression=literal)
     return sp.Integer(value)
 
 
@@ -141,7 +160,14 @@ class _Builder:
 
     def __init__(self, text: str, namespace: Namespace) -> None:
         self.text = text
+        self.lines = text.splitlines()
         self.namespace = namespace
+
+    def segment(self, node: ast.expr) -> str:
+        # ast.get_source_segment re-splits the whole text on every call (quadratic).
+        if node.lineno == node.end_lineno and node.end_col_offset is not None:
+            return self.lines[node.lineno - 1][node.col_offset:node.end_col_offset]
+        return ast.get_source_segment(self.text, node) or ""
 
     def fail(self, message: str, token: str) -> ExpressionError:
         return ExpressionError(f"in '{_short(self.text)}': {message}", expression=self.text,
@@ -153,7 +179,7 @@ class _Builder:
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, int | float):
                 raise self.fail(f"the literal {node.value!r} is not a number", repr(node.value))
-            return _number(node.value, ast.get_source_segment(self.text, node) or "")
+            return _number(node.value, self.segment(node))
         if isinstance(node, ast.Name):
             return self.name(node.id)
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
@@ -164,8 +190,8 @@ class _Builder:
         if isinstance(node, ast.Call):
             return self.call(node, depth)
         raise self.fail(
-            f"{_describe(node)} is not allowed; use numbers, names, + - * / ** and calls of "
-            "known functions",
+            f"not allowed here: {_describe(node)} (use numbers, names, + - * / ** and calls "
+            "of known functions)",
             _describe(node),
         )
 
@@ -182,82 +208,158 @@ class _Builder:
         raise self.fail(f"undefined symbol '{name}' (known here: {known})", name)
 
     def binop(self, node: ast.BinOp, depth: int) -> sp.Expr:
-        left = self.build(node.left, depth + 1)
-        right = self.build(node.right, depth + 1)
-        op = node.op
-        if isinstance(op, ast.Pow):
-            return self.power(left, right)
-        if left.is_number and right.is_number:
-            self.check_magnitude(left, right, op)
-        if isinstance(op, ast.Add):
-            return left + right
-        if isinstance(op, ast.Sub):
-            return left - right
-        if isinstance(op, ast.Mult):
-            return left * right
-        if isinstance(op, ast.Div):
-            if right.is_number and right == 0:
-                raise self.fail("division by zero", "/")
-            return left / right
-        raise self.fail(f"the operator {_describe(op)} is not allowed", _describe(op))
+        if isinstance(node.op, ast.Pow):
+            return self.power(self.build(node.left, depth + 1),
+                              self.build(node.right, depth + 1))
+        # A left-associative chain a + b - c * d ... is walked iteratively: its length is
+        # bounded by MAX_LENGTH, not by the recursion limit, and it is not "nesting".
+        chain: list[tuple[ast.operator, ast.expr]] = []
+        head: ast.expr = node
+        while isinstance(head, ast.BinOp) and not isinstance(head.op, ast.Pow):
+            chain.append((head.op, head.right))
+            head = head.left
+        value = self.build(head, depth + 1)
+        items = [(op, self.build(right, depth + 1)) for op, right in reversed(chain)]
+        # Runs of + - (or * /) become one sp.Add (sp.Mul): linear, not quadratic, in length.
+        i = 0
+        while i < len(items):
+            additive = isinstance(items[i][0], ast.Add | ast.Sub)
+            run = [value]
+            while i < len(items) and isinstance(items[i][0], ast.Add | ast.Sub) == additive:
+                run.append(self.operand(*items[i]))
+                i += 1
+            self.check_run(run, additive)
+            value = sp.Add(*run) if additive else sp.Mul(*run)
+        return value
 
-    def check_magnitude(self, left: sp.Expr, right: sp.Expr, op: ast.operator) -> None:
+    def operand(self, op: ast.operator, value: sp.Expr) -> sp.Expr:
+        """``value`` as a term (+, -) or factor (*, /) of its run."""
+        if isinstance(op, ast.Add | ast.Mult):
+            return value
+        if isinstance(op, ast.Sub):
+            return -value
+        if isinstance(op, ast.Div):
+            if value.is_number and value == 0:
+                raise self.fail("division by zero", "/")
+            return 1 / value
+        raise self.fail(f"not allowed here: the operator {_describe(op)}", _describe(op))
+
+    def check_run(self, run: list[sp.Expr], additive: bool) -> None:
+        """Follow the numeric part of a sum or product in floats: sympy folds it exactly."""
+        total = 0.0 if additive else 1.0
+        for item in run:
+            if item.is_number:
+                x = self.numeric(item)
+                try:
+                    total = total + x if additive else total * x
+                except OverflowError:
+                    total = math.inf
+                self.check_range(total, underflow=not additive and x != 0)
+
+    def numeric(self, value: sp.Expr) -> float:
+        """The float value of an all-numeric subexpression, refused if not a finite real."""
+        if isinstance(value, sp.Rational):  # the common case, without evalf's cost
+            number = complex(value.p / value.q)
+            self.check_range(number.real)
+            return number.real
         try:
-            a, b = float(left), float(right)
-            value = {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}.get(type(op), 0.0)
-        except (OverflowError, TypeError):
-            value = math.inf
+            number = complex(value.evalf(17))
+        except (TypeError, ValueError, OverflowError):
+            raise self.fail("a numeric subexpression is not a finite real number", "") from None
+        if number.imag != 0:
+            raise self.fail("a numeric subexpression is not real", "")
+        self.check_range(number.real)
+        return number.real
+
+    def check_range(self, value: float, underflow: bool = False) -> None:
+        # Exact sympy arithmetic on numbers outside the float range costs unbounded time
+        # and memory, and the value is meaningless to the float simulation anyway.
         if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
-            raise self.fail("a numeric subexpression is too large", "")
+            raise self.fail(f"a numeric subexpression is too large (limit {MAX_MAGNITUDE:g})",
+                            "")
+        if (value == 0.0 and underflow) or 0.0 < abs(value) < MIN_MAGNITUDE:
+            raise self.fail(f"a numeric subexpression is too small (below {MIN_MAGNITUDE:g}); "
+                            "write 0 if you mean zero", "")
 
     def power(self, base: sp.Expr, exponent: sp.Expr) -> sp.Expr:
         if not exponent.is_number:
             return base**exponent
-        try:
-            e = float(exponent)
-        except TypeError:
-            raise self.fail("the exponent is not a real number", "**") from None
+        e = self.numeric(exponent)
         if base.is_number:
-            try:
-                value = math.pow(float(base), e)
-            except (OverflowError, ValueError, ZeroDivisionError, TypeError):
-                raise self.fail("a numeric power is too large or undefined", "**") from None
-            if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
-                raise self.fail("a numeric power is too large", "**")
+            b = self.numeric(base)
+            if b in (0.0, 1.0, -1.0):
+                if b == 0.0 and e < 0:
+                    raise self.fail("0 to a negative power is undefined", "**")
+                if b == -1.0 and not float(e).is_integer():
+                    raise self.fail("a numeric power is not real", "**")
+            elif abs(e) > MAX_NUMERIC_EXPONENT:
+                raise self.fail(f"the numeric exponent {e:g} is larger than the limit of "
+                                f"{MAX_NUMERIC_EXPONENT}", "**")
+            else:
+                try:
+                    value = math.pow(b, e)
+                except OverflowError:
+                    value = math.inf
+                except ValueError:
+                    raise self.fail("a numeric power is not real (negative base, fractional "
+                                    "exponent)", "**") from None
+                self.check_range(value, underflow=True)
         elif abs(e) > MAX_SYMBOLIC_EXPONENT:
             raise self.fail(
                 f"the exponent {e:g} is larger than the limit of {MAX_SYMBOLIC_EXPONENT}", "**"
             )
         return base**exponent
 
+    def sized(self, value: sp.Expr) -> sp.Expr:
+        """Refuse a result whose printed form is huge or that holds a huge power."""
+        self.check_size(_tree_size(value, {}, {}))
+        for power in value.atoms(sp.Pow):  # x*x*...*x folds into x**n without power()
+            e = power.exp
+            if e.is_number and not power.base.is_number and abs(e) > MAX_SYMBOLIC_EXPONENT:
+                raise self.fail(f"the power {power.base}**{e} has an exponent larger than the "
+                                f"limit of {MAX_SYMBOLIC_EXPONENT}", "")
+        return value
+
+    def check_size(self, size: int) -> None:
+        if size > MAX_TREE_SIZE:
+            raise self.fail(f"the expression expands to {size} nodes (function calls inlined), "
+                            f"more than the limit of {MAX_TREE_SIZE}", "")
+
     def call(self, node: ast.Call, depth: int) -> sp.Expr:
         if not isinstance(node.func, ast.Name):
             raise self.fail(f"calling {_describe(node.func)} is not allowed", _describe(node.func))
         name = node.func.id
+        if name.startswith("__"):
+            raise self.fail(f"the name '{name}' is not allowed", name)
         if node.keywords:
             raise self.fail(f"keyword arguments in the call of '{name}' are not allowed", name)
         if name == "diff":
             return self.diff(node, depth)
-        args = [self.build(a, depth + 1) for a in node.args]
         user = self.namespace.functions.get(name)
+        known = KNOWN_FUNCTIONS.get(name)
+        if user is None and known is None:
+            options = ", ".join(sorted(set(KNOWN_FUNCTIONS) | set(self.namespace.functions)))
+            raise self.fail(f"unknown function '{name}' (known: {options}, diff)", name)
+        args = [self.build(a, depth + 1) for a in node.args]
         if user is not None:
             if len(args) != len(user.args):
                 raise self.fail(
                     f"'{name}' takes {len(user.args)} argument(s), got {len(args)}", name
                 )
+            weights = {a: _tree_size(v, {}, {}) for a, v in zip(user.args, args, strict=True)}
+            self.check_size(_tree_size(user.body, {}, weights))
             return user.apply(args)
-        known = KNOWN_FUNCTIONS.get(name)
-        if known is None:
-            options = ", ".join(sorted(set(KNOWN_FUNCTIONS) | set(self.namespace.functions)))
-            raise self.fail(f"unknown function '{name}' (known: {options}, diff)", name)
+        assert known is not None
         if len(args) < known.min_args or (known.max_args is not None and len(args) >
                                           known.max_args):
             want = (str(known.min_args) if known.max_args == known.min_args
                     else f"at least {known.min_args}")
             raise self.fail(f"'{name}' takes {want} argument(s), got {len(args)}", name)
         result = known.build(*args)
-        if result.is_number and not result.is_finite:
-            raise self.fail(f"'{name}' of these constants is undefined", name)
+        if result.is_number:
+            if not result.is_finite:
+                raise self.fail(f"'{name}' of these constants is undefined", name)
+            self.numeric(result)
         return result
 
     def diff(self, node: ast.Call, depth: int) -> sp.Expr:
@@ -275,6 +377,29 @@ class _Builder:
                 raise self.fail("the order of diff must be an integer from 1 to 8", "diff")
             order = arg.value
         return sp.diff(expr, var, order)
+
+
+def _tree_size(value: sp.Basic, seen: dict[sp.Basic, int], weights: dict[sp.Basic, int]
+               ) -> int:
+    """Nodes of ``value`` as a tree (as printed), computed on the DAG in linear time.
+
+    ``weights`` gives the size of what a leaf will be replaced by (a function's arguments),
+    so the size of a call is known before the call is inlined.
+    """
+    stack = [value]
+    while stack:
+        node = stack[-1]
+        if node in seen:
+            stack.pop()
+            continue
+        pending = [a for a in node.args if a not in seen]
+        if pending:
+            stack.extend(pending)
+            continue
+        stack.pop()
+        own = weights.get(node, 1) if not node.args else 1
+        seen[node] = min(own + sum(seen[a] for a in node.args), 10 * MAX_TREE_SIZE)
+    return seen[value]
 
 
 def _describe(node: ast.AST) -> str:
