@@ -146,6 +146,48 @@ def specs(as_json: bool) -> None:
 
 
 @cli.command()
+@click.argument("run_id", metavar="RUN")
+@click.option("--case", "case", type=int, default=None, metavar="K",
+              help="Replay only stored case K (default: every stored case).")
+@db_option
+@json_option
+def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) -> None:
+    """Re-run a run's stored counterexamples and check they reproduce their metrics.
+
+    Exit code 0 when every replayed case reproduces its stored metrics exactly, 1 when
+    one does not.
+
+    \b
+    Example:
+      nlverify replay 3f2a9c01d4e7 --case 0
+    """
+    from nlverify.falsify.replay import replay_run
+    from nlverify.store.db import default_db_path
+
+    result = replay_run(db_path or default_db_path(), run_id, case)
+    if as_json:
+        render.print_json(result.to_json())
+    else:
+        from rich.table import Table
+
+        table = Table(title=f"replay of run {result.run_id} ({result.spec_name})")
+        for col in ("case", "target", "stage", "kind", "escape time", "sup |x|", "r(T)-y(T)",
+                    "reproduced"):
+            table.add_column(col, overflow="fold")
+        for c in result.cases:
+            m = c.replayed
+            table.add_row(str(c.number), c.target, f"{c.case['stage']} {c.case['index']}",
+                          str(c.case.get("kind", "")), str(m["escape_time"]),
+                          str(m["sup_state"]), str(m["final_error"]),
+                          "[green]exactly[/]" if c.exact else "[red]NO[/]")
+        con = render.console()
+        con.print(table)
+        con.print("every stored metric reproduced exactly" if result.exact else
+                  "[red]some stored metrics were not reproduced[/]")
+    raise SystemExit(0 if result.exact else 1)
+
+
+@cli.command()
 def schema() -> None:
     """Print the JSON Schema of the spec format (for editors with a YAML language server).
 

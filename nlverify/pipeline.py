@@ -127,7 +127,9 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     prepared = prepare(path, overrides, only)
     store = Store.open(db_path) if store_results else None  # fail early on a bad --db
     started = now()
-    context = RunContext(seed=prepared.loaded.spec.seed, progress=progress)
+    base = dict(overrides or {})
+    context = RunContext(seed=prepared.loaded.spec.seed, progress=progress, overrides=base,
+                         rebuild=lambda extra: build_system(prepared.loaded, {**base, **extra}))
     try:
         results = run_checks(prepared, context)
         expect = {k: v for k, v in prepared.loaded.spec.expect.items()

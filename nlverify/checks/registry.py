@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
 import pydantic
@@ -25,10 +25,14 @@ def no_progress(message: str, fraction: float) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class RunContext:
-    """What a check may use beyond the system: the seed and a progress callback."""
+    """What a check may use beyond the system: the seed, a progress callback, the
+    run's parameter overrides and ``rebuild(overrides)``, the spec's System with more
+    overrides (for parameter sweeps; None when the check runs without a spec)."""
 
     seed: int = 0
     progress: Progress = no_progress
+    overrides: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    rebuild: Callable[[Mapping[str, float]], System] | None = None
 
 
 class Check(Protocol):
@@ -44,7 +48,7 @@ class Check(Protocol):
 
 
 _CHECKS: dict[str, Check] = {}
-CHECK_MODULES = ("structure",)
+CHECK_MODULES = ("structure", "montecarlo")
 
 
 def register(check: Check) -> Check:

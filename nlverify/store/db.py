@@ -144,6 +144,20 @@ class Store:
                 row[key] = json.loads(row[key])
         return rows
 
+    def stored_cases(self, run_id: str, check: str) -> list[dict[str, Any]]:
+        """The cases stored in the evidence of a run's results of one check, numbered in
+        order: ``{"number", "position", "target", "case", "evidence"}`` (``evidence``
+        without its ``cases``)."""
+        out: list[dict[str, Any]] = []
+        for row in self.results(run_id):
+            if row["check_name"] != check:
+                continue
+            evidence = dict(row["evidence"])
+            for case in evidence.pop("cases", None) or []:
+                out.append({"number": len(out), "position": row["position"],
+                            "target": row["target"], "case": case, "evidence": evidence})
+        return out
+
     def spec_text(self, spec_hash: str) -> str | None:
         row = self.db.execute("select text from specs where hash = ?", [spec_hash]).fetchone()
         return None if row is None else str(row[0])

@@ -1,0 +1,179 @@
+"""The ``montecarlo`` check: bounded-disturbance campaigns, thresholds and sweeps.
+
+Verdicts: ``falsified`` with the worst cases stored (replayable with ``nlverify replay``),
+or ``no_counterexample`` with the number of trajectories N and the rule-of-three bound
+3/N on the failure probability under the sampling distribution.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from nlverify.checks.registry import RunContext, register
+from nlverify.errors import UsageError
+from nlverify.falsify.bisect import bisect
+from nlverify.falsify.campaign import Campaign, confirm, run_campaign
+from nlverify.falsify.options import MonteCarloOptions
+from nlverify.falsify.simulate import Simulator
+from nlverify.falsify.sweep import largest_passing
+from nlverify.model.system import System
+from nlverify.verdicts import CheckResult, Verdict
+
+
+class MonteCarloCheck:
+    name = "montecarlo"
+    description = ("random and adversarial bounded disturbances (u2 always included): "
+                   "escape, unbounded growth, tracking bounds; thresholds and sweeps")
+    Options = MonteCarloOptions
+
+    def applies(self, system: System) -> bool:
+        return True
+
+    def run(self, system: System, options: MonteCarloOptions, context: RunContext
+            ) -> list[CheckResult]:
+        seed = context.seed if options.seed is None else options.seed
+        results: list[CheckResult] = []
+        if options.sweep is None:
+            campaign = run_campaign(system, options, seed, context.overrides, context.progress)
+            results.append(campaign_result("loop", campaign, system))
+        else:
+            results.extend(sweep_results(system, options, seed, context))
+        if options.bisect is not None:
+            results.extend(bisect_results(system, options, context.overrides))
+        return results
+
+
+def describe(record: Mapping[str, Any], system: System) -> str:
+    """A case in words: its family, the constant values or bounds, d(0)."""
+    loop = system.loop
+    family = record["family"]
+    params = record["disturbance"]["params"]
+    parts = []
+    constant = set(params) <= {"offset"} or family in ("constant", "vertex")
+    offsets = np.asarray(params.get("offset", [0.0] * len(loop.w)), dtype=float).reshape(-1)
+    if constant and len(loop.w):
+        parts.append("constant " + ", ".join(f"{s.name} = {v:.6g}" for s, v in
+                                             zip(loop.w, offsets, strict=True)))
+    elif len(loop.w):
+        parts.append(f"{family} disturbance")
+    for i in loop.generated_states:
+        parts.append(f"{loop.states[i].name}(0) = {record['x0'][i]:.6g}")
+    return ", ".join(parts) or "no disturbance"
+
+
+def _where(campaign: Campaign) -> str:
+    return ", ".join(f"{stage} {campaign.failures[stage]}/{n}"
+                     for stage, n in campaign.tried.items())
+
+
+def campaign_result(target: str, campaign: Campaign, system: System | None = None
+                    ) -> CheckResult:
+    """The CheckResult of a campaign (the worst kept case first in the evidence)."""
+    n = campaign.samples
+    failures = sum(campaign.failures.values())
+    worst = campaign.kept[0] if campaign.kept else None
+    metrics: dict[str, float] = {"samples": n, "failures": failures}
+    if worst is not None:
+        metrics["worst_margin"] = float(worst["margin"] or 0.0)
+        escape = worst["metrics"]["escape_time"]
+        if escape is not None:
+            metrics["worst_escape_time"] = float(escape)
+        if worst["metrics"]["final_error"] not in (None, "inf", "-inf"):
+            metrics["worst_final_error"] = abs(float(worst["metrics"]["final_error"]))
+    evidence = campaign.evidence()
+    if campaign.falsified and worst is not None:
+        kinds = {k: sum(1 for c in campaign.kept if c["kind"] == k)
+                 for k in ("escape", "unbounded", "tracking")}
+        for kind, count in kinds.items():
+            metrics[f"kept_{kind}"] = count
+        what = describe(worst, system) if system is not None else worst["family"]
+        return CheckResult("montecarlo", target, Verdict.FALSIFIED,
+                           f"{worst['kind']} under {what} ({worst['stage']} case "
+                           f"{worst['index']}): {worst['reason']}; {failures} of {n} cases "
+                           f"fail ({_where(campaign)})", metrics, evidence)
+    metrics["failure_bound"] = 3.0 / n
+    return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
+                       f"no counterexample in {n} trajectories ({_where(campaign)}): failure "
+                       f"probability < 3/N = {3.0 / n:.2g} under the sampling distribution "
+                       "(95%)", metrics, evidence)
+
+
+def sweep_results(system: System, options: MonteCarloOptions, seed: int,
+                  context: RunContext) -> list[CheckResult]:
+    """One campaign per grid value of the swept parameter, then the largest passing one."""
+    sweep = options.sweep
+    assert sweep is not None
+    if sweep.parameter not in system.parameters:
+        known = ", ".join(sorted(system.parameters)) or "none"
+        raise UsageError(f"montecarlo sweep: no parameter '{sweep.parameter}' (parameters: "
+                         f"{known})")
+    if context.rebuild is None:
+        raise UsageError("montecarlo sweep: needs the spec to rebuild the system per value")
+    point_options = options.model_copy(update={"sweep": None, "bisect": None} | (
+        {"samples": sweep.samples} if sweep.samples else {}))
+    results, passed = [], []
+    for i, value in enumerate(sweep.values):
+        context.progress(f"montecarlo sweep: {sweep.parameter} = {value:g}",
+                         i / len(sweep.values))
+        overrides = {**context.overrides, sweep.parameter: value}
+        point = context.rebuild({sweep.parameter: value})
+        campaign = run_campaign(point, point_options, seed, overrides)
+        result = campaign_result(f"{sweep.parameter}={value:g}", campaign, point)
+        result.metrics[sweep.parameter] = value
+        results.append(result)
+        passed.append(result.verdict.passed)
+    best = largest_passing(sweep.values, passed)
+    metrics: dict[str, float] = {"points": len(sweep.values), "passing": sum(passed)}
+    if best is not None:
+        metrics["largest_passing"] = best
+    first_fail = next((v for v, ok in zip(sweep.values, passed, strict=True) if not ok), None)
+    if first_fail is not None:
+        metrics["first_failing"] = first_fail
+    table = [{"value": v, "verdict": str(r.verdict), "summary": r.summary}
+             for v, r in zip(sweep.values, results, strict=True)]
+    held = (f"holds up to {sweep.parameter} = {best:g}" if best is not None else
+            f"fails already at {sweep.parameter} = {sweep.values[0]:g}")
+    summary = (f"{held} on the grid {', '.join(f'{v:g}' for v in sweep.values)}"
+               + (f"; first failure at {first_fail:g}" if first_fail is not None else ""))
+    verdict = Verdict.NO_COUNTEREXAMPLE if all(passed) else Verdict.FALSIFIED
+    results.append(CheckResult("montecarlo", f"sweep:{sweep.parameter}", verdict, summary,
+                               metrics, {"points": table}))
+    return results
+
+
+def bisect_results(system: System, options: MonteCarloOptions,
+                   overrides: Mapping[str, float]) -> list[CheckResult]:
+    """One result per sign: the smallest falsifying amplitude, with its case stored."""
+    assert options.bisect is not None
+    sim = Simulator(system, options)
+    found = system.channel(options.bisect.channel)
+    what = "initial value" if found is not None and found.generated else "constant bias"
+    results = []
+    for answer in bisect(sim, options.bisect):
+        target = f"bisect:{answer['channel']}{answer['sign']}"
+        tol = answer["tolerance"]
+        evidence: dict[str, Any] = {"bisect": {k: v for k, v in answer.items() if k != "case"},
+                                    "options": options.model_dump(mode="json"),
+                                    "overrides": dict(overrides), "settings":
+                                        sim.settings_json()}
+        if answer["threshold"] is None:
+            results.append(CheckResult(
+                "montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
+                f"no {what} of {answer['channel']} up to {answer['passing_up_to']:g} "
+                "falsifies", {"max_amplitude": answer["max_amplitude"], "tolerance": tol},
+                evidence))
+            continue
+        evidence["cases"] = confirm(sim, [answer["case"] | {"reason": answer["reason"]}])
+        results.append(CheckResult(
+            "montecarlo", target, Verdict.FALSIFIED,
+            f"smallest falsifying {what} {answer['channel']} = {answer['threshold']:.4g} "
+            f"(to {tol:g}; {answer['passing']:.4g} passes): {answer['reason']}",
+            {"threshold": answer["threshold"], "passing": answer["passing"],
+             "tolerance": tol}, evidence))
+    return results
+
+
+register(MonteCarloCheck())

@@ -1,0 +1,1 @@
+"""Falsification: Monte Carlo and adversarial disturbance campaigns, thresholds, sweeps."""

@@ -1,0 +1,147 @@
+"""One bounded-disturbance campaign on one System: random stage, box vertices, optimizer.
+
+The cases kept (the worst, failing ones first) are re-simulated together as one batch
+whose metrics are stored; ``nlverify replay`` re-runs exactly that batch, which is what
+makes "reproduces its stored metrics exactly" hold bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from nlverify.checks.registry import Progress, no_progress
+from nlverify.falsify import adversarial
+from nlverify.falsify.cases import CaseBatch, from_records, random_cases, vertex_cases
+from nlverify.falsify.classify import Classified, classify
+from nlverify.falsify.options import MonteCarloOptions
+from nlverify.falsify.simulate import Simulator
+from nlverify.model.system import System
+from nlverify.verdicts import _finite_or_none
+
+CRITERION = (
+    "escape: |x| reaches the state bound B within T and then grows faster than "
+    "exponentially (B to B^1.5 in under a quarter of the time from B^0.5 to B); unbounded: "
+    "reaches B without that, or in a run extended to E = extend*T reaches B or "
+    "1 + sup|x| grows by the growth ratio, unless (constant disturbance) it settles on an "
+    "equilibrium with Hurwitz Jacobian (within equilibrium_tolerance*(1 + |x*|), or halving "
+    "its distance between T and E); growth or decay slower than about ln 2/(E - T) is not "
+    "resolved; tracking: |r(T) - y(T)| or sup|r - y| after the transient over its bound")
+
+
+@dataclasses.dataclass(frozen=True)
+class Campaign:
+    """What a campaign tried and the cases it keeps (records with their metrics)."""
+
+    tried: dict[str, int]  # cases per stage
+    failures: dict[str, int]  # failing cases per stage
+    families: dict[str, int]  # random cases per family
+    kept: list[dict[str, Any]]  # worst first
+    settings: dict[str, Any]
+    optimizer: dict[str, float]
+    options: dict[str, Any]
+    overrides: dict[str, float]
+    channels: list[str]
+
+    @property
+    def samples(self) -> int:
+        return sum(self.tried.values())
+
+    @property
+    def falsified(self) -> bool:
+        return any(self.failures.values())
+
+    def evidence(self) -> dict[str, Any]:
+        return {"tried": self.tried, "failures": self.failures, "families": self.families,
+                "cases": self.kept, "settings": self.settings, "optimizer": self.optimizer,
+                "options": self.options, "overrides": self.overrides,
+                "channels": self.channels, "criterion": CRITERION}
+
+
+def driven_channels(system: System) -> list[str]:
+    """The channels the campaign drives: every free or generated one not absent (u2
+    included whenever the spec allows it, Fact 12)."""
+    return [c.name for c in system.channels if not c.absent]
+
+
+def run_campaign(system: System, options: MonteCarloOptions, seed: int,
+                 overrides: Mapping[str, float] | None = None,
+                 progress: Progress = no_progress) -> Campaign:
+    """Random stage, then (``options.adversarial``) vertices and the optimizer."""
+    sim = Simulator(system, options)
+    loop = system.loop
+    progress("montecarlo: random stage", 0.0)
+    stages: list[Classified] = []
+    random = random_cases(loop, options.families, options.samples, seed, options.horizon)
+    stages.append(classify(sim, random, sim.run(random)))
+    optimizer: dict[str, float] = {}
+    if options.adversarial:
+        progress("montecarlo: box vertices", 0.4)
+        vertices = vertex_cases(loop)
+        stages.append(classify(sim, vertices, sim.run(vertices)))
+        progress("montecarlo: optimizer", 0.5)
+        best, optimizer = adversarial.optimize(sim, seed)
+        if len(best):
+            stages.append(classify(sim, best, sim.run(best)))
+    progress("montecarlo: confirming the kept cases", 0.95)
+    kept = _keep(sim, stages, options.keep_cases)
+    return Campaign(
+        tried={c.cases.stage: len(c.cases) for c in stages},
+        failures={c.cases.stage: int(c.failed.sum()) for c in stages},
+        families=_random_families(options),
+        kept=kept, settings=sim.settings_json(), optimizer=optimizer,
+        options=options.model_dump(mode="json"), overrides=dict(overrides or {}),
+        channels=driven_channels(system))
+
+
+def _random_families(options: MonteCarloOptions) -> dict[str, int]:
+    counts = np.full(len(options.families), options.samples // len(options.families))
+    counts[: options.samples % len(options.families)] += 1
+    return {f: int(c) for f, c in zip(options.families, counts, strict=True) if c}
+
+
+def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str, Any]]:
+    """The worst cases over all stages (failing first), re-simulated as one batch."""
+    scored = []
+    for judged in stages:
+        for k in judged.order()[:limit]:
+            rank = ("escape", "unbounded", "tracking", "bounded").index(judged.kind[k])
+            scored.append((rank, -judged.margin[k], judged, int(k)))
+    scored.sort(key=lambda item: (item[0], item[1]))
+    failing = [s for s in scored if s[0] < 3]
+    chosen = (failing or scored)[:limit]
+    records = []
+    for _, _, judged, k in chosen:
+        records.append(judged.cases.record(k) | {
+            "kind": str(judged.kind[k]), "reason": judged.reason[k],
+            "growth_rate": _num(judged.growth_rate[k]), "margin": _num(judged.margin[k])})
+    return confirm(sim, records)
+
+
+def confirm(sim: Simulator, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Re-simulate the records as one batch and store those metrics in them."""
+    if records:
+        for record, metrics in zip(records, replay_cases(sim.system, sim.options, records),
+                                   strict=True):
+            record["metrics"] = metrics
+    return records
+
+
+def replay_cases(system: System, options: MonteCarloOptions, records: list[dict[str, Any]]
+                 ) -> list[dict[str, float | str | None]]:
+    """Re-run the stored batch of kept cases; the metrics of each, as stored."""
+    sim = Simulator(system, options)
+    out = sim.run(from_records(records, len(system.loop.w)))
+    return [{key: _num(v) for key, v in out.row(k).items()} for k in range(len(records))]
+
+
+def _num(value: float) -> float | str | None:
+    """JSON-safe, as every stored metric: NaN (no escape) is null, ±inf is "inf"/"-inf"."""
+    return _finite_or_none(float(value))  # type: ignore[no-any-return]
+
+
+__all__ = ["Campaign", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
+           "run_campaign"]

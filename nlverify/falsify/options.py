@@ -1,0 +1,84 @@
+"""Options of the ``montecarlo`` check, as written under ``checks: {montecarlo: {...}}``."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from nlverify.checks.options import CheckOptions
+
+Family = Literal["zero", "constant", "sinusoid", "multisine", "piecewise", "noise", "decaying",
+                 "vertex"]
+DEFAULT_FAMILIES: tuple[Family, ...] = ("constant", "vertex", "sinusoid", "multisine",
+                                        "piecewise", "noise", "decaying")
+
+
+class Tracking(CheckOptions):
+    """Optional tracking criteria: ``final`` bounds |r(T) − y(T)|, ``sup`` bounds
+    sup |r − y| after the engine's transient."""
+
+    final: float | None = Field(None, gt=0)
+    sup: float | None = Field(None, gt=0)
+
+
+class Bisect(CheckOptions):
+    """Smallest falsifying amplitude of a scalar family on one channel.
+
+    ``channel`` is a free disturbance channel (constant bias) or a generated one (its
+    initial value d(0)); ``sign`` picks the direction(s); ``max_amplitude`` defaults to the
+    channel's bound; the threshold is found to within ``tolerance``.
+    """
+
+    channel: str = "u2"
+    sign: Literal["negative", "positive", "both"] = "both"
+    max_amplitude: float | None = Field(None, gt=0)
+    tolerance: float = Field(0.005, gt=0)
+
+
+class Sweep(CheckOptions):
+    """A spec parameter on a grid: per point a verdict; the largest passing value."""
+
+    parameter: str
+    values: list[float] = Field(min_length=1, max_length=200)
+    samples: int | None = Field(None, ge=1)
+
+
+class MonteCarloOptions(CheckOptions):
+    """Random and adversarial bounded-disturbance campaign on the closed loop.
+
+    ``samples`` trajectories split over ``families``; the sensor channel u2 is driven in
+    every family unless the spec makes it absent (Fact 12). A trajectory fails when it
+    diverges (|x| above ``state_bound``, non-finite, finite escape), grows without bound
+    (equilibrium and growth-rate test on an ``extend``-times longer run) or violates a
+    ``tracking`` bound.
+    """
+
+    samples: int = Field(200, ge=1, le=1_000_000)
+    seed: int | None = Field(None, ge=0)
+    horizon: float = Field(20.0, gt=0)
+    dt: float | None = Field(0.01, gt=0)  # plant step (sampled loops: ≤ one period)
+    substeps: int = Field(10, ge=1)
+    families: list[Family] = Field(default_factory=lambda: list(DEFAULT_FAMILIES),
+                                   min_length=1)
+    state_bound: float = Field(1e6, gt=0)
+    tracking: Tracking | None = None
+    transient: float | None = Field(None, ge=0)
+    extend: float = Field(5.0, gt=1)
+    growth_ratio: float = Field(2.0, gt=1)
+    equilibrium_tolerance: float = Field(0.02, gt=0)
+    candidates: int = Field(16, ge=1)
+    adversarial: bool = True
+    optimizer_iterations: int = Field(10, ge=0)
+    optimizer_population: int = Field(8, ge=2)
+    keep_cases: int = Field(10, ge=1)
+    bisect: Bisect | None = None
+    sweep: Sweep | None = None
+    engine: Literal["fast", "numpy", "reference"] = "fast"
+
+    @model_validator(mode="after")
+    def _transient_inside_horizon(self) -> MonteCarloOptions:
+        if self.transient is not None and self.transient >= self.horizon:
+            raise ValueError(f"transient ({self.transient:g}) must be shorter than the "
+                             f"horizon ({self.horizon:g})")
+        return self

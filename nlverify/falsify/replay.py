@@ -1,0 +1,97 @@
+"""Re-run the counterexamples stored with a run and compare them with what was stored.
+
+The spec is rebuilt from the exact text stored with the run (by content hash), with the
+parameter overrides the case was computed with; each stored batch of cases is re-run as
+the same batch with the same options, so a deterministic engine reproduces the metrics
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from nlverify.errors import UsageError
+from nlverify.falsify.campaign import replay_cases
+from nlverify.falsify.options import MonteCarloOptions
+from nlverify.model.build import build_system
+from nlverify.spec.load import load_spec_text
+from nlverify.store.db import Store
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayedCase:
+    """One stored case: what was stored and what the re-run gave."""
+
+    number: int
+    target: str
+    case: dict[str, Any]
+    stored: dict[str, Any]
+    replayed: dict[str, Any]
+
+    @property
+    def exact(self) -> bool:
+        return self.stored == self.replayed
+
+    def to_json(self) -> dict[str, Any]:
+        return {"case": self.number, "target": self.target, "stage": self.case["stage"],
+                "family": self.case["family"], "index": self.case["index"],
+                "kind": self.case.get("kind"), "stored": self.stored,
+                "replayed": self.replayed, "exact": self.exact}
+
+
+@dataclasses.dataclass(frozen=True)
+class Replay:
+    """The outcome of ``nlverify replay``."""
+
+    run_id: str
+    spec_name: str
+    cases: list[ReplayedCase]
+
+    @property
+    def exact(self) -> bool:
+        return all(c.exact for c in self.cases)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"run_id": self.run_id, "spec": self.spec_name, "exact": self.exact,
+                "cases": [c.to_json() for c in self.cases]}
+
+
+def replay_run(db_path: str, run_id: str, case: int | None = None) -> Replay:
+    """Replay case ``case`` (all cases when None) of a stored run's montecarlo results.
+
+    Raises
+    ------
+    UsageError
+        When the run does not exist, has no stored cases, or ``case`` is out of range.
+    """
+    store = Store.open(db_path)
+    try:
+        run = store.run(run_id)
+        if run is None:
+            raise UsageError(f"no run '{run_id}' in {db_path} (give a run id, or a unique "
+                             "prefix of one, as printed by `nlverify check`)")
+        text = store.spec_text(run["spec_hash"])
+        stored = store.stored_cases(run["id"], "montecarlo")
+    finally:
+        store.close()
+    if not stored:
+        raise UsageError(f"run {run['id']} stored no montecarlo cases to replay")
+    if case is not None and not 0 <= case < len(stored):
+        raise UsageError(f"--case {case}: run {run['id']} has cases 0 to {len(stored) - 1}")
+    assert text is not None
+    loaded = load_spec_text(text, file=f"<spec of run {run['id']}>")
+    positions = sorted({s["position"] for s in stored
+                        if case is None or s["number"] == case})
+    replayed: list[ReplayedCase] = []
+    for position in positions:
+        group = [s for s in stored if s["position"] == position]
+        evidence = group[0]["evidence"]
+        options = MonteCarloOptions.model_validate(evidence["options"])
+        system = build_system(loaded, evidence.get("overrides") or {})
+        metrics = replay_cases(system, options, [s["case"] for s in group])
+        for item, again in zip(group, metrics, strict=True):
+            if case is None or item["number"] == case:
+                replayed.append(ReplayedCase(item["number"], item["target"], item["case"],
+                                             item["case"].get("metrics", {}), again))
+    return Replay(run["id"], run["spec_name"], replayed)
