@@ -121,6 +121,64 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
 
 
 @cli.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--map", "maps", multiple=True, metavar="NAME",
+              help="Analyse only this map (M, M_inverse, F, C_P, controller, a spec "
+                   "function; repeatable).")
+@click.option("--radius", "radii", multiple=True, metavar="R",
+              type=click.FloatRange(min=0, min_open=True),
+              help="Radius ‖u‖ <= R of the growth table (repeatable; default 1 ... 1e4).")
+@click.option("--delta", "deltas", multiple=True, metavar="D",
+              type=click.FloatRange(min=0, min_open=True),
+              help="Deviation ‖v‖ <= δ (repeatable; default 0.1, 1, 10).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
+              help="Override a spec parameter (repeatable).")
+@db_option
+@json_option
+def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
+                deltas: tuple[float, ...], sets: tuple[str, ...], db_path: str | None,
+                as_json: bool) -> None:
+    """Incremental stability of the design's maps: growth table ω(δ, R) and verdicts.
+
+    Runs the `incremental` check (also part of `nlverify check`) and stores the run.
+
+    \b
+    Example:
+      nlverify incremental specs/example11.yaml --map F --radius 1 --radius 10 --radius 100
+    """
+    from nlverify.pipeline import check_spec
+    from nlverify.store.db import default_db_path
+
+    if len(radii) == 1:
+        raise UsageError("--radius: give at least two radii, so that the growth can be fitted")
+    options: dict[str, object] = {}
+    if maps:
+        options["maps"] = list(maps)
+    if radii:
+        options["radii"] = sorted(radii)
+    if deltas:
+        options["deltas"] = list(deltas)
+    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    run = check_spec(spec, db_path=db_path or default_db_path(), command=command,
+                     only="incremental", overrides=_parse_sets(sets), only_options=options)
+    if as_json:
+        data = run.to_json()
+        data["analysis"] = [{"target": r.target, "evidence": r.evidence} for r in run.results]
+        render.print_json(data)
+    else:
+        con = render.console()
+        for result in run.results:
+            growth = render.growth_table(result)
+            if growth is not None:
+                con.print(growth)
+        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
+                                       run.expectations))
+        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+        con.print(f"verdict: {run.outcome.word} ({stored})")
+    raise SystemExit(int(run.outcome))
+
+
+@cli.command()
 @json_option
 def specs(as_json: bool) -> None:
     """List the shipped catalog of specs (specs/*.yaml) with titles and sources.

@@ -58,7 +58,8 @@ class CheckRun:
 
 
 def prepare(path: str, overrides: Mapping[str, float] | None = None,
-            only: str | None = None) -> Prepared:
+            only: str | None = None, only_options: Mapping[str, Any] | None = None
+            ) -> Prepared:
     """Load, validate and build a spec and plan its checks (no check is run).
 
     Raises
@@ -72,11 +73,16 @@ def prepare(path: str, overrides: Mapping[str, float] | None = None,
     except ModelError as exc:
         raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
                            ) from None
-    return Prepared(loaded, system, tuple(plan_checks(loaded, only)))
+    return Prepared(loaded, system, tuple(plan_checks(loaded, only, only_options)))
 
 
-def plan_checks(loaded: LoadedSpec, only: str | None = None) -> list[PlannedCheck]:
-    """Resolve the spec's check names and options against the registry."""
+def plan_checks(loaded: LoadedSpec, only: str | None = None,
+                only_options: Mapping[str, Any] | None = None) -> list[PlannedCheck]:
+    """Resolve the spec's check names and options against the registry.
+
+    ``only_options`` (with ``only``) override the spec's options of that check, as a
+    command's own flags do (``nlverify incremental --radius ...``).
+    """
     registry = load_all()
     requested = loaded.spec.check_options()
     for name in requested:
@@ -92,7 +98,7 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None) -> list[PlannedChec
     if only is not None:
         if only not in registry:
             raise UsageError(f"--only {only}: no such check (available: {', '.join(registry)})")
-        requested = {only: requested.get(only, {})}
+        requested = {only: {**requested.get(only, {}), **(only_options or {})}}
     plan = []
     for name, raw in requested.items():
         check = registry[name]
@@ -118,13 +124,14 @@ def run_checks(prepared: Prepared, context: RunContext) -> list[CheckResult]:
 
 def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
                overrides: Mapping[str, float] | None = None, progress: Progress = no_progress,
-               store_results: bool = True) -> CheckRun:
+               store_results: bool = True, only_options: Mapping[str, Any] | None = None
+               ) -> CheckRun:
     """Run a spec's checks and store the run in one transaction.
 
     Nothing is written unless every check has finished: a bad spec, an exception inside a
     check or an interrupt leave the database as it was.
     """
-    prepared = prepare(path, overrides, only)
+    prepared = prepare(path, overrides, only, only_options)
     store = Store.open(db_path) if store_results else None  # fail early on a bad --db
     started = now()
     base = dict(overrides or {})

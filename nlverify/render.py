@@ -43,3 +43,19 @@ def verdict_table(title: str, results: list[CheckResult], expectations: list[Exp
 def print_error(message: str) -> None:
     console(stderr=True).print(f"[red]error:[/] {message}", markup=True, highlight=False,
                                soft_wrap=True)
+
+
+def growth_table(result: CheckResult) -> Table | None:
+    """The ω(δ, R) table of an ``incremental`` result (None for targets without one)."""
+    data = result.evidence.get("table")
+    if not isinstance(data, dict) or "omega" not in data:
+        return None
+    table = Table(title=f"{result.target}: ω(δ, R), the sup of ‖ΔH‖ over ‖u‖ ≤ R, ‖v‖ ≤ δ",
+                  title_justify="left")
+    table.add_column("R", justify="right")
+    for d in data["deltas"]:
+        table.add_column(f"δ = {d:g}", justify="right")
+    for j, radius in enumerate(data["radii"]):
+        table.add_row(f"{radius:g}", *(f"{row[j]:.6g}" for row in data["omega"]))
+    table.add_row("p", *(f"{p:.3f}" for p in data["exponents"]), style="bold")
+    return table

@@ -152,7 +152,9 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
         parameters=values,
         maps=tuple(_subs_map(m, numeric) for m in (
             *((structure.M, structure.M_inverse, structure.F) if structure else ()),
-            *built.maps)),
+            *built.maps,
+            *(AlgebraicMap(f.name, f.args, (f.body,), "a function of the spec")
+              for f in functions.values()))),
         structure=_subs_structure(structure, numeric),
         loop=_subs_loop(loop, numeric),
     )

@@ -1,0 +1,1 @@
+"""Analyses behind the checks: incremental stability of maps, unimodularity, theory verdicts."""

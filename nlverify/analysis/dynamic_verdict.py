@@ -1,0 +1,73 @@
+"""The incremental-stability verdict of a dynamic map from its paired-simulation table."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import sympy as sp
+
+from nlverify.analysis.dynamic import TIME_GROWTH, DynamicTable
+from nlverify.analysis.map_verdict import CHECK, P_FLAT, P_GROWS, pick_delta
+from nlverify.verdicts import CheckResult, Verdict
+
+
+def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
+                  ) -> CheckResult:
+    """``falsified`` when the block diverges, its deviation grows with time or with R;
+    ``no_counterexample`` when ω(δ, R) is flat in R and settles in time.
+
+    Example
+    -------
+    >>> from nlverify.analysis.dynamic import DynamicPlan, paired_simulation
+    >>> x, u = sp.symbols("x u", real=True)
+    >>> t = paired_simulation([x], [0.0], [-x + u], [x], [u],
+    ...                       DynamicPlan(radii=(1.0, 10.0, 100.0), deltas=(1.0,)))
+    >>> str(judge_dynamic("C", [u], t).verdict)
+    'no_counterexample'
+    """
+    exponents = [table.exponent(i) for i in range(len(table.deltas))]
+    finite = [p for p in exponents if np.isfinite(p)]
+    p = max(finite) if finite else float("inf")
+    i = pick_delta(table.deltas, [q if np.isfinite(q) else np.inf for q in exponents])
+    growth = table.time_growth()
+    w = float(table.omega[i, -1])
+    metrics = {"p": p, "R_max": table.radii[-1], "delta": table.deltas[i], "omega_R_max": w,
+               "time_growth": growth, "horizon": table.horizon,
+               "trajectories": float(table.trajectories)}
+    for d, row in zip(table.deltas, table.omega, strict=True):
+        metrics[f"phi_tilde({d:g})"] = float(row[-1])
+    names = ", ".join(s.name for s in inputs)
+    evidence = {"inputs": [s.name for s in inputs], "table": table.to_json(),
+                "witness": table.witness[i][-1], "method": "paired RK4 simulations"}
+
+    def result(verdict: Verdict, summary: str) -> CheckResult:
+        return CheckResult(CHECK, target, verdict, summary, metrics, evidence)
+
+    if table.nominal_blowup is not None:
+        evidence["witness"] = table.nominal_blowup
+        b = table.nominal_blowup
+        return result(Verdict.FALSIFIED,
+                      f"not stable: the output diverges under the bounded input {names} = "
+                      f"{b['u']} within t <= {table.horizon:g}")
+    wit = evidence["witness"]
+    at = f"{names} = {wit['u']} and v = {wit['v']} give ‖Δu‖ = {w:.4g} by t = {table.horizon:g}"
+    if not np.isfinite(w):
+        return result(Verdict.FALSIFIED, f"not incrementally stable: the perturbed run "
+                      f"diverges; {at}")
+    if growth > TIME_GROWTH:
+        return result(Verdict.FALSIFIED,
+                      f"not stable: the output deviation keeps growing with time (×{growth:.2f} "
+                      f"over the second half of the horizon); {at}")
+    if p > P_GROWS:
+        return result(Verdict.FALSIFIED,
+                      f"not incrementally stable: ω(δ, R) grows like R^{p:.2f}; {at}")
+    if p >= P_FLAT:
+        evidence["reason"] = f"growth exponent p = {p:.3f} between {P_FLAT} and {P_GROWS}"
+        return result(Verdict.INCONCLUSIVE,
+                      f"cannot tell: ω(δ, R) grows slowly (p = {p:.3f}); try larger radii")
+    d = table.deltas[i]
+    return result(Verdict.NO_COUNTEREXAMPLE,
+                  f"incrementally stable on the evidence: ω(δ, R) flat in R (p = {p:.2f}) over "
+                  f"{table.trajectories} simulations to t = {table.horizon:g}; "
+                  f"φ̃({d:g}) ≈ {float(table.omega[i, -1]):.4g}")

@@ -1,0 +1,210 @@
+"""Numerical incremental-stability analysis of algebraic maps.
+
+ω(δ, R) = sup{‖H(u + v) − H(u)‖∞ : ‖u‖∞ <= R, ‖v‖∞ <= δ} is estimated on log-spaced R by
+vectorized sampling (uniform, log-uniform in magnitude, box vertices, and the witnesses
+of the previous radius, since the boxes are nested), refined by bounded local optimization
+from the best samples. The growth exponent p of ω in R is the slope of a log-log fit on
+the large-R part of the table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+import sympy as sp
+
+from nlverify.expr.compile import VectorFunction, compile_vector
+
+Progress = Callable[[str, float], None]
+
+DEFAULT_RADII = tuple(float(r) for r in np.logspace(0, 4, 9))
+DEFAULT_DELTAS = (0.1, 1.0, 10.0)
+
+
+def no_progress(message: str, fraction: float) -> None:
+    """Progress callback that does nothing."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplingPlan:
+    """How hard to look: ``samples`` random pairs per (δ, R), ``refine`` local searches."""
+
+    radii: tuple[float, ...] = DEFAULT_RADII
+    deltas: tuple[float, ...] = DEFAULT_DELTAS
+    samples: int = 4000
+    refine: int = 6
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class GrowthTable:
+    """ω(δ, R) with its witnesses; ``omega[i, j]`` is for ``deltas[i]``, ``radii[j]``."""
+
+    radii: tuple[float, ...]
+    deltas: tuple[float, ...]
+    omega: np.ndarray
+    witness_u: np.ndarray  # (n_delta, n_radius, n_inputs)
+    witness_v: np.ndarray
+    evaluations: int
+    non_finite: int
+    non_finite_example: tuple[float, ...] | None
+
+    def exponent(self, i: int) -> float:
+        """Growth exponent p of ω(δ_i, ·): log-log slope over the large-R part."""
+        return growth_exponent(self.radii, self.omega[i])
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "radii": list(self.radii), "deltas": list(self.deltas),
+            "omega": [[float(w) for w in row] for row in self.omega],
+            "exponents": [self.exponent(i) for i in range(len(self.deltas))],
+            "evaluations": self.evaluations, "non_finite": self.non_finite,
+        }
+
+
+def growth_exponent(radii: Sequence[float], omega: Sequence[float]) -> float:
+    """Slope of log ω against log R over the upper half of the radii (at least 3 points).
+
+    Example
+    -------
+    >>> round(growth_exponent([1, 10, 100, 1000], [2, 20, 200, 2000]), 6)
+    1.0
+    """
+    r = np.asarray(radii, dtype=float)
+    w = np.asarray(omega, dtype=float)
+    k = min(len(r), max(3, (len(r) + 1) // 2))
+    r, w = r[-k:], w[-k:]
+    if len(r) < 2 or np.all(w <= 1e-300):
+        return 0.0
+    floor = max(float(np.max(w)) * 1e-15, 1e-300)
+    slope = np.polyfit(np.log(r), np.log(np.maximum(w, floor)), 1)[0]
+    return float(slope)
+
+
+def difference_function(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr]
+                        ) -> VectorFunction:
+    """Compile (u, v) ↦ H(u + v) − H(u), simplified so that it does not cancel at large u."""
+    vs = [sp.Symbol(f"_v{i}", real=True) for i in range(len(inputs))]
+    shift = dict(zip(inputs, [u + v for u, v in zip(inputs, vs, strict=True)], strict=True))
+    diffs = [o.xreplace(shift) - o for o in outputs]
+    return compile_vector(diffs, [*inputs, *vs])
+
+
+class _Evaluator:
+    """Sup-norm increments for batches of (u, v), counting non-finite values."""
+
+    def __init__(self, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr]) -> None:
+        self.diff = difference_function(inputs, outputs)
+        self.value = compile_vector(list(outputs), list(inputs))
+        self.n = len(inputs)
+        self.evaluations = 0
+        self.non_finite = 0
+        self.example: tuple[float, ...] | None = None
+
+    def __call__(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        d = self.diff(*u.T, *v.T)
+        h = self.value(*u.T)
+        with np.errstate(invalid="ignore"):
+            norm = np.max(np.abs(d), axis=0)
+        bad = ~np.isfinite(norm) | ~np.isfinite(h).all(axis=0)
+        self.evaluations += len(u)
+        if bad.any():
+            self.non_finite += int(bad.sum())
+            if self.example is None:
+                k = int(np.argmax(bad))
+                point = u[k] if not np.isfinite(h[:, k]).all() else u[k] + v[k]
+                self.example = tuple(float(x) for x in point)
+        return np.where(bad, -np.inf, norm)
+
+
+def _candidates(rng: np.random.Generator, n: int, count: int, radius: float, delta: float,
+                carried: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    q = max(count // 4, 1)
+    uniform = rng.uniform(-radius, radius, size=(q, n))
+    # log-uniform magnitudes reach the small-|u| region where bounded maps move most
+    low = np.log10(min(1e-3, radius))
+    logmag = 10.0 ** rng.uniform(low, np.log10(radius), size=(2 * q, n))
+    logmag *= rng.choice([-1.0, 1.0], size=logmag.shape)
+    vertices = radius * rng.choice([-1.0, 1.0], size=(q, n))
+    u = np.vstack([uniform, logmag, vertices, carried, np.zeros((1, n))])
+    # half the pairs on the vertices of v's box (where monotone maps move most)
+    v = rng.uniform(-delta, delta, size=u.shape)
+    v[::2] = delta * rng.choice([-1.0, 1.0], size=v[::2].shape)
+    return u, v
+
+
+def _refine(evaluate: _Evaluator, u0: np.ndarray, v0: np.ndarray, radius: float,
+            delta: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """Local maximization from (u0, v0) in scaled coordinates z = (u / R, v / δ).
+
+    L-BFGS-B on the box [-1, 1]^(2n); the value and its central-difference gradient come
+    from one batched evaluation, so each iteration costs one vectorized call.
+    """
+    n = len(u0)
+    scale = np.concatenate([np.full(n, radius), np.full(n, delta)])
+    h = 1e-7
+    steps = np.vstack([np.zeros(2 * n), h * np.eye(2 * n), -h * np.eye(2 * n)])
+
+    def negative(z: np.ndarray) -> tuple[float, np.ndarray]:
+        points = np.clip(z + steps, -1.0, 1.0) * scale
+        values = evaluate(points[:, :n], points[:, n:])
+        if not np.all(np.isfinite(values)):
+            return 0.0, np.zeros(2 * n)
+        width = (np.clip(z + h, -1, 1) - np.clip(z - h, -1, 1))
+        grad = (values[1:2 * n + 1] - values[2 * n + 1:]) / np.where(width > 0, width, 1.0)
+        return -float(values[0]), -grad
+
+    z0 = np.concatenate([u0 / radius, v0 / delta])
+    result = scipy.optimize.minimize(negative, z0, jac=True, method="TNC",
+                                     bounds=[(-1.0, 1.0)] * (2 * n),
+                                     options={"maxfun": 60})
+    z = np.clip(result.x, -1.0, 1.0) * scale
+    u, v = z[:n], z[n:]
+    return float(evaluate(u[None, :], v[None, :])[0]), u, v
+
+
+def estimate_growth(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
+                    plan: SamplingPlan, progress: Progress = no_progress) -> GrowthTable:
+    """Estimate ω(δ, R) for every δ and R of ``plan``, with a witness (u, v) for each.
+
+    Example
+    -------
+    >>> y = sp.Symbol("y", real=True)
+    >>> table = estimate_growth([y], [y**2], SamplingPlan(radii=(1.0, 10.0), deltas=(1.0,)))
+    >>> round(float(table.omega[0, 1]), 6)  # 2 R δ + δ²
+    21.0
+    """
+    n = len(inputs)
+    evaluate = _Evaluator(inputs, outputs)
+    radii = tuple(sorted(float(r) for r in plan.radii))
+    deltas = tuple(float(d) for d in plan.deltas)
+    omega = np.zeros((len(deltas), len(radii)))
+    wu = np.zeros((len(deltas), len(radii), n))
+    wv = np.zeros((len(deltas), len(radii), n))
+    rng = np.random.default_rng(np.random.SeedSequence([plan.seed, 0x1AC]))
+    total = len(deltas) * len(radii)
+    for i, delta in enumerate(deltas):
+        carried = np.zeros((0, n))
+        best = (-np.inf, np.zeros(n), np.zeros(n))
+        for j, radius in enumerate(radii):
+            progress(f"omega(delta={delta:g}, R={radius:g})", (i * len(radii) + j) / total)
+            u, v = _candidates(rng, n, plan.samples, radius, delta, carried)
+            values = evaluate(u, v)
+            order = np.argsort(values)[::-1][:plan.refine]
+            if values[order[0]] > best[0]:
+                best = (float(values[order[0]]), u[order[0]], v[order[0]])
+            for k in order:
+                if not np.isfinite(values[k]):
+                    continue
+                value, ru, rv = _refine(evaluate, u[k], v[k], radius, delta)
+                if value > best[0]:
+                    best = (value, ru, rv)
+            omega[i, j], wu[i, j], wv[i, j] = best
+            carried = np.vstack([u[order], best[1][None, :]])
+    progress("omega done", 1.0)
+    return GrowthTable(radii, deltas, omega, wu, wv, evaluate.evaluations, evaluate.non_finite,
+                       evaluate.example)

@@ -1,0 +1,124 @@
+"""The theory verdict for an undo design C = C_P M + F (DESIGN.md §2, §4.3).
+
+Lemma 10: M, F incrementally stable and S(P, C_P) stable ⇒ S(𝒫, C_P M + F) stable.
+Theorem 13: with M incrementally stable, the undo design is stable for every C_P that
+stabilizes P iff F is incrementally stable. Fact 12: with u₂ ≡ 0, S(P, C_P) stable ⇔
+S(𝒫, C_P M + F) stable, so a campaign without sensor noise can never reveal the failure.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from nlverify.analysis.symbolic_bounds import polynomial_degree
+from nlverify.errors import ModelError
+from nlverify.model.lti import StateSpaceMatrices, feedback_poles
+from nlverify.model.system import AlgebraicMap, LStructure, System
+from nlverify.verdicts import CheckResult, Verdict
+
+TARGET = "theory"
+_CHECK_DIRECTLY = "this design must be checked directly, with sensor noise u2"
+
+
+def _as_gain(C_P: AlgebraicMap) -> StateSpaceMatrices | None:
+    """A linear algebraic C_P (degree <= 1, no offset) as a static gain, else None."""
+    e = C_P.inputs
+    if any(polynomial_degree(o, e) not in (0, 1) for o in C_P.outputs):
+        return None
+    if any(o.xreplace(dict.fromkeys(e, 0)) != 0 for o in C_P.outputs):
+        return None
+    K = np.array(sp.Matrix(C_P.outputs).jacobian(e), dtype=float)
+    return StateSpaceMatrices(np.zeros((0, 0)), np.zeros((0, K.shape[1])),
+                              np.zeros((K.shape[0], 0)), K)
+
+
+def loop_stability(s: LStructure) -> tuple[bool | None, dict[str, Any]]:
+    """Whether S(P, C_P) is stable (None: C_P is nonlinear), with the closed-loop poles."""
+    cp = s.C_P
+    if isinstance(cp, AlgebraicMap):
+        cp = _as_gain(cp)
+    if cp is None:
+        return None, {"S(P, C_P)": "C_P is a nonlinear map; its loop with P is not decided here"}
+    try:
+        poles = feedback_poles(s.P, cp)
+    except ModelError as exc:
+        return False, {"S(P, C_P)": exc.message}
+    abscissa = float(np.max(poles.real)) if poles.size else -np.inf
+    return abscissa < 0, {"poles": [[float(p.real), float(p.imag)] for p in poles],
+                          "spectral_abscissa": abscissa}
+
+
+def sensor_warning(system: System) -> str | None:
+    """Fact 12: a warning when the spec has no (or a zero) sensor disturbance u2."""
+    u2 = system.channel("u2")
+    if u2 is None or u2.absent:
+        return ("the spec has no sensor disturbance u2, and with u2 ≡ 0 the undo design is "
+                "stable exactly when S(P, C_P) is: a campaign without u2 proves nothing here")
+    return None
+
+
+def _growth(result: CheckResult) -> str:
+    order = result.metrics.get("growth_order")
+    if order is not None:
+        return f"growth order {int(order)}"
+    return f"growth exponent p = {result.metrics.get('p', float('nan')):.2f}"
+
+
+def undo_theory(system: System, M: CheckResult, F: CheckResult) -> CheckResult:
+    """Combine the verdicts on M and F with S(P, C_P) into the Lemma 10 / Theorem 13 verdict.
+
+    Parameters
+    ----------
+    system
+        An undo design on an 𝓛(M, P, F) plant (``system.structure.C_P`` set).
+    M, F
+        The incremental-stability results of M and F.
+    """
+    s = system.structure
+    assert s is not None and s.C_P is not None
+    stable, loop = loop_stability(s)
+    warning = sensor_warning(system)
+    evidence: dict[str, Any] = {"M": str(M.verdict), "F": str(F.verdict), "loop": loop,
+                                "warnings": [warning] if warning else []}
+    if stable is False:
+        verdict, sentence = Verdict.FALSIFIED, (
+            "S(P, C_P) is not stable, so by Fact 12 the undo design is unstable even without "
+            "disturbances")
+        evidence["reasoning"] = "Fact 12 with u2 = 0"
+    elif M.verdict == Verdict.FALSIFIED:
+        verdict, sentence = Verdict.INCONCLUSIVE, (
+            f"M is not incrementally stable ({_growth(M)}): neither Lemma 10 nor Theorem 13 "
+            f"applies; {_CHECK_DIRECTLY}")
+        evidence["reasoning"] = "Lemma 10 and Theorem 13 both assume M incrementally stable"
+    elif F.verdict == Verdict.FALSIFIED and M.verdict.passed:
+        verdict, sentence = Verdict.INCONCLUSIVE, (
+            f"F is not incrementally stable ({_growth(F)}): Lemma 10 does not apply, and by "
+            f"Theorem 13 some C_P that stabilizes P makes the undo design unstable; "
+            f"{_CHECK_DIRECTLY}")
+        evidence["reasoning"] = ("Theorem 13: with M incrementally stable, stability for all "
+                                 "stabilizing C_P holds iff F is incrementally stable")
+    elif M.verdict.passed and F.verdict.passed and stable:
+        proved = M.verdict == F.verdict == Verdict.PROVED
+        verdict = Verdict.PROVED if proved else Verdict.NO_COUNTEREXAMPLE
+        sentence = ("Lemma 10 applies: M and F are incrementally stable"
+                    + ("" if proved else " (on numerical evidence)")
+                    + " and S(P, C_P) is stable, so the undo design is stable")
+        evidence["reasoning"] = "Lemma 10"
+    elif M.verdict.passed and F.verdict.passed:
+        verdict, sentence = Verdict.INCONCLUSIVE, (
+            "M and F are incrementally stable, but the stability of S(P, C_P) with this "
+            "nonlinear C_P is not established here, and Lemma 10 needs it")
+        evidence["reasoning"] = "Lemma 10 needs S(P, C_P) stable"
+    else:
+        undecided = [n for n, r in (("M", M), ("F", F)) if r.verdict == Verdict.INCONCLUSIVE]
+        verdict, sentence = Verdict.INCONCLUSIVE, (
+            f"the incremental stability of {' and '.join(undecided)} is undecided, so Lemma 10 "
+            f"cannot be applied; {_CHECK_DIRECTLY}")
+        evidence["reasoning"] = "undecided premises"
+    summary = sentence + (f". Warning (Fact 12): {warning}" if warning else "")
+    metrics = {} if "spectral_abscissa" not in loop else {
+        "spectral_abscissa": loop["spectral_abscissa"]}
+    return CheckResult("incremental", TARGET, verdict, summary, metrics, evidence)

@@ -1,0 +1,139 @@
+"""The ``incremental`` check: incremental stability of the design's maps, unimodularity of
+M, and the Lemma 10 / Theorem 13 / Fact 12 verdict for undo designs (DESIGN.md §4.2-4.3)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import sympy as sp
+from pydantic import Field, field_validator
+
+from nlverify.analysis.dynamic import DynamicPlan, paired_simulation
+from nlverify.analysis.dynamic_verdict import judge_dynamic
+from nlverify.analysis.incremental import DEFAULT_DELTAS, DEFAULT_RADII, SamplingPlan
+from nlverify.analysis.map_verdict import analyse_map
+from nlverify.analysis.theory import undo_theory
+from nlverify.analysis.unimodular import TARGET as UNIMODULAR
+from nlverify.analysis.unimodular import check_unimodular
+from nlverify.checks.options import CheckOptions
+from nlverify.checks.registry import RunContext, register
+from nlverify.errors import UsageError
+from nlverify.model.system import R, T, AlgebraicMap, System
+from nlverify.verdicts import CheckResult, Verdict
+
+CONTROLLER = "controller"
+THEORY = "theory"
+
+class IncrementalOptions(CheckOptions):
+    """Radii R and deviations δ of the ω(δ, R) table, sampling effort, maps to analyse.
+
+    ``maps``: names of maps to analyse (default: all of M, M_inverse, F, C_P, controller
+    maps, user functions, and the controller when it has states).
+    """
+
+    radii: list[float] = Field(default_factory=lambda: list(DEFAULT_RADII), min_length=2)
+    deltas: list[float] = Field(default_factory=lambda: list(DEFAULT_DELTAS), min_length=1)
+    samples: int = Field(4000, ge=16, le=1_000_000)
+    refine: int = Field(6, ge=0, le=100)
+    maps: list[str] | None = None
+    horizon: float = Field(20.0, gt=0)
+    steps: int = Field(2000, ge=10, le=1_000_000)
+    unimodular_samples: int = Field(2000, ge=10)
+    unimodular_radius: float = Field(100.0, gt=0)
+
+    @field_validator("radii", "deltas")
+    @classmethod
+    def _positive(cls, values: list[float]) -> list[float]:
+        if any(not v > 0 for v in values):
+            raise ValueError("every value must be a positive number")
+        return values
+
+
+def _fixed_values(system: System, m: AlgebraicMap) -> dict[sp.Symbol, sp.Expr]:
+    """Values for the symbols of a map that are not its inputs: r and t at t = 0, others 0."""
+    free = set().union(*(o.free_symbols for o in m.outputs)) - set(m.inputs)
+    values: dict[sp.Symbol, sp.Expr] = {}
+    for s in free:
+        values[s] = system.reference.xreplace({T: 0}) if s == R else sp.Integer(0)
+    return values
+
+
+def analysable_maps(system: System) -> list[AlgebraicMap]:
+    """The algebraic maps of the design, without M⁻¹ when M is the identity."""
+    s = system.structure
+    skip = {"M_inverse"} if s is not None and s.M_is_identity else set()
+    return [m for m in system.maps if m.name not in skip]
+
+
+def available_targets(system: System) -> list[str]:
+    names = [m.name for m in analysable_maps(system)]
+    if system.controller.states:
+        names.append(CONTROLLER)
+    return names
+
+
+class IncrementalCheck:
+    name = "incremental"
+    description = ("incremental stability of M, F, C_P and the controller (ω(δ, R) growth), "
+                   "unimodularity of M, Lemma 10 / Theorem 13 verdict")
+    Options = IncrementalOptions
+
+    def applies(self, system: System) -> bool:
+        return bool(system.maps) or bool(system.controller.states)
+
+    def run(self, system: System, options: IncrementalOptions, context: RunContext
+            ) -> list[CheckResult]:
+        targets = available_targets(system)
+        wanted = options.maps if options.maps is not None else targets
+        unknown = [n for n in wanted if n not in targets]
+        if unknown:
+            raise UsageError(f"no map named '{unknown[0]}' in this design (maps: "
+                             f"{', '.join(targets) or 'none'})")
+        plan = SamplingPlan(tuple(options.radii), tuple(options.deltas), options.samples,
+                            options.refine, context.seed)
+        steps = len(wanted) + 1
+        results: dict[str, CheckResult] = {}
+        for k, m in enumerate(m for m in analysable_maps(system) if m.name in wanted):
+            fixed = _fixed_values(system, m)
+            outputs = tuple(o.xreplace(fixed) for o in m.outputs)
+            analysis = analyse_map(m.name, m.inputs, outputs, plan,
+                                   _scaled(context.progress, k, steps, m.name))
+            if fixed:
+                analysis.result.evidence["fixed"] = {s.name: str(v) for s, v in fixed.items()}
+            results[m.name] = analysis.result
+        if CONTROLLER in wanted:
+            results[CONTROLLER] = self._controller(system, options, context, steps)
+        out = list(results.values())
+        s = system.structure
+        if options.maps is None and s is not None and not s.M_is_identity:
+            out.append(check_unimodular(s.M, s.M_inverse, samples=options.unimodular_samples,
+                                        radius=options.unimodular_radius, seed=context.seed))
+        if (s is not None and s.C_P is not None and "F" in results
+                and (s.M_is_identity or "M" in results)):
+            M = results.get("M") or CheckResult("incremental", "M", Verdict.PROVED, "identity")
+            out.append(undo_theory(system, M, results["F"]))
+        context.progress("incremental done", 1.0)
+        return out
+
+    def _controller(self, system: System, options: IncrementalOptions, context: RunContext,
+                    steps: int) -> CheckResult:
+        c = system.controller
+        reference = {R: system.reference}
+        plan = DynamicPlan(tuple(options.radii), tuple(options.deltas), options.horizon,
+                           options.steps, context.seed)
+        table = paired_simulation(
+            c.states, c.x0, [d.xreplace(reference) for d in c.dynamics],
+            [o.xreplace(reference) for o in c.outputs], system.yhat, plan,
+            _scaled(context.progress, steps - 2, steps, CONTROLLER))
+        return judge_dynamic(CONTROLLER, system.yhat, table)
+
+
+def _scaled(progress: Callable[[str, float], None], k: int, steps: int, name: str
+            ) -> Callable[[str, float], None]:
+    def report(message: str, fraction: float) -> None:
+        progress(f"{name}: {message}", (k + fraction) / steps)
+
+    return report
+
+
+register(IncrementalCheck())
