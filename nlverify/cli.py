@@ -271,25 +271,40 @@ def main(argv: Sequence[str] | None = None) -> None:
     except SystemExit as exc:
         raise SystemExit(exc.code) from None
     except click.exceptions.Abort:
-        render.print_error("interrupted")
+        _report(NlverifyError("interrupted; nothing of this run was stored"), as_json,
+                "Interrupted")
         raise SystemExit(int(Outcome.INTERRUPTED)) from None
     except click.ClickException as exc:
-        exc.show()
+        # One line like every other error (click's own display is a usage block).
+        message = exc.format_message()
+        command = exc.ctx.command_path if isinstance(exc, click.UsageError) and exc.ctx else ""
+        hint = f" (see '{command} --help')" if command else ""
+        _report(UsageError(message + hint), as_json)
         raise SystemExit(int(Outcome.USER_ERROR)) from None
     except NlverifyError as exc:
         if debug:
             traceback.print_exc()
-        if as_json:
-            render.print_json(exc.to_json())
-        else:
-            render.print_error(str(exc))
+        _report(exc, as_json)
         raise SystemExit(exc.exit_code) from None
     except KeyboardInterrupt:
-        render.print_error("interrupted; nothing of this run was stored")
+        _report(NlverifyError("interrupted; nothing of this run was stored"), as_json,
+                "Interrupted")
         raise SystemExit(int(Outcome.INTERRUPTED)) from None
     except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, exit 4
         if debug:
             traceback.print_exc()
-        render.print_error(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug "
-                           "for the traceback)")
+        text = " ".join(f"internal error: {type(exc).__name__}: {exc}".split())
+        _report(NlverifyError(f"{text} (rerun with --debug for the traceback)"), as_json,
+                "InternalError")
         raise SystemExit(int(Outcome.RUNTIME_ERROR)) from None
+
+
+def _report(exc: NlverifyError, as_json: bool, kind: str = "") -> None:
+    """Print an error as one line on stderr, or as one JSON object under ``--json``."""
+    if as_json:
+        data = exc.to_json()
+        if kind:
+            data["error"] = kind
+        render.print_json(data)
+    else:
+        render.print_error(" ".join(str(exc).split()))  # one line, whatever the message holds

@@ -12,7 +12,10 @@ class NlverifyError(Exception):
     exit_code = 4
 
     def to_json(self) -> dict[str, Any]:
-        return {"error": type(self).__name__, "message": str(self)}
+        """One JSON object with the same keys for every error (``--json``)."""
+        return {"error": type(self).__name__, "file": None, "line": None, "col": None,
+                "field": "", "message": str(self), "hint": "", "text": str(self),
+                "exit_code": self.exit_code}
 
 
 class UserError(NlverifyError):
@@ -75,6 +78,8 @@ class SpecError(UserError):
             "field": self.field,
             "message": self.message,
             "hint": self.hint,
+            "text": self.render(),
+            "exit_code": self.exit_code,
         }
 
 
@@ -87,6 +92,9 @@ class ExpressionError(UserError):
         self.token = token
         super().__init__(message)
 
+    def to_json(self) -> dict[str, Any]:
+        return {**super().to_json(), "expression": self.expression, "token": self.token}
+
 
 class ModelError(UserError):
     """The spec is syntactically valid but describes an ill-posed system."""
@@ -95,6 +103,9 @@ class ModelError(UserError):
         self.message = message
         self.field = field
         super().__init__(message)
+
+    def to_json(self) -> dict[str, Any]:
+        return {**super().to_json(), "field": self.field, "message": self.message}
 
 
 class UsageError(UserError):

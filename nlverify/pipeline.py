@@ -6,15 +6,14 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-import pydantic
 
 from nlverify import __version__
 from nlverify.checks.registry import Check, Progress, RunContext, load_all, no_progress
 from nlverify.errors import ModelError, UsageError
 from nlverify.model.build import build_system
 from nlverify.model.system import System
-from nlverify.spec.load import LoadedSpec, load_spec_file
-from nlverify.store.db import RunRecord, Store, now
+from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
+from nlverify.store.db import RunRecord, Store, check_db_path, now
 from nlverify.verdicts import CheckResult, Expectation, Outcome, judge
 
 
@@ -102,13 +101,8 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     plan = []
     for name, raw in requested.items():
         check = registry[name]
-        try:
-            options = check.Options.model_validate(raw)
-        except pydantic.ValidationError as exc:
-            error = exc.errors(include_url=False)[0]
-            field = tuple(str(p) for p in error["loc"])
-            message = str(error["msg"]).removeprefix("Value error, ")
-            raise loaded.error(message, ("checks", name, *field)) from None
+        # Located like any spec error: FILE:LINE:COL: checks.NAME.option: message (hint).
+        options = validate_part(loaded, check.Options, raw, ("checks", name))
         plan.append(PlannedCheck(check, options))
     return plan
 
@@ -132,27 +126,30 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     check or an interrupt leave the database as it was.
     """
     prepared = prepare(path, overrides, only, only_options)
-    store = Store.open(db_path) if store_results else None  # fail early on a bad --db
+    if store_results:
+        check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
     started = now()
     base = dict(overrides or {})
     context = RunContext(seed=prepared.loaded.spec.seed, progress=progress, overrides=base,
                          rebuild=lambda extra: build_system(prepared.loaded, {**base, **extra}))
-    try:
-        results = run_checks(prepared, context)
-        expect = {k: v for k, v in prepared.loaded.spec.expect.items()
-                  if only is None or k.partition(":")[0] == only}
-        outcome, expectations = judge(results, expect)
-        run_id = None
-        if store is not None:
-            loaded = prepared.loaded
-            record = RunRecord(
-                spec_hash=loaded.hash, spec_name=loaded.spec.name, spec_text=loaded.text,
-                spec_path=loaded.file, command=command, tool_version=__version__,
-                started=started, finished=now(), status=outcome.word,
-                seed=loaded.spec.seed, exit_code=int(outcome),
-                expectations=[e.to_json() for e in expectations])
+    results = run_checks(prepared, context)
+    expect = {k: v for k, v in prepared.loaded.spec.expect.items()
+              if only is None or k.partition(":")[0] == only}
+    outcome, expectations = judge(results, expect)
+    run_id = None
+    if store_results:
+        # The store is opened (and created) only now: an exception or an interrupt in a
+        # check above leaves the database, or its absence, exactly as it was.
+        loaded = prepared.loaded
+        record = RunRecord(
+            spec_hash=loaded.hash, spec_name=loaded.spec.name, spec_text=loaded.text,
+            spec_path=loaded.file, command=command, tool_version=__version__,
+            started=started, finished=now(), status=outcome.word,
+            seed=loaded.spec.seed, exit_code=int(outcome),
+            expectations=[e.to_json() for e in expectations])
+        store = Store.open(db_path)
+        try:
             run_id = store.write_run(record, results)
-    finally:
-        if store is not None:
+        finally:
             store.close()
     return CheckRun(prepared, results, outcome, expectations, run_id)

@@ -7,6 +7,7 @@ import sys
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from nlverify.verdicts import CheckResult, Expectation, Verdict
@@ -41,8 +42,9 @@ def verdict_table(title: str, results: list[CheckResult], expectations: list[Exp
 
 
 def print_error(message: str) -> None:
-    console(stderr=True).print(f"[red]error:[/] {message}", markup=True, highlight=False,
-                               soft_wrap=True)
+    # The message is text from the spec: escape it, or '[/x]' in a key would be markup.
+    console(stderr=True).print(f"[red]error:[/] {escape(message)}", markup=True,
+                               highlight=False, soft_wrap=True)
 
 
 def growth_table(result: CheckResult) -> Table | None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import hashlib
+import typing
+from collections.abc import Iterator
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -76,22 +78,43 @@ def load_spec_text(data: bytes | str, file: str = "<spec>") -> LoadedSpec:
     try:
         spec = Spec.model_validate(tree)
     except pydantic.ValidationError as exc:
-        raise _first_error(exc, tree, marks, file) from None
+        raise validation_error(exc, tree, marks, file) from None
     return LoadedSpec(spec=spec, text=text, file=file, marks=marks)
 
 
-def _first_error(exc: pydantic.ValidationError, tree: Any, marks: Marks, file: str) -> SpecError:
+def validate_part(loaded: LoadedSpec, model: type[pydantic.BaseModel], data: Any,
+                  prefix: Path) -> Any:
+    """Validate ``data`` (the part of the spec at ``prefix``) with ``model``.
+
+    For models outside :class:`Spec`, such as a check's options under
+    ``checks: {name: {...}}``; errors carry the file, line and field like any other.
+    """
+    try:
+        return model.model_validate(data)
+    except pydantic.ValidationError as exc:
+        raise validation_error(exc, data, loaded.marks, loaded.file, prefix, model) from None
+
+
+def validation_error(exc: pydantic.ValidationError, tree: Any, marks: Marks, file: str,
+                     prefix: Path = (), model: type[pydantic.BaseModel] | None = None
+                     ) -> SpecError:
+    """The one pydantic error that best explains ``exc``, as a located :class:`SpecError`."""
     errors = exc.errors(include_url=False)
-    # Prefer the error on the deepest real path: union branches report noise at shallower ones.
-    error = max(errors, key=lambda e: (_real_depth(e["loc"], tree), -errors.index(e)))
+    # Prefer the error on the deepest real path (union branches report noise at shallower
+    # ones); at equal depth an unknown field beats a missing one: a typo causes both, and
+    # "unknown field 'controler' (did you mean 'controller'?)" names the cause.
+    error = max(errors, key=lambda e: (_real_depth(e["loc"], tree),
+                                       e["type"] == "extra_forbidden", -errors.index(e)))
     loc = _clean_loc(error["loc"], tree)
+    full = (*prefix, *loc)
     line, col = None, None
-    for end in range(len(loc), -1, -1):
-        if tuple(loc[:end]) in marks:
-            line, col = marks[tuple(loc[:end])]
+    for end in range(len(full), -1, -1):
+        if tuple(full[:end]) in marks:
+            line, col = marks[tuple(full[:end])]
             break
-    message, hint = _message(error, loc, tree)
-    return SpecError(message, file=file, line=line, col=col, field=format_path(loc), hint=hint)
+    message, hint = _message(error, loc, tree, model)
+    return SpecError(message, file=file, line=line, col=col, field=format_path(full),
+                     hint=hint)
 
 
 def _clean_loc(loc: tuple[Any, ...], tree: Any) -> Path:
@@ -120,13 +143,13 @@ def _real_depth(loc: tuple[Any, ...], tree: Any) -> int:
     return len(_clean_loc(loc, tree))
 
 
-
-def _message(error: dict[str, Any], loc: Path, tree: Any) -> tuple[str, str]:
+def _message(error: dict[str, Any], loc: Path, tree: Any,
+             model: type[pydantic.BaseModel] | None = None) -> tuple[str, str]:
     kind = error["type"]
     hint = ""
     if kind == "extra_forbidden":
         name = loc[-1] if loc else "?"
-        siblings = _allowed_siblings(loc)
+        siblings = _allowed_siblings(loc, model, tree)
         close = difflib.get_close_matches(str(name), siblings, n=1)
         hint = f"did you mean '{close[0]}'?" if close else (
             f"allowed here: {', '.join(sorted(siblings))}" if siblings else "")
@@ -141,7 +164,8 @@ def _message(error: dict[str, Any], loc: Path, tree: Any) -> tuple[str, str]:
         msg = f"expected a finite number, got {_describe_input(error.get('input'))}"
     if kind == "literal_error":
         msg = f"{msg}, got {_describe_input(error.get('input'))}"
-    if kind in ("list_type", "dict_type", "model_type", "model_attributes_type"):
+    if kind in ("list_type", "dict_type", "model_type", "model_attributes_type", "int_type",
+                "int_parsing", "bool_type", "bool_parsing", "string_type"):
         msg = f"{msg}, got {_describe_input(error.get('input'))}"
     return msg, hint
 
@@ -156,30 +180,42 @@ def _describe_input(value: Any) -> str:
     return repr(value)
 
 
-def _allowed_siblings(loc: Path) -> list[str]:
-    from nlverify.spec import models
-
-    model: type[pydantic.BaseModel] | None = models.Spec
+def _allowed_siblings(loc: Path, root: type[pydantic.BaseModel] | None = None,
+                      tree: Any = None) -> list[str]:
+    model: type[pydantic.BaseModel] | None = root or Spec
+    node = tree
     for part in loc[:-1]:
+        node = node.get(part) if isinstance(node, dict) else (
+            node[part] if isinstance(node, list) and isinstance(part, int)
+            and 0 <= part < len(node) else None)
         if model is None or isinstance(part, int):
             continue
         field = model.model_fields.get(str(part))
         if field is None:
             by_alias = {f.alias: f for f in model.model_fields.values() if f.alias}
             field = by_alias.get(str(part))
-        model = _model_of(field.annotation) if field else None
+        model = _model_of(field.annotation, node) if field else None
     if model is None:
         return []
     return [f.alias or n for n, f in model.model_fields.items()]
 
 
-def _model_of(annotation: Any) -> type[pydantic.BaseModel] | None:
-    import typing
+def _fields(model: type[pydantic.BaseModel]) -> set[str]:
+    return {f.alias or n for n, f in model.model_fields.items()}
 
+
+def _model_of(annotation: Any, data: Any = None) -> type[pydantic.BaseModel] | None:
+    """The model an annotation holds; of a union's models, the one that fits ``data`` best."""
+    candidates = list(_models_in(annotation))
+    if not candidates:
+        return None
+    keys = set(data) if isinstance(data, dict) else set()
+    return max(candidates, key=lambda m: (len(keys & _fields(m)), -candidates.index(m)))
+
+
+def _models_in(annotation: Any) -> Iterator[type[pydantic.BaseModel]]:
     if isinstance(annotation, type) and issubclass(annotation, pydantic.BaseModel):
-        return annotation
+        yield annotation
+        return
     for arg in typing.get_args(annotation):
-        found = _model_of(arg)
-        if found is not None:
-            return found
-    return None
+        yield from _models_in(arg)

@@ -6,6 +6,8 @@ built, with the field path kept so errors point at the YAML line.
 
 from __future__ import annotations
 
+import types
+import typing
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -14,7 +16,6 @@ from pydantic import (
     ConfigDict,
     Discriminator,
     Field,
-    StrictInt,
     Tag,
     model_validator,
 )
@@ -36,6 +37,8 @@ def _kind(value: Any) -> str:
         return f"the text '{value}'"
     if value is None:
         return "nothing (null)"
+    if isinstance(value, int | float):
+        return f"the number {value!r}"
     return {list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
 
 
@@ -44,6 +47,60 @@ def _expression(value: Any) -> Any:
         raise ValueError(f"expected an expression (text or number), got {_kind(value)}")
     return value
 
+
+def _integer_only(value: Any) -> Any:
+    # Counts and seeds must be written as integers: 1.0, "10" and true are refused, not cast.
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float):
+            raise ValueError(f"expected an integer, got the number {value!r}; write it without "
+                             "a decimal point or exponent")
+        raise ValueError(f"expected an integer, got {_kind(value)}")
+    return value
+
+
+def strict_value(annotation: Any, value: Any) -> Any:
+    """Refuse lax coercions for a field declared ``int``, ``float`` or ``bool``.
+
+    pydantic's lax mode reads ``"10"``, ``10.0`` and ``true`` as the integer 10 (or 1) and
+    ``"yes"`` as true; a spec must write what it means. Follows ``X | None``, ``list[X]``
+    and ``Annotated[X, ...]``; other annotations pass through to pydantic unchanged.
+    """
+    origin = typing.get_origin(annotation)
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"expected true or false, got {_kind(value)}")
+    elif annotation is int:
+        _integer_only(value)
+    elif annotation is float:
+        _number_only(value)
+    elif origin is typing.Annotated:
+        return strict_value(typing.get_args(annotation)[0], value)
+    elif origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if value is not None and len(options) == 1:
+            return strict_value(options[0], value)
+    elif origin is list and isinstance(value, list):
+        (item,) = typing.get_args(annotation) or (Any,)
+        for v in value:
+            strict_value(item, v)
+    return value
+
+
+def ordered(low: float, high: float, low_field: str, high_field: str) -> None:
+    """Refuse ``low >= high`` with a message naming both fields (for ``model_validator``s).
+
+    Example: ``ordered(self.step, self.horizon, "step", "horizon")``.
+    """
+    if not low < high:
+        raise ValueError(f"'{low_field}' ({low:g}) must be less than '{high_field}' ({high:g})")
+
+
+Integer = Annotated[int, BeforeValidator(_integer_only)]
+"""An integer written as an integer: floats (1.0), strings and booleans are refused."""
+Count = Annotated[int, BeforeValidator(_integer_only), Field(ge=1)]
+"""A positive integer count (samples, iterations), strict like :data:`Integer`."""
+Seed = Annotated[int, BeforeValidator(_integer_only), Field(ge=0, le=2**63 - 1)]
+"""A random seed: a non-negative integer that fits the store's INTEGER column."""
 
 Number = Annotated[float, BeforeValidator(_number_only), Field(allow_inf_nan=False)]
 PositiveNumber = Annotated[float, BeforeValidator(_number_only),
@@ -154,7 +211,11 @@ class LPlant(Strict):
 
 
 class ODEPlant(Strict):
-    """A plant as an ODE: named states with initial values, inputs, outputs, dynamics."""
+    """A plant as an ODE: named states with initial values, inputs, outputs, dynamics.
+
+    ``bounds`` optionally declares the box ``[lower, upper]`` a state may take (its
+    operating region); the initial value must lie inside it.
+    """
 
     states: dict[Name, Number] = Field(min_length=1)
     inputs: list[Name] = ["u"]
@@ -162,6 +223,20 @@ class ODEPlant(Strict):
     dynamics: dict[Name, Expr] = Field(min_length=1)
     parameters: dict[Name, Number] = {}
     functions: dict[str, Expr | FunctionDef] = {}
+    bounds: dict[Name, Annotated[list[Number], Field(min_length=2, max_length=2)]] = {}
+
+    @model_validator(mode="after")
+    def _initial_state_inside_bounds(self) -> ODEPlant:
+        for name, (low, high) in self.bounds.items():
+            if name not in self.states:
+                raise ValueError(f"'bounds.{name}' names no state (states: "
+                                 f"{', '.join(self.states)})")
+            ordered(low, high, f"bounds.{name}[0]", f"bounds.{name}[1]")
+            x0 = self.states[name]
+            if not low <= x0 <= high:
+                raise ValueError(f"the initial value 'states.{name}' ({x0:g}) lies outside "
+                                 f"'bounds.{name}' [{low:g}, {high:g}]")
+        return self
 
 
 def _plant_kind(value: Any) -> str:
@@ -310,7 +385,7 @@ class Spec(Strict):
     checks: list[Name] | dict[Name, CheckOptions | None] = ["structure"]
     expect: dict[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(:[^\s]+)?$")],
                  Verdict] = {}
-    seed: StrictInt = Field(0, ge=0)
+    seed: Seed = 0
 
     def check_options(self) -> dict[str, CheckOptions]:
         """The checks to run, in order, with their options."""

@@ -2,7 +2,10 @@
 
 Only the safe composer is used; nodes are turned into data here, not by a constructor, so
 that tags, anchors, merge keys and duplicate keys can be refused with their position, and
-YAML 1.1 scalar ambiguities never coerce a value silently.
+YAML 1.1 scalar ambiguities never coerce a value silently. Anchors, tags and nesting depth
+are refused on the event stream, before any node graph exists, so an alias bomb or a
+10 000-deep list costs nothing. libyaml is used when PyYAML has it (about ten times faster);
+the size cap keeps even the pure-Python parser well under a second.
 """
 
 from __future__ import annotations
@@ -18,16 +21,22 @@ from nlverify.errors import SpecError
 Path = tuple[str | int, ...]
 Marks = dict[Path, tuple[int, int]]
 
-MAX_BYTES = 1_000_000
+MAX_BYTES = 32 * 1024  # a spec is a few KiB; this keeps every answer well under a second
 MAX_DEPTH = 40
+MAX_INT_DIGITS = 40  # longer integers are refused (Python caps int() at 4300 digits)
+
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 _INT = re.compile(r"[-+]?[0-9]+\Z")
 _LEADING_ZERO = re.compile(r"[-+]?0[0-9]+\Z")
 _HEX = re.compile(r"[-+]?0x[0-9a-fA-F]+\Z")
 _FLOAT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?\Z")
 _SPECIAL_FLOAT = re.compile(r"[-+]?\.(inf|Inf|INF)\Z|\.(nan|NaN|NAN)\Z")
+_YAML12_OCTAL = re.compile(r"[-+]?0o[0-7]+\Z")
+_NONZERO_MANTISSA = re.compile(r"[^eE]*[1-9]")
 _SEXAGESIMAL = re.compile(r"[-+]?[0-9][0-9_]*(:[0-5]?[0-9])+(\.[0-9_]*)?\Z")
-_DATE = re.compile(r"[0-9]{4}-[0-9]{1,2}-[0-9]{1,2}([Tt ].*)?\Z")
+_DATE = re.compile(r"[0-9]{4}-[0-9]{1,2}-[0-9]{1,2}([Tt ][0-9: .+\-Zz]*)?\Z")
+_NUMBER_START = frozenset("+-.0123456789")
 _YAML11_BOOL = frozenset(
     {"y", "Y", "yes", "Yes", "YES", "n", "N", "no", "No", "NO", "on", "On", "ON", "off", "Off",
      "OFF"}
@@ -44,18 +53,28 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
         For syntax errors and every construct the spec format refuses, with its position.
     """
     text = _decode(data, file)
+    empty = SpecError("the file is empty; a spec starts with 'nlverify: 1'", file=file, line=1)
     if not text.strip():
-        raise SpecError("the file is empty; a spec starts with 'nlverify: 1'", file=file, line=1)
+        raise empty
     try:
-        _refuse_anchors_and_tags(text, file)
-        nodes = list(yaml.compose_all(text, Loader=yaml.SafeLoader))
+        _refuse_anchors_tags_and_depth(text, file)
+        nodes = list(yaml.compose_all(text, Loader=_Loader))
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
         problem = exc.problem or exc.context or "invalid YAML"
         raise SpecError(f"YAML syntax error: {problem}", file=file, line=line, col=col) from None
+    except yaml.reader.ReaderError as exc:
+        line = text[: exc.position].count("\n") + 1
+        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        raise SpecError(f"the character {exc.character!r} is not allowed in YAML",
+                        file=file, line=line, col=col) from None
     except yaml.YAMLError as exc:
-        raise SpecError(f"YAML error: {exc}", file=file) from None
+        raise SpecError(f"YAML error: {str(exc).splitlines()[0]}", file=file) from None
+    except RecursionError:  # the nesting cap should make this unreachable; stay one line
+        raise SpecError(f"nested deeper than {MAX_DEPTH} levels", file=file) from None
+    if not nodes:
+        raise empty
     if len(nodes) != 1:
         raise SpecError(
             f"the file holds {len(nodes)} YAML documents; a spec is exactly one", file=file,
@@ -75,8 +94,8 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
 def _decode(data: bytes | str, file: str) -> str:
     raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
     if len(raw) > MAX_BYTES:
-        raise SpecError(f"the file has {len(raw)} bytes, more than the limit of {MAX_BYTES}",
-                        file=file)
+        raise SpecError(f"the file has {len(raw)} bytes, more than the limit of {MAX_BYTES} "
+                        "for a spec", file=file)
     if b"\x00" in raw:
         line = raw[: raw.index(b"\x00")].count(b"\n") + 1
         raise SpecError("the file contains a NUL byte; is it a text file?", file=file, line=line)
@@ -89,11 +108,19 @@ def _decode(data: bytes | str, file: str) -> str:
     return text.removeprefix("\ufeff")
 
 
-def _refuse_anchors_and_tags(text: str, file: str) -> None:
-    # At the event level, before any node graph exists: an alias bomb is refused at once.
-    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+def _refuse_anchors_tags_and_depth(text: str, file: str) -> None:
+    # At the event level, before any node graph exists: an alias bomb or a very deep
+    # nesting is refused at once, and the recursive composer never sees it.
+    depth = 0
+    for event in yaml.parse(text, Loader=_Loader):
         mark = event.start_mark
         where = {"file": file, "line": mark.line + 1, "col": mark.column + 1}
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise SpecError(f"nested deeper than {MAX_DEPTH} levels", **where)
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
         if isinstance(event, yaml.AliasEvent):
             raise SpecError(f"YAML alias '*{event.anchor}' is not allowed in a spec; "
                             "write the value out", **where)
@@ -135,8 +162,10 @@ class _Converter:
             if not isinstance(key_node, yaml.ScalarNode):
                 raise self.error(key_node, "mapping keys must be plain names", path)
             key = self.scalar(key_node, path)
+            if key is None:
+                raise self.error(key_node, "a mapping key is empty (null); write a name", path)
             if not isinstance(key, str):
-                key = str(key)
+                key = str(key_node.value)  # the text as written: 1.50 stays "1.50"
             if key in first:
                 line = first[key].start_mark.line + 1
                 raise self.error(key_node, f"duplicate key '{key}' (first given on line {line})",
@@ -149,7 +178,7 @@ class _Converter:
 
     def scalar(self, node: yaml.Node, path: Path) -> Any:
         value = node.value
-        if node.style is not None and node.style in "'\"|>":
+        if node.style in ("'", '"', "|", ">"):  # quoted or block: text (libyaml: plain is '')
             return value
         if node.tag not in (_STR_TAG,) and node.tag.startswith("tag:yaml.org,2002:"):
             kind = node.tag.rsplit(":", 1)[1]
@@ -163,8 +192,11 @@ class _Converter:
                     node, f"'{value}' is ambiguous (YAML 1.1 reads it as a boolean); write "
                     f"true or false, or quote it if you meant the text", path)
             return value.lower() == "true"
-        if _DATE.match(value):
-            raise self.error(node, f"'{value}' looks like a date; quote it if it is text", path)
+        if kind == "str" and value[:1] not in _NUMBER_START:
+            return value  # the common case: a name or an expression
+        if kind == "timestamp" or _DATE.match(value):
+            raise self.error(node, f"'{value}' is read as a date by YAML 1.1; quote it if it "
+                             "is text", path)
         if _SEXAGESIMAL.match(value):
             raise self.error(
                 node, f"'{value}' is ambiguous (YAML 1.1 reads it as a base-60 number); quote "
@@ -173,18 +205,30 @@ class _Converter:
             raise self.error(
                 node, f"'{value}' is ambiguous (YAML 1.1 reads a leading 0 as octal); write "
                 "the number without leading zeros, or quote it", path)
-        if _INT.match(value):
-            return int(value)
-        if _HEX.match(value):
-            return int(value, 16)
+        if _INT.match(value) or _HEX.match(value):
+            digits = len(value.lstrip("+-"))
+            if digits > MAX_INT_DIGITS:
+                raise self.error(node, f"an integer of {digits} digits is longer than the limit "
+                                 f"of {MAX_INT_DIGITS}; write large numbers as 1.5e60", path)
+            return int(value, 16 if _HEX.match(value) else 10)
         if _FLOAT.match(value):
             number = float(value)
             if not math.isfinite(number):
                 raise self.error(node, f"'{value}' overflows to infinity; numbers must be finite",
                                  path)
+            if number == 0.0 and _NONZERO_MANTISSA.match(value):
+                raise self.error(node, f"'{value}' underflows to 0; write 0 if you mean zero",
+                                 path)
             return number
         if _SPECIAL_FLOAT.match(value):
             raise self.error(node, f"'{value}' is not a finite number", path)
+        if kind in ("int", "float") or _YAML12_OCTAL.match(value):
+            # YAML 1.1 reads 1_000 and 0b101 as numbers, YAML 1.2 reads 0o17 as one and 1.1
+            # as text: refuse rather than guess which was meant.
+            raise self.error(
+                node, f"'{value}' is ambiguous (YAML versions read it as different numbers or "
+                "as text); write a plain decimal number such as 1000 or 2.5e-3, or quote it "
+                "if it is text", path)
         return value
 
 

@@ -72,27 +72,14 @@ class Store:
             When ``path`` is a directory, not an SQLite file, or cannot be written.
         """
         text = str(path)
-        if text != ":memory:":
-            p = Path(text)
-            if p.is_dir():
-                raise UsageError(f"--db {text}: is a directory; give a file path such as "
-                                 f"{p / DEFAULT_DB}")
-            if p.exists() and p.stat().st_size > 0 and not _looks_like_sqlite(p):
-                raise UsageError(f"--db {text}: is not an SQLite database; refusing to "
-                                 "overwrite it")
-            if not p.exists() and not os.access(p.parent if str(p.parent) else Path("."),
-                                                os.W_OK):
-                raise UsageError(f"--db {text}: cannot create the file (the folder is not "
-                                 "writable)")
-            if p.exists() and not os.access(p, os.W_OK):
-                raise UsageError(f"--db {text}: the file is not writable")
+        check_db_path(text)
         try:
             conn = sqlite3.connect(text, timeout=10.0)
             db = sqlite_utils.Database(conn)
             if text != ":memory:":
                 db.enable_wal()
             migrate(db)
-        except sqlite3.DatabaseError as exc:
+        except sqlite3.Error as exc:
             raise StoreError(f"cannot open the results database {text}: {exc}") from None
         return cls(db)
 
@@ -111,7 +98,9 @@ class Store:
         """
         rows = [_result_row(run.run_id, i, r) for i, r in enumerate(results)]
         try:
-            with self.db.conn:  # one transaction: all of the run or nothing
+            # db.atomic(), not `with conn:` — sqlite-utils commits each insert on its own
+            # unless a transaction is already open, which `with conn:` does not do.
+            with self.db.atomic():  # one transaction: all of the run or nothing
                 self.db["specs"].insert(
                     {"hash": run.spec_hash, "name": run.spec_name, "text": run.spec_text,
                      "first_path": run.spec_path, "first_seen": run.started},
@@ -125,7 +114,7 @@ class Store:
                 }, pk="id")
                 if rows:
                     self.db["check_results"].insert_all(rows)
-        except sqlite3.OperationalError as exc:
+        except sqlite3.Error as exc:
             raise StoreError(f"cannot write the run to the results database: {exc}") from None
         return run.run_id
 
@@ -166,6 +155,58 @@ class Store:
         self.db.conn.close()
 
 
+def check_db_path(text: str) -> None:
+    """Refuse a ``--db`` path that cannot hold the results store, without writing anything.
+
+    Raises
+    ------
+    UsageError
+        When the path is a directory or another non-regular file, a file that is not an
+        SQLite database (or a damaged one), a file that cannot be opened for writing, or
+        a new file in a folder that does not exist or cannot be written.
+    """
+    if text == ":memory:":
+        return
+    p = Path(text)
+    if p.is_dir():
+        raise UsageError(f"--db {text}: is a directory; give a file path such as "
+                         f"{p / DEFAULT_DB}")
+    if p.exists():
+        if not p.is_file():
+            raise UsageError(f"--db {text}: is not a regular file")
+        if p.stat().st_size > 0 and not _looks_like_sqlite(p):
+            raise UsageError(f"--db {text}: is not an SQLite database; refusing to "
+                             "overwrite it")
+        try:  # opening for writing changes nothing; root passes permission bits, so try it
+            os.close(os.open(p, os.O_RDWR))
+        except OSError as exc:
+            raise UsageError(f"--db {text}: the file cannot be written ({exc.strerror})"
+                             ) from None
+        if p.stat().st_size > 0:
+            _probe_readable(p, text)
+        return
+    parent = p.parent
+    if not parent.exists():
+        raise UsageError(f"--db {text}: the folder {parent} does not exist")
+    if not parent.is_dir():
+        raise UsageError(f"--db {text}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"--db {text}: cannot create the file (the folder {parent} is not "
+                         "writable)")
+
+
+def _probe_readable(path: Path, text: str) -> None:
+    # A read-only connection writes nothing; a damaged file fails here, before the run.
+    try:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=10.0)
+        try:
+            conn.execute("select count(*) from sqlite_master").fetchone()
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError as exc:
+        raise UsageError(f"--db {text}: is not a usable SQLite database ({exc})") from None
+
+
 def _looks_like_sqlite(path: Path) -> bool:
     with path.open("rb") as fh:
         return fh.read(16) == b"SQLite format 3\x00"
@@ -195,4 +236,4 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serializable: {type(value).__name__}")
 
 
-__all__ = ["SCHEMA_VERSION", "Store", "RunRecord", "default_db_path", "now"]
+__all__ = ["SCHEMA_VERSION", "Store", "RunRecord", "check_db_path", "default_db_path", "now"]

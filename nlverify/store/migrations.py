@@ -29,12 +29,14 @@ MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_v1]
 
 def migrate(db: sqlite_utils.Database) -> None:
     """Bring the database to SCHEMA_VERSION, each migration in its own transaction."""
-    with db.conn:
+    # db.atomic() opens an explicit transaction: `with db.conn:` would let each CREATE
+    # commit on its own, so an interrupted migration could leave half a schema.
+    with db.atomic():
         db.execute("create table if not exists meta (key text primary key, value text)")
     row = db.execute("select value from meta where key = 'schema_version'").fetchone()
     version = int(row[0]) if row else 0
     for number, step in enumerate(MIGRATIONS[version:], start=version + 1):
-        with db.conn:
+        with db.atomic():
             step(db)
             db.execute("insert or replace into meta (key, value) values ('schema_version', ?)",
                        [str(number)])
