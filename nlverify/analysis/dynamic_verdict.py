@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -38,7 +39,7 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
     for d, row in zip(table.deltas, table.omega, strict=True):
         metrics[f"phi_tilde({d:g})"] = float(row[-1])
     names = ", ".join(s.name for s in inputs)
-    evidence = {"inputs": [s.name for s in inputs], "table": table.to_json(),
+    evidence: dict[str, Any] = {"inputs": [s.name for s in inputs], "table": table.to_json(),
                 "witness": table.witness[i][-1], "method": "paired RK4 simulations"}
 
     def result(verdict: Verdict, summary: str) -> CheckResult:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -13,8 +14,8 @@ from nlverify.analysis.incremental import (
     GrowthTable,
     Progress,
     SamplingPlan,
-    no_progress,
     estimate_growth,
+    no_progress,
 )
 from nlverify.analysis.symbolic_bounds import Bound, SymbolicAnalysis, analyse_symbolic
 from nlverify.verdicts import CheckResult, Verdict
@@ -96,7 +97,7 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
         metrics[f"phi_tilde({d:g})"] = float(row[-1])
     witness = {"u": table.witness_u[i, -1].tolist(), "v": table.witness_v[i, -1].tolist(),
                "delta": delta, "R": r_max, "omega": w_max}
-    evidence = {"inputs": [s.name for s in inputs], "table": table.to_json(),
+    evidence: dict[str, Any] = {"inputs": [s.name for s in inputs], "table": table.to_json(),
                 "symbolic": symbolic.to_json(), "witness": witness}
 
     def result(verdict: Verdict, summary: str) -> CheckResult:
@@ -111,7 +112,7 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
         evidence["reason"] = reason
         return result(Verdict.INCONCLUSIVE, f"cannot tell: {reason}")
     at = (f"at R = {r_max:g}, {names} = {_fmt(witness['u'])}, v = {_fmt(witness['v'])} "
-          f"gives ‖ΔH‖ = {w_max:.4g} (δ = {delta:g})")
+          f"gives ‖Δ{target}‖ = {w_max:.4g} (δ = {delta:g})")
     if symbolic.growth_order is not None:
         k = symbolic.growth_order
         metrics["growth_order"] = float(k)
@@ -135,8 +136,9 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
             metrics["lipschitz"] = cert.lipschitz
             metrics["spread"] = cert.spread
             return result(Verdict.PROVED,
-                          f"incrementally stable: ‖ΔH‖ <= {_phi_text(cert)} for every {names} "
-                          f"(sympy bound, re-checked on {table.evaluations} samples); {phi}")
+                          f"incrementally stable: ‖Δ{target}‖ <= {_phi_text(cert)} for every "
+                          f"{names} (sympy bound, re-checked on {table.evaluations} samples); "
+                          f"{phi}")
         evidence["reason"] = "the sympy bound is exceeded by a sample"
         return result(Verdict.INCONCLUSIVE,
                       "cannot tell: a sample exceeds the symbolic increment bound")

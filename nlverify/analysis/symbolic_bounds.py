@@ -146,8 +146,9 @@ def _bound(expr: sp.Expr, inputs: frozenset[sp.Symbol]) -> Bound:
         return Bound(sum(p.lo for p in parts), sum(p.hi for p in parts),
                      sum(p.lipschitz for p in parts), sum(p.spread for p in parts))
     if isinstance(expr, sp.Mul):
-        coeff, rest = expr.as_coeff_mul()
-        factor = float(coeff)
+        numbers = [a for a in expr.args if a.is_number]
+        rest = [a for a in expr.args if not a.is_number]
+        factor = float(_bound(sp.Mul(*numbers), inputs).lo) if numbers else 1.0
         if len(rest) == 1:
             return _scale(_bound(rest[0], inputs), factor)
         return _scale(_product([_bound(a, inputs) for a in rest], str(sp.Mul(*rest))), factor)
@@ -171,7 +172,7 @@ def _bound(expr: sp.Expr, inputs: frozenset[sp.Symbol]) -> Bound:
     known = _function_table().get(type(expr))
     if known is not None and len(expr.args) == 1:
         inner = _bound(expr.args[0], inputs)
-        lo, hi = _function_range(type(expr)) if known.bounded else (-INF, INF)
+        lo, hi = _function_range(expr.func) if known.bounded else (-INF, INF)
         if known.lipschitz and known.lipschitz_constant is not None:
             lip = known.lipschitz_constant * inner.lipschitz
             spread = min(known.lipschitz_constant * inner.spread, hi - lo)

@@ -6,19 +6,18 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import sympy as sp
-from pydantic import Field, field_validator
+from pydantic import BaseModel, Field, field_validator
 
 from nlverify.analysis.dynamic import DynamicPlan, paired_simulation
 from nlverify.analysis.dynamic_verdict import judge_dynamic
 from nlverify.analysis.incremental import DEFAULT_DELTAS, DEFAULT_RADII, SamplingPlan
 from nlverify.analysis.map_verdict import analyse_map
 from nlverify.analysis.theory import undo_theory
-from nlverify.analysis.unimodular import TARGET as UNIMODULAR
 from nlverify.analysis.unimodular import check_unimodular
 from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
-from nlverify.model.system import R, T, AlgebraicMap, System
+from nlverify.model.system import AlgebraicMap, R, System, T
 from nlverify.verdicts import CheckResult, Verdict
 
 CONTROLLER = "controller"
@@ -76,7 +75,7 @@ class IncrementalCheck:
     name = "incremental"
     description = ("incremental stability of M, F, C_P and the controller (ω(δ, R) growth), "
                    "unimodularity of M, Lemma 10 / Theorem 13 verdict")
-    Options = IncrementalOptions
+    Options: type[BaseModel] = IncrementalOptions
 
     def applies(self, system: System) -> bool:
         return bool(system.maps) or bool(system.controller.states)

@@ -1,0 +1,134 @@
+"""Example 15 and dynamic maps through `nlverify incremental`, against closed forms.
+
+Example 15: x1' = x2 + f(x1), x2' = x3, x3' = u, y = x, with f = tanh, in the form
+L(Φ, chain of integrators, F): ζ = Φ(x) = (x1, x2 + f(x1), x3 + f'(x1)(x2 + f(x1))) and
+F(x) = f''(x1)(x2 + f(x1))² + f'(x1)(x3 + f'(x1)(x2 + f(x1))). f is incrementally stable,
+but Φ₃ and F are not: at |x2| = R their increments in x1 grow like R and R².
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.test_incremental_cli import RADII, analyse, write_l_spec
+
+EXAMPLE15 = """\
+nlverify: 1
+name: example15-tanh
+plant:
+  class: L
+  output: [x1, x2, x3]
+  functions: {f: "tanh(s)"}
+  M:
+    map: ["x1", "x2 + f(x1)", "x3 + diff(f(x1), x1)*(x2 + f(x1))"]
+  P: {ss: {A: [[0, 1, 0], [0, 0, 1], [0, 0, 0]], B: [[0], [0], [1]],
+           C: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}}
+  F: ["diff(f(x1), x1, 2)*(x2 + f(x1))**2 + diff(f(x1), x1)*(x3 + diff(f(x1), x1)*(x2 + f(x1)))"]
+controller:
+  gain: [[6, -11, -6]]
+disturbances:
+  u1: {bound: 0.1}
+  u2: {bound: 0.1}
+checks: [incremental]
+"""
+
+
+def _f(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = np.tanh(x)
+    return t, 1 - t**2, -2 * t * (1 - t**2)
+
+
+def phi(x: np.ndarray) -> np.ndarray:
+    f, df, _ = _f(x[0])
+    return np.array([x[0], x[1] + f, x[2] + df * (x[1] + f)])
+
+
+def F(x: np.ndarray) -> np.ndarray:
+    f, df, ddf = _f(x[0])
+    return np.array([ddf * (x[1] + f) ** 2 + df * (x[2] + df * (x[1] + f))])
+
+
+@pytest.fixture(scope="module")
+def example15(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("ex15") / "example15.yaml"
+    path.write_text(EXAMPLE15)
+    return path
+
+
+def _witness_increment(result: dict, H) -> float:
+    u = np.array(result["evidence"]["witness"]["u"])
+    v = np.array(result["evidence"]["witness"]["v"])
+    assert np.max(np.abs(v)) <= result["evidence"]["witness"]["delta"] * (1 + 1e-12)
+    assert np.max(np.abs(u)) <= result["evidence"]["witness"]["R"] * (1 + 1e-12)
+    return float(np.max(np.abs(H(u + v) - H(u))))
+
+
+def test_example15_f_stable_but_F_and_M_not(run_cli, example15: Path) -> None:
+    _, r = analyse(run_cli, str(example15), *RADII)
+    f = r["f"]
+    assert f["verdict"] == "proved"
+    for d in (0.1, 1.0, 10.0):
+        assert f["metrics"][f"phi_tilde({d:g})"] == pytest.approx(2 * math.tanh(d / 2),
+                                                                  rel=0.01)
+    # F: the f''(x1) x2² term makes ω grow like R².
+    assert r["F"]["verdict"] == "falsified"
+    assert r["F"]["metrics"]["p"] == pytest.approx(2.0, abs=0.1)
+    assert _witness_increment(r["F"], F) == pytest.approx(r["F"]["metrics"]["omega_R_max"],
+                                                          rel=1e-9)
+    # M = Φ: the x2 f'(x1) term grows like R, with slope c = sup |f'(a + b) − f'(a)|, |b| <= δ.
+    M = r["M"]
+    assert M["verdict"] == "falsified"
+    assert M["metrics"]["p"] == pytest.approx(1.0, abs=0.05)
+    assert _witness_increment(M, phi) == pytest.approx(M["metrics"]["omega_R_max"], rel=1e-9)
+    a = np.linspace(-4, 4, 4001)[:, None]
+    b = np.linspace(-1, 1, 2001)[None, :]
+    c = np.max(np.abs(_f(a + b)[1] - _f(a)[1]))
+    assert M["metrics"]["delta"] == 1.0
+    assert M["metrics"]["omega_R_max"] / M["metrics"]["R_max"] == pytest.approx(c, rel=0.01)
+    # Φ is still a bijection with a continuous inverse: unimodular.
+    assert r["unimodular(M)"]["verdict"] == "proved"
+    assert "theory" not in r  # a linear controller, not an undo design
+
+
+def test_map_option_selects_a_spec_function(run_cli, example15: Path) -> None:
+    _, r = analyse(run_cli, str(example15), "--map", "f", *RADII)
+    assert set(r) == {"f"}
+
+
+def test_dynamic_controller_first_order_lag_has_phi_delta(run_cli, tmp_path) -> None:
+    # u = C(r − ŷ) with C = 1/(s + 1): ‖C‖_L1 = 1, and a constant v reaches δ(1 − e^{−t}).
+    spec = write_l_spec(tmp_path, "y**2", controller="tf: {num: [1], den: [1, 1]}")
+    _, r = analyse(run_cli, spec, "--map", "controller", *RADII)
+    c = r["controller"]
+    assert c["verdict"] == "no_counterexample"
+    assert abs(c["metrics"]["p"]) < 0.03
+    for d in (0.1, 1.0, 10.0):
+        assert c["metrics"][f"phi_tilde({d:g})"] == pytest.approx(d * (1 - math.exp(-20)),
+                                                                  rel=1e-6)
+
+
+def test_dynamic_integrating_controller_is_not_stable(run_cli, tmp_path) -> None:
+    spec = write_l_spec(tmp_path, "y**2", controller="tf: {num: [1], den: [1, 0]}")
+    _, r = analyse(run_cli, spec, "--map", "controller", *RADII)
+    c = r["controller"]
+    assert c["verdict"] == "falsified"
+    assert "keeps growing with time" in c["summary"]
+    # a constant v = δ integrates to δ t: twice as large at the horizon as at half of it
+    assert c["metrics"]["time_growth"] == pytest.approx(2.0, rel=0.01)
+
+
+def test_dynamic_undo_controller_with_square_grows_like_r(run_cli, tmp_path) -> None:
+    spec = write_l_spec(tmp_path, "y**2",
+                        controller="undo: {C_P: {tf: {num: [1], den: [1, 1]}}}")
+    _, r = analyse(run_cli, spec, *RADII)
+    assert r["controller"]["verdict"] == "falsified"
+    assert r["controller"]["metrics"]["p"] == pytest.approx(1.0, abs=0.05)
+    assert r["F"]["verdict"] == "falsified"
+    theory = r["theory"]
+    assert theory["verdict"] == "inconclusive" and "Theorem 13" in theory["summary"]
+    # S(1/s, 1/(s + 1)): s² + s + 1, poles −1/2 ± j√3/2
+    assert theory["metrics"]["spectral_abscissa"] == pytest.approx(-0.5)
