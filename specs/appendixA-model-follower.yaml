@@ -2,6 +2,16 @@ nlverify: 1
 name: appendixA-model-follower
 title: "Appendix A: certainty-equivalence model follower under parameter mismatch"
 source: "Appendix A, Section 4.3, eq. (23)"
+description: >
+  The Appendix A benchmark (f = -x1^2, theta = 1). A model of the plant with theta_hat,
+  linearized exactly since its states are known, generates the feedforward:
+  xi_m' = A xi_m + B v_m, y_m = xi_m1, v_m = C(r - y_m), u_m = v_m - theta_hat
+  G1~(xi_m), and the feedback u = u_m + C_P(y_m - y) with C_P = C. The least sensitive of
+  the four certainty-equivalence schemes.
+# expected (DESIGN.md §3), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
+#   tracks for theta_hat from 1 up to 3 (the report's Figure 9: 1.25 ... 3); ranked first
+#   theta_hat = 1.5 (this file): tracks. A scipy solve_ivp run (LSODA, rtol 1e-9) of the
+#   built loop: y(20) = 1.0022, 0.9975, 0.9897 for theta_hat = 2, 2.5, 3 (tracks)
 parameters:
   theta_hat: 1.5
 plant:
@@ -9,7 +19,7 @@ plant:
   inputs: [u]
   outputs: {y: x1}
   parameters: {theta: 1.0}
-  functions: {f: "-s**2"}
+  functions: {f: "-s**2"}      # also -tanh(alpha*s), -s**2/(alpha*s**2 + 1) in the report
   dynamics: {x1: "x2 + theta*f(x1)", x2: "x3", x3: "u"}
 controller:
   model_follower:

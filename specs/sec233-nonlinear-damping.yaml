@@ -1,0 +1,34 @@
+nlverify: 1
+name: sec233-nonlinear-damping
+title: "Nonlinear damping against bounded disturbances inside the nonlinearity"
+source: "Section 2.3.3, Example"
+description: >
+  y' = u + (y + d1)^2 + d2 with unknown bounded d1, d2. The law u = -y^2 - (y - r) + v
+  cancels the nominal y^2; the nonlinear damping term v = -delta sgn(y - r)(alpha1 +
+  alpha2 |y|) dominates the mismatch 2 y d1 + d1^2 + d2, since |d1^2 + d2| <= alpha1
+  and 2 |d1| <= alpha2 (here |d1|, |d2| <= 1, so alpha1 = 2, alpha2 = 2). With
+  V = (y - r)^2 / 2, V' <= -(y - r)^2 for delta >= 1: asymptotic tracking of the step r for
+  every admissible disturbance. delta = 0 (--set delta=0) removes the damping.
+# expected (DESIGN.md §3):
+#   delta = 1 (this file): lyapunov proved, montecarlo no_counterexample (y -> r)
+#   delta = 0 (--set delta=0): the report claims a finite escape time for any mismatch.
+#     Worked by hand: y' = (2 d1 - 1) y + r + d1^2 + d2 is LINEAR in y, so no finite
+#     escape is possible for bounded d1, d2; a constant d1 > 1/2 gives exponential growth
+#     (falsified), d1 = 1/2 with r + 1/4 + d2 != 0 linear growth, d1 < 1/2 stays bounded
+#     (a steady-state tracking error). The tool must report this, not repeat the claim.
+parameters:
+  delta: 1
+  alpha1: 2.0
+  alpha2: 2.0
+plant:
+  states: {y: 0}
+  inputs: [u]
+  outputs: {y: y}
+  dynamics: {y: "u + (y + d1)**2 + d2"}
+controller:
+  map: "-y**2 - (y - r) - delta*sign(y - r)*(alpha1 + alpha2*abs(y))"
+disturbances:
+  d1: {bound: 1.0}
+  d2: {bound: 1.0}
+reference: {step: 1.0}
+checks: [structure]
