@@ -159,8 +159,10 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
     if deltas:
         options["deltas"] = list(deltas)
     command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    run = check_spec(spec, db_path=db_path or default_db_path(), command=command,
-                     only="incremental", overrides=_parse_sets(sets), only_options=options)
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        run = check_spec(spec, db_path=db_path or default_db_path(), command=command,
+                         only="incremental", overrides=_parse_sets(sets),
+                         only_options=options, progress=progress)
     if as_json:
         data = run.to_json()
         data["analysis"] = [{"target": r.target, "evidence": r.evidence} for r in run.results]

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from rich.console import Console
@@ -61,3 +63,23 @@ def growth_table(result: CheckResult) -> Table | None:
         table.add_row(f"{radius:g}", *(f"{row[j]:.6g}" for row in data["omega"]))
     table.add_row("p", *(f"{p:.3f}" for p in data["exponents"]), style="bold")
     return table
+
+
+@contextlib.contextmanager
+def progress_bar(enabled: bool) -> Iterator[Callable[[str, float], None]]:
+    """A ``progress(message, fraction)`` callback drawing a transient bar on stderr.
+
+    Disabled (a no-op callback) with ``--json`` or when stderr is not a terminal.
+    """
+    if not enabled:
+        yield lambda message, fraction: None
+        return
+    from rich.progress import Progress
+
+    with Progress(console=console(stderr=True), transient=True) as bar:
+        task = bar.add_task("", total=1.0)
+
+        def update(message: str, fraction: float) -> None:
+            bar.update(task, completed=min(max(fraction, 0.0), 1.0), description=message)
+
+        yield update

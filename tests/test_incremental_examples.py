@@ -132,3 +132,50 @@ def test_dynamic_undo_controller_with_square_grows_like_r(run_cli, tmp_path) -> 
     assert theory["verdict"] == "inconclusive" and "Theorem 13" in theory["summary"]
     # S(1/s, 1/(s + 1)): s² + s + 1, poles −1/2 ± j√3/2
     assert theory["metrics"]["spectral_abscissa"] == pytest.approx(-0.5)
+
+
+def test_linear_algebraic_c_p_gives_lemma10(run_cli, tmp_path) -> None:
+    spec = write_l_spec(tmp_path, "sat(y)", controller='undo: {C_P: {map: ["2*e"]}}')
+    _, r = analyse(run_cli, spec, *RADII)
+    assert r["C_P"]["verdict"] == "proved"
+    assert r["C_P"]["metrics"]["lipschitz"] == 2.0
+    assert r["theory"]["verdict"] == "proved"
+    # S(1/s, 2): the pole of s + 2
+    assert r["theory"]["metrics"]["spectral_abscissa"] == pytest.approx(-2.0)
+
+
+def test_nonlinear_c_p_leaves_lemma10_undecided(run_cli, tmp_path) -> None:
+    # Example 14's C_P = I + (.)^3 on an incrementally stable F: S(P, C_P) is not LTI
+    spec = write_l_spec(tmp_path, "tanh(y)", controller='undo: {C_P: {map: ["e + e**3"]}}')
+    _, r = analyse(run_cli, spec, *RADII)
+    assert r["C_P"]["verdict"] == "falsified"
+    assert r["C_P"]["metrics"]["growth_order"] == 2
+    assert r["theory"]["verdict"] == "inconclusive"
+    assert "nonlinear C_P" in r["theory"]["summary"]
+
+
+def test_algebraic_controller_map_is_analysed(run_cli, tmp_path) -> None:
+    spec = write_l_spec(tmp_path, "y**2", controller='map: ["-y - y**3"]')
+    _, r = analyse(run_cli, spec, "--map", "controller", *RADII)
+    c = r["controller"]
+    assert c["verdict"] == "falsified"
+    assert c["metrics"]["growth_order"] == 2
+    radii, deltas, w = (np.array(c["evidence"]["table"][k]) for k in ("radii", "deltas", "omega"))
+    R, d = radii[None, :], deltas[:, None]
+    # |Δ(y + y³)| at y = R, v = δ: δ + 3R²δ + 3Rδ² + δ³
+    np.testing.assert_allclose(w, d + 3 * R**2 * d + 3 * R * d**2 + d**3, rtol=1e-9)
+
+
+def test_progress_reports_fractions_in_order() -> None:
+    from nlverify.checks.incremental import IncrementalCheck, IncrementalOptions
+    from nlverify.checks.registry import RunContext
+    from nlverify.model.build import build_system
+    from nlverify.spec.load import load_spec_file
+    from tests.conftest import SPECS
+
+    seen: list[float] = []
+    system = build_system(load_spec_file(str(SPECS / "example11.yaml")))
+    IncrementalCheck().run(system, IncrementalOptions(radii=[1, 10, 100], deltas=[1]),
+                           RunContext(progress=lambda m, f: seen.append(f)))
+    assert seen and all(0.0 <= f <= 1.0 for f in seen)
+    assert seen == sorted(seen) and seen[-1] == 1.0

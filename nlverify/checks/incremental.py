@@ -100,7 +100,7 @@ class IncrementalCheck:
             if fixed:
                 analysis.result.evidence["fixed"] = {s.name: str(v) for s, v in fixed.items()}
             results[m.name] = analysis.result
-        if CONTROLLER in wanted:
+        if CONTROLLER in wanted and system.controller.states:
             results[CONTROLLER] = self._controller(system, options, context, steps)
         out = list(results.values())
         s = system.structure
