@@ -10,7 +10,7 @@ import scipy.linalg
 
 from nlverify.model.build import build_system
 from nlverify.model.system import System
-from nlverify.sim.disturbances import constant, draw
+from nlverify.sim.disturbances import constant
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.spec.load import load_spec_file
 

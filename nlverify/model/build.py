@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import keyword
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 
 import numpy as np
 import sympy as sp
@@ -14,14 +14,14 @@ from nlverify.expr.parse import Namespace, UserFunction, is_valid_identifier, pa
 from nlverify.model import controllers
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix, realize
 from nlverify.model.system import (
-    R,
-    T,
     AlgebraicMap,
     Block,
     Channel,
     ClosedLoop,
     LStructure,
+    R,
     System,
+    T,
 )
 from nlverify.spec.load import LoadedSpec
 from nlverify.spec.models import FunctionDef, LPlant, ODEPlant
@@ -32,6 +32,15 @@ RESERVED = RESERVED_NAMES | {"r", "e"} | set(keyword.kwlist) | set(keyword.softk
 
 def symbol(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
+
+
+def field_path(field: str) -> Path:
+    """``"plant.P.zpk.poles[1]"`` as the path ``("plant", "P", "zpk", "poles", 1)``."""
+    parts: list[str | int] = []
+    for part in field.replace("[", ".").replace("]", "").split(".") if field else ():
+        if part:
+            parts.append(int(part) if part.isdigit() else part)
+    return tuple(parts)
 
 
 class SpecContext:
@@ -59,7 +68,9 @@ class SpecContext:
         try:
             return realize(lti, ".".join(map(str, path)), n_channels)  # type: ignore[arg-type]
         except ModelError as exc:
-            raise self.fail(exc.message, path) from None
+            # The realization names the offending matrix or root ("plant.P.ss.B"); keep it
+            # so the error points at that line rather than at the operator.
+            raise self.fail(exc.message, field_path(exc.field) or path) from None
 
     def name(self, name: str, path: Path, taken: dict[str, Path]) -> sp.Symbol:
         """Declare a name, refusing reserved words and clashes with earlier declarations."""
@@ -76,7 +87,8 @@ class SpecContext:
         return symbol(name)
 
 
-def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = None) -> System:
+def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = None, *,
+                 symbolic: Collection[str] = ()) -> System:
     """Build the closed-loop System a spec describes.
 
     Parameters
@@ -85,6 +97,9 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
         A validated spec.
     overrides
         Parameter values replacing the spec's (``--set NAME=VALUE``).
+    symbolic
+        Parameters left as symbols in the expressions (their values stay in
+        ``System.parameters``), e.g. to give them per trajectory in a simulation.
 
     Raises
     ------
@@ -134,8 +149,11 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
     loop = assemble(plant_block, u, built.measured, built.yhat, built.block, reference,
                     channels)
 
+    unknown = sorted(set(symbolic) - set(values))
+    if unknown:
+        raise UsageError(f"'{unknown[0]}' is not a parameter of the spec")
     numeric = {params[k]: sp.Float(v) if not float(v).is_integer() else sp.Integer(int(v))
-               for k, v in values.items()}
+               for k, v in values.items() if k not in symbolic}
     system = System(
         name=spec.name,
         plant=_subs_block(plant_block, numeric),

@@ -214,6 +214,12 @@ def _runner(engine: str, model: SimModel, settings: SimulationSettings) -> Any:
         from nlverify.sim import reference
 
         return reference.runner(settings.rtol, settings.atol, settings.method)
+    if engine == "fast":
+        from nlverify.sim import kernel
+
+        compiled = kernel.compiled_runner(model)
+        if compiled is not None:
+            return compiled
     return vectorized.run_chunk
 
 

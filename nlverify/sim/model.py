@@ -25,7 +25,7 @@ import sympy as sp
 
 from nlverify.errors import ModelError
 from nlverify.expr.compile import numerically_stable_form
-from nlverify.model.system import R, T, System
+from nlverify.model.system import R, System, T
 
 Step = Literal["rk4", "euler", "map"]
 Sampling = tuple[float, str] | Literal["spec", "continuous"]

@@ -2,7 +2,7 @@
 ``math`` module and common-subexpression elimination.
 
 They serve the reference engine as they are and the numba kernel once ``njit``-compiled.
-Each takes ``(t, x, a, w, p)`` (1-D arrays, unpacked by the generated code) and returns a
+Each takes ``(t, x, a, w, p)`` (1-D arrays, indexed by the generated code) and returns a
 tuple of floats; constants are written as floats so the tuple is homogeneous.
 """
 
@@ -26,9 +26,14 @@ def _as_float(e: sp.Expr) -> sp.Expr:
 
 def scalar_function(group: Group, model: SimModel) -> ScalarFunction:
     """``f(t, x, a, w, p) -> tuple`` of the group's expressions."""
-    exprs = tuple(_as_float(e) for e in group.exprs)
-    args = [T, list(group.x), list(group.a), list(model.w), list(model.p)]
-    return sp.lambdify(args, exprs, modules="math", cse=True)  # type: ignore[no-any-return]
+    # Symbols become indexed array elements (x[0], ...): numba unpacks arrays into names
+    # (``[x1, x2] = x``) some thirty times slower than it indexes them.
+    bases = [sp.IndexedBase(name) for name in ("_X", "_A", "_W", "_P")]
+    index = {s: base[i] for base, symbols in zip(bases, (group.x, group.a, model.w, model.p),
+                                                 strict=True) for i, s in enumerate(symbols)}
+    exprs = tuple(_as_float(e).xreplace(index) for e in group.exprs)
+    return sp.lambdify([T, *bases], exprs, modules="math",  # type: ignore[no-any-return]
+                       cse=True)
 
 
 def scalar_functions(model: SimModel) -> dict[str, ScalarFunction]:
