@@ -17,6 +17,8 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
+    ValidationInfo,
+    field_validator,
     model_validator,
 )
 
@@ -225,18 +227,21 @@ class ODEPlant(Strict):
     functions: dict[str, Expr | FunctionDef] = {}
     bounds: dict[Name, Annotated[list[Number], Field(min_length=2, max_length=2)]] = {}
 
-    @model_validator(mode="after")
-    def _initial_state_inside_bounds(self) -> ODEPlant:
-        for name, (low, high) in self.bounds.items():
-            if name not in self.states:
-                raise ValueError(f"'bounds.{name}' names no state (states: "
-                                 f"{', '.join(self.states)})")
+    @field_validator("bounds")
+    @classmethod
+    def _initial_state_inside_bounds(cls, bounds: dict[str, list[float]], info: ValidationInfo
+                                     ) -> dict[str, list[float]]:
+        states = info.data.get("states")  # absent when the states themselves are invalid
+        if states is None:
+            return bounds
+        for name, (low, high) in bounds.items():
+            if name not in states:
+                raise ValueError(f"'{name}' names no state (states: {', '.join(states)})")
             ordered(low, high, f"bounds.{name}[0]", f"bounds.{name}[1]")
-            x0 = self.states[name]
-            if not low <= x0 <= high:
-                raise ValueError(f"the initial value 'states.{name}' ({x0:g}) lies outside "
-                                 f"'bounds.{name}' [{low:g}, {high:g}]")
-        return self
+            if not low <= states[name] <= high:
+                raise ValueError(f"the initial value 'states.{name}' ({states[name]:g}) lies "
+                                 f"outside 'bounds.{name}' [{low:g}, {high:g}]")
+        return bounds
 
 
 def _plant_kind(value: Any) -> str:

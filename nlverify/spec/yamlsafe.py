@@ -65,10 +65,10 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
         problem = exc.problem or exc.context or "invalid YAML"
         raise SpecError(f"YAML syntax error: {problem}", file=file, line=line, col=col) from None
     except yaml.reader.ReaderError as exc:
-        line = text[: exc.position].count("\n") + 1
-        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
-        raise SpecError(f"the character {exc.character!r} is not allowed in YAML",
-                        file=file, line=line, col=col) from None
+        line, col = _line_col(text, exc.position)
+        code = exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1])
+        raise SpecError(f"the control character U+{code:04X} is not allowed in YAML; is it a "
+                        "text file?", file=file, line=line, col=col) from None
     except yaml.YAMLError as exc:
         raise SpecError(f"YAML error: {str(exc).splitlines()[0]}", file=file) from None
     except RecursionError:  # the nesting cap should make this unreachable; stay one line
@@ -76,9 +76,10 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
     if not nodes:
         raise empty
     if len(nodes) != 1:
+        second = nodes[1].start_mark
         raise SpecError(
-            f"the file holds {len(nodes)} YAML documents; a spec is exactly one", file=file,
-            line=1,
+            f"the file holds {len(nodes)} YAML documents; a spec is exactly one (the second "
+            "starts here)", file=file, line=second.line + 1, col=second.column + 1,
         )
     root = nodes[0]
     if not isinstance(root, yaml.MappingNode):
@@ -97,15 +98,24 @@ def _decode(data: bytes | str, file: str) -> str:
         raise SpecError(f"the file has {len(raw)} bytes, more than the limit of {MAX_BYTES} "
                         "for a spec", file=file)
     if b"\x00" in raw:
-        line = raw[: raw.index(b"\x00")].count(b"\n") + 1
-        raise SpecError("the file contains a NUL byte; is it a text file?", file=file, line=line)
+        line, col = _line_col(raw, raw.index(b"\x00"))
+        raise SpecError("the file contains a NUL byte; is it a text file?", file=file,
+                        line=line, col=col)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise SpecError(f"the file is not valid UTF-8 (byte {exc.start})", file=file,
-                        line=line) from None
+        line, col = _line_col(raw, exc.start)
+        raise SpecError(f"the file is not valid UTF-8 (byte 0x{raw[exc.start]:02X} at offset "
+                        f"{exc.start}); save it as UTF-8", file=file, line=line,
+                        col=col) from None
     return text.removeprefix("\ufeff")
+
+
+def _line_col(data: str | bytes, offset: int) -> tuple[int, int]:
+    """1-based line and column (in characters, or bytes for bytes) of ``offset``."""
+    newline = "\n" if isinstance(data, str) else b"\n"
+    start = data.rfind(newline, 0, offset) + 1  # type: ignore[arg-type]
+    return data.count(newline, 0, offset) + 1, offset - start + 1  # type: ignore[arg-type]
 
 
 def _refuse_anchors_tags_and_depth(text: str, file: str) -> None:

@@ -1,0 +1,2 @@
+- nlverify: 1
+- name: bad
