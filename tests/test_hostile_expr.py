@@ -1,0 +1,173 @@
+"""Expression language limits: whitelisted nodes, ASCII identifiers checked before Python's
+parser normalizes them, caps on length, nesting and numeric size, arity, reserved names."""
+
+from __future__ import annotations
+
+import ast
+import json
+import time
+from pathlib import Path
+
+import pytest
+import sympy as sp
+
+from nlverify.errors import ExpressionError
+from nlverify.expr import parse
+from nlverify.expr.parse import Namespace, UserFunction, parse_expression
+
+x, y = sp.symbols("x y", real=True)
+NS = Namespace({"x": x, "y": y})
+
+ODE = """nlverify: 1
+name: expr
+plant:
+  states: {x1: 0, x2: 0}
+  inputs: [u]
+  outputs: {y: x1}
+  parameters: PARAMS
+  dynamics: {x1: "x2", x2: "DYN"}
+controller:
+  gain: 1
+"""
+
+
+def _spec(tmp_path: Path, dyn: str = "-x1 - x2 + u", params: str = "{}") -> Path:
+    path = tmp_path / "e.yaml"
+    path.write_text(ODE.replace("DYN", dyn).replace("PARAMS", params), encoding="utf-8")
+    return path
+
+
+def _refused(run_cli, path: Path) -> dict:
+    code, out, err = run_cli("validate", str(path), "--json")
+    assert code == 2, (out, err)
+    return json.loads(out)
+
+
+def test_python_normalizes_lookalike_identifiers_so_the_ascii_check_comes_first() -> None:
+    # NFKC: CPython's parser reads the fullwidth 'ｘ' (U+FF58) as 'x'. A look-alike must be
+    # refused, not silently turned into another (declared) name.
+    tree = ast.parse("\uff58 + 1", mode="eval")
+    assert isinstance(tree.body, ast.BinOp) and tree.body.left.id == "x"  # type: ignore
+    for text in ("\uff58 + 1", "\u0445 + 1", "x\u2081", "\u212a*x"):  # fullwidth, Cyrillic,
+        with pytest.raises(ExpressionError, match="non-ASCII"):  # subscript, Kelvin sign
+            parse_expression(text, NS)
+
+
+def test_non_ascii_never_reaches_ast_parse(monkeypatch: pytest.MonkeyPatch) -> None:
+    def forbidden(*args: object, **kwargs: object) -> None:
+        raise AssertionError("ast.parse was called on non-ASCII text")
+
+    monkeypatch.setattr(parse.ast, "parse", forbidden)
+    with pytest.raises(ExpressionError, match="U\\+FF58"):
+        parse_expression("\uff58", NS)
+
+
+def test_lookalike_in_a_spec_is_refused_through_the_cli(run_cli, tmp_path: Path) -> None:
+    data = _refused(run_cli, _spec(tmp_path, "-\u0445" + "1 + u"))
+    assert data["field"] == "plant.dynamics.x2" and data["line"] == 8
+    assert "U+0445" in data["message"]
+
+
+@pytest.mark.parametrize("text", [
+    "x.__class__", "__import__('os')", "(lambda: 1)()", "x[0]", "x if y else 1", "x and y",
+    "x < y", "x % 2", "x // 2", "x @ y", "x ^ y", "~x", "not x", "'abc'", "b'x'", "f'{x}'",
+    "1j", "[x]", "(x, y)", "{x: 1}", "{x}", "[i for i in x]", "x := 1", "*x", "...", "None",
+    "True", "open('f')", "eval('1')", "getattr(x, 'y')", "sin(x=1)", "__builtins__",
+])
+def test_only_whitelisted_nodes(text: str) -> None:
+    with pytest.raises(ExpressionError):
+        parse_expression(text, NS)
+
+
+@pytest.mark.parametrize("text", [
+    "9**9**9", "2**2**2**2**2**2", "(2**2**2**2**2)**2", "10**10**10", "0.5**(10**200)",
+    "(3/7)**(10**100)", "1.0000001**(10**9)", "exp(exp(exp(10)))", "exp(1000)",
+    "1e300*1e300", "1/1e-300/1e-300", "1e-200*1e-200", "1e999", "1e-400",
+    "9" * 400, "x**(10**100)", "x**65", "(x+1)**1000",
+])
+def test_huge_numeric_subexpressions_are_refused_at_once(text: str) -> None:
+    start = time.perf_counter()
+    with pytest.raises(ExpressionError):
+        parse_expression(text, NS)
+    assert time.perf_counter() - start < 0.2  # refused, not computed (which takes hours)
+
+
+@pytest.mark.parametrize(("text", "value"), [
+    ("2**10", sp.Integer(1024)), ("2**2**2**2", sp.Integer(65536)), ("1.5e3*x", 1500 * x),
+    ("1e300/1e299", sp.Integer(10)), ("(-1)**(10**200)", sp.Integer(1)), ("1**(10**300)", 1),
+    ("2**0.5", sp.sqrt(2)), ("x**64", x**64), ("0**0", 1), ("1_000", 1000),
+])
+def test_numeric_folding_keeps_exact_values(text: str, value: sp.Expr) -> None:
+    assert sp.simplify(parse_expression(text, NS) - value) == 0
+
+
+def test_length_and_nesting_caps() -> None:
+    with pytest.raises(ExpressionError, match="longer than the limit"):
+        parse_expression("x" + "+x" * parse.MAX_LENGTH, NS)
+    for text in ("(" * 61 + "x" + ")" * 61, "-" * 100 + "x", "x" + "**x" * 100,
+                 "sin(" * 61 + "x" + ")" * 61, "[" * 100 + "x" + "]" * 100):
+        with pytest.raises(ExpressionError, match="deeper than"):
+            parse_expression(text, NS)
+    assert parse_expression("(" * 59 + "x" + ")" * 59, NS) == x
+
+
+def test_a_long_flat_sum_is_not_deep_and_is_linear_time() -> None:
+    # 999 terms: a left-leaning AST of depth 999, built iteratively (no RecursionError).
+    start = time.perf_counter()
+    assert parse_expression("+".join(["x"] * 999), NS) == 999 * x
+    assert parse_expression("1" + "+1" * 999, NS) == 1000
+    assert time.perf_counter() - start < 0.5
+
+
+def test_inlined_user_functions_are_size_capped_before_they_are_built() -> None:
+    s = sp.Symbol("s", real=True)
+    functions: dict[str, UserFunction] = {}
+    previous = None
+    for i in range(4):
+        body = "sin(s) + cos(s)" if previous is None else \
+            f"{previous}({previous}(s) + 1) + {previous}(2*s)"
+        functions[f"f{i}"] = UserFunction(f"f{i}", (s,), parse_expression(
+            body, Namespace({"s": s}, dict(functions))))
+        previous = f"f{i}"
+    start = time.perf_counter()
+    with pytest.raises(ExpressionError, match="expands to"):
+        parse_expression("f3(f3(s) + 1) + f3(2*s)", Namespace({"s": s}, functions))
+    assert time.perf_counter() - start < 0.5
+
+
+@pytest.mark.parametrize(("text", "words"), [
+    ("sin(x, y)", "'sin' takes 1 argument(s), got 2"), ("sin()", "takes 1 argument(s), got 0"),
+    ("min(x)", "at least 2"), ("diff(x)", "diff takes"), ("diff(x, 1)", "variable name"),
+    ("diff(x, x, 9)", "from 1 to 8"), ("f(x)", "'f' takes 2 argument(s), got 1"),
+    ("sin", "is a function"), ("f", "is a function"),
+])
+def test_arity_is_checked(text: str, words: str) -> None:
+    a, b = sp.symbols("a b", real=True)
+    ns = Namespace({"x": x, "y": y}, {"f": UserFunction("f", (a, b), a * b)})
+    with pytest.raises(ExpressionError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        parse_expression(text, ns)
+
+
+@pytest.mark.parametrize(("params", "name"), [
+    ("{sin: 1.0}", "sin"), ("{tanh: 1.0}", "tanh"), ("{diff: 1.0}", "diff"),
+    ("{lambda: 1.0}", "lambda"), ("{import: 1.0}", "import"), ("{None: 1.0}", "None"),
+    ("{match: 1.0}", "match"), ("{t: 1.0}", "t"), ("{pi: 1.0}", "pi"), ("{r: 1.0}", "r"),
+])
+def test_names_that_shadow_functions_or_keywords_are_refused(run_cli, tmp_path: Path,
+                                                             params: str, name: str) -> None:
+    data = _refused(run_cli, _spec(tmp_path, params=params))
+    assert data["field"] == f"plant.parameters.{name}" and data["line"] == 7
+    assert "reserved" in data["message"]
+
+
+def test_state_named_like_a_function_is_refused(run_cli, tmp_path: Path) -> None:
+    path = _spec(tmp_path)
+    path.write_text(path.read_text().replace("x1", "exp"))
+    data = _refused(run_cli, path)
+    assert data["field"] == "plant.states.exp" and "reserved" in data["message"]
+
+
+def test_a_good_expression_still_builds(run_cli, tmp_path: Path) -> None:
+    path = _spec(tmp_path, "-x1 - 2*x2 + sat(x1)**3 + 1.5e-3*tanh(x2) + u")
+    code, _, err = run_cli("validate", str(path))
+    assert code == 0, err
