@@ -166,6 +166,7 @@ def test_y_sin_y_is_not_incrementally_stable(run_cli, tmp_path) -> None:
     ("sin(y)/y", "removable"),
     ("sqrt(y)", "not defined"),
     ("log(y)", "not defined"),
+    ("tan(y)", "not defined"),
 ])
 def test_singular_or_nan_maps_are_inconclusive_with_the_reason(run_cli, tmp_path, F: str,
                                                                words: str) -> None:
@@ -246,3 +247,16 @@ def test_incremental_runs_inside_check_with_expectations(run_cli, tmp_path) -> N
     data = json.loads(out)
     assert [e["met"] for e in data["expectations"]] == [True]
     assert code == 0
+
+
+def test_overflow_of_exp_is_growth_not_a_domain_problem(run_cli, tmp_path) -> None:
+    # exp(y + δ) − exp(y) = (e^δ − 1) e^y: not incrementally stable; the values overflow
+    # beyond y ≈ 709, so the growth is fitted on the radii that stayed finite.
+    _, r = analyse(run_cli, write_l_spec(tmp_path, "exp(y)"), *RADII)
+    F = r["F"]
+    assert F["verdict"] == "falsified"
+    assert "overflows" in F["summary"]
+    R, d = F["metrics"]["R_max"], F["metrics"]["delta"]
+    assert R == 100.0  # the last radius below the overflow at 709
+    assert F["metrics"]["omega_R_max"] == pytest.approx((math.exp(d) - 1) * math.exp(R),
+                                                        rel=1e-9)

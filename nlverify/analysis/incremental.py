@@ -52,15 +52,25 @@ class GrowthTable:
     evaluations: int
     non_finite: int
     non_finite_example: tuple[float, ...] | None
+    nan: int = 0  # non-finite values that are NaN (outside a domain), not overflow
+    non_finite_cells: np.ndarray | None = None  # (n_delta, n_radius) counts
 
     def exponent(self, i: int) -> float:
         """Growth exponent p of ω(δ_i, ·): log-log slope over the large-R part."""
         return growth_exponent(self.radii, self.omega[i])
 
+    def finite_radii(self) -> int:
+        """How many of the smallest radii had only finite evaluations, for every δ."""
+        if self.non_finite_cells is None:
+            return len(self.radii) if not self.non_finite else 0
+        clean = (self.non_finite_cells == 0).all(axis=0)
+        return int(np.argmin(clean)) if not clean.all() else len(self.radii)
+
     def to_json(self) -> dict[str, Any]:
         return {
             "radii": list(self.radii), "deltas": list(self.deltas),
-            "omega": [[float(w) for w in row] for row in self.omega],
+            "omega": [[float(w) if np.isfinite(w) else None for w in row]
+                      for row in self.omega],
             "exponents": [self.exponent(i) for i in range(len(self.deltas))],
             "evaluations": self.evaluations, "non_finite": self.non_finite,
         }
@@ -80,8 +90,7 @@ def growth_exponent(radii: Sequence[float], omega: Sequence[float]) -> float:
     r, w = r[-k:], w[-k:]
     if len(r) < 2 or np.all(w <= 1e-300):
         return 0.0
-    floor = max(float(np.max(w)) * 1e-15, 1e-300)
-    slope = np.polyfit(np.log(r), np.log(np.maximum(w, floor)), 1)[0]
+    slope = np.polyfit(np.log(r), np.log(np.maximum(w, 1e-300)), 1)[0]
     return float(slope)
 
 
@@ -90,8 +99,18 @@ def difference_function(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr]
     """Compile (u, v) ↦ H(u + v) − H(u), simplified so that it does not cancel at large u."""
     vs = [sp.Symbol(f"_v{i}", real=True) for i in range(len(inputs))]
     shift = dict(zip(inputs, [u + v for u, v in zip(inputs, vs, strict=True)], strict=True))
-    diffs = [o.xreplace(shift) - o for o in outputs]
-    return compile_vector(diffs, [*inputs, *vs])
+    diffs = [_expanded(o.xreplace(shift) - o) for o in outputs]
+    return compile_vector(diffs, [*inputs, *vs], simplify=False)
+
+
+def _expanded(expr: sp.Expr) -> sp.Expr:
+    """Polynomial cancellation made exact, without exp(a + b) -> exp(a)·exp(b), which would
+    turn 0·∞ into NaN at large |u|; kept as written when expanding blows the size up."""
+    try:
+        expanded = sp.expand(expr, power_exp=False, power_base=False, log=False)
+    except (ValueError, TypeError, RecursionError):
+        return expr
+    return expanded if sp.count_ops(expanded) <= 3 * sp.count_ops(expr) + 8 else expr
 
 
 class _Evaluator:
@@ -103,6 +122,7 @@ class _Evaluator:
         self.n = len(inputs)
         self.evaluations = 0
         self.non_finite = 0
+        self.nan = 0
         self.example: tuple[float, ...] | None = None
 
     def __call__(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -114,6 +134,10 @@ class _Evaluator:
         self.evaluations += len(u)
         if bad.any():
             self.non_finite += int(bad.sum())
+            # NaN in a value means outside a domain; inf − inf in the difference is overflow
+            shifted = self.value(*(u[bad] + v[bad]).T)
+            self.nan += int((np.isnan(h[:, bad]).any(axis=0)
+                             | np.isnan(shifted).any(axis=0)).sum())
             if self.example is None:
                 k = int(np.argmax(bad))
                 point = u[k] if not np.isfinite(h[:, k]).all() else u[k] + v[k]
@@ -150,19 +174,22 @@ def _refine(evaluate: _Evaluator, u0: np.ndarray, v0: np.ndarray, radius: float,
     steps = np.vstack([np.zeros(2 * n), h * np.eye(2 * n), -h * np.eye(2 * n)])
 
     def negative(z: np.ndarray) -> tuple[float, np.ndarray]:
+        if not np.all(np.isfinite(z)):
+            return 0.0, np.zeros(2 * n)
         points = np.clip(z + steps, -1.0, 1.0) * scale
         values = evaluate(points[:, :n], points[:, n:])
         if not np.all(np.isfinite(values)):
             return 0.0, np.zeros(2 * n)
         width = (np.clip(z + h, -1, 1) - np.clip(z - h, -1, 1))
-        grad = (values[1:2 * n + 1] - values[2 * n + 1:]) / np.where(width > 0, width, 1.0)
-        return -float(values[0]), -grad
+        with np.errstate(over="ignore", invalid="ignore"):
+            grad = (values[1:2 * n + 1] - values[2 * n + 1:]) / np.where(width > 0, width, 1.0)
+        return -float(values[0]), -np.where(np.isfinite(grad), grad, 0.0)
 
     z0 = np.concatenate([u0 / radius, v0 / delta])
     result = scipy.optimize.minimize(negative, z0, jac=True, method="TNC",
                                      bounds=[(-1.0, 1.0)] * (2 * n),
                                      options={"maxfun": 60})
-    z = np.clip(result.x, -1.0, 1.0) * scale
+    z = np.clip(result.x if np.all(np.isfinite(result.x)) else z0, -1.0, 1.0) * scale
     u, v = z[:n], z[n:]
     return float(evaluate(u[None, :], v[None, :])[0]), u, v
 
@@ -185,6 +212,7 @@ def estimate_growth(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
     omega = np.zeros((len(deltas), len(radii)))
     wu = np.zeros((len(deltas), len(radii), n))
     wv = np.zeros((len(deltas), len(radii), n))
+    cells = np.zeros((len(deltas), len(radii)), dtype=int)
     rng = np.random.default_rng(np.random.SeedSequence([plan.seed, 0x1AC]))
     total = len(deltas) * len(radii)
     for i, delta in enumerate(deltas):
@@ -192,6 +220,7 @@ def estimate_growth(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
         best = (-np.inf, np.zeros(n), np.zeros(n))
         for j, radius in enumerate(radii):
             progress(f"omega(delta={delta:g}, R={radius:g})", (i * len(radii) + j) / total)
+            before = evaluate.non_finite
             u, v = _candidates(rng, n, plan.samples, radius, delta, carried)
             values = evaluate(u, v)
             order = np.argsort(values)[::-1][:plan.refine]
@@ -204,7 +233,8 @@ def estimate_growth(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
                 if value > best[0]:
                     best = (value, ru, rv)
             omega[i, j], wu[i, j], wv[i, j] = best
+            cells[i, j] = evaluate.non_finite - before
             carried = np.vstack([u[order], best[1][None, :]])
     progress("omega done", 1.0)
     return GrowthTable(radii, deltas, omega, wu, wv, evaluate.evaluations, evaluate.non_finite,
-                       evaluate.example)
+                       evaluate.example, evaluate.nan, cells)

@@ -15,6 +15,7 @@ from nlverify.analysis.incremental import (
     Progress,
     SamplingPlan,
     estimate_growth,
+    growth_exponent,
     no_progress,
 )
 from nlverify.analysis.symbolic_bounds import Bound, SymbolicAnalysis, analyse_symbolic
@@ -103,6 +104,10 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
     def result(verdict: Verdict, summary: str) -> CheckResult:
         return CheckResult(CHECK, target, verdict, summary, metrics, evidence)
 
+    if table.non_finite and not table.nan and not symbolic.singularities:
+        overflow = _overflow(target, names, table, metrics, evidence)
+        if overflow is not None:
+            return overflow
     if symbolic.singularities or table.non_finite:
         if symbolic.singularities:
             reason = symbolic.singularities[0]
@@ -155,9 +160,38 @@ def _fmt_names(inputs: Sequence[sp.Symbol]) -> str:
 
 
 def _phi_text(cert: Bound) -> str:
+    if cert.lipschitz == 0 or cert.spread == 0:
+        return "0"
     terms = []
     if math.isfinite(cert.lipschitz):
         terms.append(f"{cert.lipschitz:.4g}·δ")
     if math.isfinite(cert.spread):
         terms.append(f"{cert.spread:.4g}")
     return terms[0] if len(terms) == 1 else f"min({', '.join(terms)})"
+
+
+def _overflow(target: str, names: str, table: GrowthTable, metrics: dict[str, float],
+              evidence: dict[str, Any]) -> CheckResult | None:
+    """``falsified`` when values overflow (no NaN, no singularity) at large R while ω
+    grows over the radii that stayed finite; None when that growth is not clear."""
+    k = table.finite_radii()
+    if k < 3:
+        return None
+    exponents = [growth_exponent(table.radii[:k], row[:k]) for row in table.omega]
+    p = max(exponents)
+    if p <= P_GROWS:
+        return None
+    i = int(np.argmax(exponents))
+    metrics.update({"p": p, "R_max": table.radii[k - 1], "delta": table.deltas[i],
+                    "omega_R_max": float(table.omega[i, k - 1])})
+    witness = {"u": table.witness_u[i, k - 1].tolist(), "v": table.witness_v[i, k - 1].tolist(),
+               "delta": table.deltas[i], "R": table.radii[k - 1],
+               "omega": float(table.omega[i, k - 1])}
+    evidence["witness"] = witness
+    where = _fmt(table.non_finite_example or ())
+    return CheckResult(CHECK, target, Verdict.FALSIFIED,
+                       f"not incrementally stable: ω(δ, R) grows like R^{p:.2f} up to R = "
+                       f"{table.radii[k - 1]:g} and {target} overflows beyond (at {names} = "
+                       f"{where}); at R = {witness['R']:g}, {names} = {_fmt(witness['u'])}, "
+                       f"v = {_fmt(witness['v'])} gives ‖Δ{target}‖ = {witness['omega']:.4g}",
+                       metrics, evidence)

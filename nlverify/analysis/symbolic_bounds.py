@@ -249,6 +249,9 @@ def _describe_gap(expr: sp.Expr, y: sp.Symbol, gap: sp.Set) -> str:
         where = str(gap.as_relational(y))
     except (NotImplementedError, TypeError, AttributeError):
         where = f"{y} in {gap}"
+    if len(where) > 60:  # e.g. the poles of tan: an infinite set sympy prints at length
+        return (f"not defined or not continuous on part of the real line (sympy: "
+                f"{where[:60]}…)")
     return f"not defined or not continuous where {where}"
 
 
