@@ -35,6 +35,10 @@ class MonteCarloCheck:
     def run(self, system: System, options: MonteCarloOptions, context: RunContext
             ) -> list[CheckResult]:
         seed = context.seed if options.seed is None else options.seed
+        if options.bisect is not None and system.channel(options.bisect.channel) is None:
+            names = ", ".join(c.name for c in system.channels)
+            raise UsageError(f"montecarlo bisect: no disturbance channel "
+                             f"'{options.bisect.channel}' (channels: {names})")
         results: list[CheckResult] = []
         if options.sweep is None:
             campaign = run_campaign(system, options, seed, context.overrides, context.progress)

@@ -6,7 +6,7 @@ at once and keeps the interval between the largest passing and the smallest fals
 one, until it is shorter than the tolerance. It assumes the falsifying amplitudes form an
 interval [a*, max] (true of the report's examples); the answer is the smallest falsifying
 amplitude found, within ``tolerance`` above a*, up to the resolution of the
-classification (growth or decay rates slower than about ln 2/(E − T) are not resolved).
+classification (growth or decay rates slower than about ln 2/(E/2) are not resolved).
 """
 
 from __future__ import annotations

@@ -25,11 +25,12 @@ from nlverify.verdicts import _finite_or_none
 CRITERION = (
     "escape: |x| reaches the state bound B within T and then grows faster than "
     "exponentially (B to B^1.5 in under a quarter of the time from B^0.5 to B); unbounded: "
-    "reaches B without that, or in a run extended to E = extend*T reaches B or "
-    "1 + sup|x| grows by the growth ratio, unless (constant disturbance) it settles on an "
-    "equilibrium with Hurwitz Jacobian (within equilibrium_tolerance*(1 + |x*|), or halving "
-    "its distance between T and E); growth or decay slower than about ln 2/(E - T) is not "
-    "resolved; tracking: |r(T) - y(T)| or sup|r - y| after the transient over its bound")
+    "reaches B without that, or in runs extended to E/2 and E = extend*T reaches B or "
+    "1 + sup|x| grows by the growth ratio from [0, E/2] to [0, E], unless (constant "
+    "disturbance) it settles on an equilibrium with Hurwitz Jacobian (within "
+    "equilibrium_tolerance*(1 + |x*|) at E, or halving its distance between E/2 and E); "
+    "growth or decay slower than about ln 2/(E/2) is not resolved; tracking: |r(T) - y(T)| "
+    "or sup|r - y| after the transient over its bound")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -39,6 +39,25 @@ class CaseBatch:
     def __len__(self) -> int:
         return len(self.x0)
 
+    def groups(self) -> list[tuple[np.ndarray, DisturbanceBatch]]:
+        """The cases by family, each group as its own compact batch (a merged batch pays
+        for the union of the families' terms, e.g. 32 sines of ``noise`` for every case)."""
+        if not (self.labels and self.sources) or len(set(self.labels)) == 1:
+            return [(np.arange(len(self)), self.batch)]
+        labels = np.array(self.labels)
+        out = []
+        for family in dict.fromkeys(self.labels):
+            rows = np.flatnonzero(labels == family)
+            out.append((rows, from_cases([dict(self.sources[k]) for k in rows])))
+        return out
+
+    def evaluate(self, t: float) -> np.ndarray:
+        """The free disturbance signals of every case at time t, shape (N, m)."""
+        w = np.zeros((len(self), self.batch.n_channels))
+        for rows, batch in self.groups():
+            w[rows] = batch.evaluate(t)
+        return w
+
     def record(self, k: int) -> dict[str, Any]:
         """Case k as JSON-able data (what is stored and replayed)."""
         return {"stage": self.stage, "family": self.family(k), "seed": self.seed,

@@ -8,11 +8,12 @@ B the state bound, T the horizon and E = extend·T:
   from B to B^(3/2) is at most a quarter of the time from B^(1/2) to B (for exponential
   growth the two are equal; for x' = x^2 the second is 10^3 times shorter).
 * **unbounded**: |x| reaches B without that acceleration (exponential growth, rate
-  ln(B^(1/2))/(t(B) − t(B^(1/2)))), or, in a run extended to E, |x| reaches B or the sup
-  norm grows: 1 + sup_[0,E]|x| ≥ growth_ratio·(1 + sup_[0,T]|x|), unless (constant
+  ln(B^(1/2))/(t(B) − t(B^(1/2)))), or, in runs extended to E/2 and E, |x| reaches B or
+  the sup norm keeps growing: 1 + sup_[0,E]|x| ≥ growth_ratio·(1 + sup_[0,E/2]|x|) (linear
+  growth gives a ratio near 2, a bounded trajectory near 1), unless (constant
   disturbances, constant reference) the trajectory settles on an equilibrium x* with a
   Hurwitz Jacobian: within equilibrium_tolerance·(1 + |x*|) of it at E, or at half its
-  distance at T.
+  distance at E/2.
 * **tracking**: bounded, but |r(T) − y(T)| or sup |r − y| (after the transient) exceeds
   its bound.
 
@@ -61,10 +62,10 @@ class Classified:
 
 def constant_signals(cases: CaseBatch, horizon: float) -> np.ndarray:
     """Which cases have a disturbance constant in time (compared at a few instants)."""
-    first = cases.batch.evaluate(0.0)
+    first = cases.evaluate(0.0)
     same = np.ones(len(cases), dtype=bool)
     for t in (0.37 * horizon, horizon, 3.1 * horizon):
-        same &= np.all(cases.batch.evaluate(t) == first, axis=1)
+        same &= np.all(cases.evaluate(t) == first, axis=1)
     return same
 
 
@@ -90,7 +91,7 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
     if alive.size and autonomous:
         const = alive[steady[alive]]
         if const.size:
-            w = cases.batch.evaluate(0.0)[const]
+            w = cases.evaluate(0.0)[const]
             eq = newton_equilibria(loop, horizon, base.final_state[const], w)
             size = 1.0 + np.abs(eq.x).max(axis=1)
             with np.errstate(invalid="ignore"):
@@ -143,17 +144,17 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
               reason: list[str]) -> None:
     o = sim.options
     E = o.extend * base.horizon
-    ext = sim.run(sub, E)
+    half, ext = sim.run(sub, E / 2), sim.run(sub, E)
     loop = sim.system.loop
     settle = np.zeros(len(rows), dtype=bool)
     const = np.flatnonzero(steady[rows] & ~ext.diverged)
     if const.size:
-        w = sub.batch.evaluate(0.0)[const]
+        w = sub.evaluate(0.0)[const]
         eq = newton_equilibria(loop, E, ext.final_state[const], w)
-        settle[const] = settles(eq, base.final_state[rows[const]], ext.final_state[const],
+        settle[const] = settles(eq, half.final_state[const], ext.final_state[const],
                                 o.equilibrium_tolerance)
     for j, k in enumerate(rows):
-        s_t, s_e = base.sup_state[k], ext.sup_state[j]
+        s_t, s_h, s_e = base.sup_state[k], half.sup_state[j], ext.sup_state[j]
         if ext.diverged[j]:
             rate = math.log((1 + ext.threshold) / (1 + s_t)) / max(ext.escape_time[j]
                                                                     - base.horizon, 1e-12)
@@ -162,15 +163,15 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
                          f"{ext.threshold:.0e} at t = {ext.escape_time[j]:.4g}")
         elif settle[j]:
             reason[k] = f"settles on a stable equilibrium by t = {E:g}"
-        elif 1 + s_e >= o.growth_ratio * (1 + s_t):
-            rate = math.log((1 + s_e) / (1 + s_t)) / (E - base.horizon)
+        elif 1 + s_e >= o.growth_ratio * (1 + s_h):
+            rate = math.log((1 + s_e) / (1 + s_h)) / (E / 2)
             kind[k], growth[k] = "unbounded", rate
-            reason[k] = (f"unbounded: sup|x| grows from {s_t:.4g} on [0, {base.horizon:g}] "
-                         f"to {s_e:.4g} on [0, {E:g}] (rate about {rate:.3g}/s), no stable "
+            reason[k] = (f"unbounded: sup|x| grows from {s_h:.4g} on [0, {E / 2:g}] to "
+                         f"{s_e:.4g} on [0, {E:g}] (rate about {rate:.3g}/s), no stable "
                          "equilibrium reached")
         else:
-            reason[k] = f"bounded: sup|x| {s_t:.4g} on [0, {base.horizon:g}], {s_e:.4g} on " \
-                        f"[0, {E:g}]"
+            reason[k] = (f"bounded: sup|x| {s_t:.4g} on [0, {base.horizon:g}], {s_h:.4g} on "
+                         f"[0, {E / 2:g}], {s_e:.4g} on [0, {E:g}]")
 
 
 def _tracking_violation(base: Outcomes, k: int, final: float | None, sup: float | None

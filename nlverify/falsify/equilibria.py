@@ -40,7 +40,10 @@ def _jacobian_fn(loop: ClosedLoop) -> VectorFunction:
     if entry is None or entry[0] is not loop:
         if len(_JACOBIANS) > 64:
             _JACOBIANS.clear()
-        J = sp.Matrix(loop.rhs).jacobian(sp.Matrix(loop.states))
+        # sign() differentiates to DiracDelta: zero almost everywhere, which is what a
+        # Newton step and an eigenvalue test away from the switching surface need
+        J = sp.Matrix(loop.rhs).jacobian(sp.Matrix(loop.states)).replace(
+            sp.DiracDelta, lambda *args: sp.Integer(0))
         entry = (loop, compile_vector(list(J), [T, *loop.states, *loop.w]))
         _JACOBIANS[id(loop)] = entry
     return entry[1]

@@ -50,14 +50,15 @@ class MonteCarloOptions(CheckOptions):
     ``samples`` trajectories split over ``families``; the sensor channel u2 is driven in
     every family unless the spec makes it absent (Fact 12). A trajectory fails when it
     diverges (|x| above ``state_bound``, non-finite, finite escape), grows without bound
-    (equilibrium and growth-rate test on an ``extend``-times longer run) or violates a
+    (equilibrium and growth test on runs ``extend``/2 and ``extend`` times longer) or
+    violates a
     ``tracking`` bound.
     """
 
     samples: int = Field(200, ge=1, le=1_000_000)
     seed: int | None = Field(None, ge=0)
     horizon: float = Field(20.0, gt=0)
-    dt: float | None = Field(0.01, gt=0)  # plant step (sampled loops: ≤ one period)
+    dt: float | None = Field(None, gt=0)  # plant step; default: the engine's
     substeps: int = Field(10, ge=1)
     families: list[Family] = Field(default_factory=lambda: list(DEFAULT_FAMILIES),
                                    min_length=1)
@@ -65,7 +66,7 @@ class MonteCarloOptions(CheckOptions):
     tracking: Tracking | None = None
     transient: float | None = Field(None, ge=0)
     extend: float = Field(5.0, gt=1)
-    growth_ratio: float = Field(2.0, gt=1)
+    growth_ratio: float = Field(1.5, gt=1)
     equilibrium_tolerance: float = Field(0.02, gt=0)
     candidates: int = Field(16, ge=1)
     adversarial: bool = True

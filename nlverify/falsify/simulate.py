@@ -70,16 +70,20 @@ class Simulator:
             empty = np.zeros(0)
             return Outcomes(settings.horizon, settings.divergence_threshold, empty,
                             np.zeros((0, len(self.system.loop.states))), empty, empty, empty)
-        result = simulate_batch(self.system, cases.batch, settings, x0=cases.x0,
-                                engine=self.options.engine)
-        with np.errstate(invalid="ignore"):
-            sup_state = np.max(np.asarray(result.sup_state), axis=1) if np.ndim(
-                result.sup_state) == 2 else np.asarray(result.sup_state)
-        return Outcomes(settings.horizon, settings.divergence_threshold, sup_state,
-                        np.asarray(result.final_state),
-                        np.asarray(result.final_error, dtype=float).reshape(len(cases)),
-                        np.asarray(result.sup_error, dtype=float).reshape(len(cases)),
-                        np.asarray(result.escape_time, dtype=float).reshape(len(cases)))
+        n = len(cases)
+        fields = {"sup_state": np.zeros(n), "final_state": np.zeros((n, len(cases.x0[0]))),
+                  "final_error": np.zeros(n), "sup_error": np.zeros(n),
+                  "escape_time": np.zeros(n)}
+        # A merged batch pays for the union of its families' terms (32 sines of the noise
+        # family for every case): simulate each family on its own and put the rows back.
+        for rows, batch in cases.groups():
+            result = simulate_batch(self.system, batch, settings, x0=cases.x0[rows],
+                                    engine=self.options.engine)
+            fields["sup_state"][rows] = np.max(result.sup_state, axis=1, initial=0.0)
+            fields["final_state"][rows] = result.final_state
+            for key in ("final_error", "sup_error", "escape_time"):
+                fields[key][rows] = np.asarray(getattr(result, key), dtype=float)
+        return Outcomes(settings.horizon, settings.divergence_threshold, **fields)
 
 
 def margin(out: Outcomes, options: MonteCarloOptions) -> np.ndarray:
