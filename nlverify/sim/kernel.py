@@ -1,21 +1,24 @@
-"""The compiled fast engine: a numba kernel generated from the model.
+"""The compiled fast engine: one generic numba kernel, model functions as pointers.
 
-Each expression group becomes an ``njit`` scalar function (``sympy.lambdify`` with the
-``math`` module and CSE, see :mod:`nlverify.sim.scalar`); one ``njit(nogil=True)``
-loop runs a range of trajectories (threads share the batch), each integrated with fixed-step RK4
-on the shared :class:`~nlverify.sim.stepping.Grid` and folded into the streamed metrics,
-so memory is O(N n) whatever the number of steps. The disturbance families are evaluated
-in the kernel from their common form (:mod:`nlverify.sim.disturbances`).
+Each expression group of the model becomes a numba ``cfunc`` with one C signature,
+``void f(t, x, a, w, p, out)`` (the expressions are ``sympy.lambdify``'d with the
+``math`` module and CSE, see :mod:`nlverify.sim.scalar`, then ``njit``-compiled). The
+integration loop (:func:`_kernel`) does not depend on the model: it takes the five
+functions as first-class function arguments, so it is compiled once and cached on disk
+(``cache=True``); a new model costs only its five small functions (about a second).
 
-The kernel is compiled once per model structure (numba cannot cache generated
-functions on disk, so once per process); :data:`COMPILE_SECONDS` records the cost.
-When numba cannot compile a model, :func:`compiled_runner` returns None and the engine
-falls back to the numpy path.
+The kernel runs a range of trajectories; threads share the batch (it releases the GIL).
+Each trajectory is integrated with fixed-step RK4 on the shared
+:class:`~nlverify.sim.stepping.Grid` and folded into the streamed metrics, so memory is
+O(N n) whatever the number of steps. The disturbance families are evaluated in the
+kernel from their common form (:mod:`nlverify.sim.disturbances`). When numba cannot
+compile a model, :func:`compiled_runner` returns None and the engine uses numpy.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import math
 import os
 import time
@@ -24,7 +27,6 @@ from typing import Any
 
 import numba
 import numpy as np
-import sympy as sp
 from numba.core.errors import NumbaError
 
 from nlverify.sim.disturbances import DisturbanceBatch
@@ -36,7 +38,7 @@ from nlverify.sim.vectorized import Trace
 COMPILE_SECONDS: dict[str, float] = {}
 THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
     os.cpu_count() or 1)
-_KERNELS: dict[str, Callable[..., Any] | None] = {}
+_KERNELS: dict[str, _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
 
 
@@ -62,182 +64,197 @@ def _disturbance(k: int, t: float, offset: np.ndarray, decay: np.ndarray,
         out[j] = value
 
 
-def _jit(group: Group | None, model: SimModel) -> Callable[..., Any]:
-    # An absent or empty group still needs a typed function: it returns (0.0,), unused.
+SIGNATURE = numba.types.void(numba.types.float64, *([numba.types.float64[::1]] * 5))
+
+
+def _cfunc(group: Group | None, model: SimModel) -> Any:
+    """The group as a cfunc ``f(t, x, a, w, p, out)``; absent groups write nothing."""
     if group is None or not group.exprs:
-        group = Group((sp.Float(0.0),), group.x if group else (), group.a if group else ())
-    return numba.njit(scalar_function(group, model))  # type: ignore[no-any-return]
+        def nothing(t: float, x: np.ndarray, a: np.ndarray, w: np.ndarray, p: np.ndarray,
+                    out: np.ndarray) -> None:  # pragma: no cover - compiled
+            return None
+
+        return numba.cfunc(SIGNATURE)(nothing)
+    inner = numba.njit(scalar_function(group, model))
+    count = len(group.exprs)
+
+    def write(t: float, x: np.ndarray, a: np.ndarray, w: np.ndarray, p: np.ndarray,
+              out: np.ndarray) -> None:  # pragma: no cover - compiled
+        r = inner(t, x, a, w, p)
+        for i in range(count):
+            out[i] = r[i]
+
+    return numba.cfunc(SIGNATURE)(write)
 
 
-def _build(model: SimModel) -> Callable[..., Any]:
-    """Generate the kernel of one model: trajectories lo..hi-1 of the batch."""
-    rhs = _jit(model.rhs, model)
-    sig = _jit(model.signals, model)
-    measure = _jit(model.measure, model)
-    c_rhs = _jit(model.control_rhs, model)
-    c_out = _jit(model.control_out, model)
-    sampled = model.mode == "sampled"
-    n_y, n_u = model.n_y, model.n_u
-    n_sig = len(model.signals.exprs)
-    n_fast, n_ctrl = len(model.fast_index), len(model.control_index)
-    n_held = len(model.rhs.a)
-    n_meas = len(model.measure.exprs) if model.measure is not None else 0
-    n_w = len(model.w)
-    step_code = _STEP_CODE[model.step]
-    period = model.period
-    fast_index = model.fast_index.copy()
-    ctrl_index = model.control_index.copy()
-    disturbance = _disturbance
-    fold = _fold
-    keep = _record
-    # RK4 as a loop over its stages (one call site per function keeps compile time low).
+@dataclasses.dataclass(frozen=True)
+class _Compiled:
+    """A model's functions and the layout the kernel needs."""
+
+    functions: tuple[Any, ...]  # rhs, signals, measure, control_rhs, control_out
+    layout: np.ndarray          # int64 [sampled, step code, n_y, n_u, n_sig, n_held, n_meas]
+    fast_index: np.ndarray
+    ctrl_index: np.ndarray
+
+
+def _compile(model: SimModel) -> _Compiled:
+    groups = (model.rhs, model.signals, model.measure, model.control_rhs, model.control_out)
+    functions = tuple(_cfunc(g, model) for g in groups)
+    layout = np.array([model.mode == "sampled", _STEP_CODE[model.step], model.n_y,
+                       model.n_u, len(model.signals.exprs), len(model.rhs.a),
+                       len(model.measure.exprs) if model.measure is not None else 0],
+                      dtype=np.int64)
+    return _Compiled(functions, layout, model.fast_index.astype(np.int64),
+                     model.control_index.astype(np.int64))
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np.ndarray,
+            period: float, fast_index: np.ndarray, ctrl_index: np.ndarray, lo: int, hi: int,
+            x0: np.ndarray, P: np.ndarray, offset: np.ndarray, decay: np.ndarray,
+            rate: np.ndarray, amplitude: np.ndarray, frequency: np.ndarray,
+            phase: np.ndarray, levels: np.ndarray, hold: np.ndarray, h: float, samples: int,
+            substeps: int, transient: float, threshold: float, sup_state: np.ndarray,
+            sup_y: np.ndarray, sup_u: np.ndarray, sup_error: np.ndarray,
+            final_error: np.ndarray, final_state: np.ndarray, escape: np.ndarray,
+            trace: np.ndarray, stride: int) -> None:  # pragma: no cover - compiled
+    """Integrate trajectories lo..hi-1, folding each into its metrics (and trace)."""
+    sampled = layout[0] == 1
+    step_code, n_y, n_u, n_sig = layout[1], layout[2], layout[3], layout[4]
+    n_held, n_meas = layout[5], layout[6]
+    n_fast, n_ctrl, n_w = fast_index.shape[0], ctrl_index.shape[0], offset.shape[1]
+    recording = trace.shape[0] > 0
+    # RK4 as a loop over its stages.
     node = np.array([0.0, 0.5, 0.5, 1.0])
     weight = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
-
-    @numba.njit(nogil=True)
-    def kernel(lo: int, hi: int, x0: np.ndarray, P: np.ndarray, offset: np.ndarray,
-               decay: np.ndarray, rate: np.ndarray, amplitude: np.ndarray,
-               frequency: np.ndarray, phase: np.ndarray, levels: np.ndarray, hold: np.ndarray,
-               h: float, samples: int, substeps: int, transient: float, threshold: float,
-               sup_state: np.ndarray, sup_y: np.ndarray, sup_u: np.ndarray,
-               sup_error: np.ndarray, final_error: np.ndarray, final_state: np.ndarray,
-               escape: np.ndarray, trace: np.ndarray, stride: int
-               ) -> None:  # pragma: no cover - compiled
-        recording = trace.shape[0] > 0
-        for k in range(lo, hi):
-            p = P[k]
-            xs = np.empty(n_fast)
-            for i in range(n_fast):
-                xs[i] = x0[k, fast_index[i]]
-            xc = np.empty(n_ctrl)
-            for i in range(n_ctrl):
-                xc[i] = x0[k, ctrl_index[i]]
-            xc_next = xc.copy()
-            held = np.zeros(n_held)
-            yh = np.zeros(n_meas)
-            w0 = np.zeros(n_w)  # w at t, t + h/2 and t + h
-            wm = np.zeros(n_w)
-            w1 = np.zeros(n_w)
-            acc = np.empty(n_fast)
-            xt = np.empty(n_fast)
-            c_acc = np.empty(n_ctrl)
-            ct = np.empty(n_ctrl)
-            s = np.empty(n_sig)
-            sx = np.zeros(n_fast)
-            sc = np.zeros(n_ctrl)
-            sy = np.zeros(n_y)
-            su = np.zeros(n_u)
-            serr = 0.0
-            ferr = np.nan
-            alive = True
-            # A signal without time dependence is evaluated once, not twice a step.
-            varying = amplitude.shape[1] > 0 or levels.shape[1] > 0
-            for i in range(n_w):
-                varying = varying or decay[k, i] != 0.0
-            disturbance(k, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
-                        hold, w1)
-            w0[:] = w1
-            wm[:] = w1
-            for sample in range(samples):
-                t_k = sample * substeps * h
-                if sampled:
-                    r = measure(t_k, xs, held, w1, p)
-                    for i in range(n_meas):
-                        yh[i] = r[i]
-                    r = c_out(t_k, xc, yh, w1, p)
-                    for i in range(n_held):
-                        held[i] = r[i]
-                    # The controller advances one period with ŷ held.
-                    if step_code == 2:
-                        r = c_rhs(t_k, xc, yh, w1, p)
-                        for i in range(n_ctrl):
-                            xc_next[i] = r[i]
-                    elif step_code == 1:
-                        r = c_rhs(t_k, xc, yh, w1, p)
-                        for i in range(n_ctrl):
-                            xc_next[i] = xc[i] + period * r[i]
-                    else:
-                        for i in range(n_ctrl):
-                            ct[i] = xc[i]
-                            c_acc[i] = 0.0
-                        for stage in range(4):
-                            r = c_rhs(t_k + node[stage] * period, ct, yh, w1, p)
-                            for i in range(n_ctrl):
-                                c_acc[i] += weight[stage] * r[i]
-                                if stage < 3:
-                                    ct[i] = xc[i] + node[stage + 1] * period * r[i]
-                        for i in range(n_ctrl):
-                            xc_next[i] = xc[i] + period * c_acc[i]
+    for k in range(lo, hi):
+        p = np.ascontiguousarray(P[k])
+        xs = np.empty(n_fast)
+        for i in range(n_fast):
+            xs[i] = x0[k, fast_index[i]]
+        xc = np.empty(n_ctrl)
+        for i in range(n_ctrl):
+            xc[i] = x0[k, ctrl_index[i]]
+        xc_next = xc.copy()
+        held = np.zeros(n_held)
+        yh = np.zeros(n_meas)
+        w0 = np.zeros(n_w)  # w at t, t + h/2 and t + h
+        wm = np.zeros(n_w)
+        w1 = np.zeros(n_w)
+        acc = np.empty(n_fast)
+        xt = np.empty(n_fast)
+        dx = np.empty(max(n_fast, 1))
+        c_acc = np.empty(n_ctrl)
+        ct = np.empty(n_ctrl)
+        dc = np.empty(max(n_ctrl, 1))
+        s = np.empty(n_sig)
+        sx = np.zeros(n_fast)
+        sc = np.zeros(n_ctrl)
+        sy = np.zeros(n_y)
+        su = np.zeros(n_u)
+        serr = 0.0
+        ferr = np.nan
+        alive = True
+        # A signal without time dependence is evaluated once, not twice a step.
+        varying = amplitude.shape[1] > 0 or levels.shape[1] > 0
+        for i in range(n_w):
+            varying = varying or decay[k, i] != 0.0
+        _disturbance(k, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
+                     hold, w1)
+        w0[:] = w1
+        wm[:] = w1
+        for sample in range(samples):
+            t_k = sample * substeps * h
+            if sampled:
+                measure(t_k, xs, held, w1, p, yh)
+                c_out(t_k, xc, yh, w1, p, held)
+                # The controller advances one period with ŷ held.
+                if step_code == 2:
+                    c_rhs(t_k, xc, yh, w1, p, xc_next)
+                elif step_code == 1:
+                    c_rhs(t_k, xc, yh, w1, p, dc)
                     for i in range(n_ctrl):
-                        if not abs(xc_next[i]) <= threshold:
-                            alive = False
-                    if not alive:
-                        escape[k] = t_k + substeps * h
-                        break
-                for i in range(n_ctrl):
-                    sc[i] = max(sc[i], abs(xc[i]))
-                if sample == 0:
-                    r = sig(0.0, xs, held, w1, p)
-                    for i in range(n_sig):
-                        s[i] = r[i]
-                    serr, ferr = fold(0.0, xs, s, sx, sy, su, serr, transient)
-                    if recording:
-                        keep(trace, k, 0, xs, xc, s, fast_index, ctrl_index)
-                for j in range(substeps):
-                    step = sample * substeps + j
-                    t = step * h
-                    if varying:
-                        w0[:] = w1
-                        disturbance(k, t + h / 2, offset, decay, rate, amplitude, frequency,
-                                    phase, levels, hold, wm)
-                        disturbance(k, t + h, offset, decay, rate, amplitude, frequency,
-                                    phase, levels, hold, w1)
-                    for i in range(n_fast):
-                        xt[i] = xs[i]
-                        acc[i] = 0.0
+                        xc_next[i] = xc[i] + period * dc[i]
+                else:
+                    for i in range(n_ctrl):
+                        ct[i] = xc[i]
+                        c_acc[i] = 0.0
                     for stage in range(4):
-                        r = rhs(t + node[stage] * h, xt, held,
-                                w0 if stage == 0 else (w1 if stage == 3 else wm), p)
-                        for i in range(n_fast):
-                            acc[i] += weight[stage] * r[i]
-                            if stage < 3:
-                                xt[i] = xs[i] + node[stage + 1] * h * r[i]
-                    for i in range(n_fast):
-                        xt[i] = xs[i] + h * acc[i]
-                        if not abs(xt[i]) <= threshold:
-                            alive = False
-                    if not alive:
-                        escape[k] = t + h
-                        break
-                    for i in range(n_fast):
-                        xs[i] = xt[i]
-                    if sampled and j == substeps - 1:
+                        c_rhs(t_k + node[stage] * period, ct, yh, w1, p, dc)
                         for i in range(n_ctrl):
-                            xc[i] = xc_next[i]
-                            sc[i] = max(sc[i], abs(xc[i]))
-                    r = sig(t + h, xs, held, w1, p)
-                    for i in range(n_sig):
-                        s[i] = r[i]
-                    serr, ferr = fold(t + h, xs, s, sx, sy, su, serr, transient)
-                    if recording and (step + 1) % stride == 0:
-                        keep(trace, k, (step + 1) // stride, xs, xc, s, fast_index,
-                             ctrl_index)
+                            c_acc[i] += weight[stage] * dc[i]
+                            if stage < 3:
+                                ct[i] = xc[i] + node[stage + 1] * period * dc[i]
+                    for i in range(n_ctrl):
+                        xc_next[i] = xc[i] + period * c_acc[i]
+                for i in range(n_ctrl):
+                    if not abs(xc_next[i]) <= threshold:
+                        alive = False
                 if not alive:
+                    escape[k] = t_k + substeps * h
                     break
-            for i in range(n_fast):
-                sup_state[k, fast_index[i]] = sx[i]
-                final_state[k, fast_index[i]] = xs[i]
             for i in range(n_ctrl):
-                sup_state[k, ctrl_index[i]] = sc[i]
-                final_state[k, ctrl_index[i]] = xc[i]
-            for i in range(n_y):
-                sup_y[k, i] = sy[i]
-            for i in range(n_u):
-                sup_u[k, i] = su[i]
-            sup_error[k] = serr
-            final_error[k] = ferr
-
-    return kernel  # type: ignore[no-any-return]
+                sc[i] = max(sc[i], abs(xc[i]))
+            if sample == 0:
+                sig(0.0, xs, held, w1, p, s)
+                serr, ferr = _fold(0.0, xs, s, sx, sy, su, serr, transient)
+                if recording:
+                    _record(trace, k, 0, xs, xc, s, fast_index, ctrl_index)
+            for j in range(substeps):
+                step = sample * substeps + j
+                t = step * h
+                if varying:
+                    w0[:] = w1
+                    _disturbance(k, t + h / 2, offset, decay, rate, amplitude, frequency,
+                                 phase, levels, hold, wm)
+                    _disturbance(k, t + h, offset, decay, rate, amplitude, frequency,
+                                 phase, levels, hold, w1)
+                for i in range(n_fast):
+                    xt[i] = xs[i]
+                    acc[i] = 0.0
+                for stage in range(4):
+                    if stage == 0:
+                        rhs(t, xt, held, w0, p, dx)
+                    elif stage == 3:
+                        rhs(t + h, xt, held, w1, p, dx)
+                    else:
+                        rhs(t + h / 2, xt, held, wm, p, dx)
+                    for i in range(n_fast):
+                        acc[i] += weight[stage] * dx[i]
+                        if stage < 3:
+                            xt[i] = xs[i] + node[stage + 1] * h * dx[i]
+                for i in range(n_fast):
+                    xt[i] = xs[i] + h * acc[i]
+                    if not abs(xt[i]) <= threshold:
+                        alive = False
+                if not alive:
+                    escape[k] = t + h
+                    break
+                for i in range(n_fast):
+                    xs[i] = xt[i]
+                if sampled and j == substeps - 1:
+                    for i in range(n_ctrl):
+                        xc[i] = xc_next[i]
+                        sc[i] = max(sc[i], abs(xc[i]))
+                sig(t + h, xs, held, w1, p, s)
+                serr, ferr = _fold(t + h, xs, s, sx, sy, su, serr, transient)
+                if recording and (step + 1) % stride == 0:
+                    _record(trace, k, (step + 1) // stride, xs, xc, s, fast_index,
+                            ctrl_index)
+            if not alive:
+                break
+        for i in range(n_fast):
+            sup_state[k, fast_index[i]] = sx[i]
+            final_state[k, fast_index[i]] = xs[i]
+        for i in range(n_ctrl):
+            sup_state[k, ctrl_index[i]] = sc[i]
+            final_state[k, ctrl_index[i]] = xc[i]
+        for i in range(n_y):
+            sup_y[k, i] = sy[i]
+        for i in range(n_u):
+            sup_u[k, i] = su[i]
+        sup_error[k] = serr
+        final_error[k] = ferr
 
 
 @numba.njit(cache=True, inline="always")
@@ -274,7 +291,7 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
         trace[k, row, n + i] = s[i]
 
 
-def _call(kernel: Callable[..., Any], model: SimModel, disturbance: DisturbanceBatch,
+def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
           x0: np.ndarray, p: np.ndarray, grid: Grid, traces: bool
           ) -> tuple[Metrics, list[Trace] | None]:
     n = len(x0)
@@ -283,6 +300,8 @@ def _call(kernel: Callable[..., Any], model: SimModel, disturbance: DisturbanceB
     n_rows = grid.steps // grid.stride + 1
     cols = model.n_states + len(model.signals.exprs)
     trace = np.full((n, n_rows, cols) if traces else (0, 0, 0), np.nan)
+    head = (*compiled.functions, compiled.layout, float(model.period), compiled.fast_index,
+            compiled.ctrl_index)
     args = (np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(p, dtype=float),
             d["offset"], d["decay"], d["rate"], d["amplitude"], d["frequency"], d["phase"],
             d["levels"], d["hold"], grid.h, grid.samples, grid.substeps, grid.transient,
@@ -293,11 +312,11 @@ def _call(kernel: Callable[..., Any], model: SimModel, disturbance: DisturbanceB
     # thread whose trajectories escape early takes more of them.
     workers = min(THREADS, n)
     if workers <= 1:
-        kernel(0, n, *args)
+        _kernel(*head, 0, n, *args)
     else:
         block = max(1, n // (4 * workers))
         with concurrent.futures.ThreadPoolExecutor(workers) as pool:
-            futures = [pool.submit(kernel, lo, min(n, lo + block), *args)
+            futures = [pool.submit(_kernel, *head, lo, min(n, lo + block), *args)
                        for lo in range(0, n, block)]
             for future in futures:
                 future.result()
@@ -320,30 +339,30 @@ def compiled_runner(model: SimModel) -> Callable[..., tuple[Metrics, list[Trace]
     if key not in _KERNELS:
         started = time.perf_counter()
         try:
-            kernel = _build(model)
-            _warm_up(kernel, model)
+            compiled = _compile(model)
+            _warm_up(compiled, model)
         except (NumbaError, TypeError, ValueError, NameError, AttributeError):
             # numba rejects this model (an unsupported function or type): use numpy.
             _KERNELS[key] = None
         else:
-            _KERNELS[key] = kernel
+            _KERNELS[key] = compiled
         COMPILE_SECONDS[key] = time.perf_counter() - started
-    kernel = _KERNELS[key]
-    if kernel is None:
+    ready = _KERNELS[key]
+    if ready is None:
         return None
 
     def run_chunk(model: SimModel, disturbance: DisturbanceBatch, x0: np.ndarray,
                   p: np.ndarray, grid: Grid, traces: bool = False
                   ) -> tuple[Metrics, list[Trace] | None]:
-        return _call(kernel, model, disturbance, x0, p, grid, traces)
+        return _call(ready, model, disturbance, x0, p, grid, traces)
 
     return run_chunk
 
 
-def _warm_up(kernel: Callable[..., Any], model: SimModel) -> None:
+def _warm_up(compiled: _Compiled, model: SimModel) -> None:
     """Compile now (numba compiles lazily) on a one-step, one-trajectory problem."""
     from nlverify.sim.disturbances import draw
 
     zero = draw("zero", 1, np.zeros(len(model.w)), seed=0)
     grid = Grid(1e-3, 1, 1, 0.0, 1e6, 1)
-    _call(kernel, model, zero, model.x0[None], model.p_nominal[None], grid, True)
+    _call(compiled, model, zero, model.x0[None], model.p_nominal[None], grid, True)
