@@ -133,6 +133,20 @@ def _precheck(text: str) -> None:
 _NONZERO_MANTISSA = re.compile(r"[^eE]*[1-9]")
 
 
+def exact(value: object) -> sp.Rational:
+    """The exact rational a finite number is written as (0.1 -> 1/10).
+
+    Reads the number's shortest repr with ``sp.Rational``; unlike ``sp.nsimplify`` this
+    never passes a string through sympify (whose parser evaluates code).
+    """
+    if isinstance(value, sp.Rational):
+        return value
+    number = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(number):
+        raise ValueError(f"{value!r} is not a finite number")
+    return sp.Rational(repr(number))
+
+
 def _number(value: int | float, literal: str) -> sp.Expr:
     if isinstance(value, float):
         if not math.isfinite(value):

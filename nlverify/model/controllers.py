@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import sympy as sp
 
 from nlverify.errors import ModelError
-from nlverify.expr.parse import Namespace
+from nlverify.expr.parse import Namespace, exact
 from nlverify.model.linearize import Linearization, linearize
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix
 from nlverify.model.system import R, T, AlgebraicMap, Block, LStructure
@@ -217,7 +217,7 @@ def _observer(spec: Observer, lin: Linearization, C: StateSpaceMatrices, plant: 
               ) -> BuiltController:
     (yhat,) = _meas_symbols(("y",))
     n = len(plant.states)
-    L = [sp.nsimplify(v, rational=True) for v in spec.L]
+    L = [exact(v) for v in spec.L]
     (v,) = parts.add_lti(C, [R - yhat], "xc")
     if spec.coordinates == "x":
         est = [sp.Symbol(f"xhat{i + 1}", real=True) for i in range(n)]

@@ -9,6 +9,7 @@ import scipy.signal
 import sympy as sp
 
 from nlverify.errors import ModelError
+from nlverify.expr.parse import exact
 from nlverify.spec.models import LTI, StateSpace, ZerosPolesGain
 
 
@@ -152,4 +153,4 @@ def feedback_poles(plant: StateSpaceMatrices, controller: StateSpaceMatrices) ->
 
 def rational_matrix(a: object) -> sp.Matrix:
     """A numeric matrix with exact rationals, so symbolic cancellation stays exact."""
-    return sp.Matrix(a).applyfunc(lambda v: sp.nsimplify(v, rational=True))
+    return sp.Matrix(a).applyfunc(exact)  # not nsimplify: it sympifies strings
