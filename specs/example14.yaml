@@ -24,4 +24,5 @@ controller:
 disturbances:
   u1: {bound: 1.0}
   u2: {bound: 1.0}
-checks: [structure]
+checks: [structure, incremental]
+expect: {incremental: falsified, "incremental:F": falsified, "incremental:theory": inconclusive}

@@ -40,4 +40,7 @@ controller:
 disturbances:
   u1: {bound: 0.5}
   u2: {bound: [0.1, 0.1, 0.1]}
-checks: [structure]
+checks: [structure, incremental]
+expect: {incremental: falsified, "incremental:F": falsified, "incremental:M": falsified,
+         "incremental:f": proved,
+         "incremental:unimodular(M)": proved}
