@@ -1,5 +1,6 @@
 """Proof, not hope: the whole rejection corpus goes through the CLI under a Python audit
-hook, and no code of the spec is compiled or run, no process started, no socket opened.
+hook, and no code of the spec is compiled or run, no process started, no socket opened;
+the shipped specs are validated under the same hook.
 
 An audit hook cannot be removed, so it is installed in a subprocess. The corpus is run
 once before the hook is installed, so that every module the error paths import is loaded
@@ -26,8 +27,9 @@ from pathlib import Path
 
 from nlverify.cli import main
 
-corpus, db, out = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+corpus, db, out, shipped = Path(sys.argv[1]), sys.argv[2], sys.argv[3], Path(sys.argv[4])
 files = sorted(corpus.glob("*.yaml"))
+good = sorted(shipped.glob("*.yaml"))
 
 
 def run(*args):
@@ -39,8 +41,10 @@ def run(*args):
 
 
 def run_corpus():
-    return {f.name: [run("validate", str(f)), run("check", str(f), "--db", db, "--json")]
-            for f in files}
+    codes = {f.name: [run("validate", str(f)), run("check", str(f), "--db", db, "--json")]
+             for f in files}
+    codes.update({"good:" + f.name: [run("validate", str(f))] for f in good})
+    return codes
 
 
 run_corpus()  # warm: imports everything the error paths need, before the hook
@@ -73,13 +77,17 @@ def test_the_rejection_corpus_runs_no_code_under_an_audit_hook(tmp_path: Path) -
     env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "200"}
     env.pop("NLVERIFY_DEBUG", None)
     proc = subprocess.run(
-        [sys.executable, "-c", SCRIPT, str(CORPUS), str(db), str(out)],
+        [sys.executable, "-c", SCRIPT, str(CORPUS), str(db), str(out), str(ROOT / "specs")],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(out.read_text())
     codes = report["codes"]
-    assert len(codes) == len(list(CORPUS.glob("*.yaml"))) >= 70
-    assert all(c == [2, 2] for c in codes.values()), codes
+    bad = {k: v for k, v in codes.items() if not k.startswith("good:")}
+    good = {k: v for k, v in codes.items() if k.startswith("good:")}
+    assert len(bad) == len(list(CORPUS.glob("*.yaml"))) >= 70
+    assert all(c == [2, 2] for c in bad.values()), bad
+    # The shipped specs load under the same hook (validate builds the system too).
+    assert good and all(c == [0] for c in good.values()), good
     assert not db.exists()
     events = [tuple(e) for e in report["events"]]
     others = [e for e in events if e[0] != "compile"]
