@@ -13,8 +13,9 @@ description: >
   with tanh(x1) replaced by c x1 its characteristic polynomial
   s^3 + (12 - c) s^2 + (48 - 12 c) s + 64 - 48 c is Hurwitz for every slope c in [0, 1].
 # expected (DESIGN.md §3):
-#   incremental: falsified for F (growth of f''(x1) x2^2), proved/no_counterexample for
-#                M (unimodular) -- f = tanh itself is incrementally stable
+#   incremental: falsified for F (grows like f''(x1) x2^2); M = Phi is unimodular (the
+#                report's claim) but not incrementally stable either (f'(x1) x2 term);
+#                f = tanh itself is incrementally stable (proved)
 #   montecarlo:  no_counterexample (the linear controller in x coordinates is stable)
 plant:
   class: L
