@@ -329,7 +329,7 @@ def _channels(ctx: SpecContext, spec: object, u: tuple[sp.Symbol, ...],
         if dim != 1:
             raise ctx.fail("a generated disturbance must be a single channel", path)
         ns = base.with_names({name: syms[0], "t": T})
-        dyn = ctx.expr(entry.dynamics, (*path, "dynamics"), ns)  # type: ignore[arg-type]
+        dyn = ctx.expr(entry.dynamics, (*path, "dynamics"), ns)
         channels.append(Channel(name, role, syms, (), (dyn,),  # type: ignore[arg-type]
                                 float(entry.initial_bound or 0.0)))
     return channels

@@ -16,7 +16,7 @@ from nlverify.errors import ModelError
 from nlverify.expr.parse import Namespace, exact
 from nlverify.model.linearize import Linearization, linearize
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix
-from nlverify.model.system import R, T, AlgebraicMap, Block, LStructure
+from nlverify.model.system import AlgebraicMap, Block, LStructure, R, T
 from nlverify.spec.models import (
     LTI,
     Controller,
