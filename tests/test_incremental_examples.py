@@ -179,3 +179,14 @@ def test_progress_reports_fractions_in_order() -> None:
                            RunContext(progress=lambda m, f: seen.append(f)))
     assert seen and all(0.0 <= f <= 1.0 for f in seen)
     assert seen == sorted(seen) and seen[-1] == 1.0
+
+
+def test_dynamic_controller_with_finite_escape_is_not_stable(run_cli, tmp_path) -> None:
+    # xc' = xc² + y: a constant input y = 1 gives xc = tan(t), which escapes at t = π/2
+    spec = write_l_spec(tmp_path, "y**2", controller=(
+        'ode: {states: {xc: 0}, dynamics: {xc: "xc**2 + y"}, output: "xc"}'))
+    code, r = analyse(run_cli, spec, "--map", "controller", *RADII)
+    c = r["controller"]
+    assert c["verdict"] == "falsified"
+    assert "diverges under the bounded input" in c["summary"]
+    assert code == 1

@@ -55,7 +55,8 @@ class DynamicTable:
         """Largest ratio ω(horizon) / ω(horizon / 2) over the table (1 when flat)."""
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(self.omega_half > 1e-12, self.omega / self.omega_half, 1.0)
-        return float(np.nanmax(ratio))
+        finite = ratio[np.isfinite(ratio)]
+        return float(finite.max()) if finite.size else 1.0
 
     def to_json(self) -> dict[str, Any]:
         return {"radii": list(self.radii), "deltas": list(self.deltas),

@@ -22,6 +22,7 @@ import sympy as sp
 from nlverify.expr.functions import KNOWN_FUNCTIONS, KnownFunction
 
 INF = math.inf
+_DOMAIN_LIMIT = 120  # count_ops above which sympy's continuous_domain is too slow to ask
 
 
 @dataclasses.dataclass(frozen=True)
@@ -198,7 +199,7 @@ def increment_bound(expr: sp.Expr, inputs: Sequence[sp.Symbol]) -> Bound:
     >>> increment_bound(sp.Min(sp.Max(y, -1), 1), [y]).phi(5.0)
     2.0
     """
-    return _bound(sp.sympify(expr), frozenset(inputs))
+    return _bound(expr, frozenset(inputs))
 
 
 def polynomial_degree(expr: sp.Expr, inputs: Sequence[sp.Symbol]) -> int | None:
@@ -211,23 +212,26 @@ def polynomial_degree(expr: sp.Expr, inputs: Sequence[sp.Symbol]) -> int | None:
 def singularities(expr: sp.Expr, inputs: Sequence[sp.Symbol]) -> list[str]:
     """Where ``expr`` is not defined or not continuous on the reals, in words."""
     found: list[str] = []
-    if len(inputs) == 1:
+    if len(inputs) == 1 and sp.count_ops(expr) <= _DOMAIN_LIMIT:
         (y,) = inputs
         try:
             domain = sp.calculus.util.continuous_domain(expr, y, sp.S.Reals)
-        except (NotImplementedError, TypeError, ValueError):
+        except Exception:  # noqa: BLE001 - sympy's set solvers raise many kinds; fall back
             domain = None
-        if domain is not None and domain != sp.S.Reals:
-            found.append(_describe_gap(expr, y, sp.S.Reals - domain))
-        return found
+        if domain is not None:
+            if domain != sp.S.Reals:
+                found.append(_describe_gap(expr, y, sp.S.Reals - domain))
+            return found
     for node in sp.preorder_traversal(expr):
         if isinstance(node, sp.Pow) and node.exp.is_negative and node.base.has(*inputs):
             if node.base.is_positive or node.base.is_negative:
                 continue  # a denominator of constant sign never vanishes
             found.append(f"it divides by {node.base}, which may vanish")
-        elif isinstance(node, sp.Pow) and not node.exp.is_integer and node.base.has(*inputs):
+        elif (isinstance(node, sp.Pow) and not node.exp.is_integer
+              and node.base.has(*inputs) and not node.base.is_nonnegative):
             found.append(f"{node} is not real where {node.base} < 0")
-        elif isinstance(node, sp.log) and node.args[0].has(*inputs):
+        elif (isinstance(node, sp.log) and node.args[0].has(*inputs)
+              and not node.args[0].is_positive):
             found.append(f"{node} is not defined where {node.args[0]} <= 0")
     return found
 
@@ -241,7 +245,7 @@ def _describe_gap(expr: sp.Expr, y: sp.Symbol, gap: sp.Set) -> str:
                 left, right = sp.limit(expr, y, p, "-"), sp.limit(expr, y, p, "+")
                 if left == right and left.is_finite:
                     note += f" (a removable singularity: the limit there is {left})"
-            except (NotImplementedError, ValueError, TypeError):
+            except Exception:  # noqa: BLE001, S110 - no limit: the point is just singular
                 pass
             notes.append(note)
         return f"not defined at {', '.join(notes)}"

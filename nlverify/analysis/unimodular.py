@@ -19,7 +19,7 @@ from nlverify.model.system import AlgebraicMap
 from nlverify.verdicts import CheckResult, Verdict
 
 TARGET = "unimodular(M)"
-_SIMPLIFY_LIMIT = 400  # count_ops above which simplify() is not attempted (too slow)
+_SIMPLIFY_LIMIT = 150  # count_ops above which simplify() is not attempted (too slow)
 
 
 def _is_identity(composed: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> bool:
