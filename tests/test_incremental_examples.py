@@ -190,3 +190,35 @@ def test_dynamic_controller_with_finite_escape_is_not_stable(run_cli, tmp_path) 
     assert c["verdict"] == "falsified"
     assert "diverges under the bounded input" in c["summary"]
     assert code == 1
+
+
+def test_dynamic_witness_replays_with_an_independent_solver(run_cli, tmp_path) -> None:
+    # The stored pair (u, u + v) for C = 1/(s + 1), re-simulated with scipy's solve_ivp.
+    from scipy.integrate import solve_ivp
+
+    spec = write_l_spec(tmp_path, "y**2", controller="tf: {num: [1], den: [1, 1]}")
+    _, r = analyse(run_cli, spec, "--map", "controller", *RADII)
+    c = r["controller"]
+    wit = c["evidence"]["witness"]
+
+    def signal(p: dict, t: float) -> float:
+        return p["const"][0] + p["amplitude"][0] * math.sin(p["freq"] * t + p["phase"][0])
+
+    def rhs(t: float, x: np.ndarray) -> list[float]:
+        # x = (nominal, perturbed) controller states; x' = −x + e with e = r − ŷ, r = 0
+        u = signal(wit["u_signal"], t)
+        return [-x[0] - u, -x[1] - (u + signal(wit["v_signal"], t))]
+
+    t = np.linspace(0, 20, 4001)
+    sol = solve_ivp(rhs, (0, 20), [0.0, 0.0], t_eval=t, rtol=1e-11, atol=1e-12)
+    deviation = np.max(np.abs(sol.y[1] - sol.y[0]))
+    assert deviation == pytest.approx(c["metrics"]["omega_R_max"], rel=1e-6)
+
+
+def test_bad_check_options_in_the_spec_exit_2(run_cli, tmp_path) -> None:
+    path = Path(write_l_spec(tmp_path, "y**2"))
+    path.write_text(path.read_text().replace("checks: [incremental]",
+                                             "checks:\n  incremental: {radii: [-1, 10]}"))
+    code, _, err = run_cli("check", str(path))
+    assert code == 2
+    assert "radii" in err and "positive" in err

@@ -178,4 +178,11 @@ def _describe(pair: tuple[float, float, dict[str, np.ndarray], dict[str, np.ndar
             return f"constant {np.round(amp * shape['const'], 6).tolist()}"
         return f"{amp:g}·sin({float(shape['freq']):g} t + φ)"
 
-    return {"R": R, "delta": d, "u": words(R, su), "v": words(d, sv)}
+    def params(amp: float, shape: dict[str, np.ndarray]) -> dict[str, Any]:
+        # enough to replay the pair: u(t) = const + amp·sin(freq t + phase), per channel
+        return {"const": (amp * shape["const"]).tolist(),
+                "amplitude": (amp * shape["sin"]).tolist(),
+                "freq": float(shape["freq"]), "phase": shape["phase"].tolist()}
+
+    return {"R": R, "delta": d, "u": words(R, su), "v": words(d, sv),
+            "u_signal": params(R, su), "v_signal": params(d, sv)}

@@ -112,6 +112,11 @@ def undo_theory(system: System, M: CheckResult, F: CheckResult) -> CheckResult:
             "M and F are incrementally stable, but the stability of S(P, C_P) with this "
             "nonlinear C_P is not established here, and Lemma 10 needs it")
         evidence["reasoning"] = "Lemma 10 needs S(P, C_P) stable"
+    elif F.verdict == Verdict.FALSIFIED:
+        verdict, sentence = Verdict.INCONCLUSIVE, (
+            f"F is not incrementally stable ({_growth(F)}): Lemma 10 does not apply, and "
+            f"Theorem 13 needs M incrementally stable, which is undecided; {_CHECK_DIRECTLY}")
+        evidence["reasoning"] = "Lemma 10 fails on F; Theorem 13's premise on M is undecided"
     else:
         undecided = [n for n, r in (("M", M), ("F", F)) if r.verdict == Verdict.INCONCLUSIVE]
         verdict, sentence = Verdict.INCONCLUSIVE, (

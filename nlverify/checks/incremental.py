@@ -124,7 +124,11 @@ class IncrementalCheck:
             c.states, c.x0, [d.xreplace(reference) for d in c.dynamics],
             [o.xreplace(reference) for o in c.outputs], system.yhat, plan,
             _scaled(context.progress, steps - 2, steps, CONTROLLER))
-        return judge_dynamic(CONTROLLER, system.yhat, table)
+        result = judge_dynamic(CONTROLLER, system.yhat, table)
+        if system.sampling is not None:
+            result.evidence["note"] = ("the controller's continuous-time dynamics were "
+                                       "simulated; its sampling is not part of this analysis")
+        return result
 
 
 def _scaled(progress: Callable[[str, float], None], k: int, steps: int, name: str
