@@ -6,7 +6,6 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-
 from nlverify import __version__
 from nlverify.checks.registry import Check, Progress, RunContext, load_all, no_progress
 from nlverify.errors import ModelError, UsageError

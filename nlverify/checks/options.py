@@ -21,4 +21,5 @@ class CheckOptions(BaseModel):
     @field_validator("*", mode="before")
     @classmethod
     def _strict_scalars(cls, value: Any, info: ValidationInfo) -> Any:
-        return strict_value(cls.model_fields[info.field_name].annotation, value)
+        field = cls.model_fields.get(info.field_name or "")
+        return value if field is None else strict_value(field.annotation, value)

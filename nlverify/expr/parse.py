@@ -19,7 +19,7 @@ from collections.abc import Mapping
 import sympy as sp
 
 from nlverify.errors import ExpressionError
-from nlverify.expr.functions import KNOWN_FUNCTIONS, RESERVED_NAMES
+from nlverify.expr.functions import KNOWN_FUNCTIONS
 
 MAX_LENGTH = 2000
 MAX_DEPTH = 60

@@ -112,7 +112,7 @@ def validation_error(exc: pydantic.ValidationError, tree: Any, marks: Marks, fil
         if tuple(full[:end]) in marks:
             line, col = marks[tuple(full[:end])]
             break
-    message, hint = _message(error, loc, tree, model)
+    message, hint = _message(dict(error), loc, tree, model)
     return SpecError(message, file=file, line=line, col=col, field=format_path(full),
                      hint=hint)
 

@@ -41,7 +41,11 @@ def _kind(value: Any) -> str:
         return "nothing (null)"
     if isinstance(value, int | float):
         return f"the number {value!r}"
-    return {list: "a list", dict: "a mapping"}.get(type(value), type(value).__name__)
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "a mapping"
+    return type(value).__name__
 
 
 def _expression(value: Any) -> Any:

@@ -101,11 +101,11 @@ class Store:
             # db.atomic(), not `with conn:` — sqlite-utils commits each insert on its own
             # unless a transaction is already open, which `with conn:` does not do.
             with self.db.atomic():  # one transaction: all of the run or nothing
-                self.db["specs"].insert(
+                self.db.table("specs").insert(
                     {"hash": run.spec_hash, "name": run.spec_name, "text": run.spec_text,
                      "first_path": run.spec_path, "first_seen": run.started},
                     pk="hash", ignore=True)
-                self.db["runs"].insert({
+                self.db.table("runs").insert({
                     "id": run.run_id, "spec_hash": run.spec_hash, "spec_name": run.spec_name,
                     "command": run.command, "tool_version": run.tool_version,
                     "started": run.started, "finished": run.finished, "status": run.status,
@@ -113,7 +113,7 @@ class Store:
                     "expectations": json.dumps(run.expectations),
                 }, pk="id")
                 if rows:
-                    self.db["check_results"].insert_all(rows)
+                    self.db.table("check_results").insert_all(rows)
         except sqlite3.Error as exc:
             raise StoreError(f"cannot write the run to the results database: {exc}") from None
         return run.run_id

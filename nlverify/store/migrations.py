@@ -10,18 +10,18 @@ SCHEMA_VERSION = 1
 
 
 def _v1(db: sqlite_utils.Database) -> None:
-    db["specs"].create({"hash": str, "name": str, "text": str, "first_path": str,
+    db.table("specs").create({"hash": str, "name": str, "text": str, "first_path": str,
                         "first_seen": str}, pk="hash")
-    db["runs"].create({"id": str, "spec_hash": str, "spec_name": str, "command": str,
+    db.table("runs").create({"id": str, "spec_hash": str, "spec_name": str, "command": str,
                        "tool_version": str, "started": str, "finished": str, "status": str,
                        "seed": int, "exit_code": int, "expectations": str}, pk="id",
                       foreign_keys=[("spec_hash", "specs", "hash")])
-    db["check_results"].create({"id": int, "run_id": str, "position": int, "check_name": str,
+    db.table("check_results").create({"id": int, "run_id": str, "position": int, "check_name": str,
                                 "target": str, "verdict": str, "summary": str, "metrics": str,
                                 "evidence": str},
                                pk="id", foreign_keys=[("run_id", "runs", "id")])
-    db["runs"].create_index(["spec_hash"])
-    db["check_results"].create_index(["run_id"])
+    db.table("runs").create_index(["spec_hash"])
+    db.table("check_results").create_index(["run_id"])
 
 
 MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_v1]
