@@ -21,7 +21,7 @@ from nlverify.model.system import AlgebraicMap, R, System, T
 from nlverify.verdicts import CheckResult, Verdict
 
 CONTROLLER = "controller"
-THEORY = "theory"
+
 
 class IncrementalOptions(CheckOptions):
     """Radii R and deviations δ of the ω(δ, R) table, sampling effort, maps to analyse.
@@ -45,7 +45,7 @@ class IncrementalOptions(CheckOptions):
     def _positive(cls, values: list[float]) -> list[float]:
         if any(not v > 0 for v in values):
             raise ValueError("every value must be a positive number")
-        return values
+        return sorted(values)  # the growth fit reads the radii in increasing order
 
 
 def _fixed_values(system: System, m: AlgebraicMap) -> dict[sp.Symbol, sp.Expr]:
