@@ -169,6 +169,9 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
         render.print_json(data)
     else:
         con = render.console()
+        if not run.results:
+            con.print("nothing to analyse: this design has no algebraic map and no "
+                      "controller states")
         for result in run.results:
             growth = render.growth_table(result)
             if growth is not None:

@@ -60,8 +60,10 @@ def growth_table(result: CheckResult) -> Table | None:
     for d in data["deltas"]:
         table.add_column(f"δ = {d:g}", justify="right")
     for j, radius in enumerate(data["radii"]):
-        table.add_row(f"{radius:g}", *(f"{row[j]:.6g}" for row in data["omega"]))
-    table.add_row("p", *(f"{p:.3f}" for p in data["exponents"]), style="bold")
+        table.add_row(f"{radius:g}", *("not finite" if row[j] is None else f"{row[j]:.6g}"
+                                       for row in data["omega"]))
+    table.add_row("p", *("-" if p is None else f"{p:.3f}" for p in data["exponents"]),
+                  style="bold")
     return table
 
 

@@ -46,10 +46,14 @@ def write_l_spec(tmp_path: Path, F: str, *, name: str = "tmp", u2: bool = True,
     return str(path)
 
 
+def _not_json(constant: str) -> None:
+    raise AssertionError(f"{constant} in the JSON output")
+
+
 def analyse(run_cli: Any, spec: str, *args: str) -> tuple[int, dict[str, Any]]:
     code, out, err = run_cli("incremental", spec, "--json", *args)
     assert out, err
-    data = json.loads(out)
+    data = json.loads(out, parse_constant=_not_json)  # strict JSON: no NaN or Infinity
     by_target = {c["target"]: c for c in data["checks"]}
     for item in data["analysis"]:
         by_target[item["target"]]["evidence"] = item["evidence"]
@@ -260,3 +264,22 @@ def test_overflow_of_exp_is_growth_not_a_domain_problem(run_cli, tmp_path) -> No
     assert R == 100.0  # the last radius below the overflow at 709
     assert F["metrics"]["omega_R_max"] == pytest.approx((math.exp(d) - 1) * math.exp(R),
                                                         rel=1e-9)
+
+
+def test_a_design_without_maps_has_nothing_to_analyse(run_cli, tmp_path) -> None:
+    spec = tmp_path / "ode.yaml"
+    spec.write_text("""\
+nlverify: 1
+name: ode
+plant:
+  states: {x: 0}
+  inputs: [u]
+  outputs: {y: x}
+  dynamics: {x: "-x + u"}
+controller:
+  gain: 1
+checks: [incremental]
+""")
+    code, out, _ = run_cli("incremental", str(spec))
+    assert code == 0
+    assert "nothing to analyse" in out

@@ -59,10 +59,14 @@ class DynamicTable:
         return float(finite.max()) if finite.size else 1.0
 
     def to_json(self) -> dict[str, Any]:
+        def finite(a: np.ndarray) -> list[list[float | None]]:
+            return [[float(w) if np.isfinite(w) else None for w in row] for row in a]
+
         return {"radii": list(self.radii), "deltas": list(self.deltas),
-                "omega": self.omega.tolist(), "omega_half_horizon": self.omega_half.tolist(),
+                "omega": finite(self.omega), "omega_half_horizon": finite(self.omega_half),
                 "horizon": self.horizon, "trajectories": self.trajectories,
-                "exponents": [self.exponent(i) for i in range(len(self.deltas))]}
+                "exponents": [p if np.isfinite(p := self.exponent(i)) else None
+                              for i in range(len(self.deltas))]}
 
 
 def _input_family(rng: np.random.Generator, m: int) -> list[dict[str, np.ndarray]]:

@@ -71,7 +71,8 @@ class GrowthTable:
             "radii": list(self.radii), "deltas": list(self.deltas),
             "omega": [[float(w) if np.isfinite(w) else None for w in row]
                       for row in self.omega],
-            "exponents": [self.exponent(i) for i in range(len(self.deltas))],
+            "exponents": [p if np.isfinite(p := self.exponent(i)) else None
+                          for i in range(len(self.deltas))],
             "evaluations": self.evaluations, "non_finite": self.non_finite,
         }
 
