@@ -135,6 +135,28 @@ def test_inlined_user_functions_are_size_capped_before_they_are_built() -> None:
     assert time.perf_counter() - start < 0.5
 
 
+@pytest.mark.parametrize("text", [
+    "diff(tanh(tanh(tanh(tanh(x)))), x, 8)",
+    "diff(" + "sin(" * 20 + "x" + ")" * 20 + ", x, 8)",
+    "diff(" + "*".join(f"(x+{i})" for i in range(1, 16)) + ", x, 3)",
+])
+def test_derivatives_are_size_capped_before_sympy_computes_them(text: str) -> None:
+    # Unguarded, sympy needs minutes for the first two and seconds for the third.
+    start = time.perf_counter()
+    with pytest.raises(ExpressionError, match="derivative would have"):
+        parse_expression(text, NS)
+    assert time.perf_counter() - start < 0.5
+
+
+def test_small_derivatives_are_exact() -> None:
+    # Closed forms: d^8/dx^8 exp(x^2) = 16 (16x^8 + 224x^6 + 840x^4 + 840x^2 + 105) exp(x^2)
+    # (a Hermite polynomial), d^2/dx^2 tanh x = -2 tanh x (1 - tanh^2 x).
+    hermite = 16 * (16 * x**8 + 224 * x**6 + 840 * x**4 + 840 * x**2 + 105) * sp.exp(x**2)
+    assert sp.expand(parse_expression("diff(exp(x**2), x, 8)", NS) - hermite) == 0
+    tanh2 = -2 * sp.tanh(x) * (1 - sp.tanh(x)**2)
+    assert sp.expand(parse_expression("diff(tanh(x), x, 2)", NS) - tanh2) == 0
+
+
 @pytest.mark.parametrize(("text", "words"), [
     ("sin(x, y)", "'sin' takes 1 argument(s), got 2"), ("sin()", "takes 1 argument(s), got 0"),
     ("min(x)", "at least 2"), ("diff(x)", "diff takes"), ("diff(x, 1)", "variable name"),

@@ -28,6 +28,7 @@ MIN_MAGNITUDE = 1e-300  # of any nonzero all-numeric subexpression (below: under
 MAX_SYMBOLIC_EXPONENT = 64
 MAX_NUMERIC_EXPONENT = 1024  # exact rational powers beyond this take unbounded time
 MAX_TREE_SIZE = 20_000  # nodes of a built expression, counted as printed (no sharing)
+MAX_DERIVATIVE_SIZE = 2_000  # estimated nodes of one diff() step (sympy's diff is slow)
 PARSE_FILENAME = "<nlverify-expression>"  # marks the AST-only parse for audit hooks
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -390,7 +391,16 @@ class _Builder:
                     1 <= arg.value <= 8):
                 raise self.fail("the order of diff must be an integer from 1 to 8", "diff")
             order = arg.value
-        return sp.diff(expr, var, order)
+        # One order at a time, each refused before sympy computes it when the derivative's
+        # size (product and chain rules) would be large: diff(tanh(tanh(tanh(x))), x, 8)
+        # would otherwise run for minutes.
+        for _ in range(order):
+            size = _derivative_size(expr, var, {}, {})
+            if size > MAX_DERIVATIVE_SIZE:
+                raise self.fail(f"the derivative would have about {size} nodes, more than the "
+                                f"limit of {MAX_DERIVATIVE_SIZE}", "diff")
+            expr = sp.diff(expr, var)
+        return expr
 
 
 def _tree_size(value: sp.Basic, seen: dict[sp.Basic, int], weights: dict[sp.Basic, int]
@@ -414,6 +424,35 @@ def _tree_size(value: sp.Basic, seen: dict[sp.Basic, int], weights: dict[sp.Basi
         own = weights.get(node, 1) if not node.args else 1
         seen[node] = min(own + sum(seen[a] for a in node.args), 10 * MAX_TREE_SIZE)
     return seen[value]
+
+
+def _derivative_size(node: sp.Basic, var: sp.Symbol, sizes: dict[sp.Basic, int],
+                     memo: dict[sp.Basic, int]) -> int:
+    """An estimate (from above, roughly) of the tree size of d(node)/d(var).
+
+    Sum rule: the terms' derivatives; product rule: each factor's derivative times all the
+    other factors; chain rule (powers, functions): the outer derivative, about twice the
+    node, times the inner derivatives. Computed on the DAG, capped, so it is fast.
+    """
+    cap = 10 * MAX_TREE_SIZE
+    if node in memo:
+        return memo[node]
+    if not node.has(var):
+        result = 1
+    elif node == var:
+        result = 1
+    elif isinstance(node, sp.Add):
+        result = 1 + sum(_derivative_size(a, var, sizes, memo) for a in node.args)
+    elif isinstance(node, sp.Mul):
+        total = sum(_tree_size(a, sizes, {}) for a in node.args)
+        result = 1 + sum(2 + _derivative_size(a, var, sizes, memo) + total
+                         - _tree_size(a, sizes, {}) for a in node.args if a.has(var))
+    else:
+        own = _tree_size(node, sizes, {})
+        result = 4 + 2 * own + sum(own + _derivative_size(a, var, sizes, memo)
+                                   for a in node.args if a.has(var))
+    memo[node] = min(result, cap)
+    return memo[node]
 
 
 def _describe(node: ast.AST) -> str:
