@@ -113,3 +113,16 @@ def test_singular_inverse_is_inconclusive() -> None:
     M_inv = AlgebraicMap("M_inverse", (z1,), (sp.cbrt(z1),))
     result = check_unimodular(M, M_inv, samples=200)
     assert result.verdict == Verdict.INCONCLUSIVE
+
+
+@pytest.mark.parametrize("module", [
+    "nlverify.analysis.symbolic_bounds", "nlverify.analysis.incremental",
+    "nlverify.analysis.map_verdict", "nlverify.analysis.dynamic",
+    "nlverify.analysis.dynamic_verdict", "nlverify.analysis.unimodular",
+])
+def test_docstring_examples_hold(module: str) -> None:
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module))
+    assert result.attempted > 0 and result.failed == 0

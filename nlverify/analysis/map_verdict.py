@@ -57,9 +57,9 @@ def pick_delta(deltas: Sequence[float], exponents: Sequence[float]) -> int:
     """The δ shown in sentences: the one closest to 1 on a log scale, unless ω grows in R
     for another δ only (then the fastest-growing one)."""
     i = int(np.argmin([abs(math.log10(d)) for d in deltas]))
-    p = np.asarray(exponents, dtype=float)
-    if p[i] <= P_GROWS and np.nanmax(p) > P_GROWS:
-        i = int(np.nanargmax(p))
+    p = np.where(np.isnan(exponents), -np.inf, np.asarray(exponents, dtype=float))
+    if p[i] <= P_GROWS and np.max(p) > P_GROWS:
+        i = int(np.argmax(p))
     return i
 
 
