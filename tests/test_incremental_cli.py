@@ -283,3 +283,11 @@ checks: [incremental]
     code, out, _ = run_cli("incremental", str(spec))
     assert code == 0
     assert "nothing to analyse" in out
+
+
+def test_the_analysis_is_seeded_and_repeatable(run_cli, tmp_path) -> None:
+    spec = write_l_spec(tmp_path, "y*sin(y)")
+    _, first = analyse(run_cli, spec, *RADII)
+    _, second = analyse(run_cli, spec, *RADII)
+    assert first["F"]["evidence"]["table"] == second["F"]["evidence"]["table"]
+    assert first["F"]["evidence"]["witness"] == second["F"]["evidence"]["witness"]
