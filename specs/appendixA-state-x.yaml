@@ -30,4 +30,14 @@ controller:
     estimate: {theta: theta_hat}
     C: {tf: {num: [70.2223, 40.0553, 10], den: [1, 9.5219, 35.3333, 66.6297]}}
 reference: {step: 1.0}
-checks: [structure]
+checks:
+  structure:
+  montecarlo:           # nominal loop (no disturbance), theta_hat on a grid
+    samples: 1
+    families: [zero]
+    adversarial: false
+    tracking: {final: 0.05}  # tracks: bounded with |y(20) - 1| < 0.05
+    extend: 2
+    sweep: {parameter: theta_hat, values: [1.0, 1.005, 1.01, 1.05, 1.1, 1.25, 1.5, 2.0, 2.5, 3.0]}
+expect: {montecarlo: falsified, "montecarlo:theta_hat=1": no_counterexample,
+         "montecarlo:theta_hat=1.005": falsified}

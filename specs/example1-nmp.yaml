@@ -48,4 +48,7 @@ disturbances:
   u1: {bound: 0.1}
   u2: {bound: [0.01, 0.01, 0.01]}
 reference: {step: 1.0}
-checks: [structure]
+checks:
+  structure:
+  montecarlo: {samples: 40}   # every state watched, not only y
+expect: {montecarlo: falsified}

@@ -24,5 +24,5 @@ controller:
 disturbances:
   u1: {bound: 1.0}
   u2: {bound: 1.0}
-checks: [structure, incremental]
-expect: {incremental: falsified}
+checks: [structure, incremental, montecarlo]
+expect: {incremental: falsified, montecarlo: falsified}

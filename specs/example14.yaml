@@ -24,5 +24,8 @@ controller:
 disturbances:
   u1: {bound: 1.0}
   u2: {bound: 1.0}
-checks: [structure, incremental]
-expect: {incremental: falsified, "incremental:F": falsified, "incremental:theory": inconclusive}
+checks:
+  structure:
+  incremental:
+  montecarlo: {samples: 1000, optimizer_iterations: 4}
+expect: {montecarlo: no_counterexample, incremental: falsified, "incremental:F": falsified, "incremental:theory": inconclusive}

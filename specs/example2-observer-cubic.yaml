@@ -26,4 +26,9 @@ controller:
   map: "-alpha*y - beta*y**3"      # y here is the measured y_hat = y + u2
 disturbances:
   u2: {dynamics: "-u2", initial_bound: 10.0}   # d' = -d, |d(0)| <= 10
-checks: [structure]
+checks:
+  structure:
+  montecarlo:            # the critical d(0): smallest escaping initial value of u2
+    samples: 60
+    bisect: {channel: u2, sign: positive, tolerance: 0.01}
+expect: {montecarlo: falsified}

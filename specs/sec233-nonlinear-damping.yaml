@@ -31,4 +31,7 @@ disturbances:
   d1: {bound: 1.0}
   d2: {bound: 1.0}
 reference: {step: 1.0}
-checks: [structure]
+checks:
+  structure:
+  montecarlo: {samples: 60, tracking: {final: 0.05}}
+expect: {montecarlo: no_counterexample}

@@ -58,13 +58,14 @@ def describe(record: Mapping[str, Any], system: System) -> str:
     parts = []
     constant = set(params) <= {"offset"} or family in ("constant", "vertex")
     offsets = np.asarray(params.get("offset", [0.0] * len(loop.w)), dtype=float).reshape(-1)
-    if constant and len(loop.w):
-        parts.append("constant " + ", ".join(f"{s.name} = {v:.6g}" for s, v in
-                                             zip(loop.w, offsets, strict=True)))
-    elif len(loop.w):
+    free = [(s, v) for s, v, b in zip(loop.w, offsets, loop.w_bound, strict=True) if b > 0]
+    if constant and free:
+        parts.append("constant " + ", ".join(f"{s.name} = {v + 0.0:.6g}" for s, v in free))
+    elif free:
         parts.append(f"{family} disturbance")
-    for i in loop.generated_states:
-        parts.append(f"{loop.states[i].name}(0) = {record['x0'][i]:.6g}")
+    for i, bound in zip(loop.generated_states, loop.generated_initial_bound, strict=True):
+        if bound > 0:
+            parts.append(f"{loop.states[i].name}(0) = {record['x0'][i] + 0.0:.6g}")
     return ", ".join(parts) or "no disturbance"
 
 
@@ -99,6 +100,10 @@ def campaign_result(target: str, campaign: Campaign, system: System | None = Non
                            f"{worst['index']}): {worst['reason']}; {failures} of {n} cases "
                            f"fail ({_where(campaign)})", metrics, evidence)
     metrics["failure_bound"] = 3.0 / n
+    if system is not None and not campaign.channels:
+        return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
+                           "no disturbance is admitted (every channel absent): the nominal "
+                           "trajectory passes", metrics, evidence)
     return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
                        f"no counterexample in {n} trajectories ({_where(campaign)}): failure "
                        f"probability < 3/N = {3.0 / n:.2g} under the sampling distribution "

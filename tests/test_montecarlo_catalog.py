@@ -1,0 +1,155 @@
+"""The report's cases found from the catalog specs alone (``nlverify check specs/...``),
+each against a closed form, a hand derivation or an independent solver (scipy solve_ivp).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from tests.conftest import SPECS
+
+
+def results(db_path: Path, run_id: str) -> list[dict[str, Any]]:
+    with sqlite3.connect(db_path) as conn:
+        rows = conn.execute("select target, verdict, metrics, evidence from check_results "
+                            "where run_id = ? and check_name = 'montecarlo' order by position",
+                            [run_id]).fetchall()
+    return [{"target": t, "verdict": v, "metrics": json.loads(m), "evidence": json.loads(e)}
+            for t, v, m, e in rows]
+
+
+def check(run_cli: Any, db_path: Path, spec: str, *args: str) -> tuple[int, list[dict]]:
+    code, out, _ = run_cli("check", str(SPECS / spec), "--json", *args)
+    return code, results(db_path, json.loads(out)["run_id"])
+
+
+def test_example11_default_check_finds_the_constant_sensor_bias(run_cli, db_path: Path
+                                                                ) -> None:
+    # y' = -(1 + 2 u2) y - u2 - u2^2 + u1 under a constant bias: unbounded iff u2 <= -1/2.
+    code, (loop,) = check(run_cli, db_path, "example11.yaml", "--only", "montecarlo")
+    assert code == 0 and loop["verdict"] == "falsified"
+    biases = [c["disturbance"]["params"]["offset"] for c in loop["evidence"]["cases"]
+              if set(c["disturbance"]["params"]) == {"offset"}]
+    assert biases and all(u2 <= -0.5 for _, u2 in biases)
+    assert {c["kind"] for c in loop["evidence"]["cases"]} == {"unbounded"}
+    assert loop["evidence"]["tried"]["random"] == 200 and "optimizer" in loop["evidence"]["tried"]
+
+
+def _example2_escapes(d0: float, beta: float, alpha: float = 1.0) -> bool:
+    """Report eq. (2.2): y' = -alpha (y + d) + y^3 - beta (y + d)^3, d = d0 e^-t, y(0) = 0."""
+    def f(t: float, y: np.ndarray) -> list[float]:
+        d = d0 * np.exp(-t)
+        return [-alpha * (y[0] + d) + y[0] ** 3 - beta * (y[0] + d) ** 3]
+
+    def big(t: float, y: np.ndarray) -> float:
+        return abs(y[0]) - 1e6
+    big.terminal = True  # type: ignore[attr-defined]
+    sol = solve_ivp(f, (0.0, 20.0), [0.0], method="LSODA", rtol=1e-10, atol=1e-12,
+                    events=big)
+    return bool(sol.t_events[0].size)
+
+
+def test_example2_beta1_critical_d0_matches_an_independent_solver(run_cli, db_path: Path
+                                                                  ) -> None:
+    lo, hi = 0.5, 10.0
+    assert not _example2_escapes(lo, 1.0) and _example2_escapes(hi, 1.0)
+    while hi - lo > 1e-3:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _example2_escapes(mid, 1.0) else (mid, hi)
+    code, (loop, bisect) = check(run_cli, db_path, "example2-observer-cubic.yaml")
+    assert code == 0
+    assert loop["verdict"] == "falsified" and loop["evidence"]["cases"][0]["kind"] == "escape"
+    assert bisect["target"] == "bisect:u2+" and bisect["verdict"] == "falsified"
+    # the fixed-step engine and the 0.01 bisection tolerance against the reference solver
+    assert bisect["metrics"]["threshold"] == pytest.approx(hi, abs=0.03)
+    assert bisect["evidence"]["cases"][0]["kind"] == "escape"
+
+
+@pytest.mark.slow
+def test_example2_beta2_no_escape_up_to_d0_10(run_cli, db_path: Path) -> None:
+    assert not _example2_escapes(10.0, 2.0)
+    code, (loop, bisect) = check(run_cli, db_path, "example2-observer-cubic.yaml",
+                                 "--set", "beta=2")
+    assert code == 1  # the spec expects beta = 1's escape
+    assert loop["verdict"] == bisect["verdict"] == "no_counterexample"
+    assert bisect["metrics"]["max_amplitude"] == 10.0
+
+
+def test_sec233_delta1_tracks_for_every_admissible_disturbance(run_cli, db_path: Path
+                                                               ) -> None:
+    # |d1|, |d2| <= 1 satisfy |d1^2 + d2| <= alpha1 = 2, 2|d1| <= alpha2 = 2; with
+    # e = y - r, e e' <= -e^2 (nonlinear damping), so y -> r for every such disturbance.
+    code, (loop,) = check(run_cli, db_path, "sec233-nonlinear-damping.yaml")
+    assert code == 0 and loop["verdict"] == "no_counterexample"
+
+
+def test_sec233_delta0_is_unbounded_growth_not_a_finite_escape(run_cli, db_path: Path
+                                                               ) -> None:
+    # By hand: with delta = 0 the y^2 terms cancel exactly, y' = (2 d1 - 1) y + r + d1^2 +
+    # d2: growth for d1 >= 1/2, at most at rate 2 sup|d1| - 1 = 1, never a finite escape
+    # (the report claims one).
+    code, (loop,) = check(run_cli, db_path, "sec233-nonlinear-damping.yaml",
+                          "--set", "delta=0")
+    assert code == 1 and loop["verdict"] == "falsified"
+    cases = loop["evidence"]["cases"]
+    assert "escape" not in {c["kind"] for c in cases}
+    unbounded = [c for c in cases if c["kind"] == "unbounded"]
+    assert unbounded
+    assert 0.9 <= max(c["growth_rate"] for c in unbounded) <= 1.05
+
+
+def test_example1_output_tracking_law_leaves_states_unbounded(run_cli, db_path: Path
+                                                              ) -> None:
+    # y -> r, but the zero dynamics x1' = x1 + x1^3 + r + ... escape in finite time: the
+    # check watches every state, not only y.
+    code, (loop,) = check(run_cli, db_path, "example1-nmp.yaml")
+    assert code == 0 and loop["verdict"] == "falsified"
+    assert loop["evidence"]["cases"][0]["kind"] == "escape"
+
+
+@pytest.mark.slow
+def test_example1_augmented_design_is_bounded(run_cli, db_path: Path) -> None:
+    code, (loop,) = check(run_cli, db_path, "example1-nmp.yaml", "--set", "augmented=1")
+    assert code == 1  # the spec expects the output-tracking law's failure
+    assert loop["verdict"] == "no_counterexample"
+
+
+@pytest.mark.slow
+def test_example14_no_counterexample_in_1000_samples(run_cli, db_path: Path) -> None:
+    # C_P = I + (.)^3: y' = -y^3 + O(y^2) for large |y| whatever |u1|, |u2| <= 1.
+    code, (loop,) = check(run_cli, db_path, "example14.yaml", "--only", "montecarlo")
+    assert code == 0 and loop["verdict"] == "no_counterexample"
+    assert loop["metrics"]["samples"] >= 1000
+    assert loop["metrics"]["failure_bound"] <= 3.0 / 1000
+
+
+SCHEMES = ("state-x", "observer-x", "observer-xi", "model-follower")
+
+
+@pytest.mark.slow
+def test_appendixA_ranking_of_the_four_schemes_by_theta_hat(run_cli, db_path: Path) -> None:
+    largest = {}
+    for scheme in SCHEMES:
+        code, rows = check(run_cli, db_path, f"appendixA-{scheme}.yaml")
+        assert code == 0, scheme
+        sweep = rows[-1]
+        assert sweep["target"] == "sweep:theta_hat"
+        largest[scheme] = sweep["metrics"]["largest_passing"]
+        points = {r["target"]: r["verdict"] for r in rows[:-1]}
+        assert points["theta_hat=1"] == "no_counterexample", scheme
+    table = "\n".join(f"{s:15s} {v:g}" for s, v in
+                      sorted(largest.items(), key=lambda kv: -kv[1]))
+    print("largest theta_hat that tracks (|y(20) - 1| < 0.05):\n" + table)
+    # the report: the state-x scheme is lost by theta_hat = 1.005, the model follower
+    # still tracks at theta_hat = 3 (the largest grid value)
+    assert largest["state-x"] == 1.0
+    assert largest["model-follower"] == 3.0
+    assert largest["state-x"] <= largest["observer-x"] <= largest["model-follower"]
+    assert largest["state-x"] <= largest["observer-xi"] <= largest["model-follower"]
