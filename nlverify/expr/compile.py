@@ -25,7 +25,9 @@ def numerically_stable_form(expr: sp.Expr) -> sp.Expr:
     if expr.is_number or not expr.has(sp.Pow, sp.Mul):
         return expr
     try:
-        expanded = sp.expand(expr)
+        # Polynomial expansion only: splitting exp(a + b) into exp(a)*exp(b) would turn a
+        # finite value into 0*inf at large arguments.
+        expanded = sp.expand(expr, power_exp=False, power_base=False, log=False)
     except (ValueError, TypeError, RecursionError):
         return expr
     if sp.count_ops(expanded) <= 3 * sp.count_ops(expr) + 8:
