@@ -65,8 +65,9 @@ class SimulationSettings:
     error_estimate
         Also run a prefix of the batch at half the plant step and report the difference
         (``BatchResult.step_halving_error``).
-    rtol, atol, method
-        Reference engine: solve_ivp tolerances and method.
+    rtol, atol, method, max_evaluations
+        Reference engine: solve_ivp tolerances, method and the right-hand-side
+        evaluation budget per trajectory (beyond it: SolverError, not a hang).
     """
 
     horizon: float = 20.0
@@ -80,6 +81,7 @@ class SimulationSettings:
     rtol: float = 1e-9
     atol: float = 1e-12
     method: str = "DOP853"
+    max_evaluations: int = 5_000_000
 
     def __post_init__(self) -> None:
         if not self.horizon > 0 or (self.dt is not None and not self.dt > 0):
@@ -110,9 +112,10 @@ class BatchResult:
     diverged: np.ndarray             # (N,) bool
     traces: dict[str, Trace]         # kept trajectories
     step_halving_error: float | None  # fast engine's error estimate when requested
-    engine: str = "fast"
-    elapsed_s: float = 0.0
+    engine: str = "fast"             # the engine that ran ("numpy" when numba could not)
+    elapsed_s: float = 0.0           # simulation wall time, compilation excluded
     grid: Grid | None = None
+    compile_s: float = 0.0           # kernel compilation (0 when cached in this process)
 
     def __len__(self) -> int:
         return len(self.diverged)
@@ -190,6 +193,8 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
                      settings.transient, settings.divergence_threshold)
     started = time.perf_counter()
     runner = _runner(engine, model, settings)
+    compile_s = time.perf_counter() - started
+    started = time.perf_counter()
     parts = []
     for lo in range(0, n, CHUNK):
         hi = min(n, lo + CHUNK)
@@ -206,14 +211,16 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     return BatchResult(model.state_names, metrics.sup_state, metrics.sup_y, metrics.sup_u,
                        metrics.sup_error, metrics.final_error, metrics.final_state,
                        metrics.escape_time, ~np.isnan(metrics.escape_time), traces, estimate,
-                       engine, elapsed, grid)
+                       engine if runner is not vectorized.run_chunk else "numpy", elapsed,
+                       grid, compile_s)
 
 
 def _runner(engine: str, model: SimModel, settings: SimulationSettings) -> Any:
     if engine == "reference":
         from nlverify.sim import reference
 
-        return reference.runner(settings.rtol, settings.atol, settings.method)
+        return reference.runner(settings.rtol, settings.atol, settings.method,
+                                settings.max_evaluations)
     if engine == "fast":
         from nlverify.sim import kernel
 

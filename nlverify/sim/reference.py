@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import scipy.integrate
 
-from nlverify.errors import UsageError
+from nlverify.errors import SolverError, UsageError
 from nlverify.sim import vectorized
 from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.model import SimModel
@@ -25,6 +25,10 @@ from nlverify.sim.stepping import Grid, Metrics
 from nlverify.sim.vectorized import Trace
 
 METHODS = ("RK45", "DOP853", "RK23", "Radau", "BDF", "LSODA")
+
+
+class _Stalled(Exception):
+    """Raised by the right-hand side when the evaluation budget is spent."""
 
 
 class _Escape(Exception):
@@ -54,8 +58,10 @@ class _Trajectory:
     """One trajectory's integration with the reference solver."""
 
     def __init__(self, model: SimModel, disturbance: DisturbanceBatch, p: np.ndarray,
-                 grid: Grid, rtol: float, atol: float, method: str) -> None:
+                 grid: Grid, rtol: float, atol: float, method: str,
+                 max_evaluations: int) -> None:
         self.model, self.grid, self.p = model, grid, p
+        self.budget = max_evaluations
         self.w = disturbance
         self.options: dict[str, Any] = {"rtol": rtol, "atol": atol, "method": method}
         self.f = scalar_functions(model)["rhs"]
@@ -73,6 +79,9 @@ class _Trajectory:
         def guarded(t: float, x: np.ndarray) -> np.ndarray:
             if not np.all(np.isfinite(x)) or (len(x) and np.max(np.abs(x)) > limit):
                 raise _Escape(t)
+            self.budget -= 1
+            if self.budget < 0:
+                raise _Stalled
             return np.array(f(t, x, held, w.evaluate(t)[0], p), dtype=float)
 
         return guarded
@@ -137,9 +146,17 @@ def _run_sampled(tr: _Trajectory, x0: np.ndarray, times: np.ndarray
     return np.concatenate(rows_t), np.concatenate(rows_x), np.concatenate(rows_held), None
 
 
-def runner(rtol: float = 1e-9, atol: float = 1e-12, method: str = "DOP853"
+def runner(rtol: float = 1e-9, atol: float = 1e-12, method: str = "DOP853",
+           max_evaluations: int = 5_000_000
            ) -> Callable[..., tuple[Metrics, list[Trace] | None]]:
-    """A chunk runner (the engine interface) that integrates with solve_ivp."""
+    """A chunk runner (the engine interface) that integrates with solve_ivp.
+
+    Raises
+    ------
+    SolverError
+        When one trajectory needs more than ``max_evaluations`` right-hand-side
+        evaluations (adaptive steps collapse on a discontinuous right-hand side).
+    """
     if method not in METHODS:
         raise UsageError(f"unknown solve_ivp method '{method}' (methods: {', '.join(METHODS)})")
     if not (rtol > 0 and atol > 0):
@@ -155,12 +172,20 @@ def runner(rtol: float = 1e-9, atol: float = 1e-12, method: str = "DOP853"
         times = grid.times()
         for k in range(n):
             one = disturbance.select([k])
-            tr = _Trajectory(model, one, p[k], grid, rtol, atol, method)
-            if model.mode == "sampled":
-                t, x, held, escape = _run_sampled(tr, np.asarray(x0[k], dtype=float), times)
-            else:
-                t, x, escape = _run_continuous(tr, np.asarray(x0[k], dtype=float), times)
-                held = np.zeros((len(t), 0))
+            tr = _Trajectory(model, one, p[k], grid, rtol, atol, method, max_evaluations)
+            try:
+                if model.mode == "sampled":
+                    t, x, held, escape = _run_sampled(tr, np.asarray(x0[k], dtype=float),
+                                                      times)
+                else:
+                    t, x, escape = _run_continuous(tr, np.asarray(x0[k], dtype=float), times)
+                    held = np.zeros((len(t), 0))
+            except _Stalled:
+                raise SolverError(
+                    f"reference engine: solve_ivp ({method}, rtol {rtol:g}) spent its "
+                    f"{max_evaluations} right-hand-side evaluations on one trajectory; a "
+                    "discontinuous right-hand side (sign, abs, min/max) makes adaptive "
+                    "steps collapse. Use the fast engine, or loosen rtol/atol") from None
             if escape is not None:
                 # Like the fast engine: the sups stop at the last instant below the bound.
                 inside = (np.max(np.abs(x), axis=1) <= grid.threshold) if x.shape[1] else \

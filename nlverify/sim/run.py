@@ -1,0 +1,136 @@
+"""`nlverify simulate`: a few trajectories of a spec, their metrics and a plot."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from nlverify.model.build import build_system
+from nlverify.model.system import System
+from nlverify.sim.disturbances import DisturbanceBatch, draw
+from nlverify.sim.engine import (
+    BatchResult,
+    Progress,
+    SimulationSettings,
+    no_progress,
+    simulate_batch,
+)
+from nlverify.spec.load import load_spec_file
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationRun:
+    """The trajectories of one `simulate` call: system, disturbances, metrics, traces."""
+
+    file: str
+    system: System
+    disturbance: DisturbanceBatch
+    settings: SimulationSettings
+    result: BatchResult
+    engine: str
+
+    def to_json(self) -> dict[str, Any]:
+        r = self.result
+        grid = r.grid
+        return {
+            "spec": {"name": self.system.name, "file": self.file},
+            "engine": self.engine,
+            "horizon": grid.horizon if grid else self.settings.horizon,
+            "step": grid.h if grid else None,
+            "sampling": None if self.system.sampling is None else {
+                "rate_hz": self.system.sampling.rate_hz, "method": self.system.sampling.method},
+            "parameters": self.system.parameters,
+            "disturbance_channels": list(self.system.loop.w_names),
+            "disturbance_bounds": self.system.loop.w_bound.tolist(),
+            "elapsed_s": r.elapsed_s,
+            "step_halving_error": r.step_halving_error,
+            "trajectories": [{"index": k, "disturbance": self.disturbance.case(k),
+                              **r.summary(k)} for k in range(len(r))],
+        }
+
+
+def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] | None = None,
+                  *, n: int | None = None, seed: int = 0,
+                  overrides: Mapping[str, float] | None = None, engine: str = "fast",
+                  horizon: float = 20.0, error_estimate: bool = True,
+                  progress: Progress = no_progress) -> SimulationRun:
+    """Simulate a few trajectories of a spec under a disturbance family.
+
+    Parameters
+    ----------
+    path
+        The spec file.
+    family, options
+        Disturbance family and its options (see :mod:`nlverify.sim.disturbances`).
+    n
+        Number of trajectories (default 1 for ``zero``, else 3).
+    seed
+        Seed of the disturbance draws.
+    overrides
+        Parameter values (``--set``).
+    engine
+        "fast", "numpy" or "reference".
+    horizon
+        Final time.
+    error_estimate
+        Also report the fast engine's step-halving error estimate.
+    """
+    loaded = load_spec_file(path)
+    system = build_system(loaded, overrides)
+    count = n if n is not None else (1 if family == "zero" else 3)
+    batch = draw(family, count, system.loop.w_bound, seed=seed, **dict(options or {}))
+    settings = SimulationSettings(horizon=horizon, keep=tuple(str(k) for k in range(count)),
+                                  error_estimate=error_estimate and engine != "reference")
+    result = simulate_batch(system, batch, settings, engine=engine, progress=progress)
+    return SimulationRun(path, system, batch, settings, result, engine)
+
+
+def plot_run(run: SimulationRun, out: str) -> None:
+    """An SVG of y, u and the loop states of every trajectory of the run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    names = run.system.output_names
+    u_names = [s.name for s in run.system.u]
+    for key, trace in run.result.traces.items():
+        for i in range(trace.y.shape[1]):
+            axes[0].plot(trace.t, trace.y[:, i], label=f"{names[i]} #{key}")
+        for i in range(trace.u.shape[1]):
+            axes[1].plot(trace.t, trace.u[:, i], label=f"{u_names[i]} #{key}")
+        for i, name in enumerate(run.result.state_names):
+            axes[2].plot(trace.t, trace.x[:, i], lw=0.8,
+                         label=name if key == next(iter(run.result.traces)) else None)
+    for ax, title in zip(axes, ("outputs y", "inputs u (applied)", "loop states"),
+                         strict=True):
+        ax.set_title(title, loc="left", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+    axes[2].set_xlabel("t")
+    fig.suptitle(f"{run.system.name}: {run.disturbance.family} disturbance, {run.engine} "
+                 "engine", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(out, format="svg")
+    plt.close(fig)
+
+
+def metrics_rows(run: SimulationRun) -> list[dict[str, Any]]:
+    """One row per trajectory for the terminal table."""
+    r = run.result
+    rows = []
+    for k in range(len(r)):
+        rows.append({
+            "#": str(k),
+            "escape": "-" if np.isnan(r.escape_time[k]) else f"{r.escape_time[k]:.6g}",
+            "sup |y|": ", ".join(f"{v:.4g}" for v in r.sup_y[k]),
+            "sup |u|": ", ".join(f"{v:.4g}" for v in r.sup_u[k]),
+            "sup |e| (t >= T/2)": f"{r.sup_error[k]:.4g}",
+            "e(T)": f"{r.final_error[k]:.4g}",
+            "max sup |x_i|": f"{np.max(r.sup_state[k]) if r.sup_state.shape[1] else 0:.4g}",
+        })
+    return rows
