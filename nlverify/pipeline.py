@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from nlverify import __version__
-from nlverify.checks.registry import Check, Progress, RunContext, load_all, no_progress
 from nlverify.errors import ModelError, UsageError
-from nlverify.model.build import build_system
-from nlverify.model.system import System
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
-from nlverify.store.db import RunRecord, Store, check_db_path, now
 from nlverify.verdicts import CheckResult, Expectation, Outcome, judge
+
+if TYPE_CHECKING:  # the model and check modules import scipy and sympy (seconds): see prepare
+    from nlverify.checks.registry import Check, Progress, RunContext
+    from nlverify.model.system import System
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +66,10 @@ def prepare(path: str, overrides: Mapping[str, float] | None = None,
         For anything wrong in the spec or the arguments.
     """
     loaded = load_spec_file(path)
+    # Imported only now, so that a spec refused by the loader is answered before the
+    # numerical stack (scipy, sympy: about two seconds) is even imported.
+    from nlverify.model.build import build_system
+
     try:
         system = build_system(loaded, overrides)
     except ModelError as exc:
@@ -81,6 +85,8 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     ``only_options`` (with ``only``) override the spec's options of that check, as a
     command's own flags do (``nlverify incremental --radius ...``).
     """
+    from nlverify.checks.registry import load_all
+
     registry = load_all()
     requested = loaded.spec.check_options()
     for name in requested:
@@ -116,7 +122,7 @@ def run_checks(prepared: Prepared, context: RunContext) -> list[CheckResult]:
 
 
 def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
-               overrides: Mapping[str, float] | None = None, progress: Progress = no_progress,
+               overrides: Mapping[str, float] | None = None, progress: Progress | None = None,
                store_results: bool = True, only_options: Mapping[str, Any] | None = None
                ) -> CheckRun:
     """Run a spec's checks and store the run in one transaction.
@@ -125,11 +131,17 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     check or an interrupt leave the database as it was.
     """
     prepared = prepare(path, overrides, only, only_options)
+    from nlverify.store.db import RunRecord, Store, check_db_path, now
+
     if store_results:
         check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
     started = now()
     base = dict(overrides or {})
-    context = RunContext(seed=prepared.loaded.spec.seed, progress=progress, overrides=base,
+    from nlverify.checks.registry import RunContext, no_progress
+    from nlverify.model.build import build_system
+
+    context = RunContext(seed=prepared.loaded.spec.seed, progress=progress or no_progress,
+                         overrides=base,
                          rebuild=lambda extra: build_system(prepared.loaded, {**base, **extra}))
     results = run_checks(prepared, context)
     expect = {k: v for k, v in prepared.loaded.spec.expect.items()

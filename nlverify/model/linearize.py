@@ -63,6 +63,16 @@ def linearize(states: tuple[sp.Symbol, ...], u: sp.Symbol, dynamics: tuple[sp.Ex
                          sp.expand(a.xreplace(sub)), sp.simplify(b.xreplace(sub)))
 
 
+def _solve(*args: object, **kwargs: object) -> list:
+    # sympy raises NotImplementedError for equations it has no method for (y + tanh(y) = z):
+    # that is the spec's M lacking a symbolic inverse, not a crash of the tool.
+    try:
+        return list(sp.solve(*args, **kwargs))
+    except NotImplementedError:
+        raise ModelError("the map has no symbolic inverse sympy can find; give it explicitly "
+                         "(M.inverse)") from None
+
+
 def solve_triangular(maps: tuple[sp.Expr, ...], unknowns: tuple[sp.Symbol, ...],
                      values: tuple[sp.Symbol, ...]) -> tuple[sp.Expr, ...]:
     """Solve maps(unknowns) = values symbolically, one unknown at a time where possible.
@@ -80,7 +90,7 @@ def solve_triangular(maps: tuple[sp.Expr, ...], unknowns: tuple[sp.Symbol, ...],
             free = [x for x in unknowns if x not in solved and e.has(x)]
             if len(free) != 1:
                 continue
-            roots = sp.solve(sp.Eq(e, value), free[0], dict=False)
+            roots = _solve(sp.Eq(e, value), free[0], dict=False)
             if len(roots) == 1:
                 solved[free[0]] = sp.expand(roots[0])
                 remaining.pop(i)
@@ -89,7 +99,7 @@ def solve_triangular(maps: tuple[sp.Expr, ...], unknowns: tuple[sp.Symbol, ...],
             break
     if remaining:
         equations = [sp.Eq(m, v) for m, v in zip(maps, values, strict=True)]
-        roots = sp.solve(equations, list(unknowns), dict=True)
+        roots = _solve(equations, list(unknowns), dict=True)
         if len(roots) != 1 or set(roots[0]) != set(unknowns):
             raise ModelError("the map has no unique symbolic inverse; give it explicitly "
                              "(M.inverse)")

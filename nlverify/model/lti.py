@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.signal
 import sympy as sp
 
 from nlverify.errors import ModelError
@@ -77,6 +76,8 @@ def _from_polynomials(num: np.ndarray, den: np.ndarray, field: str) -> StateSpac
     if den.size == 1:
         return StateSpaceMatrices(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
                                   np.array([[num[-1] / den[0]]]))
+    import scipy.signal  # here, not at the top: it takes over a second to import
+
     A, B, C, D = scipy.signal.tf2ss(num, den)
     return StateSpaceMatrices(np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C),
                               np.atleast_2d(D))

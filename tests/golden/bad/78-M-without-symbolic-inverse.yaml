@@ -1,0 +1,11 @@
+nlverify: 1
+name: bad
+plant:
+  class: L
+  output: [y]
+  M: {map: ["y + tanh(y)"]}
+  P: {tf: {num: [1], den: [1, 0]}}
+  F: ["y**2"]
+controller:
+  undo:
+    C_P: {gain: 1}
