@@ -251,6 +251,105 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
 
 
 @cli.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--disturbance", "disturbance", default="zero", show_default=True,
+              metavar="FAMILY[:k=v,...]",
+              help="Disturbance family inside the spec's bounds: zero, constant, sinusoid, "
+                   "multisine, piecewise, noise, decaying, vertex (options e.g. "
+                   "piecewise:hold=0.5,scale=0.8).")
+@click.option("-n", "--trajectories", "n", type=click.IntRange(1, 50), default=None,
+              help="Number of trajectories (default 1 for zero, else 3).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draws.")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
+              help="Override a spec parameter (repeatable).")
+@click.option("--engine", type=click.Choice(["fast", "reference", "numpy"]), default="fast",
+              show_default=True, help="fast: compiled RK4; reference: scipy solve_ivp.")
+@click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
+              show_default=True, help="Final time.")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
+              metavar="OUT.svg", help="Write an SVG plot of y, u and the states.")
+@json_option
+def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[str, ...],
+             engine: str, horizon: float, plot: str | None, as_json: bool) -> None:
+    """Simulate a few closed-loop trajectories of a spec; print their metrics.
+
+    \b
+    Example:
+      nlverify simulate specs/example11.yaml --disturbance constant -n 5 --plot ex11.svg
+      nlverify simulate specs/appendixC-discrete-model-follower.yaml --set theta_hat=3
+    """
+    from nlverify.sim.disturbances import parse_family
+    from nlverify.sim.run import metrics_rows, plot_run, simulate_spec
+
+    family, options = parse_family(disturbance)
+    if plot is not None and not plot.endswith(".svg"):
+        raise UsageError(f"--plot {plot}: the plot is an SVG file; name it *.svg")
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        run = simulate_spec(spec, family, options, n=n, seed=seed, overrides=_parse_sets(sets),
+                            engine=engine, horizon=horizon, progress=progress)
+    if plot is not None:
+        plot_run(run, plot)
+    if as_json:
+        data = run.to_json()
+        data["plot"] = plot
+        render.print_json(data)
+        return
+    r = run.result
+    title = (f"{run.system.name}: {family} disturbance, {r.engine} engine, T = "
+             f"{r.grid.horizon if r.grid else horizon:g}")
+    con = render.console()
+    con.print(render.rows_table(title, metrics_rows(run)))
+    note = f"{r.elapsed_s:.2f} s simulating"
+    if r.compile_s > 0.05:
+        note += f", {r.compile_s:.2f} s compiling"
+    if r.step_halving_error is not None:
+        note += f"; step-halving error estimate {r.step_halving_error:.2g}"
+    con.print(note + (f"; plot written to {plot}" if plot else ""))
+
+
+@cli.command()
+@click.option("--n", "n", type=click.IntRange(1), default=10_000, show_default=True,
+              help="Trajectories on the fast engine.")
+@click.option("--reference-n", "reference_n", type=click.IntRange(0), default=4,
+              show_default=True, help="Trajectories (the first ones) on the reference engine.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the θ̂ draws.")
+@json_option
+def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
+    """Benchmark the fast engine against the reference on the Appendix A campaign.
+
+    θ̂ ~ U[1, 3] per trajectory, 20 s, 400 Hz RK4 controller, 10 plant substeps; the
+    reference engine (solve_ivp, rtol 1e-6, atol 1e-9) runs the first trajectories.
+
+    \b
+    Example:
+      nlverify bench --n 10000 --reference-n 4
+    """
+    from nlverify.bench import run_bench
+
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        result = run_bench(n, reference_n, seed, progress)
+    if as_json:
+        render.print_json(result.to_json())
+        return
+    data = result.to_json()
+    rows = [{"": "fast (compiled RK4)", "trajectories": str(n),
+             "seconds": f"{result.fast_seconds:.3g}",
+             "trajectories/s": f"{result.fast_per_second:.4g}"},
+            {"": "reference (solve_ivp)", "trajectories": str(reference_n),
+             "seconds": f"{result.reference_seconds:.3g}",
+             "trajectories/s": f"{result.reference_per_second:.4g}"}]
+    con = render.console()
+    con.print(render.rows_table(data["campaign"], rows))
+    agreement = ", ".join(f"{k} {v:.3g}" for k, v in result.agreement.items())
+    con.print(f"ratio {result.ratio:.4g}x; compile {result.compile_seconds:.2f} s; "
+              f"peak memory {result.peak_traced_mib:.1f} MiB traced, "
+              f"{result.peak_rss_mib:.0f} MiB process RSS")
+    con.print(f"agreement on the first {min(n, reference_n)}: {agreement}")
+    con.print(f"{result.tracking} of {n} track (|y(20) - 1| < 0.05), {result.diverged} "
+              "diverged")
+
+
+@cli.command()
 def schema() -> None:
     """Print the JSON Schema of the spec format (for editors with a YAML language server).
 

@@ -43,6 +43,16 @@ def verdict_table(title: str, results: list[CheckResult], expectations: list[Exp
     return table
 
 
+
+def rows_table(title: str, rows: list[dict[str, str]]) -> Table:
+    """A plain table of string rows (the keys of the first row are the columns)."""
+    table = Table(title=title, title_justify="left")
+    for column in (rows[0] if rows else {}):
+        table.add_column(column, justify="left" if column in ("", "#") else "right")
+    for row in rows:
+        table.add_row(*row.values())
+    return table
+
 def print_error(message: str) -> None:
     # The message is text from the spec: escape it, or '[/x]' in a key would be markup.
     console(stderr=True).print(f"[red]error:[/] {escape(message)}", markup=True,
