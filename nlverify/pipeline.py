@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -91,9 +92,11 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     requested = loaded.spec.check_options()
     for name in requested:
         if name not in registry:
+            close = difflib.get_close_matches(name, list(registry), n=1)
             raise loaded.error(f"unknown check '{name}' (available: {', '.join(registry)})",
                                ("checks", name) if isinstance(loaded.spec.checks, dict)
-                               else ("checks", list(requested).index(name)))
+                               else ("checks", list(requested).index(name)),
+                               hint=f"did you mean '{close[0]}'?" if close else "")
     for key in loaded.spec.expect:
         name = key.partition(":")[0]
         if name not in requested:

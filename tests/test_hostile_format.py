@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import time
 from pathlib import Path
 
 import pytest
@@ -17,6 +18,7 @@ import pytest
 GOLDEN = Path(__file__).resolve().parent / "golden"
 CORPUS = sorted((GOLDEN / "bad").glob("*.yaml"))
 UPDATE = bool(os.environ.get("NLVERIFY_UPDATE_GOLDEN"))
+SLOW = {"78-M-without-symbolic-inverse.yaml"}
 LOCATED = re.compile(r"error: (?P<file>[^:]+\.yaml):(?P<line>\d+)(:(?P<col>\d+))?: ")
 
 
@@ -24,8 +26,14 @@ def _outputs(run_cli, monkeypatch: pytest.MonkeyPatch) -> tuple[list[str], list[
     # Bare file names, so that the golden text does not depend on the checkout's location.
     monkeypatch.chdir(GOLDEN / "bad")
     lines, objects = [], []
+    run_cli("validate", CORPUS[-1].name)  # warm: the first call imports the model stack
     for path in CORPUS:
+        start = time.perf_counter()
         code, out, err = run_cli("validate", path.name)
+        # In process, imports done. sympy.solve needs about 2 s to give up on y + tanh(y)
+        # (model/linearize.py): the one known slow rejection.
+        limit = 10.0 if path.name in SLOW else 0.5
+        assert time.perf_counter() - start < limit, path.name
         assert code == 2, (path.name, code, out, err)
         assert out == "", path.name
         assert err.endswith("\n") and err.count("\n") == 1, (path.name, err)

@@ -4,6 +4,7 @@ fast and small; or read as the number the user meant."""
 from __future__ import annotations
 
 import json
+import os
 import time
 import tracemalloc
 from pathlib import Path
@@ -110,7 +111,7 @@ def test_file_size_cap(run_cli, tmp_path: Path) -> None:
     big = tmp_path / "big.yaml"
     big.write_text(VALID + "# " + "x" * yamlsafe.MAX_BYTES + "\n")
     data = _reject(run_cli, big)
-    assert "more than the limit" in data["message"]
+    assert "larger than the limit" in data["message"]
     # Just under the cap, a worst case of many small numbers is still read in well under 1 s.
     numbers = "nlverify: 1\nname: n\nparameters: {" + ", ".join(
         f"p{i}: {i}.5" for i in range(10_000)) + "}\n"
@@ -119,6 +120,31 @@ def test_file_size_cap(run_cli, tmp_path: Path) -> None:
     tree, _ = yamlsafe.load_yaml(numbers, "numbers.yaml")
     assert time.perf_counter() - start < 1.0
     assert len(tree["parameters"]) > 2000
+
+
+def test_a_huge_file_is_refused_without_being_read(run_cli, tmp_path: Path) -> None:
+    huge = tmp_path / "huge.yaml"
+    with huge.open("wb") as fh:  # sparse: 4 GiB on paper, nothing on disk
+        fh.truncate(4 << 30)
+    tracemalloc.start()
+    start = time.perf_counter()
+    data = _reject(run_cli, huge)
+    elapsed = time.perf_counter() - start
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert "larger than the limit" in data["message"]
+    assert elapsed < 0.5 and peak < 10e6
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_pipes_and_devices_are_refused_before_they_are_opened(run_cli, tmp_path: Path,
+                                                              kind: str) -> None:
+    path = Path("/dev/zero")  # never ends
+    if kind == "fifo":
+        path = tmp_path / "pipe.yaml"
+        os.mkfifo(path)  # opening it for reading would block forever
+    data = _reject(run_cli, path)
+    assert data["file"] == str(path) and "not a regular file" in data["message"]
 
 
 def test_utf8_bom_is_accepted(run_cli, tmp_path: Path) -> None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import hashlib
+import os
+import stat
 import typing
 from collections.abc import Iterator
 from pathlib import Path as FsPath
@@ -14,7 +16,7 @@ import pydantic
 
 from nlverify.errors import SpecError
 from nlverify.spec.models import Spec
-from nlverify.spec.yamlsafe import Marks, Path, format_path, load_yaml
+from nlverify.spec.yamlsafe import MAX_BYTES, Marks, Path, format_path, load_yaml
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +56,13 @@ def load_spec_file(path: str | FsPath) -> LoadedSpec:
     """
     file = str(path)
     try:
-        data = FsPath(path).read_bytes()
+        # Refuse devices and pipes before opening them (/dev/zero never ends, a FIFO blocks),
+        # and read at most one byte past the cap: a 10 GB file costs no memory.
+        if FsPath(path).exists() and not FsPath(path).is_dir() and \
+                not stat.S_ISREG(os.stat(path).st_mode):
+            raise SpecError("is not a regular file (a device or a pipe?)", file=file)
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_BYTES + 1)
     except IsADirectoryError:
         raise SpecError("is a directory, not a spec file", file=file) from None
     except FileNotFoundError:

@@ -95,8 +95,8 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
 def _decode(data: bytes | str, file: str) -> str:
     raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
     if len(raw) > MAX_BYTES:
-        raise SpecError(f"the file has {len(raw)} bytes, more than the limit of {MAX_BYTES} "
-                        "for a spec", file=file)
+        raise SpecError(f"the file is larger than the limit of {MAX_BYTES} bytes for a spec",
+                        file=file)
     if b"\x00" in raw:
         line, col = _line_col(raw, raw.index(b"\x00"))
         raise SpecError("the file contains a NUL byte; is it a text file?", file=file,
