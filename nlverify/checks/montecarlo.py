@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel
 
 from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
@@ -27,7 +28,7 @@ class MonteCarloCheck:
     name = "montecarlo"
     description = ("random and adversarial bounded disturbances (u2 always included): "
                    "escape, unbounded growth, tracking bounds; thresholds and sweeps")
-    Options = MonteCarloOptions
+    Options: type[BaseModel] = MonteCarloOptions
 
     def applies(self, system: System) -> bool:
         return True

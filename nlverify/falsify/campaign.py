@@ -141,7 +141,7 @@ def replay_cases(system: System, options: MonteCarloOptions, records: list[dict[
 
 def _num(value: float) -> float | str | None:
     """JSON-safe, as every stored metric: NaN (no escape) is null, ±inf is "inf"/"-inf"."""
-    return _finite_or_none(float(value))  # type: ignore[no-any-return]
+    return _finite_or_none(float(value))
 
 
 __all__ = ["Campaign", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",

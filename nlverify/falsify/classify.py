@@ -110,7 +110,7 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
 
     if o.tracking is not None:
         for k in np.flatnonzero(kind == "bounded"):
-            violated = _tracking_violation(base, k, o.tracking.final, o.tracking.sup)
+            violated = _tracking_violation(base, int(k), o.tracking.final, o.tracking.sup)
             if violated:
                 kind[k], reason[k] = "tracking", violated
     return Classified(cases, base, score, kind, growth, reason)

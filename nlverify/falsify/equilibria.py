@@ -9,11 +9,12 @@ Newton's method runs on all trajectories at once from their final states.
 from __future__ import annotations
 
 import dataclasses
+
 import numpy as np
 import sympy as sp
 
 from nlverify.expr.compile import VectorFunction, compile_vector
-from nlverify.model.system import T, ClosedLoop
+from nlverify.model.system import ClosedLoop, T
 
 
 @dataclasses.dataclass(frozen=True)
