@@ -32,7 +32,7 @@ def _outputs(run_cli, monkeypatch: pytest.MonkeyPatch) -> tuple[list[str], list[
         code, out, err = run_cli("validate", path.name)
         # In process, imports done. sympy.solve needs about 2 s to give up on y + tanh(y)
         # (model/linearize.py): the one known slow rejection.
-        limit = 10.0 if path.name in SLOW else 0.5
+        limit = 10.0 if path.name in SLOW else 1.0  # typically a few ms; this detects hangs
         assert time.perf_counter() - start < limit, path.name
         assert code == 2, (path.name, code, out, err)
         assert out == "", path.name

@@ -75,7 +75,9 @@ class SpecContext:
     def name(self, name: str, path: Path, taken: dict[str, Path]) -> sp.Symbol:
         """Declare a name, refusing reserved words and clashes with earlier declarations."""
         if not is_valid_identifier(name):
-            raise self.fail(f"'{name}' is not a plain ASCII name", path)
+            why = ("names starting with '__' are not allowed" if name.startswith("__") else
+                   "use plain ASCII letters, digits and _, not starting with a digit")
+            raise self.fail(f"'{name}' is not allowed as a name: {why}", path)
         if name in RESERVED:
             raise self.fail(f"'{name}' is reserved (a function, keyword or built-in signal); "
                             "choose another name", path)
