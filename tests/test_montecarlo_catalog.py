@@ -153,3 +153,34 @@ def test_appendixA_ranking_of_the_four_schemes_by_theta_hat(run_cli, db_path: Pa
     assert largest["model-follower"] == 3.0
     assert largest["state-x"] <= largest["observer-x"] <= largest["model-follower"]
     assert largest["state-x"] <= largest["observer-xi"] <= largest["model-follower"]
+
+
+def test_appendixC_sampling_rate_sweep_and_replay(run_cli, db_path: Path, tmp_path: Path
+                                                  ) -> None:
+    # Appendix C: at 400 Hz (one RK4 step of the controller per sample) the sampled model
+    # follower reproduces the continuous loop, which tracks at theta_hat = 1.5 (Appendix
+    # A); a 1 Hz zero-order hold is far below the loop's bandwidth (compensator poles
+    # near -4 rad/s, a period of 1 s) and must lose it.
+    text = (SPECS / "appendixC-discrete-model-follower.yaml").read_text()
+    text = text.replace("checks: [structure]", """checks:
+  montecarlo:
+    samples: 1
+    families: [zero]
+    adversarial: false
+    tracking: {final: 0.05}
+    extend: 2
+    sweep: {parameter: rate_hz, values: [400, 20, 5, 2, 1]}""")
+    assert "sweep: {parameter: rate_hz" in text
+    spec = tmp_path / "appendixC-rates.yaml"
+    spec.write_text(text)
+    code, out, _ = run_cli("check", str(spec), "--json")
+    assert code == 1  # no expectation: the failing low rates fail the run
+    rows = results(db_path, json.loads(out)["run_id"])
+    verdicts = {r["target"]: r["verdict"] for r in rows}
+    assert verdicts["rate_hz=400"] == "no_counterexample"
+    assert verdicts["rate_hz=1"] == "falsified"
+    sweep = rows[-1]["metrics"]
+    assert 1 < sweep["smallest_passing"] <= 400 and sweep["first_failing"] < sweep[
+        "smallest_passing"]
+    code, out, _ = run_cli("replay", json.loads(out)["run_id"], "--json")
+    assert code == 0 and json.loads(out)["exact"] is True

@@ -19,7 +19,7 @@ from nlverify.falsify.bisect import bisect
 from nlverify.falsify.campaign import Campaign, confirm, run_campaign
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
-from nlverify.falsify.sweep import largest_passing
+from nlverify.falsify.sweep import passing_run
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -116,11 +116,12 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
     """One campaign per grid value of the swept parameter, then the largest passing one."""
     sweep = options.sweep
     assert sweep is not None
-    if sweep.parameter not in system.parameters:
+    rate = sweep.parameter == "rate_hz"
+    if not rate and sweep.parameter not in system.parameters:
         known = ", ".join(sorted(system.parameters)) or "none"
         raise UsageError(f"montecarlo sweep: no parameter '{sweep.parameter}' (parameters: "
-                         f"{known})")
-    if context.rebuild is None:
+                         f"{known}, or rate_hz for the controller's sampling rate)")
+    if not rate and context.rebuild is None:
         raise UsageError("montecarlo sweep: needs the spec to rebuild the system per value")
     point_options = options.model_copy(update={"sweep": None, "bisect": None} | (
         {"samples": sweep.samples} if sweep.samples else {}))
@@ -128,24 +129,30 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
     for i, value in enumerate(sweep.values):
         context.progress(f"montecarlo sweep: {sweep.parameter} = {value:g}",
                          i / len(sweep.values))
-        overrides = {**context.overrides, sweep.parameter: value}
-        point = context.rebuild({sweep.parameter: value})
-        campaign = run_campaign(point, point_options, seed, overrides)
+        if rate:  # the sampling rate is a simulation setting, carried by the options
+            point, overrides = system, dict(context.overrides)
+            options_here = point_options.model_copy(update={"rate_hz": value})
+        else:
+            assert context.rebuild is not None
+            overrides = {**context.overrides, sweep.parameter: value}
+            point, options_here = context.rebuild({sweep.parameter: value}), point_options
+        campaign = run_campaign(point, options_here, seed, overrides)
         result = campaign_result(f"{sweep.parameter}={value:g}", campaign, point)
         result.metrics[sweep.parameter] = value
         results.append(result)
         passed.append(result.verdict.passed)
-    best = largest_passing(sweep.values, passed)
+    best, first_fail = passing_run(sweep.values, passed, downward=rate)
+    key = "smallest_passing" if rate else "largest_passing"
     metrics: dict[str, float] = {"points": len(sweep.values), "passing": sum(passed)}
     if best is not None:
-        metrics["largest_passing"] = best
-    first_fail = next((v for v, ok in zip(sweep.values, passed, strict=True) if not ok), None)
+        metrics[key] = best
     if first_fail is not None:
         metrics["first_failing"] = first_fail
     table = [{"value": v, "verdict": str(r.verdict), "summary": r.summary}
              for v, r in zip(sweep.values, results, strict=True)]
-    held = (f"holds up to {sweep.parameter} = {best:g}" if best is not None else
-            f"fails already at {sweep.parameter} = {sweep.values[0]:g}")
+    start = max(sweep.values) if rate else min(sweep.values)
+    held = (f"holds {'down' if rate else 'up'} to {sweep.parameter} = {best:g}"
+            if best is not None else f"fails already at {sweep.parameter} = {start:g}")
     summary = (f"{held} on the grid {', '.join(f'{v:g}' for v in sweep.values)}"
                + (f"; first failure at {first_fail:g}" if first_fail is not None else ""))
     verdict = Verdict.NO_COUNTEREXAMPLE if all(passed) else Verdict.FALSIFIED

@@ -37,7 +37,8 @@ class Bisect(CheckOptions):
 
 
 class Sweep(CheckOptions):
-    """A spec parameter on a grid: per point a verdict; the largest passing value."""
+    """A spec parameter (or ``rate_hz``, the controller's sampling rate) on a grid: per
+    point a verdict; the largest passing value."""
 
     parameter: str
     values: list[float] = Field(min_length=1, max_length=200)
@@ -76,6 +77,7 @@ class MonteCarloOptions(CheckOptions):
     bisect: Bisect | None = None
     sweep: Sweep | None = None
     engine: Literal["fast", "numpy", "reference"] = "fast"
+    rate_hz: float | None = Field(None, gt=0)  # sample the controller at this rate instead
 
     @model_validator(mode="after")
     def _transient_inside_horizon(self) -> MonteCarloOptions:

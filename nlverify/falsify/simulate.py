@@ -53,14 +53,19 @@ class Simulator:
     def settings(self, horizon: float | None = None, threshold: float | None = None
                  ) -> SimulationSettings:
         o = self.options
+        sampling: Any = "spec"
+        if o.rate_hz is not None:
+            spec = self.system.sampling
+            sampling = (o.rate_hz, spec.method if spec is not None else "rk4")
         return SimulationSettings(horizon=horizon or o.horizon, dt=o.dt, substeps=o.substeps,
                                   divergence_threshold=threshold or o.state_bound,
-                                  transient=o.transient)
+                                  transient=o.transient, sampling=sampling)
 
     def settings_json(self) -> dict[str, Any]:
         s = self.settings()
         return {"horizon": s.horizon, "dt": s.dt, "substeps": s.substeps,
                 "divergence_threshold": s.divergence_threshold, "transient": s.transient,
+                "sampling": list(s.sampling) if isinstance(s.sampling, tuple) else s.sampling,
                 "engine": self.options.engine}
 
     def run(self, cases: CaseBatch, horizon: float | None = None,
