@@ -10,6 +10,7 @@ import traceback
 from collections.abc import Sequence
 
 import click
+from rich.markup import escape
 
 from nlverify import __version__, render
 from nlverify.errors import NlverifyError, UsageError
@@ -78,7 +79,7 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
         render.print_json({"valid": names})
     else:
         for item in names:
-            render.console().print(f"[green]ok[/] {item['file']} ({item['name']})")
+            render.console().print(f"[green]ok[/] {escape(item['file'])} ({item['name']})")
 
 
 @cli.command()
@@ -89,8 +90,11 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
               help="Override a spec parameter (repeatable).")
 @click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+@click.option("--bisect", "bisect", metavar="CHANNEL", default=None,
+              help="Run only the montecarlo check, adding the smallest falsifying constant "
+                   "bias (or initial value) of CHANNEL, e.g. u2.")
 def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
-          sets: tuple[str, ...], no_store: bool) -> None:
+          sets: tuple[str, ...], no_store: bool, bisect: str | None) -> None:
     """Run a spec's checks, print the verdict table and store the run.
 
     Exit codes: 0 every check passed (or every `expect:` held), 1 a check failed or an
@@ -100,13 +104,21 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
     Example:
       nlverify check specs/example11.yaml
       nlverify check specs/appendixA-model-follower.yaml --set theta_hat=2 --json
+      nlverify check specs/example11.yaml --bisect u2
     """
     from nlverify.pipeline import check_spec
     from nlverify.store.db import default_db_path
 
+    only_options = None
+    if bisect is not None:
+        if only not in (None, "montecarlo"):
+            raise UsageError(f"--bisect runs the montecarlo check; it cannot go with --only "
+                             f"{only}")
+        only, only_options = "montecarlo", {"bisect": {"channel": bisect}}
     command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     run = check_spec(spec, db_path=db_path or default_db_path(), command=command, only=only,
-                     overrides=_parse_sets(sets), store_results=not no_store)
+                     overrides=_parse_sets(sets), store_results=not no_store,
+                     only_options=only_options)
     if as_json:
         render.print_json(run.to_json())
     else:
@@ -204,7 +216,7 @@ def specs(as_json: bool) -> None:
     for col in ("file", "title", "source"):
         table.add_column(col, overflow="fold")
     for e in entries:
-        table.add_row(e["file"], e["title"], e["source"])
+        table.add_row(escape(e["file"]), escape(e["title"]), escape(e["source"]))
     render.console().print(table)
 
 

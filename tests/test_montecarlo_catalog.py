@@ -42,6 +42,20 @@ def test_example11_default_check_finds_the_constant_sensor_bias(run_cli, db_path
     assert loop["evidence"]["tried"]["random"] == 200 and "optimizer" in loop["evidence"]["tried"]
 
 
+def test_example11_bisect_flag_finds_the_critical_bias_minus_half(run_cli, db_path: Path
+                                                                   ) -> None:
+    # closed form: y' = -(1 + 2 u2) y - u2 - u2^2 (u1 = 0) is unbounded iff u2 <= -1/2
+    code, rows = check(run_cli, db_path, "example11.yaml", "--bisect", "u2")
+    assert code == 0
+    by_target = {r["target"]: r for r in rows}
+    assert set(by_target) == {"loop", "bisect:u2-", "bisect:u2+"}
+    assert by_target["bisect:u2-"]["metrics"]["threshold"] == pytest.approx(-0.5, abs=0.02)
+    assert by_target["bisect:u2+"]["verdict"] == "no_counterexample"
+    code, _, err = run_cli("check", str(SPECS / "example11.yaml"), "--bisect", "u2",
+                           "--only", "structure")
+    assert code == 2 and "--bisect" in err
+
+
 def _example2_escapes(d0: float, beta: float, alpha: float = 1.0) -> bool:
     """Report eq. (2.2): y' = -alpha (y + d) + y^3 - beta (y + d)^3, d = d0 e^-t, y(0) = 0."""
     def f(t: float, y: np.ndarray) -> list[float]:
