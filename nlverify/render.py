@@ -28,17 +28,19 @@ def print_json(data: Any) -> None:
 
 def verdict_table(title: str, results: list[CheckResult], expectations: list[Expectation]
                   ) -> Table:
-    table = Table(title=title, title_justify="left")
+    # Titles, targets and summaries carry text of the spec: escaped, '[/x]' is not markup.
+    table = Table(title=escape(title), title_justify="left")
     table.add_column("check")
     table.add_column("target")
     table.add_column("verdict")
     table.add_column("evidence", overflow="fold")
     for r in results:
-        table.add_row(r.check, r.target, f"[{_STYLE[r.verdict]}]{r.verdict}[/]", r.summary)
+        table.add_row(escape(r.check), escape(r.target),
+                      f"[{_STYLE[r.verdict]}]{r.verdict}[/]", escape(r.summary))
     if expectations:
         for e in expectations:
             mark = "[green]as expected[/]" if e.met else "[red]NOT as expected[/]"
-            table.add_row("expect", e.key, mark,
+            table.add_row("expect", escape(e.key), mark,
                           f"expected {e.expected}, got {e.actual or 'no result'}")
     return table
 
@@ -46,11 +48,11 @@ def verdict_table(title: str, results: list[CheckResult], expectations: list[Exp
 
 def rows_table(title: str, rows: list[dict[str, str]]) -> Table:
     """A plain table of string rows (the keys of the first row are the columns)."""
-    table = Table(title=title, title_justify="left")
+    table = Table(title=escape(title), title_justify="left")
     for column in (rows[0] if rows else {}):
-        table.add_column(column, justify="left" if column in ("", "#") else "right")
+        table.add_column(escape(column), justify="left" if column in ("", "#") else "right")
     for row in rows:
-        table.add_row(*row.values())
+        table.add_row(*(escape(str(v)) for v in row.values()))
     return table
 
 def print_error(message: str) -> None:
@@ -64,7 +66,7 @@ def growth_table(result: CheckResult) -> Table | None:
     data = result.evidence.get("table")
     if not isinstance(data, dict) or "omega" not in data:
         return None
-    table = Table(title=f"{result.target}: ω(δ, R), the sup of ‖ΔH‖ over ‖u‖ ≤ R, ‖v‖ ≤ δ",
+    table = Table(title=f"{escape(result.target)}: ω(δ, R), the sup of ‖ΔH‖ over ‖u‖ ≤ R, ‖v‖ ≤ δ",
                   title_justify="left")
     table.add_column("R", justify="right")
     for d in data["deltas"]:

@@ -97,3 +97,24 @@ def test_usage_errors_are_one_line_and_json(run_cli, tmp_path: Path) -> None:
     assert code == 2 and data["error"] == "UsageError" and "is a directory" in data["message"]
     code, _, err = run_cli("check", "--no-such-flag", "x.yaml")
     assert code == 2 and err.count("\n") == 1 and "--no-such-flag" in err and "--help" in err
+
+
+def test_spec_text_is_never_rich_markup(run_cli, tmp_path: Path) -> None:
+    # A title (or any spec text) with '[/red]' used to crash the verdict table (exit 4).
+    spec = tmp_path / "markup.yaml"
+    spec.write_text((GOLDEN / "bad" / "02-anchor.yaml").read_text().replace(
+        "title: &t hello", 'title: "closing [/red] and [bold]bold[/bold]"'))
+    code, out, err = run_cli("check", str(spec), "--no-store")
+    assert code == 0, err
+    assert "closing [/red] and [bold]bold[/bold]" in out
+
+
+def test_spec_name_cannot_climb_directories(run_cli, tmp_path: Path) -> None:
+    spec = tmp_path / "name.yaml"
+    spec.write_text((GOLDEN / "bad" / "02-anchor.yaml").read_text().replace(
+        "name: bad", "name: x..y").replace("title: &t hello\n", ""))
+    code, _, err = run_cli("validate", str(spec))
+    assert code == 2 and "name: 'x..y' contains '..'" in err
+    spec.write_text(spec.read_text().replace("name: x..y", "name: .hidden"))
+    code, _, err = run_cli("validate", str(spec))
+    assert code == 2 and "name: '.hidden' is not of the allowed form" in err

@@ -167,7 +167,11 @@ def _message(error: dict[str, Any], loc: Path, tree: Any,
     msg = str(error["msg"])
     msg = msg.removeprefix("Value error, ").removeprefix("Assertion failed, ")
     if kind == "string_pattern_mismatch":
-        msg = "expected a plain name (letters, digits and _, not starting with a digit)"
+        pattern = str((error.get("ctx") or {}).get("pattern", ""))
+        msg = (f"expected a plain name (letters, digits and _, not starting with a digit), got "
+               f"{_describe_input(error.get('input'))}" if pattern.startswith("^[A-Za-z_]")
+               else f"{_describe_input(error.get('input'))} is not of the allowed form "
+               f"{pattern}")
     if kind in ("float_type", "float_parsing") or kind.startswith("finite"):
         msg = f"expected a finite number, got {_describe_input(error.get('input'))}"
     if kind == "literal_error":

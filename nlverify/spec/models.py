@@ -11,6 +11,7 @@ import typing
 from typing import Annotated, Any, Literal
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -99,6 +100,14 @@ def ordered(low: float, high: float, low_field: str, high_field: str) -> None:
     """
     if not low < high:
         raise ValueError(f"'{low_field}' ({low:g}) must be less than '{high_field}' ({high:g})")
+
+
+def _no_dot_dot(value: str) -> str:
+    # The name may become a file name (reports/NAME.html): no '..' path segments.
+    if ".." in value:
+        raise ValueError(f"'{value}' contains '..'; a spec name is letters, digits, _ - and "
+                         "single dots")
+    return value
 
 
 Integer = Annotated[int, BeforeValidator(_integer_only)]
@@ -382,7 +391,8 @@ class Spec(Strict):
     """A whole design spec (format version 1)."""
 
     nlverify: Literal[1] = Field(description="format version; always 1")
-    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.\-]+$", max_length=80)]
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$", max_length=80),
+                    AfterValidator(_no_dot_dot)]
     title: str = ""
     source: str = ""
     description: str = ""
