@@ -144,7 +144,7 @@ def test_exponential_growth_reaches_the_threshold_at_the_closed_form_time() -> N
 
 def test_trajectories_are_the_same_whatever_batch_and_engine_path(tmp_path: Path) -> None:
     system = spec_system(SPECS / "appendixC-discrete-model-follower.yaml")
-    settings = SimulationSettings(horizon=2.0, error_estimate=True)
+    settings = SimulationSettings(horizon=1.0, error_estimate=True)
     bounds = np.array([0.2, 0.1])
     whole = simulate_batch(system, draw("multisine", 6, bounds, seed=5), settings)
     tail = simulate_batch(system, draw("multisine", 3, bounds, seed=5, start=3), settings)

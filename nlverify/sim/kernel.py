@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -311,12 +312,14 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
     # The kernel releases the GIL: threads share the trajectories, in blocks so that a
     # thread whose trajectories escape early takes more of them.
     workers = min(THREADS, n)
+    kernel: Any = _kernel
     if workers <= 1:
-        _kernel(*head, 0, n, *args)
+        kernel(*head, 0, n, *args)
     else:
         block = max(1, n // (4 * workers))
         with concurrent.futures.ThreadPoolExecutor(workers) as pool:
-            futures = [pool.submit(_kernel, *head, lo, min(n, lo + block), *args)
+            futures = [pool.submit(functools.partial(kernel, *head, lo, min(n, lo + block),
+                                                     *args))
                        for lo in range(0, n, block)]
             for future in futures:
                 future.result()

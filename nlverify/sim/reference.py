@@ -125,7 +125,9 @@ def _run_sampled(tr: _Trajectory, x0: np.ndarray, times: np.ndarray
         held = fns["control_out"](t_k, xc[None], yh, w_k, p[None])[0]
         xc_next = vectorized.control_step(fns, model, t_k, xc[None], yh, w_k, p[None])[0]
         if k == 0:
-            rows_t.append(times[:1]), rows_x.append(x0[None]), rows_held.append(held[None])
+            rows_t.append(times[:1])
+            rows_x.append(x0[None])
+            rows_held.append(held[None])
         if len(xc_next) and (not np.all(np.isfinite(xc_next))
                              or np.max(np.abs(xc_next)) > grid.threshold):
             return (np.concatenate(rows_t), np.concatenate(rows_x),
@@ -137,7 +139,9 @@ def _run_sampled(tr: _Trajectory, x0: np.ndarray, times: np.ndarray
         block[:, ctrl] = xc
         if escape is None:
             block[-1, ctrl] = xc_next
-        rows_t.append(t), rows_x.append(block), rows_held.append(np.tile(held, (len(t), 1)))
+        rows_t.append(t)
+        rows_x.append(block)
+        rows_held.append(np.tile(held, (len(t), 1)))
         if escape is not None:
             return (np.concatenate(rows_t), np.concatenate(rows_x),
                     np.concatenate(rows_held), escape)

@@ -81,7 +81,8 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
     loaded = load_spec_file(path)
     system = build_system(loaded, overrides)
     count = n if n is not None else (1 if family == "zero" else 3)
-    batch = draw(family, count, system.loop.w_bound, seed=seed, **dict(options or {}))
+    given: dict[str, Any] = dict(options or {})
+    batch = draw(family, count, system.loop.w_bound, seed=seed, **given)
     settings = SimulationSettings(horizon=horizon, keep=tuple(str(k) for k in range(count)),
                                   error_estimate=error_estimate and engine != "reference")
     result = simulate_batch(system, batch, settings, engine=engine, progress=progress)

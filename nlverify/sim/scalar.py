@@ -32,8 +32,8 @@ def scalar_function(group: Group, model: SimModel) -> ScalarFunction:
     index = {s: base[i] for base, symbols in zip(bases, (group.x, group.a, model.w, model.p),
                                                  strict=True) for i, s in enumerate(symbols)}
     exprs = tuple(_as_float(e).xreplace(index) for e in group.exprs)
-    return sp.lambdify([T, *bases], exprs, modules="math",  # type: ignore[no-any-return]
-                       cse=True)
+    function: ScalarFunction = sp.lambdify([T, *bases], exprs, modules="math", cse=True)
+    return function
 
 
 def scalar_functions(model: SimModel) -> dict[str, ScalarFunction]:

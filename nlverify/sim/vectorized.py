@@ -17,7 +17,8 @@ from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.model import Group, SimModel
 from nlverify.sim.stepping import Grid, Metrics, record
 
-GroupFunction = Callable[[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+GroupFunction = Callable[[float | np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                         np.ndarray]
 
 
 @dataclasses.dataclass
@@ -34,8 +35,8 @@ def _compile(group: Group, model: SimModel) -> GroupFunction:
     raw = compile_vector(group.exprs, [T, *group.x, *group.a, *model.w, *model.p],
                          simplify=False)
 
-    def evaluate(t: float, x: np.ndarray, a: np.ndarray, w: np.ndarray, p: np.ndarray
-                 ) -> np.ndarray:
+    def evaluate(t: float | np.ndarray, x: np.ndarray, a: np.ndarray, w: np.ndarray,
+                 p: np.ndarray) -> np.ndarray:
         n = len(x)
         tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
         return raw(tt, *x.T, *a.T, *w.T, *p.T).T.reshape(n, len(group.exprs))
