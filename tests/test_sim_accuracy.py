@@ -168,3 +168,41 @@ def test_per_trajectory_parameters_match_separate_builds() -> None:
                                 zero.select([k]), settings)
         np.testing.assert_allclose(batch.final_state[k], single.final_state[0], rtol=1e-12,
                                    atol=1e-14)
+
+
+SAMPLED_LTI = """
+nlverify: 1
+name: sampled-lti
+plant:
+  states: {x1: 0, x2: 0}
+  inputs: [u]
+  outputs: {y: x1}
+  dynamics: {x1: "x2", x2: "-3*x2 + u"}
+controller:
+  tf: {num: [4, 2], den: [1, 5]}
+  sampling: {rate_hz: 20, method: METHOD}
+reference: {step: 1.0}
+"""
+
+
+@pytest.mark.parametrize("method", ["zoh", "tustin"])
+def test_sampled_lti_loop_matches_the_exact_discrete_recursion(tmp_path: Path,
+                                                              method: str) -> None:
+    (tmp_path / "s.yaml").write_text(SAMPLED_LTI.replace("METHOD", method))
+    system = spec_system(tmp_path / "s.yaml")
+    result = simulate_batch(system, draw("zero", 1, system.loop.w_bound, seed=0),
+                            SimulationSettings(horizon=3.0, substeps=40))
+    # With u held the plant is exactly its ZOH discretization; the controller is the
+    # cont2discrete of C(s) = (4 s + 2)/(s + 5) on the held error e_k = 1 - y_k.
+    Ap, Bp = np.array([[0.0, 1.0], [0.0, -3.0]]), np.array([[0.0], [1.0]])
+    Ad, Bd, *_ = scipy.signal.cont2discrete((Ap, Bp, np.eye(2), np.zeros((2, 1))), 0.05)
+    Ac, Bc, Cc, Dc, _ = scipy.signal.cont2discrete(
+        scipy.signal.tf2ss([4.0, 2.0], [1.0, 5.0]), 0.05,
+        method="bilinear" if method == "tustin" else "zoh")
+    xp, xc = np.zeros(2), np.zeros(1)
+    for _ in range(60):
+        e = 1.0 - xp[0]
+        u = (Cc @ xc + Dc[:, 0] * e)[0]
+        xp, xc = Ad @ xp + Bd[:, 0] * u, Ac @ xc + Bc[:, 0] * e
+    np.testing.assert_allclose(result.final_state[0], [*xp, *xc], rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(result.final_error[0], 1.0 - xp[0], rtol=1e-9, atol=1e-11)
