@@ -175,3 +175,11 @@ def test_transient_must_be_shorter_than_the_horizon(run_cli, tmp_path: Path) -> 
     data = _refused(run_cli, path)
     assert data["field"] == "checks.montecarlo"
     assert "transient (8)" in data["message"] and "horizon (5)" in data["message"]
+
+
+def test_step_must_be_shorter_than_the_horizon(run_cli, tmp_path: Path) -> None:
+    path = _write(tmp_path, "structure: {samples: 100, radius: 10.0}",
+                  "montecarlo: {horizon: 5.0, dt: 10.0}")
+    data = _refused(run_cli, path)
+    assert data["field"] == "checks.montecarlo"
+    assert data["message"] == "'dt' (10) must be less than 'horizon' (5)"

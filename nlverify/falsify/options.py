@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from nlverify.checks.options import CheckOptions
+from nlverify.spec.models import ordered
 
 Family = Literal["zero", "constant", "sinusoid", "multisine", "piecewise", "noise", "decaying",
                  "vertex"]
@@ -27,10 +28,12 @@ class Bisect(CheckOptions):
 
     ``channel`` is a free disturbance channel (constant bias) or a generated one (its
     initial value d(0)); ``sign`` picks the direction(s); ``max_amplitude`` defaults to the
-    channel's bound; the threshold is found to within ``tolerance``.
+    channel's bound; the threshold is found to within ``tolerance``; ``criterion``
+    ``bounded`` counts only escapes and unbounded growth as falsifying (not tracking).
     """
 
     channel: str = "u2"
+    criterion: Literal["any", "bounded"] = "any"
     sign: Literal["negative", "positive", "both"] = "both"
     max_amplitude: float | None = Field(None, gt=0)
     tolerance: float = Field(0.005, gt=0)
@@ -84,4 +87,6 @@ class MonteCarloOptions(CheckOptions):
         if self.transient is not None and self.transient >= self.horizon:
             raise ValueError(f"transient ({self.transient:g}) must be shorter than the "
                              f"horizon ({self.horizon:g})")
+        if self.dt is not None:  # the plant step must fit inside the simulated time
+            ordered(self.dt, self.horizon, "dt", "horizon")
         return self
