@@ -33,5 +33,8 @@ disturbances:
 reference: {step: 1.0}
 checks:
   structure:
-  montecarlo: {samples: 60, tracking: {final: 0.05}}
+  montecarlo:
+    samples: 60
+    tracking: {final: 0.05}
+    bisect: {channel: d1, sign: both, criterion: bounded}   # smallest d1 that unbounds
 expect: {montecarlo: no_counterexample}

@@ -100,8 +100,9 @@ def test_sec233_delta1_tracks_for_every_admissible_disturbance(run_cli, db_path:
                                                                ) -> None:
     # |d1|, |d2| <= 1 satisfy |d1^2 + d2| <= alpha1 = 2, 2|d1| <= alpha2 = 2; with
     # e = y - r, e e' <= -e^2 (nonlinear damping), so y -> r for every such disturbance.
-    code, (loop,) = check(run_cli, db_path, "sec233-nonlinear-damping.yaml")
-    assert code == 0 and loop["verdict"] == "no_counterexample"
+    code, (loop, minus, plus) = check(run_cli, db_path, "sec233-nonlinear-damping.yaml")
+    assert code == 0
+    assert loop["verdict"] == minus["verdict"] == plus["verdict"] == "no_counterexample"
 
 
 def test_sec233_delta0_is_unbounded_growth_not_a_finite_escape(run_cli, db_path: Path
@@ -109,9 +110,13 @@ def test_sec233_delta0_is_unbounded_growth_not_a_finite_escape(run_cli, db_path:
     # By hand: with delta = 0 the y^2 terms cancel exactly, y' = (2 d1 - 1) y + r + d1^2 +
     # d2: growth for d1 >= 1/2, at most at rate 2 sup|d1| - 1 = 1, never a finite escape
     # (the report claims one).
-    code, (loop,) = check(run_cli, db_path, "sec233-nonlinear-damping.yaml",
-                          "--set", "delta=0")
+    code, (loop, minus, plus) = check(run_cli, db_path, "sec233-nonlinear-damping.yaml",
+                                      "--set", "delta=0")
     assert code == 1 and loop["verdict"] == "falsified"
+    # which disturbances: constant d1 >= 1/2 (d1 < 0 only speeds the decay up)
+    assert plus["target"] == "bisect:d1+" and plus["verdict"] == "falsified"
+    assert plus["metrics"]["threshold"] == pytest.approx(0.5, abs=0.02)
+    assert minus["verdict"] == "no_counterexample"
     cases = loop["evidence"]["cases"]
     assert "escape" not in {c["kind"] for c in cases}
     unbounded = [c for c in cases if c["kind"] == "unbounded"]

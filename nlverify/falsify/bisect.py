@@ -74,7 +74,8 @@ def bisect(sim: Simulator, options: Bisect) -> list[dict[str, Any]]:
             rounds += 1
             cases = amplitude_cases(sim, options.channel, sign * grid)
             judged = classify(sim, cases, sim.run(cases))
-            failing = np.flatnonzero(judged.failed)
+            failing = np.flatnonzero(judged.failed if options.criterion == "any" else
+                                     np.isin(judged.kind, ("escape", "unbounded")))
             if failing.size == 0:
                 lo = float(grid[-1])
                 break
