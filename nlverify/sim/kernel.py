@@ -41,6 +41,7 @@ THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 
     os.cpu_count() or 1)
 _KERNELS: dict[str, _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
+RESYNC = 64  # steps between exact evaluations of the sines
 
 
 @numba.njit(cache=True, inline="always")
@@ -60,6 +61,46 @@ def _disturbance(k: int, t: float, offset: np.ndarray, decay: np.ndarray,
         for i in range(amplitude.shape[1]):
             value += amplitude[k, i, j] * math.sin(2 * math.pi * frequency[k, i, j] * t
                                                    + phase[k, i, j])
+        if n_levels:
+            value += levels[k, index, j]
+        out[j] = value
+
+
+@numba.njit(cache=True, inline="always")
+def _sines(k: int, t: float, frequency: np.ndarray, phase: np.ndarray, sn: np.ndarray,
+           cs: np.ndarray) -> None:  # pragma: no cover - compiled
+    """sin and cos of every component's angle at time t."""
+    for i in range(sn.shape[0]):
+        for j in range(sn.shape[1]):
+            angle = 2 * math.pi * frequency[k, i, j] * t + phase[k, i, j]
+            sn[i, j] = math.sin(angle)
+            cs[i, j] = math.cos(angle)
+
+
+@numba.njit(cache=True, inline="always")
+def _advance(k: int, t: float, offset: np.ndarray, decay: np.ndarray, rate: np.ndarray,
+             amplitude: np.ndarray, levels: np.ndarray, hold: np.ndarray, sn: np.ndarray,
+             cs: np.ndarray, rc: np.ndarray, rs: np.ndarray,
+             out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Rotate the components by half a step to time t and write w_k(t) into out.
+
+    A rotation is four products where sin and cos of the angle cost some fifty
+    nanoseconds each: sums of many sines (the noise family) dominate a step otherwise.
+    """
+    for i in range(sn.shape[0]):
+        for j in range(sn.shape[1]):
+            s_new = sn[i, j] * rc[i, j] + cs[i, j] * rs[i, j]
+            cs[i, j] = cs[i, j] * rc[i, j] - sn[i, j] * rs[i, j]
+            sn[i, j] = s_new
+    e = math.exp(-rate[k] * t)
+    n_levels = levels.shape[1]
+    index = 0
+    if n_levels:
+        index = min(max(int(math.floor(t / hold[k])), 0), n_levels - 1)
+    for j in range(out.shape[0]):
+        value = offset[k, j] + decay[k, j] * e
+        for i in range(sn.shape[0]):
+            value += amplitude[k, i, j] * sn[i, j]
         if n_levels:
             value += levels[k, index, j]
         out[j] = value
@@ -162,6 +203,15 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
             varying = varying or decay[k, i] != 0.0
         _disturbance(k, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
                      hold, w1)
+        n_sines = amplitude.shape[1]
+        sn = np.empty((n_sines, n_w))
+        cs = np.empty((n_sines, n_w))
+        rc = np.empty((n_sines, n_w))
+        rs = np.empty((n_sines, n_w))
+        for i in range(n_sines):
+            for j in range(n_w):
+                rc[i, j] = math.cos(math.pi * frequency[k, i, j] * h)  # half a step
+                rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)
         w0[:] = w1
         wm[:] = w1
         for sample in range(samples):
@@ -206,10 +256,14 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
                 t = step * h
                 if varying:
                     w0[:] = w1
-                    _disturbance(k, t + h / 2, offset, decay, rate, amplitude, frequency,
-                                 phase, levels, hold, wm)
-                    _disturbance(k, t + h, offset, decay, rate, amplitude, frequency,
-                                 phase, levels, hold, w1)
+                    if n_sines and step % RESYNC == 0:
+                        # Exact angles now and then: rounding in the rotations stays
+                        # below 1e-13 whatever the horizon.
+                        _sines(k, t, frequency, phase, sn, cs)
+                    _advance(k, t + h / 2, offset, decay, rate, amplitude, levels, hold, sn,
+                             cs, rc, rs, wm)
+                    _advance(k, t + h, offset, decay, rate, amplitude, levels, hold, sn, cs,
+                             rc, rs, w1)
                 for i in range(n_fast):
                     xt[i] = xs[i]
                     acc[i] = 0.0
