@@ -22,3 +22,25 @@ def test_check_example11_json_prints_the_run_and_stores_it(run_cli, db_path: Pat
         specs = conn.execute("select hash from specs").fetchall()
     assert runs == [(data["run_id"], data["verdict"], code)]
     assert specs == [(data["spec"]["hash"],)]
+
+
+def _example11_with(tmp_path: Path, expect: str) -> str:
+    text = (SPECS / "example11.yaml").read_text()
+    body = text.split("\nchecks:")[0]
+    path = tmp_path / "ex11.yaml"
+    path.write_text(body + "\nchecks: [structure]\nexpect:\n" + expect)
+    return str(path)
+
+
+def test_expectation_on_one_target_decides_the_exit_code(run_cli, tmp_path: Path) -> None:
+    # S(P, C_P) = 1/s with C_P = 1: the single pole is -1, so the loop is stable.
+    held = _example11_with(tmp_path, '  "structure:S(P, C_P)": proved\n')
+    code, out, _ = run_cli("check", held, "--json")
+    data = json.loads(out)
+    assert code == 0
+    assert data["expectations"] == [{"key": "structure:S(P, C_P)", "expected": "proved",
+                                     "actual": "proved", "met": True}]
+    broken = _example11_with(tmp_path, '  "structure:S(P, C_P)": falsified\n')
+    code, out, _ = run_cli("check", broken, "--json")
+    assert code == 1
+    assert json.loads(out)["expectations"][0]["met"] is False

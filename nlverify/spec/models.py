@@ -402,7 +402,7 @@ class Spec(Strict):
     disturbances: dict[Name, Disturbance] = {}
     reference: Reference | None = None
     checks: list[Name] | dict[Name, CheckOptions | None] = ["structure"]
-    expect: dict[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(:[^\s]+)?$")],
+    expect: dict[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(:\S.*)?$")],
                  Verdict] = {}
     seed: Seed = 0
 
