@@ -18,7 +18,6 @@ import pytest
 GOLDEN = Path(__file__).resolve().parent / "golden"
 CORPUS = sorted((GOLDEN / "bad").glob("*.yaml"))
 UPDATE = bool(os.environ.get("NLVERIFY_UPDATE_GOLDEN"))
-SLOW = {"78-M-without-symbolic-inverse.yaml"}
 LOCATED = re.compile(r"error: (?P<file>[^:]+\.yaml):(?P<line>\d+)(:(?P<col>\d+))?: ")
 
 
@@ -30,10 +29,8 @@ def _outputs(run_cli, monkeypatch: pytest.MonkeyPatch) -> tuple[list[str], list[
     for path in CORPUS:
         start = time.perf_counter()
         code, out, err = run_cli("validate", path.name)
-        # In process, imports done. sympy.solve needs about 2 s to give up on y + tanh(y)
-        # (model/linearize.py): the one known slow rejection.
-        limit = 10.0 if path.name in SLOW else 1.0  # typically a few ms; this detects hangs
-        assert time.perf_counter() - start < limit, path.name
+        # In process, imports done: typically a few ms; this detects hangs.
+        assert time.perf_counter() - start < 1.0, path.name
         assert code == 2, (path.name, code, out, err)
         assert out == "", path.name
         assert err.endswith("\n") and err.count("\n") == 1, (path.name, err)

@@ -13,6 +13,7 @@ from nlverify.expr.functions import RESERVED_NAMES
 from nlverify.expr.parse import Namespace, UserFunction, is_valid_identifier, parse_expression
 from nlverify.model import controllers
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix, realize
+from nlverify.model.newton import numeric_inverse
 from nlverify.model.system import (
     AlgebraicMap,
     Block,
@@ -270,8 +271,9 @@ def _l_plant(ctx: SpecContext, plant: LPlant, base: Namespace, exogenous: dict[s
 
             try:
                 M_inv = solve_triangular(M_map, y, z)
-            except ModelError as exc:
-                raise ctx.fail(exc.message, ("plant", "M")) from None
+            except ModelError:
+                # No closed form: a residual-checked Newton solve stands in for M^-1.
+                M_inv = numeric_inverse(M_map, y, z)
         identity = False
     n = P.n_states
     xp = tuple(ctx.name(f"xp{i + 1}", ("plant", "P"), taken) for i in range(n))

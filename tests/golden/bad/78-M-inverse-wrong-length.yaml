@@ -3,7 +3,7 @@ name: bad
 plant:
   class: L
   output: [y]
-  M: {map: ["y + tanh(y)"]}
+  M: {map: ["y + tanh(y)"], inverse: ["z", "z"]}
   P: {tf: {num: [1], den: [1, 0]}}
   F: ["y**2"]
 controller:
