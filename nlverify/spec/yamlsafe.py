@@ -63,6 +63,9 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
         problem = exc.problem or exc.context or "invalid YAML"
+        if "nesting depth" in problem:  # libyaml >= 0.2.5 scans ahead to its own cap
+            raise SpecError(f"nested deeper than {MAX_DEPTH} levels", file=file, line=line,
+                            col=col) from None
         raise SpecError(f"YAML syntax error: {problem}", file=file, line=line, col=col) from None
     except yaml.reader.ReaderError as exc:
         line, col = _line_col(text, exc.position)
