@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from pydantic import BaseModel
 
 from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
@@ -23,7 +24,7 @@ class StructureOptions(CheckOptions):
 class StructureCheck:
     name = "structure"
     description = "well-posedness, M(M^-1(z)) = z on samples, closed-loop poles of S(P, C_P)"
-    Options = StructureOptions
+    Options: type[BaseModel] = StructureOptions
 
     def applies(self, system: System) -> bool:
         return True
