@@ -9,7 +9,7 @@ import numpy as np
 import sympy as sp
 
 from nlverify.analysis.dynamic import TIME_GROWTH, DynamicTable
-from nlverify.analysis.map_verdict import CHECK, P_FLAT, P_GROWS, pick_delta
+from nlverify.analysis.map_verdict import CHECK, grade_exponent, pick_delta
 from nlverify.verdicts import CheckResult, Verdict
 
 
@@ -60,13 +60,9 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
         return result(Verdict.FALSIFIED,
                       f"not stable: the output deviation keeps growing with time (×{growth:.2f} "
                       f"over the second half of the horizon); {at}")
-    if p > P_GROWS:
-        return result(Verdict.FALSIFIED,
-                      f"not incrementally stable: ω(δ, R) grows like R^{p:.2f}; {at}")
-    if p >= P_FLAT:
-        evidence["reason"] = f"growth exponent p = {p:.3f} between {P_FLAT} and {P_GROWS}"
-        return result(Verdict.INCONCLUSIVE,
-                      f"cannot tell: ω(δ, R) grows slowly (p = {p:.3f}); try larger radii")
+    graded = grade_exponent(p, at, evidence)
+    if graded is not None:
+        return result(*graded)
     d = table.deltas[i]
     return result(Verdict.NO_COUNTEREXAMPLE,
                   f"incrementally stable on the evidence: ω(δ, R) flat in R (p = {p:.2f}) over "

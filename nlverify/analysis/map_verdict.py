@@ -48,6 +48,18 @@ class MapAnalysis:
         return float(self.result.metrics.get("p", math.nan))
 
 
+def grade_exponent(p: float, at: str, evidence: dict[str, Any]) -> tuple[Verdict, str] | None:
+    """Falsified when ω(δ, R) grows with R, inconclusive in the band between flat and
+    growing (the reason goes into ``evidence``), None when it is flat."""
+    if p > P_GROWS:
+        return Verdict.FALSIFIED, f"not incrementally stable: ω(δ, R) grows like R^{p:.2f}; {at}"
+    if p >= P_FLAT:
+        evidence["reason"] = f"growth exponent p = {p:.3f} between {P_FLAT} and {P_GROWS}"
+        return (Verdict.INCONCLUSIVE,
+                f"cannot tell: ω(δ, R) grows slowly (p = {p:.3f}); try larger radii")
+    return None
+
+
 def _fmt(values: np.ndarray | Sequence[float]) -> str:
     items = [f"{float(x):.4g}" for x in values]
     return items[0] if len(items) == 1 else "(" + ", ".join(items) + ")"
@@ -124,13 +136,9 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
         return result(Verdict.FALSIFIED,
                       f"not incrementally stable: ω(δ, R) grows like R^{k} (exact, polynomial "
                       f"of degree {k + 1}; fitted p = {p:.2f}); {at}")
-    if p > P_GROWS:
-        return result(Verdict.FALSIFIED,
-                      f"not incrementally stable: ω(δ, R) grows like R^{p:.2f}; {at}")
-    if p >= P_FLAT:
-        evidence["reason"] = f"growth exponent p = {p:.3f} between {P_FLAT} and {P_GROWS}"
-        return result(Verdict.INCONCLUSIVE,
-                      f"cannot tell: ω(δ, R) grows slowly (p = {p:.3f}); try larger radii")
+    graded = grade_exponent(p, at, evidence)
+    if graded is not None:
+        return result(*graded)
     phi = f"φ̃({delta:g}) ≈ {w_max:.4g}"
     cert = symbolic.certificate
     if cert is not None:
