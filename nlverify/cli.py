@@ -221,6 +221,36 @@ def specs(as_json: bool) -> None:
 
 
 @cli.command()
+@click.argument("specs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@db_option
+@json_option
+def rank(specs: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
+    """Rank designs by their montecarlo sweeps: the most robust first.
+
+    Each spec's montecarlo check must sweep the same parameter (e.g. theta_hat); every
+    run is stored as by `check`.
+
+    \b
+    Example:
+      nlverify rank specs/appendixA-*.yaml
+    """
+    from nlverify.ranking import rank_specs
+    from nlverify.store.db import default_db_path
+
+    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    entries = rank_specs(list(specs), db_path=db_path or default_db_path(), command=command)
+    if as_json:
+        render.print_json({"ranking": [e.to_json() for e in entries]})
+        return
+    parameter = entries[0].parameter
+    rows = [{"#": str(i + 1), "spec": e.spec,
+             f"passes up to {parameter}": "-" if e.passing is None else f"{e.passing:g}",
+             "first failure": "-" if e.first_failing is None else f"{e.first_failing:g}",
+             "run": e.run_id or ""} for i, e in enumerate(entries)]
+    render.console().print(render.rows_table(f"ranking by {parameter}", rows))
+
+
+@cli.command()
 @click.argument("run_id", metavar="RUN")
 @click.option("--case", "case", type=int, default=None, metavar="K",
               help="Replay only stored case K (default: every stored case).")

@@ -154,24 +154,29 @@ SCHEMES = ("state-x", "observer-x", "observer-xi", "model-follower")
 
 @pytest.mark.slow
 def test_appendixA_ranking_of_the_four_schemes_by_theta_hat(run_cli, db_path: Path) -> None:
-    largest = {}
-    for scheme in SCHEMES:
-        code, rows = check(run_cli, db_path, f"appendixA-{scheme}.yaml")
-        assert code == 0, scheme
-        sweep = rows[-1]
-        assert sweep["target"] == "sweep:theta_hat"
-        largest[scheme] = sweep["metrics"]["largest_passing"]
-        points = {r["target"]: r["verdict"] for r in rows[:-1]}
-        assert points["theta_hat=1"] == "no_counterexample", scheme
-    table = "\n".join(f"{s:15s} {v:g}" for s, v in
-                      sorted(largest.items(), key=lambda kv: -kv[1]))
-    print("largest theta_hat that tracks (|y(20) - 1| < 0.05):\n" + table)
+    paths = [str(SPECS / f"appendixA-{scheme}.yaml") for scheme in SCHEMES]
+    code, out, _ = run_cli("rank", *paths, "--json")
+    assert code == 0
+    ranking = json.loads(out)["ranking"]
+    largest = {e["spec"].removeprefix("appendixA-"): e["passing"] for e in ranking}
+    assert {e["parameter"] for e in ranking} == {"theta_hat"}
     # the report: the state-x scheme is lost by theta_hat = 1.005, the model follower
     # still tracks at theta_hat = 3 (the largest grid value)
     assert largest["state-x"] == 1.0
+    assert ranking[-1]["first_failing"] == 1.005
     assert largest["model-follower"] == 3.0
+    assert ranking[0]["spec"] == "appendixA-model-follower"
     assert largest["state-x"] <= largest["observer-x"] <= largest["model-follower"]
     assert largest["state-x"] <= largest["observer-xi"] <= largest["model-follower"]
+    with sqlite3.connect(db_path) as conn:
+        assert conn.execute("select count(*) from runs").fetchone() == (4,)
+
+
+def test_rank_refuses_a_spec_without_a_sweep(run_cli, db_path: Path) -> None:
+    code, _, err = run_cli("rank", str(SPECS / "example11.yaml"))
+    assert code == 2
+    assert "has no sweep" in err and err.count("\n") == 1
+    assert not db_path.exists()
 
 
 def test_appendixC_sampling_rate_sweep_and_replay(run_cli, db_path: Path, tmp_path: Path

@@ -1,0 +1,79 @@
+"""Rank designs by the robustness their montecarlo sweeps find (e.g. the Appendix A schemes
+by the largest θ̂ up to which each tracks)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+from nlverify.checks.registry import Progress, no_progress
+from nlverify.errors import UsageError
+from nlverify.pipeline import check_spec, prepare
+
+
+@dataclasses.dataclass(frozen=True)
+class RankEntry:
+    """One spec's sweep outcome: the last passing grid value and the first failing one."""
+
+    spec: str
+    file: str
+    parameter: str
+    passing: float | None  # largest passing value (smallest for a sampling rate)
+    first_failing: float | None
+    summary: str
+    run_id: str | None
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def rank_specs(paths: Sequence[str], *, db_path: str, command: str,
+               progress: Progress = no_progress, store_results: bool = True
+               ) -> list[RankEntry]:
+    """Run the montecarlo sweep of every spec (each stored as a run) and rank them.
+
+    All specs must sweep the same parameter; the most robust design comes first (the
+    largest passing value, or the smallest passing rate for ``rate_hz``).
+
+    Raises
+    ------
+    UsageError
+        When a spec's montecarlo check has no sweep, or the specs sweep different
+        parameters.
+    """
+    # Validate every spec and its sweep before running anything, so a bad argument writes
+    # nothing.
+    parameters = {path: _swept_parameter(path) for path in paths}
+    if len(set(parameters.values())) > 1:
+        listed = ", ".join(sorted(set(parameters.values())))
+        raise UsageError(f"the specs sweep different parameters ({listed}); rank compares "
+                         "designs on one parameter")
+    entries = []
+    for i, path in enumerate(paths):
+        progress(f"rank: {path}", i / len(paths))
+        run = check_spec(path, db_path=db_path, command=command, only="montecarlo",
+                         store_results=store_results)
+        parameter = parameters[path]
+        sweep = next(r for r in run.results if r.target == f"sweep:{parameter}")
+        key = "smallest_passing" if parameter == "rate_hz" else "largest_passing"
+        entries.append(RankEntry(run.prepared.loaded.spec.name, path, parameter,
+                                 sweep.metrics.get(key), sweep.metrics.get("first_failing"),
+                                 sweep.summary, run.run_id))
+    rate = set(parameters.values()) == {"rate_hz"}
+
+    def robustness(e: RankEntry) -> float:
+        if e.passing is None:
+            return float("-inf")
+        return -e.passing if rate else e.passing
+
+    return sorted(entries, key=robustness, reverse=True)
+
+
+def _swept_parameter(path: str) -> str:
+    plan = prepare(path, only="montecarlo").plan
+    sweep = getattr(plan[0].options, "sweep", None)
+    if sweep is None:
+        raise UsageError(f"{path}: its montecarlo check has no sweep; add "
+                         "'sweep: {parameter: NAME, values: [...]}' to rank it")
+    return str(sweep.parameter)
