@@ -127,6 +127,8 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
             loaded.spec.name
         con = render.console()
         con.print(render.verdict_table(title, run.results, run.expectations))
+        if run.skipped:
+            con.print(f"skipped, not applicable to this design: {', '.join(run.skipped)}")
         stored = f"run {run.run_id} stored" if run.run_id else "not stored"
         con.print(f"verdict: {run.outcome.word} ({stored})")
     raise SystemExit(int(run.outcome))

@@ -43,6 +43,7 @@ class CheckRun:
     outcome: Outcome
     expectations: list[Expectation]
     run_id: str | None
+    skipped: tuple[str, ...] = ()  # requested checks that do not apply to this design
 
     def to_json(self) -> dict[str, Any]:
         loaded = self.prepared.loaded
@@ -53,6 +54,7 @@ class CheckRun:
             "exit_code": int(self.outcome),
             "checks": [r.to_json() for r in self.results],
             "expectations": [e.to_json() for e in self.expectations],
+            "skipped": list(self.skipped),
         }
 
 
@@ -115,13 +117,18 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     return plan
 
 
-def run_checks(prepared: Prepared, context: RunContext) -> list[CheckResult]:
-    """Run every planned check that applies; results in plan order."""
+def run_checks(prepared: Prepared, context: RunContext
+               ) -> tuple[list[CheckResult], tuple[str, ...]]:
+    """Run every planned check that applies; results in plan order, and the names of the
+    checks that do not apply (e.g. incremental on a design with no nonlinear map)."""
     results: list[CheckResult] = []
+    skipped: list[str] = []
     for planned in prepared.plan:
         if planned.check.applies(prepared.system):
             results.extend(planned.check.run(prepared.system, planned.options, context))
-    return results
+        else:
+            skipped.append(planned.check.name)
+    return results, tuple(skipped)
 
 
 def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
@@ -146,7 +153,7 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     context = RunContext(seed=prepared.loaded.spec.seed, progress=progress or no_progress,
                          overrides=base,
                          rebuild=lambda extra: build_system(prepared.loaded, {**base, **extra}))
-    results = run_checks(prepared, context)
+    results, skipped = run_checks(prepared, context)
     expect = {k: v for k, v in prepared.loaded.spec.expect.items()
               if only is None or k.partition(":")[0] == only}
     outcome, expectations = judge(results, expect)
@@ -166,4 +173,4 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
             run_id = store.write_run(record, results)
         finally:
             store.close()
-    return CheckRun(prepared, results, outcome, expectations, run_id)
+    return CheckRun(prepared, results, outcome, expectations, run_id, skipped)

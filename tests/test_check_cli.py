@@ -44,3 +44,29 @@ def test_expectation_on_one_target_decides_the_exit_code(run_cli, tmp_path: Path
     code, out, _ = run_cli("check", broken, "--json")
     assert code == 1
     assert json.loads(out)["expectations"][0]["met"] is False
+
+
+LINEAR_GAIN = """\
+nlverify: 1
+name: pendulum-pd
+plant:
+  states: {th: 0.5, om: 0}
+  outputs: {th: th, om: om}
+  dynamics: {th: "om", om: "-9.81*sin(th) - 0.1*om + u"}
+controller:
+  gain: [[20, 5]]
+checks: [structure, incremental]
+"""
+
+
+def test_a_check_that_does_not_apply_is_reported_as_skipped(run_cli, tmp_path: Path) -> None:
+    # A static linear gain and no algebraic map in the design: nothing for incremental.
+    path = tmp_path / "pd.yaml"
+    path.write_text(LINEAR_GAIN)
+    code, out, _ = run_cli("check", str(path), "--json")
+    data = json.loads(out)
+    assert code == 0
+    assert data["skipped"] == ["incremental"]
+    assert {c["check"] for c in data["checks"]} == {"structure"}
+    code, out, _ = run_cli("check", str(path))
+    assert "skipped, not applicable to this design: incremental" in out
