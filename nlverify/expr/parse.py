@@ -138,7 +138,7 @@ def exact(value: object) -> sp.Rational:
     """The exact rational a finite number is written as (0.1 -> 1/10).
 
     Reads the number's shortest repr with ``sp.Rational``; unlike ``sp.nsimplify`` this
-    never passes a string through sympify (whose parser evaluates code).
+    never hands a string to sympy's expression parser, which evaluates code.
     """
     if isinstance(value, sp.Rational):
         return value

@@ -25,6 +25,7 @@ import sympy as sp
 
 from nlverify.errors import ModelError
 from nlverify.expr.compile import numerically_stable_form
+from nlverify.expr.parse import exact
 from nlverify.model.system import R, System, T
 
 Step = Literal["rk4", "euler", "map"]
@@ -80,7 +81,7 @@ class SimModel:
 
 
 def _stable(exprs: tuple[sp.Expr, ...] | list[sp.Expr]) -> tuple[sp.Expr, ...]:
-    return tuple(numerically_stable_form(sp.sympify(e) if not isinstance(e, sp.Basic) else e)
+    return tuple(numerically_stable_form(e if isinstance(e, sp.Basic) else exact(e))
                  for e in exprs)
 
 
