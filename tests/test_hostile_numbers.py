@@ -87,8 +87,8 @@ def test_set_refuses_non_finite_overrides(run_cli, tmp_path: Path, value: str) -
 
 @pytest.mark.parametrize(("value", "words"), [
     ("7.0", "got the number 7.0"), ("7e0", "got the number 7.0"), ('"7"', "the text '7'"),
-    ("true", "the boolean true"), ("-1", "greater than or equal to 0"),
-    ("9223372036854775808", "less than or equal to 9223372036854775807"),
+    ("true", "the boolean true"), ("-1", "at least 0"),
+    ("9223372036854775808", "at most 9223372036854775807"),
 ])
 def test_seed_must_be_a_non_negative_integer(run_cli, tmp_path: Path, value: str,
                                              words: str) -> None:

@@ -176,6 +176,11 @@ def _message(error: dict[str, Any], loc: Path, tree: Any,
         msg = f"expected a finite number, got {_describe_input(error.get('input'))}"
     if kind == "literal_error":
         msg = f"{msg}, got {_describe_input(error.get('input'))}"
+    bounds = {"greater_than": "greater than", "greater_than_equal": "at least",
+              "less_than": "less than", "less_than_equal": "at most"}
+    if kind in bounds:
+        limit = next(iter((error.get("ctx") or {}).values()), "?")
+        msg = f"expected a number {bounds[kind]} {limit}, got {_describe_input(error.get('input'))}"
     if kind in ("list_type", "dict_type", "model_type", "model_attributes_type", "int_type",
                 "int_parsing", "bool_type", "bool_parsing", "string_type"):
         msg = f"{msg}, got {_describe_input(error.get('input'))}"
