@@ -116,9 +116,10 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
                              f"{only}")
         only, only_options = "montecarlo", {"bisect": {"channel": bisect}}
     command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    run = check_spec(spec, db_path=db_path or default_db_path(), command=command, only=only,
-                     overrides=_parse_sets(sets), store_results=not no_store,
-                     only_options=only_options)
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        run = check_spec(spec, db_path=db_path or default_db_path(), command=command,
+                         only=only, overrides=_parse_sets(sets), store_results=not no_store,
+                         only_options=only_options, progress=progress)
     if as_json:
         render.print_json(run.to_json())
     else:
@@ -149,9 +150,10 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
               help="Override a spec parameter (repeatable).")
 @db_option
 @json_option
+@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
 def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
                 deltas: tuple[float, ...], sets: tuple[str, ...], db_path: str | None,
-                as_json: bool) -> None:
+                as_json: bool, no_store: bool) -> None:
     """Incremental stability of the design's maps: growth table ω(δ, R) and verdicts.
 
     Runs the `incremental` check (also part of `nlverify check`) and stores the run.
@@ -176,7 +178,8 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
         run = check_spec(spec, db_path=db_path or default_db_path(), command=command,
                          only="incremental", overrides=_parse_sets(sets),
-                         only_options=options, progress=progress)
+                         only_options=options, progress=progress,
+                         store_results=not no_store)
     if as_json:
         data = run.to_json()
         data["analysis"] = [{"target": r.target, "evidence": r.evidence} for r in run.results]

@@ -70,3 +70,13 @@ def test_a_check_that_does_not_apply_is_reported_as_skipped(run_cli, tmp_path: P
     assert {c["check"] for c in data["checks"]} == {"structure"}
     code, out, _ = run_cli("check", str(path))
     assert "skipped, not applicable to this design: incremental" in out
+
+
+def test_incremental_no_store_writes_nothing(run_cli, db_path: Path) -> None:
+    code, out, _ = run_cli("incremental", str(SPECS / "example11.yaml"), "--map", "F",
+                           "--no-store", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["run_id"] is None
+    assert [c["verdict"] for c in data["checks"] if c["target"] == "F"] == ["falsified"]
+    assert not db_path.exists()
