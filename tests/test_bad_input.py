@@ -89,7 +89,7 @@ def test_bad_spec_is_one_located_line_exit_2_and_no_run(
     assert _runs(db_path) == 0
 
 
-def test_yaml_syntax_error_names_file_and_line_and_adds_no_run(
+def test_yaml_syntax_error_names_file_line_and_field_and_adds_no_run(
         run_cli, db_path: Path, tmp_path: Path) -> None:
     path, text = _write(tmp_path, "syntax", EX11, "P: {tf: {num: [1], den: [1, 0]}}",
                         "P: {tf: {num: [1], den: [1, 0]}")
@@ -99,6 +99,7 @@ def test_yaml_syntax_error_names_file_and_line_and_adds_no_run(
     # The parser notices the unclosed brace at the next key, one line further down.
     line = _line_of(text, "den: [1, 0]}")
     assert any(f"{path}:{n}:" in err for n in (line, line + 1)), err
+    assert ": plant.P" in err and "YAML syntax error" in err, err  # the field it was in
     assert _runs(db_path) == 0
 
 

@@ -56,8 +56,9 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
     empty = SpecError("the file is empty; a spec starts with 'nlverify: 1'", file=file, line=1)
     if not text.strip():
         raise empty
+    fields = _FieldTracker()
     try:
-        _refuse_anchors_tags_and_depth(text, file)
+        _refuse_anchors_tags_and_depth(text, file, fields)
         nodes = list(yaml.compose_all(text, Loader=_Loader))
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
@@ -66,7 +67,8 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
         if "nesting depth" in problem:  # libyaml >= 0.2.5 scans ahead to its own cap
             raise SpecError(f"nested deeper than {MAX_DEPTH} levels", file=file, line=line,
                             col=col) from None
-        raise SpecError(f"YAML syntax error: {problem}", file=file, line=line, col=col) from None
+        raise SpecError(f"YAML syntax error: {problem}", file=file, line=line, col=col,
+                        field=format_path(fields.path())) from None
     except yaml.reader.ReaderError as exc:
         line, col = _line_col(text, exc.position)
         code = exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1])
@@ -121,11 +123,46 @@ def _line_col(data: str | bytes, offset: int) -> tuple[int, int]:
     return data.count(newline, 0, offset) + 1, offset - start + 1  # type: ignore[arg-type]
 
 
-def _refuse_anchors_tags_and_depth(text: str, file: str) -> None:
+class _FieldTracker:
+    """Follows the event stream to know which field the parser is in, so that a syntax
+    error can name it."""
+
+    def __init__(self) -> None:
+        self.frames: list[list[Any]] = []  # [kind, key or index, expecting a key]
+
+    def path(self) -> Path:
+        return tuple(f[1] for f in self.frames if f[1] is not None)
+
+    def feed(self, event: yaml.Event) -> None:
+        if isinstance(event, yaml.MappingStartEvent):
+            self.frames.append(["map", None, True])
+        elif isinstance(event, yaml.SequenceStartEvent):
+            self.frames.append(["seq", 0, False])
+        elif isinstance(event, yaml.CollectionEndEvent):
+            self.frames.pop()
+            self._value_done()
+        elif isinstance(event, yaml.ScalarEvent):
+            top = self.frames[-1] if self.frames else None
+            if top is not None and top[0] == "map" and top[2]:
+                top[1], top[2] = event.value, False
+            else:
+                self._value_done()
+
+    def _value_done(self) -> None:
+        if self.frames:
+            top = self.frames[-1]
+            if top[0] == "map":
+                top[2] = True
+            else:
+                top[1] += 1
+
+
+def _refuse_anchors_tags_and_depth(text: str, file: str, fields: _FieldTracker) -> None:
     # At the event level, before any node graph exists: an alias bomb or a very deep
     # nesting is refused at once, and the recursive composer never sees it.
     depth = 0
     for event in yaml.parse(text, Loader=_Loader):
+        fields.feed(event)
         mark = event.start_mark
         where = {"file": file, "line": mark.line + 1, "col": mark.column + 1}
         if isinstance(event, yaml.CollectionStartEvent):
