@@ -21,7 +21,8 @@ class Verdict(enum.StrEnum):
         return self in (Verdict.PROVED, Verdict.NO_COUNTEREXAMPLE)
 
 
-def _finite_or_none(value: Any) -> Any:
+def json_number(value: Any) -> Any:
+    """A number as stored and printed: NaN is null, ±inf is "inf"/"-inf" (JSON has neither)."""
     if isinstance(value, float) and not math.isfinite(value):
         return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
     return value
@@ -48,7 +49,7 @@ class CheckResult:
             "target": self.target,
             "verdict": str(self.verdict),
             "summary": self.summary,
-            "metrics": {k: _finite_or_none(float(v)) for k, v in self.metrics.items()},
+            "metrics": {k: json_number(float(v)) for k, v in self.metrics.items()},
         }
         return out
 

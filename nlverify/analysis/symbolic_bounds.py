@@ -20,6 +20,7 @@ from collections.abc import Sequence
 import sympy as sp
 
 from nlverify.expr.functions import KNOWN_FUNCTIONS, KnownFunction
+from nlverify.verdicts import json_number
 
 INF = math.inf
 _DOMAIN_LIMIT = 120  # count_ops above which sympy's continuous_domain is too slow to ask
@@ -67,17 +68,13 @@ class SymbolicAnalysis:
         cert = self.certificate
         return {
             "certificate": None if cert is None else {
-                "lipschitz": _json_float(cert.lipschitz), "spread": _json_float(cert.spread),
+                "lipschitz": json_number(cert.lipschitz), "spread": json_number(cert.spread),
                 "phi": "min(L*delta, W)"},
             "growth_order": self.growth_order,
             "polynomial_degrees": list(self.polynomial_degrees),
             "reason": self.reason,
             "singularities": list(self.singularities),
         }
-
-
-def _json_float(value: float) -> float | str:
-    return value if math.isfinite(value) else "inf"
 
 
 @functools.cache

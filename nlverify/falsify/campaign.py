@@ -20,7 +20,7 @@ from nlverify.falsify.classify import Classified, classify
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
 from nlverify.model.system import System
-from nlverify.verdicts import _finite_or_none
+from nlverify.verdicts import json_number
 
 CRITERION = (
     "escape: |x| reaches the state bound B within T and then grows faster than "
@@ -141,7 +141,7 @@ def replay_cases(system: System, options: MonteCarloOptions, records: list[dict[
 
 def _num(value: float) -> float | str | None:
     """JSON-safe, as every stored metric: NaN (no escape) is null, ±inf is "inf"/"-inf"."""
-    return _finite_or_none(float(value))
+    return json_number(float(value))
 
 
 __all__ = ["Campaign", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
