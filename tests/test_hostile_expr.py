@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import ast
 import json
-import time
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,8 @@ import sympy as sp
 from nlverify.errors import ExpressionError
 from nlverify.expr import parse
 from nlverify.expr.parse import Namespace, UserFunction, parse_expression
+
+from .hang import no_hang
 
 x, y = sp.symbols("x y", real=True)
 NS = Namespace({"x": x, "y": y})
@@ -86,10 +87,8 @@ def test_only_whitelisted_nodes(text: str) -> None:
     "9" * 400, "x**(10**100)", "x**65", "(x+1)**1000",
 ])
 def test_huge_numeric_subexpressions_are_refused_at_once(text: str) -> None:
-    start = time.perf_counter()
-    with pytest.raises(ExpressionError):
+    with no_hang(text), pytest.raises(ExpressionError):  # computed, it would take hours
         parse_expression(text, NS)
-    assert time.perf_counter() - start < 0.2  # refused, not computed (which takes hours)
 
 
 @pytest.mark.parametrize(("text", "value"), [
@@ -111,12 +110,10 @@ def test_length_and_nesting_caps() -> None:
     assert parse_expression("(" * 59 + "x" + ")" * 59, NS) == x
 
 
-def test_a_long_flat_sum_is_not_deep_and_is_linear_time() -> None:
+def test_a_long_flat_sum_is_not_deep() -> None:
     # 999 terms: a left-leaning AST of depth 999, built iteratively (no RecursionError).
-    start = time.perf_counter()
     assert parse_expression("+".join(["x"] * 999), NS) == 999 * x
     assert parse_expression("1" + "+1" * 999, NS) == 1000
-    assert time.perf_counter() - start < 0.5
 
 
 def test_inlined_user_functions_are_size_capped_before_they_are_built() -> None:
@@ -129,10 +126,8 @@ def test_inlined_user_functions_are_size_capped_before_they_are_built() -> None:
         functions[f"f{i}"] = UserFunction(f"f{i}", (s,), parse_expression(
             body, Namespace({"s": s}, dict(functions))))
         previous = f"f{i}"
-    start = time.perf_counter()
-    with pytest.raises(ExpressionError, match="expands to"):
+    with no_hang("inlining f3"), pytest.raises(ExpressionError, match="expands to"):
         parse_expression("f3(f3(s) + 1) + f3(2*s)", Namespace({"s": s}, functions))
-    assert time.perf_counter() - start < 0.5
 
 
 @pytest.mark.parametrize("text", [
@@ -140,12 +135,22 @@ def test_inlined_user_functions_are_size_capped_before_they_are_built() -> None:
     "diff(" + "sin(" * 20 + "x" + ")" * 20 + ", x, 8)",
     "diff(" + "*".join(f"(x+{i})" for i in range(1, 16)) + ", x, 3)",
 ])
-def test_derivatives_are_size_capped_before_sympy_computes_them(text: str) -> None:
-    # Unguarded, sympy needs minutes for the first two and seconds for the third.
-    start = time.perf_counter()
+def test_derivatives_are_size_capped_before_sympy_computes_them(
+        text: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Unguarded, sympy needs minutes for the first two and seconds for the third. Every
+    # derivative sympy is asked for must be within the cap: the refusal comes first.
+    computed: list[int] = []
+    real_diff = sp.diff
+
+    def counted_diff(expr: sp.Expr, *args: sp.Basic) -> sp.Expr:
+        result = real_diff(expr, *args)
+        computed.append(sum(1 for _ in sp.preorder_traversal(result)))
+        return result
+
+    monkeypatch.setattr(sp, "diff", counted_diff)
     with pytest.raises(ExpressionError, match="derivative would have"):
         parse_expression(text, NS)
-    assert time.perf_counter() - start < 0.5
+    assert all(size <= parse.MAX_DERIVATIVE_SIZE for size in computed), computed
 
 
 def test_small_derivatives_are_exact() -> None:

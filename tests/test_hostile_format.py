@@ -10,10 +10,11 @@ from __future__ import annotations
 import json
 import os
 import re
-import time
 from pathlib import Path
 
 import pytest
+
+from .hang import no_hang
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 CORPUS = sorted((GOLDEN / "bad").glob("*.yaml"))
@@ -27,10 +28,8 @@ def _outputs(run_cli, monkeypatch: pytest.MonkeyPatch) -> tuple[list[str], list[
     lines, objects = [], []
     run_cli("validate", CORPUS[-1].name)  # warm: the first call imports the model stack
     for path in CORPUS:
-        start = time.perf_counter()
-        code, out, err = run_cli("validate", path.name)
-        # In process, imports done: typically a few ms; this detects hangs.
-        assert time.perf_counter() - start < 1.0, path.name
+        with no_hang(path.name):  # in process, imports done: typically a few ms
+            code, out, err = run_cli("validate", path.name)
         assert code == 2, (path.name, code, out, err)
         assert out == "", path.name
         assert err.endswith("\n") and err.count("\n") == 1, (path.name, err)

@@ -4,7 +4,6 @@ answer is a spec or the tool's own user error, never another exception, and it i
 from __future__ import annotations
 
 import copy
-import time
 from typing import Any
 
 import sympy as sp
@@ -18,7 +17,8 @@ from nlverify.model.build import build_system
 from nlverify.pipeline import plan_checks
 from nlverify.spec.load import LoadedSpec, load_spec_text
 
-TIME_BOUND = 1.0  # seconds per input; typical inputs take a few milliseconds
+from .hang import no_hang
+
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow])
 
@@ -71,15 +71,14 @@ trees = st.recursive(scalars, lambda inner: st.one_of(
 
 def _answer(data: bytes | str) -> LoadedSpec | None:
     """Load (and build, and plan) ``data``; the tool's own user errors are fine."""
-    start = time.perf_counter()
     try:
-        loaded = load_spec_text(data, "fuzz.yaml")
-        build_system(loaded)
-        plan_checks(loaded)
+        with no_hang("a fuzzed spec"):  # typical inputs take a few milliseconds
+            loaded = load_spec_text(data, "fuzz.yaml")
+            build_system(loaded)
+            plan_checks(loaded)
     except UserError as exc:
         assert str(exc).startswith("fuzz.yaml") or exc.exit_code == 2
         loaded = None
-    assert time.perf_counter() - start < TIME_BOUND
     return loaded
 
 
@@ -133,10 +132,9 @@ def test_random_expressions(text: str) -> None:
 
     ns = Namespace({"x1": x1, "x2": x2, "u": u, "k": k},
                    {"f": UserFunction("f", (s,), -s**2)})
-    start = time.perf_counter()
     try:
-        result = parse_expression(text, ns)
+        with no_hang(repr(text)):
+            result = parse_expression(text, ns)
         assert isinstance(result, sp.Basic)
     except UserError:
         pass
-    assert time.perf_counter() - start < TIME_BOUND

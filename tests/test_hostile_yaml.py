@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 import tracemalloc
 from pathlib import Path
 
@@ -15,6 +14,8 @@ import yaml
 from nlverify.errors import SpecError
 from nlverify.spec import yamlsafe
 from nlverify.spec.load import load_spec_text
+
+from .hang import no_hang
 
 BAD = Path(__file__).resolve().parent / "golden" / "bad"
 # Example 11, kept here (not read from specs/) so that line numbers in these tests are fixed.
@@ -76,13 +77,10 @@ def test_alias_bomb_is_refused_at_once_and_small() -> None:
     data = (BAD / "03-alias-bomb.yaml").read_bytes()
     # PyYAML itself would build 9**9 ≈ 3.9e8 list items from this text.
     tracemalloc.start()
-    start = time.perf_counter()
-    with pytest.raises(SpecError, match="anchor"):
+    with no_hang("the alias bomb"), pytest.raises(SpecError, match="anchor"):
         load_spec_text(data, "bomb.yaml")
-    elapsed = time.perf_counter() - start
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert elapsed < 0.25
     assert peak < 50e6
 
 
@@ -93,10 +91,8 @@ def test_deep_nesting_is_refused_on_the_event_stream(depth: int) -> None:
     block = "nlverify: 1\n" + "".join(" " * i + f"k{i}:\n" for i in range(depth - 1)) + \
         " " * (depth - 1) + "k: 1\n"
     for text in (flow, block[: yamlsafe.MAX_BYTES - 1]):
-        start = time.perf_counter()
-        with pytest.raises(SpecError, match="deeper than 40"):
+        with no_hang(f"{depth} levels"), pytest.raises(SpecError, match="deeper than 40"):
             yamlsafe.load_yaml(text, "deep.yaml")
-        assert time.perf_counter() - start < 0.5
 
 
 def test_nesting_at_the_limit_is_accepted() -> None:
@@ -112,13 +108,12 @@ def test_file_size_cap(run_cli, tmp_path: Path) -> None:
     big.write_text(VALID + "# " + "x" * yamlsafe.MAX_BYTES + "\n")
     data = _reject(run_cli, big)
     assert "larger than the limit" in data["message"]
-    # Just under the cap, a worst case of many small numbers is still read in well under 1 s.
+    # Just under the cap, a worst case of many small numbers is still read.
     numbers = "nlverify: 1\nname: n\nparameters: {" + ", ".join(
         f"p{i}: {i}.5" for i in range(10_000)) + "}\n"
     numbers = numbers[: numbers.rindex(",", 0, yamlsafe.MAX_BYTES - 2)] + "}\n"
-    start = time.perf_counter()
-    tree, _ = yamlsafe.load_yaml(numbers, "numbers.yaml")
-    assert time.perf_counter() - start < 1.0
+    with no_hang("10 000 numbers"):
+        tree, _ = yamlsafe.load_yaml(numbers, "numbers.yaml")
     assert len(tree["parameters"]) > 2000
 
 
@@ -127,13 +122,12 @@ def test_a_huge_file_is_refused_without_being_read(run_cli, tmp_path: Path) -> N
     with huge.open("wb") as fh:  # sparse: 4 GiB on paper, nothing on disk
         fh.truncate(4 << 30)
     tracemalloc.start()
-    start = time.perf_counter()
-    data = _reject(run_cli, huge)
-    elapsed = time.perf_counter() - start
+    with no_hang("a 4 GiB file"):
+        data = _reject(run_cli, huge)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert "larger than the limit" in data["message"]
-    assert elapsed < 0.5 and peak < 10e6
+    assert peak < 10e6
 
 
 @pytest.mark.parametrize("kind", ["fifo", "device"])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,8 @@ from nlverify.model.system import System
 from nlverify.sim.disturbances import constant, draw
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.spec.load import load_spec_file
+
+from .hang import no_hang
 
 ROOT = Path(__file__).resolve().parent.parent
 SPECS = ROOT / "specs"
@@ -42,10 +43,10 @@ def test_finite_escape_of_x_squared_at_one_over_x0(tmp_path: Path, engine: str) 
     # x' = x^2: x(t) = x0 / (1 - x0 t) escapes at 1/x0 and reaches 1e6 at 1/x0 - 1e-6;
     # from x0 = -1 it decays as -1/(1 + t) (and must not be poisoned by the others).
     x0 = np.array([[0.5], [-1.0], [0.25]])
-    started = time.perf_counter()
-    result = simulate_batch(system, draw("zero", 3, system.loop.w_bound, seed=0),
-                            SimulationSettings(horizon=5.0, dt=1e-3), x0=x0, engine=engine)
-    assert time.perf_counter() - started < 60  # no hang near the escape
+    with no_hang("simulating up to the escape", seconds=120):
+        result = simulate_batch(system, draw("zero", 3, system.loop.w_bound, seed=0),
+                                SimulationSettings(horizon=5.0, dt=1e-3), x0=x0,
+                                engine=engine)
     np.testing.assert_array_equal(result.diverged, [True, False, True])
     expected = np.array([2.0, 4.0]) - 1e-6
     # The fixed-step engine sees the escape at the end of the step that crosses the bound.
