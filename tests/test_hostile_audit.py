@@ -16,7 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from nlverify.expr.parse import PARSE_FILENAME
+from nlverify.expr.syntax import PARSE_FILENAME
 
 ROOT = Path(__file__).resolve().parent.parent
 CORPUS = Path(__file__).resolve().parent / "golden" / "bad"

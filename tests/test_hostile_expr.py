@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import ast
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import sympy as sp
 
 from nlverify.errors import ExpressionError
-from nlverify.expr import parse
+from nlverify.expr import parse, syntax
 from nlverify.expr.parse import Namespace, UserFunction, parse_expression
 
 from .hang import no_hang
@@ -102,7 +104,7 @@ def test_numeric_folding_keeps_exact_values(text: str, value: sp.Expr) -> None:
 
 def test_length_and_nesting_caps() -> None:
     with pytest.raises(ExpressionError, match="longer than the limit"):
-        parse_expression("x" + "+x" * parse.MAX_LENGTH, NS)
+        parse_expression("x" + "+x" * syntax.MAX_LENGTH, NS)
     for text in ("(" * 61 + "x" + ")" * 61, "-" * 100 + "x", "x" + "**x" * 100,
                  "sin(" * 61 + "x" + ")" * 61, "[" * 100 + "x" + "]" * 100):
         with pytest.raises(ExpressionError, match="deeper than"):
@@ -198,3 +200,30 @@ def test_a_good_expression_still_builds(run_cli, tmp_path: Path) -> None:
     path = _spec(tmp_path, "-x1 - 2*x2 + sat(x1)**3 + 1.5e-3*tanh(x2) + u")
     code, _, err = run_cli("validate", str(path))
     assert code == 0, err
+
+
+def test_malformed_syntax_is_refused_by_the_loader_without_importing_sympy(
+        tmp_path: Path) -> None:
+    # The loader checks the syntax itself; sympy (half a second to import) is not needed
+    # to refuse attribute access, so such errors answer as fast as any other spec error.
+    path = _spec(tmp_path, "x1.__class__")
+    probe = ("import sys\nfrom nlverify.cli import main\ntry:\n    main(['validate', "
+             f"{str(path)!r}])\nexcept SystemExit as exc:\n    assert exc.code == 2\n"
+             "assert 'sympy' not in sys.modules, 'sympy was imported'\n")
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "plant.dynamics.x2: in 'x1.__class__': not allowed here: attribute access" in \
+        result.stderr
+
+
+def test_syntax_errors_in_a_function_definition_name_its_expr_field(run_cli,
+                                                                     tmp_path: Path) -> None:
+    text = ODE.replace("  parameters: PARAMS\n",
+                       '  functions: {f: {args: [s], expr: "s[0]"}}\n').replace(
+        "DYN", "f(x1)")
+    path = tmp_path / "f.yaml"
+    path.write_text(text)
+    data = _refused(run_cli, path)
+    assert (data["line"], data["field"]) == (7, "plant.functions.f.expr")
+    assert "subscripts" in data["message"]

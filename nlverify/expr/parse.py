@@ -1,8 +1,7 @@
-"""Parse spec expressions through a whitelist of Python ``ast`` nodes into sympy.
+"""Build sympy expressions from spec expressions whose syntax :mod:`.syntax` has checked.
 
-Spec text is never evaluated: ``ast.parse`` only builds a syntax tree (no code object is
-made or run), and every node outside the whitelist is refused with the offending token.
-Every all-numeric subexpression is first evaluated in guarded float arithmetic and refused
+Names are resolved in a :class:`Namespace` and the spec's own functions inlined. Every
+all-numeric subexpression is first evaluated in guarded float arithmetic and refused
 when it leaves [1e-300, 1e300] (or 0), before sympy computes it exactly, so ``9**9**9``,
 ``2**2**2**2**2**2`` or ``0.5**(10**200)`` are refused at once instead of computed. Chains
 of + - * / are built iteratively, so a long sum is not mistaken for deep nesting.
@@ -20,18 +19,14 @@ import sympy as sp
 
 from nlverify.errors import ExpressionError
 from nlverify.expr.functions import KNOWN_FUNCTIONS
+from nlverify.expr.syntax import chain, expression_error, parse_tree, shorten
 
-MAX_LENGTH = 2000
-MAX_DEPTH = 60
 MAX_MAGNITUDE = 1e300  # of any all-numeric subexpression
 MIN_MAGNITUDE = 1e-300  # of any nonzero all-numeric subexpression (below: underflow)
 MAX_SYMBOLIC_EXPONENT = 64
 MAX_NUMERIC_EXPONENT = 1024  # exact rational powers beyond this take unbounded time
 MAX_TREE_SIZE = 20_000  # nodes of a built expression, counted as printed (no sharing)
 MAX_DERIVATIVE_SIZE = 2_000  # estimated nodes of one diff() step (sympy's diff is slow)
-PARSE_FILENAME = "<nlverify-expression>"  # marks the AST-only parse for audit hooks
-
-_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,11 +52,6 @@ class Namespace:
         return Namespace({**self.names, **extra}, self.functions)
 
 
-def is_valid_identifier(name: str) -> bool:
-    """ASCII identifiers only: look-alike letters from other scripts are refused."""
-    return bool(_IDENTIFIER.match(name)) and not name.startswith("__")
-
-
 def parse_expression(text: str | int | float, namespace: Namespace) -> sp.Expr:
     """Parse one expression of the spec language into a sympy expression.
 
@@ -83,52 +73,10 @@ def parse_expression(text: str | int | float, namespace: Namespace) -> sp.Expr:
         return _number(text, str(text))
     if not isinstance(text, str):
         raise ExpressionError(f"expected an expression, got {type(text).__name__}")
-    _precheck(text)
+    tree = parse_tree(text)
     text = text.strip()
-    try:
-        tree = ast.parse(text, filename=PARSE_FILENAME, mode="eval")
-    except SyntaxError as exc:
-        raise ExpressionError(
-            f"'{text}' is not a valid expression ({exc.msg})", expression=text
-        ) from None
-    except (RecursionError, MemoryError, ValueError):
-        raise ExpressionError(f"'{_short(text)}' is too deeply nested", expression=text) from None
     builder = _Builder(text, namespace)
-    return builder.sized(builder.build(tree.body, 0))
-
-
-def _short(text: str) -> str:
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _precheck(text: str) -> None:
-    if len(text) > MAX_LENGTH:
-        raise ExpressionError(
-            f"expression of {len(text)} characters is longer than the limit of {MAX_LENGTH}",
-            expression=_short(text),
-        )
-    for ch in text:
-        if ord(ch) > 127:
-            raise ExpressionError(
-                f"'{_short(text)}' contains the non-ASCII character {ch!r} (U+{ord(ch):04X}); "
-                "names and operators must be plain ASCII",
-                expression=text,
-                token=ch,
-            )
-        if ord(ch) < 32 and ch not in " \t\n":
-            raise ExpressionError(
-                f"'{_short(text)}' contains the control character U+{ord(ch):04X}",
-                expression=text,
-                token=ch,
-            )
-    depth = 0
-    for ch in text:
-        depth += ch in "([{"
-        depth -= ch in ")]}"
-        if depth > MAX_DEPTH:
-            raise ExpressionError(
-                f"'{_short(text)}' nests parentheses deeper than {MAX_DEPTH}", expression=text
-            )
+    return builder.sized(builder.build(tree))
 
 
 _NONZERO_MANTISSA = re.compile(r"[^eE]*[1-9]")
@@ -151,21 +99,21 @@ def exact(value: object) -> sp.Rational:
 def _number(value: int | float, literal: str) -> sp.Expr:
     if isinstance(value, float):
         if not math.isfinite(value):
-            raise ExpressionError(f"'{_short(literal)}' is not a finite number",
+            raise ExpressionError(f"'{shorten(literal)}' is not a finite number",
                                   expression=literal)
         if abs(value) > MAX_MAGNITUDE:
-            raise ExpressionError(f"'{_short(literal)}' is too large (limit {MAX_MAGNITUDE:g})",
+            raise ExpressionError(f"'{shorten(literal)}' is too large (limit {MAX_MAGNITUDE:g})",
                                   expression=literal)
         # 1e-400 would silently read as 0: refuse underflow instead of changing the number.
         if (value == 0.0 and _NONZERO_MANTISSA.match(literal)) or \
                 0.0 < abs(value) < MIN_MAGNITUDE:
-            raise ExpressionError(f"'{_short(literal)}' is too small for a float (below "
+            raise ExpressionError(f"'{shorten(literal)}' is too small for a float (below "
                                   f"{MIN_MAGNITUDE:g}); write 0 if you mean zero",
                                   expression=literal)
         # Exact rationals keep symbolic cancellation exact (y**3 - (y + d)**3).
         return sp.Rational(repr(value))
     if abs(value) > MAX_MAGNITUDE:
-        raise ExpressionError(f"'{_short(literal)}' is too large (limit {MAX_MAGNITUDE:g})",
+        raise ExpressionError(f"'{shorten(literal)}' is too large (limit {MAX_MAGNITUDE:g})",
                               expression=literal)
     return sp.Integer(value)
 
@@ -185,34 +133,24 @@ class _Builder:
         return ast.get_source_segment(self.text, node) or ""
 
     def fail(self, message: str, token: str) -> ExpressionError:
-        return ExpressionError(f"in '{_short(self.text)}': {message}", expression=self.text,
-                               token=token)
+        return expression_error(self.text, message, token)
 
-    def build(self, node: ast.AST, depth: int) -> sp.Expr:
-        if depth > MAX_DEPTH:
-            raise self.fail(f"nesting deeper than {MAX_DEPTH}", "")
+    def build(self, node: ast.expr) -> sp.Expr:
+        # The syntax is checked (parse_tree): only these node kinds, nesting bounded.
         if isinstance(node, ast.Constant):
-            if isinstance(node.value, bool) or not isinstance(node.value, int | float):
-                raise self.fail(f"the literal {node.value!r} is not a number", repr(node.value))
+            assert isinstance(node.value, int | float)
             return _number(node.value, self.segment(node))
         if isinstance(node, ast.Name):
             return self.name(node.id)
-        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
-            operand = self.build(node.operand, depth + 1)
+        if isinstance(node, ast.UnaryOp):
+            operand = self.build(node.operand)
             return -operand if isinstance(node.op, ast.USub) else operand
         if isinstance(node, ast.BinOp):
-            return self.binop(node, depth)
-        if isinstance(node, ast.Call):
-            return self.call(node, depth)
-        raise self.fail(
-            f"not allowed here: {_describe(node)} (use numbers, names, + - * / ** and calls "
-            "of known functions)",
-            _describe(node),
-        )
+            return self.binop(node)
+        assert isinstance(node, ast.Call)
+        return self.call(node)
 
     def name(self, name: str) -> sp.Expr:
-        if name.startswith("__"):
-            raise self.fail(f"the name '{name}' is not allowed", name)
         if name in self.namespace.names:
             return self.namespace.names[name]
         if name == "pi":
@@ -222,19 +160,12 @@ class _Builder:
         known = ", ".join(sorted(self.namespace.names)) or "none"
         raise self.fail(f"undefined symbol '{name}' (known here: {known})", name)
 
-    def binop(self, node: ast.BinOp, depth: int) -> sp.Expr:
+    def binop(self, node: ast.BinOp) -> sp.Expr:
         if isinstance(node.op, ast.Pow):
-            return self.power(self.build(node.left, depth + 1),
-                              self.build(node.right, depth + 1))
-        # A left-associative chain a + b - c * d ... is walked iteratively: its length is
-        # bounded by MAX_LENGTH, not by the recursion limit, and it is not "nesting".
-        chain: list[tuple[ast.operator, ast.expr]] = []
-        head: ast.expr = node
-        while isinstance(head, ast.BinOp) and not isinstance(head.op, ast.Pow):
-            chain.append((head.op, head.right))
-            head = head.left
-        value = self.build(head, depth + 1)
-        items = [(op, self.build(right, depth + 1)) for op, right in reversed(chain)]
+            return self.power(self.build(node.left), self.build(node.right))
+        head, operands = chain(node)
+        value = self.build(head)
+        items = [(op, self.build(right)) for op, right in operands]
         # Runs of + - (or * /) become one sp.Add (sp.Mul): linear, not quadratic, in length.
         i = 0
         while i < len(items):
@@ -253,11 +184,9 @@ class _Builder:
             return value
         if isinstance(op, ast.Sub):
             return -value
-        if isinstance(op, ast.Div):
-            if value.is_number and value == 0:
-                raise self.fail("division by zero", "/")
-            return 1 / value
-        raise self.fail(f"not allowed here: the operator {_describe(op)}", _describe(op))
+        if value.is_number and value == 0:
+            raise self.fail("division by zero", "/")
+        return 1 / value
 
     def check_run(self, run: list[sp.Expr], additive: bool) -> None:
         """Follow the numeric part of a sum or product in floats: sympy folds it exactly."""
@@ -340,22 +269,17 @@ class _Builder:
             raise self.fail(f"the expression expands to {size} nodes (function calls inlined), "
                             f"more than the limit of {MAX_TREE_SIZE}", "")
 
-    def call(self, node: ast.Call, depth: int) -> sp.Expr:
-        if not isinstance(node.func, ast.Name):
-            raise self.fail(f"calling {_describe(node.func)} is not allowed", _describe(node.func))
+    def call(self, node: ast.Call) -> sp.Expr:
+        assert isinstance(node.func, ast.Name)
         name = node.func.id
-        if name.startswith("__"):
-            raise self.fail(f"the name '{name}' is not allowed", name)
-        if node.keywords:
-            raise self.fail(f"keyword arguments in the call of '{name}' are not allowed", name)
         if name == "diff":
-            return self.diff(node, depth)
+            return self.diff(node)
         user = self.namespace.functions.get(name)
         known = KNOWN_FUNCTIONS.get(name)
         if user is None and known is None:
             options = ", ".join(sorted(set(KNOWN_FUNCTIONS) | set(self.namespace.functions)))
             raise self.fail(f"unknown function '{name}' (known: {options}, diff)", name)
-        args = [self.build(a, depth + 1) for a in node.args]
+        args = [self.build(a) for a in node.args]
         if user is not None:
             if len(args) != len(user.args):
                 raise self.fail(
@@ -364,12 +288,7 @@ class _Builder:
             weights = {a: _tree_size(v, {}, {}) for a, v in zip(user.args, args, strict=True)}
             self.check_size(_tree_size(user.body, {}, weights))
             return user.apply(args)
-        assert known is not None
-        if len(args) < known.min_args or (known.max_args is not None and len(args) >
-                                          known.max_args):
-            want = (str(known.min_args) if known.max_args == known.min_args
-                    else f"at least {known.min_args}")
-            raise self.fail(f"'{name}' takes {want} argument(s), got {len(args)}", name)
+        assert known is not None  # its arity is checked with the syntax
         result = known.build(*args)
         if result.is_number:
             if not result.is_finite:
@@ -377,20 +296,13 @@ class _Builder:
             self.numeric(result)
         return result
 
-    def diff(self, node: ast.Call, depth: int) -> sp.Expr:
-        if len(node.args) not in (2, 3):
-            raise self.fail("diff takes (expression, variable[, order])", "diff")
-        expr = self.build(node.args[0], depth + 1)
-        var = self.build(node.args[1], depth + 1)
+    def diff(self, node: ast.Call) -> sp.Expr:
+        # The syntax check made sure of diff(expression, name[, integer order]).
+        expr = self.build(node.args[0])
+        var = self.build(node.args[1])
         if not isinstance(var, sp.Symbol):
             raise self.fail("the second argument of diff must be a variable name", "diff")
-        order = 1
-        if len(node.args) == 3:
-            arg = node.args[2]
-            if not (isinstance(arg, ast.Constant) and type(arg.value) is int and
-                    1 <= arg.value <= 8):
-                raise self.fail("the order of diff must be an integer from 1 to 8", "diff")
-            order = arg.value
+        order = node.args[2].value if len(node.args) == 3 else 1  # type: ignore[attr-defined]
         # One order at a time, each refused before sympy computes it when the derivative's
         # size (product and chain rules) would be large: diff(tanh(tanh(tanh(x))), x, 8)
         # would otherwise run for minutes.
@@ -453,17 +365,3 @@ def _derivative_size(node: sp.Basic, var: sp.Symbol, sizes: dict[sp.Basic, int],
                                    for a in node.args if a.has(var))
     memo[node] = min(result, cap)
     return memo[node]
-
-
-def _describe(node: ast.AST) -> str:
-    names = {
-        ast.Attribute: "attribute access", ast.Subscript: "subscripts", ast.Lambda: "lambda",
-        ast.Compare: "comparison", ast.BoolOp: "boolean operators", ast.IfExp: "if-expressions",
-        ast.ListComp: "comprehensions", ast.GeneratorExp: "comprehensions",
-        ast.List: "lists", ast.Tuple: "tuples", ast.Dict: "dicts", ast.Set: "sets",
-        ast.Starred: "starred arguments", ast.Mod: "'%'", ast.FloorDiv: "'//'",
-        ast.MatMult: "'@'", ast.BitAnd: "'&'", ast.BitOr: "'|'", ast.BitXor: "'^'",
-        ast.LShift: "'<<'", ast.RShift: "'>>'", ast.NamedExpr: "assignment expressions",
-        ast.Await: "await", ast.JoinedStr: "f-strings",
-    }
-    return names.get(type(node), type(node).__name__)

@@ -10,7 +10,8 @@ import sympy as sp
 
 from nlverify.errors import ExpressionError, ModelError, SpecError, UsageError
 from nlverify.expr.functions import RESERVED_NAMES
-from nlverify.expr.parse import Namespace, UserFunction, is_valid_identifier, parse_expression
+from nlverify.expr.parse import Namespace, UserFunction, parse_expression
+from nlverify.expr.syntax import is_valid_identifier
 from nlverify.model import controllers
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix, realize
 from nlverify.model.newton import numeric_inverse

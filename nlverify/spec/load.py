@@ -15,6 +15,7 @@ from typing import Any
 import pydantic
 
 from nlverify.errors import SpecError
+from nlverify.spec import models
 from nlverify.spec.models import Spec
 from nlverify.spec.yamlsafe import MAX_BYTES, Marks, Path, format_path, load_yaml
 
@@ -144,7 +145,13 @@ def _clean_loc(loc: tuple[Any, ...], tree: Any) -> Path:
 
 def _is_branch_label(part: str) -> bool:
     return (part in {"L", "ode", "str", "float", "int", "function-after", "literal"}
+            or part in _MODEL_NAMES
             or "[" in part or part.startswith(("function-", "literal[", "Annotated")))
+
+
+# A union of models (``Expr | FunctionDef``) labels its branches with the class names.
+_MODEL_NAMES = frozenset(name for name, value in vars(models).items()
+                         if isinstance(value, type) and issubclass(value, pydantic.BaseModel))
 
 
 def _real_depth(loc: tuple[Any, ...], tree: Any) -> int:

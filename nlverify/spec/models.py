@@ -23,6 +23,8 @@ from pydantic import (
     model_validator,
 )
 
+from nlverify.errors import ExpressionError
+from nlverify.expr.syntax import parse_tree
 from nlverify.verdicts import Verdict
 
 
@@ -52,6 +54,13 @@ def _kind(value: Any) -> str:
 def _expression(value: Any) -> Any:
     if isinstance(value, bool) or not isinstance(value, int | float | str):
         raise ValueError(f"expected an expression (text or number), got {_kind(value)}")
+    if isinstance(value, str):
+        # The syntax is checked here, without sympy, so that a malformed expression is
+        # refused as fast as any other spec error; the names are resolved when it is built.
+        try:
+            parse_tree(value)
+        except ExpressionError as exc:
+            raise ValueError(exc.message) from None
     return value
 
 
