@@ -37,3 +37,31 @@ def run_cli(db_path: Path, capsys: pytest.CaptureFixture[str]) -> Callable[..., 
         return code, out, err
 
     return invoke
+
+
+def example11_spec(name: str, *, header: str = "", u2_bound: str = "1.0",
+                   checks: str = "[structure]", tail: str = "") -> str:
+    """The report's Example 11 (undo of F = (.)^2 with C_P = 1) as spec text.
+
+    Written here rather than read from specs/ so that the line numbers tests point at stay
+    fixed; ``header`` goes after the name, ``tail`` at the end.
+    """
+    return (f"nlverify: 1\nname: {name}\n{header}"
+            "plant:\n  class: L\n  output: [y]\n  M: identity\n"
+            "  P: {tf: {num: [1], den: [1, 0]}}\n  F: [\"y**2\"]\n"
+            "controller:\n  undo:\n    C_P: {gain: 1}\n"
+            f"disturbances:\n  u1: {{bound: 1.0}}\n  u2: {{bound: {u2_bound}}}\n"
+            f"checks: {checks}\n{tail}")
+
+
+def stored_results(db_path: Path, run_id: str, check: str) -> list[dict[str, object]]:
+    """The stored results of one check of a run, in order, with metrics and evidence."""
+    import json
+    import sqlite3
+
+    with sqlite3.connect(db_path) as conn:
+        rows = conn.execute("select target, verdict, metrics, evidence from check_results "
+                            "where run_id = ? and check_name = ? order by position",
+                            [run_id, check]).fetchall()
+    return [{"target": t, "verdict": v, "metrics": json.loads(m), "evidence": json.loads(e)}
+            for t, v, m, e in rows]

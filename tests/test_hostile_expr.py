@@ -15,8 +15,7 @@ import sympy as sp
 from nlverify.errors import ExpressionError
 from nlverify.expr import parse, syntax
 from nlverify.expr.parse import Namespace, UserFunction, parse_expression
-
-from .hang import no_hang
+from tests.hang import no_hang
 
 x, y = sp.symbols("x y", real=True)
 NS = Namespace({"x": x, "y": y})

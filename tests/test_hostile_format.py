@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from .hang import no_hang
+from tests.hang import no_hang
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 CORPUS = sorted((GOLDEN / "bad").glob("*.yaml"))

@@ -16,8 +16,7 @@ from nlverify.expr.parse import Namespace, parse_expression
 from nlverify.model.build import build_system
 from nlverify.pipeline import plan_checks
 from nlverify.spec.load import LoadedSpec, load_spec_text
-
-from .hang import no_hang
+from tests.hang import no_hang
 
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow])

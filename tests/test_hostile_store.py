@@ -19,22 +19,9 @@ from nlverify.checks import registry
 from nlverify.checks.options import CheckOptions
 from nlverify.errors import SolverError
 from nlverify.verdicts import CheckResult, Verdict
+from tests.conftest import example11_spec
 
-SPEC = """nlverify: 1
-name: store-safety
-plant:
-  class: L
-  output: [y]
-  P: {tf: {num: [1], den: [1, 0]}}
-  F: ["y**2"]
-controller:
-  undo:
-    C_P: {gain: 1}
-disturbances:
-  u1: {bound: 1.0}
-  u2: {bound: 1.0}
-checks: CHECKS
-"""
+SPEC = example11_spec("store-safety", checks="CHECKS")
 
 
 class _Exploding:

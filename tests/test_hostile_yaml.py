@@ -14,31 +14,15 @@ import yaml
 from nlverify.errors import SpecError
 from nlverify.spec import yamlsafe
 from nlverify.spec.load import load_spec_text
-
-from .hang import no_hang
+from tests.conftest import example11_spec
+from tests.hang import no_hang
 
 BAD = Path(__file__).resolve().parent / "golden" / "bad"
 # Example 11, kept here (not read from specs/) so that line numbers in these tests are fixed.
-VALID = """nlverify: 1
-name: example11
-title: "Undoing F = (.)^2 with C_P = 1"
-source: "Appendix B, Example 11"
-description: >
-  The plant y' = y^2 + u is L(I, 1/s, (.)^2); the undo design with C_P = 1.
-plant:
-  class: L
-  output: [y]
-  M: identity
-  P: {tf: {num: [1], den: [1, 0]}}
-  F: ["y**2"]
-controller:
-  undo:
-    C_P: {gain: 1}
-disturbances:
-  u1: {bound: 1.0}
-  u2: {bound: 1.0}
-checks: [structure]
-"""
+VALID = example11_spec("example11", header=(
+    'title: "Undoing F = (.)^2 with C_P = 1"\nsource: "Appendix B, Example 11"\n'
+    "description: >\n  The plant y' = y^2 + u is L(I, 1/s, (.)^2); the undo design with "
+    "C_P = 1.\n"))
 
 
 def _reject(run_cli, path: Path) -> dict:

@@ -13,16 +13,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tests.conftest import SPECS
+from tests.conftest import SPECS, stored_results
 
 
 def results(db_path: Path, run_id: str) -> list[dict[str, Any]]:
-    with sqlite3.connect(db_path) as conn:
-        rows = conn.execute("select target, verdict, metrics, evidence from check_results "
-                            "where run_id = ? and check_name = 'montecarlo' order by position",
-                            [run_id]).fetchall()
-    return [{"target": t, "verdict": v, "metrics": json.loads(m), "evidence": json.loads(e)}
-            for t, v, m, e in rows]
+    return stored_results(db_path, run_id, "montecarlo")
 
 
 def check(run_cli: Any, db_path: Path, spec: str, *args: str) -> tuple[int, list[dict]]:

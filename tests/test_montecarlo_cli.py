@@ -14,25 +14,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-EXAMPLE11 = """
-nlverify: 1
-name: example11-mc
-plant:
-  class: L
-  output: [y]
-  M: identity
-  P: {tf: {num: [1], den: [1, 0]}}
-  F: ["y**2"]
-controller:
-  undo:
-    C_P: {gain: 1}
-disturbances:
-  u1: {bound: 1.0}
-  u2: {bound: U2}
-checks:
-  montecarlo: OPTIONS
-expect: {montecarlo: EXPECT}
-"""
+from tests.conftest import example11_spec, stored_results
+
+EXAMPLE11 = example11_spec("example11-mc", u2_bound="U2", checks="{montecarlo: OPTIONS}",
+                           tail="expect: {montecarlo: EXPECT}\n")
 
 
 def write(tmp_path: Path, text: str, **subs: Any) -> str:
@@ -44,12 +29,7 @@ def write(tmp_path: Path, text: str, **subs: Any) -> str:
 
 
 def stored(db_path: Path, run_id: str) -> list[dict[str, Any]]:
-    with sqlite3.connect(db_path) as conn:
-        rows = conn.execute("select target, verdict, metrics, evidence from check_results "
-                            "where run_id = ? and check_name = 'montecarlo' order by position",
-                            [run_id]).fetchall()
-    return [{"target": t, "verdict": v, "metrics": json.loads(m), "evidence": json.loads(e)}
-            for t, v, m, e in rows]
+    return stored_results(db_path, run_id, "montecarlo")
 
 
 def constant_value(case: dict[str, Any]) -> list[float] | None:
