@@ -8,6 +8,7 @@ import shlex
 import sys
 import traceback
 from collections.abc import Sequence
+from pathlib import Path
 
 import click
 from rich.markup import escape
@@ -22,7 +23,7 @@ def _parse_sets(values: Sequence[str]) -> dict[str, float]:
     for item in values:
         name, sep, value = item.partition("=")
         try:
-            if not sep:
+            if not sep or not name.strip():
                 raise ValueError
             number = float(value)
         except ValueError:
@@ -331,6 +332,9 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
     family, options = parse_family(disturbance)
     if plot is not None and not plot.endswith(".svg"):
         raise UsageError(f"--plot {plot}: the plot is an SVG file; name it *.svg")
+    if plot is not None and not os.access(Path(plot).resolve().parent, os.W_OK):
+        raise UsageError(f"--plot {plot}: the folder {Path(plot).resolve().parent} does not "
+                         "exist or is not writable")
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
         run = simulate_spec(spec, family, options, n=n, seed=seed, overrides=_parse_sets(sets),
                             engine=engine, horizon=horizon, progress=progress)
