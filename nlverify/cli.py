@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import shlex
 import sys
@@ -166,8 +167,12 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
     from nlverify.pipeline import check_spec
     from nlverify.store.db import default_db_path
 
-    if len(radii) == 1:
-        raise UsageError("--radius: give at least two radii, so that the growth can be fitted")
+    if radii and len(set(radii)) < 2:
+        raise UsageError("--radius: give at least two radii, not all equal, so that the growth "
+                         "can be fitted")
+    for flag, values in (("--radius", radii), ("--delta", deltas)):
+        if any(not math.isfinite(v) for v in values):
+            raise UsageError(f"{flag}: expected a finite number, got inf")
     options: dict[str, object] = {}
     if maps:
         options["maps"] = list(maps)

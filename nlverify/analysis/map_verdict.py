@@ -48,11 +48,49 @@ class MapAnalysis:
         return float(self.result.metrics.get("p", math.nan))
 
 
-def grade_exponent(p: float, at: str, evidence: dict[str, Any]) -> tuple[Verdict, str] | None:
+def rising_slopes(radii: Sequence[float], omega: Sequence[float]) -> tuple[float, float] | None:
+    """(first, last) local log-log slope when it keeps rising over the fitted part of the
+    table and ends at more than twice where it began: growth faster than a power of R
+    (exp(u): the local slope is R itself); None otherwise."""
+    slopes = local_slopes(radii, omega)
+    if len(slopes) >= 2 and slopes[-1] > 2 * max(slopes[0], P_GROWS) and all(
+            b >= a for a, b in zip(slopes, slopes[1:], strict=False)):
+        return slopes[0], slopes[-1]
+    return None
+
+
+def growth_words(p: float, radii: Sequence[float], omega: Sequence[float],
+                 metrics: dict[str, float] | None = None) -> str:
+    """How ω(δ, R) grows, in words: like R^p, or faster than any power of R (then
+    ``metrics['superpolynomial']`` is set to 1)."""
+    rising = rising_slopes(radii, omega)
+    if rising is None:
+        return f"like R^{p:.2f}"
+    if metrics is not None:
+        metrics["superpolynomial"] = 1.0
+    k = len(local_slopes(radii, omega))
+    return (f"faster than any power of R (local log-log slope rising from {rising[0]:.3g} "
+            f"to {rising[1]:.3g} over R = {radii[-k - 1]:g}…{radii[-1]:g}; fitted p = {p:.2f})")
+
+
+def local_slopes(radii: Sequence[float], omega: Sequence[float]) -> list[float]:
+    """log-log slopes between neighbouring radii over the fitted (upper) part of the table."""
+    r = np.asarray(radii, dtype=float)
+    w = np.asarray(omega, dtype=float)
+    k = min(len(r), max(3, (len(r) + 1) // 2))
+    r, w = r[-k:], w[-k:]
+    if np.any(w <= 0) or not np.all(np.isfinite(w)):
+        return []
+    return [float(x) for x in np.diff(np.log(w)) / np.diff(np.log(r))]
+
+
+def grade_exponent(p: float, at: str, evidence: dict[str, Any],
+                   words: str | None = None) -> tuple[Verdict, str] | None:
     """Falsified when ω(δ, R) grows with R, inconclusive in the band between flat and
     growing (the reason goes into ``evidence``), None when it is flat."""
     if p > P_GROWS:
-        return Verdict.FALSIFIED, f"not incrementally stable: ω(δ, R) grows like R^{p:.2f}; {at}"
+        return (Verdict.FALSIFIED,
+                f"not incrementally stable: ω(δ, R) grows {words or f'like R^{p:.2f}'}; {at}")
     if p >= P_FLAT:
         evidence["reason"] = f"growth exponent p = {p:.3f} between {P_FLAT} and {P_GROWS}"
         return (Verdict.INCONCLUSIVE,
@@ -77,11 +115,14 @@ def pick_delta(deltas: Sequence[float], exponents: Sequence[float]) -> int:
 
 def analyse_map(name: str, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
                 plan: SamplingPlan, progress: Progress = no_progress,
-                target: str | None = None) -> MapAnalysis:
+                target: str | None = None,
+                parameters: Sequence[tuple[sp.Symbol, float, float]] = ()) -> MapAnalysis:
     """Decide whether the algebraic map ``inputs ↦ outputs`` is incrementally stable.
 
     ``proved`` needs a sympy certificate that the sampled ω never exceeds; ``falsified``
     comes with the witness (u, v) at the largest radius; ``inconclusive`` names the reason.
+    ``parameters`` (symbol, lo, hi), e.g. the time t of a time-varying map, are sampled in
+    their range and never perturbed; such a map is never ``proved`` (the range is finite).
 
     Example
     -------
@@ -91,27 +132,39 @@ def analyse_map(name: str, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Exp
     """
     inputs, outputs = tuple(inputs), tuple(outputs)
     symbolic = analyse_symbolic(inputs, outputs)
-    table = estimate_growth(inputs, outputs, plan, progress)
-    result = _judge(target or name, inputs, symbolic, table)
+    table = estimate_growth(inputs, outputs, plan, progress, parameters)
+    result = _judge(target or name, inputs, symbolic, table, tuple(parameters))
     return MapAnalysis(name, inputs, outputs, symbolic, table, result)
 
 
 def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysis,
-           table: GrowthTable) -> CheckResult:
+           table: GrowthTable, parameters: tuple[tuple[sp.Symbol, float, float], ...] = ()
+           ) -> CheckResult:
     names = _fmt_names(inputs)
     exponents = [table.exponent(i) for i in range(len(table.deltas))]
-    p = max(exponents)
+    p = max((q for q in exponents if np.isfinite(q)), default=math.nan)
     i = pick_delta(table.deltas, exponents)
     delta, r_max, w_max = table.deltas[i], table.radii[-1], float(table.omega[i, -1])
     metrics: dict[str, float] = {"p": p, "R_max": r_max, "delta": delta, "omega_R_max": w_max,
                                  "evaluations": float(table.evaluations),
                                  "non_finite": float(table.non_finite)}
-    for d, row in zip(table.deltas, table.omega, strict=True):
-        metrics[f"phi_tilde({d:g})"] = float(row[-1])
+    overflow = table.overflow_cells()[:, -1] > 0
+    for d, row, over in zip(table.deltas, table.omega, overflow, strict=True):
+        if not over:  # past an overflow ω(δ, R_max) is only the largest finite value seen
+            metrics[f"phi_tilde({d:g})"] = float(row[-1])
     witness = {"u": table.witness_u[i, -1].tolist(), "v": table.witness_v[i, -1].tolist(),
                "delta": delta, "R": r_max, "omega": w_max}
     evidence: dict[str, Any] = {"inputs": [s.name for s in inputs], "table": table.to_json(),
                 "symbolic": symbolic.to_json(), "witness": witness}
+    held = ""
+    if parameters:
+        assert table.witness_p is not None
+        witness["parameters"] = {s.name: float(x)
+                                 for (s, _, _), x in zip(parameters, table.witness_p[i, -1],
+                                                         strict=True)}
+        ranges = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, lo, hi in parameters)
+        evidence["sampled_parameters"] = ranges
+        held = f" (time-varying: sampled over {ranges} only)"
 
     def result(verdict: Verdict, summary: str) -> CheckResult:
         return CheckResult(CHECK, target, verdict, summary, metrics, evidence)
@@ -128,7 +181,8 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
                       f"({table.non_finite} of {table.evaluations} evaluations)")
         evidence["reason"] = reason
         return result(Verdict.INCONCLUSIVE, f"cannot tell: {reason}")
-    at = (f"at R = {r_max:g}, {names} = {_fmt(witness['u'])}, v = {_fmt(witness['v'])} "
+    at_p = "".join(f", {k} = {x:.4g}" for k, x in witness.get("parameters", {}).items())
+    at = (f"at R = {r_max:g}, {names} = {_fmt(witness['u'])}, v = {_fmt(witness['v'])}{at_p} "
           f"gives ‖Δ{target}‖ = {w_max:.4g} (δ = {delta:g})")
     if symbolic.growth_order is not None:
         k = symbolic.growth_order
@@ -136,11 +190,10 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
         return result(Verdict.FALSIFIED,
                       f"not incrementally stable: ω(δ, R) grows like R^{k} (exact, polynomial "
                       f"of degree {k + 1}; fitted p = {p:.2f}); {at}")
-    graded = grade_exponent(p, at, evidence)
-    if graded is not None:
-        return result(*graded)
     phi = f"φ̃({delta:g}) ≈ {w_max:.4g}"
     cert = symbolic.certificate
+    # A re-checked certificate is a proof for all R: it decides before the fitted slope,
+    # which small-R saturation can tilt (sin with δ = 10 on R = 1, 10).
     if cert is not None:
         bounds = np.array([cert.phi(d) for d in table.deltas])
         violated = table.omega > bounds[:, None] * (1 + 1e-9) + 1e-12
@@ -155,10 +208,16 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
         evidence["reason"] = "the sympy bound is exceeded by a sample"
         return result(Verdict.INCONCLUSIVE,
                       "cannot tell: a sample exceeds the symbolic increment bound")
+    k = table.finite_radii()
+    words = growth_words(p, table.radii[:k], table.omega[i, :k], metrics) if p > P_GROWS \
+        else None
+    graded = grade_exponent(p, at + held, evidence, words)
+    if graded is not None:
+        return result(*graded)
     metrics["rule_of_three"] = 3.0 / table.evaluations
     return result(Verdict.NO_COUNTEREXAMPLE,
                   f"incrementally stable on the evidence: ω(δ, R) flat in R (p = {p:.2f}, "
-                  f"{table.evaluations} samples); {phi}"
+                  f"{table.evaluations} samples){held}; {phi}"
                   + (f"; no sympy bound ({symbolic.reason})" if symbolic.reason else ""))
 
 
@@ -197,8 +256,9 @@ def _overflow(target: str, names: str, table: GrowthTable, metrics: dict[str, fl
                "omega": float(table.omega[i, k - 1])}
     evidence["witness"] = witness
     where = _fmt(table.non_finite_example or ())
+    words = growth_words(p, table.radii[:k], table.omega[i, :k], metrics)
     return CheckResult(CHECK, target, Verdict.FALSIFIED,
-                       f"not incrementally stable: ω(δ, R) grows like R^{p:.2f} up to R = "
+                       f"not incrementally stable: ω(δ, R) grows {words} up to R = "
                        f"{table.radii[k - 1]:g} and {target} overflows beyond (at {names} = "
                        f"{where}); at R = {witness['R']:g}, {names} = {_fmt(witness['u'])}, "
                        f"v = {_fmt(witness['v'])} gives ‖Δ{target}‖ = {witness['omega']:.4g}",

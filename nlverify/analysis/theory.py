@@ -64,6 +64,8 @@ def _growth(result: CheckResult) -> str:
     order = result.metrics.get("growth_order")
     if order is not None:
         return f"growth order {int(order)}"
+    if result.metrics.get("superpolynomial"):
+        return "ω(δ, R) grows faster than any power of R"
     return f"growth exponent p = {result.metrics.get('p', float('nan')):.2f}"
 
 

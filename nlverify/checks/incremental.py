@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import sympy as sp
-from pydantic import BaseModel, Field, field_validator
+from pydantic import BaseModel, Field, ValidationInfo, field_validator
 
 from nlverify.analysis.dynamic import DynamicPlan, paired_simulation
 from nlverify.analysis.dynamic_verdict import judge_dynamic
@@ -42,19 +42,22 @@ class IncrementalOptions(CheckOptions):
 
     @field_validator("radii", "deltas")
     @classmethod
-    def _positive(cls, values: list[float]) -> list[float]:
+    def _positive(cls, values: list[float], info: ValidationInfo) -> list[float]:
         if any(not v > 0 for v in values):
             raise ValueError("every value must be a positive number")
-        return sorted(values)  # the growth fit reads the radii in increasing order
+        # the growth fit reads the radii in increasing order, and a repeated radius has
+        # no slope to give (R = 5, 5 made the identity look like R^0.72)
+        distinct = sorted(set(values))
+        if info.field_name == "radii" and len(distinct) < 2:
+            raise ValueError("give at least two different radii")
+        return distinct
 
 
 def _fixed_values(system: System, m: AlgebraicMap) -> dict[sp.Symbol, sp.Expr]:
-    """Values for the symbols of a map that are not its inputs: r and t at t = 0, others 0."""
-    free = set().union(*(o.free_symbols for o in m.outputs)) - set(m.inputs)
-    values: dict[sp.Symbol, sp.Expr] = {}
-    for s in free:
-        values[s] = system.reference.xreplace({T: 0}) if s == R else sp.Integer(0)
-    return values
+    """Values for the symbols of a map that are not its inputs: r is the reference r(t)
+    (which may leave the time t in the map), any other symbol 0."""
+    free = set().union(*(o.free_symbols for o in m.outputs)) - set(m.inputs) - {T}
+    return {s: system.reference if s == R else sp.Integer(0) for s in free}
 
 
 def analysable_maps(system: System) -> list[AlgebraicMap]:
@@ -95,8 +98,12 @@ class IncrementalCheck:
         for k, m in enumerate(m for m in analysable_maps(system) if m.name in wanted):
             fixed = _fixed_values(system, m)
             outputs = tuple(o.xreplace(fixed) for o in m.outputs)
+            # A map that varies with t (directly or through r(t)) is judged over the
+            # horizon of the analysis: ω is the sup over t in [0, horizon] too.
+            varying = ((T, 0.0, options.horizon),) if any(o.has(T) for o in outputs) else ()
             analysis = analyse_map(m.name, m.inputs, outputs, plan,
-                                   _scaled(context.progress, k, steps, m.name))
+                                   _scaled(context.progress, k, steps, m.name),
+                                   parameters=varying)
             if fixed:
                 analysis.result.evidence["fixed"] = {s.name: str(v) for s, v in fixed.items()}
             results[m.name] = analysis.result
