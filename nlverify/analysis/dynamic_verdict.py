@@ -45,6 +45,15 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
     def result(verdict: Verdict, summary: str) -> CheckResult:
         return CheckResult(CHECK, target, verdict, summary, metrics, evidence)
 
+    if table.divergence_confirmed is False:
+        evidence["reason"] = ("the fixed-step RK4 run diverged, but an implicit solver "
+                              "(Radau) integrates the same run to the horizon")
+        if table.nominal_blowup is not None:
+            evidence["witness"] = table.nominal_blowup
+        return result(Verdict.INCONCLUSIVE,
+                      f"cannot tell: the fixed-step simulation ({table.steps} RK4 steps to "
+                      f"t = {table.horizon:g}) diverged where an implicit solver did not "
+                      f"(fast or stiff dynamics); raise the incremental option 'steps'")
     if table.nominal_blowup is not None:
         evidence["witness"] = table.nominal_blowup
         b = table.nominal_blowup
@@ -52,14 +61,16 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
                       f"not stable: the output diverges under the bounded input {names} = "
                       f"{b['u']} within t <= {table.horizon:g}")
     wit = evidence["witness"]
-    at = f"{names} = {wit['u']} and v = {wit['v']} give ‖Δu‖ = {w:.4g} by t = {table.horizon:g}"
+    at = (f"{names} = {wit['u']} and v = {wit['v']} give ‖Δu‖ = {w:.4g} by "
+          f"t = {wit.get('horizon', table.horizon):g}")
     if not np.isfinite(w):
         return result(Verdict.FALSIFIED, f"not incrementally stable: the perturbed run "
                       f"diverges; {at}")
     if growth > TIME_GROWTH:
+        longer = (f", still at t = {table.extended['horizon']:g}" if table.extended else "")
         return result(Verdict.FALSIFIED,
                       f"not stable: the output deviation keeps growing with time (×{growth:.2f} "
-                      f"over the second half of the horizon); {at}")
+                      f"over the second half of the horizon{longer}); {at}")
     graded = grade_exponent(p, at, evidence)
     if graded is not None:
         return result(*graded)
@@ -67,4 +78,5 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
     return result(Verdict.NO_COUNTEREXAMPLE,
                   f"incrementally stable on the evidence: ω(δ, R) flat in R (p = {p:.2f}) over "
                   f"{table.trajectories} simulations to t = {table.horizon:g}; "
-                  f"φ̃({d:g}) ≈ {float(table.omega[i, -1]):.4g}")
+                  f"φ̃({d:g}) >= {float(table.omega[i, -1]):.4g} (the largest deviation "
+                  f"the input family found: a lower estimate)")

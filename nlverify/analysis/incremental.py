@@ -95,7 +95,7 @@ class GrowthTable:
         }
 
 
-def growth_exponent(radii: Sequence[float], omega: Sequence[float]) -> float:
+def growth_exponent(radii: Sequence[float], omega: Sequence[float] | np.ndarray) -> float:
     """Slope of log ω against log R over the upper half of the radii (at least 3 points).
 
     Example

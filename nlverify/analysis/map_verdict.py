@@ -48,7 +48,8 @@ class MapAnalysis:
         return float(self.result.metrics.get("p", math.nan))
 
 
-def rising_slopes(radii: Sequence[float], omega: Sequence[float]) -> tuple[float, float] | None:
+def rising_slopes(radii: Sequence[float], omega: Sequence[float] | np.ndarray
+                  ) -> tuple[float, float] | None:
     """(first, last) local log-log slope when it keeps rising over the fitted part of the
     table and ends at more than twice where it began: growth faster than a power of R
     (exp(u): the local slope is R itself); None otherwise."""
@@ -59,7 +60,7 @@ def rising_slopes(radii: Sequence[float], omega: Sequence[float]) -> tuple[float
     return None
 
 
-def growth_words(p: float, radii: Sequence[float], omega: Sequence[float],
+def growth_words(p: float, radii: Sequence[float], omega: Sequence[float] | np.ndarray,
                  metrics: dict[str, float] | None = None) -> str:
     """How ω(δ, R) grows, in words: like R^p, or faster than any power of R (then
     ``metrics['superpolynomial']`` is set to 1)."""
@@ -73,7 +74,7 @@ def growth_words(p: float, radii: Sequence[float], omega: Sequence[float],
             f"to {rising[1]:.3g} over R = {radii[-k - 1]:g}…{radii[-1]:g}; fitted p = {p:.2f})")
 
 
-def local_slopes(radii: Sequence[float], omega: Sequence[float]) -> list[float]:
+def local_slopes(radii: Sequence[float], omega: Sequence[float] | np.ndarray) -> list[float]:
     """log-log slopes between neighbouring radii over the fitted (upper) part of the table."""
     r = np.asarray(radii, dtype=float)
     w = np.asarray(omega, dtype=float)
@@ -148,8 +149,8 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
     metrics: dict[str, float] = {"p": p, "R_max": r_max, "delta": delta, "omega_R_max": w_max,
                                  "evaluations": float(table.evaluations),
                                  "non_finite": float(table.non_finite)}
-    overflow = table.overflow_cells()[:, -1] > 0
-    for d, row, over in zip(table.deltas, table.omega, overflow, strict=True):
+    overflowed = table.overflow_cells()[:, -1] > 0
+    for d, row, over in zip(table.deltas, table.omega, overflowed, strict=True):
         if not over:  # past an overflow ω(δ, R_max) is only the largest finite value seen
             metrics[f"phi_tilde({d:g})"] = float(row[-1])
     witness = {"u": table.witness_u[i, -1].tolist(), "v": table.witness_v[i, -1].tolist(),

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import sympy as sp
 from pydantic import BaseModel, Field, ValidationInfo, field_validator
 
-from nlverify.analysis.dynamic import DynamicPlan, paired_simulation
+from nlverify.analysis.dynamic import DynamicPlan, StiffError, paired_simulation
 from nlverify.analysis.dynamic_verdict import judge_dynamic
 from nlverify.analysis.incremental import DEFAULT_DELTAS, DEFAULT_RADII, SamplingPlan
 from nlverify.analysis.map_verdict import analyse_map
@@ -127,10 +127,16 @@ class IncrementalCheck:
         reference = {R: system.reference}
         plan = DynamicPlan(tuple(options.radii), tuple(options.deltas), options.horizon,
                            options.steps, context.seed)
-        table = paired_simulation(
-            c.states, c.x0, [d.xreplace(reference) for d in c.dynamics],
-            [o.xreplace(reference) for o in c.outputs], system.yhat, plan,
-            _scaled(context.progress, steps - 2, steps, CONTROLLER))
+        try:
+            table = paired_simulation(
+                c.states, c.x0, [d.xreplace(reference) for d in c.dynamics],
+                [o.xreplace(reference) for o in c.outputs], system.yhat, plan,
+                _scaled(context.progress, steps - 2, steps, CONTROLLER))
+        except StiffError as exc:
+            return CheckResult("incremental", CONTROLLER, Verdict.INCONCLUSIVE,
+                               f"cannot tell: {exc}; shorten the incremental option "
+                               f"'horizon'", {"horizon": options.horizon},
+                               {"reason": str(exc), "method": "paired RK4 simulations"})
         result = judge_dynamic(CONTROLLER, system.yhat, table)
         if system.sampling is not None:
             result.evidence["note"] = ("the controller's continuous-time dynamics were "
