@@ -24,6 +24,7 @@ from nlverify.verdicts import json_number
 
 INF = math.inf
 _DOMAIN_LIMIT = 120  # count_ops above which sympy's continuous_domain is too slow to ask
+_EXP_LIMIT = 700.0  # exp(700) is near the largest double: no bound rule above it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,17 +170,49 @@ def _bound(expr: sp.Expr, inputs: frozenset[sp.Symbol]) -> Bound:
                      min(inner.spread, inner.magnitude - lo))
     known = _function_table().get(type(expr))
     if known is not None and len(expr.args) == 1:
-        inner = _bound(expr.args[0], inputs)
         lo, hi = _function_range(expr.func) if known.bounded else (-INF, INF)
+        try:
+            inner = _bound(expr.args[0], inputs)
+        except NoRule:
+            # a bounded function of anything defined on all of R^n moves by at most its
+            # range (sin(y**2): spread 2), whatever the argument does
+            if math.isfinite(hi - lo) and _defined_everywhere(expr.args[0]):
+                return Bound(lo, hi, INF, hi - lo)
+            raise
         if known.lipschitz and known.lipschitz_constant is not None:
             lip = known.lipschitz_constant * inner.lipschitz
             spread = min(known.lipschitz_constant * inner.spread, hi - lo)
         elif math.isfinite(hi - lo):
             lip, spread = INF, hi - lo
+        elif expr.func is sp.exp and math.isfinite(inner.lo) and inner.hi < _EXP_LIMIT:
+            # exp on the bounded range [lo, hi] of its argument is Lipschitz with e^hi
+            top, bottom = math.exp(inner.hi), math.exp(inner.lo)
+            lip = top * inner.lipschitz if inner.lipschitz else 0.0
+            spread = min(top * inner.spread if inner.spread else 0.0, top - bottom)
+            return Bound(bottom, top, lip, spread)
         else:
             raise NoRule(f"{known.name} is declared neither globally Lipschitz nor bounded")
         return Bound(lo, hi, lip, spread)
     raise NoRule(f"no bound rule for {type(expr).__name__} in {expr}")
+
+
+_EVERYWHERE = (sp.sin, sp.cos, sp.exp, sp.tanh, sp.Abs, sp.sign, sp.Min, sp.Max, sp.Add,
+               sp.Mul)
+
+
+def _defined_everywhere(expr: sp.Expr) -> bool:
+    """True when ``expr`` is built only from operations defined on all of R^n: sums,
+    products, nonnegative integer powers, sin, cos, exp, tanh, abs, sign, min, max."""
+    for node in sp.preorder_traversal(expr):
+        if node.is_Symbol or node.is_number:
+            continue
+        if isinstance(node, sp.Pow):
+            if not (node.exp.is_Integer and int(node.exp) >= 0) and not (
+                    node.base.is_number and node.base.is_positive):
+                return False
+        elif not isinstance(node, _EVERYWHERE):
+            return False
+    return True
 
 
 def increment_bound(expr: sp.Expr, inputs: Sequence[sp.Symbol]) -> Bound:
