@@ -70,7 +70,15 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
                            f"M(M^-1(z)) = z on {options.samples} samples in "
                            f"|z| <= {options.radius:g} (max relative residual {worst:.1e})",
                            metrics=metrics)
-    k = int(np.argmax(np.where(finite, residual.max(axis=1), np.inf)))
+    if not finite.all():  # no real preimage there (exp: z <= 0), or the inverse overflowed
+        k = int(np.flatnonzero(~finite)[0])
+        return CheckResult("structure", "M", Verdict.FALSIFIED,
+                           f"M^-1(z) is not finite (no real preimage) at "
+                           f"z = {np.round(points[k], 6).tolist()}: {int((~finite).sum())} "
+                           f"of {options.samples} samples in |z| <= {options.radius:g}, so "
+                           "M is not onto (not unimodular)",
+                           metrics=metrics, evidence={"z": points[k].tolist()})
+    k = int(np.argmax(residual.max(axis=1)))
     return CheckResult("structure", "M", Verdict.FALSIFIED,
                        f"M(M^-1(z)) != z: relative residual {residual[k].max():.2e} at "
                        f"z = {np.round(points[k], 6).tolist()}",

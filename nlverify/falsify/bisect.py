@@ -95,6 +95,6 @@ def bisect(sim: Simulator, options: Bisect) -> list[dict[str, Any]]:
             judged, j = found
             answer |= {"threshold": sign * hi, "passing": sign * lo,
                        "kind": str(judged.kind[j]), "reason": judged.reason[j],
-                       "case": judged.cases.record(j) | {"kind": str(judged.kind[j])}}
+                       "case": judged.record(j)}
         answers.append(answer)
     return answers

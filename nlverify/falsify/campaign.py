@@ -23,14 +23,17 @@ from nlverify.model.system import System
 from nlverify.verdicts import json_number
 
 CRITERION = (
-    "escape: |x| reaches the state bound B within T and then grows faster than "
-    "exponentially (B to B^1.5 in under a quarter of the time from B^0.5 to B); unbounded: "
-    "reaches B without that, or in runs extended to E/2 and E = extend*T reaches B or "
-    "1 + sup|x| grows by the growth ratio from [0, E/2] to [0, E], unless (constant "
+    "escape: |x| reaches the state bound B (within T, or within the extended runs) and then "
+    "grows faster than exponentially (B to B^1.5 in under a quarter of the time from B^0.5 "
+    "to B); unbounded: reaches B without that, or in runs extended to E/2 and E = extend*T "
+    "sup|x| grows by the growth ratio from [0, E/2] to [0, E] (for a constant disturbance "
+    "sup|x| itself, at any amplitude; for a time-varying one 1 + sup|x|), unless (constant "
     "disturbance) it settles on an equilibrium with Hurwitz Jacobian (within "
-    "equilibrium_tolerance*(1 + |x*|) at E, or halving its distance between E/2 and E); "
-    "growth or decay slower than about ln 2/(E/2) is not resolved; tracking: |r(T) - y(T)| "
-    "or sup|r - y| after the transient over its bound")
+    "equilibrium_tolerance*(1 + |x*|) at E, or its distance shrinking from E/2 to E at "
+    "half the linearization's slowest rate a or faster, resolved for a >= 0.04/E, or "
+    "halving); growth slower than about ln 2/(E/2), and a time-varying disturbance's "
+    "response decaying slower than that, are not resolved; tracking: |r(T) - y(T)| or "
+    "sup|r - y| after the transient over its bound")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,16 +111,22 @@ def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str
     """The worst cases over all stages (failing first), re-simulated as one batch."""
     scored = []
     for judged in stages:
+        escape = np.nan_to_num(judged.outcomes.escape_time, nan=np.inf)
+        growth = np.nan_to_num(judged.growth_rate, nan=0.0)
         for k in judged.order()[:limit]:
             rank = ("escape", "unbounded", "tracking", "bounded").index(judged.kind[k])
-            scored.append((rank, -judged.margin[k], judged, int(k)))
-    scored.sort(key=lambda item: (item[0], item[1]))
+            # the order of Classified.order across stages: escapes earliest first,
+            # unbounded fastest growth first (not by margin: a huge tracking error at T
+            # of a case that diverges only later must not hide a faster divergence)
+            first = escape[k] if rank == 0 else -growth[k] if rank == 1 else 0.0
+            scored.append((rank, first, -judged.margin[k], judged, int(k)))
+    scored.sort(key=lambda item: item[:3])
     failing = [s for s in scored if s[0] < 3]
     chosen = (failing or scored)[:limit]
     records = []
-    for _, _, judged, k in chosen:
-        records.append(judged.cases.record(k) | {
-            "kind": str(judged.kind[k]), "reason": judged.reason[k],
+    for _, _, _, judged, k in chosen:
+        records.append(judged.record(k) | {
+            "reason": judged.reason[k],
             "growth_rate": _num(judged.growth_rate[k]), "margin": _num(judged.margin[k])})
     return confirm(sim, records)
 
@@ -133,10 +142,22 @@ def confirm(sim: Simulator, records: list[dict[str, Any]]) -> list[dict[str, Any
 
 def replay_cases(system: System, options: MonteCarloOptions, records: list[dict[str, Any]]
                  ) -> list[dict[str, float | str | None]]:
-    """Re-run the stored batch of kept cases; the metrics of each, as stored."""
+    """Re-run the stored batch of kept cases; the metrics of each, as stored.
+
+    Cases judged on an extended run carry its ``horizon`` and are re-run to it, as one
+    batch per horizon (in the order of the records), so that their metrics show the
+    escape time the verdict rests on.
+    """
     sim = Simulator(system, options)
-    out = sim.run(from_records(records, len(system.loop.w)))
-    return [{key: _num(v) for key, v in out.row(k).items()} for k in range(len(records))]
+    metrics: list[dict[str, float | str | None]] = [{} for _ in records]
+    horizons = [r.get("horizon") for r in records]
+    for horizon in dict.fromkeys(horizons):
+        rows = [k for k, h in enumerate(horizons) if h == horizon]
+        out = sim.run(from_records([records[k] for k in rows], len(system.loop.w)),
+                      None if horizon is None else float(horizon))
+        for j, k in enumerate(rows):
+            metrics[k] = {key: _num(v) for key, v in out.row(j).items()}
+    return metrics
 
 
 def _num(value: float) -> float | str | None:

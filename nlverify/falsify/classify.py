@@ -8,12 +8,16 @@ B the state bound, T the horizon and E = extend·T:
   from B to B^(3/2) is at most a quarter of the time from B^(1/2) to B (for exponential
   growth the two are equal; for x' = x^2 the second is 10^3 times shorter).
 * **unbounded**: |x| reaches B without that acceleration (exponential growth, rate
-  ln(B^(1/2))/(t(B) − t(B^(1/2)))), or, in runs extended to E/2 and E, |x| reaches B or
-  the sup norm keeps growing: 1 + sup_[0,E]|x| ≥ growth_ratio·(1 + sup_[0,E/2]|x|) (linear
-  growth gives a ratio near 2, a bounded trajectory near 1), unless (constant
-  disturbances, constant reference) the trajectory settles on an equilibrium x* with a
-  Hurwitz Jacobian: within equilibrium_tolerance·(1 + |x*|) of it at E, or at half its
-  distance at E/2.
+  ln(B^(1/2))/(t(B) − t(B^(1/2)))), or, in runs extended to E/2 and E, |x| reaches B (then
+  the same acceleration test tells a finite escape after a slow passage from growth) or
+  the sup norm keeps growing: s_E ≥ growth_ratio·s_(E/2) with s = sup|x| for a constant
+  disturbance (scale-free: x' = εx + b gives e^(εE/2) + 1 ≥ 2 however small b is) and
+  s = 1 + sup|x| for a time-varying one (linear growth gives a ratio near 2, a bounded
+  trajectory near 1), unless (constant disturbances, constant reference) the trajectory
+  settles on an equilibrium x* with a Hurwitz Jacobian: within
+  equilibrium_tolerance·(1 + |x*|) of it at E, or its distance to x* shrinking from E/2 to
+  E at no less than half the rate a of the slowest mode of the linearization (or
+  halving), which resolves decays a ≥ 0.02/(E/2).
 * **tracking**: bounded, but |r(T) − y(T)| or sup |r − y| (after the transient) exceeds
   its bound.
 
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
@@ -46,6 +51,14 @@ class Classified:
     kind: np.ndarray  # str
     growth_rate: np.ndarray
     reason: list[str]
+    horizon: np.ndarray  # where the divergence showed only in an extended run: its end
+
+    def record(self, k: int) -> dict[str, Any]:
+        """Case k as stored: the case, its kind and (judged on an extended run) the
+        horizon that the stored metrics are re-simulated to, so that they show the
+        escape time the verdict rests on."""
+        extra = {"horizon": float(self.horizon[k])} if np.isfinite(self.horizon[k]) else {}
+        return self.cases.record(k) | {"kind": str(self.kind[k])} | extra
 
     @property
     def failed(self) -> np.ndarray:
@@ -76,6 +89,7 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
     kind = np.full(n, "bounded", dtype=object)
     growth = np.full(n, np.nan)
     reason = ["bounded on [0, T]"] * n
+    seen = np.full(n, np.nan)
     score = margin(base, o)
     horizon = base.horizon
 
@@ -106,69 +120,115 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
         chosen = np.concatenate([worst[steady[worst]][: 4 * o.candidates],
                                  worst[~steady[worst]][: o.candidates]])
         if chosen.size:
-            _extended(sim, cases.select(chosen), base, chosen, steady, kind, growth, reason)
+            _extended(sim, cases.select(chosen), base, chosen, steady, kind, growth, reason,
+                      seen)
 
     if o.tracking is not None:
         for k in np.flatnonzero(kind == "bounded"):
             violated = _tracking_violation(base, int(k), o.tracking.final, o.tracking.sup)
             if violated:
                 kind[k], reason[k] = "tracking", violated
-    return Classified(cases, base, score, kind, growth, reason)
+    return Classified(cases, base, score, kind, growth, reason, seen)
 
 
 def _escapes(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
              kind: np.ndarray, growth: np.ndarray, reason: list[str]) -> None:
-    B = base.threshold
-    low = sim.run(sub, base.horizon, math.sqrt(B))
-    t_a, t_b = low.escape_time, base.escape_time[rows]
-    later = float(min(sim.options.extend * base.horizon,
-                      base.horizon + 4.0 * float(np.nanmax(t_b - t_a, initial=0.0)) + 1.0))
-    high = sim.run(sub, max(later, base.horizon), B ** 1.5)
-    t_c = high.escape_time
-    for j, k in enumerate(rows):
-        first, second = t_b[j] - t_a[j], t_c[j] - t_b[j]
+    found = _acceleration(sim, sub, base.escape_time[rows], base.horizon, base.threshold)
+    for k, (escaped, rate, text) in zip(rows, found, strict=True):
+        kind[k] = "escape" if escaped else "unbounded"
+        growth[k] = np.nan if escaped else rate
+        reason[k] = text
+
+
+def _acceleration(sim: Simulator, sub: CaseBatch, t_b: np.ndarray, horizon: float,
+                  B: float) -> list[tuple[bool, float, str]]:
+    """Finite escape or exponential growth, for cases reaching B at t_b ≤ ``horizon``.
+
+    With t_q, t_a, t_c the times |x| reaches B^(1/4), B^(1/2), B^(3/2): exponential growth
+    takes the three stretches in the ratio 1 : 2 : 2; a finite escape shrinks them. It is
+    an escape when B to B^(3/2) takes at most a quarter of the time from B^(1/2) to B, or
+    B^(1/2) to B at most a quarter of the time from B^(1/4) to B^(1/2): the second test
+    sees an escape that passes B^(1/2) to B within one or two steps of the engine (after
+    a slow passage, say), where the first cannot resolve the times.
+    Per case: (escape?, the exponential rate between B^(1/2) and B, the reason).
+    """
+    t_q = sim.run(sub, horizon, B ** 0.25).escape_time
+    t_a = sim.run(sub, horizon, math.sqrt(B)).escape_time
+    later = float(min(sim.options.extend * horizon,
+                      horizon + 4.0 * float(np.nanmax(t_b - t_a, initial=0.0)) + 1.0))
+    t_c = sim.run(sub, max(later, horizon), B ** 1.5).escape_time
+    out = []
+    for j in range(len(sub)):
+        before, first, second = t_a[j] - t_q[j], t_b[j] - t_a[j], t_c[j] - t_b[j]
         rate = math.log(math.sqrt(B)) / first if first > 0 else math.inf
         if np.isfinite(t_c[j]) and second <= 0.25 * first + 1e-12:
-            kind[k] = "escape"
-            reason[k] = (f"finite escape: |x| reaches {B:.0e} at t = {t_b[j]:.4g} and "
-                         f"{B ** 1.5:.0e} {second:.2g} s later (faster than exponential)")
+            out.append((True, rate, f"finite escape: |x| reaches {B:.0e} at t = "
+                        f"{t_b[j]:.4g} and {B ** 1.5:.0e} {second:.2g} s later (faster "
+                        "than exponential)"))
+        elif before > 0 and first <= 0.25 * before:
+            speedup = before / max(first, 1e-300)
+            out.append((True, rate, f"finite escape: |x| reaches {B ** 0.5:.0e} at t = "
+                        f"{t_a[j]:.4g} and {B:.0e} {first:.2g} s later, {speedup:.3g} "
+                        f"times faster than from {B ** 0.25:.0e} (faster than "
+                        "exponential)"))
         else:
-            kind[k] = "unbounded"
-            growth[k] = rate
-            reason[k] = (f"unbounded: |x| reaches {B:.0e} at t = {t_b[j]:.4g}, growing "
-                         f"exponentially at about {rate:.3g}/s")
+            out.append((False, rate, f"unbounded: |x| reaches {B:.0e} at t = {t_b[j]:.4g}, "
+                        f"growing exponentially at about {rate:.3g}/s"))
+    return out
 
 
 def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
               steady: np.ndarray, kind: np.ndarray, growth: np.ndarray,
-              reason: list[str]) -> None:
+              reason: list[str], seen: np.ndarray) -> None:
     o = sim.options
     E = o.extend * base.horizon
     half, ext = sim.run(sub, E / 2), sim.run(sub, E)
     loop = sim.system.loop
     settle = np.zeros(len(rows), dtype=bool)
+    away = np.full(len(rows), np.nan)  # rate of moving away from the equilibrium found
     const = np.flatnonzero(steady[rows] & ~ext.diverged)
     if const.size:
         w = sub.evaluate(0.0)[const]
         eq = newton_equilibria(loop, E, ext.final_state[const], w)
         settle[const] = settles(eq, half.final_state[const], ext.final_state[const],
-                                o.equilibrium_tolerance)
+                                o.equilibrium_tolerance, E / 2)
+        with np.errstate(all="ignore"):  # NaN where Newton found no equilibrium
+            d_mid = np.abs(half.final_state[const] - eq.x).max(axis=1)
+            d_end = np.abs(ext.final_state[const] - eq.x).max(axis=1)
+            away[const] = np.where(d_end > d_mid, np.log(d_end / d_mid) / (E / 2), np.nan)
+    late = np.flatnonzero(ext.diverged)
+    if late.size:  # diverged after T: a finite escape after a slow passage, or growth
+        found = _acceleration(sim, sub.select(late), ext.escape_time[late], E,
+                              ext.threshold)
+        for k, (escaped, rate, text) in zip(rows[late], found, strict=True):
+            kind[k] = "escape" if escaped else "unbounded"
+            growth[k] = np.nan if escaped else rate
+            seen[k] = E
+            reason[k] = f"below {ext.threshold:.0e} on [0, {base.horizon:g}]; then {text}"
     for j, k in enumerate(rows):
         s_t, s_h, s_e = base.sup_state[k], half.sup_state[j], ext.sup_state[j]
+        # The growth test: with a constant disturbance the loop is autonomous and any
+        # growth of sup|x| that is not a settling is divergence, at any amplitude
+        # (x' = εx + b grows by e^(εE/2) + 1 ≥ 2 from [0, E/2] to [0, E] however small
+        # b is); an offset of 1 would hide small amplitudes. A time-varying disturbance
+        # keeps the offset 1: its sup rises by chance as signals line up.
+        offset = 0.0 if steady[k] else 1.0
         if ext.diverged[j]:
-            rate = math.log((1 + ext.threshold) / (1 + s_t)) / max(ext.escape_time[j]
-                                                                    - base.horizon, 1e-12)
-            kind[k], growth[k] = "unbounded", rate
-            reason[k] = (f"unbounded: bounded on [0, {base.horizon:g}] but |x| reaches "
-                         f"{ext.threshold:.0e} at t = {ext.escape_time[j]:.4g}")
-        elif settle[j]:
+            continue
+        if settle[j]:
             reason[k] = f"settles on a stable equilibrium by t = {E:g}"
-        elif 1 + s_e >= o.growth_ratio * (1 + s_h):
-            rate = math.log((1 + s_e) / (1 + s_h)) / (E / 2)
+        elif s_e > s_h and offset + s_e >= o.growth_ratio * (offset + s_h):
+            grows = (f"unbounded: sup|x| grows from {s_h:.4g} on [0, {E / 2:g}] to "
+                     f"{s_e:.4g} on [0, {E:g}]")
+            if np.isfinite(away[j]):  # exact for a linear loop: |x - x*| ~ e^(a t)
+                rate = float(away[j])
+                reason[k] = (f"{grows}, moving away from the unstable equilibrium at "
+                             f"{rate:.3g}/s")
+            else:
+                rate = math.log((offset + s_e) / max(offset + s_h, 1e-300)) / (E / 2)
+                reason[k] = f"{grows} (rate about {rate:.3g}/s)" + (
+                    ", no stable equilibrium approached" if steady[k] else "")
             kind[k], growth[k] = "unbounded", rate
-            reason[k] = (f"unbounded: sup|x| grows from {s_h:.4g} on [0, {E / 2:g}] to "
-                         f"{s_e:.4g} on [0, {E:g}] (rate about {rate:.3g}/s), no stable "
-                         "equilibrium reached")
         else:
             reason[k] = (f"bounded: sup|x| {s_t:.4g} on [0, {base.horizon:g}], {s_h:.4g} on "
                          f"[0, {E / 2:g}], {s_e:.4g} on [0, {E:g}]")

@@ -107,13 +107,25 @@ def newton_equilibria(loop: ClosedLoop, t: float, x_start: np.ndarray, w: np.nda
 
 
 def settles(equilibria: Equilibria, x_mid: np.ndarray, x_end: np.ndarray,
-            tolerance: float) -> np.ndarray:
+            tolerance: float, interval: float) -> np.ndarray:
     """Where a trajectory settles on a stable equilibrium x*: at the end it is within
-    ``tolerance``·(1 + |x*|) of x*, or it halved its distance to x* since ``x_mid``."""
+    ``tolerance``·(1 + |x*|) of x*, or its distance to x* shrank over the ``interval``
+    from ``x_mid`` to ``x_end`` at least as fast as half the slowest rate a of the
+    linearization predicts (factor e^(−a·interval/2)), or halved.
+
+    The linearization's rate is what makes a slow but stable approach visible: a loop
+    whose slowest mode decays at a = 0.01/s closes only 1 − e^(−0.5) = 39 % of its
+    distance in 50 s, never halving it; the rate test accepts it while a trajectory that
+    drifts without approaching x* (no equilibrium near, or an unstable one) is refused.
+    Decays resolved this way: factors ≤ 0.99, i.e. a ≥ 0.02/interval; slower ones must
+    halve their distance.
+    """
     with np.errstate(all="ignore"):
         d_end = np.abs(x_end - equilibria.x).max(axis=1)
         d_mid = np.abs(x_mid - equilibria.x).max(axis=1)
         size = 1.0 + np.abs(equilibria.x).max(axis=1)
         close = d_end <= tolerance * size
-        approaching = d_end <= 0.5 * d_mid
+        factor = np.exp(0.5 * equilibria.abscissa * interval)  # abscissa = −a < 0
+        factor = np.where(factor <= 0.99, np.maximum(factor, 0.5), 0.5)
+        approaching = d_end <= factor * d_mid
     return equilibria.stable & (close | approaching)

@@ -9,6 +9,7 @@ bit for bit.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 from nlverify.errors import UsageError
@@ -63,8 +64,12 @@ def replay_run(db_path: str, run_id: str, case: int | None = None) -> Replay:
     Raises
     ------
     UsageError
-        When the run does not exist, has no stored cases, or ``case`` is out of range.
+        When the database or the run does not exist, the run has no stored cases, or
+        ``case`` is out of range.
     """
+    if db_path != ":memory:" and not Path(db_path).exists():  # do not create an empty one
+        raise UsageError(f"no results database at {db_path} (run `nlverify check` first, "
+                         "or give --db PATH)")
     store = Store.open(db_path)
     try:
         run = store.run(run_id)
