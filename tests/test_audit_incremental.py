@@ -372,3 +372,59 @@ def test_resonant_controller_keeps_growing(run_cli, tmp_path) -> None:
     assert "keeps growing" in c["summary"] and "t = 160" in c["summary"]
     # v = δ sin t on x'' + x = v: the envelope is δ t / 2, about 80 δ by t = 160
     assert c["metrics"]["omega_R_max"] == pytest.approx(80.0, rel=0.03)
+
+
+# --- unimodularity of M and the theory verdict ------------------------------------------
+
+M_PLANT = """\
+nlverify: 1
+name: {name}
+plant:
+  class: L
+  output: [y]
+  M: {M}
+  P: {{tf: {{num: [1], den: [1, 0]}}}}
+  F: ["sat(y)"]
+controller:
+  undo: {{C_P: {{gain: 2}}}}
+disturbances:
+  u1: {{bound: 0.5}}
+  u2: {{bound: 0.5}}
+checks: [incremental]
+"""
+CARDANO = ("(z/2 + sqrt(z**2/4 + 1/27))**(1/3) - 1/(3*(z/2 + sqrt(z**2/4 + 1/27))**(1/3))")
+
+
+def test_an_exact_inverse_that_cancels_in_floats_is_not_called_wrong(run_cli, tmp_path
+                                                                     ) -> None:
+    # Cardano's real root of y + y³ = z is exact, but z/2 + sqrt(z²/4 + 1/27) cancels in
+    # double precision for z ≈ −8e5: the residual 4e−4 made 'M is not bijective'.
+    path = tmp_path / "cardano.yaml"
+    path.write_text(M_PLANT.format(name="cardano", M='{map: ["y + y**3"], inverse: '
+                                   f'["{CARDANO}"]}}'))
+    code, r = analyse(run_cli, str(path), *RADII)
+    u = r["unimodular(M)"]
+    assert u["verdict"] == "no_counterexample", u["summary"]
+    assert u["metrics"]["max_relative_residual"] <= 1e-8
+    # the inverse of y + y³ moves by at most δ (slope 1/(1 + 3y²) <= 1); at δ = 10 the
+    # worst pair straddles 0: 2 y(5) with y(5) + y(5)³ = 5
+    y5 = float(np.real_if_close(max(np.roots([1, 0, 1, -5]), key=lambda x: x.real)).real)
+    assert phi(r["M_inverse"], 10.0) == pytest.approx(2 * y5, rel=1e-3)
+    assert r["M"]["verdict"] == "falsified" and r["M"]["metrics"]["growth_order"] == 2.0
+
+
+@pytest.mark.slow
+def test_lemma10_is_not_proved_while_unimodularity_is_only_sampled(run_cli, tmp_path) -> None:
+    # M = 2y + sin y (3-Lipschitz, proved) has only a Newton inverse: its unimodularity rests
+    # on samples, so the Lemma 10 conclusion does too.
+    path = tmp_path / "m.yaml"
+    path.write_text(M_PLANT.format(name="m", M='{map: ["2*y + sin(y)"]}'))
+    code, r = analyse(run_cli, str(path), *RADII)
+    assert r["M"]["verdict"] == "proved" and r["F"]["verdict"] == "proved"
+    assert r["unimodular(M)"]["verdict"] == "no_counterexample"
+    assert r["theory"]["verdict"] == "no_counterexample"
+    assert "Lemma 10 applies" in r["theory"]["summary"]
+    for d in DELTAS:  # sup over |v| <= δ of 2|v| + 2|sin(v/2)| (u = −v/2 aligns the terms)
+        v = np.linspace(0.0, d, 200_001)
+        expected = float(np.max(2 * v + 2 * np.abs(np.sin(v / 2))))
+        assert phi(r["M"], d) == pytest.approx(expected, rel=1e-3)

@@ -69,7 +69,8 @@ def _growth(result: CheckResult) -> str:
     return f"growth exponent p = {result.metrics.get('p', float('nan')):.2f}"
 
 
-def undo_theory(system: System, M: CheckResult, F: CheckResult) -> CheckResult:
+def undo_theory(system: System, M: CheckResult, F: CheckResult,
+                unimodular: CheckResult | None = None) -> CheckResult:
     """Combine the verdicts on M and F with S(P, C_P) into the Lemma 10 / Theorem 13 verdict.
 
     Parameters
@@ -78,6 +79,10 @@ def undo_theory(system: System, M: CheckResult, F: CheckResult) -> CheckResult:
         An undo design on an 𝓛(M, P, F) plant (``system.structure.C_P`` set).
     M, F
         The incremental-stability results of M and F.
+    unimodular
+        The unimodularity result of M (None: M is the identity, or it was not checked).
+        The lemmas are about the class 𝓛(M, P, F), which needs M unimodular: ``proved``
+        needs that proved too.
     """
     s = system.structure
     assert s is not None and s.C_P is not None
@@ -102,13 +107,24 @@ def undo_theory(system: System, M: CheckResult, F: CheckResult) -> CheckResult:
             f"{_CHECK_DIRECTLY}")
         evidence["reasoning"] = ("Theorem 13: with M incrementally stable, stability for all "
                                  "stabilizing C_P holds iff F is incrementally stable")
+    elif unimodular is not None and not unimodular.verdict.passed:
+        verdict, sentence = Verdict.INCONCLUSIVE, (
+            f"M is not shown unimodular ({unimodular.verdict}), so the plant is not shown to "
+            f"be in the class 𝓛(M, P, F) that Lemma 10 and Theorem 13 are about; "
+            f"{_CHECK_DIRECTLY}")
+        evidence["reasoning"] = "the lemmas assume M unimodular"
     elif M.verdict.passed and F.verdict.passed and stable:
-        proved = M.verdict == F.verdict == Verdict.PROVED
+        identity = system.structure is not None and system.structure.M_is_identity
+        unimodular_proved = identity or (unimodular is not None
+                                         and unimodular.verdict == Verdict.PROVED)
+        proved = M.verdict == F.verdict == Verdict.PROVED and unimodular_proved
         verdict = Verdict.PROVED if proved else Verdict.NO_COUNTEREXAMPLE
         sentence = ("Lemma 10 applies: M and F are incrementally stable"
                     + ("" if proved else " (on numerical evidence)")
                     + " and S(P, C_P) is stable, so the undo design is stable")
         evidence["reasoning"] = "Lemma 10"
+        evidence["unimodular"] = "identity" if identity else (
+            str(unimodular.verdict) if unimodular is not None else "not checked")
     elif M.verdict.passed and F.verdict.passed:
         verdict, sentence = Verdict.INCONCLUSIVE, (
             "M and F are incrementally stable, but the stability of S(P, C_P) with this "

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import mpmath
 import numpy as np
 import sympy as sp
 
@@ -20,6 +21,8 @@ from nlverify.verdicts import CheckResult, Verdict
 
 TARGET = "unimodular(M)"
 _SIMPLIFY_LIMIT = 150  # count_ops above which simplify() is not attempted (too slow)
+_DIGITS = 50  # precision of the re-check of residuals above the tolerance
+_RECHECK_LIMIT = 4000  # at most this many points re-evaluated at that precision
 
 
 def _is_identity(composed: Sequence[sp.Expr], symbols: Sequence[sp.Symbol]) -> bool:
@@ -47,6 +50,40 @@ def _residual(first: AlgebraicMap, second: AlgebraicMap, points: np.ndarray
     return np.where(np.isfinite(residual), residual, np.inf), back
 
 
+def _precise_residual(first: AlgebraicMap, second: AlgebraicMap, points: np.ndarray
+                      ) -> np.ndarray:
+    """The residual of :func:`_residual` at 50 significant digits (mpmath), to tell a wrong
+    inverse from rounding: Cardano's formula for y + y³ cancels catastrophically in double
+    precision at large negative z although it is exact."""
+    a = sp.lambdify(list(first.inputs), list(first.outputs), modules="mpmath")
+    b = sp.lambdify(list(second.inputs), list(second.outputs), modules="mpmath")
+    out = np.full(len(points), np.inf)
+    with mpmath.workdps(_DIGITS):
+        for k, point in enumerate(points):
+            try:
+                p = [mpmath.mpf(float(x)) for x in point]
+                back = b(*a(*p))
+                if any(isinstance(q, mpmath.mpc) and q.imag != 0 for q in back):
+                    continue  # complex: not a real inverse there
+                out[k] = max(float(abs(q - x) / (1 + abs(x))) for q, x in zip(back, p,
+                                                                             strict=True))
+            except (TypeError, ValueError, ZeroDivisionError, ArithmeticError):
+                continue  # not evaluable at high precision: the double-precision value stands
+    return out
+
+
+def _recheck(first: AlgebraicMap, second: AlgebraicMap, points: np.ndarray,
+             residual: np.ndarray, tolerance: float) -> int:
+    """Replace (in place) the residuals above ``tolerance`` by their 50-digit values where
+    those are smaller; returns how many points were re-evaluated."""
+    # only finite residuals: a NaN in double precision is a point outside the real domain
+    bad = np.flatnonzero(np.isfinite(residual) & (residual > tolerance))[:_RECHECK_LIMIT]
+    if bad.size:
+        precise = _precise_residual(first, second, points[bad])
+        residual[bad] = np.minimum(residual[bad], precise)
+    return int(bad.size)
+
+
 def check_unimodular(M: AlgebraicMap, M_inverse: AlgebraicMap, *, samples: int = 2000,
                      radius: float = 100.0, tolerance: float = 1e-8, seed: int = 0
                      ) -> CheckResult:
@@ -64,11 +101,14 @@ def check_unimodular(M: AlgebraicMap, M_inverse: AlgebraicMap, *, samples: int =
     ys, zs = _points(rng, n, samples, radius), _points(rng, n, samples, radius)
     left, _ = _residual(M, M_inverse, ys)  # M⁻¹(M(y)) − y
     right, _ = _residual(M_inverse, M, zs)  # M(M⁻¹(z)) − z
+    rechecked = (_recheck(M, M_inverse, ys, left, tolerance)
+                 + _recheck(M_inverse, M, zs, right, tolerance))
     sing = [f"M: {s}" for e in M.outputs for s in singularities(e, M.inputs)]
     sing += [f"M⁻¹: {s}" for e in M_inverse.outputs for s in singularities(e, M_inverse.inputs)]
     worst = float(max(left.max(), right.max()))
     metrics = {"max_relative_residual": worst, "samples": float(2 * samples), "radius": radius}
-    evidence: dict[str, object] = {"singularities": sing}
+    evidence: dict[str, object] = {"singularities": sing,
+                                   f"rechecked_at_{_DIGITS}_digits": rechecked}
     if sing or not np.isfinite(worst):
         reason = sing[0] if sing else "M or M⁻¹ is not finite at some sample"
         evidence["reason"] = reason

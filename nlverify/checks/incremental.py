@@ -111,13 +111,15 @@ class IncrementalCheck:
             results[CONTROLLER] = self._controller(system, options, context, steps)
         out = list(results.values())
         s = system.structure
+        unimodular = None
         if options.maps is None and s is not None and not s.M_is_identity:
-            out.append(check_unimodular(s.M, s.M_inverse, samples=options.unimodular_samples,
-                                        radius=options.unimodular_radius, seed=context.seed))
+            unimodular = check_unimodular(s.M, s.M_inverse, samples=options.unimodular_samples,
+                                          radius=options.unimodular_radius, seed=context.seed)
+            out.append(unimodular)
         if (s is not None and s.C_P is not None and "F" in results
                 and (s.M_is_identity or "M" in results)):
             M = results.get("M") or CheckResult("incremental", "M", Verdict.PROVED, "identity")
-            out.append(undo_theory(system, M, results["F"]))
+            out.append(undo_theory(system, M, results["F"], unimodular))
         context.progress("incremental done", 1.0)
         return out
 
