@@ -428,3 +428,25 @@ def test_lemma10_is_not_proved_while_unimodularity_is_only_sampled(run_cli, tmp_
         v = np.linspace(0.0, d, 200_001)
         expected = float(np.max(2 * v + 2 * np.abs(np.sin(v / 2))))
         assert phi(r["M"], d) == pytest.approx(expected, rel=1e-3)
+
+
+def test_a_complex_constant_gets_no_bounded_function_rule() -> None:
+    # cos(y·(y + √2 i)) is not bounded by 1 (cos of an imaginary number is cosh); the
+    # parser refuses such constants, and the library rule must not certify them either.
+    import sympy as sp
+
+    from nlverify.analysis.symbolic_bounds import NoRule, increment_bound
+
+    y = sp.Symbol("y", real=True)
+    with pytest.raises(NoRule):
+        increment_bound(sp.cos(y * (y + sp.sqrt(2) * sp.I)), [y])
+    assert increment_bound(sp.cos(y**2), [y]).spread == 2.0
+
+
+def test_a_bounded_function_of_t_and_y_is_proved_for_every_t(run_cli, tmp_path) -> None:
+    # |sin(t y + v t) − sin(t y)| <= 2 whatever t is: a proof, not a sampled range
+    code, r = analyse(run_cli, ode_spec(tmp_path, "st", 'map: "-sin(t*y)"'))
+    c = r["controller"]
+    assert code == 0 and c["verdict"] == "proved", c["summary"]
+    assert c["metrics"]["spread"] == 2.0
+    assert phi(c, 10.0) == pytest.approx(2.0, rel=1e-3)

@@ -123,7 +123,8 @@ def analyse_map(name: str, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Exp
     ``proved`` needs a sympy certificate that the sampled ω never exceeds; ``falsified``
     comes with the witness (u, v) at the largest radius; ``inconclusive`` names the reason.
     ``parameters`` (symbol, lo, hi), e.g. the time t of a time-varying map, are sampled in
-    their range and never perturbed; such a map is never ``proved`` (the range is finite).
+    their range and never perturbed; such a map is ``proved`` only by a sympy bound that
+    holds whatever their values (sin(t·y): spread 2), never by the finite range sampled.
 
     Example
     -------

@@ -204,7 +204,11 @@ def _defined_everywhere(expr: sp.Expr) -> bool:
     """True when ``expr`` is built only from operations defined on all of R^n: sums,
     products, nonnegative integer powers, sin, cos, exp, tanh, abs, sign, min, max."""
     for node in sp.preorder_traversal(expr):
-        if node.is_Symbol or node.is_number:
+        if node.is_number:
+            if not (node.is_extended_real and node.is_finite):
+                return False  # log(-2) = log 2 + iπ: cos of it is not bounded by 1
+            continue
+        if node.is_Symbol:
             continue
         if isinstance(node, sp.Pow):
             if not (node.exp.is_Integer and int(node.exp) >= 0) and not (
