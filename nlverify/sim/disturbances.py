@@ -10,6 +10,13 @@ Each family fills only the keys it needs; the others are zero. Each family's dra
 |w_j(t)| <= bounds_j for all t (amplitudes of sums of sines add up to at most the bound).
 Trajectory k is drawn from ``np.random.SeedSequence([seed, start + k])``, so it is the
 same whatever batch it is computed in.
+
+The levels jump at the multiples of ``hold`` (the signal is right-continuous there; an
+instant within ``LEVEL_EPS`` hold of a multiple counts as the multiple, so rounding in
+``step * h`` never picks the wrong level). A fixed-step integrator that evaluated the
+right-hand side at a step's end with the level after a jump would be only first-order
+accurate: the engines take each step's levels at its midpoint and split a step at a
+jump inside it (:meth:`DisturbanceBatch.next_jump`).
 """
 
 from __future__ import annotations
@@ -29,6 +36,14 @@ KEYS: dict[str, str] = {
     "offset": "m", "decay": "m", "rate": "", "amplitude": "km", "frequency": "km",
     "phase": "km", "levels": "km", "hold": "",
 }
+LEVEL_EPS = 1e-9  # in units of the hold time
+MAX_COMPONENTS = 1000  # sines per channel: memory N x components x channels
+MAX_LEVELS = 1_000_000  # piecewise levels per channel (horizon / hold)
+
+
+def level_index(t: np.ndarray, hold: np.ndarray, count: int) -> np.ndarray:
+    """Index of the level in force at time t (right-continuous, clipped to the levels)."""
+    return np.clip(np.floor(t / hold + LEVEL_EPS).astype(int), 0, max(count - 1, 0))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,8 +88,14 @@ class DisturbanceBatch:
                         np.ascontiguousarray(value, dtype=float))
         return out
 
-    def evaluate(self, t: float | np.ndarray) -> np.ndarray:
-        """The N signal values at time t (a float, or one time per trajectory), (N, m)."""
+    def evaluate(self, t: float | np.ndarray, level_at: float | np.ndarray | None = None
+                 ) -> np.ndarray:
+        """The N signal values at time t (a float, or one time per trajectory), (N, m).
+
+        ``level_at`` (default t) is the instant whose piecewise-constant level is used:
+        an integrator passes the midpoint of its step so that a step ending on a jump
+        uses the level the step lies in.
+        """
         p = self.params
         n, m = len(self), self.n_channels
         tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
@@ -89,9 +110,25 @@ class DisturbanceBatch:
                                                 + p["phase"]), axis=1)
         if "levels" in p:
             levels = p["levels"]
-            index = np.minimum(np.floor(tt / p["hold"]).astype(int), levels.shape[1] - 1)
-            w += levels[np.arange(n), np.maximum(index, 0)]
+            at = tt if level_at is None else np.broadcast_to(
+                np.asarray(level_at, dtype=float), (n,))
+            w += levels[np.arange(n), level_index(at, p["hold"], levels.shape[1])]
         return w
+
+    @property
+    def has_jumps(self) -> bool:
+        """Whether some signal is piecewise constant with more than one level."""
+        return "levels" in self.params and self.params["levels"].shape[1] > 1
+
+    def next_jump(self, t: float | np.ndarray) -> np.ndarray:
+        """(N,) the first jump of each signal strictly after t (inf when none is left)."""
+        n = len(self)
+        tt = np.broadcast_to(np.asarray(t, dtype=float), (n,))
+        if not self.has_jumps:
+            return np.full(n, np.inf)
+        hold = np.broadcast_to(self.params["hold"], (n,))
+        j = np.floor(tt / hold + LEVEL_EPS) + 1
+        return np.where(j <= self.params["levels"].shape[1] - 1, j * hold, np.inf)
 
     def case(self, k: int) -> dict[str, Any]:
         """Trajectory k as JSON-able data: ``{"family": ..., "params": {...}}``."""
@@ -194,9 +231,18 @@ def _options(family: str, given: dict[str, Any]) -> tuple[dict[str, float], floa
     scale = float(given.get("scale", 1.0))
     positive = [k for k in ("fmin", "fmax", "components", "f0", "hold", "horizon",
                             "bandwidth") if k in options and not options[k] > 0]
-    if positive or not 0 <= scale <= 1 or options.get("fmin", 0) > options.get("fmax", 1):
-        raise UsageError(f"disturbance family '{family}': options must be positive, "
-                         "fmin <= fmax and 0 <= scale <= 1")
+    if positive or not 0 <= scale <= 1 or options.get("fmin", 0) > options.get("fmax", 1) \
+            or not all(math.isfinite(v) for v in options.values()):
+        raise UsageError(f"disturbance family '{family}': options must be positive and "
+                         "finite, fmin <= fmax and 0 <= scale <= 1")
+    components = options.get("components")
+    if components is not None and (components != int(components)
+                                   or components > MAX_COMPONENTS):
+        raise UsageError(f"disturbance family '{family}': components must be a whole number "
+                         f"from 1 to {MAX_COMPONENTS}, got {components:g}")
+    if "hold" in options and options["horizon"] / options["hold"] > MAX_LEVELS:
+        raise UsageError(f"disturbance family '{family}': horizon / hold must be at most "
+                         f"{MAX_LEVELS} levels, got {options['horizon'] / options['hold']:.3g}")
     return options, scale
 
 
@@ -224,6 +270,8 @@ def draw(family: str, n: int, bounds: np.ndarray, *, seed: int, start: int = 0,
     (4, 1)
     """
     opts, scale = _options(family, options)
+    if seed < 0 or start < 0:
+        raise UsageError(f"the seed must be a whole number >= 0, got {seed}")
     b = np.asarray(bounds, dtype=float).reshape(-1) * scale
     m = len(b)
     if family == "zero":

@@ -133,6 +133,8 @@ class BatchResult:
             "sup_u": [num(v) for v in self.sup_u[k]],
             "sup_state": dict(zip(self.state_names, (num(v) for v in self.sup_state[k]),
                                   strict=True)),
+            "final_state": dict(zip(self.state_names,
+                                    (num(v) for v in self.final_state[k]), strict=True)),
         }
 
 
@@ -204,6 +206,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
         parts.append(metrics)
     progress("simulation done", 1.0)
     metrics = Metrics.concatenate(parts) if parts else Metrics.empty(0, model)
+    _escaped_at_start(metrics, x, settings.divergence_threshold)
     elapsed = time.perf_counter() - started
     traces = _traces(settings.keep, metrics, runner, model, disturbance, x, p, grid)
     estimate = _step_halving(runner, model, settings, disturbance, x, p, metrics) \
@@ -213,6 +216,20 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
                        metrics.escape_time, ~np.isnan(metrics.escape_time), traces, estimate,
                        engine if runner is not vectorized.run_chunk else "numpy", elapsed,
                        grid, compile_s)
+
+
+def _escaped_at_start(metrics: Metrics, x0: np.ndarray, threshold: float) -> None:
+    """Trajectories that start beyond the threshold escape at t = 0 in every engine
+    (the engines test the state after each step, not before the first)."""
+    with np.errstate(invalid="ignore"):
+        out = ~np.all(np.isfinite(x0), axis=1) | (np.max(np.abs(x0), axis=1, initial=0.0)
+                                                   > threshold)
+    if out.any():
+        for array in (metrics.sup_state, metrics.sup_y, metrics.sup_u):
+            array[out] = 0.0
+        metrics.final_state[out] = x0[out]
+        metrics.escape_time[out] = 0.0
+        metrics.finish()
 
 
 def _runner(engine: str, model: SimModel, settings: SimulationSettings) -> Any:

@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from numba.core.errors import NumbaError
 
-from nlverify.sim.disturbances import DisturbanceBatch
+from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
 from nlverify.sim.model import Group, SimModel
 from nlverify.sim.scalar import scalar_function
 from nlverify.sim.stepping import Grid, Metrics
@@ -45,17 +45,24 @@ RESYNC = 64  # steps between exact evaluations of the sines
 
 
 @numba.njit(cache=True, inline="always")
-def _disturbance(k: int, t: float, offset: np.ndarray, decay: np.ndarray,
+def _level(k: int, t: float, levels: np.ndarray, hold: np.ndarray
+           ) -> int:  # pragma: no cover - compiled
+    """Index of the level in force at t (as disturbances.level_index)."""
+    return min(max(int(math.floor(t / hold[k] + LEVEL_EPS)), 0), levels.shape[1] - 1)
+
+
+@numba.njit(cache=True, inline="always")
+def _disturbance(k: int, t: float, t_level: float, offset: np.ndarray, decay: np.ndarray,
                  rate: np.ndarray, amplitude: np.ndarray, frequency: np.ndarray,
                  phase: np.ndarray, levels: np.ndarray, hold: np.ndarray,
                  out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """w_k(t) of the common form into out (see nlverify.sim.disturbances)."""
+    """w_k(t) of the common form into out, with the level in force at t_level."""
     m = out.shape[0]
     e = math.exp(-rate[k] * t)
     n_levels = levels.shape[1]
     index = 0
     if n_levels:
-        index = min(max(int(math.floor(t / hold[k])), 0), n_levels - 1)
+        index = _level(k, t_level, levels, hold)
     for j in range(m):
         value = offset[k, j] + decay[k, j] * e
         for i in range(amplitude.shape[1]):
@@ -96,7 +103,7 @@ def _advance(k: int, t: float, offset: np.ndarray, decay: np.ndarray, rate: np.n
     n_levels = levels.shape[1]
     index = 0
     if n_levels:
-        index = min(max(int(math.floor(t / hold[k])), 0), n_levels - 1)
+        index = _level(k, t, levels, hold)
     for j in range(out.shape[0]):
         value = offset[k, j] + decay[k, j] * e
         for i in range(sn.shape[0]):
@@ -104,6 +111,32 @@ def _advance(k: int, t: float, offset: np.ndarray, decay: np.ndarray, rate: np.n
         if n_levels:
             value += levels[k, index, j]
         out[j] = value
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4(rhs: Any, t: float, h: float, x: np.ndarray, held: np.ndarray, w0: np.ndarray,
+         wm: np.ndarray, w1: np.ndarray, p: np.ndarray, xt: np.ndarray, acc: np.ndarray,
+         dx: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """One RK4 step of the plant from x over [t, t + h] into out (out may be x)."""
+    n = x.shape[0]
+    for i in range(n):
+        xt[i] = x[i]
+        acc[i] = 0.0
+    for stage in range(4):
+        if stage == 0:
+            rhs(t, xt, held, w0, p, dx)
+        elif stage == 3:
+            rhs(t + h, xt, held, w1, p, dx)
+        else:
+            rhs(t + h / 2, xt, held, wm, p, dx)
+        weight = 1.0 / 6.0 if stage == 0 or stage == 3 else 1.0 / 3.0
+        node = 1.0 if stage == 2 else 0.5
+        for i in range(n):
+            acc[i] += weight * dx[i]
+            if stage < 3:
+                xt[i] = x[i] + node * h * dx[i]
+    for i in range(n):
+        out[i] = x[i] + h * acc[i]
 
 
 SIGNATURE = numba.types.void(numba.types.float64, *([numba.types.float64[::1]] * 5))
@@ -183,6 +216,9 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
         w0 = np.zeros(n_w)  # w at t, t + h/2 and t + h
         wm = np.zeros(n_w)
         w1 = np.zeros(n_w)
+        wa = np.zeros(n_w)  # the same within one segment of a step split at a jump
+        wb = np.zeros(n_w)
+        wc = np.zeros(n_w)
         acc = np.empty(n_fast)
         xt = np.empty(n_fast)
         dx = np.empty(max(n_fast, 1))
@@ -201,8 +237,12 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
         varying = amplitude.shape[1] > 0 or levels.shape[1] > 0
         for i in range(n_w):
             varying = varying or decay[k, i] != 0.0
-        _disturbance(k, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
+        _disturbance(k, 0.0, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
                      hold, w1)
+        # Piecewise-constant levels: each step uses the level it lies in, split at jumps.
+        jumps = levels.shape[1] > 1
+        tol = LEVEL_EPS * hold[k]
+        xa = np.empty(n_fast)
         n_sines = amplitude.shape[1]
         sn = np.empty((n_sines, n_w))
         cs = np.empty((n_sines, n_w))
@@ -264,22 +304,32 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
                              cs, rc, rs, wm)
                     _advance(k, t + h, offset, decay, rate, amplitude, levels, hold, sn, cs,
                              rc, rs, w1)
-                for i in range(n_fast):
-                    xt[i] = xs[i]
-                    acc[i] = 0.0
-                for stage in range(4):
-                    if stage == 0:
-                        rhs(t, xt, held, w0, p, dx)
-                    elif stage == 3:
-                        rhs(t + h, xt, held, w1, p, dx)
-                    else:
-                        rhs(t + h / 2, xt, held, wm, p, dx)
+                if jumps:
+                    lo_t, end = t, t + h
                     for i in range(n_fast):
-                        acc[i] += weight[stage] * dx[i]
-                        if stage < 3:
-                            xt[i] = xs[i] + node[stage + 1] * h * dx[i]
+                        xa[i] = xs[i]
+                    while True:
+                        hi_t = end
+                        j_next = _level(k, lo_t, levels, hold) + 1
+                        if j_next < levels.shape[1] and j_next * hold[k] < end - tol:
+                            hi_t = j_next * hold[k]
+                        if not hi_t > lo_t:
+                            break
+                        mid = (lo_t + hi_t) / 2
+                        _disturbance(k, lo_t, mid, offset, decay, rate, amplitude,
+                                     frequency, phase, levels, hold, wa)
+                        _disturbance(k, mid, mid, offset, decay, rate, amplitude,
+                                     frequency, phase, levels, hold, wb)
+                        _disturbance(k, hi_t, mid, offset, decay, rate, amplitude,
+                                     frequency, phase, levels, hold, wc)
+                        _rk4(rhs, lo_t, hi_t - lo_t, xa, held, wa, wb, wc, p, xt, acc, dx,
+                             xa)
+                        lo_t = hi_t
+                    for i in range(n_fast):
+                        xt[i] = xa[i]
+                else:
+                    _rk4(rhs, t, h, xs, held, w0, wm, w1, p, xt, acc, dx, xt)
                 for i in range(n_fast):
-                    xt[i] = xs[i] + h * acc[i]
                     if not abs(xt[i]) <= threshold:
                         alive = False
                 if not alive:

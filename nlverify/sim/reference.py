@@ -18,7 +18,7 @@ import scipy.integrate
 
 from nlverify.errors import SolverError, UsageError
 from nlverify.sim import vectorized
-from nlverify.sim.disturbances import DisturbanceBatch
+from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
 from nlverify.sim.model import SimModel
 from nlverify.sim.scalar import scalar_functions
 from nlverify.sim.stepping import Grid, Metrics
@@ -73,7 +73,9 @@ class _Trajectory:
         crossing.terminal = True  # type: ignore[attr-defined]
         self.event = crossing
 
-    def rhs(self, held: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
+    def rhs(self, held: np.ndarray, level_at: float
+            ) -> Callable[[float, np.ndarray], np.ndarray]:
+        """The guarded right-hand side on a segment whose levels are those at level_at."""
         f, p, w, limit = self.f, self.p, self.w, 10 * self.grid.threshold
 
         def guarded(t: float, x: np.ndarray) -> np.ndarray:
@@ -82,24 +84,52 @@ class _Trajectory:
             self.budget -= 1
             if self.budget < 0:
                 raise _Stalled
-            return np.array(f(t, x, held, w.evaluate(t)[0], p), dtype=float)
+            return np.array(f(t, x, held, w.evaluate(t, level_at)[0], p), dtype=float)
 
         return guarded
 
     def solve(self, t0: float, t1: float, x: np.ndarray, held: np.ndarray,
               t_eval: np.ndarray) -> tuple[np.ndarray, np.ndarray, float | None]:
-        """States at t_eval up to an escape, and the escape time (None if none)."""
+        """States at t_eval up to an escape, and the escape time (None if none).
+
+        The interval is cut at the jumps of piecewise-constant disturbances: an adaptive
+        solver stepping across a jump loses accuracy (or gives up), and each piece uses
+        the level it lies in (the signal's value at the piece's end is the next level).
+        """
+        ts, xs = [t_eval[:0]], [np.zeros((0, len(x)))]
+        lo = t0
+        tol = LEVEL_EPS * float(self.w.params["hold"][0]) if self.w.has_jumps else 0.0
+        while True:
+            jump = float(self.w.next_jump(lo)[0])
+            hi = jump if jump < t1 - tol else t1
+            wanted = t_eval[((t_eval > lo) | (lo == t0)) & ((t_eval <= hi) | (hi == t1))]
+            at = np.union1d(wanted, [hi])
+            t, path, escape = self._segment(lo, hi, x, held, at)
+            keep = np.isin(t, wanted)
+            ts.append(t[keep])
+            xs.append(path[keep])
+            if escape is not None or hi == t1:
+                return np.concatenate(ts), np.concatenate(xs), escape
+            x, lo = path[-1], hi
+
+    def _segment(self, t0: float, t1: float, x: np.ndarray, held: np.ndarray,
+                 t_eval: np.ndarray) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """One solve_ivp call on [t0, t1] (no jump inside)."""
         try:
             with np.errstate(all="ignore"):
-                sol = scipy.integrate.solve_ivp(self.rhs(held), (t0, t1), x, t_eval=t_eval,
-                                                events=self.event, **self.options)
+                sol = scipy.integrate.solve_ivp(self.rhs(held, (t0 + t1) / 2), (t0, t1), x,
+                                                t_eval=t_eval, events=self.event,
+                                                **self.options)
         except _Escape as exc:
             return t_eval[:0], np.zeros((0, len(x))), exc.t
         if sol.status == 1 and len(sol.t_events[0]):
             return sol.t, sol.y.T, float(sol.t_events[0][0])
         if sol.status < 0:
-            # The solver gave up (step size underflow): the state blew up at sol.t[-1].
-            return sol.t, sol.y.T, float(sol.t[-1] if len(sol.t) else t0)
+            # Not an escape (the event and the guard catch those): say so, do not guess.
+            raise SolverError(f"reference engine: solve_ivp ({self.options['method']}) "
+                              f"gave up at t = {sol.t[-1] if len(sol.t) else t0:.6g} with "
+                              f"max |x| {np.max(np.abs(sol.y[:, -1])) if sol.y.size else 0:.3g}"
+                              f": {sol.message}")
         return sol.t, sol.y.T, None
 
 

@@ -47,6 +47,7 @@ class SimulationRun:
             "disturbance_bounds": self.system.loop.w_bound.tolist(),
             "elapsed_s": r.elapsed_s,
             "step_halving_error": r.step_halving_error,
+            "transient": grid.transient if grid else None,
             "trajectories": [{"index": k, "disturbance": self.disturbance.case(k),
                               **r.summary(k)} for k in range(len(r))],
         }
@@ -82,6 +83,9 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
     system = build_system(loaded, overrides)
     count = n if n is not None else (1 if family == "zero" else 3)
     given: dict[str, Any] = dict(options or {})
+    if family == "piecewise":
+        # Levels for the whole horizon: past the drawn ones the signal would stay constant.
+        given.setdefault("horizon", horizon)
     batch = draw(family, count, system.loop.w_bound, seed=seed, **given)
     settings = SimulationSettings(horizon=horizon, keep=tuple(str(k) for k in range(count)),
                                   error_estimate=error_estimate and engine != "reference")

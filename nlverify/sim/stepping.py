@@ -11,7 +11,10 @@ import math
 
 import numpy as np
 
+from nlverify.errors import UsageError
 from nlverify.sim.model import SimModel
+
+MAX_STEPS = 100_000_000  # plant steps per trajectory: beyond, minutes to hours of work
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,6 +60,10 @@ def make_grid(model: SimModel, horizon: float, dt: float | None, substeps: int,
         samples *= 2 if halve else 1
         sub, h = 1, horizon / samples
     total = samples * sub
+    if total > MAX_STEPS:
+        raise UsageError(f"the simulation grid would have {total:.3g} steps (horizon "
+                         f"{horizon:g}, step {h:.3g}); at most {MAX_STEPS:.0e}: shorten the "
+                         "horizon or lengthen the step")
     return Grid(h, samples, sub, horizon / 2 if transient is None else float(transient),
                 float(threshold), max(1, total // 20000))
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from nlverify.expr.compile import compile_vector
 from nlverify.model.system import T
-from nlverify.sim.disturbances import DisturbanceBatch
+from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
 from nlverify.sim.model import Group, SimModel
 from nlverify.sim.stepping import Grid, Metrics, record
 
@@ -94,13 +94,43 @@ class _Run:
                 for k in range(len(x))]
 
 
-def _rk4(f: GroupFunction, t: float, h: float, x: np.ndarray, a: np.ndarray,
-         w0: np.ndarray, wm: np.ndarray, w1: np.ndarray, p: np.ndarray) -> np.ndarray:
+def _rk4(f: GroupFunction, t: float | np.ndarray, h: float | np.ndarray, x: np.ndarray,
+         a: np.ndarray, w0: np.ndarray, wm: np.ndarray, w1: np.ndarray, p: np.ndarray
+         ) -> np.ndarray:
+    """One RK4 step; t and h may be one value per trajectory, shape (N,)."""
+    hh = np.asarray(h)[..., None] if np.ndim(h) else h
     k1 = f(t, x, a, w0, p)
-    k2 = f(t + h / 2, x + h / 2 * k1, a, wm, p)
-    k3 = f(t + h / 2, x + h / 2 * k2, a, wm, p)
-    k4 = f(t + h, x + h * k3, a, w1, p)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    k2 = f(t + h / 2, x + hh / 2 * k1, a, wm, p)
+    k3 = f(t + h / 2, x + hh / 2 * k2, a, wm, p)
+    k4 = f(t + h, x + hh * k3, a, w1, p)
+    return x + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def plant_step(f: GroupFunction, disturbance: DisturbanceBatch, t: float, h: float,
+               x: np.ndarray, a: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """One RK4 plant step over [t, t + h], piecewise-constant levels handled exactly.
+
+    Each stage takes the level of the step's midpoint, and a step with a jump inside is
+    split there: RK4 across a jump is only first-order accurate.
+    """
+    w = disturbance.evaluate
+    if not disturbance.has_jumps:
+        return _rk4(f, t, h, x, a, w(t), w(t + h / 2), w(t + h), p)
+    n, end = len(x), t + h
+    tol = LEVEL_EPS * np.broadcast_to(disturbance.params["hold"], (n,))
+    jump = disturbance.next_jump(t)
+    mid = t + h / 2
+    if np.all(jump >= end - tol):  # no jump inside the step (the common case)
+        return _rk4(f, t, h, x, a, w(t, mid), w(mid), w(end, mid), p)
+    lo = np.full(n, float(t))
+    while True:
+        hi = np.where(jump < end - tol, jump, end)
+        if not np.any(hi > lo):
+            return x
+        mids = (lo + hi) / 2
+        x = _rk4(f, lo, hi - lo, x, a, w(lo, mids), w(mids), w(hi, mids), p)
+        lo = hi
+        jump = disturbance.next_jump(lo)
 
 
 def control_step(fns: dict[str, GroupFunction], model: SimModel, t: float, xc: np.ndarray,
@@ -142,9 +172,8 @@ def run_chunk(model: SimModel, disturbance: DisturbanceBatch, x0: np.ndarray,
             for j in range(grid.substeps):
                 step = k * grid.substeps + j
                 t = step * h
-                w0, wm, w_next = (w_next, disturbance.evaluate(t + h / 2),
-                                  disturbance.evaluate(t + h))
-                new = _rk4(fns["rhs"], t, h, xs, held, w0, wm, w_next, p)
+                w_next = disturbance.evaluate(t + h)
+                new = plant_step(fns["rhs"], disturbance, t, h, xs, held, p)
                 run.check(t + h, new)
                 xs = np.where(run.alive[:, None], new, xs)
                 if model.mode == "sampled" and j == grid.substeps - 1:
