@@ -338,9 +338,12 @@ def test_slow_lag_is_not_called_unstable(run_cli, tmp_path) -> None:
     # x' = −0.05 x + y rises by ×1.61 between t = 10 and t = 20: it was 'not stable'.
     code, r = analyse(run_cli, ode_spec(tmp_path, "sl", LAG.format(rhs="-0.05*xc + y")))
     c = r["controller"]
-    assert code == 0 and c["verdict"] == "no_counterexample", c["summary"]
-    for d in DELTAS:  # the DC gain 20, reached to 1 − e^{−8} over the 160 s re-run
-        assert phi(c, d) == pytest.approx(20 * d * (1 - math.exp(-8)), rel=1e-3)
+    assert code == 0 and c["verdict"] == "proved", c["summary"]  # linear, A = −0.05
+    table = omega_table(c)
+    for i, d in enumerate(DELTAS):
+        assert phi(c, d) == pytest.approx(20 * d, rel=1e-4)  # ‖h‖₁ = 1/0.05
+        # the simulations reach 20 δ (1 − e^{−8}) over the 160 s re-run of growing pairs
+        assert table[i, -1] == pytest.approx(20 * d * (1 - math.exp(-8)), rel=1e-3)
 
 
 @pytest.mark.slow
@@ -349,9 +352,10 @@ def test_fast_lag_is_not_called_divergent(run_cli, tmp_path) -> None:
     code, r = analyse(run_cli, ode_spec(tmp_path, "fl", LAG.format(rhs="-1000*xc + 1000*y"),
                                         options="{radii: [1, 10, 100, 1000], horizon: 2}"))
     c = r["controller"]
-    assert code == 0 and c["verdict"] == "no_counterexample", c["summary"]
+    assert code == 0 and c["verdict"] == "proved", c["summary"]
     for d in DELTAS:
-        assert phi(c, d) == pytest.approx(d, rel=1e-3)
+        assert phi(c, d) == pytest.approx(d, rel=1e-4)
+        assert np.max(omega_table(c)) <= 10.0 * (1 + 1e-3)
 
 
 @pytest.mark.slow
@@ -450,3 +454,22 @@ def test_a_bounded_function_of_t_and_y_is_proved_for_every_t(run_cli, tmp_path) 
     assert code == 0 and c["verdict"] == "proved", c["summary"]
     assert c["metrics"]["spread"] == 2.0
     assert phi(c, 10.0) == pytest.approx(2.0, rel=1e-3)
+
+
+def test_linear_second_order_controller_gain_is_the_l1_norm(run_cli, tmp_path) -> None:
+    # x'' + 0.4 x' + x = y: the sampled family (constants, sinusoids) only reaches
+    # |H(j·1)| = 2.5, but φ̃(δ) = ‖h‖₁ δ, h(t) = e^{−0.2t} sin(ω t)/ω, ω = √0.96
+    w = math.sqrt(0.96)
+    l1 = scipy.integrate.quad(lambda t: abs(math.exp(-0.2 * t) * math.sin(w * t) / w),
+                              0, 300, limit=4000)[0]
+    ctrl = 'ode: {states: {a: 0, b: 0}, dynamics: {a: "b", b: "-a - 0.4*b + y"}, output: "a"}'
+    code, r = analyse(run_cli, ode_spec(tmp_path, "o2", ctrl))
+    c = r["controller"]
+    assert code == 0 and c["verdict"] == "proved", c["summary"]
+    assert c["metrics"]["incremental_gain"] == pytest.approx(l1, rel=1e-4)
+    assert np.max(omega_table(c)[1]) <= l1 * (1 + 1e-3)
+
+
+def test_a_linear_but_unstable_controller_is_not_proved(run_cli, tmp_path) -> None:
+    code, r = analyse(run_cli, ode_spec(tmp_path, "un", LAG.format(rhs="0.1*xc + y")))
+    assert code == 1 and r["controller"]["verdict"] == "falsified"

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_incremental_cli import RADII, analyse, write_l_spec
+from tests.test_incremental_cli import RADII, analyse, omega, write_l_spec
 
 EXAMPLE15 = """\
 nlverify: 1
@@ -104,11 +104,14 @@ def test_dynamic_controller_first_order_lag_has_phi_delta(run_cli, tmp_path) -> 
     spec = write_l_spec(tmp_path, "y**2", controller="tf: {num: [1], den: [1, 1]}")
     _, r = analyse(run_cli, spec, "--map", "controller", *RADII)
     c = r["controller"]
-    assert c["verdict"] == "no_counterexample"
+    # linear with A = −1 Hurwitz: proved, φ̃(δ) = ‖h‖₁ δ = δ (the simulations reach
+    # δ(1 − e^{−20}) by t = 20 and stay below it)
+    assert c["verdict"] == "proved"
     assert abs(c["metrics"]["p"]) < 0.03
+    assert c["metrics"]["incremental_gain"] == pytest.approx(1.0, rel=1e-4)
     for d in (0.1, 1.0, 10.0):
-        assert c["metrics"][f"phi_tilde({d:g})"] == pytest.approx(d * (1 - math.exp(-20)),
-                                                                  rel=1e-6)
+        assert c["metrics"][f"phi_tilde({d:g})"] == pytest.approx(d, rel=1e-4)
+    assert np.max(omega(c)[2][2]) == pytest.approx(10.0 * (1 - math.exp(-20)), rel=1e-6)
 
 
 def test_dynamic_integrating_controller_is_not_stable(run_cli, tmp_path) -> None:

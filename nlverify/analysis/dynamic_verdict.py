@@ -9,6 +9,7 @@ import numpy as np
 import sympy as sp
 
 from nlverify.analysis.dynamic import TIME_GROWTH, DynamicTable
+from nlverify.analysis.linear_gain import LinearBlock, incremental_gain
 from nlverify.analysis.map_verdict import CHECK, grade_exponent, pick_delta
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -80,3 +81,36 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
                   f"{table.trajectories} simulations to t = {table.horizon:g}; "
                   f"φ̃({d:g}) >= {float(table.omega[i, -1]):.4g} (the largest deviation "
                   f"the input family found: a lower estimate)")
+
+
+LINEAR_RECHECK = 1e-3  # relative slack of the simulated ω over γ δ (RK4 and grid errors)
+
+
+def linear_verdict(simulated: CheckResult, block: LinearBlock, table: DynamicTable
+                   ) -> CheckResult:
+    """``proved`` for a linear block with A Hurwitz: φ̃(δ) = γ δ with γ the induced
+    sup-norm gain, re-checked against the paired simulations (which never exceed it);
+    the simulated result otherwise, with the gain in its evidence."""
+    gamma = incremental_gain(block)
+    if gamma is None:
+        return simulated
+    metrics = dict(simulated.metrics)
+    evidence = dict(simulated.evidence)
+    metrics["incremental_gain"] = gamma
+    evidence["linear"] = {"A": block.A.tolist(), "B": block.B.tolist(), "C": block.C.tolist(),
+                          "D": block.D.tolist(), "incremental_gain": gamma}
+    bound = gamma * np.asarray(table.deltas)[:, None]
+    if not np.all(np.isfinite(table.omega)) or np.any(
+            table.omega > bound * (1 + LINEAR_RECHECK) + 1e-12):
+        evidence["reason"] = "a paired simulation exceeds the linear gain"
+        return CheckResult(CHECK, simulated.target, Verdict.INCONCLUSIVE,
+                           f"cannot tell: the block is linear with A Hurwitz (gain {gamma:.4g}) "
+                           f"but a simulation exceeds γ δ", metrics, evidence)
+    for d in table.deltas:
+        metrics[f"phi_tilde({d:g})"] = gamma * d
+    evidence["simulated"] = simulated.summary
+    return CheckResult(CHECK, simulated.target, Verdict.PROVED,
+                       f"incrementally stable: the block is linear with A Hurwitz, so "
+                       f"‖Δu‖ <= γ δ with γ = ‖h‖₁ = {gamma:.4g} (the induced sup-norm gain); "
+                       f"{table.trajectories} paired simulations stay below it", metrics,
+                       evidence)

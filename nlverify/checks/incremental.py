@@ -9,8 +9,9 @@ import sympy as sp
 from pydantic import BaseModel, Field, ValidationInfo, field_validator
 
 from nlverify.analysis.dynamic import DynamicPlan, StiffError, paired_simulation
-from nlverify.analysis.dynamic_verdict import judge_dynamic
+from nlverify.analysis.dynamic_verdict import judge_dynamic, linear_verdict
 from nlverify.analysis.incremental import DEFAULT_DELTAS, DEFAULT_RADII, SamplingPlan
+from nlverify.analysis.linear_gain import linear_block
 from nlverify.analysis.map_verdict import analyse_map
 from nlverify.analysis.theory import undo_theory
 from nlverify.analysis.unimodular import check_unimodular
@@ -140,6 +141,10 @@ class IncrementalCheck:
                                f"'horizon'", {"horizon": options.horizon},
                                {"reason": str(exc), "method": "paired RK4 simulations"})
         result = judge_dynamic(CONTROLLER, system.yhat, table)
+        block = linear_block(c.states, [d.xreplace(reference) for d in c.dynamics],
+                             [o.xreplace(reference) for o in c.outputs], system.yhat)
+        if block is not None and block.hurwitz:
+            result = linear_verdict(result, block, table)
         if system.sampling is not None:
             result.evidence["note"] = ("the controller's continuous-time dynamics were "
                                        "simulated; its sampling is not part of this analysis")
