@@ -28,7 +28,9 @@ class IncrementalOptions(CheckOptions):
     """Radii R and deviations δ of the ω(δ, R) table, sampling effort, maps to analyse.
 
     ``maps``: names of maps to analyse (default: all of M, M_inverse, F, C_P, controller
-    maps, user functions, and the controller when it has states).
+    maps, user functions, and the controller when it has states). ``horizon``: how long the
+    paired simulations of a dynamic controller run, and the range [0, horizon] of t over
+    which a time-varying algebraic map (one with t or r(t)) is sampled.
     """
 
     radii: list[float] = Field(default_factory=lambda: list(DEFAULT_RADII), min_length=2)
