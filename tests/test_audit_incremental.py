@@ -473,3 +473,21 @@ def test_linear_second_order_controller_gain_is_the_l1_norm(run_cli, tmp_path) -
 def test_a_linear_but_unstable_controller_is_not_proved(run_cli, tmp_path) -> None:
     code, r = analyse(run_cli, ode_spec(tmp_path, "un", LAG.format(rhs="0.1*xc + y")))
     assert code == 1 and r["controller"]["verdict"] == "falsified"
+
+
+def test_an_ode_plant_function_cube_has_growth_order_two(run_cli, tmp_path) -> None:
+    # a spec function f(s) = s³ of an ODE plant: (R + δ)³ − R³ = 3R²δ + 3Rδ² + δ³
+    path = tmp_path / "cube.yaml"
+    path.write_text(ODE_PLANT.format(name="cube", controller='map: "-y"',
+                                     reference="{step: 1.0}", options="{}")
+                    .replace('  dynamics: {x1: "-x1 + u"}',
+                             '  functions: {f: "s**3"}\n  dynamics: {x1: "-x1 + f(x1) + u"}'))
+    code, r = analyse(run_cli, str(path), "--map", "f", *RADII)
+    f = r["f"]
+    assert code == 1 and f["verdict"] == "falsified"
+    assert f["metrics"]["growth_order"] == 2.0
+    R = 1000.0
+    for i, d in enumerate(DELTAS):
+        assert omega_table(f)[i, -1] == pytest.approx(3 * R * R * d + 3 * R * d * d + d**3,
+                                                      rel=1e-9)
+    check_witness(f, lambda u: [u[0] ** 3])
