@@ -107,6 +107,7 @@ def test_linear_stable_loop_has_no_counterexample_with_the_rule_of_three(
     assert "3/N" in loop["summary"] and f"{3.0 / n:.2g}" in loop["summary"]
 
 
+@pytest.mark.slow
 def test_sweep_of_a_sampled_gain_stops_below_two_over_h(run_cli, db_path: Path) -> None:
     # x[n+1] = (1 - k h) x[n] + h (u1 - k u2), h = 0.1: stable iff |1 - k h| < 1, k < 20
     code, by = montecarlo(run_cli, db_path, AUDIT / "sampled_gain_sweep.yaml")
@@ -122,6 +123,7 @@ def test_sweep_of_a_sampled_gain_stops_below_two_over_h(run_cli, db_path: Path) 
     assert rates and max(rates) == pytest.approx(math.log(1.1) / 0.1, rel=0.03)
 
 
+@pytest.mark.slow
 def test_tracking_bound_fails_and_holds_by_the_computed_margin(run_cli, db_path: Path,
                                                                tmp_path: Path) -> None:
     k, b2, tol = 49.0, 0.01, 0.05
@@ -169,6 +171,19 @@ def test_slow_but_stable_constant_bias_is_bounded(run_cli, db_path: Path) -> Non
     sol = solve_ivp(lambda t, x: -0.003 * x + 1.0, (0, 2000), [0.0], rtol=1e-10,
                     atol=1e-12)
     assert sol.y[0].max() < 1.0 / 0.003
+
+
+@pytest.mark.slow
+def test_slow_stable_loop_under_time_varying_disturbances_is_bounded(run_cli, db_path: Path
+                                                                      ) -> None:
+    # x' = -0.02 x + w, |w| <= 1: |x| <= |w|_inf * int_0^inf e^(-0.02 t) dt = 50 for every
+    # admissible w, but a random piecewise w raises sup|x| from 14 on [0, 50] to 22 on
+    # [0, 100] (time constant 50 s): that is no divergence
+    code, by = montecarlo(run_cli, db_path, AUDIT / "slow_divergence.yaml",
+                          "--set", "eps=-0.02")
+    loop = by["loop"]
+    assert code == 0 and loop["verdict"] == "no_counterexample"
+    assert all(c["metrics"]["sup_state"] <= 50.0 for c in loop["evidence"]["cases"])
 
 
 def test_sensor_bias_just_inside_the_threshold_is_not_flagged(run_cli, db_path: Path,
@@ -258,6 +273,7 @@ def test_closed_loop_poles_match_the_characteristic_polynomial(
     code, by, _ = structure(run_cli, db_path, spec)
     expected = np.roots(np.polyadd(np.polymul(den_p, den_c), np.polymul(num_p, num_c)))
     result = by["S(P, C_P)"]
+    assert by["loop"]["metrics"]["n_admitted"] == 2  # u1 and u2, both bounded by 0.1
     stable = expected.real.max() < 0
     assert result["verdict"] == ("proved" if stable else "falsified")
     assert code == (0 if stable else 1)
@@ -303,3 +319,17 @@ def test_inverse_of_a_map_that_is_not_onto_is_reported_not_nan(run_cli, db_path:
     code, by, _ = structure(run_cli, db_path, spec)
     assert code == 0 and by["M"]["verdict"] == "proved"
     assert by["M"]["metrics"]["max_relative_residual"] < 1e-9
+
+
+def test_a_stiff_stable_loop_is_inconclusive_not_a_finite_escape(run_cli, db_path: Path
+                                                                ) -> None:
+    # k = 10^6: x' = -(1 + k) x + k (1 - u2) + u1 is stable (lambda = -1000001) and tracks
+    # r = 1 to within 1e-6, but RK4 at the default step 1e-3 (h lambda = -1000, limit
+    # -2.785) blows up: the check must say so instead of reporting an escape
+    code, by, _ = results(run_cli, db_path, AUDIT / "tracking_margin.yaml", "--only",
+                          "montecarlo", "--set", "k=1e6")
+    loop = by["loop"]
+    assert code == 3 and loop["verdict"] == "inconclusive"
+    assert loop["metrics"]["fastest_mode"] == pytest.approx(1e6 + 1)
+    assert loop["metrics"]["stiffness"] == pytest.approx((1e6 + 1) * 1e-3)
+    assert "too stiff" in loop["summary"] and "dt <= 2e-06" in loop["summary"]

@@ -13,12 +13,13 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
-from nlverify.checks.registry import RunContext, register
+from nlverify.checks.registry import Progress, RunContext, no_progress, register
 from nlverify.errors import UsageError
 from nlverify.falsify.bisect import bisect
 from nlverify.falsify.campaign import Campaign, confirm, run_campaign
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
+from nlverify.falsify.stiffness import Stiffness, too_stiff
 from nlverify.falsify.sweep import passing_run
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
@@ -42,13 +43,36 @@ class MonteCarloCheck:
                              f"'{options.bisect.channel}' (channels: {names})")
         results: list[CheckResult] = []
         if options.sweep is None:
-            campaign = run_campaign(system, options, seed, context.overrides, context.progress)
-            results.append(campaign_result("loop", campaign, system))
+            results.append(loop_result("loop", system, options, seed, context.overrides,
+                                       context.progress))
         else:
             results.extend(sweep_results(system, options, seed, context))
         if options.bisect is not None:
-            results.extend(bisect_results(system, options, context.overrides))
+            stiff = too_stiff(Simulator(system, options))
+            if stiff is not None:
+                results.append(_stiff_result(f"bisect:{options.bisect.channel}", stiff))
+            else:
+                results.extend(bisect_results(system, options, context.overrides))
         return results
+
+
+def loop_result(target: str, system: System, options: MonteCarloOptions, seed: int,
+                overrides: Mapping[str, float], progress: Progress = no_progress
+                ) -> CheckResult:
+    """The campaign's result, or ``inconclusive`` when the loop is too stiff for the
+    engine's step (its simulations would blow up numerically)."""
+    stiff = too_stiff(Simulator(system, options))
+    if stiff is not None:
+        return _stiff_result(target, stiff)
+    return campaign_result(target, run_campaign(system, options, seed, overrides, progress),
+                           system)
+
+
+def _stiff_result(target: str, stiff: Stiffness) -> CheckResult:
+    return CheckResult("montecarlo", target, Verdict.INCONCLUSIVE, stiff.message(),
+                       {"stiffness": stiff.ratio, "step": stiff.step,
+                        "fastest_mode": abs(stiff.eigenvalue)},
+                       {"eigenvalue": [stiff.eigenvalue.real, stiff.eigenvalue.imag]})
 
 
 def describe(record: Mapping[str, Any], system: System) -> str:
@@ -136,8 +160,8 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
             assert context.rebuild is not None
             overrides = {**context.overrides, sweep.parameter: value}
             point, options_here = context.rebuild({sweep.parameter: value}), point_options
-        campaign = run_campaign(point, options_here, seed, overrides)
-        result = campaign_result(f"{sweep.parameter}={value:g}", campaign, point)
+        result = loop_result(f"{sweep.parameter}={value:g}", point, options_here, seed,
+                             overrides)
         result.metrics[sweep.parameter] = value
         results.append(result)
         passed.append(result.verdict.passed)
@@ -155,7 +179,10 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
             if best is not None else f"fails already at {sweep.parameter} = {start:g}")
     summary = (f"{held} on the grid {', '.join(f'{v:g}' for v in sweep.values)}"
                + (f"; first failure at {first_fail:g}" if first_fail is not None else ""))
-    verdict = Verdict.NO_COUNTEREXAMPLE if all(passed) else Verdict.FALSIFIED
+    verdicts = {r.verdict for r in results}
+    verdict = (Verdict.FALSIFIED if Verdict.FALSIFIED in verdicts else
+               Verdict.INCONCLUSIVE if Verdict.INCONCLUSIVE in verdicts else
+               Verdict.NO_COUNTEREXAMPLE)
     results.append(CheckResult("montecarlo", f"sweep:{sweep.parameter}", verdict, summary,
                                metrics, {"points": table}))
     return results

@@ -32,11 +32,15 @@ class StructureCheck:
     def run(self, system: System, options: StructureOptions, context: RunContext
             ) -> list[CheckResult]:
         loop = system.loop
+        # absent channels are signals of bound 0: say how many the spec admits
+        admitted = int(np.count_nonzero(loop.w_bound) +
+                       np.count_nonzero(loop.generated_initial_bound))
         results = [CheckResult(
             "structure", "loop", Verdict.PROVED,
-            f"well posed: {len(loop.states)} states, {len(loop.w)} disturbance signals, "
-            "no algebraic loop",
-            metrics={"n_states": len(loop.states), "n_disturbances": len(loop.w)},
+            f"well posed: {len(loop.states)} states, {len(loop.w)} disturbance signals "
+            f"({admitted} admitted by the spec's bounds), no algebraic loop",
+            metrics={"n_states": len(loop.states), "n_disturbances": len(loop.w),
+                     "n_admitted": admitted},
             evidence={"states": list(loop.state_names), "disturbances": list(loop.w_names),
                       "controller": system.controller_form},
         )]

@@ -12,8 +12,9 @@ B the state bound, T the horizon and E = extend·T:
   the same acceleration test tells a finite escape after a slow passage from growth) or
   the sup norm keeps growing: s_E ≥ growth_ratio·s_(E/2) with s = sup|x| for a constant
   disturbance (scale-free: x' = εx + b gives e^(εE/2) + 1 ≥ 2 however small b is) and
-  s = 1 + sup|x| for a time-varying one (linear growth gives a ratio near 2, a bounded
-  trajectory near 1), unless (constant disturbances, constant reference) the trajectory
+  s = 1 + sup|x| for a time-varying one, over [0, E] to [0, 2E] as well (linear growth
+  gives ratios near 2, a bounded trajectory near 1, a slow stable loop levels off),
+  unless (constant disturbances, constant reference) the trajectory
   settles on an equilibrium x* with a Hurwitz Jacobian: within
   equilibrium_tolerance·(1 + |x*|) of it at E, or its distance to x* shrinking from E/2 to
   E at no less than half the rate a of the slowest mode of the linearization (or
@@ -232,6 +233,24 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
         else:
             reason[k] = (f"bounded: sup|x| {s_t:.4g} on [0, {base.horizon:g}], {s_h:.4g} on "
                          f"[0, {E / 2:g}], {s_e:.4g} on [0, {E:g}]")
+    # A time-varying disturbance on a slow but stable loop raises sup|x| for a while
+    # (x' = -0.02 x + w: 14 on [0, 50], 22 on [0, 100], then levelling off): its growth
+    # must go on over [E, 2E] as well before it counts.
+    rising = np.flatnonzero(~steady[rows] & ~ext.diverged & (kind[rows] == "unbounded"))
+    if rising.size:
+        again = sim.run(sub.select(rising), 2 * E)
+        for i, j in enumerate(rising.tolist()):
+            k, s_e, s_2 = int(rows[j]), ext.sup_state[j], again.sup_state[i]
+            if again.diverged[i]:
+                reason[k] += (f"; |x| reaches {again.threshold:.0e} at "
+                              f"t = {again.escape_time[i]:.4g}")
+            elif 1.0 + s_2 >= o.growth_ratio * (1.0 + s_e):
+                reason[k] += f", {s_2:.4g} on [0, {2 * E:g}]"
+            else:
+                kind[k], growth[k] = "bounded", np.nan
+                reason[k] = (f"bounded: sup|x| {half.sup_state[j]:.4g} on [0, {E / 2:g}], "
+                             f"{s_e:.4g} on [0, {E:g}], levelling off at {s_2:.4g} on "
+                             f"[0, {2 * E:g}]")
 
 
 def _tracking_violation(base: Outcomes, k: int, final: float | None, sup: float | None
