@@ -333,3 +333,31 @@ def test_a_stiff_stable_loop_is_inconclusive_not_a_finite_escape(run_cli, db_pat
     assert loop["metrics"]["fastest_mode"] == pytest.approx(1e6 + 1)
     assert loop["metrics"]["stiffness"] == pytest.approx((1e6 + 1) * 1e-3)
     assert "too stiff" in loop["summary"] and "dt <= 2e-06" in loop["summary"]
+
+
+def _decaying_error_escapes(d0: float) -> bool:
+    """Reference solver (solve_ivp, rtol 1e-10): y' = y^2 - y - d0 e^(-t) from 0 reaches 1e6."""
+    def big(t: float, x: np.ndarray) -> float:
+        return abs(x[0]) - 1e6
+    big.terminal = True  # type: ignore[attr-defined]
+    sol = solve_ivp(lambda t, x: [x[0] ** 2 - x[0] - d0 * math.exp(-t)], (0, 200), [0.0],
+                    rtol=1e-10, atol=1e-12, events=big)
+    return sol.status == 1
+
+
+@pytest.mark.slow
+def test_bisect_on_a_generated_disturbance_matches_scipy(run_cli, db_path: Path) -> None:
+    lo, hi = 0.0, -5.0  # independent bisection on d(0) < 0 with solve_ivp at rtol 1e-10
+    assert _decaying_error_escapes(hi) and not _decaying_error_escapes(lo)
+    for _ in range(30):
+        mid = (lo + hi) / 2
+        lo, hi = (lo, mid) if _decaying_error_escapes(mid) else (mid, hi)
+    critical = (lo + hi) / 2  # -1.44580
+    assert not _decaying_error_escapes(5.0)
+    code, by = montecarlo(run_cli, db_path, AUDIT / "decaying_sensor_error.yaml")
+    minus = by["bisect:u2-"]
+    tol = minus["metrics"]["tolerance"]
+    assert code == 1 and minus["verdict"] == "falsified"
+    assert critical - tol - 1e-3 <= minus["metrics"]["threshold"] <= critical + 1e-3
+    assert minus["evidence"]["cases"][0]["kind"] == "escape"
+    assert by["bisect:u2+"]["verdict"] == "no_counterexample"
