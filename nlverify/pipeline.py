@@ -81,6 +81,21 @@ def prepare(path: str, overrides: Mapping[str, float] | None = None,
     return Prepared(loaded, system, tuple(plan_checks(loaded, only, only_options)))
 
 
+def _merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override`` on top, nested option blocks merged key by key.
+
+    ``--bisect u2`` sets the channel of the spec's ``bisect:`` block and keeps its sign and
+    tolerance.
+    """
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
 def plan_checks(loaded: LoadedSpec, only: str | None = None,
                 only_options: Mapping[str, Any] | None = None) -> list[PlannedCheck]:
     """Resolve the spec's check names and options against the registry.
@@ -107,7 +122,7 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     if only is not None:
         if only not in registry:
             raise UsageError(f"--only {only}: no such check (available: {', '.join(registry)})")
-        requested = {only: {**requested.get(only, {}), **(only_options or {})}}
+        requested = {only: _merged(requested.get(only, {}), only_options or {})}
     plan = []
     for name, raw in requested.items():
         check = registry[name]

@@ -115,3 +115,15 @@ def test_bad_options_and_unknown_bisect_channel_exit_2(run_cli, db_path: Path,
     assert code == 2 and "no disturbance channel 'u3'" in err
     assert not db_path.exists() or not sqlite3.connect(db_path).execute(
         "select count(*) from runs").fetchone()[0]
+
+
+def test_check_bisect_flag_keeps_the_spec_bisect_options(run_cli, db_path: Path,
+                                                         tmp_path: Path) -> None:
+    # The spec bisects u1 negative-only; --bisect u2 changes the channel and keeps the sign:
+    # one bisection target (u2-), not both directions, found within the threshold -1/2.
+    spec = write(tmp_path, EXAMPLE11, U2=1.0, EXPECT="falsified", OPTIONS=(
+        "{samples: 20, adversarial: false, bisect: {channel: u1, sign: negative}}"))
+    code, out, _ = run_cli("check", spec, "--json", "--bisect", "u2")
+    assert code == 0, out
+    targets = [r["target"] for r in stored(db_path, json.loads(out)["run_id"])]
+    assert targets == ["loop", "bisect:u2-"]
