@@ -435,3 +435,28 @@ def test_out_of_range_options_exit_2_with_one_line(run_cli: Cli, tmp_path: Path,
         code, out, err = run_cli("simulate", path, *args)
     assert code == 2 and message in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference", "numpy"])
+def test_a_model_undefined_at_the_start_is_a_non_finite_trajectory(run_cli: Cli,
+                                                                  tmp_path: Path,
+                                                                  engine: str) -> None:
+    # Findings: r = 1/t is infinite at t = 0. The compiled kernel raised 1/0 inside a
+    # numba cfunc, which cannot propagate: the step went on with stale outputs and the
+    # trajectory was reported bounded (sup |u| 1992). The reference engine stopped with an
+    # internal error (ZeroDivisionError, exit 4). Now all engines call it non-finite.
+    path = write(tmp_path, CUBIC, REFERENCE='{expr: "1/t"}')
+    tr = simulate(run_cli, path, "--engine", engine, "--horizon", "1")["trajectories"][0]
+    assert tr["diverged"] and tr["escape_time"] <= 1e-3 + 1e-12
+    assert tr["sup_error"] is None and tr["final_error"] is None
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_a_square_root_going_negative_is_caught_where_it_happens(run_cli: Cli,
+                                                                tmp_path: Path,
+                                                                engine: str) -> None:
+    # r = sqrt(1 - t) is undefined from t = 1 on (math domain error in the reference
+    # engine's right-hand side, an internal error before).
+    path = write(tmp_path, CUBIC, REFERENCE='{expr: "sqrt(1 - t)"}')
+    tr = simulate(run_cli, path, "--engine", engine, "--horizon", "2")["trajectories"][0]
+    assert tr["diverged"] and 1.0 <= tr["escape_time"] <= 1.0 + 1.5e-3

@@ -150,7 +150,10 @@ def _cfunc(group: Group | None, model: SimModel) -> Any:
             return None
 
         return numba.cfunc(SIGNATURE)(nothing)
-    inner = numba.njit(scalar_function(group, model))
+    # error_model="numpy": 1/0 is inf and the trajectory is flagged non-finite, as in the
+    # numpy engine; numba's default raises inside a cfunc, which cannot propagate, and
+    # the step went on with whatever the output buffer held.
+    inner = numba.njit(scalar_function(group, model), error_model="numpy")
     count = len(group.exprs)
 
     def write(t: float, x: np.ndarray, a: np.ndarray, w: np.ndarray, p: np.ndarray,

@@ -3,9 +3,12 @@
 Continuous loops are integrated in one call; sampled loops are restarted at every sample
 instant with the controller output held (the controller itself is advanced exactly as in
 the fast engine: that is the algorithm being simulated, not an approximation of it).
-A terminal event stops the integration where max |x_i| reaches the divergence threshold,
-and the right-hand side refuses states far beyond it (non-finite, or ten times the
-threshold), so that a finite escape time never makes a solver hang.
+A terminal event stops the integration where max |x_i| reaches the divergence threshold.
+The right-hand side answers NaN for a trial state far beyond it (non-finite, or ten
+times the threshold), so that the solver rejects that trial step and shrinks the step
+(a wild trial stage of a too-long step is not an escape: only accepted states are); where
+the model itself is undefined (1/0, log 0, overflow) and the solver gives up there, the
+trajectory is non-finite, as the fixed-step engines report it.
 """
 
 from __future__ import annotations
@@ -29,13 +32,6 @@ METHODS = ("RK45", "DOP853", "RK23", "Radau", "BDF", "LSODA")
 
 class _Stalled(Exception):
     """Raised by the right-hand side when the evaluation budget is spent."""
-
-
-class _Escape(Exception):
-    """Raised by the guarded right-hand side when the state has left the bound."""
-
-    def __init__(self, t: float) -> None:
-        self.t = t
 
 
 def _path_metrics(m: Metrics, k: int, model: SimModel, grid: Grid, t: np.ndarray,
@@ -62,6 +58,7 @@ class _Trajectory:
                  max_evaluations: int) -> None:
         self.model, self.grid, self.p = model, grid, p
         self.budget = max_evaluations
+        self.undefined_at: float | None = None  # where the right-hand side was not finite
         self.w = disturbance
         self.options: dict[str, Any] = {"rtol": rtol, "atol": atol, "method": method}
         self.f = scalar_functions(model)["rhs"]
@@ -79,12 +76,19 @@ class _Trajectory:
         f, p, w, limit = self.f, self.p, self.w, 10 * self.grid.threshold
 
         def guarded(t: float, x: np.ndarray) -> np.ndarray:
-            if not np.all(np.isfinite(x)) or (len(x) and np.max(np.abs(x)) > limit):
-                raise _Escape(t)
             self.budget -= 1
             if self.budget < 0:
                 raise _Stalled
-            return np.array(f(t, x, held, w.evaluate(t, level_at)[0], p), dtype=float)
+            if not np.all(np.isfinite(x)) or (len(x) and np.max(np.abs(x)) > limit):
+                return np.full(len(x), np.nan)
+            try:
+                value = np.array(f(t, x, held, w.evaluate(t, level_at)[0], p), dtype=float)
+            except (ArithmeticError, ValueError):
+                # 1/0, log(0), exp overflow in the math module: inf / nan in numpy.
+                value = np.full(len(x), np.nan)
+            if not np.all(np.isfinite(value)):
+                self.undefined_at = t
+            return value
 
         return guarded
 
@@ -115,17 +119,22 @@ class _Trajectory:
     def _segment(self, t0: float, t1: float, x: np.ndarray, held: np.ndarray,
                  t_eval: np.ndarray) -> tuple[np.ndarray, np.ndarray, float | None]:
         """One solve_ivp call on [t0, t1] (no jump inside)."""
-        try:
-            with np.errstate(all="ignore"):
-                sol = scipy.integrate.solve_ivp(self.rhs(held, (t0 + t1) / 2), (t0, t1), x,
-                                                t_eval=t_eval, events=self.event,
-                                                **self.options)
-        except _Escape as exc:
-            return t_eval[:0], np.zeros((0, len(x))), exc.t
+        self.undefined_at = None
+        rhs = self.rhs(held, (t0 + t1) / 2)
+        with np.errstate(all="ignore"):
+            if not np.all(np.isfinite(rhs(t0, x))):
+                # Not finite where it starts: no step can be taken (solve_ivp would
+                # retry until the budget is spent).
+                return t_eval[:0], np.zeros((0, len(x))), t0
+            sol = scipy.integrate.solve_ivp(rhs, (t0, t1), x, t_eval=t_eval,
+                                            events=self.event, **self.options)
         if sol.status == 1 and len(sol.t_events[0]):
             return sol.t, sol.y.T, float(sol.t_events[0][0])
+        if sol.status < 0 and self.undefined_at is not None:
+            # The solver gave up where the model is not finite: a non-finite trajectory.
+            return sol.t, sol.y.T, float(self.undefined_at)
         if sol.status < 0:
-            # Not an escape (the event and the guard catch those): say so, do not guess.
+            # Not an escape (the event catches those): say so, do not guess.
             raise SolverError(f"reference engine: solve_ivp ({self.options['method']}) "
                               f"gave up at t = {sol.t[-1] if len(sol.t) else t0:.6g} with "
                               f"max |x| {np.max(np.abs(sol.y[:, -1])) if sol.y.size else 0:.3g}"
@@ -218,8 +227,9 @@ def runner(rtol: float = 1e-9, atol: float = 1e-12, method: str = "DOP853",
                 raise SolverError(
                     f"reference engine: solve_ivp ({method}, rtol {rtol:g}) spent its "
                     f"{max_evaluations} right-hand-side evaluations on one trajectory; a "
-                    "discontinuous right-hand side (sign, abs, min/max) makes adaptive "
-                    "steps collapse. Use the fast engine, or loosen rtol/atol") from None
+                    "discontinuous right-hand side (sign, abs, min/max), or a stiff one, "
+                    "makes adaptive steps collapse. Use the fast engine, or loosen rtol/atol"
+                    ) from None
             if escape is not None:
                 # Like the fast engine: the sups stop at the last instant below the bound.
                 inside = (np.max(np.abs(x), axis=1) <= grid.threshold) if x.shape[1] else \
