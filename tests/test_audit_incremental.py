@@ -491,3 +491,21 @@ def test_an_ode_plant_function_cube_has_growth_order_two(run_cli, tmp_path) -> N
         assert omega_table(f)[i, -1] == pytest.approx(3 * R * R * d + 3 * R * d * d + d**3,
                                                       rel=1e-9)
     check_witness(f, lambda u: [u[0] ** 3])
+
+
+def test_a_linear_controller_too_stiff_to_simulate_is_proved_from_a(run_cli, tmp_path) -> None:
+    # pole −1e5: 2 000 000 RK4 steps over t <= 20; A Hurwitz alone proves it, γ = 1
+    code, r = analyse(run_cli, ode_spec(tmp_path, "st2", LAG.format(rhs="-1e5*xc + 1e5*y")))
+    c = r["controller"]
+    assert code == 0 and c["verdict"] == "proved", c["summary"]
+    assert "not simulated" in c["summary"]
+    assert c["metrics"]["incremental_gain"] == pytest.approx(1.0, rel=1e-4)
+
+
+def test_a_nonlinear_controller_too_stiff_to_simulate_is_inconclusive(run_cli, tmp_path
+                                                                       ) -> None:
+    code, r = analyse(run_cli, ode_spec(tmp_path, "st3",
+                                        LAG.format(rhs="-1e5*xc + 1e5*tanh(y)")))
+    c = r["controller"]
+    assert code == 3 and c["verdict"] == "inconclusive"
+    assert "RK4 steps" in c["summary"]

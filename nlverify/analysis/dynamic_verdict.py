@@ -86,11 +86,12 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
 LINEAR_RECHECK = 1e-3  # relative slack of the simulated ω over γ δ (RK4 and grid errors)
 
 
-def linear_verdict(simulated: CheckResult, block: LinearBlock, table: DynamicTable
+def linear_verdict(simulated: CheckResult, block: LinearBlock, table: DynamicTable | None
                    ) -> CheckResult:
     """``proved`` for a linear block with A Hurwitz: φ̃(δ) = γ δ with γ the induced
     sup-norm gain, re-checked against the paired simulations (which never exceed it);
-    the simulated result otherwise, with the gain in its evidence."""
+    the simulated result otherwise, with the gain in its evidence. ``table`` None: the
+    block was too stiff to simulate, and the proof rests on A alone."""
     gamma = incremental_gain(block)
     if gamma is None:
         return simulated
@@ -99,6 +100,13 @@ def linear_verdict(simulated: CheckResult, block: LinearBlock, table: DynamicTab
     metrics["incremental_gain"] = gamma
     evidence["linear"] = {"A": block.A.tolist(), "B": block.B.tolist(), "C": block.C.tolist(),
                           "D": block.D.tolist(), "incremental_gain": gamma}
+    if table is None:
+        evidence["simulated"] = simulated.summary
+        return CheckResult(CHECK, simulated.target, Verdict.PROVED,
+                           f"incrementally stable: the block is linear with A Hurwitz, so "
+                           f"‖Δu‖ <= γ δ with γ = ‖h‖₁ = {gamma:.4g} (the induced sup-norm "
+                           f"gain); not simulated ({simulated.evidence.get('reason', '')})",
+                           metrics, evidence)
     bound = gamma * np.asarray(table.deltas)[:, None]
     if not np.all(np.isfinite(table.omega)) or np.any(
             table.omega > bound * (1 + LINEAR_RECHECK) + 1e-12):

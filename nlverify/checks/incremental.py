@@ -130,21 +130,23 @@ class IncrementalCheck:
                     steps: int) -> CheckResult:
         c = system.controller
         reference = {R: system.reference}
+        dynamics = [d.xreplace(reference) for d in c.dynamics]
+        outputs = [o.xreplace(reference) for o in c.outputs]
+        block = linear_block(c.states, dynamics, outputs, system.yhat)
         plan = DynamicPlan(tuple(options.radii), tuple(options.deltas), options.horizon,
                            options.steps, context.seed)
         try:
-            table = paired_simulation(
-                c.states, c.x0, [d.xreplace(reference) for d in c.dynamics],
-                [o.xreplace(reference) for o in c.outputs], system.yhat, plan,
-                _scaled(context.progress, steps - 2, steps, CONTROLLER))
+            table = paired_simulation(c.states, c.x0, dynamics, outputs, system.yhat, plan,
+                                      _scaled(context.progress, steps - 2, steps, CONTROLLER))
         except StiffError as exc:
-            return CheckResult("incremental", CONTROLLER, Verdict.INCONCLUSIVE,
-                               f"cannot tell: {exc}; shorten the incremental option "
-                               f"'horizon'", {"horizon": options.horizon},
-                               {"reason": str(exc), "method": "paired RK4 simulations"})
+            stiff = CheckResult("incremental", CONTROLLER, Verdict.INCONCLUSIVE,
+                                f"cannot tell: {exc}; shorten the incremental option "
+                                f"'horizon'", {"horizon": options.horizon},
+                                {"reason": str(exc), "method": "paired RK4 simulations"})
+            # a stiff linear block needs no simulation: A Hurwitz decides, γ = ‖h‖₁
+            return stiff if block is None or not block.hurwitz else linear_verdict(
+                stiff, block, None)
         result = judge_dynamic(CONTROLLER, system.yhat, table)
-        block = linear_block(c.states, [d.xreplace(reference) for d in c.dynamics],
-                             [o.xreplace(reference) for o in c.outputs], system.yhat)
         if block is not None and block.hurwitz:
             result = linear_verdict(result, block, table)
         if system.sampling is not None:
