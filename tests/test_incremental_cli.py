@@ -92,14 +92,18 @@ def test_cube_has_growth_order_two(run_cli, tmp_path) -> None:
     np.testing.assert_allclose(w, 3 * R**2 * d + 3 * R * d**2 + d**3, rtol=1e-9)
 
 
-def test_tanh_is_proved_with_phi_two_tanh_half_delta(run_cli, tmp_path) -> None:
-    code, r = analyse(run_cli, write_l_spec(tmp_path, "tanh(y)"), *RADII)
+@pytest.mark.parametrize(("name", "h", "spread"), [
+    ("tanh", math.tanh, 2.0), ("atan", math.atan, math.pi)])
+def test_sigmoids_are_proved_with_phi_twice_h_of_half_delta(run_cli, tmp_path, name: str,
+                                                            h, spread: float) -> None:
+    # Odd, increasing, concave on y > 0: the largest increment is the secant through ±δ/2.
+    code, r = analyse(run_cli, write_l_spec(tmp_path, f"{name}(y)"), *RADII)
     F = r["F"]
     assert F["verdict"] == "proved"
-    assert F["metrics"]["lipschitz"] == 1.0 and F["metrics"]["spread"] == 2.0
+    assert F["metrics"]["lipschitz"] == 1.0
+    assert F["metrics"]["spread"] == pytest.approx(spread, rel=1e-12)
     for d in (0.1, 1.0, 10.0):
-        assert F["metrics"][f"phi_tilde({d:g})"] == pytest.approx(2 * math.tanh(d / 2),
-                                                                  rel=0.01)
+        assert F["metrics"][f"phi_tilde({d:g})"] == pytest.approx(2 * h(d / 2), rel=0.01)
     assert abs(F["metrics"]["p"]) < 0.03
     assert r["theory"]["verdict"] == "proved"
     assert "Lemma 10 applies" in r["theory"]["summary"]

@@ -50,6 +50,8 @@ KNOWN_FUNCTIONS: dict[str, KnownFunction] = {
         KnownFunction("sqrt", 1, 1, "sqrt"),
         KnownFunction("tanh", 1, 1, "tanh", bounded=True, lipschitz=True,
                       lipschitz_constant=1.0, odd=True),
+        KnownFunction("atan", 1, 1, "atan", bounded=True, lipschitz=True,
+                      lipschitz_constant=1.0, odd=True),
         KnownFunction("abs", 1, 1, "Abs", lipschitz=True, lipschitz_constant=1.0),
         KnownFunction("sign", 1, 1, "sign", bounded=True, odd=True),
         KnownFunction("sat", 1, 1, "sat", bounded=True, lipschitz=True, lipschitz_constant=1.0,
