@@ -331,7 +331,24 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
                     for i in range(n_fast):
                         xt[i] = xa[i]
                 else:
-                    _rk4(rhs, t, h, xs, held, w0, wm, w1, p, xt, acc, dx, xt)
+                    # The common case, written out: through _rk4 the kernel runs at half
+                    # the speed (the function argument defeats numba's inlining).
+                    for i in range(n_fast):
+                        xt[i] = xs[i]
+                        acc[i] = 0.0
+                    for stage in range(4):
+                        if stage == 0:
+                            rhs(t, xt, held, w0, p, dx)
+                        elif stage == 3:
+                            rhs(t + h, xt, held, w1, p, dx)
+                        else:
+                            rhs(t + h / 2, xt, held, wm, p, dx)
+                        for i in range(n_fast):
+                            acc[i] += weight[stage] * dx[i]
+                            if stage < 3:
+                                xt[i] = xs[i] + node[stage + 1] * h * dx[i]
+                    for i in range(n_fast):
+                        xt[i] = xs[i] + h * acc[i]
                 for i in range(n_fast):
                     if not abs(xt[i]) <= threshold:
                         alive = False
