@@ -376,6 +376,78 @@ def test_set_overrides_the_estimate_and_the_true_parameter() -> None:
     assert not np.allclose(base, rhs)
 
 
+# ------------------------------------------- user names that look like the tool's own names
+
+def test_plant_states_named_like_internal_states_stay_distinct() -> None:
+    # Finding: plant states xc1, xhat1 were the same sympy symbols as the controller's
+    # realization state xc1 and observer state xhat1: the loop had 'xc1' twice and was
+    # wrong. Plant p' = (p2, u − p1 − p2/2), y = p1; a = −p1 − p2/2, b = 1, so
+    # u_c = v + q1 + q2/2 with v = C(1 − ŷ), C = (2 s + 1)/(s + 3): c' = −3 c + e, C e = 2 e − 5 c.
+    loop = build("names-clash").loop
+    assert loop.state_names == ("xc1", "xhat1", "xc_1", "xhat_1", "xhat_2")
+    t, x, w = points(loop, 111)
+    p1, p2, c, q1, q2 = x.T
+    u1, u2 = w.T
+    yhat = p1 + u2
+    e = 1.0 - yhat
+    u_c = 2 * e - 5 * c + q1 + 0.5 * q2
+    rhs = col(p2, u_c + u1 - p1 - 0.5 * p2, -3 * c + e, q2 + 3 * (yhat - q1),
+              u_c - q1 - 0.5 * q2 + 2 * (yhat - q1))
+    compare(loop, t, x, w, rhs, {"y": p1, "u": u_c + u1, "yhat": yhat})
+
+
+def test_a_controller_state_named_y_meas_is_not_the_measurement() -> None:
+    # Finding: the measured ŷ was the symbol y_meas, so a controller state of that name
+    # was replaced by y + u2. y' = −y + u, q' = r − ŷ, u = 2 (r − ŷ) + q + u1.
+    loop = build("names-clash-ode").loop
+    t, x, w = points(loop, 121)
+    y, q = x.T
+    u1, u2 = w.T
+    u = 2 * (1 - (y + u2)) + q + u1
+    compare(loop, t, x, w, col(-y + u, 1 - (y + u2)), {"u": u, "yhat": y + u2})
+
+
+def test_parameters_named_z_and_xp1_next_to_a_numerical_inverse() -> None:
+    # Finding: a parameter xp1 was refused ("already declared", pointing at plant.P), and a
+    # parameter z was the argument of the numerical M⁻¹. y + 0.5 tanh(y) = x_p has its
+    # root within 0.5 of x_p (brentq); x_p' = −x_p + u + 2 y, u = −3 (y + u2) + u1.
+    loop = build("names-param").loop
+    t, x, w = points(loop, 131, spread=30.0)
+    y = np.array([scipy.optimize.brentq(lambda s, z=z: s + 0.5 * np.tanh(s) - z, z - 1, z + 1,
+                                        xtol=1e-15, rtol=1e-15) for z in x[:, 0]])
+    u = -3 * (y + w[:, 1]) + w[:, 0]
+    compare(loop, t, x, w, (-x[:, 0] + u + 2 * y)[:, None], {"y": y, "u": u})
+
+
+def test_numerical_inverse_takes_the_parameters_of_m_and_differentiates() -> None:
+    # Finding: M = y + a tanh(y) with a parameter a and no closed form crashed ("name 'a'
+    # is not defined": the Newton solve was compiled in y alone), and the loop Jacobian of
+    # any numerically inverted M could not be compiled (Derivative(Minv_1) unprintable),
+    # so montecarlo stopped with an internal error. ∂f/∂x_p = −1 − y′ with
+    # f = −x_p + u + 2y, u = −3(y + u2) + u1 and y′ = 1/(1 + a sech²y) (implicit function).
+    from nlverify.falsify.equilibria import jacobian
+
+    for a in (0.5, 0.9):
+        loop = build("m-param-montecarlo", {"a": a}).loop
+        t, x, w = points(loop, 141, spread=6.0)
+        y = np.array([scipy.optimize.brentq(lambda s, z=z, a=a: s + a * np.tanh(s) - z, z - 1,
+                                            z + 1, xtol=1e-15, rtol=1e-15) for z in x[:, 0]])
+        u = -3 * (y + w[:, 1]) + w[:, 0]
+        compare(loop, t, x, w, (-x[:, 0] + u + 2 * y)[:, None], {"y": y, "u": u})
+        slope = 1 / (1 + a / np.cosh(y) ** 2)
+        close(jacobian(loop, 0.0, x, w)[:, 0, 0], -1 - slope)
+
+
+@pytest.mark.slow
+def test_montecarlo_runs_on_a_numerically_inverted_m(
+        run_cli: Callable[..., tuple[int, str, str]]) -> None:
+    # The loop is x_p' = −x_p − y − 3 u2 + u1 with y increasing in x_p: stable.
+    code, out, err = run_cli("check", str(SPECS / "m-param-montecarlo.yaml"), "--json")
+    assert code == 0, err
+    (result,) = json.loads(out)["checks"]
+    assert result["verdict"] == "no_counterexample"
+
+
 # ----------------------------------------------------------------------------- through the CLI
 
 ALL_SPECS = sorted(p.stem for p in SPECS.glob("*.yaml"))
@@ -478,6 +550,14 @@ REFUSED = {
     "relative degree 1": (ODE.replace("OUT", "x2").replace(
         "CONTROLLER", "{observer: {coordinates: xi, L: [1, 2], C: {gain: 1}}}"),
         "controller.observer", "relative degree 1 < 2"),
+    # Names the tool gives signals of its own: refused, not silently shared.
+    "state named u2_1": (ODE.replace("x2", "u2_1").replace("OUT", "x1")
+                         .replace("CONTROLLER", "{gain: 1}"), "plant.states.u2_1",
+                         "reserved (the signal of the disturbance channel u2)"),
+    "parameter z beside M.inverse": (
+        'nlverify: 1\nname: refused\nparameters: {z: 1.0}\nplant: {class: L, M: {map: '
+        '["y + y**3"], inverse: ["z"]}, P: {tf: {num: [1], den: [1, 0]}}, F: ["0"]}\n'
+        'controller: {gain: 1}\n', "plant.M.inverse", "'z' is also declared at parameters.z"),
     "undo on an ODE plant": (ODE.replace("OUT", "x1").replace(
         "CONTROLLER", "{undo: {C_P: {gain: 1}}}"), "controller.undo", "needs a plant of class L"),
 }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import keyword
+import re
 from collections.abc import Collection, Mapping
 
 import numpy as np
@@ -30,6 +31,22 @@ from nlverify.spec.models import FunctionDef, LPlant, ODEPlant
 from nlverify.spec.yamlsafe import Path
 
 RESERVED = RESERVED_NAMES | {"r", "e"} | set(keyword.kwlist) | set(keyword.softkwlist)
+CHANNEL_SIGNAL = re.compile(r"u[12](_[0-9]+)?")  # u1, u2, u2_1, ...: disturbance signals
+
+
+def declared_names(loaded: LoadedSpec) -> set[str]:
+    """All names a spec declares (parameters, functions, signals, states, disturbances)."""
+    spec = loaded.spec
+    plant = spec.plant
+    names = {*spec.parameters, *plant.parameters, *plant.functions, *spec.disturbances}
+    if isinstance(plant, LPlant):
+        names.update(plant.output, plant.input or ())
+    else:
+        names.update(plant.states, plant.inputs, plant.outputs)
+    ode = getattr(spec.controller, "ode", None)
+    if ode is not None:
+        names.update(ode.states)
+    return names
 
 
 def symbol(name: str) -> sp.Symbol:
@@ -50,6 +67,28 @@ class SpecContext:
 
     def __init__(self, loaded: LoadedSpec) -> None:
         self.loaded = loaded
+        # Every name the spec declares, wherever it stands: internal symbols (realization
+        # states xc1, observer states xhat1, measured signals y_meas, ...) must differ from
+        # all of them, or two signals would silently share one sympy symbol.
+        self.used: set[str] = declared_names(loaded)
+
+    def fresh_prefix(self, prefix: str, n: int) -> str:
+        """A prefix whose names prefix1 … prefixn no spec name or earlier internal name has."""
+        while any(f"{prefix}{i + 1}" in self.used for i in range(n)):
+            prefix += "_"
+        self.used.update(f"{prefix}{i + 1}" for i in range(n))
+        return prefix
+
+    def fresh(self, name: str) -> sp.Symbol:
+        """An internal symbol named ``name`` unless the spec uses that name (then name_…)."""
+        while name in self.used:
+            name += "_"
+        self.used.add(name)
+        return symbol(name)
+
+    def fresh_series(self, prefix: str, n: int) -> tuple[sp.Symbol, ...]:
+        prefix = self.fresh_prefix(prefix, n)
+        return tuple(symbol(f"{prefix}{i + 1}") for i in range(n))
 
     def fail(self, message: str, path: Path, hint: str = "") -> SpecError:
         return self.loaded.error(message, path, hint)
@@ -83,6 +122,9 @@ class SpecContext:
         if name in RESERVED:
             raise self.fail(f"'{name}' is reserved (a function, keyword or built-in signal); "
                             "choose another name", path)
+        if CHANNEL_SIGNAL.fullmatch(name):
+            raise self.fail(f"'{name}' is reserved (the signal of the disturbance channel "
+                            f"{name.split('_')[0]}); choose another name", path)
         if name in taken:
             from nlverify.spec.yamlsafe import format_path
 
@@ -254,6 +296,8 @@ def _l_plant(ctx: SpecContext, plant: LPlant, base: Namespace, exogenous: dict[s
                        ("plant", "F"))
     z = tuple(symbol("z") for _ in range(1)) if p == 1 else tuple(
         symbol(f"z{i + 1}") for i in range(p))
+    if plant.M != "identity" and plant.M.inverse is None:
+        z = (ctx.fresh("z"),) if p == 1 else ctx.fresh_series("z", p)
     if plant.M == "identity":
         M_map, M_inv, identity = y, z, True
     else:
@@ -262,6 +306,13 @@ def _l_plant(ctx: SpecContext, plant: LPlant, base: Namespace, exogenous: dict[s
             raise ctx.fail(f"M must have {p} component(s), one per output, got {len(M_map)}",
                            ("plant", "M", "map"))
         if plant.M.inverse is not None:
+            clash = next((v.name for v in z if v.name in taken), None)
+            if clash is not None:
+                from nlverify.spec.yamlsafe import format_path
+
+                raise ctx.fail(f"M.inverse is written in {', '.join(v.name for v in z)}, but "
+                               f"'{clash}' is also declared at {format_path(taken[clash])}; "
+                               "rename that", ("plant", "M", "inverse"))
             ns_z = base.with_names({s.name: s for s in z})
             M_inv = ctx.exprs(plant.M.inverse, ("plant", "M", "inverse"), ns_z)
             if len(M_inv) != p:
@@ -277,7 +328,7 @@ def _l_plant(ctx: SpecContext, plant: LPlant, base: Namespace, exogenous: dict[s
                 M_inv = numeric_inverse(M_map, y, z)
         identity = False
     n = P.n_states
-    xp = tuple(ctx.name(f"xp{i + 1}", ("plant", "P"), taken) for i in range(n))
+    xp = ctx.fresh_series("xp", n)
     x0 = tuple(plant.x0) if plant.x0 is not None else (0.0,) * n
     if len(x0) != n:
         raise ctx.fail(f"x0 must have {n} entries (the states of P's realization), got "

@@ -52,10 +52,10 @@ class _Parts:
     x0: list[float] = dataclasses.field(default_factory=list)
     dynamics: list[sp.Expr] = dataclasses.field(default_factory=list)
 
-    def add_lti(self, m: StateSpaceMatrices, inputs: list[sp.Expr], prefix: str
-                ) -> list[sp.Expr]:
+    def add_lti(self, ctx: SpecContext, m: StateSpaceMatrices, inputs: list[sp.Expr],
+                prefix: str) -> list[sp.Expr]:
         """Append x' = A x + B in; return the outputs C x + D in."""
-        xs = [sp.Symbol(f"{prefix}{i + 1}", real=True) for i in range(m.n_states)]
+        xs = list(ctx.fresh_series(prefix, m.n_states))
         X, U = sp.Matrix(xs), sp.Matrix(inputs)
         if m.n_states:
             xdot = rational_matrix(m.A) @ X + rational_matrix(m.B) @ U
@@ -71,8 +71,8 @@ class _Parts:
         return Block(tuple(self.states), tuple(self.x0), tuple(self.dynamics), tuple(outputs))
 
 
-def _meas_symbols(names: tuple[str, ...]) -> tuple[sp.Symbol, ...]:
-    return tuple(sp.Symbol(f"{n}_meas", real=True) for n in names)
+def _meas_symbols(ctx: SpecContext, names: tuple[str, ...]) -> tuple[sp.Symbol, ...]:
+    return tuple(ctx.fresh(f"{n}_meas") for n in names)
 
 
 def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
@@ -84,7 +84,7 @@ def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
     form = spec.form
     if form in ("state_feedback", "observer", "model_follower"):
         return _linearizing(ctx, getattr(spec, form), form, plant, u, base, path)
-    yhat = _meas_symbols(output_names)
+    yhat = _meas_symbols(ctx, output_names)
     measured = plant.outputs
     names = {n: s for n, s in zip(output_names, yhat, strict=True)}
     e = [R - yhat[0], *(-s for s in yhat[1:])]
@@ -93,7 +93,7 @@ def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
     if form in ("gain", "tf", "zpk", "ss"):
         m = ctx.realize(spec, ("controller",), n_channels=len(yhat))
         _check_io(ctx, m, len(yhat), len(u), ("controller",))
-        out = parts.add_lti(m, e, "xc")
+        out = parts.add_lti(ctx, m, e, "xc")
         return BuiltController(parts.block(out), yhat, measured, m, ())
     if form == "map":
         out = list(ctx.exprs(spec.map, path, ns))  # type: ignore[arg-type]
@@ -146,6 +146,11 @@ def _undo(ctx: SpecContext, C_P: Operator, s: LStructure, yhat: tuple[sp.Symbol,
     if C_P.map is not None:
         e_syms = ((sp.Symbol("e", real=True),) if len(e) == 1 else
                   tuple(sp.Symbol(f"e{i + 1}", real=True) for i in range(len(e))))
+        clash = next((v.name for v in e_syms if v.name in base.names), None)
+        if clash is not None:
+            raise ctx.fail(f"C_P.map is written in {', '.join(v.name for v in e_syms)}, but "
+                           f"'{clash}' is also a parameter of the spec; rename the parameter",
+                           (*cp_path, "map"))
         ns = base.with_names({s_.name: s_ for s_ in e_syms})
         cp_out = list(ctx.exprs(C_P.map, (*cp_path, "map"), ns))
         _count(ctx, cp_out, len(F), (*cp_path, "map"))
@@ -154,7 +159,7 @@ def _undo(ctx: SpecContext, C_P: Operator, s: LStructure, yhat: tuple[sp.Symbol,
     else:
         cp = ctx.realize(C_P, cp_path, n_channels=len(e))
         _check_io(ctx, cp, len(e), len(F), cp_path)
-        v = parts.add_lti(cp, e, "xcp")
+        v = parts.add_lti(ctx, cp, e, "xcp")
     out = [vi - fi for vi, fi in zip(v, F, strict=True)]
     maps = (cp,) if isinstance(cp, AlgebraicMap) else ()
     return BuiltController(parts.block(out), yhat, measured, None, maps, cp)
@@ -177,7 +182,7 @@ def _linearizing(ctx: SpecContext, spec: Linearizing, form: str, plant: Block,
     dyn = tuple(f.xreplace(model) for f in plant.dynamics)
     h = plant.outputs[0].xreplace(model)
     try:
-        lin = linearize(plant.states, u[0], dyn, h)
+        lin = linearize(plant.states, u[0], dyn, h, ctx.fresh_prefix("xi", len(plant.states)))
     except ModelError as exc:
         raise ctx.fail(exc.message, path) from None
     C = ctx.realize(spec.C, (*path, "C"))
@@ -185,11 +190,11 @@ def _linearizing(ctx: SpecContext, spec: Linearizing, form: str, plant: Block,
     parts = _Parts()
     n = len(plant.states)
     if isinstance(spec, StateFeedback):
-        return _state_feedback(lin, C, plant, parts)
+        return _state_feedback(ctx, lin, C, plant, parts)
     if isinstance(spec, Observer):
         if len(spec.L) != n:
             raise ctx.fail(f"L must have {n} entries, one per state", (*path, "L"))
-        return _observer(spec, lin, C, plant, u[0], dyn, h, parts)
+        return _observer(ctx, spec, lin, C, plant, u[0], dyn, h, parts)
     assert isinstance(spec, ModelFollower)
     return _model_follower(ctx, spec, lin, C, plant, parts, path)
 
@@ -200,34 +205,34 @@ def _linearizing_law(lin: Linearization, v: sp.Expr, at: dict[sp.Symbol, sp.Expr
     return (v - a.xreplace(at)) / b.xreplace(at)
 
 
-def _state_feedback(lin: Linearization, C: StateSpaceMatrices, plant: Block, parts: _Parts
-                    ) -> BuiltController:
+def _state_feedback(ctx: SpecContext, lin: Linearization, C: StateSpaceMatrices, plant: Block,
+                    parts: _Parts) -> BuiltController:
     # Every state is measured: ŷ = x + u2.
     names = tuple(s.name for s in plant.states)
-    yhat = _meas_symbols(names)
+    yhat = _meas_symbols(ctx, names)
     at = dict(zip(plant.states, yhat, strict=True))
     y_meas = lin.phi[0].xreplace(at)
-    (v,) = parts.add_lti(C, [R - y_meas], "xc")
+    (v,) = parts.add_lti(ctx, C, [R - y_meas], "xc")
     law = _linearizing_law(lin, v, at, in_xi=False)
     return BuiltController(parts.block([law]), yhat, plant.states, None, ())
 
 
-def _observer(spec: Observer, lin: Linearization, C: StateSpaceMatrices, plant: Block,
-              u: sp.Symbol, dyn: tuple[sp.Expr, ...], h: sp.Expr, parts: _Parts
+def _observer(ctx: SpecContext, spec: Observer, lin: Linearization, C: StateSpaceMatrices,
+              plant: Block, u: sp.Symbol, dyn: tuple[sp.Expr, ...], h: sp.Expr, parts: _Parts
               ) -> BuiltController:
-    (yhat,) = _meas_symbols(("y",))
+    (yhat,) = _meas_symbols(ctx, ("y",))
     n = len(plant.states)
     L = [exact(v) for v in spec.L]
-    (v,) = parts.add_lti(C, [R - yhat], "xc")
+    (v,) = parts.add_lti(ctx, C, [R - yhat], "xc")
     if spec.coordinates == "x":
-        est = [sp.Symbol(f"xhat{i + 1}", real=True) for i in range(n)]
+        est = list(ctx.fresh_series("xhat", n))
         at = dict(zip(plant.states, est, strict=True))
         law = _linearizing_law(lin, v, at, in_xi=False)
         innovation = yhat - h.xreplace(at)
         dynamics = [f.xreplace(at).xreplace({u: law}) + li * innovation
                     for f, li in zip(dyn, L, strict=True)]
     else:
-        est = [sp.Symbol(f"xihat{i + 1}", real=True) for i in range(n)]
+        est = list(ctx.fresh_series("xihat", n))
         at = dict(zip(lin.xi, est, strict=True))
         law = _linearizing_law(lin, v, at, in_xi=True)
         innovation = yhat - est[0]
@@ -244,17 +249,17 @@ def _observer(spec: Observer, lin: Linearization, C: StateSpaceMatrices, plant: 
 def _model_follower(ctx: SpecContext, spec: ModelFollower, lin: Linearization,
                     C: StateSpaceMatrices, plant: Block, parts: _Parts, path: Path
                     ) -> BuiltController:
-    (yhat,) = _meas_symbols(("y",))
+    (yhat,) = _meas_symbols(ctx, ("y",))
     n = len(plant.states)
-    xm = [sp.Symbol(f"xim{i + 1}", real=True) for i in range(n)]
+    xm = list(ctx.fresh_series("xim", n))
     C_P = C if spec.C_P == "same_as_C" else ctx.realize(spec.C_P, (*path, "C_P"))
     if isinstance(spec.C_P, LTI):
         _check_io(ctx, C_P, 1, 1, (*path, "C_P"))
-    (v_m,) = parts.add_lti(C, [R - xm[0]], "xc")
+    (v_m,) = parts.add_lti(ctx, C, [R - xm[0]], "xc")
     at = dict(zip(lin.xi, xm, strict=True))
     u_m = _linearizing_law(lin, v_m, at, in_xi=True)
     parts.states += xm
     parts.x0 += [0.0] * n
     parts.dynamics += [*xm[1:], v_m]
-    (feedback,) = parts.add_lti(C_P, [xm[0] - yhat], "xcp")
+    (feedback,) = parts.add_lti(ctx, C_P, [xm[0] - yhat], "xcp")
     return BuiltController(parts.block([u_m + feedback]), (yhat,), plant.outputs, None, ())

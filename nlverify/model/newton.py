@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 import sympy as sp
+from sympy.core.function import UndefinedFunction
 from sympy.utilities.lambdify import implemented_function
 
 from nlverify.expr.compile import compile_vector
@@ -21,72 +22,91 @@ TOLERANCE = 1e-12  # on |M(y) - z| / (1 + |z|)
 CONTINUATION_STAGES = 8
 
 
-def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...]
-                  ) -> Callable[..., np.ndarray]:
-    """Return ``solve(*z) -> y`` of shape (p, *shape), NaN where Newton did not converge.
+def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
+                  params: tuple[sp.Symbol, ...] = ()) -> Callable[..., np.ndarray]:
+    """Return ``solve(*z, *params) -> y`` of shape (p, *shape), NaN where Newton failed.
+
+    ``params`` are the other symbols of M (spec parameters, possibly per trajectory), given
+    after z and broadcast with it.
 
     Newton starts at y = z (right for maps near the identity, and for y³, whose Jacobian
     vanishes at 0). Points it leaves unsolved are solved again by continuation from y = 0
     along M(y) = M(0) + λ (z − M(0)), λ = 1/K … 1: for maps that grow exponentially (sinh)
     the root lies near log|z|, and Newton from y = z takes about |z| steps, or overflows.
     """
-    forward = compile_vector(M, y)
-    jacobian = compile_vector(list(sp.Matrix(M).jacobian(sp.Matrix(y))), y)
+    forward_fn = compile_vector(M, (*y, *params))
+    jacobian_fn = compile_vector(list(sp.Matrix(M).jacobian(sp.Matrix(y))), (*y, *params))
     p = len(y)
 
-    def residual_of(guess: np.ndarray, z: np.ndarray) -> np.ndarray:
+    def forward(guess: np.ndarray, q: np.ndarray) -> np.ndarray:
         with np.errstate(all="ignore"):
-            r = np.abs(np.asarray(forward(*guess), float).reshape(p, -1) - z).max(axis=0)
+            return np.asarray(forward_fn(*guess, *q), float).reshape(p, -1)
+
+    def jacobian(guess: np.ndarray, q: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            J = np.asarray(jacobian_fn(*guess, *q), float).reshape(p, p, -1)
+        return J.transpose(2, 0, 1) + 0.0
+
+    def residual_of(guess: np.ndarray, z: np.ndarray, q: np.ndarray) -> np.ndarray:
+        r = np.abs(forward(guess, q) - z).max(axis=0)
         return np.where(np.isnan(r), np.inf, r)
 
-    def newton(z: np.ndarray, guess: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    def newton(z: np.ndarray, q: np.ndarray, guess: np.ndarray, scale: np.ndarray
+               ) -> np.ndarray:
+        guess = guess.copy()
+        active = np.flatnonzero(~(residual_of(guess, z, q) <= TOLERANCE * scale))
         for _ in range(MAX_ITERATIONS):
-            if np.all(residual_of(guess, z) <= TOLERANCE * scale):
+            if active.size == 0:
                 break
+            # Only the points not yet solved are iterated: in a simulation nearly all are
+            # solved in a few steps, and a converged point cannot be improved further.
+            g, za, qa = guess[:, active], z[:, active], q[:, active]
+            J = jacobian(g, qa)
             with np.errstate(all="ignore"):
-                residual = np.asarray(forward(*guess), float).reshape(p, -1) - z
-                J = np.asarray(jacobian(*guess), float).reshape(p, p, -1).transpose(2, 0, 1)
-                step = np.linalg.solve(J + 0.0, -residual.T[..., None])[..., 0].T
+                step = np.linalg.solve(J, -(forward(g, qa) - za).T[..., None])[..., 0].T
             step = np.where(np.isfinite(step), step, 0.0)
             # Damping by the natural monotonicity test (Deuflhard): halve the step while
             # the Newton correction at the trial point, J⁻¹(M(trial) − z) with this J, is
             # not smaller than the step itself. Unlike |M(y) − z| it does not depend on
             # the scaling of M's components (y2 + y1³ next to y1 + sin y1/2).
             size = np.abs(step).max(axis=0)
-            t = np.ones(z.shape[1])
+            t = np.ones(active.size)
             for _ in range(30):
-                trial = guess + t * step
+                r = forward(g + t * step, qa) - za
                 with np.errstate(all="ignore"):
-                    r = np.asarray(forward(*trial), float).reshape(p, -1) - z
-                    level = np.abs(np.linalg.solve(J + 0.0, r.T[..., None])[..., 0].T
-                                   ).max(axis=0)
+                    level = np.abs(np.linalg.solve(J, r.T[..., None])[..., 0].T).max(axis=0)
                 better = level < size
                 if better.all():
                     break
                 t = np.where(better, t, t / 2)
-            guess = guess + t * step
+            g = g + t * step
+            guess[:, active] = g
+            moved = (t * size) > 0
+            unsolved = ~(residual_of(g, za, qa) <= TOLERANCE * scale[active])
+            active = active[unsolved & moved]
         return guess
 
-    def solve(*z_values: np.ndarray) -> np.ndarray:
-        z = np.array(np.broadcast_arrays(*[np.asarray(v, float) for v in z_values]))
-        shape = z.shape[1:]
-        z = z.reshape(p, -1)
+    def solve(*values: np.ndarray) -> np.ndarray:
+        arrays = np.array(np.broadcast_arrays(*[np.asarray(v, float) for v in values]))
+        shape = arrays.shape[1:]
+        arrays = arrays.reshape(len(values), -1)
+        z, q = arrays[:p], arrays[p:]
         scale = 1.0 + np.abs(z).max(axis=0)
-        guess = newton(z, z.copy(), scale)
-        left = ~(residual_of(guess, z) <= TOLERANCE * scale) & np.isfinite(z).all(axis=0)
+        guess = newton(z, q, z.copy(), scale)
+        left = ~(residual_of(guess, z, q) <= TOLERANCE * scale) & np.isfinite(arrays).all(axis=0)
         if left.any():
+            zl, ql = z[:, left], q[:, left]
             start = np.zeros((p, int(left.sum())))
-            with np.errstate(all="ignore"):
-                origin = np.asarray(forward(*start), float).reshape(p, -1)
+            origin = forward(start, ql)
             if np.isfinite(origin).all():
                 path = start
                 for lam in np.linspace(1.0 / CONTINUATION_STAGES, 1.0, CONTINUATION_STAGES):
-                    path = newton(origin + lam * (z[:, left] - origin), path, scale[left])
+                    path = newton(origin + lam * (zl - origin), ql, path, scale[left])
                 # Keep whichever start came closer (the first may have stalled only at
                 # round-off, just above the tolerance).
-                closer = residual_of(path, z[:, left]) < residual_of(guess[:, left], z[:, left])
+                closer = residual_of(path, zl, ql) < residual_of(guess[:, left], zl, ql)
                 guess[:, np.flatnonzero(left)[closer]] = path[:, closer]
-        residual = residual_of(guess, z)
+        residual = residual_of(guess, z, q)
         guess[:, ~(residual <= 1e3 * TOLERANCE * scale)] = np.nan
         return guess.reshape((p, *shape))
 
@@ -95,9 +115,51 @@ def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...]
 
 def numeric_inverse(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
                     z: tuple[sp.Symbol, ...]) -> tuple[sp.Expr, ...]:
-    """M⁻¹(z) as implemented sympy functions of z, one per component of y."""
-    solve = newton_solver(M, y)
-    return tuple(
-        implemented_function(f"Minv_{k + 1}", lambda *zs, k=k: solve(*zs)[k])(*z)
-        for k in range(len(y))
-    )
+    """M⁻¹(z) as implemented sympy functions of z, one per component of y.
+
+    The other symbols of M (its parameters) become further arguments of each function, so
+    that substituting their values, or leaving them symbolic, reaches the solve. The
+    functions differentiate symbolically by the implicit function theorem,
+    ∂y/∂z = J⁻¹ and ∂y/∂a = −J⁻¹ ∂M/∂a with J = ∂M/∂y at y = M⁻¹(z), so that Jacobians of
+    the closed loop (equilibria, stiffness) can be compiled like any other expression.
+    """
+    params = tuple(sorted(set().union(*(m.free_symbols for m in M)) - set(y),
+                          key=lambda s: s.name))
+    solve = _last_call_cached(newton_solver(M, y, params))
+    p = len(y)
+    jacobian = sp.Matrix(M).jacobian(sp.Matrix(y))
+    sensitivity: list[sp.Matrix] = []  # [J⁻¹, −J⁻¹ ∂M/∂a for each a], derived when asked
+
+    def derivative(self: sp.Function, argindex: int) -> sp.Expr:
+        if not sensitivity:
+            inverse = jacobian.inv()
+            sensitivity.append(inverse)
+            sensitivity.extend(-inverse * sp.Matrix(M).diff(a) for a in params)
+        k, i = functions.index(type(self)), argindex - 1
+        at = dict(zip(y, (f(*self.args) for f in functions), strict=True))
+        at.update(zip(params, self.args[p:], strict=True))
+        entry = sensitivity[0][k, i] if i < p else sensitivity[1 + i - p][k, 0]
+        return entry.xreplace(at)
+
+    functions = [implemented_function(
+        UndefinedFunction(f"Minv_{k + 1}", fdiff=derivative),
+        lambda *args, k=k: solve(*args)[k]) for k in range(p)]
+    return tuple(f(*z, *params) for f in functions)
+
+
+def _last_call_cached(solve: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
+    """Answer a repeated call from the last result: each component Minv_k asks for the
+    same solve with the same arguments, one after the other."""
+    last: list[tuple[list[np.ndarray], np.ndarray]] = []
+
+    def cached(*args: np.ndarray) -> np.ndarray:
+        arrays = [np.asarray(a, float) for a in args]
+        if last and len(last[0][0]) == len(arrays) and all(
+                a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+                for a, b in zip(last[0][0], arrays, strict=True)):
+            return last[0][1]
+        result = solve(*arrays)
+        last[:] = [([a.copy() for a in arrays], result)]
+        return result
+
+    return cached
