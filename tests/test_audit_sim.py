@@ -344,6 +344,13 @@ def test_x_squared_plus_one_escapes_at_pi_over_2(run_cli: Cli, tmp_path: Path,
     tol = 2.5e-3 if engine != "reference" else 1e-8
     assert abs(up["escape_time"] - crossing) < tol
     assert up["sup_error"] is None and up["final_error"] is None
+    if engine != "reference":  # the estimate compares the non-escaping trajectory only
+        assert 0 <= data["step_halving_error"] < 1e-9
+    # Only the escaping one: nothing to compare, and null rather than NaN (not JSON).
+    code, out, _ = run_cli("simulate", path, "--json", "--disturbance", "vertex", "-n", "1",
+                           "--horizon", "3", "--engine", engine)
+    assert code == 0 and json.loads(out, parse_constant=lambda c: pytest.fail(c)) \
+        ["step_halving_error"] is None
     assert not down["diverged"]
     np.testing.assert_allclose(down["final_state"]["x"], -math.tanh(3.0), rtol=1e-9)
     np.testing.assert_allclose(down["sup_y"][0], math.tanh(3.0), rtol=1e-9)

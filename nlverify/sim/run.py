@@ -46,7 +46,10 @@ class SimulationRun:
             "disturbance_channels": list(self.system.loop.w_names),
             "disturbance_bounds": self.system.loop.w_bound.tolist(),
             "elapsed_s": r.elapsed_s,
-            "step_halving_error": r.step_halving_error,
+            # None, not NaN (which is not JSON), when no trajectory of the prefix stayed
+            # below the threshold on both grids.
+            "step_halving_error": r.step_halving_error if r.step_halving_error is not None
+            and np.isfinite(r.step_halving_error) else None,
             "transient": grid.transient if grid else None,
             "trajectories": [{"index": k, "disturbance": self.disturbance.case(k),
                               **r.summary(k)} for k in range(len(r))],
