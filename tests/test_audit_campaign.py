@@ -103,8 +103,11 @@ def test_linear_stable_loop_has_no_counterexample_with_the_rule_of_three(
     assert code == 0 and loop["verdict"] == "no_counterexample"
     n = loop["metrics"]["samples"]
     assert n == sum(loop["evidence"]["tried"].values()) >= 40
-    assert loop["metrics"]["failure_bound"] == pytest.approx(3.0 / n)
-    assert "3/N" in loop["summary"] and f"{3.0 / n:.2g}" in loop["summary"]
+    # No failure in n samples: P(no failure | p) = (1 - p)^n = 0.05 at the 95% bound.
+    assert (1 - loop["metrics"]["failure_bound"]) ** n == pytest.approx(0.05, rel=1e-9)
+    assert loop["metrics"]["failure_bound"] == pytest.approx(3.0 / n, rel=0.05)
+    assert "3/N" in loop["summary"]
+    assert f"{loop['metrics']['failure_bound']:.2g}" in loop["summary"]
 
 
 @pytest.mark.slow

@@ -80,7 +80,9 @@ def test_example11_sensor_bias_above_minus_0_4_is_not_flagged(run_cli, tmp_path:
     assert loop["verdict"] == "no_counterexample"
     n = loop["metrics"]["samples"]
     assert n >= 70 + 4  # random samples and the 4 box vertices
-    assert loop["metrics"]["failure_bound"] == pytest.approx(3.0 / n)
+    # No failure in n samples: P(no failure | p) = (1 - p)^n = 0.05 at the 95% bound.
+    assert (1 - loop["metrics"]["failure_bound"]) ** n == pytest.approx(0.05, rel=1e-9)
+    assert loop["metrics"]["failure_bound"] == pytest.approx(3.0 / n, rel=0.05)
 
 
 def test_replay_reproduces_the_stored_counterexample_exactly(run_cli, tmp_path: Path) -> None:

@@ -124,15 +124,24 @@ def campaign_result(target: str, campaign: Campaign, system: System | None = Non
                            f"{worst['kind']} under {what} ({worst['stage']} case "
                            f"{worst['index']}): {worst['reason']}; {failures} of {n} cases "
                            f"fail ({_where(campaign)})", metrics, evidence)
-    metrics["failure_bound"] = 3.0 / n
+    metrics["failure_bound"] = failure_bound(n)
     if system is not None and not campaign.channels:
         return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
                            "no disturbance is admitted (every channel absent): the nominal "
                            "trajectory passes", metrics, evidence)
     return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
                        f"no counterexample in {n} trajectories ({_where(campaign)}): failure "
-                       f"probability < 3/N = {3.0 / n:.2g} under the sampling distribution "
-                       "(95%)", metrics, evidence)
+                       f"probability < {failure_bound(n):.2g} under the sampling distribution "
+                       "(95%, about 3/N)", metrics, evidence)
+
+
+def failure_bound(n: int) -> float:
+    """The 95% upper confidence bound on a failure probability after ``n`` clean samples.
+
+    The exact one-sided bound 1 - 0.05^(1/n) (Clopper-Pearson with no failures), which
+    the rule of three 3/n approximates for large n; for small n it stays below 1.
+    """
+    return 1.0 - 0.05 ** (1.0 / n)
 
 
 def sweep_results(system: System, options: MonteCarloOptions, seed: int,
