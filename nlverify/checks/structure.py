@@ -1,15 +1,20 @@
-"""The ``structure`` check: well-posedness, the inverse of M, and stability of S(P, C_P)."""
+"""The ``structure`` check: well-posedness, the inverse of M, and the closed-loop poles.
+
+Poles are those of S(P, C_P) for an undo design with an LTI C_P, and otherwise those of
+the whole loop when it is linear time-invariant (a linear plant under an LTI controller).
+"""
 
 from __future__ import annotations
 
 import numpy as np
+import sympy as sp
 from pydantic import BaseModel
 
 from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
 from nlverify.expr.compile import compile_vector
 from nlverify.model.lti import StateSpaceMatrices, feedback_poles
-from nlverify.model.system import System
+from nlverify.model.system import System, T
 from nlverify.verdicts import CheckResult, Verdict
 
 
@@ -23,7 +28,8 @@ class StructureOptions(CheckOptions):
 
 class StructureCheck:
     name = "structure"
-    description = "well-posedness, M(M^-1(z)) = z on samples, closed-loop poles of S(P, C_P)"
+    description = ("well-posedness, M(M^-1(z)) = z on samples, closed-loop poles of "
+                   "S(P, C_P) or of a linear loop")
     Options: type[BaseModel] = StructureOptions
 
     def applies(self, system: System) -> bool:
@@ -48,8 +54,27 @@ class StructureCheck:
         if s is not None and not s.M_is_identity:
             results.append(_inverse_residual(system, options, context.seed))
         if s is not None and isinstance(s.C_P, StateSpaceMatrices):
-            results.append(_poles_result("S(P, C_P)", s.P, s.C_P))
+            results.append(_poles_result("S(P, C_P)", feedback_poles(s.P, s.C_P)))
+        elif system.sampling is None and (A := _linear_loop_matrix(system)) is not None:
+            results.append(_poles_result("loop poles", np.linalg.eigvals(A)))
         return results
+
+
+def _linear_loop_matrix(system: System) -> np.ndarray | None:
+    """A of x' = A x + B w + b(t) when the continuous loop is LTI in its own states, else None.
+
+    Generated disturbance states (d' = -d) are inputs to the loop, not part of it.
+    """
+    loop = system.loop
+    own = [i for i in range(len(loop.states)) if i not in loop.generated_states]
+    if not own:
+        return None
+    x = sp.Matrix([loop.states[i] for i in own])
+    jacobian = sp.Matrix([loop.rhs[i] for i in own]).jacobian(x)
+    varying = {*loop.states, *loop.w, T}
+    if any(entry.free_symbols & varying for entry in jacobian):
+        return None
+    return np.array(jacobian.evalf(), dtype=float)
 
 
 def _inverse_residual(system: System, options: StructureOptions, seed: int) -> CheckResult:
@@ -89,15 +114,15 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
                        metrics=metrics, evidence={"z": points[k].tolist()})
 
 
-def _poles_result(target: str, plant: StateSpaceMatrices, controller: StateSpaceMatrices
-                  ) -> CheckResult:
-    poles = feedback_poles(plant, controller)
+def _poles_result(target: str, poles: np.ndarray) -> CheckResult:
     spectral_abscissa = float(np.max(poles.real)) if poles.size else -np.inf
     evidence = {"poles": [[float(p.real), float(p.imag)] for p in poles]}
     metrics = {"spectral_abscissa": spectral_abscissa, "n_poles": int(poles.size)}
     listed = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" if abs(p.imag) > 1e-12 else f"{p.real:.4g}"
                        for p in poles)
-    if spectral_abscissa < 0:
+    # Rounding puts a pole on the imaginary axis (an integrator) at about 1e-16 off it.
+    margin = 1e-9 * max(1.0, float(np.max(np.abs(poles)))) if poles.size else 0.0
+    if spectral_abscissa < -margin:
         return CheckResult("structure", target, Verdict.PROVED,
                            f"stable: closed-loop poles {listed}", metrics, evidence)
     return CheckResult("structure", target, Verdict.FALSIFIED,
