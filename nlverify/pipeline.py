@@ -69,6 +69,7 @@ def prepare(path: str, overrides: Mapping[str, float] | None = None,
         For anything wrong in the spec or the arguments.
     """
     loaded = load_spec_file(path)
+    plan = tuple(plan_checks(loaded, only, only_options))
     # Imported only now, so that a spec refused by the loader is answered before the
     # numerical stack (scipy, sympy: about two seconds) is even imported.
     from nlverify.model.build import build_system
@@ -78,7 +79,7 @@ def prepare(path: str, overrides: Mapping[str, float] | None = None,
     except ModelError as exc:
         raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
                            ) from None
-    return Prepared(loaded, system, tuple(plan_checks(loaded, only, only_options)))
+    return Prepared(loaded, system, plan)
 
 
 def _merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:

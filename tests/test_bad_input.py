@@ -7,6 +7,8 @@ the mistake in the mutated text, found by searching for it, not taken from the t
 from __future__ import annotations
 
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -126,3 +128,21 @@ def test_bad_spec_after_a_good_run_leaves_only_the_good_run(
     code, _, _ = run_cli("check", str(path))
     assert code == 2
     assert _runs(db_path) == 1
+
+
+def test_bad_check_options_are_refused_before_scipy_is_imported(tmp_path: Path) -> None:
+    # Check options are validated before the model is built, and the check modules import
+    # scipy only where they compute: a mistyped option answers without paying for scipy.
+    text = (SPECS / EX11).read_text().replace(
+        "checks: [structure, incremental, montecarlo]",
+        "checks: {incremental: {}, montecarlo: {samples: 1.5}}")
+    assert "samples: 1.5" in text
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    probe = ("import sys\nfrom nlverify.cli import main\ntry:\n    main(['validate', "
+             f"{str(path)!r}])\nexcept SystemExit as exc:\n    assert exc.code == 2\n"
+             "assert not any(m.startswith('scipy') for m in sys.modules), 'scipy imported'\n")
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "checks.montecarlo.samples: expected an integer" in result.stderr

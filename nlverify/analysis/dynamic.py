@@ -14,7 +14,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import scipy.integrate
 import sympy as sp
 
 from nlverify.analysis.incremental import Progress, growth_exponent, no_progress
@@ -277,6 +276,8 @@ def _diverges(rhs: Any, n: int, x0: Sequence[float], signals: tuple[np.ndarray, 
         return ESCAPE - float(np.max(np.abs(x)))
 
     escape.terminal = True  # type: ignore[attr-defined]
+    import scipy.integrate  # deferred: costs 0.4 s to import; only stiff re-checks need it
+
     with np.errstate(all="ignore"):
         try:
             sol = scipy.integrate.solve_ivp(f, (0.0, horizon), np.asarray(x0, dtype=float),

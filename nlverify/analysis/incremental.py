@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 import sympy as sp
 
 from nlverify.expr.compile import VectorFunction, compile_vector
@@ -218,6 +217,8 @@ def _refine(evaluate: _Evaluator, u0: np.ndarray, v0: np.ndarray, p0: np.ndarray
         return -float(values[0]), -np.where(np.isfinite(grad), grad, 0.0)
 
     z0 = np.concatenate([u0 / radius, v0 / delta])
+    import scipy.optimize  # deferred: costs a tenth of a second to import
+
     result = scipy.optimize.minimize(negative, z0, jac=True, method="TNC",
                                      bounds=[(-1.0, 1.0)] * (2 * n),
                                      options={"maxfun": 60})

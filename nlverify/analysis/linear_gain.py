@@ -12,7 +12,6 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg
 import sympy as sp
 
 from nlverify.analysis.symbolic_bounds import polynomial_degree
@@ -87,6 +86,8 @@ def incremental_gain(block: LinearBlock) -> float | None:
     points = int(np.ceil(60.0 / slow / dt)) + 1
     if points > _MAX_POINTS:
         return None
+    import scipy.linalg  # deferred: any scipy import costs a quarter second
+
     step = scipy.linalg.expm(A * dt)
     state = B.copy()  # e^{A t} B, advanced exactly
     total = np.zeros((C.shape[0], B.shape[1]))

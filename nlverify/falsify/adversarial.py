@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import differential_evolution
 
 from nlverify.falsify.cases import CaseBatch, initial_states
 from nlverify.falsify.simulate import Simulator, margin
@@ -69,6 +68,9 @@ def optimize(sim: Simulator, seed: int) -> tuple[CaseBatch, dict[str, float]]:
         score = margin(sim.run(cases_from_parameters(loop, params)), o)
         seen.append((params, score))
         return -score
+
+    # deferred: scipy.optimize costs a tenth of a second to import, and only runs use it
+    from scipy.optimize import differential_evolution
 
     result = differential_evolution(
         objective, bounds, maxiter=o.optimizer_iterations, popsize=o.optimizer_population,

@@ -20,7 +20,6 @@ import functools
 from typing import Literal
 
 import numpy as np
-import scipy.signal
 import sympy as sp
 
 from nlverify.errors import ModelError
@@ -196,6 +195,8 @@ def _discretized(system: System, period: float, method: str
     if lti.n_states == 0:
         return [], list(sp.Matrix(lti.D) @ e)
     name = "bilinear" if method == "tustin" else "zoh"
+    import scipy.signal  # deferred: importing it costs 0.4 s, most runs never discretize
+
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((lti.A, lti.B, lti.C, lti.D), period,
                                                    method=name)
     def m(a: np.ndarray) -> sp.Matrix:
