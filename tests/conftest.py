@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import sqlite3
 from collections.abc import Callable
 from pathlib import Path
 
@@ -56,9 +58,6 @@ def example11_spec(name: str, *, header: str = "", u2_bound: str = "1.0",
 
 def stored_results(db_path: Path, run_id: str, check: str) -> list[dict[str, object]]:
     """The stored results of one check of a run, in order, with metrics and evidence."""
-    import json
-    import sqlite3
-
     with sqlite3.connect(db_path) as conn:
         rows = conn.execute("select target, verdict, metrics, evidence from check_results "
                             "where run_id = ? and check_name = ? order by position",

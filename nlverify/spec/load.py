@@ -143,15 +143,15 @@ def _clean_loc(loc: tuple[Any, ...], tree: Any) -> Path:
     return tuple(out)
 
 
+# A union of models (``Expr | FunctionDef``) labels its branches with the class names.
+_MODEL_NAMES = frozenset(name for name, value in vars(models).items()
+                         if isinstance(value, type) and issubclass(value, pydantic.BaseModel))
+
+
 def _is_branch_label(part: str) -> bool:
     return (part in {"L", "ode", "str", "float", "int", "function-after", "literal"}
             or part in _MODEL_NAMES
             or "[" in part or part.startswith(("function-", "literal[", "Annotated")))
-
-
-# A union of models (``Expr | FunctionDef``) labels its branches with the class names.
-_MODEL_NAMES = frozenset(name for name, value in vars(models).items()
-                         if isinstance(value, type) and issubclass(value, pydantic.BaseModel))
 
 
 def _real_depth(loc: tuple[Any, ...], tree: Any) -> int:
