@@ -406,19 +406,73 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
 
 
 @cli.command()
-def schema() -> None:
-    """Print the JSON Schema of the spec format (for editors with a YAML language server).
+@click.argument("what", type=click.Choice(["spec", "campaign"]), default="spec")
+def schema(what: str) -> None:
+    """Print the JSON Schema of the spec (or campaign) format, for editors.
 
     \b
     Example:
       nlverify schema > nlverify.schema.json
+      nlverify schema campaign > campaign.schema.json
     """
+    from nlverify.campaign.model import Campaign
     from nlverify.spec.models import Spec
 
-    data = Spec.model_json_schema()
+    model = Campaign if what == "campaign" else Spec
+    data = model.model_json_schema()
     data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    data["title"] = "nlverify spec, format 1"
+    data["title"] = f"nlverify {what}, format 1"
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
+
+
+@cli.command()
+@click.argument("campaign_file", metavar="FILE", type=click.Path(dir_okay=False))
+@click.option("--workers", type=click.IntRange(1), default=None,
+              help="Worker processes (default: the campaign's, else the CPU count).")
+@click.option("--executor", type=click.Choice(["local", "dask", "serial"]), default=None,
+              help="local: a process pool (default); dask: a Dask cluster (--scheduler, "
+                   "else a LocalCluster of --workers processes); serial: this process.")
+@click.option("--scheduler", metavar="ADDR", default=None,
+              help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor dask).")
+@click.option("--resume", metavar="RUN", default=None,
+              help="Finish an interrupted campaign: run only its units not yet stored.")
+@click.option("--junit", metavar="PATH", default=None, help="Write a JUnit XML report.")
+@db_option
+@json_option
+def campaign(campaign_file: str, workers: int | None, executor: str | None,
+             scheduler: str | None, resume: str | None, junit: str | None,
+             db_path: str | None, as_json: bool) -> None:
+    """Run a campaign: specs × scenario grids, in parallel, stored unit by unit.
+
+    Exit codes: 0 every expectation held, 1 one did not, 2 bad campaign or arguments,
+    130 interrupted (finished units are kept; finish with --resume).
+
+    \b
+    Example:
+      nlverify campaign campaigns/report-catalog.yaml --workers 2 --junit junit.xml
+      nlverify campaign campaigns/benchmark.yaml --executor dask --scheduler tcp://host:8786
+    """
+    from nlverify.app.campaign import run_campaign_file
+
+    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    with render.campaign_progress(sys.stderr.isatty()) as progress:
+        run = run_campaign_file(campaign_file, command=command, executor=executor,
+                                workers=workers, scheduler=scheduler, resume=resume,
+                                junit=junit, db=db_path, progress=progress)
+    if as_json:
+        render.print_json(run.to_json())
+    else:
+        con = render.console()
+        con.print(render.campaign_table(run))
+        limits = render.limits_table(run)
+        if limits is not None:
+            con.print(limits)
+        counts = run.to_json()["summary"]
+        con.print(f"{counts['passed']} of {counts['cases']} cases as expected, "
+                  f"{counts['failed']} failed, {counts['error']} errors; {run.units_run} of "
+                  f"{run.units} units run in {run.seconds:.1f} s (campaign {run.id}, "
+                  f"{run.settings.executor} executor, {run.settings.workers} workers)")
+    raise SystemExit(run.exit_code)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -118,3 +118,9 @@ class SolverError(NlverifyError):
 
 class StoreError(NlverifyError):
     """The results database cannot be opened, read or written."""
+
+
+class Interrupted(NlverifyError):
+    """Interrupted (Ctrl-C); what was finished is kept, as the message says."""
+
+    exit_code = 130

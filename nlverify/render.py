@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import sys
+import time
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
@@ -14,12 +16,17 @@ from rich.table import Table
 
 from nlverify.verdicts import CheckResult, Expectation, Verdict
 
+if TYPE_CHECKING:
+    from nlverify.app.campaign import CampaignRun
+    from nlverify.campaign.run import ProgressState
+
 _STYLE = {Verdict.PROVED: "green", Verdict.NO_COUNTEREXAMPLE: "green",
           Verdict.FALSIFIED: "red", Verdict.INCONCLUSIVE: "yellow"}
 
 
 def console(stderr: bool = False) -> Console:
-    return Console(stderr=stderr, highlight=False, soft_wrap=False)
+    # emoji off: "check:target:" in a summary is text, not an emoji code like ":loop:"
+    return Console(stderr=stderr, highlight=False, soft_wrap=False, emoji=False)
 
 
 def print_json(data: Any) -> None:
@@ -97,3 +104,78 @@ def progress_bar(enabled: bool) -> Iterator[Callable[[str, float], None]]:
             bar.update(task, completed=min(max(fraction, 0.0), 1.0), description=message)
 
         yield update
+
+
+def _clock(seconds: float | None) -> str:
+    if seconds is None:
+        return "?"
+    minutes, secs = divmod(int(round(seconds)), 60)
+    return f"{minutes // 60}:{minutes % 60:02d}:{secs:02d}" if minutes >= 60 else \
+        f"{minutes}:{secs:02d}"
+
+
+def progress_line(state: ProgressState) -> str:
+    """One plain progress line: units done, failures so far, elapsed time and ETA."""
+    return (f"campaign: {state.done}/{state.total} units done, {state.failures} failing, "
+            f"{_clock(state.elapsed)} elapsed, ETA {_clock(state.eta)}")
+
+
+@contextlib.contextmanager
+def campaign_progress(terminal: bool, interval: float = 5.0
+                      ) -> Iterator[Callable[[ProgressState], None]]:
+    """A campaign's progress: a rich bar on a terminal; otherwise (a CI log) a plain line
+    on stderr at the start, then at most every ``interval`` seconds, and at the end."""
+    if terminal:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeRemainingColumn,
+        )
+
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("{task.fields[failures]} failing"), TimeRemainingColumn())
+        with Progress(*columns, console=console(stderr=True), transient=True) as bar:
+            task = bar.add_task("campaign", total=None, failures=0)
+
+            def update(state: ProgressState) -> None:
+                bar.update(task, total=state.total, completed=state.done,
+                           failures=state.failures)
+
+            yield update
+        return
+    last = [-math.inf]
+
+    def line(state: ProgressState) -> None:
+        moment = time.monotonic()
+        if moment - last[0] >= interval or state.done == state.total:
+            last[0] = moment
+            sys.stderr.write(progress_line(state) + "\n")
+            sys.stderr.flush()
+
+    yield line
+
+
+def campaign_table(run: CampaignRun) -> Table:
+    """One row per case: its status, its verdicts and what did not hold."""
+    table = Table(title=escape(f"campaign {run.name} ({run.id})"), title_justify="left")
+    for column in ("case", "status", "verdicts", "not as expected"):
+        table.add_column(column, overflow="fold")
+    style = {"passed": "green", "failed": "red", "error": "red"}
+    for o in run.outcomes:
+        verdicts = ", ".join(f"{r.check}:{r.target} {r.verdict}" for r in o.results)
+        table.add_row(escape(o.case.id), f"[{style[o.status]}]{o.status}[/]", escape(verdicts),
+                      escape("; ".join(o.problems())))
+    return table
+
+
+def limits_table(run: CampaignRun) -> Table | None:
+    """Per spec with a one-axis grid: the passing run from the smallest value up."""
+    if not run.limits:
+        return None
+    rows = [{"spec": limit.spec, "axis": limit.axis, "points": str(limit.points),
+             "passes up to": "-" if limit.passing_up_to is None else f"{limit.passing_up_to:g}",
+             "first failure": "-" if limit.first_failing is None else
+             f"{limit.first_failing:g}"} for limit in run.limits]
+    return rows_table("limits along the grid", rows)

@@ -55,6 +55,17 @@ def load_spec_file(path: str | FsPath) -> LoadedSpec:
     SpecError
         With the file, line, column and field of the first problem.
     """
+    return load_spec_text(read_input_file(path), str(path))
+
+
+def read_input_file(path: str | FsPath, what: str = "spec") -> bytes:
+    """The bytes of an input file (a spec or a campaign), at most one past the size cap.
+
+    Raises
+    ------
+    SpecError
+        When the file is missing, a directory, a device or a pipe, or cannot be read.
+    """
     file = str(path)
     try:
         # Refuse devices and pipes before opening them (/dev/zero never ends, a FIFO blocks),
@@ -63,14 +74,13 @@ def load_spec_file(path: str | FsPath) -> LoadedSpec:
                 not stat.S_ISREG(os.stat(path).st_mode):
             raise SpecError("is not a regular file (a device or a pipe?)", file=file)
         with open(path, "rb") as fh:
-            data = fh.read(MAX_BYTES + 1)
+            return fh.read(MAX_BYTES + 1)
     except IsADirectoryError:
-        raise SpecError("is a directory, not a spec file", file=file) from None
+        raise SpecError(f"is a directory, not a {what} file", file=file) from None
     except FileNotFoundError:
         raise SpecError("no such file", file=file) from None
     except OSError as exc:
         raise SpecError(f"cannot read the file ({exc.strerror})", file=file) from None
-    return load_spec_text(data, file)
 
 
 def load_spec_text(data: bytes | str, file: str = "<spec>") -> LoadedSpec:

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import sqlite_utils
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 def _v1(db: sqlite_utils.Database) -> None:
@@ -24,7 +24,22 @@ def _v1(db: sqlite_utils.Database) -> None:
     db.table("check_results").create_index(["run_id"])
 
 
-MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_v1]
+def _campaigns(db: sqlite_utils.Database) -> None:
+    """Campaigns and their planned units: a unit's row gets its run when its results are
+    committed, so a resumed campaign reruns exactly the units without one."""
+    db.table("campaigns").create({"id": str, "name": str, "file": str, "hash": str,
+                                  "text": str, "seed": int, "started": str, "finished": str,
+                                  "status": str, "exit_code": int, "units": int,
+                                  "settings": str}, pk="id")
+    db.table("campaign_units").create(
+        {"campaign_id": str, "key": str, "case_key": str, "case_id": str, "check_name": str,
+         "position": int, "run_id": str, "error": str, "finished": str, "seconds": float},
+        pk=("campaign_id", "key"),
+        foreign_keys=[("campaign_id", "campaigns", "id"), ("run_id", "runs", "id")])
+    db.table("campaign_units").create_index(["run_id"])
+
+
+MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_v1, _campaigns]
 
 
 def migrate(db: sqlite_utils.Database) -> None:

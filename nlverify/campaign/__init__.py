@@ -1,0 +1,1 @@
+"""Batch campaigns: specs × scenario grids as work units, run, stored and judged."""

@@ -1,0 +1,277 @@
+"""Plan a campaign: specs × scenarios as cases, each check of a case as one work unit.
+
+Keys are deterministic: a case's from its spec's content hash and its scenario (the grid
+values), a unit's from its case, its check and its resolved options. Every random draw of
+a unit comes from ``SeedSequence([campaign seed, case key, check])``, so results do not
+depend on the executor, the worker count or the order in which units finish.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import glob
+import hashlib
+import itertools
+import json
+from collections.abc import Iterable, Mapping
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+import pydantic
+
+from nlverify.campaign.model import Entry, LoadedCampaign, Threshold, parse_threshold
+from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part, validation_error
+from nlverify.units import WorkUnit
+from nlverify.verdicts import Verdict
+
+Scenario = tuple[tuple[str, Any], ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannedUnit:
+    """One work unit of a case, under its deterministic key."""
+
+    key: str
+    case_key: str
+    position: int  # within the case, in the spec's check order
+    work: WorkUnit
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One spec under one scenario: one JUnit testcase, judged on all its units."""
+
+    id: str  # spec name, with the scenario's grid values in brackets
+    key: str
+    entry: int  # index of the campaign entry it comes from
+    spec_name: str
+    spec_file: str
+    spec_hash: str
+    scenario: Scenario
+    expect: Mapping[str, Verdict]
+    thresholds: tuple[Threshold, ...]
+    units: tuple[PlannedUnit, ...]
+    judge_unexpected: bool = True  # results without an expectation must pass
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Every case of a campaign, in the campaign's order."""
+
+    loaded: LoadedCampaign
+    cases: tuple[Case, ...]
+
+    @property
+    def units(self) -> tuple[PlannedUnit, ...]:
+        return tuple(u for c in self.cases for u in c.units)
+
+
+def digest(data: Any) -> str:
+    """The first 16 hex digits of the SHA-256 of ``data`` as canonical JSON."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def unit_seed(campaign_seed: int, case_key: str, check: str) -> int:
+    """The seed of a case's check: from the campaign seed and the case key, 63 bits."""
+    entropy = [campaign_seed, int(case_key, 16), int(digest(check), 16)]
+    state = np.random.SeedSequence(entropy).generate_state(2, np.uint32)
+    return (int(state[0]) << 31) | (int(state[1]) >> 1)
+
+
+def value_text(value: Any) -> str:
+    """A grid value as it appears in case names: 1.05, 400, rk4, true."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.12g}"
+    return str(value)
+
+
+def plan_campaign(loaded: LoadedCampaign) -> Plan:
+    """Expand every entry into cases and units, validating everything before anything runs.
+
+    Raises
+    ------
+    SpecError
+        For a path or glob that matches nothing, a spec that does not validate, an axis
+        that is neither a parameter nor an option of a check the case runs, an option
+        value the check refuses, or a case listed twice; located in the campaign file
+        (or in the spec file, for the spec's own errors).
+    """
+    from nlverify.checks.registry import load_all
+
+    registry = load_all()
+    cases: list[Case] = []
+    seen: dict[str, str] = {}
+    for i, entry in enumerate(loaded.campaign.specs):
+        for spec_path in _spec_files(loaded, i, entry):
+            spec = load_spec_file(spec_path)
+            for case in _cases(loaded, i, entry, spec, registry):
+                if case.key in seen:
+                    raise loaded.error(f"the case {case.id} ({spec.file}) is planned twice "
+                                       f"(also by {seen[case.key]})", ("specs", i, "path"))
+                seen[case.key] = f"specs[{i}]"
+                cases.append(case)
+    return Plan(loaded, tuple(cases))
+
+
+def _spec_files(loaded: LoadedCampaign, i: int, entry: Entry) -> list[str]:
+    pattern = FsPath(entry.path)
+    full = pattern if pattern.is_absolute() else loaded.folder / pattern
+    if glob.has_magic(entry.path):
+        files = sorted(p for p in glob.glob(str(full)) if FsPath(p).is_file())
+        if not files:
+            raise loaded.error(f"'{entry.path}' matches no file (relative to "
+                               f"{loaded.folder or '.'})", ("specs", i, "path"))
+        return files
+    if not full.is_file():
+        raise loaded.error(f"'{entry.path}': no such spec file (paths are relative to the "
+                           f"campaign file's folder, {loaded.folder})", ("specs", i, "path"))
+    return [str(full)]
+
+
+def _scenarios(entry: Entry) -> list[Scenario]:
+    if entry.grid is None:
+        return [()]
+    axes = list(entry.grid.axes.items())
+    rows: Iterable[tuple[Any, ...]]
+    if entry.grid.mode == "zip":
+        rows = zip(*(values for _, values in axes), strict=True)
+    else:
+        rows = itertools.product(*(values for _, values in axes))
+    return [tuple(zip((name for name, _ in axes), row, strict=True)) for row in rows]
+
+
+def _parameters(spec: LoadedSpec) -> set[str]:
+    return set(spec.spec.parameters) | set(spec.spec.plant.parameters)
+
+
+def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
+           registry: Mapping[str, Any]) -> list[Case]:
+    spec_checks = spec.spec.check_options()
+    checks = list(spec_checks) if entry.checks is None else entry.checks
+    for j, name in enumerate(checks):
+        if name not in spec_checks:
+            raise loaded.error(f"{spec.spec.name} does not run the check '{name}' (its "
+                               f"checks: {', '.join(spec_checks)})", ("specs", i, "checks", j))
+        if name not in registry:
+            raise spec.error(f"unknown check '{name}'", ("checks", name))
+    for name in entry.options:
+        if name not in checks:
+            raise loaded.error(f"options for '{name}', which this entry does not run "
+                               f"(checks: {', '.join(checks)})", ("specs", i, "options", name))
+    parameters = _parameters(spec)
+    for axis in (entry.grid.axes if entry.grid else {}):
+        check, dot, _ = axis.partition(".")
+        if dot and check not in checks:
+            raise loaded.error(f"the axis '{axis}' sets an option of '{check}', which this "
+                               f"entry does not run (checks: {', '.join(checks)})",
+                               ("specs", i, "grid", "axes", axis))
+        if not dot and axis not in parameters:
+            known = ", ".join(sorted(parameters)) or "none"
+            raise loaded.error(f"'{axis}' is not a parameter of {spec.spec.name} (parameters: "
+                               f"{known}); an option axis is written CHECK.OPTION",
+                               ("specs", i, "grid", "axes", axis))
+    out = []
+    for scenario in _scenarios(entry):
+        overrides = tuple((axis, _number(loaded, i, axis, value))
+                          for axis, value in scenario if "." not in axis)
+        key = digest([spec.hash, [list(item) for item in scenario]])
+        units = []
+        for position, check in enumerate(checks):
+            options = _options(loaded, i, entry, spec, registry[check], check, scenario)
+            work = WorkUnit(spec_text=spec.text, spec_hash=spec.hash, spec_file=spec.file,
+                            overrides=overrides, check=check, options=options,
+                            seed=unit_seed(loaded.campaign.seed, key, check))
+            units.append(PlannedUnit(digest([key, check, options, None]), key, position, work))
+        expect, thresholds = _expectations(loaded, i, entry, spec, checks, scenario)
+        name = spec.spec.name
+        if scenario:
+            name += "[" + ",".join(f"{a}={value_text(v)}" for a, v in scenario) + "]"
+        out.append(Case(name, key, i, spec.spec.name, spec.file, spec.hash, scenario, expect,
+                        thresholds, tuple(units), entry.unexpected == "fail"))
+    return out
+
+
+def _number(loaded: LoadedCampaign, i: int, axis: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise loaded.error(f"the parameter '{axis}' takes numbers, got {value!r}",
+                           ("specs", i, "grid", "axes", axis))
+    return float(value)
+
+
+def _options(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec, check: Any,
+             name: str, scenario: Scenario) -> dict[str, Any]:
+    """The check's options: the spec's, the entry's on top, then the scenario's axes."""
+    from nlverify.pipeline import _merged
+
+    axis_values = {axis.partition(".")[2]: v for axis, v in scenario
+                   if axis.partition(".")[0] == name and "." in axis}
+    raw = _merged(_merged(spec.spec.check_options().get(name, {}), entry.options.get(name, {})),
+                  axis_values)
+    try:
+        options = check.Options.model_validate(raw)
+    except pydantic.ValidationError as exc:
+        field = str(exc.errors()[0]["loc"][0]) if exc.errors()[0]["loc"] else ""
+        if field in axis_values:
+            path: tuple[str | int, ...] = ("specs", i, "grid", "axes", f"{name}.{field}")
+        elif field in entry.options.get(name, {}):
+            path = ("specs", i, "options", name, field)
+        else:  # the spec's own option is wrong: located in the spec file
+            validate_part(spec, check.Options, raw, ("checks", name))
+            path = ("specs", i, "options", name)
+        error = validation_error(exc, raw, {}, loaded.file, model=check.Options)
+        where = ", ".join(f"{a}={value_text(v)}" for a, v in scenario)
+        raise loaded.error(f"{name}: {error.field}: {error.message}"
+                           + (f" (at {where})" if where else ""), path, error.hint) from None
+    return dict(options.model_dump(mode="json"))
+
+
+def _expectations(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
+                  checks: list[str], scenario: Scenario
+                  ) -> tuple[dict[str, Verdict], tuple[Threshold, ...]]:
+    """The case's expected verdicts and thresholds: the entry's (else the spec's), then
+    those of every ``scenarios`` item whose ``when`` matches."""
+    if entry.expect is None:  # the spec's own, for the checks this entry runs
+        expect = {k: v for k, v in spec.spec.expect.items() if k.partition(":")[0] in checks}
+    else:
+        expect = dict(entry.expect)
+        _known(loaded, checks, [(k, ("specs", i, "expect", k)) for k in expect])
+    texts: list[tuple[str, tuple[str | int, ...]]] = [
+        (t, ("specs", i, "metrics", j)) for j, t in enumerate(entry.metrics)]
+    values = dict(scenario)
+    axes = set(entry.grid.axes) if entry.grid else set()
+    for k, item in enumerate(entry.scenarios):
+        for axis in item.when:
+            if axis not in axes:
+                raise loaded.error(f"'{axis}' is not an axis of this entry's grid (axes: "
+                                   f"{', '.join(sorted(axes)) or 'none'})",
+                                   ("specs", i, "scenarios", k, "when", axis))
+        if all(values[a] == v for a, v in item.when.items()):
+            _known(loaded, checks, [(key, ("specs", i, "scenarios", k, "expect", key))
+                                    for key in item.expect])
+            expect.update(item.expect)
+            texts += [(t, ("specs", i, "scenarios", k, "metrics", j))
+                      for j, t in enumerate(item.metrics)]
+    thresholds = []
+    for text, path in texts:
+        threshold = parse_threshold(text)
+        _known(loaded, checks, [(threshold.check, path)])
+        thresholds.append(threshold)
+    return expect, tuple(thresholds)
+
+
+def _known(loaded: LoadedCampaign, checks: list[str],
+           keys: list[tuple[str, tuple[str | int, ...]]]) -> None:
+    """Refuse an expectation (``check`` or ``check:target``) of a check not run."""
+    for key, path in keys:
+        check = key.partition(":")[0]
+        if check not in checks:
+            raise loaded.error(f"expects a result of '{check}', which this entry does not "
+                               f"run (checks: {', '.join(checks)})", path)
+
+
+__all__ = ["Case", "Plan", "PlannedUnit", "digest", "plan_campaign",
+           "unit_seed", "value_text"]

@@ -1,0 +1,175 @@
+"""Run a campaign's units on an executor; the calling process alone writes the store.
+
+Executors: ``serial`` (this process), ``local`` (a pool of spawned worker processes) and
+``dask`` (a ``distributed`` scheduler, or a LocalCluster of worker processes). Workers
+only compute (:func:`compute`); every finished unit comes back here and is committed in
+one transaction before the next is taken, so an interrupt or a kill loses at most the
+units still running.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import signal
+import time
+import traceback
+from collections.abc import Callable, Generator, Mapping, Sequence
+from typing import Literal
+
+from nlverify import __version__
+from nlverify.campaign.plan import Case, PlannedUnit
+from nlverify.store.campaigns import commit_unit
+from nlverify.store.db import RunRecord, Store, now
+from nlverify.units import run_unit
+from nlverify.verdicts import CheckResult, Outcome, Verdict, judge
+
+ExecutorKind = Literal["serial", "local", "dask"]
+
+
+@dataclasses.dataclass(frozen=True)
+class UnitOutcome:
+    """What a worker sends back: the unit's results or the error that stopped it."""
+
+    key: str
+    results: list[CheckResult]
+    error: str | None
+    started: str
+    finished: str
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True)
+class ProgressState:
+    """Where a campaign stands: units done (this session and before), failures, time."""
+
+    done: int
+    total: int
+    failures: int
+    elapsed: float  # seconds since this session started
+    done_before: int = 0  # committed by an earlier session (--resume)
+
+    @property
+    def eta(self) -> float | None:
+        """Seconds left at this session's rate; None before the first unit."""
+        here = self.done - self.done_before
+        return None if here <= 0 else self.elapsed / here * (self.total - self.done)
+
+
+CampaignProgress = Callable[[ProgressState], None]
+
+
+def no_progress(state: ProgressState) -> None:
+    """The default progress callback: does nothing."""
+
+
+def compute(unit: PlannedUnit) -> UnitOutcome:
+    """Run one unit in a worker; an exception becomes the unit's error, not a crash."""
+    started, clock = now(), time.perf_counter()
+    try:
+        results, error = run_unit(unit.work), None
+    except Exception as exc:  # noqa: BLE001 - reported per unit; the campaign goes on
+        text = " ".join(f"{type(exc).__name__}: {exc}".split())
+        results, error = [], text or traceback.format_exc(limit=1)
+    return UnitOutcome(unit.key, results, error, started, now(), time.perf_counter() - clock)
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C reaches the whole process group; the parent alone decides (it stops the pool).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
+            scheduler: str | None = None) -> Generator[UnitOutcome, None, None]:
+    """The units' outcomes in the order they finish (serial: in order).
+
+    Closing the iterator (or an exception in the consumer) stops the executor: the pool
+    is terminated, Dask futures cancelled and a LocalCluster shut down.
+    """
+    if not units:
+        return
+    if kind == "serial":
+        for unit in units:
+            yield compute(unit)
+    elif kind == "local":
+        # spawn, not fork: workers start clean (no copy of the parent's threads or state).
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(min(workers, len(units)), initializer=_ignore_sigint) as pool:
+            yield from pool.imap_unordered(compute, units, chunksize=1)
+    else:
+        yield from _dask(units, workers, scheduler)
+
+
+def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None
+          ) -> Generator[UnitOutcome, None, None]:
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster if cluster is not None else scheduler)
+    futures = client.map(compute, list(units), pure=False)
+    try:
+        for future in as_completed(futures):
+            yield future.result()
+    finally:
+        client.cancel(futures)
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def unit_outcome(results: list[CheckResult], expect: Mapping[str, Verdict], check: str
+                 ) -> Outcome:
+    """A unit's outcome under the case's expectations of its check."""
+    mine = {k: v for k, v in expect.items() if k.partition(":")[0] == check}
+    return judge(results, dict(mine))[0]
+
+
+def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
+              cases: Mapping[str, Case], *, kind: ExecutorKind,
+              workers: int, scheduler: str | None, command: str, total: int,
+              progress: CampaignProgress = no_progress) -> None:
+    """Run ``units`` and commit each as it finishes (one transaction per unit).
+
+    ``cases`` maps a case key to its case (whose expectations give the unit's run status
+    and the failure count); ``total`` counts every unit of the campaign, done before or
+    not.
+    """
+    by_key = {u.key: u for u in units}
+    done_before = total - len(units)
+    failures, done = 0, done_before
+    clock = time.perf_counter()
+    progress(ProgressState(done, total, failures, 0.0, done_before))
+    outcomes = execute(units, kind, workers, scheduler)
+    try:
+        for outcome in outcomes:
+            unit = by_key[outcome.key]
+            record = None
+            if outcome.error is None:
+                case = cases[unit.case_key]
+                status = unit_outcome(outcome.results, case.expect, unit.work.check)
+                failures += status is not Outcome.PASSED
+                record = _run_record(case, unit, outcome, status, command)
+            else:
+                failures += 1
+            commit_unit(store, campaign_id, unit.key, record, outcome.results, outcome.error,
+                        outcome.seconds)
+            done += 1
+            progress(ProgressState(done, total, failures, time.perf_counter() - clock,
+                                   done_before))
+    finally:
+        outcomes.close()  # on an interrupt, stops the executor now (the generator's cleanup)
+
+
+def _run_record(case: Case, unit: PlannedUnit, outcome: UnitOutcome, status: Outcome,
+                command: str) -> RunRecord:
+    work = unit.work
+    return RunRecord(spec_hash=work.spec_hash, spec_name=case.spec_name,
+                     spec_text=work.spec_text,
+                     spec_path=work.spec_file, command=command, tool_version=__version__,
+                     started=outcome.started, finished=outcome.finished, status=status.word,
+                     seed=work.seed, exit_code=int(status))
