@@ -18,7 +18,7 @@ from pathlib import Path as FsPath
 from typing import Annotated, Any, Literal
 
 import pydantic
-from pydantic import AfterValidator, BeforeValidator, Field
+from pydantic import AfterValidator, BeforeValidator, Field, WithJsonSchema
 
 from nlverify.errors import SpecError
 from nlverify.spec.load import read_input_file, validation_error
@@ -113,13 +113,22 @@ def _expand_range(value: Any) -> Any:
     return [round(start + k * step, decimals) for k in range(count)]
 
 
+_VALUES_SCHEMA = {"anyOf": [
+    {"type": "array", "minItems": 1, "maxItems": MAX_POINTS,
+     "items": {"type": ["number", "string", "boolean"]}},
+    {"type": "object", "additionalProperties": False, "required": ["start", "stop", "step"],
+     "properties": {k: {"type": "number"} for k in ("start", "stop", "step")}}]}
+AxisValues = Annotated[list[Scalar], BeforeValidator(_expand_range),
+                       Field(min_length=1, max_length=MAX_POINTS),
+                       WithJsonSchema(_VALUES_SCHEMA)]
+"""An axis's values: a list, or ``{start, stop, step}``."""
+
+
 class Grid(Strict):
     """Scenario axes: ``cross`` runs every combination, ``zip`` the i-th values together."""
 
     mode: Literal["cross", "zip"] = "cross"
-    axes: dict[Axis, Annotated[list[Scalar], BeforeValidator(_expand_range),
-                               Field(min_length=1, max_length=MAX_POINTS)]] = Field(
-        min_length=1)
+    axes: dict[Axis, AxisValues] = Field(min_length=1)
 
     @pydantic.model_validator(mode="after")
     def _sizes(self) -> Grid:
@@ -133,9 +142,11 @@ class Grid(Strict):
 
 
 class ScenarioExpect(Strict):
-    """Expectations of the scenarios whose grid values match ``when``."""
+    """Expectations of the scenarios whose grid values match ``when`` (of the spec named
+    ``spec`` only, when the entry's path is a glob of several)."""
 
     when: dict[Axis, Scalar] = Field(min_length=1)
+    spec: str | None = None
     expect: dict[ExpectKey, Verdict] = {}
     metrics: list[ThresholdText] = []
 

@@ -9,6 +9,7 @@ depend on the executor, the worker count or the order in which units finish.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import glob
 import hashlib
 import itertools
@@ -106,14 +107,21 @@ def plan_campaign(loaded: LoadedCampaign) -> Plan:
     cases: list[Case] = []
     seen: dict[str, str] = {}
     for i, entry in enumerate(loaded.campaign.specs):
+        matched: set[int] = set()
         for spec_path in _spec_files(loaded, i, entry):
             spec = load_spec_file(spec_path)
-            for case in _cases(loaded, i, entry, spec, registry):
+            for case in _cases(loaded, i, entry, spec, registry, matched):
                 if case.key in seen:
                     raise loaded.error(f"the case {case.id} ({spec.file}) is planned twice "
                                        f"(also by {seen[case.key]})", ("specs", i, "path"))
                 seen[case.key] = f"specs[{i}]"
                 cases.append(case)
+        for k, item in enumerate(entry.scenarios):
+            if k not in matched:  # a typo in 'when' or 'spec' would silently judge nothing
+                raise loaded.error("matches no scenario of this entry"
+                                   + (f" (spec {item.spec})" if item.spec else ""),
+                                   ("specs", i, "scenarios", k, "when"),
+                                   "the values must be on the grid, written as in 'axes'")
     return Plan(loaded, tuple(cases))
 
 
@@ -149,15 +157,15 @@ def _parameters(spec: LoadedSpec) -> set[str]:
 
 
 def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
-           registry: Mapping[str, Any]) -> list[Case]:
+           registry: Mapping[str, Any], matched: set[int]) -> list[Case]:
     spec_checks = spec.spec.check_options()
     checks = list(spec_checks) if entry.checks is None else entry.checks
     for j, name in enumerate(checks):
-        if name not in spec_checks:
-            raise loaded.error(f"{spec.spec.name} does not run the check '{name}' (its "
-                               f"checks: {', '.join(spec_checks)})", ("specs", i, "checks", j))
-        if name not in registry:
-            raise spec.error(f"unknown check '{name}'", ("checks", name))
+        if name not in registry:  # a check the spec does not list runs with its defaults
+            close = difflib.get_close_matches(name, list(registry), n=1)
+            raise loaded.error(f"unknown check '{name}' (available: {', '.join(registry)})",
+                               ("specs", i, "checks", j),
+                               f"did you mean '{close[0]}'?" if close else "")
     for name in entry.options:
         if name not in checks:
             raise loaded.error(f"options for '{name}', which this entry does not run "
@@ -186,7 +194,7 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
                             overrides=overrides, check=check, options=options,
                             seed=unit_seed(loaded.campaign.seed, key, check))
             units.append(PlannedUnit(digest([key, check, options, None]), key, position, work))
-        expect, thresholds = _expectations(loaded, i, entry, spec, checks, scenario)
+        expect, thresholds = _expectations(loaded, i, entry, spec, checks, scenario, matched)
         name = spec.spec.name
         if scenario:
             name += "[" + ",".join(f"{a}={value_text(v)}" for a, v in scenario) + "]"
@@ -230,7 +238,7 @@ def _options(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec, che
 
 
 def _expectations(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
-                  checks: list[str], scenario: Scenario
+                  checks: list[str], scenario: Scenario, matched: set[int]
                   ) -> tuple[dict[str, Verdict], tuple[Threshold, ...]]:
     """The case's expected verdicts and thresholds: the entry's (else the spec's), then
     those of every ``scenarios`` item whose ``when`` matches."""
@@ -249,7 +257,9 @@ def _expectations(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec
                 raise loaded.error(f"'{axis}' is not an axis of this entry's grid (axes: "
                                    f"{', '.join(sorted(axes)) or 'none'})",
                                    ("specs", i, "scenarios", k, "when", axis))
-        if all(values[a] == v for a, v in item.when.items()):
+        if item.spec in (None, spec.spec.name) and \
+                all(values[a] == v for a, v in item.when.items()):
+            matched.add(k)
             _known(loaded, checks, [(key, ("specs", i, "scenarios", k, "expect", key))
                                     for key in item.expect])
             expect.update(item.expect)

@@ -1,0 +1,62 @@
+nlverify: 1
+campaign: report-catalog
+title: "Every catalog spec with the verdict the report's analysis gives it (CI gate)"
+description: >
+  The specs of ../specs/ with their expected verdicts: the spec's own `expect:` unless an
+  entry states its own, and per scenario where a grid varies a design parameter. Sample
+  counts are small so that the whole campaign runs in about a minute on two cores; CI
+  runs it on every change (.github/workflows/campaign.yml) and fails when a design's
+  verdict changes.
+seed: 0
+junit: campaign-junit.xml
+specs:
+  # Example 11: F = (.)^2 is not incrementally stable; a constant sensor bias u2 <= -0.5
+  # makes the undo design diverge (by hand: y' = -(1 + 2b) y - b(1 + b)).
+  - path: ../specs/example11.yaml
+    options: {montecarlo: {samples: 40}}
+  # Example 14: the cubic C_P dominates; bounded for every bounded u1, u2.
+  - path: ../specs/example14.yaml
+    options: {montecarlo: {samples: 200}}
+  - path: ../specs/example15.yaml
+  # Section 2.6.3 Example 2: beta = 1 escapes for d(0) > 1.6194 (scipy LSODA, rtol 1e-10);
+  # beta = 2 stays bounded for every |d(0)| <= 10.
+  - path: ../specs/example2-observer-cubic.yaml
+    options: {montecarlo: {samples: 30}}
+    grid: {axes: {beta: [1.0, 2.0]}}
+    expect: {}
+    scenarios:
+      - when: {beta: 1.0}
+        expect: {montecarlo: falsified, "montecarlo:bisect:u2+": falsified}
+        metrics: ["montecarlo:bisect:u2+.threshold <= 1.64",
+                  "montecarlo:bisect:u2+.passing >= 1.60"]
+      - when: {beta: 2.0}
+        expect: {montecarlo: no_counterexample}
+  # Section 2.3.3: delta = 1 tracks for every admissible d1, d2; delta = 0 grows without
+  # bound for a constant d1 > 1/2 (y' = (2 d1 - 1) y + ... is linear: no finite escape).
+  - path: ../specs/sec233-nonlinear-damping.yaml
+    options: {montecarlo: {samples: 30}}
+    grid: {axes: {delta: [1.0, 0.0]}}
+    expect: {}
+    scenarios:
+      - when: {delta: 1.0}
+        expect: {montecarlo: no_counterexample}
+        metrics: ["montecarlo:loop.worst_final_error < 0.05"]
+      - when: {delta: 0.0}
+        expect: {"montecarlo:loop": falsified, "montecarlo:bisect:d1+": falsified}
+        metrics: ["montecarlo:bisect:d1+.threshold <= 0.51",
+                  "montecarlo:bisect:d1+.passing >= 0.49"]
+  # Section 2.6.1 Example 1: the output-tracking law leaves unbounded zero dynamics; the
+  # integrator-augmented design tracks with bounded states.
+  - path: ../specs/example1-nmp.yaml
+    options: {montecarlo: {samples: 20}}
+    grid: {axes: {augmented: [0.0, 1.0]}}
+    expect: {}
+    scenarios:
+      - when: {augmented: 0.0}
+        expect: {montecarlo: falsified}
+      - when: {augmented: 1.0}
+        expect: {montecarlo: no_counterexample}
+  # Appendix A: the four certainty-equivalence schemes, each with its own theta_hat sweep
+  # (the spec's grid); appendixA-sensitivity.yaml runs the fine grid.
+  - path: ../specs/appendixA-*.yaml
+  - path: ../specs/appendixC-discrete-model-follower.yaml
