@@ -134,9 +134,10 @@ class Limit:
         return dataclasses.asdict(self)
 
 
-def limits(outcomes: Sequence[CaseOutcome]) -> list[Limit]:
-    """The limit of every (entry, spec) whose grid has one numeric axis; a point passes
-    when every result of its case passed (proved or no_counterexample)."""
+def limits(outcomes: Sequence[CaseOutcome], min_points: int = 3) -> list[Limit]:
+    """The limit of every (entry, spec) whose grid has one numeric axis of at least
+    ``min_points`` values (fewer are design switches such as beta 1 / 2, not a sweep); a
+    point passes when every result of its case passed (proved or no_counterexample)."""
     groups: dict[tuple[int, str, str], list[tuple[float, bool]]] = {}
     for o in outcomes:
         scenario = o.case.scenario
@@ -149,6 +150,8 @@ def limits(outcomes: Sequence[CaseOutcome]) -> list[Limit]:
             (float(value), passed))
     out = []
     for (_, spec, axis), points in groups.items():
+        if len(points) < min_points:
+            continue
         best, first = passing_run([v for v, _ in points], [p for _, p in points],
                                   downward=axis.endswith("rate_hz"))
         out.append(Limit(spec, axis, best, first, len(points)))

@@ -1,0 +1,270 @@
+"""Running campaigns: identical stored metrics on every executor, resume after SIGKILL,
+JUnit structure, exit codes and the shipped catalog campaign.
+
+The design is the report's §2.6.3 Example 2, y' = y^3 + u with u = -alpha y_hat - beta
+y_hat^3 on y_hat = y + d, d' = -d, |d(0)| <= 10: beta = 1 escapes for d(0) above 1.6194
+(scipy LSODA, rtol 1e-10; the box vertex d(0) = 10 is one), beta > 1 stays bounded for
+every d(0) (DESIGN.md §3), so the verdicts below come from that analysis.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+SPEC = """nlverify: 1
+name: cubic
+parameters: {alpha: 1.0, beta: 1.0}
+plant:
+  states: {y: 0}
+  inputs: [u]
+  outputs: {y: y}
+  dynamics: {y: "y**3 + u"}
+controller:
+  map: "-alpha*y - beta*y**3"
+disturbances:
+  u2: {dynamics: "-u2", initial_bound: 10.0}
+checks:
+  structure:
+  montecarlo: {samples: 6, horizon: 5, optimizer_iterations: 1,
+               optimizer_population: 2}
+"""
+
+
+def make_campaign(tmp_path: Path, betas: str = "[1.0, 2.0]", expect_beta2: str =
+                  "no_counterexample") -> Path:
+    (tmp_path / "cubic.yaml").write_text(SPEC)
+    path = tmp_path / "camp.yaml"
+    path.write_text(f"""nlverify: 1
+campaign: cubic-grid
+seed: 11
+specs:
+  - path: cubic.yaml
+    grid: {{axes: {{beta: {betas}}}}}
+    expect: {{structure: proved}}
+    metrics: ["montecarlo:loop.samples >= 6"]
+    scenarios:
+      - when: {{beta: 1.0}}
+        expect: {{montecarlo: falsified}}
+      - when: {{beta: 2.0}}
+        expect: {{montecarlo: {expect_beta2}}}
+""")
+    return path
+
+
+def stored(db: Path) -> dict[str, list[tuple[str, str, str]]]:
+    """Per unit key: (target, verdict, metrics as stored text) of each result."""
+    with sqlite3.connect(db) as conn:
+        rows = conn.execute(
+            "select u.key, r.target, r.verdict, r.metrics from campaign_units u "
+            "join check_results r on r.run_id = u.run_id order by u.key, r.position"
+        ).fetchall()
+    out: dict[str, list[tuple[str, str, str]]] = {}
+    for key, target, verdict, metrics in rows:
+        out.setdefault(key, []).append((target, verdict, metrics))
+    return out
+
+
+def integrity(db: Path) -> str:
+    with sqlite3.connect(db) as conn:
+        return str(conn.execute("pragma integrity_check").fetchone()[0])
+
+
+@pytest.mark.slow
+def test_metrics_are_identical_on_every_executor_and_worker_count(run_cli, tmp_path: Path
+                                                                 ) -> None:
+    path = make_campaign(tmp_path)
+    runs = {}
+    for name, flags in (("serial", ["--executor", "serial"]),
+                        ("pool1", ["--executor", "local", "--workers", "1"]),
+                        ("pool2", ["--executor", "local", "--workers", "2"]),
+                        ("dask2", ["--executor", "dask", "--workers", "2"])):
+        db = tmp_path / f"{name}.db"
+        code, out, err = run_cli("campaign", str(path), "--db", str(db), "--json", *flags)
+        assert code == 0, err
+        data = json.loads(out)
+        assert data["summary"] == {"cases": 2, "passed": 2, "failed": 0, "error": 0}
+        assert data["settings"]["executor"] == flags[1]
+        runs[name] = stored(db)
+        assert integrity(db) == "ok"
+    assert len(runs["serial"]) == 4  # 2 cases x (structure, montecarlo)
+    for name, units in runs.items():
+        assert units == runs["serial"], name  # bit for bit: the stored text
+    verdicts = {v for units in runs["serial"].values() for _, v, _ in units}
+    assert "falsified" in verdicts and "no_counterexample" in verdicts
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-c", "from nlverify.cli import main; main()", *args]
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def _done(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5) as conn:
+            row = conn.execute("select count(*) from campaign_units where run_id is not null"
+                               ).fetchone()
+    except sqlite3.OperationalError:  # the tables are not there yet
+        return 0
+    return int(row[0])
+
+
+def _kill_after(args: list[str], db: Path, units: int) -> None:
+    """Start the campaign as a real process and SIGKILL it once ``units`` are stored."""
+    proc = subprocess.Popen(_cli(*args), env=_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while _done(db) < units and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the campaign ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)  # the campaign process and its pool workers
+    proc.wait()
+
+
+@pytest.mark.slow
+def test_resume_after_sigkill_runs_every_unit_exactly_once(run_cli, tmp_path: Path) -> None:
+    path = make_campaign(tmp_path, betas="[1.0, 2.0, 3.0]", expect_beta2="no_counterexample")
+    whole = tmp_path / "whole.db"
+    code, _, err = run_cli("campaign", str(path), "--db", str(whole), "--executor", "serial")
+    assert code == 0, err
+    db = tmp_path / "killed.db"
+    args = ["campaign", str(path), "--db", str(db), "--workers", "2"]
+    _kill_after(args, db, 1)
+    assert integrity(db) == "ok"
+    with sqlite3.connect(db) as conn:
+        (campaign_id, status), = conn.execute("select id, status from campaigns").fetchall()
+    assert status == "running"
+    first = _done(db)
+    assert 1 <= first < 6
+    _kill_after([*args, "--resume", campaign_id], db, first + 2)
+    assert integrity(db) == "ok"
+    assert _done(db) >= first + 2
+    before = _done(db)
+    code, out, err = run_cli(*args, "--resume", campaign_id[:6], "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["campaign_id"] == campaign_id and data["units"] == 6
+    assert data["units_run"] == 6 - before
+    assert integrity(db) == "ok"
+    with sqlite3.connect(db) as conn:
+        units = conn.execute("select count(*), count(distinct key), count(run_id) from "
+                             "campaign_units").fetchone()
+        runs = conn.execute("select count(*) from runs").fetchone()[0]
+        status = conn.execute("select status, exit_code from campaigns").fetchone()
+    assert units == (6, 6, 6) and runs == 6  # every unit once, no run stored twice
+    assert status == ("passed", 0)
+    assert stored(db) == stored(whole)
+
+
+def check_junit_structure(root: ET.Element) -> None:
+    """The Ant JUnit schema (the one Jenkins' and GitLab's readers follow), checked with
+    xml.etree: required attributes and their types, children and their order."""
+    assert root.tag == "testsuites"
+    for number, suite in enumerate(root):
+        assert suite.tag == "testsuite"
+        for attr in ("name", "package", "timestamp", "hostname"):
+            assert suite.get(attr), attr
+        assert int(suite.get("id", "")) == number
+        for attr in ("tests", "failures", "errors", "skipped"):
+            int(suite.get(attr, ""))
+        float(suite.get("time", ""))
+        time.strptime(suite.get("timestamp", ""), "%Y-%m-%dT%H:%M:%S")  # no time zone
+        tags = [child.tag for child in suite]
+        assert tags[0] == "properties" and tags[-2:] == ["system-out", "system-err"]
+        assert set(tags[1:-2]) <= {"testcase"}
+        for prop in suite[0]:
+            assert prop.tag == "property" and prop.get("name") and "value" in prop.attrib
+        cases = suite.findall("testcase")
+        assert int(suite.get("tests", "")) == len(cases)
+        assert int(suite.get("failures", "")) == sum(c.find("failure") is not None
+                                                    for c in cases)
+        assert int(suite.get("errors", "")) == sum(c.find("error") is not None for c in cases)
+        for case in cases:
+            assert case.get("name") and case.get("classname")
+            float(case.get("time", ""))
+            assert len(case) <= 1 and all(c.tag in ("failure", "error", "skipped")
+                                          for c in case)
+            for child in case:
+                if child.tag != "skipped":
+                    assert child.get("type"), "failure and error need a type"
+
+
+@pytest.mark.slow
+def test_failed_expectation_gives_exit_1_and_a_junit_failure_with_replay(
+        run_cli, tmp_path: Path) -> None:
+    # beta = 2 is bounded for every d(0): expecting falsified must fail
+    path = make_campaign(tmp_path, expect_beta2="falsified")
+    db, junit = tmp_path / "r.db", tmp_path / "junit.xml"
+    code, out, err = run_cli("campaign", str(path), "--db", str(db), "--junit", str(junit),
+                             "--executor", "serial")
+    assert code == 1, err
+    assert "1 of 2 cases as expected, 1 failed" in out
+    root = ET.parse(junit).getroot()
+    check_junit_structure(root)
+    assert root.get("tests") == "2" and root.get("failures") == "1"
+    cases = {c.get("name"): c for c in root.iter("testcase")}
+    assert set(cases) == {"cubic[beta=1]", "cubic[beta=2]"}
+    assert cases["cubic[beta=1]"].find("failure") is None
+    failure = cases["cubic[beta=2]"].find("failure")
+    assert failure is not None
+    assert "montecarlo: expected falsified, got no_counterexample" in (failure.get("message")
+                                                                     or "")
+    assert "nlverify check" in (failure.text or "") and "--set beta=2" in (failure.text or "")
+    # the passing case's counterexample is replayable from the run the campaign stored
+    with sqlite3.connect(db) as conn:
+        run_id = conn.execute(
+            "select u.run_id from campaign_units u join check_results r on r.run_id = "
+            "u.run_id where u.case_id = 'cubic[beta=1]' and r.verdict = 'falsified'"
+        ).fetchone()[0]
+    code, _, err = run_cli("replay", run_id, "--db", str(db))
+    assert code == 0, err
+
+
+@pytest.mark.slow
+def test_a_failing_unit_is_a_junit_error_and_the_rest_still_runs(run_cli, tmp_path: Path
+                                                                 ) -> None:
+    # a sweep of a parameter the spec does not have raises inside the check
+    path = make_campaign(tmp_path, betas="[1.0]")
+    path.write_text(path.read_text().replace(
+        "    expect: {structure: proved}\n",
+        "    options: {montecarlo: {sweep: {parameter: gamma, values: [1.0]}}}\n"
+        "    expect: {structure: proved}\n").replace(
+        "      - when: {beta: 2.0}\n        expect: {montecarlo: no_counterexample}\n", ""))
+    junit = tmp_path / "j.xml"
+    code, out, err = run_cli("campaign", str(path), "--db", str(tmp_path / "e.db"),
+                             "--junit", str(junit), "--executor", "serial", "--json")
+    assert code == 1, err
+    (case,) = json.loads(out)["cases"]
+    assert case["status"] == "error" and "no parameter 'gamma'" in case["problems"][-1]
+    root = ET.parse(junit).getroot()
+    check_junit_structure(root)
+    assert root.get("errors") == "1"
+
+
+@pytest.mark.slow
+def test_report_catalog_campaign_holds_every_expected_verdict(run_cli, tmp_path: Path
+                                                              ) -> None:
+    junit = tmp_path / "catalog.xml"
+    code, out, err = run_cli("campaign", str(ROOT / "campaigns" / "report-catalog.yaml"),
+                             "--db", str(tmp_path / "c.db"), "--junit", str(junit),
+                             "--workers", "2", "--json")
+    data = json.loads(out)
+    problems = {c["case"]: c["problems"] for c in data["cases"] if c["status"] != "passed"}
+    assert code == 0 and not problems, problems
+    check_junit_structure(ET.parse(junit).getroot())
