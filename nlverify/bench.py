@@ -20,8 +20,9 @@ from typing import Any
 import numpy as np
 
 from nlverify.model.build import build_system
+from nlverify.progress import Progress, no_progress
 from nlverify.sim.disturbances import draw
-from nlverify.sim.engine import Progress, SimulationSettings, no_progress, simulate_batch
+from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.spec.load import load_spec_file
 
 SPEC = Path(__file__).resolve().parent.parent / "specs" / "appendixA-model-follower.yaml"

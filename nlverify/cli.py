@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import shlex
 import sys
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from rich.markup import escape
@@ -18,22 +18,24 @@ from nlverify import __version__, render
 from nlverify.errors import NlverifyError, UsageError
 from nlverify.verdicts import Outcome
 
+if TYPE_CHECKING:
+    from rich.console import Console
 
-def _parse_sets(values: Sequence[str]) -> dict[str, float]:
-    out = {}
-    for item in values:
-        name, sep, value = item.partition("=")
-        try:
-            if not sep or not name.strip():
-                raise ValueError
-            number = float(value)
-        except ValueError:
-            raise UsageError(f"--set {item}: expected NAME=NUMBER, e.g. --set theta_hat=1.5"
-                             ) from None
-        if number != number or number in (float("inf"), float("-inf")):
-            raise UsageError(f"--set {item}: the value must be a finite number")
-        out[name.strip()] = number
-    return out
+    from nlverify.pipeline import CheckRun
+
+
+def _sets(values: Sequence[str]) -> tuple[tuple[str, float | str], ...]:
+    from nlverify.spec.overrides import parse_sets
+
+    return parse_sets(values)
+
+
+def _command() -> str:
+    return "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+SET_HELP = ("Override the spec (repeatable): a parameter (theta_hat=1.5), rate_hz=50, "
+            "method=zoh, r=0.5 (the reference step), u2.bound=0.4, or a dotted path.")
 
 
 db_option = click.option(
@@ -70,18 +72,21 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
     Example:
       nlverify validate specs/*.yaml
     """
-    from nlverify.pipeline import prepare
+    from nlverify.app.validate import validate_specs
 
-    names = []
-    for path in specs:
-        prepared = prepare(path)
-        names.append({"file": path, "name": prepared.loaded.spec.name,
-                      "hash": prepared.loaded.hash})
+    checked = validate_specs(specs)
     if as_json:
-        render.print_json({"valid": names})
+        render.print_json({"valid": [v.to_json() for v in checked if v.valid],
+                           "invalid": [v.to_json() for v in checked if not v.valid]})
     else:
-        for item in names:
-            render.console().print(f"[green]ok[/] {escape(item['file'])} ({item['name']})")
+        for v in checked:
+            if v.valid:
+                render.console().print(f"[green]ok[/] {escape(v.file)} ({v.name})")
+            else:
+                assert v.error is not None
+                render.print_error(" ".join(str(v.error).split()))
+    if not all(v.valid for v in checked):
+        raise SystemExit(int(Outcome.USER_ERROR))
 
 
 @cli.command()
@@ -89,8 +94,7 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
 @db_option
 @json_option
 @click.option("--only", metavar="CHECK", help="Run only this check.")
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
-              help="Override a spec parameter (repeatable).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
 @click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
 @click.option("--bisect", "bisect", metavar="CHANNEL", default=None,
               help="Run only the montecarlo check, adding the smallest falsifying constant "
@@ -108,7 +112,7 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
       nlverify check specs/appendixA-model-follower.yaml --set theta_hat=2 --json
       nlverify check specs/example11.yaml --bisect u2
     """
-    from nlverify.pipeline import check_spec
+    from nlverify.app.check import check_spec
     from nlverify.store.db import default_db_path
 
     only_options = None
@@ -117,10 +121,9 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
             raise UsageError(f"--bisect runs the montecarlo check; it cannot go with --only "
                              f"{only}")
         only, only_options = "montecarlo", {"bisect": {"channel": bisect}}
-    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        run = check_spec(spec, db_path=db_path or default_db_path(), command=command,
-                         only=only, overrides=_parse_sets(sets), store_results=not no_store,
+        run = check_spec(spec, db_path=db_path or default_db_path(), command=_command(),
+                         only=only, overrides=_sets(sets), store_results=not no_store,
                          only_options=only_options, progress=progress)
     if as_json:
         render.print_json(run.to_json())
@@ -130,8 +133,7 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
             loaded.spec.name
         con = render.console()
         con.print(render.verdict_table(title, run.results, run.expectations))
-        if run.skipped:
-            con.print(f"skipped, not applicable to this design: {', '.join(run.skipped)}")
+        _print_skipped_and_note(con, run)
         stored = f"run {run.run_id} stored" if run.run_id else "not stored"
         con.print(f"verdict: {run.outcome.word} ({stored})")
     raise SystemExit(int(run.outcome))
@@ -148,8 +150,7 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
 @click.option("--delta", "deltas", multiple=True, metavar="D",
               type=click.FloatRange(min=0, min_open=True),
               help="Deviation ‖v‖ <= δ (repeatable; default 0.1, 1, 10).")
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
-              help="Override a spec parameter (repeatable).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
 @db_option
 @json_option
 @click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
@@ -164,31 +165,18 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
     Example:
       nlverify incremental specs/example11.yaml --map F --radius 1 --radius 10 --radius 100
     """
-    from nlverify.pipeline import check_spec
+    from nlverify.app.incremental import incremental_spec
     from nlverify.store.db import default_db_path
 
-    if radii and len(set(radii)) < 2:
-        raise UsageError("--radius: give at least two radii, not all equal, so that the growth "
-                         "can be fitted")
-    for flag, values in (("--radius", radii), ("--delta", deltas)):
-        if any(not math.isfinite(v) for v in values):
-            raise UsageError(f"{flag}: expected a finite number, got inf")
-    options: dict[str, object] = {}
-    if maps:
-        options["maps"] = list(maps)
-    if radii:
-        options["radii"] = sorted(radii)
-    if deltas:
-        options["deltas"] = list(deltas)
-    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        run = check_spec(spec, db_path=db_path or default_db_path(), command=command,
-                         only="incremental", overrides=_parse_sets(sets),
-                         only_options=options, progress=progress,
-                         store_results=not no_store)
+        run = incremental_spec(spec, maps=maps, radii=radii, deltas=deltas,
+                               overrides=_sets(sets), db_path=db_path or default_db_path(),
+                               command=_command(), store_results=not no_store,
+                               progress=progress)
     if as_json:
         data = run.to_json()
-        data["analysis"] = [{"target": r.target, "evidence": r.evidence} for r in run.results]
+        data["analysis"] = [{"target": r.target, "evidence": r.evidence.to_json()}
+                            for r in run.results]
         render.print_json(data)
     else:
         con = render.console()
@@ -201,6 +189,7 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
                 con.print(growth)
         con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
                                        run.expectations))
+        _print_skipped_and_note(con, run)
         stored = f"run {run.run_id} stored" if run.run_id else "not stored"
         con.print(f"verdict: {run.outcome.word} ({stored})")
     raise SystemExit(int(run.outcome))
@@ -245,11 +234,10 @@ def rank(specs: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
     Example:
       nlverify rank specs/appendixA-*.yaml
     """
-    from nlverify.ranking import rank_specs
+    from nlverify.app.rank import rank_specs
     from nlverify.store.db import default_db_path
 
-    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    entries = rank_specs(list(specs), db_path=db_path or default_db_path(), command=command)
+    entries = rank_specs(list(specs), db_path=db_path or default_db_path(), command=_command())
     if as_json:
         render.print_json({"ranking": [e.to_json() for e in entries]})
         return
@@ -277,7 +265,7 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
     Example:
       nlverify replay 3f2a9c01d4e7 --case 0
     """
-    from nlverify.falsify.replay import replay_run
+    from nlverify.app.replay import replay_run
     from nlverify.store.db import default_db_path
 
     result = replay_run(db_path or default_db_path(), run_id, case)
@@ -313,8 +301,7 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
 @click.option("-n", "--trajectories", "n", type=click.IntRange(1, 50), default=None,
               help="Number of trajectories (default 1 for zero, else 3).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draws.")
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
-              help="Override a spec parameter (repeatable).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
 @click.option("--engine", type=click.Choice(["fast", "reference", "numpy"]), default="fast",
               show_default=True, help="fast: compiled RK4; reference: scipy solve_ivp.")
 @click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
@@ -331,8 +318,8 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
       nlverify simulate specs/example11.yaml --disturbance constant -n 5 --plot ex11.svg
       nlverify simulate specs/appendixC-discrete-model-follower.yaml --set theta_hat=3
     """
+    from nlverify.app.simulate import metrics_rows, plot_run, simulate_spec
     from nlverify.sim.disturbances import parse_family
-    from nlverify.sim.run import metrics_rows, plot_run, simulate_spec
 
     family, options = parse_family(disturbance)
     if plot is not None and not plot.endswith(".svg"):
@@ -341,7 +328,7 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
         raise UsageError(f"--plot {plot}: the folder {Path(plot).resolve().parent} does not "
                          "exist or is not writable")
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        run = simulate_spec(spec, family, options, n=n, seed=seed, overrides=_parse_sets(sets),
+        run = simulate_spec(spec, family, options, n=n, seed=seed, overrides=_sets(sets),
                             engine=engine, horizon=horizon, progress=progress)
     if plot is not None:
         plot_run(run, plot)
@@ -419,6 +406,13 @@ def schema() -> None:
     data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     data["title"] = "nlverify spec, format 1"
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
+
+
+def _print_skipped_and_note(con: Console, run: CheckRun) -> None:
+    for name, reason in run.skipped:
+        con.print(f"skipped {escape(name)}: {escape(reason)}")
+    if run.note:
+        con.print(f"note: {escape(run.note)}")
 
 
 def main(argv: Sequence[str] | None = None) -> None:

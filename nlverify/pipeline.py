@@ -1,20 +1,31 @@
-"""The `check` pipeline: spec file -> System -> checks -> one stored run."""
+"""Spec file -> System -> planned checks -> work units -> one stored run.
+
+The commands of :mod:`nlverify.app` are built from these steps: :func:`prepare` (load,
+override, build, plan and vet every check before any runs), :func:`units_of` (the plan as
+work units), :func:`run_prepared` (the units run in this process) and :func:`store_run`.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from nlverify import __version__
-from nlverify.errors import ModelError, UsageError
+from nlverify.errors import UsageError
+from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
-from nlverify.verdicts import CheckResult, Expectation, Outcome, judge
+from nlverify.spec.overrides import Value
+from nlverify.verdicts import CheckResult, Expectation, Outcome, combined_verdict
 
 if TYPE_CHECKING:  # the model and check modules import scipy and sympy (seconds): see prepare
-    from nlverify.checks.registry import Check, Progress, RunContext
+    from nlverify.checks.registry import Check
     from nlverify.model.system import System
+    from nlverify.units import WorkUnit
+
+OVERRIDE_NOTE = ("--set changes the spec: its expect: verdicts were written for the spec as "
+                 "written, so whether they hold says nothing about this variant")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,14 +35,27 @@ class PlannedCheck:
     check: Check
     options: Any
 
+    @property
+    def resolved(self) -> dict[str, Any]:
+        """The options with every default filled in (JSON data)."""
+        return dict(self.options.model_dump(mode="json"))
+
 
 @dataclasses.dataclass(frozen=True)
 class Prepared:
-    """A validated spec, its built system and the checks it asks for."""
+    """A validated spec with its overrides, its built system, the checks to run and the
+    ones that do not apply (with the reason)."""
 
-    loaded: LoadedSpec
+    loaded: LoadedSpec  # as written: its text and hash are what the run stores
+    overrides: tuple[tuple[str, Value], ...]
     system: System
     plan: tuple[PlannedCheck, ...]
+    skipped: tuple[tuple[str, str], ...] = ()  # (check, why it does not apply)
+
+    @property
+    def resolved(self) -> dict[str, Any]:
+        """The checks and options as resolved, for the stored run."""
+        return {"checks": {p.check.name: p.resolved for p in self.plan}}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,43 +67,65 @@ class CheckRun:
     outcome: Outcome
     expectations: list[Expectation]
     run_id: str | None
-    skipped: tuple[str, ...] = ()  # requested checks that do not apply to this design
 
-    def to_json(self) -> dict[str, Any]:
+    @property
+    def skipped(self) -> tuple[tuple[str, str], ...]:
+        return self.prepared.skipped
+
+    @property
+    def design_verdict(self) -> str:
+        return str(combined_verdict([r.verdict for r in self.results]))
+
+    @property
+    def note(self) -> str | None:
+        spec = self.prepared.loaded.spec
+        return OVERRIDE_NOTE if self.prepared.overrides and spec.expect else None
+
+    def to_json(self, *, evidence: bool = False) -> dict[str, Any]:
         loaded = self.prepared.loaded
         return {
             "run_id": self.run_id,
             "spec": {"name": loaded.spec.name, "hash": loaded.hash, "file": loaded.file},
+            "overrides": dict(self.prepared.overrides),
             "verdict": self.outcome.word,
+            "design_verdict": self.design_verdict,
             "exit_code": int(self.outcome),
-            "checks": [r.to_json() for r in self.results],
+            "checks": [r.to_json(evidence=evidence) for r in self.results],
             "expectations": [e.to_json() for e in self.expectations],
-            "skipped": list(self.skipped),
+            "skipped": [{"check": c, "reason": why} for c, why in self.skipped],
+            "note": self.note,
         }
 
 
-def prepare(path: str, overrides: Mapping[str, float] | None = None,
+def prepare(path: str, overrides: Sequence[tuple[str, Value]] = (),
             only: str | None = None, only_options: Mapping[str, Any] | None = None
             ) -> Prepared:
-    """Load, validate and build a spec and plan its checks (no check is run).
+    """Load, override, validate and build a spec, plan its checks and ask each whether it
+    applies (no check is run).
 
     Raises
     ------
     SpecError, UsageError
-        For anything wrong in the spec or the arguments.
+        For anything wrong in the spec, the overrides or the arguments.
     """
     loaded = load_spec_file(path)
-    plan = tuple(plan_checks(loaded, only, only_options))
     # Imported only now, so that a spec refused by the loader is answered before the
     # numerical stack (scipy, sympy: about two seconds) is even imported.
-    from nlverify.model.build import build_system
+    from nlverify.spec.overrides import apply_overrides
 
-    try:
-        system = build_system(loaded, overrides)
-    except ModelError as exc:
-        raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
-                           ) from None
-    return Prepared(loaded, system, plan)
+    applied = apply_overrides(loaded, overrides)
+    plan = plan_checks(applied.loaded, only, only_options)
+    from nlverify.units import built_system
+
+    _, system = built_system(loaded.text, loaded.file, tuple(overrides))
+    runnable, skipped = [], []
+    for planned in plan:
+        reason = planned.check.accepts(system, planned.options)
+        if reason is None:
+            runnable.append(planned)
+        else:
+            skipped.append((planned.check.name, reason))
+    return Prepared(loaded, tuple(overrides), system, tuple(runnable), tuple(skipped))
 
 
 def _merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
@@ -133,60 +179,47 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     return plan
 
 
-def run_checks(prepared: Prepared, context: RunContext
-               ) -> tuple[list[CheckResult], tuple[str, ...]]:
-    """Run every planned check that applies; results in plan order, and the names of the
-    checks that do not apply (e.g. incremental on a design with no nonlinear map)."""
+def units_of(prepared: Prepared) -> list[WorkUnit]:
+    """The planned checks as work units, in plan order."""
+    from nlverify.units import WorkUnit
+
+    loaded = prepared.loaded
+    return [WorkUnit(loaded.text, loaded.hash, loaded.file, prepared.overrides,
+                     p.check.name, p.resolved, loaded.spec.seed) for p in prepared.plan]
+
+
+def run_prepared(prepared: Prepared, progress: Progress = no_progress) -> list[CheckResult]:
+    """Run every planned check as a work unit in this process; results in plan order."""
+    from nlverify.units import run_unit
+
+    units = units_of(prepared)
     results: list[CheckResult] = []
-    skipped: list[str] = []
-    for planned in prepared.plan:
-        if planned.check.applies(prepared.system):
-            results.extend(planned.check.run(prepared.system, planned.options, context))
-        else:
-            skipped.append(planned.check.name)
-    return results, tuple(skipped)
+    for k, unit in enumerate(units):
+        def scaled(message: str, fraction: float, k: int = k) -> None:
+            progress(message, (k + fraction) / len(units))
+
+        results.extend(run_unit(unit, scaled))
+    return results
 
 
-def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
-               overrides: Mapping[str, float] | None = None, progress: Progress | None = None,
-               store_results: bool = True, only_options: Mapping[str, Any] | None = None
-               ) -> CheckRun:
-    """Run a spec's checks and store the run in one transaction.
+def store_run(db_path: str, prepared: Prepared, results: list[CheckResult],
+              outcome: Outcome, expectations: list[Expectation], *, command: str,
+              started: str, campaign_id: str | None = None) -> str:
+    """Write one run with its results in one transaction; its id."""
+    from nlverify.store.db import RunRecord, Store, now
 
-    Nothing is written unless every check has finished: a bad spec, an exception inside a
-    check or an interrupt leave the database as it was.
-    """
-    prepared = prepare(path, overrides, only, only_options)
-    from nlverify.store.db import RunRecord, Store, check_db_path, now
-
-    if store_results:
-        check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
-    started = now()
-    base = dict(overrides or {})
-    from nlverify.checks.registry import RunContext, no_progress
-    from nlverify.model.build import build_system
-
-    context = RunContext(seed=prepared.loaded.spec.seed, progress=progress or no_progress,
-                         overrides=base,
-                         rebuild=lambda extra: build_system(prepared.loaded, {**base, **extra}))
-    results, skipped = run_checks(prepared, context)
-    expect = {k: v for k, v in prepared.loaded.spec.expect.items()
-              if only is None or k.partition(":")[0] == only}
-    outcome, expectations = judge(results, expect)
-    run_id = None
-    if store_results:
-        # The store is opened (and created) only now: an exception or an interrupt in a
-        # check above leaves the database, or its absence, exactly as it was.
-        loaded = prepared.loaded
-        record = RunRecord(
-            spec_hash=loaded.hash, spec_name=loaded.spec.name, spec_text=loaded.text,
-            spec_path=loaded.file, command=command, tool_version=__version__,
-            started=started, finished=now(), status=outcome.word,
-            seed=loaded.spec.seed, exit_code=int(outcome),
-            expectations=[e.to_json() for e in expectations])
-        store = Store.open(db_path)
-        try:
-            run_id = store.write_run(record, results)
-        finally:
-            store.close()
-    return CheckRun(prepared, results, outcome, expectations, run_id, skipped)
+    loaded = prepared.loaded
+    record = RunRecord(
+        spec_hash=loaded.hash, spec_name=loaded.spec.name, spec_text=loaded.text,
+        spec_path=loaded.file, command=command, tool_version=__version__,
+        started=started, finished=now(), status=outcome.word, seed=loaded.spec.seed,
+        exit_code=int(outcome),
+        design_verdict=str(combined_verdict([r.verdict for r in results])),
+        expectations=[e.to_json() for e in expectations],
+        overrides=dict(prepared.overrides), resolved=prepared.resolved,
+        campaign_id=campaign_id)
+    store = Store.open(db_path)
+    try:
+        return store.write_run(record, results)
+    finally:
+        store.close()

@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from nlverify.evidence import GrowthEvidence
 from nlverify.verdicts import CheckResult, Expectation, Verdict
 
 _STYLE = {Verdict.PROVED: "green", Verdict.NO_COUNTEREXAMPLE: "green",
@@ -63,18 +64,19 @@ def print_error(message: str) -> None:
 
 def growth_table(result: CheckResult) -> Table | None:
     """The ω(δ, R) table of an ``incremental`` result (None for targets without one)."""
-    data = result.evidence.get("table")
-    if not isinstance(data, dict) or "omega" not in data:
+    evidence = result.evidence
+    if not isinstance(evidence, GrowthEvidence) or evidence.table is None:
         return None
+    data = evidence.table
     table = Table(title=f"{escape(result.target)}: ω(δ, R), the sup of ‖ΔH‖ over ‖u‖ ≤ R, ‖v‖ ≤ δ",
                   title_justify="left")
     table.add_column("R", justify="right")
-    for d in data["deltas"]:
+    for d in data.deltas:
         table.add_column(f"δ = {d:g}", justify="right")
-    for j, radius in enumerate(data["radii"]):
+    for j, radius in enumerate(data.radii):
         table.add_row(f"{radius:g}", *("not finite" if row[j] is None else f"{row[j]:.6g}"
-                                       for row in data["omega"]))
-    table.add_row("p", *("-" if p is None else f"{p:.3f}" for p in data["exponents"]),
+                                       for row in data.omega))
+    table.add_row("p", *("-" if p is None else f"{p:.3f}" for p in data.exponents),
                   style="bold")
     return table
 

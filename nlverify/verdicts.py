@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import math
+from collections.abc import Mapping
 from typing import Any
+
+from nlverify.evidence import NO_EVIDENCE, Evidence, decode_number, json_number
 
 
 class Verdict(enum.StrEnum):
-    """What a check concluded (DESIGN.md §4)."""
+    """What a check concluded (docs/verdicts.md)."""
 
     PROVED = "proved"  # a certificate, re-verified numerically
     FALSIFIED = "falsified"  # a stored, replayable counterexample
@@ -21,41 +23,83 @@ class Verdict(enum.StrEnum):
         return self in (Verdict.PROVED, Verdict.NO_COUNTEREXAMPLE)
 
 
-def json_number(value: Any) -> Any:
-    """A number as stored and printed: NaN is null, ±inf is "inf"/"-inf" (JSON has neither)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    return value
-
-
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class CheckResult:
     """One check's outcome on one target, with the evidence behind it.
 
-    ``metrics`` are numbers (shown in ``--json`` and stored), ``evidence`` is any JSON-able
-    structure (witnesses, counterexamples, solver statuses).
+    ``metrics`` are numbers (shown in ``--json`` and stored); ``evidence`` is the typed
+    record the verdict rests on (see :mod:`nlverify.evidence`).
     """
 
     check: str
     target: str
     verdict: Verdict
     summary: str
-    metrics: dict[str, float] = dataclasses.field(default_factory=dict)
-    evidence: dict[str, Any] = dataclasses.field(default_factory=dict)
+    metrics: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    evidence: Evidence = NO_EVIDENCE
 
-    def to_json(self) -> dict[str, Any]:
+    def __post_init__(self) -> None:
+        # a private copy: a caller's dict changed later must not change the result
+        object.__setattr__(self, "metrics", _numbers(self.metrics))
+
+    def replace(self, **changes: Any) -> CheckResult:
+        """This result with some fields changed (results are immutable)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_metrics(self, **extra: float) -> CheckResult:
+        """This result with more metrics."""
+        return self.replace(metrics={**self.metrics, **extra})
+
+    def to_json(self, *, evidence: bool = True) -> dict[str, Any]:
+        """The result as JSON (``--json`` and the store); ``evidence=False`` leaves the
+        evidence out (the compact form of the terminal's ``--json``)."""
         out: dict[str, Any] = {
             "check": self.check,
             "target": self.target,
             "verdict": str(self.verdict),
             "summary": self.summary,
-            "metrics": {k: json_number(float(v)) for k, v in self.metrics.items()},
+            "metrics": {k: json_number(v) for k, v in self.metrics.items()},
         }
+        if evidence:
+            out["evidence"] = self.evidence.to_json()
         return out
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> CheckResult:
+        """The result :meth:`to_json` wrote."""
+        return cls(str(data["check"]), str(data["target"]), Verdict(data["verdict"]),
+                   str(data["summary"]),
+                   {k: decode_number(v) for k, v in data.get("metrics", {}).items()},
+                   Evidence.from_json(data["evidence"]) if "evidence" in data
+                   else NO_EVIDENCE)
+
+
+def _numbers(metrics: Mapping[str, float]) -> dict[str, float]:
+    # counts stay integers (JSON shows 200, not 200.0); everything else is a float
+    return {k: v if isinstance(v, int) and not isinstance(v, bool) else float(v)
+            for k, v in metrics.items()}
+
+
+@dataclasses.dataclass(frozen=True)
+class Finding:
+    """A verdict with its summary, metrics and evidence, as an analysis concludes it;
+    the check that ran the analysis makes it a :class:`CheckResult` on a target."""
+
+    verdict: Verdict
+    summary: str
+    metrics: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    evidence: Evidence = NO_EVIDENCE
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "metrics", _numbers(self.metrics))
+
+    def result(self, check: str, target: str) -> CheckResult:
+        return CheckResult(check, target, self.verdict, self.summary, self.metrics,
+                           self.evidence)
 
 
 class Outcome(enum.IntEnum):
-    """Exit codes, the same for every command (DESIGN.md §1)."""
+    """Exit codes, the same for every command (docs/verdicts.md)."""
 
     PASSED = 0
     FAILED = 1

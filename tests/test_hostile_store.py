@@ -16,8 +16,8 @@ import pytest
 import sqlite_utils
 
 from nlverify.checks import registry
-from nlverify.checks.options import CheckOptions
 from nlverify.errors import SolverError
+from nlverify.spec.options import CheckOptions
 from nlverify.verdicts import CheckResult, Verdict
 from tests.conftest import example11_spec
 

@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from nlverify.analysis.incremental import Progress, growth_exponent, no_progress
+from nlverify.analysis.incremental import growth_exponent
 from nlverify.expr.compile import compile_vector
 from nlverify.model.system import T
+from nlverify.progress import Progress, no_progress
 
 _FREQUENCIES = (0.3, 1.0, 3.0)
 TIME_GROWTH = 1.5  # deviation(horizon) / deviation(horizon / 2) above this: not stable

@@ -10,12 +10,15 @@ import sympy as sp
 
 from nlverify.analysis.dynamic import TIME_GROWTH, DynamicTable
 from nlverify.analysis.linear_gain import LinearBlock, incremental_gain
-from nlverify.analysis.map_verdict import CHECK, grade_exponent, pick_delta
-from nlverify.verdicts import CheckResult, Verdict
+from nlverify.analysis.map_verdict import grade_exponent, pick_delta
+from nlverify.evidence import GrowthEvidence, GrowthTableData
+from nlverify.verdicts import Finding, Verdict
+
+METHOD = "paired RK4 simulations"
 
 
 def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
-                  ) -> CheckResult:
+                  ) -> Finding:
     """``falsified`` when the block diverges, its deviation grows with time or with R;
     ``no_counterexample`` when ω(δ, R) is flat in R and settles in time.
 
@@ -40,11 +43,12 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
     for d, row in zip(table.deltas, table.omega, strict=True):
         metrics[f"phi_tilde({d:g})"] = float(row[-1])
     names = ", ".join(s.name for s in inputs)
-    evidence: dict[str, Any] = {"inputs": [s.name for s in inputs], "table": table.to_json(),
-                "witness": table.witness[i][-1], "method": "paired RK4 simulations"}
+    evidence: dict[str, Any] = {"inputs": [s.name for s in inputs],
+                                "table": GrowthTableData(**table.to_json()),
+                                "witness": table.witness[i][-1], "method": METHOD}
 
-    def result(verdict: Verdict, summary: str) -> CheckResult:
-        return CheckResult(CHECK, target, verdict, summary, metrics, evidence)
+    def result(verdict: Verdict, summary: str) -> Finding:
+        return Finding(verdict, summary, metrics, GrowthEvidence(**evidence))
 
     if table.divergence_confirmed is False:
         evidence["reason"] = ("the fixed-step RK4 run diverged, but an implicit solver "
@@ -86,39 +90,40 @@ def judge_dynamic(target: str, inputs: Sequence[sp.Symbol], table: DynamicTable
 LINEAR_RECHECK = 1e-3  # relative slack of the simulated ω over γ δ (RK4 and grid errors)
 
 
-def linear_verdict(simulated: CheckResult, block: LinearBlock, table: DynamicTable | None
-                   ) -> CheckResult:
+def linear_verdict(simulated: Finding, block: LinearBlock, table: DynamicTable | None
+                   ) -> Finding:
     """``proved`` for a linear block with A Hurwitz: φ̃(δ) = γ δ with γ the induced
     sup-norm gain, re-checked against the paired simulations (which never exceed it);
-    the simulated result otherwise, with the gain in its evidence. ``table`` None: the
+    the simulated finding otherwise, with the gain in its evidence. ``table`` None: the
     block was too stiff to simulate, and the proof rests on A alone."""
     gamma = incremental_gain(block)
     if gamma is None:
         return simulated
-    metrics = dict(simulated.metrics)
-    evidence = dict(simulated.evidence)
-    metrics["incremental_gain"] = gamma
-    evidence["linear"] = {"A": block.A.tolist(), "B": block.B.tolist(), "C": block.C.tolist(),
-                          "D": block.D.tolist(), "incremental_gain": gamma}
+    assert isinstance(simulated.evidence, GrowthEvidence)
+    metrics = {**simulated.metrics, "incremental_gain": gamma}
+    linear = {"A": block.A.tolist(), "B": block.B.tolist(), "C": block.C.tolist(),
+              "D": block.D.tolist(), "incremental_gain": gamma}
+    evidence = simulated.evidence.model_copy(update={"linear": linear,
+                                                     "simulated": simulated.summary})
     if table is None:
-        evidence["simulated"] = simulated.summary
-        return CheckResult(CHECK, simulated.target, Verdict.PROVED,
-                           f"incrementally stable: the block is linear with A Hurwitz, so "
-                           f"‖Δu‖ <= γ δ with γ = ‖h‖₁ = {gamma:.4g} (the induced sup-norm "
-                           f"gain); not simulated ({simulated.evidence.get('reason', '')})",
-                           metrics, evidence)
+        return Finding(Verdict.PROVED,
+                       f"incrementally stable: the block is linear with A Hurwitz, so "
+                       f"‖Δu‖ <= γ δ with γ = ‖h‖₁ = {gamma:.4g} (the induced sup-norm "
+                       f"gain); not simulated ({simulated.evidence.reason or ''})",
+                       metrics, evidence)
     bound = gamma * np.asarray(table.deltas)[:, None]
     if not np.all(np.isfinite(table.omega)) or np.any(
             table.omega > bound * (1 + LINEAR_RECHECK) + 1e-12):
-        evidence["reason"] = "a paired simulation exceeds the linear gain"
-        return CheckResult(CHECK, simulated.target, Verdict.INCONCLUSIVE,
-                           f"cannot tell: the block is linear with A Hurwitz (gain {gamma:.4g}) "
-                           f"but a simulation exceeds γ δ", metrics, evidence)
+        return Finding(Verdict.INCONCLUSIVE,
+                       f"cannot tell: the block is linear with A Hurwitz (gain {gamma:.4g}) "
+                       f"but a simulation exceeds γ δ", metrics,
+                       evidence.model_copy(update={
+                           "reason": "a paired simulation exceeds the linear gain",
+                           "simulated": None}))
     for d in table.deltas:
         metrics[f"phi_tilde({d:g})"] = gamma * d
-    evidence["simulated"] = simulated.summary
-    return CheckResult(CHECK, simulated.target, Verdict.PROVED,
-                       f"incrementally stable: the block is linear with A Hurwitz, so "
-                       f"‖Δu‖ <= γ δ with γ = ‖h‖₁ = {gamma:.4g} (the induced sup-norm gain); "
-                       f"{table.trajectories} paired simulations stay below it", metrics,
-                       evidence)
+    return Finding(Verdict.PROVED,
+                   f"incrementally stable: the block is linear with A Hurwitz, so "
+                   f"‖Δu‖ <= γ δ with γ = ‖h‖₁ = {gamma:.4g} (the induced sup-norm gain); "
+                   f"{table.trajectories} paired simulations stay below it", metrics,
+                   evidence)

@@ -11,22 +11,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import sympy as sp
 
 from nlverify.expr.compile import VectorFunction, compile_vector
-
-Progress = Callable[[str, float], None]
+from nlverify.progress import Progress, no_progress
 
 DEFAULT_RADII = tuple(float(r) for r in np.logspace(0, 4, 9))
 DEFAULT_DELTAS = (0.1, 1.0, 10.0)
 
-
-def no_progress(message: str, fraction: float) -> None:
-    """Progress callback that does nothing."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -12,20 +12,19 @@ import sympy as sp
 
 from nlverify.analysis.incremental import (
     GrowthTable,
-    Progress,
     SamplingPlan,
     estimate_growth,
     growth_exponent,
-    no_progress,
 )
 from nlverify.analysis.symbolic_bounds import Bound, SymbolicAnalysis, analyse_symbolic
-from nlverify.verdicts import CheckResult, Verdict
+from nlverify.evidence import GrowthEvidence, GrowthTableData
+from nlverify.progress import Progress, no_progress
+from nlverify.verdicts import Finding, Verdict
 
 # Fitted exponents below P_FLAT read as "ω flat in R", above P_GROWS as growth; between
 # them the table cannot tell slow growth (e.g. logarithmic) from a flat tail.
 P_FLAT = 0.03
 P_GROWS = 0.15
-CHECK = "incremental"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,15 +36,15 @@ class MapAnalysis:
     outputs: tuple[sp.Expr, ...]
     symbolic: SymbolicAnalysis
     table: GrowthTable
-    result: CheckResult
+    finding: Finding
 
     @property
     def verdict(self) -> Verdict:
-        return self.result.verdict
+        return self.finding.verdict
 
     @property
     def exponent(self) -> float:
-        return float(self.result.metrics.get("p", math.nan))
+        return float(self.finding.metrics.get("p", math.nan))
 
 
 def rising_slopes(radii: Sequence[float], omega: Sequence[float] | np.ndarray
@@ -135,13 +134,13 @@ def analyse_map(name: str, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Exp
     inputs, outputs = tuple(inputs), tuple(outputs)
     symbolic = analyse_symbolic(inputs, outputs)
     table = estimate_growth(inputs, outputs, plan, progress, parameters)
-    result = _judge(target or name, inputs, symbolic, table, tuple(parameters))
-    return MapAnalysis(name, inputs, outputs, symbolic, table, result)
+    finding = _judge(target or name, inputs, symbolic, table, tuple(parameters))
+    return MapAnalysis(name, inputs, outputs, symbolic, table, finding)
 
 
 def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysis,
            table: GrowthTable, parameters: tuple[tuple[sp.Symbol, float, float], ...] = ()
-           ) -> CheckResult:
+           ) -> Finding:
     names = _fmt_names(inputs)
     exponents = [table.exponent(i) for i in range(len(table.deltas))]
     p = max((q for q in exponents if np.isfinite(q)), default=math.nan)
@@ -156,8 +155,9 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
             metrics[f"phi_tilde({d:g})"] = float(row[-1])
     witness = {"u": table.witness_u[i, -1].tolist(), "v": table.witness_v[i, -1].tolist(),
                "delta": delta, "R": r_max, "omega": w_max}
-    evidence: dict[str, Any] = {"inputs": [s.name for s in inputs], "table": table.to_json(),
-                "symbolic": symbolic.to_json(), "witness": witness}
+    evidence: dict[str, Any] = {"inputs": [s.name for s in inputs],
+                                "table": GrowthTableData(**table.to_json()),
+                                "symbolic": symbolic.to_json(), "witness": witness}
     held = ""
     if parameters:
         assert table.witness_p is not None
@@ -168,8 +168,8 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
         evidence["sampled_parameters"] = ranges
         held = f" (time-varying: sampled over {ranges} only)"
 
-    def result(verdict: Verdict, summary: str) -> CheckResult:
-        return CheckResult(CHECK, target, verdict, summary, metrics, evidence)
+    def result(verdict: Verdict, summary: str) -> Finding:
+        return Finding(verdict, summary, metrics, GrowthEvidence(**evidence))
 
     if table.non_finite and not table.nan and not symbolic.singularities:
         overflow = _overflow(target, names, table, metrics, evidence)
@@ -240,7 +240,7 @@ def _phi_text(cert: Bound) -> str:
 
 
 def _overflow(target: str, names: str, table: GrowthTable, metrics: dict[str, float],
-              evidence: dict[str, Any]) -> CheckResult | None:
+              evidence: dict[str, Any]) -> Finding | None:
     """``falsified`` when values overflow (no NaN, no singularity) at large R while ω
     grows over the radii that stayed finite; None when that growth is not clear."""
     k = table.finite_radii()
@@ -259,9 +259,9 @@ def _overflow(target: str, names: str, table: GrowthTable, metrics: dict[str, fl
     evidence["witness"] = witness
     where = _fmt(table.non_finite_example or ())
     words = growth_words(p, table.radii[:k], table.omega[i, :k], metrics)
-    return CheckResult(CHECK, target, Verdict.FALSIFIED,
+    return Finding(Verdict.FALSIFIED,
                        f"not incrementally stable: ω(δ, R) grows {words} up to R = "
                        f"{table.radii[k - 1]:g} and {target} overflows beyond (at {names} = "
                        f"{where}); at R = {witness['R']:g}, {names} = {_fmt(witness['u'])}, "
                        f"v = {_fmt(witness['v'])} gives ‖Δ{target}‖ = {witness['omega']:.4g}",
-                       metrics, evidence)
+                       metrics, GrowthEvidence(**evidence))

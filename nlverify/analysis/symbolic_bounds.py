@@ -19,8 +19,8 @@ from collections.abc import Sequence
 
 import sympy as sp
 
+from nlverify.evidence import json_number
 from nlverify.expr.functions import KNOWN_FUNCTIONS, KnownFunction
-from nlverify.verdicts import json_number
 
 INF = math.inf
 _DOMAIN_LIMIT = 120  # count_ops above which sympy's continuous_domain is too slow to ask

@@ -15,11 +15,11 @@ import sympy as sp
 
 from nlverify.analysis.symbolic_bounds import polynomial_degree
 from nlverify.errors import ModelError
+from nlverify.evidence import TheoryEvidence
 from nlverify.model.lti import StateSpaceMatrices, feedback_poles
 from nlverify.model.system import AlgebraicMap, LStructure, System
-from nlverify.verdicts import CheckResult, Verdict
+from nlverify.verdicts import Finding, Verdict
 
-TARGET = "theory"
 _CHECK_DIRECTLY = "this design must be checked directly, with sensor noise u2"
 
 
@@ -60,7 +60,7 @@ def sensor_warning(system: System) -> str | None:
     return None
 
 
-def _growth(result: CheckResult) -> str:
+def _growth(result: Finding) -> str:
     order = result.metrics.get("growth_order")
     if order is not None:
         return f"growth order {int(order)}"
@@ -69,8 +69,8 @@ def _growth(result: CheckResult) -> str:
     return f"growth exponent p = {result.metrics.get('p', float('nan')):.2f}"
 
 
-def undo_theory(system: System, M: CheckResult, F: CheckResult,
-                unimodular: CheckResult | None = None) -> CheckResult:
+def undo_theory(system: System, M: Finding, F: Finding,
+                unimodular: Finding | None = None) -> Finding:
     """Combine the verdicts on M and F with S(P, C_P) into the Lemma 10 / Theorem 13 verdict.
 
     Parameters
@@ -144,4 +144,4 @@ def undo_theory(system: System, M: CheckResult, F: CheckResult,
     summary = sentence + (f". Warning (Fact 12): {warning}" if warning else "")
     metrics = {} if "spectral_abscissa" not in loop else {
         "spectral_abscissa": loop["spectral_abscissa"]}
-    return CheckResult("incremental", TARGET, verdict, summary, metrics, evidence)
+    return Finding(verdict, summary, metrics, TheoryEvidence(**evidence))

@@ -15,11 +15,11 @@ import numpy as np
 import sympy as sp
 
 from nlverify.analysis.symbolic_bounds import singularities
+from nlverify.evidence import UnimodularEvidence
 from nlverify.expr.compile import compile_vector
 from nlverify.model.system import AlgebraicMap
-from nlverify.verdicts import CheckResult, Verdict
+from nlverify.verdicts import Finding, Verdict
 
-TARGET = "unimodular(M)"
 _SIMPLIFY_LIMIT = 150  # count_ops above which simplify() is not attempted (too slow)
 _DIGITS = 50  # precision of the re-check of residuals above the tolerance
 _RECHECK_LIMIT = 4000  # at most this many points re-evaluated at that precision
@@ -86,7 +86,7 @@ def _recheck(first: AlgebraicMap, second: AlgebraicMap, points: np.ndarray,
 
 def check_unimodular(M: AlgebraicMap, M_inverse: AlgebraicMap, *, samples: int = 2000,
                      radius: float = 100.0, tolerance: float = 1e-8, seed: int = 0
-                     ) -> CheckResult:
+                     ) -> Finding:
     """The unimodularity verdict of M with its (given or computed) inverse.
 
     Example
@@ -107,33 +107,31 @@ def check_unimodular(M: AlgebraicMap, M_inverse: AlgebraicMap, *, samples: int =
     sing += [f"M⁻¹: {s}" for e in M_inverse.outputs for s in singularities(e, M_inverse.inputs)]
     worst = float(max(left.max(), right.max()))
     metrics = {"max_relative_residual": worst, "samples": float(2 * samples), "radius": radius}
-    evidence: dict[str, object] = {"singularities": sing,
-                                   f"rechecked_at_{_DIGITS}_digits": rechecked}
+    evidence = UnimodularEvidence(singularities=sing, rechecked=rechecked,
+                                  rechecked_digits=_DIGITS)
     if sing or not np.isfinite(worst):
         reason = sing[0] if sing else "M or M⁻¹ is not finite at some sample"
-        evidence["reason"] = reason
-        return CheckResult("incremental", TARGET, Verdict.INCONCLUSIVE,
-                           f"cannot tell whether M is unimodular: {reason}", metrics, evidence)
+        return Finding(Verdict.INCONCLUSIVE, f"cannot tell whether M is unimodular: {reason}",
+                       metrics, evidence.model_copy(update={"reason": reason}))
     if worst > tolerance:
         side, res, pts = ("M⁻¹(M(y)) != y", left, ys) if left.max() >= right.max() else \
             ("M(M⁻¹(z)) != z", right, zs)
         k = int(np.argmax(res))
-        evidence["witness"] = pts[k].tolist()
-        return CheckResult("incremental", TARGET, Verdict.FALSIFIED,
-                           f"M is not bijective with this inverse: {side} at "
-                           f"{np.round(pts[k], 6).tolist()} (relative residual {res[k]:.2e})",
-                           metrics, evidence)
+        return Finding(Verdict.FALSIFIED,
+                       f"M is not bijective with this inverse: {side} at "
+                       f"{np.round(pts[k], 6).tolist()} (relative residual {res[k]:.2e})",
+                       metrics, evidence.model_copy(update={"witness": pts[k].tolist()}))
     exact = _is_identity([e.xreplace(dict(zip(M.inputs, M_inverse.outputs, strict=True)))
                           for e in M.outputs], M_inverse.inputs) and _is_identity(
         [e.xreplace(dict(zip(M_inverse.inputs, M.outputs, strict=True)))
          for e in M_inverse.outputs], M.inputs)
-    evidence["symbolic_inverse"] = exact
+    evidence = evidence.model_copy(update={"symbolic_inverse": exact})
     if exact:
-        return CheckResult("incremental", TARGET, Verdict.PROVED,
-                           "M is unimodular: M⁻¹(M(y)) = y and M(M⁻¹(z)) = z symbolically, and "
-                           "both are continuous on all of Rⁿ, hence stable", metrics, evidence)
+        return Finding(Verdict.PROVED,
+                       "M is unimodular: M⁻¹(M(y)) = y and M(M⁻¹(z)) = z symbolically, and "
+                       "both are continuous on all of Rⁿ, hence stable", metrics, evidence)
     metrics["rule_of_three"] = 3.0 / (2 * samples)
-    return CheckResult("incremental", TARGET, Verdict.NO_COUNTEREXAMPLE,
+    return Finding(Verdict.NO_COUNTEREXAMPLE,
                        f"M is unimodular on the evidence: both compositions are the identity on "
                        f"{2 * samples} samples in |y| <= {radius:g} (max relative residual "
                        f"{worst:.1e}); M and M⁻¹ are continuous", metrics, evidence)

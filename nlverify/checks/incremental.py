@@ -3,25 +3,30 @@ M, and the Lemma 10 / Theorem 13 / Fact 12 verdict for undo designs (DESIGN.md �
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import sympy as sp
 from pydantic import BaseModel, Field, ValidationInfo, field_validator
 
 from nlverify.analysis.dynamic import DynamicPlan, StiffError, paired_simulation
-from nlverify.analysis.dynamic_verdict import judge_dynamic, linear_verdict
+from nlverify.analysis.dynamic_verdict import METHOD, judge_dynamic, linear_verdict
 from nlverify.analysis.incremental import DEFAULT_DELTAS, DEFAULT_RADII, SamplingPlan
 from nlverify.analysis.linear_gain import linear_block
 from nlverify.analysis.map_verdict import analyse_map
 from nlverify.analysis.theory import undo_theory
 from nlverify.analysis.unimodular import check_unimodular
-from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
+from nlverify.evidence import GrowthEvidence
 from nlverify.model.system import AlgebraicMap, R, System, T
-from nlverify.verdicts import CheckResult, Verdict
+from nlverify.spec.options import CheckOptions
+from nlverify.verdicts import CheckResult, Finding, Verdict
 
 CONTROLLER = "controller"
+UNIMODULAR = "unimodular(M)"
+THEORY = "theory"
+IDENTITY = Finding(Verdict.PROVED, "identity")
 
 
 class IncrementalOptions(CheckOptions):
@@ -83,21 +88,24 @@ class IncrementalCheck:
                    "unimodularity of M, Lemma 10 / Theorem 13 verdict")
     Options: type[BaseModel] = IncrementalOptions
 
-    def applies(self, system: System) -> bool:
-        return bool(system.maps) or bool(system.controller.states)
+    def accepts(self, system: System, options: IncrementalOptions) -> str | None:
+        targets = available_targets(system)
+        unknown = [n for n in options.maps or () if n not in targets]
+        if unknown:
+            raise UsageError(f"no map named '{unknown[0]}' in this design (maps: "
+                             f"{', '.join(targets) or 'none'})")
+        if not system.maps and not system.controller.states:
+            return "this design has no algebraic map and no controller states"
+        return None
 
     def run(self, system: System, options: IncrementalOptions, context: RunContext
             ) -> list[CheckResult]:
         targets = available_targets(system)
         wanted = options.maps if options.maps is not None else targets
-        unknown = [n for n in wanted if n not in targets]
-        if unknown:
-            raise UsageError(f"no map named '{unknown[0]}' in this design (maps: "
-                             f"{', '.join(targets) or 'none'})")
         plan = SamplingPlan(tuple(options.radii), tuple(options.deltas), options.samples,
                             options.refine, context.seed)
         steps = len(wanted) + 1
-        results: dict[str, CheckResult] = {}
+        findings: dict[str, Finding] = {}
         for k, m in enumerate(m for m in analysable_maps(system) if m.name in wanted):
             fixed = _fixed_values(system, m)
             outputs = tuple(o.xreplace(fixed) for o in m.outputs)
@@ -107,27 +115,29 @@ class IncrementalCheck:
             analysis = analyse_map(m.name, m.inputs, outputs, plan,
                                    _scaled(context.progress, k, steps, m.name),
                                    parameters=varying)
+            finding = analysis.finding
             if fixed:
-                analysis.result.evidence["fixed"] = {s.name: str(v) for s, v in fixed.items()}
-            results[m.name] = analysis.result
+                finding = _with_evidence(finding, fixed={s.name: str(v)
+                                                         for s, v in fixed.items()})
+            findings[m.name] = finding
         if CONTROLLER in wanted and system.controller.states:
-            results[CONTROLLER] = self._controller(system, options, context, steps)
-        out = list(results.values())
+            findings[CONTROLLER] = self._controller(system, options, context, steps)
+        out = [f.result(self.name, target) for target, f in findings.items()]
         s = system.structure
         unimodular = None
         if options.maps is None and s is not None and not s.M_is_identity:
             unimodular = check_unimodular(s.M, s.M_inverse, samples=options.unimodular_samples,
                                           radius=options.unimodular_radius, seed=context.seed)
-            out.append(unimodular)
-        if (s is not None and s.C_P is not None and "F" in results
-                and (s.M_is_identity or "M" in results)):
-            M = results.get("M") or CheckResult("incremental", "M", Verdict.PROVED, "identity")
-            out.append(undo_theory(system, M, results["F"], unimodular))
+            out.append(unimodular.result(self.name, UNIMODULAR))
+        if (s is not None and s.C_P is not None and "F" in findings
+                and (s.M_is_identity or "M" in findings)):
+            theory = undo_theory(system, findings.get("M", IDENTITY), findings["F"], unimodular)
+            out.append(theory.result(self.name, THEORY))
         context.progress("incremental done", 1.0)
         return out
 
     def _controller(self, system: System, options: IncrementalOptions, context: RunContext,
-                    steps: int) -> CheckResult:
+                    steps: int) -> Finding:
         c = system.controller
         reference = {R: system.reference}
         dynamics = [d.xreplace(reference) for d in c.dynamics]
@@ -139,10 +149,11 @@ class IncrementalCheck:
             table = paired_simulation(c.states, c.x0, dynamics, outputs, system.yhat, plan,
                                       _scaled(context.progress, steps - 2, steps, CONTROLLER))
         except StiffError as exc:
-            stiff = CheckResult("incremental", CONTROLLER, Verdict.INCONCLUSIVE,
-                                f"cannot tell: {exc}; shorten the incremental option "
-                                f"'horizon'", {"horizon": options.horizon},
-                                {"reason": str(exc), "method": "paired RK4 simulations"})
+            stiff = Finding(Verdict.INCONCLUSIVE,
+                            f"cannot tell: {exc}; shorten the incremental option 'horizon'",
+                            {"horizon": options.horizon},
+                            GrowthEvidence(inputs=[s.name for s in system.yhat],
+                                           method=METHOD, reason=str(exc)))
             # a stiff linear block needs no simulation: A Hurwitz decides, γ = ‖h‖₁
             return stiff if block is None or not block.hurwitz else linear_verdict(
                 stiff, block, None)
@@ -150,9 +161,14 @@ class IncrementalCheck:
         if block is not None and block.hurwitz:
             result = linear_verdict(result, block, table)
         if system.sampling is not None:
-            result.evidence["note"] = ("the controller's continuous-time dynamics were "
-                                       "simulated; its sampling is not part of this analysis")
+            result = _with_evidence(result, note="the controller's continuous-time dynamics "
+                                    "were simulated; its sampling is not part of this analysis")
         return result
+
+
+def _with_evidence(finding: Finding, **fields: object) -> Finding:
+    """``finding`` with more fields of its growth evidence set."""
+    return dataclasses.replace(finding, evidence=finding.evidence.model_copy(update=fields))
 
 
 def _scaled(progress: Callable[[str, float], None], k: int, steps: int, name: str

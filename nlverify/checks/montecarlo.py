@@ -1,4 +1,4 @@
-"""The ``montecarlo`` check: bounded-disturbance campaigns, thresholds and sweeps.
+"""The ``montecarlo`` check: bounded-disturbance searches, thresholds and sweeps.
 
 Verdicts: ``falsified`` with the worst cases stored (replayable with ``nlverify replay``),
 or ``no_counterexample`` with the number of trajectories N and the rule-of-three bound
@@ -13,15 +13,23 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
-from nlverify.checks.registry import Progress, RunContext, no_progress, register
+from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
+from nlverify.evidence import (
+    BisectionEvidence,
+    StiffnessEvidence,
+    SweepEvidence,
+    SweepPoint,
+    jsonable,
+)
 from nlverify.falsify.bisect import bisect
-from nlverify.falsify.campaign import Campaign, confirm, run_campaign
 from nlverify.falsify.options import MonteCarloOptions
+from nlverify.falsify.search import Search, confirm, run_search
 from nlverify.falsify.simulate import Simulator
 from nlverify.falsify.stiffness import Stiffness, too_stiff
 from nlverify.falsify.sweep import passing_run
 from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
 from nlverify.verdicts import CheckResult, Verdict
 
 
@@ -31,20 +39,27 @@ class MonteCarloCheck:
                    "escape, unbounded growth, tracking bounds; thresholds and sweeps")
     Options: type[BaseModel] = MonteCarloOptions
 
-    def applies(self, system: System) -> bool:
-        return True
-
-    def run(self, system: System, options: MonteCarloOptions, context: RunContext
-            ) -> list[CheckResult]:
-        seed = context.seed if options.seed is None else options.seed
+    def accepts(self, system: System, options: MonteCarloOptions) -> str | None:
         if options.bisect is not None and system.channel(options.bisect.channel) is None:
             names = ", ".join(c.name for c in system.channels)
             raise UsageError(f"montecarlo bisect: no disturbance channel "
                              f"'{options.bisect.channel}' (channels: {names})")
+        sweep = options.sweep
+        if sweep is not None and sweep.parameter != "rate_hz" and \
+                sweep.parameter not in system.parameters:
+            known = ", ".join(sorted(system.parameters)) or "none"
+            raise UsageError(f"montecarlo sweep: no parameter '{sweep.parameter}' "
+                             f"(parameters: {known}, or rate_hz for the controller's "
+                             "sampling rate)")
+        return None
+
+    def run(self, system: System, options: MonteCarloOptions, context: RunContext
+            ) -> list[CheckResult]:
+        seed = context.seed if options.seed is None else options.seed
         results: list[CheckResult] = []
         if options.sweep is None:
             results.append(loop_result("loop", system, options, seed, context.overrides,
-                                       context.progress))
+                                       context.progress, context.index_range))
         else:
             results.extend(sweep_results(system, options, seed, context))
         if options.bisect is not None:
@@ -57,22 +72,23 @@ class MonteCarloCheck:
 
 
 def loop_result(target: str, system: System, options: MonteCarloOptions, seed: int,
-                overrides: Mapping[str, float], progress: Progress = no_progress
-                ) -> CheckResult:
-    """The campaign's result, or ``inconclusive`` when the loop is too stiff for the
+                overrides: Mapping[str, float | str], progress: Progress = no_progress,
+                index_range: tuple[int, int] | None = None) -> CheckResult:
+    """The search's result, or ``inconclusive`` when the loop is too stiff for the
     engine's step (its simulations would blow up numerically)."""
     stiff = too_stiff(Simulator(system, options))
     if stiff is not None:
         return _stiff_result(target, stiff)
-    return campaign_result(target, run_campaign(system, options, seed, overrides, progress),
-                           system)
+    return search_result(target, run_search(system, options, seed, overrides, progress,
+                                            index_range), system)
 
 
 def _stiff_result(target: str, stiff: Stiffness) -> CheckResult:
     return CheckResult("montecarlo", target, Verdict.INCONCLUSIVE, stiff.message(),
                        {"stiffness": stiff.ratio, "step": stiff.step,
                         "fastest_mode": abs(stiff.eigenvalue)},
-                       {"eigenvalue": [stiff.eigenvalue.real, stiff.eigenvalue.imag]})
+                       StiffnessEvidence(eigenvalue=[stiff.eigenvalue.real,
+                                                     stiff.eigenvalue.imag]))
 
 
 def describe(record: Mapping[str, Any], system: System) -> str:
@@ -94,17 +110,17 @@ def describe(record: Mapping[str, Any], system: System) -> str:
     return ", ".join(parts) or "no disturbance"
 
 
-def _where(campaign: Campaign) -> str:
-    return ", ".join(f"{stage} {campaign.failures[stage]}/{n}"
-                     for stage, n in campaign.tried.items())
+def _where(search: Search) -> str:
+    return ", ".join(f"{stage} {search.failures[stage]}/{n}"
+                     for stage, n in search.tried.items())
 
 
-def campaign_result(target: str, campaign: Campaign, system: System | None = None
+def search_result(target: str, search: Search, system: System | None = None
                     ) -> CheckResult:
-    """The CheckResult of a campaign (the worst kept case first in the evidence)."""
-    n = campaign.samples
-    failures = sum(campaign.failures.values())
-    worst = campaign.kept[0] if campaign.kept else None
+    """The CheckResult of a search (the worst kept case first in the evidence)."""
+    n = search.samples
+    failures = sum(search.failures.values())
+    worst = search.kept[0] if search.kept else None
     metrics: dict[str, float] = {"samples": n, "failures": failures}
     if worst is not None:
         metrics["worst_margin"] = float(worst["margin"] or 0.0)
@@ -113,9 +129,9 @@ def campaign_result(target: str, campaign: Campaign, system: System | None = Non
             metrics["worst_escape_time"] = float(escape)
         if worst["metrics"]["final_error"] not in (None, "inf", "-inf"):
             metrics["worst_final_error"] = abs(float(worst["metrics"]["final_error"]))
-    evidence = campaign.evidence()
-    if campaign.falsified and worst is not None:
-        kinds = {k: sum(1 for c in campaign.kept if c["kind"] == k)
+    evidence = search.evidence()
+    if search.falsified and worst is not None:
+        kinds = {k: sum(1 for c in search.kept if c["kind"] == k)
                  for k in ("escape", "unbounded", "tracking")}
         for kind, count in kinds.items():
             metrics[f"kept_{kind}"] = count
@@ -123,14 +139,14 @@ def campaign_result(target: str, campaign: Campaign, system: System | None = Non
         return CheckResult("montecarlo", target, Verdict.FALSIFIED,
                            f"{worst['kind']} under {what} ({worst['stage']} case "
                            f"{worst['index']}): {worst['reason']}; {failures} of {n} cases "
-                           f"fail ({_where(campaign)})", metrics, evidence)
+                           f"fail ({_where(search)})", metrics, evidence)
     metrics["failure_bound"] = failure_bound(n)
-    if system is not None and not campaign.channels:
+    if system is not None and not search.channels:
         return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
                            "no disturbance is admitted (every channel absent): the nominal "
                            "trajectory passes", metrics, evidence)
     return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
-                       f"no counterexample in {n} trajectories ({_where(campaign)}): failure "
+                       f"no counterexample in {n} trajectories ({_where(search)}): failure "
                        f"probability < {failure_bound(n):.2g} under the sampling distribution "
                        "(95%, about 3/N)", metrics, evidence)
 
@@ -146,14 +162,10 @@ def failure_bound(n: int) -> float:
 
 def sweep_results(system: System, options: MonteCarloOptions, seed: int,
                   context: RunContext) -> list[CheckResult]:
-    """One campaign per grid value of the swept parameter, then the largest passing one."""
+    """One search per grid value of the swept parameter, then the largest passing one."""
     sweep = options.sweep
     assert sweep is not None
     rate = sweep.parameter == "rate_hz"
-    if not rate and sweep.parameter not in system.parameters:
-        known = ", ".join(sorted(system.parameters)) or "none"
-        raise UsageError(f"montecarlo sweep: no parameter '{sweep.parameter}' (parameters: "
-                         f"{known}, or rate_hz for the controller's sampling rate)")
     if not rate and context.rebuild is None:
         raise UsageError("montecarlo sweep: needs the spec to rebuild the system per value")
     point_options = options.model_copy(update={"sweep": None, "bisect": None} | (
@@ -170,8 +182,7 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
             overrides = {**context.overrides, sweep.parameter: value}
             point, options_here = context.rebuild({sweep.parameter: value}), point_options
         result = loop_result(f"{sweep.parameter}={value:g}", point, options_here, seed,
-                             overrides)
-        result.metrics[sweep.parameter] = value
+                             overrides).with_metrics(**{sweep.parameter: value})
         results.append(result)
         passed.append(result.verdict.passed)
     best, first_fail = passing_run(sweep.values, passed, downward=rate)
@@ -181,7 +192,7 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
         metrics[key] = best
     if first_fail is not None:
         metrics["first_failing"] = first_fail
-    table = [{"value": v, "verdict": str(r.verdict), "summary": r.summary}
+    table = [SweepPoint(value=v, verdict=str(r.verdict), summary=r.summary)
              for v, r in zip(sweep.values, results, strict=True)]
     start = max(sweep.values) if rate else min(sweep.values)
     held = (f"holds {'down' if rate else 'up'} to {sweep.parameter} = {best:g}"
@@ -193,12 +204,15 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
                Verdict.INCONCLUSIVE if Verdict.INCONCLUSIVE in verdicts else
                Verdict.NO_COUNTEREXAMPLE)
     results.append(CheckResult("montecarlo", f"sweep:{sweep.parameter}", verdict, summary,
-                               metrics, {"points": table}))
+                               metrics, SweepEvidence(parameter=sweep.parameter,
+                                                      points=table, passing=best,
+                                                      first_failing=first_fail,
+                                                      downward=rate)))
     return results
 
 
 def bisect_results(system: System, options: MonteCarloOptions,
-                   overrides: Mapping[str, float]) -> list[CheckResult]:
+                   overrides: Mapping[str, float | str]) -> list[CheckResult]:
     """One result per sign: the smallest falsifying amplitude, with its case stored."""
     assert options.bisect is not None
     sim = Simulator(system, options)
@@ -208,10 +222,10 @@ def bisect_results(system: System, options: MonteCarloOptions,
     for answer in bisect(sim, options.bisect):
         target = f"bisect:{answer['channel']}{answer['sign']}"
         tol = answer["tolerance"]
-        evidence: dict[str, Any] = {"bisect": {k: v for k, v in answer.items() if k != "case"},
-                                    "options": options.model_dump(mode="json"),
-                                    "overrides": dict(overrides), "settings":
-                                        sim.settings_json()}
+        evidence = BisectionEvidence(bisect={k: v for k, v in answer.items() if k != "case"},
+                                     options=options.model_dump(mode="json"),
+                                     overrides=dict(overrides),
+                                     settings=sim.settings_json())
         if answer["threshold"] is None:
             results.append(CheckResult(
                 "montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
@@ -219,7 +233,8 @@ def bisect_results(system: System, options: MonteCarloOptions,
                 "falsifies", {"max_amplitude": answer["max_amplitude"], "tolerance": tol},
                 evidence))
             continue
-        evidence["cases"] = confirm(sim, [answer["case"] | {"reason": answer["reason"]}])
+        evidence = evidence.model_copy(update={"cases": [
+            jsonable(c) for c in confirm(sim, [answer["case"] | {"reason": answer["reason"]}])]})
         results.append(CheckResult(
             "montecarlo", target, Verdict.FALSIFIED,
             f"smallest falsifying {what} {answer['channel']} = {answer['threshold']:.4g} "

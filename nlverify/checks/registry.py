@@ -14,25 +14,22 @@ from typing import Any, Protocol
 import pydantic
 
 from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
 from nlverify.verdicts import CheckResult
-
-Progress = Callable[[str, float], None]
-
-
-def no_progress(message: str, fraction: float) -> None:
-    """The default progress callback: does nothing."""
 
 
 @dataclasses.dataclass(frozen=True)
 class RunContext:
     """What a check may use beyond the system: the seed, a progress callback, the
-    run's parameter overrides and ``rebuild(overrides)``, the spec's System with more
-    overrides (for parameter sweeps; None when the check runs without a spec)."""
+    run's overrides (``--set``, in order), ``rebuild(overrides)``, the spec's System with
+    more overrides (for parameter sweeps; None when the check runs without a spec), and
+    ``index_range``, the chunk of random cases a montecarlo search runs (None: all)."""
 
     seed: int = 0
     progress: Progress = no_progress
-    overrides: Mapping[str, float] = dataclasses.field(default_factory=dict)
-    rebuild: Callable[[Mapping[str, float]], System] | None = None
+    overrides: Mapping[str, float | str] = dataclasses.field(default_factory=dict)
+    rebuild: Callable[[Mapping[str, float | str]], System] | None = None
+    index_range: tuple[int, int] | None = None
 
 
 class Check(Protocol):
@@ -42,7 +39,13 @@ class Check(Protocol):
     description: str
     Options: type[pydantic.BaseModel]
 
-    def applies(self, system: System) -> bool: ...
+    def accepts(self, system: System, options: Any) -> str | None:
+        """None when the check applies to this design with these options, else why not.
+
+        Raises UsageError for options that contradict the design (a map or channel it
+        does not have), so that every planned check is vetted before the first runs.
+        """
+        ...
 
     def run(self, system: System, options: Any, context: RunContext) -> list[CheckResult]: ...
 

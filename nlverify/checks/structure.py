@@ -10,11 +10,12 @@ import numpy as np
 import sympy as sp
 from pydantic import BaseModel
 
-from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
+from nlverify.evidence import InverseEvidence, LoopEvidence, PolesEvidence
 from nlverify.expr.compile import compile_vector
 from nlverify.model.lti import StateSpaceMatrices, feedback_poles
 from nlverify.model.system import System, T
+from nlverify.spec.options import CheckOptions
 from nlverify.verdicts import CheckResult, Verdict
 
 
@@ -32,8 +33,8 @@ class StructureCheck:
                    "S(P, C_P) or of a linear loop")
     Options: type[BaseModel] = StructureOptions
 
-    def applies(self, system: System) -> bool:
-        return True
+    def accepts(self, system: System, options: StructureOptions) -> str | None:
+        return None
 
     def run(self, system: System, options: StructureOptions, context: RunContext
             ) -> list[CheckResult]:
@@ -47,8 +48,9 @@ class StructureCheck:
             f"({admitted} admitted by the spec's bounds), no algebraic loop",
             metrics={"n_states": len(loop.states), "n_disturbances": len(loop.w),
                      "n_admitted": admitted},
-            evidence={"states": list(loop.state_names), "disturbances": list(loop.w_names),
-                      "controller": system.controller_form},
+            evidence=LoopEvidence(states=list(loop.state_names),
+                                  disturbances=list(loop.w_names),
+                                  controller=system.controller_form),
         )]
         s = system.structure
         if s is not None and not s.M_is_identity:
@@ -98,7 +100,7 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
         return CheckResult("structure", "M", Verdict.PROVED,
                            f"M(M^-1(z)) = z on {options.samples} samples in "
                            f"|z| <= {options.radius:g} (max relative residual {worst:.1e})",
-                           metrics=metrics)
+                           metrics=metrics, evidence=InverseEvidence())
     if not finite.all():  # no real preimage there (exp: z <= 0), or the inverse overflowed
         k = int(np.flatnonzero(~finite)[0])
         return CheckResult("structure", "M", Verdict.FALSIFIED,
@@ -106,17 +108,17 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
                            f"z = {np.round(points[k], 6).tolist()}: {int((~finite).sum())} "
                            f"of {options.samples} samples in |z| <= {options.radius:g}, so "
                            "M is not onto (not unimodular)",
-                           metrics=metrics, evidence={"z": points[k].tolist()})
+                           metrics=metrics, evidence=InverseEvidence(z=points[k].tolist()))
     k = int(np.argmax(residual.max(axis=1)))
     return CheckResult("structure", "M", Verdict.FALSIFIED,
                        f"M(M^-1(z)) != z: relative residual {residual[k].max():.2e} at "
                        f"z = {np.round(points[k], 6).tolist()}",
-                       metrics=metrics, evidence={"z": points[k].tolist()})
+                       metrics=metrics, evidence=InverseEvidence(z=points[k].tolist()))
 
 
 def _poles_result(target: str, poles: np.ndarray) -> CheckResult:
     spectral_abscissa = float(np.max(poles.real)) if poles.size else -np.inf
-    evidence = {"poles": [[float(p.real), float(p.imag)] for p in poles]}
+    evidence = PolesEvidence(poles=[[float(p.real), float(p.imag)] for p in poles])
     metrics = {"spectral_abscissa": spectral_abscissa, "n_poles": int(poles.size)}
     listed = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" if abs(p.imag) > 1e-12 else f"{p.real:.4g}"
                        for p in poles)

@@ -1,1 +1,1 @@
-"""Falsification: Monte Carlo and adversarial disturbance campaigns, thresholds, sweeps."""
+"""Falsification: Monte Carlo and adversarial disturbance searches, thresholds, sweeps."""

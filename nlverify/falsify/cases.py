@@ -1,4 +1,4 @@
-"""Cases of a campaign: a disturbance signal and an initial state per trajectory, replayable.
+"""Cases of a search: a disturbance signal and an initial state per trajectory, replayable.
 
 A case is stored as JSON (``record``): its stage, family, seed and index, the disturbance
 in the simulation engine's common form (``DisturbanceBatch.case``) and the full initial

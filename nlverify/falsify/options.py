@@ -6,8 +6,8 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from nlverify.checks.options import CheckOptions
 from nlverify.spec.models import ordered
+from nlverify.spec.options import CheckOptions
 
 Family = Literal["zero", "constant", "sinusoid", "multisine", "piecewise", "noise", "decaying",
                  "vertex"]
@@ -49,7 +49,7 @@ class Sweep(CheckOptions):
 
 
 class MonteCarloOptions(CheckOptions):
-    """Random and adversarial bounded-disturbance campaign on the closed loop.
+    """Random and adversarial bounded-disturbance search on the closed loop.
 
     ``samples`` trajectories split over ``families``; the sensor channel u2 is driven in
     every family unless the spec makes it absent (Fact 12). A trajectory fails when it

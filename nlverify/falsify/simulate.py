@@ -1,4 +1,4 @@
-"""One simulation of a batch of cases, reduced to the numbers a campaign judges.
+"""One simulation of a batch of cases, reduced to the numbers a search judges.
 
 The margin of a case is one number, a violation when ≥ 1: for divergence
 log(1 + sup|x|)/log(1 + bound) below the state bound and 1 + (T − t_esc)/T beyond it; for
@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from nlverify.checks.registry import Progress, no_progress
 from nlverify.falsify.cases import CaseBatch
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 
 
@@ -44,7 +44,7 @@ class Outcomes:
 
 @dataclasses.dataclass(frozen=True)
 class Simulator:
-    """Runs cases of one System with the campaign's settings."""
+    """Runs cases of one System with the search's settings."""
 
     system: System
     options: MonteCarloOptions

@@ -2,7 +2,7 @@
 
 Classical RK4 is stable for hλ on the negative real axis down to −2.785 (on the imaginary
 axis to ±2.83). A stable loop with a mode faster than that blows up numerically, and a
-campaign would report a finite escape the loop does not have (x' = −x + 10⁶(r − x) at the
+search would report a finite escape the loop does not have (x' = −x + 10⁶(r − x) at the
 default step 10⁻³: hλ = −1000). Fast *unstable* modes are no such artefact: the loop
 diverges anyway. The test looks at the Jacobian at the nominal start (x0, w = 0, t = 0)
 only; a loop that turns stiff elsewhere is not caught.

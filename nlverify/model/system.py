@@ -103,6 +103,16 @@ class ClosedLoop:
     def w_names(self) -> tuple[str, ...]:
         return tuple(s.name for s in self.w)
 
+    # The compiled functions are closures (not picklable): a loop sent to another process
+    # goes without them and compiles them again there when first used.
+    _COMPILED = ("_rhs_fn", "_signal_fns")
+
+    def __getstate__(self) -> dict[str, object]:
+        return {k: v for k, v in self.__dict__.items() if k not in self._COMPILED}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+
     @functools.cached_property
     def _rhs_fn(self) -> VectorFunction:
         return compile_vector(self.rhs, [T, *self.states, *self.w])

@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from nlverify.errors import UsageError
 from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
 from nlverify.sim import vectorized
 from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.disturbances import draw as draw_disturbance
@@ -35,11 +36,6 @@ CHUNK = 2048  # trajectories per chunk: bounds memory whatever N is
 
 __all__ = ["BatchResult", "SimulationSettings", "Trace", "simulate_batch", "ENGINES"]
 
-Progress = Callable[[str, float], None]
-
-
-def no_progress(message: str, fraction: float) -> None:
-    """The default progress callback: does nothing."""
 
 
 @dataclasses.dataclass(frozen=True)

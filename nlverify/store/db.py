@@ -1,4 +1,6 @@
-"""One small class over sqlite-utils: schema migrations, runs written in one transaction."""
+"""One small class over sqlite-utils: schema migrations, runs written in one transaction,
+and typed reading: :class:`StoredRun` and :class:`~nlverify.verdicts.CheckResult` objects,
+never raw rows. The tables and columns are documented in docs/store.md."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from typing import Any
 import sqlite_utils
 
 from nlverify.errors import StoreError, UsageError
-from nlverify.store.migrations import SCHEMA_VERSION, migrate
+from nlverify.store.migrations import SCHEMA_VERSION, migrate, schema_version
 from nlverify.verdicts import CheckResult
 
 DEFAULT_DB = "nlverify.db"
@@ -42,11 +44,68 @@ class RunRecord:
     tool_version: str
     started: str
     finished: str
-    status: str  # passed | failed | inconclusive
+    status: str  # the outcome word of the exit code: passed | failed | inconclusive
     seed: int
     exit_code: int
+    design_verdict: str  # the combined verdict of the checks, whatever was expected
     expectations: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    resolved: dict[str, Any] = dataclasses.field(default_factory=dict)
+    campaign_id: str | None = None
     run_id: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex[:12])
+
+    @property
+    def expectations_met(self) -> bool | None:
+        """Whether every ``expect:`` held (None: the spec states none)."""
+        return all(e["met"] for e in self.expectations) if self.expectations else None
+
+
+@dataclasses.dataclass(frozen=True)
+class StoredRun:
+    """A run as read back from the store."""
+
+    id: str
+    spec_hash: str
+    spec_name: str
+    spec_path: str
+    command: str
+    tool_version: str
+    started: str
+    finished: str
+    status: str
+    design_verdict: str
+    expectations_met: bool | None
+    exit_code: int
+    seed: int
+    overrides: dict[str, Any]
+    resolved: dict[str, Any]
+    expectations: list[dict[str, Any]]
+    campaign_id: str | None
+
+    @classmethod
+    def from_row(cls, row: dict[str, Any]) -> StoredRun:
+        met = row["expectations_met"]
+        return cls(row["id"], row["spec_hash"], row["spec_name"], row["spec_path"] or "",
+                   row["command"], row["tool_version"], row["started"], row["finished"],
+                   row["status"], row["design_verdict"],
+                   None if met is None else bool(met), int(row["exit_code"]),
+                   int(row["seed"]), json.loads(row["overrides"] or "{}"),
+                   json.loads(row["resolved"] or "{}"),
+                   json.loads(row["expectations"] or "[]"), row["campaign_id"])
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class StoredCase:
+    """A replayable case stored in a result's evidence, numbered across the run."""
+
+    number: int
+    position: int  # of the result in the run
+    target: str
+    case: dict[str, Any]
+    result: CheckResult
 
 
 class Store:
@@ -63,15 +122,21 @@ class Store:
         self.db = db
 
     @classmethod
-    def open(cls, path: str | os.PathLike[str]) -> Store:
+    def open(cls, path: str | os.PathLike[str], *, readonly: bool = False) -> Store:
         """Open (creating if needed) the store at ``path``, migrating its schema.
+
+        ``readonly``: open an existing database without writing to it (it may sit on a
+        read-only mount); one of an older schema is migrated in a private in-memory copy.
 
         Raises
         ------
         UsageError
-            When ``path`` is a directory, not an SQLite file, or cannot be written.
+            When ``path`` is a directory, not an SQLite file, or cannot be written (or,
+            read-only, does not exist).
         """
         text = str(path)
+        if readonly:
+            return cls._open_readonly(text)
         check_db_path(text)
         try:
             conn = sqlite3.connect(text, timeout=10.0)
@@ -83,10 +148,30 @@ class Store:
             raise StoreError(f"cannot open the results database {text}: {exc}") from None
         return cls(db)
 
+    @classmethod
+    def _open_readonly(cls, text: str) -> Store:
+        p = Path(text)
+        if not p.is_file():
+            raise UsageError(f"no results database at {text} (run `nlverify check` first, "
+                             "or give --db PATH)")
+        if p.stat().st_size > 0 and not _looks_like_sqlite(p):
+            raise UsageError(f"--db {text}: is not an SQLite database")
+        try:
+            conn = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True, timeout=10.0)
+            db = sqlite_utils.Database(conn)
+            if schema_version(db) < SCHEMA_VERSION:
+                memory = sqlite3.connect(":memory:")
+                conn.backup(memory)
+                conn.close()
+                db = sqlite_utils.Database(memory)
+                migrate(db)
+        except sqlite3.DatabaseError as exc:
+            raise UsageError(f"--db {text}: is not a usable SQLite database ({exc})") from None
+        return cls(db)
+
     @property
     def schema_version(self) -> int:
-        row = self.db.execute("select value from meta where key = 'schema_version'").fetchone()
-        return int(row[0])
+        return schema_version(self.db)
 
     def write_run(self, run: RunRecord, results: Iterable[CheckResult]) -> str:
         """Write the run, its spec and every check result in one transaction.
@@ -105,12 +190,18 @@ class Store:
                     {"hash": run.spec_hash, "name": run.spec_name, "text": run.spec_text,
                      "first_path": run.spec_path, "first_seen": run.started},
                     pk="hash", ignore=True)
+                met = run.expectations_met
                 self.db.table("runs").insert({
                     "id": run.run_id, "spec_hash": run.spec_hash, "spec_name": run.spec_name,
-                    "command": run.command, "tool_version": run.tool_version,
-                    "started": run.started, "finished": run.finished, "status": run.status,
-                    "seed": run.seed, "exit_code": run.exit_code,
+                    "spec_path": run.spec_path, "command": run.command,
+                    "tool_version": run.tool_version, "started": run.started,
+                    "finished": run.finished, "status": run.status, "seed": run.seed,
+                    "exit_code": run.exit_code, "design_verdict": run.design_verdict,
+                    "expectations_met": None if met is None else int(met),
                     "expectations": json.dumps(run.expectations),
+                    "overrides": json.dumps(run.overrides),
+                    "resolved": json.dumps(run.resolved, default=_json_default),
+                    "campaign_id": run.campaign_id,
                 }, pk="id")
                 if rows:
                     self.db.table("check_results").insert_all(rows)
@@ -118,33 +209,72 @@ class Store:
             raise StoreError(f"cannot write the run to the results database: {exc}") from None
         return run.run_id
 
-    def runs(self) -> list[dict[str, Any]]:
-        return list(self.db["runs"].rows_where(order_by="started"))
+    def runs(self, *, spec: str | None = None, verdict: str | None = None,
+             since: str | None = None, campaign: str | None = None,
+             limit: int | None = None) -> list[StoredRun]:
+        """Stored runs, oldest first (the newest ``limit`` of them when given).
 
-    def run(self, run_id: str) -> dict[str, Any] | None:
-        rows = list(self.db["runs"].rows_where("id = ? or id like ?", [run_id, f"{run_id}%"]))
-        return rows[0] if len(rows) == 1 else None
+        ``spec``: the spec's name; ``verdict``: the design verdict or the outcome word
+        (passed, failed, inconclusive); ``since``: an ISO date or time, inclusive;
+        ``campaign``: a campaign id.
+        """
+        where, args = [], []
+        if spec is not None:
+            where.append("spec_name = ?")
+            args.append(spec)
+        if verdict is not None:
+            where.append("(design_verdict = ? or status = ?)")
+            args += [verdict, verdict]
+        if since is not None:
+            where.append("started >= ?")
+            args.append(since)
+        if campaign is not None:
+            where.append("campaign_id = ?")
+            args.append(campaign)
+        sql = "select * from runs" + (f" where {' and '.join(where)}" if where else "")
+        sql += " order by started desc, id desc"
+        if limit is not None:
+            sql += f" limit {int(limit)}"
+        rows = [dict(zip([c[0] for c in cur.description], r, strict=True))
+                for cur in [self.db.execute(sql, args)] for r in cur.fetchall()]
+        return [StoredRun.from_row(r) for r in reversed(rows)]
 
-    def results(self, run_id: str) -> list[dict[str, Any]]:
-        rows = list(self.db["check_results"].rows_where("run_id = ?", [run_id],
-                                                        order_by="position"))
-        for row in rows:
-            for key in ("metrics", "evidence"):
-                row[key] = json.loads(row[key])
-        return rows
+    def run(self, run_id: str) -> StoredRun | None:
+        """The run with this id or unique id prefix (None: no such run).
 
-    def stored_cases(self, run_id: str, check: str) -> list[dict[str, Any]]:
-        """The cases stored in the evidence of a run's results of one check, numbered in
-        order: ``{"number", "position", "target", "case", "evidence"}`` (``evidence``
-        without its ``cases``)."""
-        out: list[dict[str, Any]] = []
-        for row in self.results(run_id):
-            if row["check_name"] != check:
+        Raises
+        ------
+        UsageError
+            When the prefix matches several runs.
+        """
+        rows = list(self.db["runs"].rows_where("id = ?", [run_id]))
+        if not rows and run_id:
+            rows = list(self.db["runs"].rows_where("id like ? escape '\\'",
+                                                   [_like_prefix(run_id)], limit=10))
+        if len(rows) > 1:
+            listed = ", ".join(sorted(r["id"] for r in rows))
+            raise UsageError(f"run id prefix '{run_id}' is ambiguous: it matches {listed}; "
+                             "give more characters")
+        return StoredRun.from_row(rows[0]) if rows else None
+
+    def results(self, run_id: str) -> list[CheckResult]:
+        """A run's check results in order, with their typed evidence."""
+        return [CheckResult.from_json({
+            "check": row["check_name"], "target": row["target"], "verdict": row["verdict"],
+            "summary": row["summary"], "metrics": json.loads(row["metrics"]),
+            "evidence": json.loads(row["evidence"])})
+            for row in self.db["check_results"].rows_where("run_id = ?", [run_id],
+                                                           order_by="position")]
+
+    def stored_cases(self, run_id: str, check: str) -> list[StoredCase]:
+        """The replayable cases stored in a run's results of one check, numbered in
+        order across the run (the numbers ``replay --case`` takes)."""
+        out: list[StoredCase] = []
+        for position, result in enumerate(self.results(run_id)):
+            if result.check != check:
                 continue
-            evidence = dict(row["evidence"])
-            for case in evidence.pop("cases", None) or []:
-                out.append({"number": len(out), "position": row["position"],
-                            "target": row["target"], "case": case, "evidence": evidence})
+            for case in result.evidence.stored_cases():
+                out.append(StoredCase(len(out), position, result.target, case, result))
         return out
 
     def spec_text(self, spec_hash: str) -> str | None:
@@ -212,6 +342,11 @@ def _looks_like_sqlite(path: Path) -> bool:
         return fh.read(16) == b"SQLite format 3\x00"
 
 
+def _like_prefix(prefix: str) -> str:
+    escaped = prefix.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+    return escaped + "%"
+
+
 def _result_row(run_id: str, position: int, result: CheckResult) -> dict[str, Any]:
     data = result.to_json()
     return {
@@ -222,7 +357,7 @@ def _result_row(run_id: str, position: int, result: CheckResult) -> dict[str, An
         "verdict": str(result.verdict),
         "summary": result.summary,
         "metrics": json.dumps(data["metrics"]),
-        "evidence": json.dumps(result.evidence, default=_json_default),
+        "evidence": json.dumps(data["evidence"]),
     }
 
 
@@ -236,4 +371,5 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serializable: {type(value).__name__}")
 
 
-__all__ = ["SCHEMA_VERSION", "Store", "RunRecord", "check_db_path", "default_db_path", "now"]
+__all__ = ["SCHEMA_VERSION", "Store", "StoredCase", "StoredRun", "RunRecord", "check_db_path",
+           "default_db_path", "now"]

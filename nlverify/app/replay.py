@@ -1,7 +1,7 @@
 """Re-run the counterexamples stored with a run and compare them with what was stored.
 
 The spec is rebuilt from the exact text stored with the run (by content hash), with the
-parameter overrides the case was computed with; each stored batch of cases is re-run as
+overrides the case was computed with; each stored batch of cases is re-run as
 the same batch with the same options, so a deterministic engine reproduces the metrics
 bit for bit.
 """
@@ -9,15 +9,14 @@ bit for bit.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 from typing import Any
 
 from nlverify.errors import UsageError
-from nlverify.falsify.campaign import replay_cases
+from nlverify.evidence import CaseEvidence
 from nlverify.falsify.options import MonteCarloOptions
-from nlverify.model.build import build_system
-from nlverify.spec.load import load_spec_text
+from nlverify.falsify.search import replay_cases
 from nlverify.store.db import Store
+from nlverify.units import built_system
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,36 +66,33 @@ def replay_run(db_path: str, run_id: str, case: int | None = None) -> Replay:
         When the database or the run does not exist, the run has no stored cases, or
         ``case`` is out of range.
     """
-    if db_path != ":memory:" and not Path(db_path).exists():  # do not create an empty one
-        raise UsageError(f"no results database at {db_path} (run `nlverify check` first, "
-                         "or give --db PATH)")
-    store = Store.open(db_path)
+    store = Store.open(db_path, readonly=True)
     try:
         run = store.run(run_id)
         if run is None:
             raise UsageError(f"no run '{run_id}' in {db_path} (give a run id, or a unique "
                              "prefix of one, as printed by `nlverify check`)")
-        text = store.spec_text(run["spec_hash"])
-        stored = store.stored_cases(run["id"], "montecarlo")
+        text = store.spec_text(run.spec_hash)
+        stored = store.stored_cases(run.id, "montecarlo")
     finally:
         store.close()
     if not stored:
-        raise UsageError(f"run {run['id']} stored no montecarlo cases to replay")
+        raise UsageError(f"run {run.id} stored no montecarlo cases to replay")
     if case is not None and not 0 <= case < len(stored):
-        raise UsageError(f"--case {case}: run {run['id']} has cases 0 to {len(stored) - 1}")
+        raise UsageError(f"--case {case}: run {run.id} has cases 0 to {len(stored) - 1}")
     assert text is not None
-    loaded = load_spec_text(text, file=f"<spec of run {run['id']}>")
-    positions = sorted({s["position"] for s in stored
-                        if case is None or s["number"] == case})
+    positions = sorted({s.position for s in stored if case is None or s.number == case})
     replayed: list[ReplayedCase] = []
     for position in positions:
-        group = [s for s in stored if s["position"] == position]
-        evidence = group[0]["evidence"]
-        options = MonteCarloOptions.model_validate(evidence["options"])
-        system = build_system(loaded, evidence.get("overrides") or {})
-        metrics = replay_cases(system, options, [s["case"] for s in group])
+        group = [s for s in stored if s.position == position]
+        evidence = group[0].result.evidence
+        assert isinstance(evidence, CaseEvidence)
+        options = MonteCarloOptions.model_validate(evidence.options)
+        _, system = built_system(text, f"<spec of run {run.id}>",
+                                 tuple(evidence.overrides.items()))
+        metrics = replay_cases(system, options, [s.case for s in group])
         for item, again in zip(group, metrics, strict=True):
-            if case is None or item["number"] == case:
-                replayed.append(ReplayedCase(item["number"], item["target"], item["case"],
-                                             item["case"].get("metrics", {}), again))
-    return Replay(run["id"], run["spec_name"], replayed)
+            if case is None or item.number == case:
+                replayed.append(ReplayedCase(item.number, item.target, item.case,
+                                             item.case.get("metrics", {}), again))
+    return Replay(run.id, run.spec_name, replayed)

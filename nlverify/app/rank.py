@@ -7,9 +7,11 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
-from nlverify.checks.registry import Progress, no_progress
+from nlverify.app.check import check_spec
 from nlverify.errors import UsageError
-from nlverify.pipeline import check_spec, prepare
+from nlverify.evidence import SweepEvidence
+from nlverify.pipeline import prepare
+from nlverify.progress import Progress, no_progress
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,11 +57,12 @@ def rank_specs(paths: Sequence[str], *, db_path: str, command: str,
         run = check_spec(path, db_path=db_path, command=command, only="montecarlo",
                          store_results=store_results)
         parameter = parameters[path]
-        sweep = next(r for r in run.results if r.target == f"sweep:{parameter}")
-        key = "smallest_passing" if parameter == "rate_hz" else "largest_passing"
+        sweep = next(r for r in run.results if isinstance(r.evidence, SweepEvidence))
+        evidence = sweep.evidence
+        assert isinstance(evidence, SweepEvidence)
         entries.append(RankEntry(run.prepared.loaded.spec.name, path, parameter,
-                                 sweep.metrics.get(key), sweep.metrics.get("first_failing"),
-                                 sweep.summary, run.run_id))
+                                 evidence.passing, evidence.first_failing, sweep.summary,
+                                 run.run_id))
     rate = set(parameters.values()) == {"rate_hz"}
 
     def robustness(e: RankEntry) -> float:

@@ -3,22 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from nlverify.model.build import build_system
 from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
 from nlverify.sim.disturbances import DisturbanceBatch, draw
 from nlverify.sim.engine import (
     BatchResult,
-    Progress,
     SimulationSettings,
-    no_progress,
     simulate_batch,
 )
 from nlverify.spec.load import load_spec_file
+from nlverify.spec.overrides import Value
+from nlverify.units import built_system
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,7 +58,7 @@ class SimulationRun:
 
 def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] | None = None,
                   *, n: int | None = None, seed: int = 0,
-                  overrides: Mapping[str, float] | None = None, engine: str = "fast",
+                  overrides: Sequence[tuple[str, Value]] = (), engine: str = "fast",
                   horizon: float = 20.0, error_estimate: bool = True,
                   progress: Progress = no_progress) -> SimulationRun:
     """Simulate a few trajectories of a spec under a disturbance family.
@@ -74,7 +74,7 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
     seed
         Seed of the disturbance draws.
     overrides
-        Parameter values (``--set``).
+        ``--set`` overrides, in order (parameters, sampling, reference, bounds).
     engine
         "fast", "numpy" or "reference".
     horizon
@@ -83,7 +83,7 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
         Also report the fast engine's step-halving error estimate.
     """
     loaded = load_spec_file(path)
-    system = build_system(loaded, overrides)
+    _, system = built_system(loaded.text, loaded.file, tuple(overrides))
     count = n if n is not None else (1 if family == "zero" else 3)
     given: dict[str, Any] = dict(options or {})
     if family == "piecewise":

@@ -1,4 +1,4 @@
-"""One bounded-disturbance campaign on one System: random stage, box vertices, optimizer.
+"""One bounded-disturbance search on one System: random stage, box vertices, optimizer.
 
 The cases kept (the worst, failing ones first) are re-simulated together as one batch
 whose metrics are stored; ``nlverify replay`` re-runs exactly that batch, which is what
@@ -13,14 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from nlverify.checks.registry import Progress, no_progress
+from nlverify.evidence import SearchEvidence, json_number
 from nlverify.falsify import adversarial
 from nlverify.falsify.cases import CaseBatch, from_records, random_cases, vertex_cases
 from nlverify.falsify.classify import Classified, classify
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
 from nlverify.model.system import System
-from nlverify.verdicts import json_number
+from nlverify.progress import Progress, no_progress
 
 CRITERION = (
     "escape: |x| reaches the state bound B (within T, or within the extended runs) and then "
@@ -38,8 +38,8 @@ CRITERION = (
 
 
 @dataclasses.dataclass(frozen=True)
-class Campaign:
-    """What a campaign tried and the cases it keeps (records with their metrics)."""
+class Search:
+    """What a search tried and the cases it keeps (records with their metrics)."""
 
     tried: dict[str, int]  # cases per stage
     failures: dict[str, int]  # failing cases per stage
@@ -48,8 +48,9 @@ class Campaign:
     settings: dict[str, Any]
     optimizer: dict[str, float]
     options: dict[str, Any]
-    overrides: dict[str, float]
+    overrides: dict[str, float | str]
     channels: list[str]
+    index_range: tuple[int, int] | None = None
 
     @property
     def samples(self) -> int:
@@ -59,31 +60,44 @@ class Campaign:
     def falsified(self) -> bool:
         return any(self.failures.values())
 
-    def evidence(self) -> dict[str, Any]:
-        return {"tried": self.tried, "failures": self.failures, "families": self.families,
-                "cases": self.kept, "settings": self.settings, "optimizer": self.optimizer,
-                "options": self.options, "overrides": self.overrides,
-                "channels": self.channels, "criterion": CRITERION}
+    def evidence(self) -> SearchEvidence:
+        return SearchEvidence(tried=self.tried, failures=self.failures, families=self.families,
+                              cases=self.kept, settings=self.settings,
+                              optimizer=self.optimizer, options=self.options,
+                              overrides=self.overrides, channels=self.channels,
+                              criterion=CRITERION,
+                              index_range=None if self.index_range is None
+                              else list(self.index_range))
 
 
 def driven_channels(system: System) -> list[str]:
-    """The channels the campaign drives: every free or generated one not absent (u2
+    """The channels the search drives: every free or generated one not absent (u2
     included whenever the spec allows it, Fact 12)."""
     return [c.name for c in system.channels if not c.absent]
 
 
-def run_campaign(system: System, options: MonteCarloOptions, seed: int,
-                 overrides: Mapping[str, float] | None = None,
-                 progress: Progress = no_progress) -> Campaign:
-    """Random stage, then (``options.adversarial``) vertices and the optimizer."""
+def run_search(system: System, options: MonteCarloOptions, seed: int,
+               overrides: Mapping[str, float | str] | None = None,
+               progress: Progress = no_progress,
+               index_range: tuple[int, int] | None = None) -> Search:
+    """Random stage, then (``options.adversarial``) vertices and the optimizer.
+
+    ``index_range`` (start, stop): only the random cases with index in [start, stop), and
+    the adversarial stages only in the chunk that starts at 0, so that chunks of one
+    search together try exactly what the whole search tries.
+    """
     sim = Simulator(system, options)
     loop = system.loop
     progress("montecarlo: random stage", 0.0)
     stages: list[Classified] = []
     random = random_cases(loop, options.families, options.samples, seed, options.horizon)
+    if index_range is not None:
+        start, stop = index_range
+        random = random.select(np.flatnonzero((random.index >= start)
+                                               & (random.index < stop)))
     stages.append(classify(sim, random, sim.run(random)))
     optimizer: dict[str, float] = {}
-    if options.adversarial:
+    if options.adversarial and (index_range is None or index_range[0] == 0):
         progress("montecarlo: box vertices", 0.4)
         vertices = vertex_cases(loop)
         stages.append(classify(sim, vertices, sim.run(vertices)))
@@ -93,12 +107,13 @@ def run_campaign(system: System, options: MonteCarloOptions, seed: int,
             stages.append(classify(sim, best, sim.run(best)))
     progress("montecarlo: confirming the kept cases", 0.95)
     kept = _keep(sim, stages, options.keep_cases)
-    return Campaign(
+    return Search(
         tried={c.cases.stage: len(c.cases) for c in stages},
         failures={c.cases.stage: int(c.failed.sum()) for c in stages},
         families=_random_families(options),
         kept=kept, settings=sim.settings_json(), optimizer=optimizer,
         options=options.model_dump(mode="json"), overrides=dict(overrides or {}),
+        index_range=index_range,
         channels=driven_channels(system))
 
 
@@ -166,5 +181,5 @@ def _num(value: float) -> float | str | None:
     return json_number(float(value))
 
 
-__all__ = ["Campaign", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
-           "run_campaign"]
+__all__ = ["Search", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
+           "run_search"]

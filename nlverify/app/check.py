@@ -1,0 +1,39 @@
+"""`nlverify check`: run a spec's checks, judge its expectations, store the run."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from nlverify.pipeline import CheckRun, prepare, run_prepared, store_run
+from nlverify.progress import Progress, no_progress
+from nlverify.spec.overrides import Value
+from nlverify.verdicts import judge
+
+
+def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
+               overrides: Sequence[tuple[str, Value]] = (), progress: Progress | None = None,
+               store_results: bool = True, only_options: Mapping[str, Any] | None = None
+               ) -> CheckRun:
+    """Run a spec's checks and store the run in one transaction.
+
+    Nothing is written unless every check has finished: a bad spec, an exception inside a
+    check or an interrupt leave the database as it was.
+    """
+    prepared = prepare(path, overrides, only, only_options)
+    from nlverify.store.db import check_db_path, now
+
+    if store_results:
+        check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
+    started = now()
+    results = run_prepared(prepared, progress or no_progress)
+    expect = {k: v for k, v in prepared.loaded.spec.expect.items()
+              if only is None or k.partition(":")[0] == only}
+    outcome, expectations = judge(results, expect)
+    run_id = None
+    if store_results:
+        # The store is opened (and created) only now: an exception or an interrupt in a
+        # check above leaves the database, or its absence, exactly as it was.
+        run_id = store_run(db_path, prepared, results, outcome, expectations,
+                           command=command, started=started)
+    return CheckRun(prepared, results, outcome, expectations, run_id)

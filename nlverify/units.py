@@ -1,0 +1,126 @@
+"""Work units: one check of one spec (with its overrides), as data that pickles.
+
+A :class:`WorkUnit` carries everything a worker process needs — the spec text, the
+overrides, the check's options as resolved, the seed — and :func:`run_unit` is the one
+pure function that computes it: the same unit gives the same results, bit for bit, in
+any process and in any order. ``nlverify check`` runs its checks as units; batch
+campaigns send them to process pools or Dask workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from nlverify.checks.registry import RunContext, get_check
+from nlverify.errors import ModelError, UsageError
+from nlverify.model.build import build_system
+from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
+from nlverify.spec.load import LoadedSpec, load_spec_text
+from nlverify.spec.overrides import Applied, Value, apply_overrides
+from nlverify.verdicts import CheckResult
+
+Overrides = tuple[tuple[str, Value], ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class WorkUnit:
+    """One check of one spec with its overrides, ready to run anywhere.
+
+    ``options`` are the check's options as resolved (defaults filled in, JSON data);
+    ``index_range`` restricts a montecarlo search to the random cases with index in
+    [start, stop) (the adversarial stages belong to the chunk that starts at 0); None runs
+    the whole check.
+    """
+
+    spec_text: str
+    spec_hash: str
+    spec_file: str
+    overrides: Overrides
+    check: str
+    options: Mapping[str, Any]
+    seed: int
+    index_range: tuple[int, int] | None = None
+
+    @property
+    def key(self) -> str:
+        """A deterministic key: equal units have equal keys in every process."""
+        data = json.dumps([self.spec_hash, [list(o) for o in self.overrides], self.check,
+                           self.options, self.seed, self.index_range], sort_keys=True)
+        return hashlib.sha256(data.encode("utf-8")).hexdigest()[:16]
+
+
+@dataclasses.dataclass(frozen=True)
+class Rebuild:
+    """The spec's System with more overrides (a sweep's grid value); picklable."""
+
+    spec_text: str
+    spec_file: str
+    overrides: Overrides
+
+    def __call__(self, extra: Mapping[str, Value]) -> System:
+        return built_system(self.spec_text, self.spec_file, (*self.overrides, *extra.items()))[1]
+
+
+# Per process: building a System (sympy) and compiling its functions (numba) costs seconds;
+# a worker given many units of one spec builds it once.
+_SYSTEMS: dict[tuple[str, str, Overrides], tuple[Applied, System]] = {}
+_CACHE_LIMIT = 32
+
+
+def built_system(spec_text: str, spec_file: str, overrides: Sequence[tuple[str, Value]] = ()
+                 ) -> tuple[Applied, System]:
+    """The spec with its overrides applied and its System, cached in this process.
+
+    Raises
+    ------
+    SpecError, UsageError
+        For a bad spec or override.
+    """
+    key = (hashlib.sha256(spec_text.encode("utf-8")).hexdigest(), spec_file,
+           tuple(overrides))
+    if key not in _SYSTEMS:
+        applied = apply_overrides(load_spec_text(spec_text, spec_file), overrides)
+        system = build(applied)
+        if len(_SYSTEMS) >= _CACHE_LIMIT:
+            _SYSTEMS.pop(next(iter(_SYSTEMS)))
+        _SYSTEMS[key] = (applied, system)
+    return _SYSTEMS[key]
+
+
+def build(applied: Applied) -> System:
+    """The System of a spec with its overrides; a model error located in the spec."""
+    loaded: LoadedSpec = applied.loaded
+    try:
+        return build_system(loaded, applied.parameters)
+    except ModelError as exc:
+        raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
+                           ) from None
+
+
+def run_unit(unit: WorkUnit, progress: Progress = no_progress) -> list[CheckResult]:
+    """Run one work unit: rebuild (or reuse) the System in this process, run the check.
+
+    Raises
+    ------
+    UsageError
+        When the unit names no registered check, or the check does not apply (units are
+        planned only for checks that do).
+    """
+    check = get_check(unit.check)
+    if check is None:
+        raise UsageError(f"work unit {unit.key}: no check named '{unit.check}'")
+    _, system = built_system(unit.spec_text, unit.spec_file, unit.overrides)
+    options = check.Options.model_validate(dict(unit.options))
+    reason = check.accepts(system, options)
+    if reason is not None:
+        raise UsageError(f"work unit {unit.key}: the check {unit.check} does not apply: "
+                         f"{reason}")
+    context = RunContext(seed=unit.seed, progress=progress, overrides=dict(unit.overrides),
+                         rebuild=Rebuild(unit.spec_text, unit.spec_file, unit.overrides),
+                         index_range=unit.index_range)
+    return check.run(system, options, context)
