@@ -69,10 +69,12 @@ def test_a_check_that_does_not_apply_is_reported_as_skipped(run_cli, tmp_path: P
     code, out, _ = run_cli("check", str(path), "--json")
     data = json.loads(out)
     assert code == 0
-    assert data["skipped"] == ["incremental"]
+    assert data["skipped"] == [{"check": "incremental", "reason": "this design has no "
+                                "algebraic map and no controller states"}]
     assert {c["check"] for c in data["checks"]} == {"structure"}
     code, out, _ = run_cli("check", str(path))
-    assert "skipped, not applicable to this design: incremental" in out
+    assert "skipped incremental: this design has no algebraic map and no controller " \
+        "states" in " ".join(out.split())
 
 
 def test_incremental_no_store_writes_nothing(run_cli, db_path: Path) -> None:

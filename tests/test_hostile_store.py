@@ -35,8 +35,8 @@ class _Exploding:
         self.error = error
         self.started = False
 
-    def applies(self, system: object) -> bool:
-        return True
+    def accepts(self, system: object, options: object) -> str | None:
+        return None
 
     def run(self, system: object, options: object, context: registry.RunContext
             ) -> list[CheckResult]:

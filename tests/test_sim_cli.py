@@ -56,10 +56,10 @@ def test_simulate_with_the_reference_engine_and_a_parameter(run_cli: Cli) -> Non
     (("--disturbance", "brownian"), "unknown disturbance family"),
     (("--disturbance", "sinusoid:fmax"), "expected FAMILY"),
     (("--disturbance", "piecewise:color=1"), "no option 'color'"),
-    (("--set", "nope=1"), "no such parameter"),
+    (("--set", "nope=1"), "not a parameter of the spec"),
     (("--plot", "out.png"), "SVG"),
     (("--plot", "no/such/folder/out.svg"), "does not exist or is not writable"),
-    (("--set", "=3"), "expected NAME=NUMBER"),
+    (("--set", "=3"), "expected NAME=VALUE"),
 ])
 def test_simulate_bad_arguments_exit_2(run_cli: Cli, args: tuple[str, ...], message: str,
                                        tmp_path: Path) -> None:
