@@ -337,13 +337,19 @@ def test_a_unit_and_a_used_system_pickle(tmp_path: Path) -> None:
     assert pickle.loads(pickle.dumps(units[2])).key == units[2].key
     from nlverify.units import built_system
 
-    _, system = built_system(units[0].spec_text, units[0].spec_file)
     import numpy as np
 
-    before = system.loop.f(0.0, np.array([0.5]), np.array([0.1, 0.2]))  # compiles
+    from nlverify.sim.disturbances import draw
+    from nlverify.sim.engine import SimulationSettings, simulate_batch
+
+    _, system = built_system(units[0].spec_text, units[0].spec_file)
+    batch = draw("constant", 3, system.loop.w_bound, seed=1)
+    settings = SimulationSettings(horizon=2.0)
+    first = simulate_batch(system, batch, settings, engine="numpy")  # compiles, caches
+    system.loop.f(0.0, np.array([0.5]), np.array([0.1, 0.2]))
     again = pickle.loads(pickle.dumps(system))
-    np.testing.assert_array_equal(again.loop.f(0.0, np.array([0.5]), np.array([0.1, 0.2])),
-                                  before)
+    second = simulate_batch(again, batch, settings, engine="numpy")
+    np.testing.assert_array_equal(second.sup_state, first.sup_state)
 
 
 def test_chunks_of_a_search_try_exactly_the_random_cases_of_the_whole(tmp_path: Path) -> None:
