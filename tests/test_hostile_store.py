@@ -16,8 +16,8 @@ import pytest
 import sqlite_utils
 
 from nlverify.checks import registry
-from nlverify.checks.options import CheckOptions
 from nlverify.errors import SolverError
+from nlverify.spec.options import CheckOptions
 from nlverify.verdicts import CheckResult, Verdict
 from tests.conftest import example11_spec
 
@@ -35,8 +35,8 @@ class _Exploding:
         self.error = error
         self.started = False
 
-    def applies(self, system: object) -> bool:
-        return True
+    def accepts(self, system: object, options: object) -> str | None:
+        return None
 
     def run(self, system: object, options: object, context: registry.RunContext
             ) -> list[CheckResult]:

@@ -182,14 +182,15 @@ def _resumable(store: Store, plan: Plan, resume: str) -> tuple[str, str]:
 
 
 def _judge(store: Store, plan: Plan, campaign_id: str) -> tuple[CaseOutcome, ...]:
-    from nlverify.store.campaigns import stored_results, unit_rows
+    from nlverify.store.campaigns import unit_rows
 
     rows = {row.key: row for row in unit_rows(store, campaign_id)}
     outcomes = []
     for case in plan.cases:
         mine = [rows[u.key] for u in case.units]
-        runs = [(r.run_id, stored_results(store, r.run_id)) for r in mine
-                if r.run_id is not None]
+        runs = [(r.run_id, store.results(r.run_id)) for r in mine if r.run_id is not None]
         errors = [f"{r.check}: {r.error}" for r in mine if r.error is not None]
-        outcomes.append(judge_case(case, runs, errors, sum(r.seconds or 0.0 for r in mine)))
+        skipped = [f"{r.check}: {r.skipped}" for r in mine if r.skipped is not None]
+        outcomes.append(judge_case(case, runs, errors, skipped,
+                                   sum(r.seconds or 0.0 for r in mine)))
     return tuple(outcomes)

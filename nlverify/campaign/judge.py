@@ -51,6 +51,7 @@ class CaseOutcome:
     expectations: tuple[Expectation, ...]
     thresholds: tuple[ThresholdCheck, ...]
     errors: tuple[str, ...]  # units that raised
+    skipped: tuple[str, ...]  # checks that do not apply to the design, with the reason
     seconds: float
 
     @property
@@ -79,7 +80,8 @@ class CaseOutcome:
         return {"case": self.case.id, "spec": self.case.spec_name,
                 "file": self.case.spec_file, "scenario": dict(self.case.scenario),
                 "status": self.status, "problems": self.problems(),
-                "runs": list(self.run_ids), "seconds": self.seconds,
+                "runs": list(self.run_ids), "skipped": list(self.skipped),
+                "seconds": self.seconds,
                 "expectations": [e.to_json() for e in self.expectations],
                 "thresholds": [{"threshold": t.threshold.text, "held": t.held,
                                 "detail": t.describe()} for t in self.thresholds],
@@ -92,9 +94,9 @@ def _covered(outcome: CaseOutcome, result: CheckResult) -> bool:
 
 
 def judge_case(case: Case, runs: Sequence[tuple[str, Sequence[CheckResult]]],
-               errors: Sequence[str], seconds: float) -> CaseOutcome:
+               errors: Sequence[str], skipped: Sequence[str], seconds: float) -> CaseOutcome:
     """Judge a case on the stored results of its units, ``(run id, results)`` in check
-    order, and the errors of the units that raised."""
+    order, the errors of the units that raised and the checks skipped."""
     results = [r for _, rs in runs for r in rs]
     outcome, expectations = judge(results, dict(case.expect))
     if not case.judge_unexpected:  # only the stated expectations count
@@ -102,7 +104,8 @@ def judge_case(case: Case, runs: Sequence[tuple[str, Sequence[CheckResult]]],
         outcome = Outcome.PASSED if met else Outcome.FAILED
     checks = tuple(_threshold(t, results) for t in case.thresholds)
     return CaseOutcome(case, tuple(results), tuple(run for run, rs in runs for _ in rs),
-                       outcome, tuple(expectations), checks, tuple(errors), seconds)
+                       outcome, tuple(expectations), checks, tuple(errors), tuple(skipped),
+                       seconds)
 
 
 def _threshold(threshold: Threshold, results: Sequence[CheckResult]) -> ThresholdCheck:

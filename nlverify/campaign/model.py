@@ -26,9 +26,10 @@ from nlverify.spec.models import Count, Name, Seed, Strict
 from nlverify.spec.yamlsafe import Marks, Path, format_path, load_yaml
 from nlverify.verdicts import Verdict
 
-AXIS_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)?$"
+AXIS_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$"
 Axis = Annotated[str, Field(pattern=AXIS_PATTERN, max_length=130)]
-"""A grid axis: a spec parameter (``theta_hat``) or a check option (``montecarlo.rate_hz``)."""
+"""A grid axis: an option of a check the entry runs (``montecarlo.samples``), else a
+``--set`` name (a parameter ``theta_hat``, ``rate_hz``, ``method``, ``u2.bound``, ...)."""
 ExpectKey = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(:\S.*)?$")]
 MAX_POINTS = 10_000
 
@@ -161,6 +162,7 @@ class Entry(Strict):
     expect: dict[ExpectKey, Verdict] | None = None  # default: the spec's own expect
     metrics: list[ThresholdText] = []
     scenarios: list[ScenarioExpect] = []
+    chunk: Count | None = None  # montecarlo random cases per unit; default: one unit
     # fail: a result without an expectation must pass (proved or no_counterexample);
     # report: it is shown, not judged (a sensitivity grid with expectations at known points)
     unexpected: Literal["fail", "report"] = "fail"

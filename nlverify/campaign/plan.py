@@ -22,7 +22,9 @@ import numpy as np
 import pydantic
 
 from nlverify.campaign.model import Entry, LoadedCampaign, Threshold, parse_threshold
+from nlverify.errors import UsageError
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part, validation_error
+from nlverify.spec.overrides import Value, apply_overrides
 from nlverify.units import WorkUnit
 from nlverify.verdicts import Verdict
 
@@ -152,8 +154,10 @@ def _scenarios(entry: Entry) -> list[Scenario]:
     return [tuple(zip((name for name, _ in axes), row, strict=True)) for row in rows]
 
 
-def _parameters(spec: LoadedSpec) -> set[str]:
-    return set(spec.spec.parameters) | set(spec.spec.plant.parameters)
+def _is_option(axis: str, registry: Mapping[str, Any]) -> bool:
+    """``CHECK.OPTION`` (the first part names a registered check), else a ``--set`` name."""
+    head, dot, _ = axis.partition(".")
+    return bool(dot) and head in registry
 
 
 def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
@@ -170,30 +174,27 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
         if name not in checks:
             raise loaded.error(f"options for '{name}', which this entry does not run "
                                f"(checks: {', '.join(checks)})", ("specs", i, "options", name))
-    parameters = _parameters(spec)
     for axis in (entry.grid.axes if entry.grid else {}):
-        check, dot, _ = axis.partition(".")
-        if dot and check not in checks:
-            raise loaded.error(f"the axis '{axis}' sets an option of '{check}', which this "
-                               f"entry does not run (checks: {', '.join(checks)})",
-                               ("specs", i, "grid", "axes", axis))
-        if not dot and axis not in parameters:
-            known = ", ".join(sorted(parameters)) or "none"
-            raise loaded.error(f"'{axis}' is not a parameter of {spec.spec.name} (parameters: "
-                               f"{known}); an option axis is written CHECK.OPTION",
+        if _is_option(axis, registry) and axis.partition(".")[0] not in checks:
+            raise loaded.error(f"the axis '{axis}' sets an option of "
+                               f"'{axis.partition('.')[0]}', which this entry does not run "
+                               f"(checks: {', '.join(checks)})",
                                ("specs", i, "grid", "axes", axis))
     out = []
     for scenario in _scenarios(entry):
-        overrides = tuple((axis, _number(loaded, i, axis, value))
-                          for axis, value in scenario if "." not in axis)
+        overrides = _overrides(loaded, i, spec, scenario, registry)
         key = digest([spec.hash, [list(item) for item in scenario]])
-        units = []
-        for position, check in enumerate(checks):
+        units: list[PlannedUnit] = []
+        for check in checks:
             options = _options(loaded, i, entry, spec, registry[check], check, scenario)
-            work = WorkUnit(spec_text=spec.text, spec_hash=spec.hash, spec_file=spec.file,
-                            overrides=overrides, check=check, options=options,
-                            seed=unit_seed(loaded.campaign.seed, key, check))
-            units.append(PlannedUnit(digest([key, check, options, None]), key, position, work))
+            seed = unit_seed(loaded.campaign.seed, key, check)
+            for index_range in _chunks(entry, check, options):
+                work = WorkUnit(spec_text=spec.text, spec_hash=spec.hash, spec_file=spec.file,
+                                overrides=overrides, check=check, options=options, seed=seed,
+                                index_range=index_range)
+                unit_key = digest([key, check, options,
+                                   None if index_range is None else list(index_range)])
+                units.append(PlannedUnit(unit_key, key, len(units), work))
         expect, thresholds = _expectations(loaded, i, entry, spec, checks, scenario, matched)
         name = spec.spec.name
         if scenario:
@@ -203,11 +204,36 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
     return out
 
 
-def _number(loaded: LoadedCampaign, i: int, axis: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise loaded.error(f"the parameter '{axis}' takes numbers, got {value!r}",
-                           ("specs", i, "grid", "axes", axis))
-    return float(value)
+def _chunks(entry: Entry, check: str, options: Mapping[str, Any]
+            ) -> list[tuple[int, int] | None]:
+    """The index ranges of a montecarlo check's random cases, ``entry.chunk`` per unit
+    (all chunks share the case's seed, so together they try exactly what one unit would;
+    the adversarial stages run in the first)."""
+    samples = options.get("samples")
+    if check != "montecarlo" or entry.chunk is None or not isinstance(samples, int) \
+            or samples <= entry.chunk:
+        return [None]
+    return [(start, min(start + entry.chunk, samples))
+            for start in range(0, samples, entry.chunk)]
+
+
+def _overrides(loaded: LoadedCampaign, i: int, spec: LoadedSpec, scenario: Scenario,
+               registry: Mapping[str, Any]) -> tuple[tuple[str, Value], ...]:
+    """The scenario's ``--set`` overrides, each refused (at its axis) as ``--set`` would."""
+    pairs: list[tuple[str, Value]] = []
+    for axis, value in scenario:
+        if _is_option(axis, registry):
+            continue
+        if isinstance(value, bool):
+            raise loaded.error(f"'{axis}' takes a number or a word, got {value_text(value)}",
+                               ("specs", i, "grid", "axes", axis))
+        pairs.append((axis, float(value) if isinstance(value, int | float) else str(value)))
+        try:
+            apply_overrides(spec, pairs[-1:])
+        except UsageError as exc:
+            raise loaded.error(f"{spec.spec.name}: {exc}", ("specs", i, "grid", "axes", axis)
+                               ) from None
+    return tuple(pairs)
 
 
 def _options(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec, check: Any,

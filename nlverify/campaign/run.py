@@ -13,16 +13,17 @@ import dataclasses
 import multiprocessing
 import signal
 import time
-import traceback
 from collections.abc import Callable, Generator, Mapping, Sequence
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from nlverify import __version__
 from nlverify.campaign.plan import Case, PlannedUnit
 from nlverify.store.campaigns import commit_unit
 from nlverify.store.db import RunRecord, Store, now
-from nlverify.units import run_unit
-from nlverify.verdicts import CheckResult, Outcome, Verdict, judge
+from nlverify.verdicts import CheckResult, Outcome, Verdict, combined_verdict, judge
+
+if TYPE_CHECKING:
+    from nlverify.units import WorkUnit
 
 ExecutorKind = Literal["serial", "local", "dask"]
 
@@ -37,6 +38,7 @@ class UnitOutcome:
     started: str
     finished: str
     seconds: float
+    skipped: str | None = None  # why the check does not apply to this design
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,14 +66,33 @@ def no_progress(state: ProgressState) -> None:
 
 
 def compute(unit: PlannedUnit) -> UnitOutcome:
-    """Run one unit in a worker; an exception becomes the unit's error, not a crash."""
+    """Run one unit in a worker; an exception becomes the unit's error, not a crash, and a
+    check that does not apply to the design is skipped with the reason."""
+    from nlverify.units import run_unit  # the model stack: imported in the worker
+
     started, clock = now(), time.perf_counter()
+    results: list[CheckResult] = []
+    error = skipped = None
     try:
-        results, error = run_unit(unit.work), None
+        skipped = _not_applicable(unit.work)
+        if skipped is None:
+            results = run_unit(unit.work)
     except Exception as exc:  # noqa: BLE001 - reported per unit; the campaign goes on
-        text = " ".join(f"{type(exc).__name__}: {exc}".split())
-        results, error = [], text or traceback.format_exc(limit=1)
-    return UnitOutcome(unit.key, results, error, started, now(), time.perf_counter() - clock)
+        error = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return UnitOutcome(unit.key, results, error, started, now(), time.perf_counter() - clock,
+                       skipped)
+
+
+def _not_applicable(work: WorkUnit) -> str | None:
+    # The System is built here (and cached in this process for run_unit), not when the
+    # campaign is planned: planning stays fast, building is the workers' job.
+    from nlverify.checks.registry import get_check
+    from nlverify.units import built_system
+
+    check = get_check(work.check)
+    assert check is not None  # planned units name registered checks
+    _, system = built_system(work.spec_text, work.spec_file, work.overrides)
+    return check.accepts(system, check.Options.model_validate(dict(work.options)))
 
 
 def _ignore_sigint() -> None:
@@ -149,15 +170,15 @@ def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
         for outcome in outcomes:
             unit = by_key[outcome.key]
             record = None
-            if outcome.error is None:
+            if outcome.error is None and outcome.skipped is None:
                 case = cases[unit.case_key]
                 status = unit_outcome(outcome.results, case.expect, unit.work.check)
                 failures += status is not Outcome.PASSED
-                record = _run_record(case, unit, outcome, status, command)
+                record = _run_record(case, unit, outcome, status, command, campaign_id)
             else:
-                failures += 1
+                failures += outcome.error is not None
             commit_unit(store, campaign_id, unit.key, record, outcome.results, outcome.error,
-                        outcome.seconds)
+                        outcome.skipped, outcome.seconds)
             done += 1
             progress(ProgressState(done, total, failures, time.perf_counter() - clock,
                                    done_before))
@@ -166,10 +187,16 @@ def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
 
 
 def _run_record(case: Case, unit: PlannedUnit, outcome: UnitOutcome, status: Outcome,
-                command: str) -> RunRecord:
+                command: str, campaign_id: str) -> RunRecord:
     work = unit.work
     return RunRecord(spec_hash=work.spec_hash, spec_name=case.spec_name,
-                     spec_text=work.spec_text,
-                     spec_path=work.spec_file, command=command, tool_version=__version__,
-                     started=outcome.started, finished=outcome.finished, status=status.word,
-                     seed=work.seed, exit_code=int(status))
+                     spec_text=work.spec_text, spec_path=work.spec_file, command=command,
+                     tool_version=__version__, started=outcome.started,
+                     finished=outcome.finished, status=status.word, seed=work.seed,
+                     exit_code=int(status),
+                     design_verdict=str(combined_verdict([r.verdict for r in outcome.results])),
+                     overrides=dict(work.overrides),
+                     resolved={"checks": {work.check: dict(work.options)},
+                               "index_range": None if work.index_range is None
+                               else list(work.index_range)},
+                     campaign_id=campaign_id)

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sqlite3
 from collections.abc import Iterable, Sequence
 from typing import Any
 
 from nlverify.errors import StoreError, UsageError
 from nlverify.store.db import RunRecord, Store, now
-from nlverify.verdicts import CheckResult, Verdict
+from nlverify.verdicts import CheckResult
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,11 +44,12 @@ class UnitRow:
     position: int
     run_id: str | None = None
     error: str | None = None
+    skipped: str | None = None  # why the check does not apply (no run is stored)
     seconds: float | None = None
 
     @property
     def done(self) -> bool:
-        return self.run_id is not None or self.error is not None
+        return self.run_id is not None or self.error is not None or self.skipped is not None
 
 
 def start_campaign(store: Store, record: CampaignRecord, units: Sequence[UnitRow]) -> None:
@@ -63,19 +63,22 @@ def start_campaign(store: Store, record: CampaignRecord, units: Sequence[UnitRow
         store.db.table("campaign_units").insert_all(
             [{"campaign_id": record.id, "key": u.key, "case_key": u.case_key,
               "case_id": u.case_id, "check_name": u.check, "position": u.position,
-              "run_id": None, "error": None, "finished": None, "seconds": None}
+              "run_id": None, "error": None, "skipped": None, "finished": None,
+              "seconds": None}
              for u in units], pk=("campaign_id", "key"))))
 
 
 def commit_unit(store: Store, campaign_id: str, key: str, run: RunRecord | None,
-                results: Iterable[CheckResult], error: str | None, seconds: float) -> None:
-    """A finished unit: its run and results (or its error) and its row, in one transaction."""
+                results: Iterable[CheckResult], error: str | None, skipped: str | None,
+                seconds: float) -> None:
+    """A finished unit: its run and results (or its error, or why its check was skipped)
+    and its row, in one transaction."""
 
     def write() -> None:
         run_id = store.write_run(run, results) if run is not None else None
-        store.db.execute("update campaign_units set run_id = ?, error = ?, finished = ?, "
-                         "seconds = ? where campaign_id = ? and key = ?",
-                         [run_id, error, now(), seconds, campaign_id, key])
+        store.db.execute("update campaign_units set run_id = ?, error = ?, skipped = ?, "
+                         "finished = ?, seconds = ? where campaign_id = ? and key = ?",
+                         [run_id, error, skipped, now(), seconds, campaign_id, key])
 
     _write(store, write)
 
@@ -110,18 +113,7 @@ def find_campaign(store: Store, id_or_prefix: str) -> dict[str, Any]:
 def unit_rows(store: Store, campaign_id: str) -> list[UnitRow]:
     rows = store.db["campaign_units"].rows_where("campaign_id = ?", [campaign_id])
     return [UnitRow(r["key"], r["case_key"], r["case_id"], r["check_name"], r["position"],
-                    r["run_id"], r["error"], r["seconds"]) for r in rows]
-
-
-def stored_results(store: Store, run_id: str) -> list[CheckResult]:
-    """A unit's check results as stored (numbers as the store keeps them: null is NaN)."""
-    return [CheckResult(row["check_name"], row["target"], Verdict(row["verdict"]),
-                        row["summary"], {k: _number(v) for k, v in row["metrics"].items()},
-                        row["evidence"]) for row in store.results(run_id)]
-
-
-def _number(value: Any) -> float:
-    return math.nan if value is None else float(value)  # "inf"/"-inf" parse as floats
+                    r["run_id"], r["error"], r["skipped"], r["seconds"]) for r in rows]
 
 
 def _write(store: Store, step: Any) -> None:
