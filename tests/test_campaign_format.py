@@ -203,3 +203,12 @@ def test_catalog_campaign_covers_every_catalog_spec_with_expectations() -> None:
     with_montecarlo = [c for c in plan.cases if any(u.work.check == "montecarlo"
                                                     for u in c.units)]
     assert all(any(k.startswith("montecarlo") for k in c.expect) for c in with_montecarlo)
+
+
+def test_chunks_split_the_random_cases_and_share_the_seed(tmp_path: Path) -> None:
+    text = campaign_text("    checks: [montecarlo]\n    options: {montecarlo: {samples: 25}}\n"
+                         "    chunk: 10\n")
+    (case,) = plan_campaign(load_campaign_file(write(tmp_path, text))).cases
+    assert [u.work.index_range for u in case.units] == [(0, 10), (10, 20), (20, 25)]
+    assert len({u.work.seed for u in case.units}) == 1
+    assert len({u.key for u in case.units}) == 3
