@@ -125,49 +125,64 @@ def _done(db: Path) -> int:
     return int(row[0])
 
 
-def _kill_after(args: list[str], db: Path, units: int) -> None:
-    """Start the campaign as a real process and SIGKILL it once ``units`` are stored."""
+def _stop_after(args: list[str], db: Path, units: int, how: signal.Signals
+                ) -> tuple[int, str]:
+    """Start the campaign as a real process and, once ``units`` are stored, SIGKILL it
+    with its pool workers, or send it SIGINT (Ctrl-C); its exit code and stderr."""
     proc = subprocess.Popen(_cli(*args), env=_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 300
     while _done(db) < units and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert proc.poll() is None, "the campaign ended before it could be killed"
-    os.killpg(proc.pid, signal.SIGKILL)  # the campaign process and its pool workers
-    proc.wait()
+    assert proc.poll() is None, "the campaign ended before it could be stopped"
+    if how is signal.SIGKILL:
+        os.killpg(proc.pid, signal.SIGKILL)
+    else:
+        os.kill(proc.pid, how)  # the parent only: it stops its own pool
+    _, err = proc.communicate(timeout=300)
+    return proc.returncode, err
 
 
 @pytest.mark.slow
-def test_resume_after_sigkill_runs_every_unit_exactly_once(run_cli, tmp_path: Path) -> None:
-    path = make_campaign(tmp_path, betas="[1.0, 2.0, 3.0]", expect_beta2="no_counterexample")
+def test_resume_after_sigkill_and_ctrl_c_runs_every_unit_exactly_once(run_cli, tmp_path: Path
+                                                                      ) -> None:
+    path = make_campaign(tmp_path, betas="[1.0, 2.0, 3.0, 4.0]")
     whole = tmp_path / "whole.db"
     code, _, err = run_cli("campaign", str(path), "--db", str(whole), "--executor", "serial")
     assert code == 0, err
     db = tmp_path / "killed.db"
     args = ["campaign", str(path), "--db", str(db), "--workers", "2"]
-    _kill_after(args, db, 1)
+    _stop_after(args, db, 1, signal.SIGKILL)
     assert integrity(db) == "ok"
     with sqlite3.connect(db) as conn:
         (campaign_id, status), = conn.execute("select id, status from campaigns").fetchall()
     assert status == "running"
     first = _done(db)
-    assert 1 <= first < 6
-    _kill_after([*args, "--resume", campaign_id], db, first + 2)
+    assert 1 <= first < 8
+    _stop_after([*args, "--resume", campaign_id], db, first + 2, signal.SIGKILL)
     assert integrity(db) == "ok"
-    assert _done(db) >= first + 2
+    second = _done(db)
+    assert first + 2 <= second < 8
+    code, err = _stop_after([*args, "--resume", campaign_id], db, second + 1, signal.SIGINT)
+    assert code == 130 and f"--resume {campaign_id}" in err, err
+    assert integrity(db) == "ok"
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("select status, exit_code from campaigns").fetchone() == (
+            "interrupted", 130)
     before = _done(db)
+    assert before > second and f"{before} of 8 units are stored" in err
     code, out, err = run_cli(*args, "--resume", campaign_id[:6], "--json")
     assert code == 0, err
     data = json.loads(out)
-    assert data["campaign_id"] == campaign_id and data["units"] == 6
-    assert data["units_run"] == 6 - before
+    assert data["campaign_id"] == campaign_id and data["units"] == 8
+    assert data["units_run"] == 8 - before
     assert integrity(db) == "ok"
     with sqlite3.connect(db) as conn:
         units = conn.execute("select count(*), count(distinct key), count(run_id) from "
                              "campaign_units").fetchone()
         runs = conn.execute("select count(*) from runs").fetchone()[0]
         status = conn.execute("select status, exit_code from campaigns").fetchone()
-    assert units == (6, 6, 6) and runs == 6  # every unit once, no run stored twice
+    assert units == (8, 8, 8) and runs == 8  # every unit once, no run stored twice
     assert status == ("passed", 0)
     assert stored(db) == stored(whole)
 
