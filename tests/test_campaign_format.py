@@ -212,3 +212,15 @@ def test_chunks_split_the_random_cases_and_share_the_seed(tmp_path: Path) -> Non
     assert [u.work.index_range for u in case.units] == [(0, 10), (10, 20), (20, 25)]
     assert len({u.work.seed for u in case.units}) == 1
     assert len({u.key for u in case.units}) == 3
+
+
+def test_plain_progress_line_has_units_failures_and_eta() -> None:
+    from nlverify.campaign.run import ProgressState
+    from nlverify.render import progress_line
+
+    # 4 units in this session in 8 s (one was stored before): 2 s each, 5 left
+    state = ProgressState(done=5, total=10, failures=1, elapsed=8.0, done_before=1)
+    assert state.eta == 10.0
+    assert progress_line(state) == ("campaign: 5/10 units done, 1 failing, 0:08 elapsed, "
+                                    "ETA 0:10")
+    assert ProgressState(1, 10, 0, 3.0, done_before=1).eta is None  # nothing run yet

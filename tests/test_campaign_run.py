@@ -230,6 +230,7 @@ def test_failed_expectation_gives_exit_1_and_a_junit_failure_with_replay(
                              "--executor", "serial")
     assert code == 1, err
     assert "1 of 2 cases as expected, 1 failed" in out
+    assert "campaign: 4/4 units done, 1 failing" in err  # the plain line off a terminal
     root = ET.parse(junit).getroot()
     check_junit_structure(root)
     assert root.get("tests") == "2" and root.get("failures") == "1"
