@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import sympy as sp
@@ -16,6 +16,9 @@ import sympy as sp
 from nlverify.expr.compile import VectorFunction, compile_vector
 from nlverify.model.lti import StateSpaceMatrices
 from nlverify.spec.models import Sampling
+
+if TYPE_CHECKING:
+    from nlverify.youla.setup import LambdaSetup
 
 T = sp.Symbol("t", real=True)
 R = sp.Symbol("r", real=True)
@@ -150,6 +153,7 @@ class System:
     maps: tuple[AlgebraicMap, ...]
     structure: LStructure | None
     loop: ClosedLoop
+    lambda_setup: LambdaSetup | None = None  # the spec's lambda_program block, prepared
 
     def channel(self, name: str) -> Channel | None:
         return next((c for c in self.channels if c.name == name), None)

@@ -393,6 +393,59 @@ class Reference(Strict):
         return self
 
 
+# ---------------------------------------------------------------- the λ program
+
+class LambdaSimulation(Strict):
+    """Data from simulating the spec's plant under C0 from rest: ŷ = the spec's reference,
+    û = 0, constant ``disturbance`` values on named channels (u1, u2 or exogenous), the
+    log sampled every ``dt`` up to ``horizon``."""
+
+    horizon: PositiveNumber = 10.0
+    dt: PositiveNumber = 0.01
+    disturbance: dict[Name, Number] = {}
+
+    @model_validator(mode="after")
+    def _enough_samples(self) -> LambdaSimulation:
+        ordered(2 * self.dt, self.horizon, "2 dt", "horizon")
+        if self.horizon / self.dt > 200_000:
+            raise ValueError(f"horizon / dt = {self.horizon / self.dt:.3g} samples; at most "
+                             "200000")
+        return self
+
+
+class LambdaData(Strict):
+    """The experiment's data: ``simulate`` (the spec's plant under C0) or ``csv``, a log
+    with columns t, u_hat, y_hat, u, y (path relative to the spec file)."""
+
+    simulate: LambdaSimulation | None = None
+    csv: Annotated[str, Field(min_length=1, max_length=4096)] | None = None
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> LambdaData:
+        if (self.simulate is None) == (self.csv is None):
+            raise ValueError("give exactly one of 'simulate' or 'csv'")
+        return self
+
+
+class LambdaProgram(Strict):
+    """The λ feasibility program of the Youla-parametrized controller C(λ)
+    (docs/lambda-program.md): nominal plant ``P0``, stabilizing ``C0`` (default: the
+    spec's controller, which must then be LTI), the gain bound ``gamma`` on Q_p, the
+    stable ``basis`` Q_c1 … Q_ck (each of H∞ norm at most 1), optionally the Hurwitz
+    polynomial ``m`` of the plant factors, the ``data``, the ``checkpoints`` t of the
+    truncated norms (default: T/4, T/2, 3T/4, T) and the ``horizon`` T of the objective
+    (default: the end of the data)."""
+
+    P0: LTI
+    C0: LTI | None = None
+    gamma: PositiveNumber
+    basis: list[LTI] = Field(min_length=1, max_length=32)
+    m: list[Number] | None = Field(default=None, min_length=1)
+    data: LambdaData
+    checkpoints: list[PositiveNumber] | None = Field(default=None, min_length=1)
+    horizon: PositiveNumber | None = None
+
+
 CheckOptions = dict[str, Any]
 
 
@@ -414,6 +467,7 @@ class Spec(Strict):
     expect: dict[Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(:\S.*)?$")],
                  Verdict] = {}
     seed: Seed = 0
+    lambda_program: LambdaProgram | None = None
 
     def check_options(self) -> dict[str, CheckOptions]:
         """The checks to run, in order, with their options."""
