@@ -405,6 +405,47 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
               "diverged")
 
 
+@cli.command("lambda")
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
+              help="Override a spec parameter (repeatable).")
+@db_option
+@json_option
+@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+def lambda_(spec: str, sets: tuple[str, ...], db_path: str | None, as_json: bool,
+            no_store: bool) -> None:
+    """Solve a spec's λ program (lambda_program block) and re-simulate C(λ*).
+
+    Prints λ*, the small-gain margin, each iteration's objective and solver status, the
+    checkpoints and the predicted and measured tracking errors; stores the run.
+
+    \b
+    Example:
+      nlverify lambda specs/sec241-lambda.yaml
+    """
+    from nlverify.app.lambda_program import lambda_spec
+    from nlverify.store.db import default_db_path
+
+    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        result = lambda_spec(spec, db_path=db_path or default_db_path(), command=command,
+                             overrides=_parse_sets(sets), store_results=not no_store,
+                             progress=progress)
+    run = result.run
+    if as_json:
+        render.print_json(result.to_json())
+    else:
+        con = render.console()
+        if result.evidence.iterations:
+            con.print(render.rows_table("convex-concave iterations", result.iteration_rows()))
+        con.print(render.rows_table("consistency checkpoints", result.checkpoint_rows()))
+        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
+                                       run.expectations))
+        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+        con.print(f"verdict: {run.outcome.word} ({stored})")
+    raise SystemExit(int(run.outcome))
+
+
 @cli.command()
 def schema() -> None:
     """Print the JSON Schema of the spec format (for editors with a YAML language server).

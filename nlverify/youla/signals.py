@@ -24,7 +24,7 @@ COLUMNS = ("t", "u_hat", "y_hat", "u", "y")
 """The log's columns: t, the feedforward û and the ideal output ŷ, the controller's
 output u and the measured output y."""
 
-UNIFORM_TOLERANCE = 1e-6  # relative deviation of a sample interval from the mean one
+UNIFORM_TOLERANCE = 1e-6  # relative deviation of a sample interval from the first one
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -91,12 +91,12 @@ def read_csv(path: Path, shown: str) -> DataLog:
         raise fail(f"{len(values)} samples; the program needs at least 3")
     t = values[:, 0]
     step = np.diff(t)
-    mean = (t[-1] - t[0]) / (len(t) - 1)
-    bad = np.flatnonzero(~(np.abs(step - mean) <= UNIFORM_TOLERANCE * abs(mean)) |
+    first = step[0]
+    bad = np.flatnonzero(~(np.abs(step - first) <= UNIFORM_TOLERANCE * abs(first)) |
                          (step <= 0))
     if bad.size:
         raise fail(f"the times are not increasing and uniformly spaced (interval "
-                   f"{step[bad[0]]:g} where the mean is {mean:g})", int(bad[0]) + 3,
+                   f"{step[bad[0]]:g} after {first:g})", int(bad[0]) + 3,
                    header.index("t") + 1, field="t",
                    hint="resample the log on a uniform grid")
     return DataLog(*(values[:, k] for k in range(len(COLUMNS))), source=shown)

@@ -1,0 +1,1 @@
+"""The application layer: one module per command; ``cli.py`` only parses and renders."""

@@ -1,0 +1,57 @@
+"""`nlverify lambda`: the λ program of a spec, run and stored like `check --only lambda`."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from nlverify.checks.registry import Progress
+from nlverify.errors import UsageError
+from nlverify.pipeline import CheckRun, check_spec
+from nlverify.spec.load import load_spec_file
+from nlverify.youla.evidence import LambdaProgramEvidence
+
+
+@dataclasses.dataclass(frozen=True)
+class LambdaRun:
+    """The stored check run and the program's typed evidence."""
+
+    run: CheckRun
+    evidence: LambdaProgramEvidence
+
+    def to_json(self) -> dict[str, Any]:
+        return {**self.run.to_json(), "lambda_program": self.evidence.model_dump(mode="json")}
+
+    def iteration_rows(self) -> list[dict[str, str]]:
+        """One row per iterate of the convex–concave procedure (the first is the start)."""
+        return [{"#": str(k), "objective": f"{it.objective:.8g}", "solver status": it.status,
+                 "kept": "yes" if it.accepted else "no",
+                 "solve time (s)": f"{it.solve_time_s:.3f}",
+                 "λ": ", ".join(f"{v:.5g}" for v in it.lam)}
+                for k, it in enumerate(self.evidence.iterations)]
+
+    def checkpoint_rows(self) -> list[dict[str, str]]:
+        return [{"t": f"{c.t:g}", "‖η₁‖": f"{c.eta1_norm:.6g}",
+                 "γ‖η₂(λ*)‖": f"{c.gamma_eta2_norm:.6g}",
+                 "max over admissible λ": f"{c.reachable:.6g}",
+                 "holds": "yes" if c.satisfied else "no"} for c in self.evidence.checkpoints]
+
+
+def lambda_spec(path: str, *, db_path: str, command: str,
+                overrides: Mapping[str, float] | None = None, store_results: bool = True,
+                progress: Progress | None = None) -> LambdaRun:
+    """Run the spec's ``lambda`` check (options from its ``checks:``) and store the run.
+
+    Raises
+    ------
+    UsageError
+        When the spec has no ``lambda_program`` block.
+    """
+    if load_spec_file(path).spec.lambda_program is None:
+        raise UsageError(f"{path}: the spec has no lambda_program block; add one to run "
+                         "the λ program (see specs/README.md)")
+    run = check_spec(path, db_path=db_path, command=command, only="lambda",
+                     overrides=overrides, progress=progress, store_results=store_results)
+    program = next(r for r in run.results if r.target == "program")
+    return LambdaRun(run, LambdaProgramEvidence.model_validate(program.evidence))
