@@ -57,7 +57,8 @@ def test_readme_has_an_example_for_every_construct() -> None:
                       "states:", "parameters:", "functions:", "args:", "diff(", "gain:",
                       "ode:", "undo:", "state_feedback:", "observer:", "coordinates: xi",
                       "model_follower:", "sampling:", "bound:", "initial_bound:",
-                      "reference:", "expr:", "checks:", "expect:", "seed:"):
+                      "reference:", "expr:", "checks:", "expect:", "seed:",
+                      "lambda_program:", "simulate:"):
         assert construct in text, construct
     assert "nlverify schema" in README.read_text(encoding="utf-8")
 

@@ -17,6 +17,7 @@ CATALOG = {
     "example11", "example14", "example15", "sec233-nonlinear-damping",
     "example2-observer-cubic", "example1-nmp", "appendixA-state-x", "appendixA-observer-x",
     "appendixA-observer-xi", "appendixA-model-follower", "appendixC-discrete-model-follower",
+    "sec241-lambda", "sec241-lambda-inconsistent",
 }
 SPEC_FILES = sorted(SPECS.glob("*.yaml"))
 
@@ -52,7 +53,7 @@ def test_validate_accepts_the_whole_catalog(run_cli) -> None:
     assert code == 0 and out.count("ok ") == len(CATALOG)
 
 
-def test_specs_lists_all_eleven_with_titles_and_sources(run_cli) -> None:
+def test_specs_lists_the_catalog_with_titles_and_sources(run_cli) -> None:
     code, out, _ = run_cli("specs", "--json")
     assert code == 0
     entries = json.loads(out)

@@ -42,7 +42,7 @@ class CoprimeFactors:
         m2 = np.polymul(self.m, self.m)
         num = np.polyadd(np.polymul(np.polymul(n_c, m2), Q.den),
                          np.polymul(np.polymul(a, self.phi), Q.num))
-        den = np.polysub(np.polymul(np.polymul(d_c, m2), Q.den),
+        den: np.ndarray = np.polysub(np.polymul(np.polymul(d_c, m2), Q.den),
                          np.polymul(np.polymul(b, self.phi), Q.num))
         return Rational(num, den)
 
@@ -116,7 +116,7 @@ def coprime_factors(P0: Rational, C0: Rational, m: Sequence[float] | None = None
     return CoprimeFactors(P0, C0, U, V, N, D, phi, mm, residual)
 
 
-def combination(basis: Sequence[Rational], lam: Sequence[float]) -> Rational:
+def combination(basis: Sequence[Rational], lam: Sequence[float] | np.ndarray) -> Rational:
     """Q_c = Σ λᵢ Q_ci."""
     total = Rational.constant(0.0)
     for q, weight in zip(basis, lam, strict=True):

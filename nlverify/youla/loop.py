@@ -12,7 +12,7 @@ import sympy as sp
 
 from nlverify.model.build import assemble
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix
-from nlverify.model.system import R, Block, System
+from nlverify.model.system import Block, R, System
 from nlverify.sim.disturbances import constant
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.youla.signals import DataLog

@@ -24,6 +24,7 @@ COLUMNS = ("t", "u_hat", "y_hat", "u", "y")
 """The log's columns: t, the feedforward û and the ideal output ŷ, the controller's
 output u and the measured output y."""
 
+MAX_BYTES = 64 * 2**20
 UNIFORM_TOLERANCE = 1e-6  # relative deviation of a sample interval from the first one
 
 
@@ -51,6 +52,12 @@ def read_csv(path: Path, shown: str) -> DataLog:
         three samples, or times that are not increasing and uniformly spaced.
     """
     aliases = {"û": "u_hat", "ŷ": "y_hat", "uhat": "u_hat", "yhat": "y_hat"}
+    # A device or a pipe never ends or blocks: only regular files of bounded size.
+    if not path.is_file():
+        raise SpecError("no such data log (or not a regular file)", file=shown)
+    if path.stat().st_size > MAX_BYTES:
+        raise SpecError(f"the data log has {path.stat().st_size} bytes; at most {MAX_BYTES}",
+                        file=shown)
     try:
         with path.open(newline="", encoding="utf-8") as handle:
             rows = list(csv.reader(handle))
@@ -99,7 +106,8 @@ def read_csv(path: Path, shown: str) -> DataLog:
                    f"{step[bad[0]]:g} after {first:g})", int(bad[0]) + 3,
                    header.index("t") + 1, field="t",
                    hint="resample the log on a uniform grid")
-    return DataLog(*(values[:, k] for k in range(len(COLUMNS))), source=shown)
+    return DataLog(values[:, 0], values[:, 1], values[:, 2], values[:, 3], values[:, 4],
+                   source=shown)
 
 
 def filtered(g: Rational, t: np.ndarray, x: np.ndarray) -> np.ndarray:
