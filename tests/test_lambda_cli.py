@@ -182,3 +182,21 @@ def test_schema_documents_the_block(run_cli: Cli) -> None:
     defs = json.loads(out)["$defs"]
     assert {"LambdaProgram", "LambdaData", "LambdaSimulation"} <= set(defs)
     assert "gamma" in defs["LambdaProgram"]["properties"]
+
+
+def test_plant_that_c0_does_not_stabilize_is_falsified(run_cli: Cli, tmp_path: Path) -> None:
+    """x' = 3x + u under u = r − x has its pole at 2: the data run escapes, so the plant
+    is outside the family C0 stabilizes and no Q_p describes it."""
+    unstable = ("plant:\n  states: {x1: 0}\n  inputs: [u]\n  outputs: {y: x1}\n"
+                "  dynamics: {x1: \"3*x1 + u\"}\n")
+    path = tmp_path / "unstable.yaml"
+    path.write_text(lambda_spec("unstable", unstable), encoding="utf-8")
+    code, data = run_json(run_cli, path, "--no-store")
+    assert code == 1
+    (program,) = data["checks"]  # type: ignore[misc]
+    assert program["verdict"] == "falsified" and "diverges" in program["summary"]
+    ev = data["lambda_program"]
+    assert isinstance(ev, dict) and ev["status"] == "data_diverged"
+    # x' = 2x + 1 from 0: x = (e^{2t} − 1)/2 reaches the threshold 1e6 at ln(2e6 + 1)/2
+    escape = float(ev["reason"].split("escape at t = ")[1].split(")")[0])
+    np.testing.assert_allclose(escape, np.log(2e6 + 1) / 2, rtol=1e-3)

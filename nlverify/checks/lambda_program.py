@@ -52,15 +52,14 @@ class LambdaCheck:
                      tolerance=options.tolerance, min_improvement=options.min_improvement)
         context.progress("λ program done", 1.0)
         metrics = {"lambda_l1": sum(abs(v) for v in ev.lam), "small_gain": ev.small_gain,
-                   "predicted_error": ev.predicted_error,
-                   "predicted_error_c0": ev.predicted_error_c0,
                    "iterations": len(ev.iterations), "solve_time_s": ev.solve_time_s}
+        if ev.predicted_error is not None and ev.predicted_error_c0 is not None:
+            metrics |= {"predicted_error": ev.predicted_error,
+                        "predicted_error_c0": ev.predicted_error_c0}
         evidence = ev.model_dump(mode="json")
         results = [CheckResult("lambda", "program", *_program_verdict(ev), metrics, evidence)]
         if ev.measured_error_c0 is not None:
-            tracking = {"measured_error_c0": ev.measured_error_c0,
-                        "predicted_error": ev.predicted_error,
-                        "predicted_error_c0": ev.predicted_error_c0}
+            tracking = {"measured_error_c0": ev.measured_error_c0}
             if ev.measured_error is not None:
                 tracking["measured_error"] = ev.measured_error
             results.append(CheckResult("lambda", "tracking", *_tracking_verdict(ev), tracking,
@@ -69,6 +68,8 @@ class LambdaCheck:
 
 
 def _program_verdict(ev: LambdaProgramEvidence) -> tuple[Verdict, str]:
+    if ev.status == "data_diverged":
+        return Verdict.FALSIFIED, ev.reason
     if ev.status == "infeasible":
         return Verdict.FALSIFIED, (f"the data are inconsistent with ‖Q_p‖ < γ = {ev.gamma:g}: "
                                    f"{ev.reason}")
@@ -85,7 +86,7 @@ def _program_verdict(ev: LambdaProgramEvidence) -> tuple[Verdict, str]:
             f"every plant with ‖Q_p‖ < {ev.gamma:g}")
     return Verdict.PROVED, (f"{head}; consistent with the data at {len(ev.checkpoints)} "
                             f"checkpoints; predicted tracking error {ev.predicted_error:.4g} "
-                            f"(C0: {ev.predicted_error_c0:.4g}) in {len(ev.iterations) - 1} "
+                            f"(C0: {ev.predicted_error_c0:.4g}) after {len(ev.iterations) - 1} "
                             "SOCP iterations")
 
 
@@ -97,7 +98,8 @@ def _tracking_verdict(ev: LambdaProgramEvidence) -> tuple[Verdict, str]:
                                    f"t = {ev.measured_escape_time:.4g}); C0 tracks with "
                                    f"error {base:.4g}")
     text = (f"‖r - y‖₂ on [0, {ev.horizon:g}] re-simulated on the spec's plant: C(λ*) "
-            f"{ev.measured_error:.4g} (predicted {ev.predicted_error:.4g}), C0 {base:.4g}")
+            f"{ev.measured_error:.4g} (predicted {ev.predicted_error or 0:.4g}), C0 "
+            f"{base:.4g}")
     if ev.measured_error < base * (1 - IMPROVEMENT):
         return Verdict.PROVED, f"C(λ*) improves tracking: {text}"
     if ev.measured_error > base * (1 + IMPROVEMENT):

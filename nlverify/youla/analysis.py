@@ -36,6 +36,9 @@ def _data(system: System, setup: LambdaSetup) -> tuple[DataLog, LoopRun | None]:
 
 
 def _nominal_stable(setup: LambdaSetup, C: Rational) -> bool:
+    """C is proper and the loop of P0 and C has its poles in Re s < 0."""
+    if not C.proper:
+        return False
     P0 = setup.factors.P0
     char = np.polyadd(np.polymul(P0.den, C.den), np.polymul(P0.num, C.num))
     roots = np.roots(char) if np.trim_zeros(char, "f").size > 1 else np.zeros(0)
@@ -53,15 +56,18 @@ def analyse(system: System, *, max_iterations: int, tolerance: float,
     assert setup is not None
     started = time.perf_counter()
     log, data_run = _data(system, setup)
-    signals = program_signals(setup.factors, setup.basis, log)
-    solution = solve_program(signals, setup.gamma, setup.checkpoints, setup.horizon,
-                             setup.budget, max_iterations=max_iterations,
-                             tolerance=tolerance, min_improvement=min_improvement)
+    if data_run is not None and data_run.diverged:
+        solution = diverged_data(setup, data_run.escape_time)
+    else:
+        signals = program_signals(setup.factors, setup.basis, log)
+        solution = solve_program(signals, setup.gamma, setup.checkpoints, setup.horizon,
+                                 setup.budget, max_iterations=max_iterations,
+                                 tolerance=tolerance, min_improvement=min_improvement)
     solve_s = time.perf_counter() - started
     lam = solution.lam
     C = setup.factors.controller(combination(setup.basis, lam))
     measured_c0 = measured = escape = None
-    if solution.status == "solved" and np.any(lam):
+    if solution.status == "solved" and np.any(lam) and _nominal_stable(setup, C):
         if data_run is None:
             dt = float(log.t[1] - log.t[0])
             data_run = simulate_loop(system, setup.factors.C0, setup.horizon, dt, {})
@@ -74,6 +80,20 @@ def analyse(system: System, *, max_iterations: int, tolerance: float,
         measured = None if updated.diverged else tracking_error(updated.log, setup.horizon)
         escape = updated.escape_time
     return _evidence(setup, solution, C, log, measured_c0, measured, escape, solve_s)
+
+
+def _finite(value: float) -> float | None:
+    return value if np.isfinite(value) else None
+
+
+def diverged_data(setup: LambdaSetup, escape: float | None) -> ProgramSolution:
+    """The spec's plant diverges under C0: it is not a plant C0 stabilizes, so it has no
+    stable Q_p at all and no λ is consistent with it."""
+    zero = np.zeros(len(setup.basis))
+    return ProgramSolution("data_diverged", zero, float("nan"), float("nan"), setup.budget,
+                           (), (), None, f"the spec's plant under C0 diverges (escape at "
+                           f"t = {escape:.4g}): C0 does not stabilize it, so no stable Q_p "
+                           "describes it")
 
 
 def _evidence(setup: LambdaSetup, solution: ProgramSolution, C: Rational, log: DataLog,
@@ -95,8 +115,8 @@ def _evidence(setup: LambdaSetup, solution: ProgramSolution, C: Rational, log: D
                                       reachable=c.reachable, satisfied=c.satisfied)
                      for c in solution.checkpoints],
         failing_checkpoint=None if solution.failing is None else solution.failing.t,
-        horizon=setup.horizon, predicted_error_c0=solution.objective_0,
-        predicted_error=solution.objective, measured_error_c0=measured_c0,
+        horizon=setup.horizon, predicted_error_c0=_finite(solution.objective_0),
+        predicted_error=_finite(solution.objective), measured_error_c0=measured_c0,
         measured_error=measured, measured_escape_time=escape,
         nominal_stable=_nominal_stable(setup, C), controller=C.to_json(),
         data=log.source, filtering=FILTERING, simulation=SIMULATION, solve_time_s=solve_s)

@@ -35,7 +35,8 @@ class LambdaProgramEvidence(_Frozen):
     """λ*, the small-gain margin, the iterations and the tracking errors.
 
     ``status``: solved, infeasible (``failing_checkpoint`` is the time no admissible λ
-    satisfies), no_start or solver_failed. Errors are ‖r − y‖₂ on [0, horizon];
+    satisfies), data_diverged (the spec's plant diverges under C0), no_start or
+    solver_failed. Errors are ‖r − y‖₂ on [0, horizon];
     ``measured_*`` are None where the loop was not re-simulated (λ* = 0 or no solution).
     """
 
@@ -53,8 +54,8 @@ class LambdaProgramEvidence(_Frozen):
     checkpoints: list[LambdaCheckpoint]
     failing_checkpoint: float | None
     horizon: float
-    predicted_error_c0: float
-    predicted_error: float
+    predicted_error_c0: float | None  # None where no program was solved
+    predicted_error: float | None
     measured_error_c0: float | None
     measured_error: float | None
     measured_escape_time: float | None

@@ -109,7 +109,9 @@ def _solve_step(p: _Problem, lam_k: np.ndarray, budget: float
     import cvxpy as cp
 
     e = p.E0 + p.EB @ lam_k
-    g = e / np.linalg.norm(e, axis=1, keepdims=True)
+    size = np.linalg.norm(e, axis=1, keepdims=True)
+    # A checkpoint where η₂(λₖ) = 0 is admissible only with η₁ = 0 there: 0 ≥ 0 holds.
+    g = np.divide(e, size, out=np.zeros_like(e), where=size > 0)
     a = np.einsum("cn,cnk->ck", g, p.EB)
     b = np.einsum("cn,cn->c", g, p.E0)
     lam = cp.Variable(p.k)
