@@ -200,3 +200,17 @@ def test_plant_that_c0_does_not_stabilize_is_falsified(run_cli: Cli, tmp_path: P
     # x' = 2x + 1 from 0: x = (e^{2t} − 1)/2 reaches the threshold 1e6 at ln(2e6 + 1)/2
     escape = float(ev["reason"].split("escape at t = ")[1].split(")")[0])
     np.testing.assert_allclose(escape, np.log(2e6 + 1) / 2, rtol=1e-3)
+
+
+def test_logged_signals_are_the_controllers_under_disturbances(run_cli: Cli,
+                                                               tmp_path: Path) -> None:
+    """With an actuator bias u1 and a sensor bias u2 the log holds the controller's output
+    and the measured output, so D ξ recovered from it is the measured error r − ŷ: the
+    prediction at λ = 0 equals C0's measured error."""
+    path = tmp_path / "biased.yaml"
+    data = "    simulate: {horizon: 10, dt: 0.01, disturbance: {u1: 0.2, u2: 0.05}}\n"
+    path.write_text(lambda_spec("biased", data=data), encoding="utf-8")
+    code, out = run_json(run_cli, path, "--no-store")
+    ev = out["lambda_program"]
+    assert isinstance(ev, dict) and ev["status"] == "solved"
+    np.testing.assert_allclose(ev["predicted_error_c0"], ev["measured_error_c0"], rtol=1e-5)
