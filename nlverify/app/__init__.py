@@ -1,1 +1,1 @@
-"""The application layer: one module per command; ``cli.py`` only parses and renders."""
+"""The application layer: one module per command, each called once from cli.py."""

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Sequence
 from typing import Any
 
-from nlverify.checks.registry import Progress
+from nlverify.app.check import check_spec
 from nlverify.errors import UsageError
-from nlverify.pipeline import CheckRun, check_spec
+from nlverify.evidence import LambdaProgramEvidence
+from nlverify.pipeline import CheckRun
+from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import load_spec_file
-from nlverify.youla.evidence import LambdaProgramEvidence
+from nlverify.spec.overrides import Value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -21,7 +23,7 @@ class LambdaRun:
     evidence: LambdaProgramEvidence
 
     def to_json(self) -> dict[str, Any]:
-        return {**self.run.to_json(), "lambda_program": self.evidence.model_dump(mode="json")}
+        return {**self.run.to_json(), "lambda_program": self.evidence.to_json()}
 
     def iteration_rows(self) -> list[dict[str, str]]:
         """One row per iterate of the convex–concave procedure (the first is the start)."""
@@ -39,8 +41,8 @@ class LambdaRun:
 
 
 def lambda_spec(path: str, *, db_path: str, command: str,
-                overrides: Mapping[str, float] | None = None, store_results: bool = True,
-                progress: Progress | None = None) -> LambdaRun:
+                overrides: Sequence[tuple[str, Value]] = (), store_results: bool = True,
+                progress: Progress = no_progress) -> LambdaRun:
     """Run the spec's ``lambda`` check (options from its ``checks:``) and store the run.
 
     Raises
@@ -53,5 +55,6 @@ def lambda_spec(path: str, *, db_path: str, command: str,
                          "the λ program (see specs/README.md)")
     run = check_spec(path, db_path=db_path, command=command, only="lambda",
                      overrides=overrides, progress=progress, store_results=store_results)
-    program = next(r for r in run.results if r.target == "program")
-    return LambdaRun(run, LambdaProgramEvidence.model_validate(program.evidence))
+    evidence = next(r.evidence for r in run.results if r.target == "program")
+    assert isinstance(evidence, LambdaProgramEvidence)
+    return LambdaRun(run, evidence)

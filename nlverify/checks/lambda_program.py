@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
+from nlverify.evidence import LambdaProgramEvidence
 from nlverify.model.system import System
+from nlverify.spec.options import CheckOptions
 from nlverify.verdicts import CheckResult, Verdict
-from nlverify.youla.evidence import LambdaProgramEvidence
 
 IMPROVEMENT = 1e-6  # relative: below it the re-simulated errors are not told apart
 
@@ -40,8 +40,10 @@ class LambdaCheck:
                    "consistency with the data, predicted and re-simulated tracking")
     Options: type[BaseModel] = LambdaOptions
 
-    def applies(self, system: System) -> bool:
-        return system.lambda_setup is not None
+    def accepts(self, system: System, options: LambdaOptions) -> str | None:
+        if system.lambda_setup is None:
+            return "the spec has no lambda_program block"
+        return None
 
     def run(self, system: System, options: LambdaOptions, context: RunContext
             ) -> list[CheckResult]:
@@ -56,14 +58,13 @@ class LambdaCheck:
         if ev.predicted_error is not None and ev.predicted_error_c0 is not None:
             metrics |= {"predicted_error": ev.predicted_error,
                         "predicted_error_c0": ev.predicted_error_c0}
-        evidence = ev.model_dump(mode="json")
-        results = [CheckResult("lambda", "program", *_program_verdict(ev), metrics, evidence)]
+        results = [CheckResult("lambda", "program", *_program_verdict(ev), metrics, ev)]
         if ev.measured_error_c0 is not None:
             tracking = {"measured_error_c0": ev.measured_error_c0}
             if ev.measured_error is not None:
                 tracking["measured_error"] = ev.measured_error
             results.append(CheckResult("lambda", "tracking", *_tracking_verdict(ev), tracking,
-                                       evidence))
+                                       ev))
         return results
 
 

@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 
+from nlverify.evidence import LambdaCheckpoint, LambdaIteration, LambdaProgramEvidence
 from nlverify.model.system import System
 from nlverify.spec.models import LambdaSimulation
-from nlverify.youla.evidence import LambdaCheckpoint, LambdaIteration, LambdaProgramEvidence
 from nlverify.youla.factors import combination
 from nlverify.youla.loop import LoopRun, simulate_loop
 from nlverify.youla.program import ProgramSolution, solve_program
