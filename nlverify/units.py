@@ -96,10 +96,15 @@ def build(applied: Applied) -> System:
     """The System of a spec with its overrides; a model error located in the spec."""
     loaded: LoadedSpec = applied.loaded
     try:
-        return build_system(loaded, applied.parameters)
+        system = build_system(loaded, applied.parameters)
     except ModelError as exc:
         raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
                            ) from None
+    if system.lambda_program is not None:
+        from nlverify.youla.setup import lambda_setup
+
+        lambda_setup(system, loaded.error)  # its errors located in the spec
+    return system
 
 
 def run_unit(unit: WorkUnit, progress: Progress = no_progress) -> list[CheckResult]:

@@ -41,7 +41,7 @@ class LambdaCheck:
     Options: type[BaseModel] = LambdaOptions
 
     def accepts(self, system: System, options: LambdaOptions) -> str | None:
-        if system.lambda_setup is None:
+        if system.lambda_program is None:
             return "the spec has no lambda_program block"
         return None
 

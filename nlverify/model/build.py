@@ -195,12 +195,6 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
     loop = assemble(plant_block, u, built.measured, built.yhat, built.block, reference,
                     channels)
 
-    lambda_setup = None
-    if spec.lambda_program is not None:
-        from nlverify.youla.setup import build_setup
-
-        lambda_setup = build_setup(ctx, spec.lambda_program, built.lti, len(u),
-                                   len(built.yhat), tuple(s.name for s in loop.w))
     unknown = sorted(set(symbolic) - set(values))
     if unknown:
         raise UsageError(f"'{unknown[0]}' is not a parameter of the spec")
@@ -227,7 +221,8 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
               for f in functions.values()))),
         structure=_subs_structure(structure, numeric),
         loop=_subs_loop(loop, numeric),
-        lambda_setup=lambda_setup,
+        lambda_program=spec.lambda_program,
+        spec_file=loaded.file,
     )
     return system
 

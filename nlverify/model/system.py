@@ -8,17 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import numpy as np
 import sympy as sp
 
 from nlverify.expr.compile import VectorFunction, compile_vector
 from nlverify.model.lti import StateSpaceMatrices
-from nlverify.spec.models import Sampling
-
-if TYPE_CHECKING:
-    from nlverify.youla.setup import LambdaSetup
+from nlverify.spec.models import LambdaProgram, Sampling
 
 T = sp.Symbol("t", real=True)
 R = sp.Symbol("r", real=True)
@@ -163,7 +160,8 @@ class System:
     maps: tuple[AlgebraicMap, ...]
     structure: LStructure | None
     loop: ClosedLoop
-    lambda_setup: LambdaSetup | None = None  # the spec's lambda_program block, prepared
+    lambda_program: LambdaProgram | None = None  # the spec's block, checked when built
+    spec_file: str = ""  # the spec's path (a CSV log is read relative to it)
 
     def channel(self, name: str) -> Channel | None:
         return next((c for c in self.channels if c.name == name), None)

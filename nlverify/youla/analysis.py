@@ -12,7 +12,7 @@ from nlverify.spec.models import LambdaSimulation
 from nlverify.youla.factors import combination
 from nlverify.youla.loop import LoopRun, simulate_loop
 from nlverify.youla.program import ProgramSolution, solve_program
-from nlverify.youla.setup import LambdaSetup
+from nlverify.youla.setup import LambdaSetup, lambda_setup
 from nlverify.youla.signals import DataLog, program_signals, trapezoid_weights, truncated_norm
 from nlverify.youla.transfer import Rational
 
@@ -52,8 +52,7 @@ def analyse(system: System, *, max_iterations: int, tolerance: float,
     The data run under C₀ (or, for a CSV log, a simulation of the spec's plant under C₀
     with its reference) is the baseline of the measured improvement.
     """
-    setup = system.lambda_setup
-    assert setup is not None
+    setup = lambda_setup(system)
     started = time.perf_counter()
     log, data_run = _data(system, setup)
     if data_run is not None and data_run.diverged:
