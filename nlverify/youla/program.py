@@ -173,11 +173,15 @@ def solve_program(signals: ProgramSignals, gamma: float, checkpoints: Sequence[f
             reason = f"the solver answered {solver_status}"
             break
         value = p.objective(step)
-        keep = (p.feasible(step) and np.sum(np.abs(step)) <= 1 / gamma and value <= current)
+        feasible = p.feasible(step) and np.sum(np.abs(step)) <= 1 / gamma
+        keep = feasible and value <= current
         history.append(Iteration(tuple(step.tolist()), value, solver_status, keep, elapsed))
-        if not keep:
+        if not feasible:
             reason = ("the solver's step was not feasible for the original constraints "
-                      "or did not improve; the last feasible iterate is kept")
+                      "(solver tolerance); the last feasible iterate is kept")
+            break
+        if not keep:
+            reason = "the objective stopped improving (the step's was not lower)"
             break
         improvement = current - value
         lam, current = step, value
