@@ -214,3 +214,22 @@ def test_logged_signals_are_the_controllers_under_disturbances(run_cli: Cli,
     ev = out["lambda_program"]
     assert isinstance(ev, dict) and ev["status"] == "solved"
     np.testing.assert_allclose(ev["predicted_error_c0"], ev["measured_error_c0"], rtol=1e-5)
+
+
+def test_slowly_varying_gain_through_the_projects_engine(run_cli: Cli, tmp_path: Path) -> None:
+    """An LTV true plant, y' = −y + (1 + δ(t)) u, δ = 0.2 sin(0.5 τ) with a clock state
+    τ' = 1. Frozen at gain 1 + δ its Youla parameter is δ(s + 2)/((s + 1)(s + 2 + δ)),
+    of H∞ norm 2|δ|/(2 + δ) ≤ 0.223 for |δ| ≤ 0.2 (hinf_norm agrees), inside γ = 0.5 for
+    a slow variation: the update must be consistent and improve tracking, simulated by
+    nlverify's engine (lsim cannot simulate the LTV loop)."""
+    ltv = ("plant:\n  states: {x1: 0, tau: 0}\n  inputs: [u]\n  outputs: {y: x1}\n"
+           "  dynamics: {x1: \"-x1 + (1 + 0.2*sin(0.5*tau))*u\", tau: \"1\"}\n")
+    path = tmp_path / "ltv.yaml"
+    path.write_text(lambda_spec("ltv", ltv), encoding="utf-8")
+    code, data = run_json(run_cli, path, "--no-store")
+    assert code == 0
+    verdicts = {c["target"]: c["verdict"] for c in data["checks"]}  # type: ignore[attr-defined]
+    assert verdicts == {"program": "proved", "tracking": "proved"}
+    ev = data["lambda_program"]
+    assert isinstance(ev, dict)
+    assert ev["measured_error"] < 0.6 * ev["measured_error_c0"]
