@@ -15,7 +15,7 @@ import scipy.signal
 from nlverify.errors import ModelError
 from nlverify.youla.factors import coprime_factors, frequency_grid
 from nlverify.youla.hinf import hinf_norm
-from nlverify.youla.program import MARGIN, solve_program
+from nlverify.youla.program import MARGIN, Iteration, ProgramSolution, solve_program
 from nlverify.youla.signals import DataLog, ProgramSignals, filtered, program_signals
 from nlverify.youla.transfer import Rational
 
@@ -142,8 +142,8 @@ def test_nominal_data_are_consistent_and_predict_the_error() -> None:
 
 # ------------------------------------------------------------------ the program
 
-def _accepted(solution: object) -> list[object]:
-    return [it for it in solution.iterations if it.accepted]  # type: ignore[attr-defined]
+def _accepted(solution: ProgramSolution) -> list[Iteration]:
+    return [it for it in solution.iterations if it.accepted]
 
 
 def _original_constraints_hold(s: ProgramSignals, gamma: float, times: list[float],
@@ -169,10 +169,10 @@ def test_ccp_iterates_feasible_and_monotone_on_a_binding_constraint() -> None:
     assert sol.status == "solved"
     kept = _accepted(sol)
     assert len(kept) >= 3  # the procedure had work to do
-    objectives = [it.objective for it in kept]  # type: ignore[attr-defined]
+    objectives = [it.objective for it in kept]
     assert all(b <= a for a, b in itertools.pairwise(objectives))
     for it in kept:
-        assert _original_constraints_hold(s, gamma, times, np.array(it.lam))  # type: ignore
+        assert _original_constraints_hold(s, gamma, times, np.array(it.lam))
     # the optimum touches the constraint at t = T: objective = ‖η₁‖_T / γ (+ margin)
     bound = trapezoid_norm(s.eta1, s.t, 4.0) / gamma
     assert bound <= sol.objective <= bound * (1 + 10 * MARGIN) + 1e-7
