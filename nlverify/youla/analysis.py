@@ -74,10 +74,12 @@ def analyse(system: System, *, max_iterations: int, tolerance: float,
         else:
             assert isinstance(setup.data, LambdaSimulation)
             dt, disturbance = setup.data.dt, dict(setup.data.disturbance)
-        updated = simulate_loop(system, C, setup.horizon, dt, disturbance)
-        measured_c0 = tracking_error(data_run.log, setup.horizon)
-        measured = None if updated.diverged else tracking_error(updated.log, setup.horizon)
-        escape = updated.escape_time
+        if not data_run.diverged:  # a CSV log's C0 may not stabilize the spec's plant
+            updated = simulate_loop(system, C, setup.horizon, dt, disturbance)
+            measured_c0 = tracking_error(data_run.log, setup.horizon)
+            measured = None if updated.diverged else tracking_error(updated.log,
+                                                                     setup.horizon)
+            escape = updated.escape_time
     return _evidence(setup, solution, C, log, measured_c0, measured, escape, solve_s)
 
 
