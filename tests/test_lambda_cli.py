@@ -233,3 +233,28 @@ def test_slowly_varying_gain_through_the_projects_engine(run_cli: Cli, tmp_path:
     ev = data["lambda_program"]
     assert isinstance(ev, dict)
     assert ev["measured_error"] < 0.6 * ev["measured_error_c0"]
+
+
+@pytest.mark.slow
+def test_work_unit_pickles_and_reproduces_bit_for_bit() -> None:
+    """The check as a work unit (what campaigns send to workers): pickled, it gives the
+    same results, evidence included, as the unit it was copied from."""
+    import pickle
+
+    from nlverify.pipeline import prepare, units_of
+    from nlverify.units import run_unit
+
+    (unit,) = units_of(prepare(str(SPECS / "sec241-lambda.yaml"), only="lambda"))
+    first = run_unit(unit)
+    again = run_unit(pickle.loads(pickle.dumps(unit)))
+    assert [untimed(r.to_json()) for r in first] == [untimed(r.to_json()) for r in again]
+    assert untimed(first[0].to_json())["evidence"]["lam"] != [0.0, 0.0, 0.0]
+
+
+def untimed(data: object) -> object:
+    """JSON data without its wall-clock fields (solve_time_s)."""
+    if isinstance(data, dict):
+        return {k: untimed(v) for k, v in data.items() if k != "solve_time_s"}
+    if isinstance(data, list):
+        return [untimed(v) for v in data]
+    return data
