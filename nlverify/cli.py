@@ -75,6 +75,8 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
     from nlverify.app.validate import validate_specs
 
     checked = validate_specs(specs)
+    if len(checked) == 1 and checked[0].error is not None:
+        raise checked[0].error  # one file: its error, as every command reports one
     if as_json:
         render.print_json({"valid": [v.to_json() for v in checked if v.valid],
                            "invalid": [v.to_json() for v in checked if not v.valid]})

@@ -104,7 +104,7 @@ def test_wrong_inverse_is_falsified_with_a_witness() -> None:
     wrong = AlgebraicMap("M_inverse", (z1, z2), (z1, z2 + sp.tanh(z1)))
     result = check_unimodular(M, wrong, samples=200)
     assert result.verdict == Verdict.FALSIFIED
-    y = np.array(result.evidence["witness"])
+    y = np.array(result.evidence.witness)
     assert y.shape == (2,)
 
 

@@ -55,6 +55,8 @@ def parse_sets(items: Sequence[str]) -> tuple[tuple[str, Value], ...]:
         if not sep or not _NAME.match(name) or not text:
             raise UsageError(f"--set {item}: expected NAME=VALUE, e.g. --set theta_hat=1.5, "
                              "--set rate_hz=50 or --set u2.bound=0.4")
+        if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+            raise UsageError(f"--set {item}: the value must be a finite number")
         value: Value = float(text) if _NUMBER.match(text) else text
         out.append((name, value))
     return tuple(out)
