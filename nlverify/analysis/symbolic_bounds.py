@@ -93,6 +93,19 @@ def _function_table() -> dict[type, KnownFunction]:
 
 
 @functools.cache
+def _total_classes() -> tuple[type, ...]:
+    """The sympy classes that the registry's total functions build (sat: Min and Max),
+    with sums and products: the operations defined at every real argument."""
+    found: set[type] = {sp.Add, sp.Mul}
+    for known in KNOWN_FUNCTIONS.values():
+        if known.total:
+            args = sp.symbols(f"x1:{known.min_args + 1}", real=True)
+            found.update(type(node) for node in sp.preorder_traversal(known.build(*args))
+                         if not node.is_Atom)
+    return tuple(found)
+
+
+@functools.cache
 def _function_range(func: type) -> tuple[float, float]:
     """Range of a registry function over the reals, from sympy (±∞ where unknown)."""
     x = sp.Symbol("x", real=True)
@@ -179,9 +192,9 @@ def _bound(expr: sp.Expr, inputs: frozenset[sp.Symbol]) -> Bound:
             if math.isfinite(hi - lo) and _defined_everywhere(expr.args[0]):
                 return Bound(lo, hi, INF, hi - lo)
             raise
-        if known.lipschitz and known.lipschitz_constant is not None:
-            lip = known.lipschitz_constant * inner.lipschitz
-            spread = min(known.lipschitz_constant * inner.spread, hi - lo)
+        if known.lipschitz is not None:
+            lip = known.lipschitz * inner.lipschitz
+            spread = min(known.lipschitz * inner.spread, hi - lo)
         elif math.isfinite(hi - lo):
             lip, spread = INF, hi - lo
         elif expr.func is sp.exp and math.isfinite(inner.lo) and inner.hi < _EXP_LIMIT:
@@ -196,13 +209,10 @@ def _bound(expr: sp.Expr, inputs: frozenset[sp.Symbol]) -> Bound:
     raise NoRule(f"no bound rule for {type(expr).__name__} in {expr}")
 
 
-_EVERYWHERE = (sp.sin, sp.cos, sp.exp, sp.tanh, sp.Abs, sp.sign, sp.Min, sp.Max, sp.Add,
-               sp.Mul)
-
-
 def _defined_everywhere(expr: sp.Expr) -> bool:
     """True when ``expr`` is built only from operations defined on all of R^n: sums,
-    products, nonnegative integer powers, sin, cos, exp, tanh, abs, sign, min, max."""
+    products, nonnegative integer powers and the functions the registry declares total."""
+    total = _total_classes()
     for node in sp.preorder_traversal(expr):
         if node.is_number:
             if not (node.is_extended_real and node.is_finite):
@@ -214,7 +224,7 @@ def _defined_everywhere(expr: sp.Expr) -> bool:
             if not (node.exp.is_Integer and int(node.exp) >= 0) and not (
                     node.base.is_number and node.base.is_positive):
                 return False
-        elif not isinstance(node, _EVERYWHERE):
+        elif not isinstance(node, total):
             return False
     return True
 

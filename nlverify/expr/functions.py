@@ -1,7 +1,8 @@
 """Registry of the functions an expression may call, each declaring what is known of it.
 
-The incremental-stability analysis reads the declared properties (bounded, globally
-Lipschitz) to prove what sampling can only suggest. sympy is imported only when a function
+The incremental-stability analysis reads the declared properties (bounded, total, odd,
+globally Lipschitz) to prove what sampling can only suggest; nothing else in the package
+keeps a list of functions or of their properties. sympy is imported only when a function
 is built, so the syntax check of the spec loader does not pay for importing it.
 """
 
@@ -14,18 +15,37 @@ if TYPE_CHECKING:
     import sympy as sp
 
 
-@dataclasses.dataclass(frozen=True)
+PROPERTIES = ("bounded", "total", "odd", "lipschitz")
+"""What every registered function declares about itself (all are required fields)."""
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class KnownFunction:
-    """One whitelisted function: its arity, its sympy form and its global properties."""
+    """One whitelisted function: its arity, its sympy form and its global properties.
+
+    Every property is a required field, so a function cannot be registered with one of
+    them forgotten.
+
+    Attributes
+    ----------
+    bounded
+        sup over the reals of |h(u)| is finite.
+    total
+        Defined (real and finite) at every real argument.
+    odd
+        h(−u) = −h(u).
+    lipschitz
+        A global Lipschitz constant, or None when h is not globally Lipschitz.
+    """
 
     name: str
     min_args: int
     max_args: int | None  # None: variadic
     sympy_name: str  # the sympy class it builds, or "sat"
-    bounded: bool = False  # |h(u)| <= const for all u
-    lipschitz: bool = False  # globally Lipschitz
-    lipschitz_constant: float | None = None
-    odd: bool = False
+    bounded: bool
+    total: bool
+    odd: bool
+    lipschitz: float | None
 
     def build(self, *args: sp.Expr) -> sp.Expr:
         """The sympy expression of this function applied to ``args``."""
@@ -38,26 +58,30 @@ class KnownFunction:
         return built
 
 
+def _unary(name: str, sympy_name: str, *, bounded: bool, total: bool, odd: bool,
+           lipschitz: float | None) -> KnownFunction:
+    return KnownFunction(name=name, min_args=1, max_args=1, sympy_name=sympy_name,
+                         bounded=bounded, total=total, odd=odd, lipschitz=lipschitz)
+
+
 KNOWN_FUNCTIONS: dict[str, KnownFunction] = {
     f.name: f
     for f in (
-        KnownFunction("sin", 1, 1, "sin", bounded=True, lipschitz=True, lipschitz_constant=1.0,
-                      odd=True),
-        KnownFunction("cos", 1, 1, "cos", bounded=True, lipschitz=True, lipschitz_constant=1.0),
-        KnownFunction("tan", 1, 1, "tan", odd=True),
-        KnownFunction("exp", 1, 1, "exp"),
-        KnownFunction("log", 1, 1, "log"),
-        KnownFunction("sqrt", 1, 1, "sqrt"),
-        KnownFunction("tanh", 1, 1, "tanh", bounded=True, lipschitz=True,
-                      lipschitz_constant=1.0, odd=True),
-        KnownFunction("atan", 1, 1, "atan", bounded=True, lipschitz=True,
-                      lipschitz_constant=1.0, odd=True),
-        KnownFunction("abs", 1, 1, "Abs", lipschitz=True, lipschitz_constant=1.0),
-        KnownFunction("sign", 1, 1, "sign", bounded=True, odd=True),
-        KnownFunction("sat", 1, 1, "sat", bounded=True, lipschitz=True, lipschitz_constant=1.0,
-                      odd=True),
-        KnownFunction("min", 2, None, "Min", lipschitz=True, lipschitz_constant=1.0),
-        KnownFunction("max", 2, None, "Max", lipschitz=True, lipschitz_constant=1.0),
+        _unary("sin", "sin", bounded=True, total=True, odd=True, lipschitz=1.0),
+        _unary("cos", "cos", bounded=True, total=True, odd=False, lipschitz=1.0),
+        _unary("tan", "tan", bounded=False, total=False, odd=True, lipschitz=None),
+        _unary("exp", "exp", bounded=False, total=True, odd=False, lipschitz=None),
+        _unary("log", "log", bounded=False, total=False, odd=False, lipschitz=None),
+        _unary("sqrt", "sqrt", bounded=False, total=False, odd=False, lipschitz=None),
+        _unary("tanh", "tanh", bounded=True, total=True, odd=True, lipschitz=1.0),
+        _unary("atan", "atan", bounded=True, total=True, odd=True, lipschitz=1.0),
+        _unary("abs", "Abs", bounded=False, total=True, odd=False, lipschitz=1.0),
+        _unary("sign", "sign", bounded=True, total=True, odd=True, lipschitz=None),
+        _unary("sat", "sat", bounded=True, total=True, odd=True, lipschitz=1.0),
+        KnownFunction(name="min", min_args=2, max_args=None, sympy_name="Min", bounded=False,
+                      total=True, odd=False, lipschitz=1.0),
+        KnownFunction(name="max", min_args=2, max_args=None, sympy_name="Max", bounded=False,
+                      total=True, odd=False, lipschitz=1.0),
     )
 }
 
