@@ -16,6 +16,7 @@ from rich.markup import escape
 
 from nlverify import __version__, render
 from nlverify.errors import NlverifyError, UsageError
+from nlverify.sim.registry import ENGINE_NAMES, engine_help, family_help
 from nlverify.verdicts import Outcome
 
 
@@ -307,16 +308,16 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.option("--disturbance", "disturbance", default="zero", show_default=True,
               metavar="FAMILY[:k=v,...]",
-              help="Disturbance family inside the spec's bounds: zero, constant, sinusoid, "
-                   "multisine, piecewise, noise, decaying, vertex (options e.g. "
+              help="Disturbance family inside the spec's bounds, with its options and "
+                   f"their defaults: {family_help()}; every family takes scale=1 (e.g. "
                    "piecewise:hold=0.5,scale=0.8).")
 @click.option("-n", "--trajectories", "n", type=click.IntRange(1, 50), default=None,
               help="Number of trajectories (default 1 for zero, else 3).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draws.")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
               help="Override a spec parameter (repeatable).")
-@click.option("--engine", type=click.Choice(["fast", "reference", "numpy"]), default="fast",
-              show_default=True, help="fast: compiled RK4; reference: scipy solve_ivp.")
+@click.option("--engine", type=click.Choice(ENGINE_NAMES), default="fast",
+              show_default=True, help=engine_help())
 @click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
               show_default=True, help="Final time.")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,

@@ -17,8 +17,10 @@ from nlverify.falsify.cases import CaseBatch, initial_states
 from nlverify.falsify.simulate import Simulator, margin
 from nlverify.model.system import ClosedLoop
 from nlverify.sim.disturbances import DisturbanceBatch
+from nlverify.sim.registry import FAMILIES
 
-F_MIN, F_MAX = 0.01, 2.0  # Hz, the range of the engine's sinusoid family
+# Hz, the frequency range of the sinusoid family
+F_MIN, F_MAX = FAMILIES["sinusoid"].options["fmin"], FAMILIES["sinusoid"].options["fmax"]
 
 
 def _dims(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray]:

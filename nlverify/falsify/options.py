@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field, model_validator
 
 from nlverify.checks.options import CheckOptions
+from nlverify.sim.registry import CAMPAIGN_FAMILIES, ENGINE_NAMES, FAMILY_NAMES
 from nlverify.spec.models import ordered
 
-Family = Literal["zero", "constant", "sinusoid", "multisine", "piecewise", "noise", "decaying",
-                 "vertex"]
-DEFAULT_FAMILIES: tuple[Family, ...] = ("constant", "vertex", "sinusoid", "multisine",
-                                        "piecewise", "noise", "decaying")
+if TYPE_CHECKING:  # the Literals are built from the registry, which mypy cannot follow
+    Family = str
+    Engine = str
+else:
+    Family = Literal[FAMILY_NAMES]
+    Engine = Literal[ENGINE_NAMES]
 
 
 class Tracking(CheckOptions):
@@ -64,7 +67,7 @@ class MonteCarloOptions(CheckOptions):
     horizon: float = Field(20.0, gt=0)
     dt: float | None = Field(None, gt=0)  # plant step; default: the engine's
     substeps: int = Field(10, ge=1)
-    families: list[Family] = Field(default_factory=lambda: list(DEFAULT_FAMILIES),
+    families: list[Family] = Field(default_factory=lambda: list(CAMPAIGN_FAMILIES),
                                    min_length=1)
     state_bound: float = Field(1e6, gt=0)
     tracking: Tracking | None = None
@@ -79,7 +82,7 @@ class MonteCarloOptions(CheckOptions):
     keep_cases: int = Field(10, ge=1)
     bisect: Bisect | None = None
     sweep: Sweep | None = None
-    engine: Literal["fast", "numpy", "reference"] = "fast"
+    engine: Engine = "fast"
     rate_hz: float | None = Field(None, gt=0)  # sample the controller at this rate instead
 
     @model_validator(mode="after")

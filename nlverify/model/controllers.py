@@ -18,7 +18,9 @@ from nlverify.model.linearize import Linearization, linearize
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix
 from nlverify.model.system import AlgebraicMap, Block, LStructure, R, T
 from nlverify.spec.models import (
+    LINEARIZING_FORMS,
     LTI,
+    LTI_FORMS,
     Controller,
     Linearizing,
     ModelFollower,
@@ -82,7 +84,7 @@ def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
     """Build the controller block of the spec's controller form."""
     path: Path = ("controller", spec.form)
     form = spec.form
-    if form in ("state_feedback", "observer", "model_follower"):
+    if form in LINEARIZING_FORMS:
         return _linearizing(ctx, getattr(spec, form), form, plant, u, base, path)
     yhat = _meas_symbols(ctx, output_names)
     measured = plant.outputs
@@ -90,7 +92,7 @@ def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
     e = [R - yhat[0], *(-s for s in yhat[1:])]
     ns = base.with_names({**names, "r": R, "t": T, "e": e[0]})
     parts = _Parts()
-    if form in ("gain", "tf", "zpk", "ss"):
+    if form in LTI_FORMS:
         m = ctx.realize(spec, ("controller",), n_channels=len(yhat))
         _check_io(ctx, m, len(yhat), len(u), ("controller",))
         out = parts.add_lti(ctx, m, e, "xc")

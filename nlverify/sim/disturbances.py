@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from nlverify.errors import UsageError
+from nlverify.sim.registry import FAMILIES
 
 #: The keys of the common form, with the trailing shape of each after the leading N:
 #: "m" channels, "km" components by channels, "" a scalar per trajectory.
@@ -201,27 +202,20 @@ def _decaying(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
     return {"decay": _uniform(rng, b), "rate": np.asarray(o["rate"])}
 
 
-Family = Callable[[np.random.Generator, np.ndarray, dict[str, float]], dict[str, np.ndarray]]
+Draw = Callable[[np.random.Generator, np.ndarray, dict[str, float]], dict[str, np.ndarray]]
 
-FAMILIES: dict[str, tuple[Family | None, dict[str, float]]] = {
-    "zero": (None, {}),
-    "constant": (_constant, {}),
-    "sinusoid": (_sinusoid, {"fmin": 0.01, "fmax": 2.0}),
-    "multisine": (_multisine, {"components": 5, "f0": 0.1}),
-    "piecewise": (_piecewise, {"hold": 1.0, "horizon": 20.0}),
-    "noise": (_noise, {"bandwidth": 5.0, "components": 32}),
-    "decaying": (_decaying, {"rate": 1.0}),
-    "vertex": (None, {}),
-}
-"""Each family's draw function and its options with their defaults; every family also
-takes ``scale`` (fraction of the bound used, default 1)."""
+_DRAW: dict[str, Draw] = {"constant": _constant, "sinusoid": _sinusoid,
+                          "multisine": _multisine, "piecewise": _piecewise, "noise": _noise,
+                          "decaying": _decaying}
+"""The random draw of each family declared in :data:`FAMILIES` (``zero`` and ``vertex``
+are deterministic and drawn in :func:`draw` itself)."""
 
 
 def _options(family: str, given: dict[str, Any]) -> tuple[dict[str, float], float]:
     if family not in FAMILIES:
         raise UsageError(f"unknown disturbance family '{family}' (families: "
                          f"{', '.join(FAMILIES)})")
-    defaults = FAMILIES[family][1]
+    defaults = FAMILIES[family].options
     unknown = sorted(set(given) - set(defaults) - {"scale"})
     if unknown:
         allowed = ", ".join([*defaults, "scale"])
@@ -253,7 +247,7 @@ def draw(family: str, n: int, bounds: np.ndarray, *, seed: int, start: int = 0,
     Parameters
     ----------
     family
-        One of :data:`FAMILIES`.
+        One of :data:`nlverify.sim.registry.FAMILIES`.
     n
         Number of trajectories.
     bounds
@@ -261,7 +255,7 @@ def draw(family: str, n: int, bounds: np.ndarray, *, seed: int, start: int = 0,
     seed, start
         Trajectory k uses ``SeedSequence([seed, start + k])``.
     **options
-        Family options (see :data:`FAMILIES`), and ``scale``.
+        Family options (see :data:`nlverify.sim.registry.FAMILIES`), and ``scale``.
 
     Example
     -------
@@ -281,8 +275,7 @@ def draw(family: str, n: int, bounds: np.ndarray, *, seed: int, start: int = 0,
         index = (start + np.arange(n))[:, None] % (2 ** m) if m else np.zeros((n, 0), int)
         signs = 1.0 - 2.0 * ((index >> np.arange(m)) & 1)
         return DisturbanceBatch(family, {"offset": signs * b}, m)
-    make = FAMILIES[family][0]
-    assert make is not None
+    make = _DRAW[family]
     rows = [make(np.random.default_rng(np.random.SeedSequence([seed, start + k])), b, opts)
             for k in range(n)]
     if not rows:

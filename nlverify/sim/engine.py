@@ -27,10 +27,10 @@ from nlverify.sim import vectorized
 from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.disturbances import draw as draw_disturbance
 from nlverify.sim.model import Sampling, SimModel, sim_model
+from nlverify.sim.registry import ENGINES
 from nlverify.sim.stepping import Grid, Metrics, make_grid
 from nlverify.sim.vectorized import Trace
 
-ENGINES = ("fast", "numpy", "reference")
 CHUNK = 2048  # trajectories per chunk: bounds memory whatever N is
 
 __all__ = ["BatchResult", "SimulationSettings", "Trace", "simulate_batch", "ENGINES"]
@@ -169,7 +169,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     x0
         (N, n) initial loop states; default ``system.loop.x0`` for every trajectory.
     engine
-        "fast", "numpy" or "reference".
+        One of :data:`nlverify.sim.registry.ENGINES`.
     progress
         Called with (message, fraction done).
     parameters

@@ -26,6 +26,7 @@ from nlverify.errors import ModelError
 from nlverify.expr.compile import numerically_stable_form
 from nlverify.expr.parse import exact
 from nlverify.model.system import R, System, T
+from nlverify.spec.models import SAMPLING_METHODS
 
 Step = Literal["rk4", "euler", "map"]
 Sampling = tuple[float, str] | Literal["spec", "continuous"]
@@ -100,9 +101,9 @@ def resolve_sampling(system: System, sampling: Sampling) -> tuple[float, str] | 
         s = system.sampling
         return None if s is None else (float(s.rate_hz), str(s.method))
     rate, method = sampling
-    if not rate > 0 or method not in ("rk4", "euler", "zoh", "tustin"):
+    if not rate > 0 or method not in SAMPLING_METHODS:
         raise ModelError(f"sampling ({rate} Hz, {method}): the rate must be positive and the "
-                         "method one of rk4, euler, zoh, tustin")
+                         f"method one of {', '.join(SAMPLING_METHODS)}")
     return float(rate), method
 
 

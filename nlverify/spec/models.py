@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import types
 import typing
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, get_args
 
 from pydantic import (
     AfterValidator,
@@ -179,12 +179,7 @@ class LTI(Strict):
 
     @model_validator(mode="after")
     def _exactly_one(self) -> LTI:
-        given = [k for k in ("gain", "tf", "zpk", "ss") if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise ValueError(
-                "give exactly one of gain, tf, zpk or ss"
-                + (f" (got {', '.join(given)})" if given else "")
-            )
+        _exactly_one_of(self, LTI_FORMS, "")
         return self
 
 
@@ -195,12 +190,7 @@ class Operator(LTI):
 
     @model_validator(mode="after")
     def _exactly_one(self) -> Operator:
-        given = [k for k in ("gain", "tf", "zpk", "ss", "map") if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise ValueError(
-                "give exactly one of gain, tf, zpk, ss or map"
-                + (f" (got {', '.join(given)})" if given else "")
-            )
+        _exactly_one_of(self, OPERATOR_FORMS, "")
         return self
 
 
@@ -282,11 +272,25 @@ Plant = Annotated[
 
 # ---------------------------------------------------------------- controllers
 
+SAMPLING_METHODS: dict[str, str] = {
+    "zoh": "an LTI controller discretized exactly for a zero-order hold on e",
+    "tustin": "an LTI controller discretized by the bilinear (Tustin) transform",
+    "euler": "one forward Euler step of the controller ODE per sample",
+    "rk4": "one 4th-order Runge-Kutta step of the controller ODE per sample",
+}
+"""The controller discretizations, by name, with what each does."""
+
+if TYPE_CHECKING:  # built from SAMPLING_METHODS, which mypy cannot follow
+    SamplingMethod = str
+else:
+    SamplingMethod = Literal[tuple(SAMPLING_METHODS)]
+
+
 class Sampling(Strict):
     """Run the controller as a sampled-data controller at ``rate_hz`` with ZOH on u."""
 
     rate_hz: PositiveNumber
-    method: Literal["zoh", "tustin", "euler", "rk4"] = "rk4"
+    method: SamplingMethod = "rk4"
 
 
 class ControllerODE(Strict):
@@ -341,21 +345,35 @@ class Controller(Operator):
 
     @model_validator(mode="after")
     def _exactly_one(self) -> Controller:
-        kinds = ("gain", "tf", "zpk", "ss", "map", "ode", "undo", "state_feedback", "observer",
-                 "model_follower")
-        given = [k for k in kinds if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise ValueError(
-                f"give exactly one controller form of {', '.join(kinds)}"
-                + (f" (got {', '.join(given)})" if given else "")
-            )
+        _exactly_one_of(self, CONTROLLER_FORMS, "controller form ")
         return self
 
     @property
     def form(self) -> str:
-        return next(k for k in ("gain", "tf", "zpk", "ss", "map", "ode", "undo",
-                                "state_feedback", "observer", "model_follower")
-                    if getattr(self, k) is not None)
+        return next(k for k in CONTROLLER_FORMS if getattr(self, k) is not None)
+
+
+LTI_FORMS: tuple[str, ...] = tuple(LTI.model_fields)
+"""The ways to write an LTI operator: the fields of :class:`LTI`, declared once there."""
+OPERATOR_FORMS: tuple[str, ...] = tuple(Operator.model_fields)
+CONTROLLER_FORMS: tuple[str, ...] = tuple(k for k in Controller.model_fields
+                                          if k != "sampling")
+"""The controller forms: the fields of :class:`Controller` except ``sampling``."""
+LINEARIZING_FORMS: tuple[str, ...] = tuple(
+    k for k in CONTROLLER_FORMS
+    if any(isinstance(a, type) and issubclass(a, Linearizing)
+           for a in get_args(Controller.model_fields[k].annotation)))
+"""The feedback-linearization structures derived from the plant (their models derive
+from :class:`Linearizing`)."""
+
+
+def _exactly_one_of(model: BaseModel, forms: tuple[str, ...], what: str) -> None:
+    given = [k for k in forms if getattr(model, k) is not None]
+    if len(given) != 1:
+        listed = (f"{', '.join(forms[:-1])} or {forms[-1]}" if not what
+                  else ", ".join(forms))
+        raise ValueError(f"give exactly one {what}of {listed}"
+                         + (f" (got {', '.join(given)})" if given else ""))
 
 
 # ---------------------------------------------------------------- signals
