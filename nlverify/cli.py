@@ -408,18 +408,16 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
 
 @cli.command()
 def schema() -> None:
-    """Print the JSON Schema of the spec format (for editors with a YAML language server).
+    """Print the JSON Schema of the spec format, every check's options included (for
+    editors with a YAML language server).
 
     \b
     Example:
       nlverify schema > nlverify.schema.json
     """
-    from nlverify.spec.models import Spec
+    from nlverify.schema import spec_schema
 
-    data = Spec.model_json_schema()
-    data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    data["title"] = "nlverify spec, format 1"
-    sys.stdout.write(json.dumps(data, indent=2) + "\n")
+    sys.stdout.write(json.dumps(spec_schema(), indent=2) + "\n")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
