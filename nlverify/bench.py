@@ -14,17 +14,16 @@ import resource
 import sys
 import time
 import tracemalloc
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from nlverify.catalog import BENCH_SPEC
 from nlverify.model.build import build_system
 from nlverify.sim.disturbances import draw
 from nlverify.sim.engine import Progress, SimulationSettings, no_progress, simulate_batch
 from nlverify.spec.load import load_spec_file
 
-SPEC = Path(__file__).resolve().parent.parent / "specs" / "appendixA-model-follower.yaml"
 SAMPLING = (400.0, "rk4")
 
 
@@ -96,7 +95,7 @@ def run_bench(n: int = 10_000, reference_n: int = 4, seed: int = 0,
     progress
         Called with (message, fraction done).
     """
-    system = build_system(load_spec_file(str(SPEC)), symbolic=["theta_hat"])
+    system = build_system(load_spec_file(str(BENCH_SPEC)), symbolic=["theta_hat"])
     values = theta_hats(max(n, reference_n), seed)
     zero = draw("zero", max(n, reference_n), system.loop.w_bound, seed=seed)
     settings = SimulationSettings(horizon=20.0, substeps=10, sampling=SAMPLING)

@@ -1,4 +1,8 @@
-"""The shipped catalog: the specs in specs/ with their titles and sources."""
+"""The shipped catalog: the specs of the report, with their titles and sources.
+
+They are package data (``nlverify/specs``, the repository's ``specs/`` folder), so an
+installed nlverify lists and checks them from any folder.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +10,19 @@ from pathlib import Path
 
 from nlverify.spec.load import load_spec_file
 
-SPECS_DIR = Path(__file__).resolve().parent.parent / "specs"
+SPECS_DIR = Path(__file__).resolve().parent / "specs"
+BENCH_SPEC = SPECS_DIR / "appendixA-model-follower.yaml"
 
 
 def catalog(directory: Path = SPECS_DIR) -> list[dict[str, str]]:
-    """Name, file, title and source of every spec in ``directory``."""
+    """Name, file, path, title and source of every spec in ``directory``.
+
+    ``file`` is the name in the repository (``specs/example11.yaml``), ``path`` where the
+    file is (inside the installed package when nlverify is installed).
+    """
     entries = []
     for path in sorted(directory.glob("*.yaml")):
         spec = load_spec_file(path).spec
-        entries.append({"name": spec.name, "file": f"specs/{path.name}", "title": spec.title,
-                        "source": spec.source})
+        entries.append({"name": spec.name, "file": f"specs/{path.name}", "path": str(path),
+                        "title": spec.title, "source": spec.source})
     return entries

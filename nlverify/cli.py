@@ -210,13 +210,15 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
 @cli.command()
 @json_option
 def specs(as_json: bool) -> None:
-    """List the shipped catalog of specs (specs/*.yaml) with titles and sources.
+    """List the shipped catalog of specs (specs/*.yaml) with titles and sources; the
+    caption says where the files are (in the package when nlverify is installed).
 
     \b
     Example:
       nlverify specs
+      nlverify specs --json
     """
-    from nlverify.catalog import catalog
+    from nlverify.catalog import SPECS_DIR, catalog
 
     entries = catalog()
     if as_json:
@@ -224,7 +226,7 @@ def specs(as_json: bool) -> None:
         return
     from rich.table import Table
 
-    table = Table(title="nlverify catalog")
+    table = Table(title="nlverify catalog", caption=f"specs/ is {escape(str(SPECS_DIR))}")
     for col in ("file", "title", "source"):
         table.add_column(col, overflow="fold")
     for e in entries:
