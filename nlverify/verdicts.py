@@ -9,7 +9,7 @@ from typing import Any
 
 
 class Verdict(enum.StrEnum):
-    """What a check concluded (DESIGN.md §4)."""
+    """What a check concluded (docs/verdicts.md §1)."""
 
     PROVED = "proved"  # a certificate, re-verified numerically
     FALSIFIED = "falsified"  # a stored, replayable counterexample
@@ -55,7 +55,7 @@ class CheckResult:
 
 
 class Outcome(enum.IntEnum):
-    """Exit codes, the same for every command (DESIGN.md §1)."""
+    """Exit codes, the same for every command (docs/verdicts.md §4)."""
 
     PASSED = 0
     FAILED = 1

@@ -8,7 +8,7 @@ description: >
   xi_m' = A xi_m + B v_m, y_m = xi_m1, v_m = C(r - y_m), u_m = v_m - theta_hat
   G1~(xi_m), and the feedback u = u_m + C_P(y_m - y) with C_P = C. The least sensitive of
   the four certainty-equivalence schemes.
-# expected (DESIGN.md §3), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
+# expected (docs/catalog.md), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
 #   tracks for theta_hat from 1 up to 3 (the report's Figure 9: 1.25 ... 3); ranked first
 #   theta_hat = 1.5 (this file): tracks. A scipy solve_ivp run (LSODA, rtol 1e-9) of the
 #   built loop: y(20) = 1.0022, 0.9975, 0.9897 for theta_hat = 2, 2.5, 3 (tracks)

@@ -6,8 +6,8 @@ description: >
   The Appendix A benchmark (f = -x1^2, theta = 1) with only y = x1 measured. An observer
   in x coordinates, x_hat' = (A - L c^T) x_hat + B u + F1(x_hat) theta_hat + L y, feeds the
   linearizing law u = v - G1(x_hat) psi_hat, v = C(r - y). The report gives no observer
-  gain; L = (18, 107, 210) puts the observer poles at -5, -6, -7 (DESIGN.md §3).
-# expected (DESIGN.md §3), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
+  gain; L = (18, 107, 210) puts the observer poles at -5, -6, -7 (docs/catalog.md).
+# expected (docs/catalog.md), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
 #   theta_hat = 1: tracks (zero initial conditions: the observer error stays zero)
 #   theta_hat = 1.2 (this file): the report's largest perturbation (Figure 6): tracks.
 #   A scipy solve_ivp run (LSODA, rtol 1e-9) of the built loop: y(20) = 0.99995,

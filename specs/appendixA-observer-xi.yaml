@@ -7,7 +7,7 @@ description: >
   in the linearizing coordinates, xi_hat' = (A - L c^T) xi_hat + B[u + theta_hat
   G1~(xi_hat)] + L y, feeds u = v - theta_hat G1~(xi_hat), v = C(r - y), so that the
   observer's last row is driven by v alone. L = (18, 107, 210): observer poles -5, -6, -7.
-# expected (DESIGN.md §3), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
+# expected (docs/catalog.md), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
 #   theta_hat = 1: tracks; the report perturbs theta_hat to 1.25, 1.5, 1.75, 2 (Figure 7)
 #   theta_hat = 2 (this file): lost. A scipy solve_ivp run (LSODA, rtol 1e-9) of the
 #   built loop: 1.25 tracks (y(20) = 1.0070), 1.5 lost (y(20) = 42.5), 1.75 and 2

@@ -9,7 +9,7 @@ description: >
   G1~(Phi_hat(x)), G1~(xi) = f''(xi1) xi2^2 + f'(xi1) xi3, with v = C(r - y) and C(s) the
   H2 tracking compensator for 1/s^3. At theta_hat = theta the loop from r to y is the
   linear loop 1/s^3 with C(s); the report finds tracking lost by theta_hat = 1.005.
-# expected (DESIGN.md §3), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
+# expected (docs/catalog.md), unit step from rest, "tracks" = bounded and |y(20) - 1| < 0.05:
 #   theta_hat = 1 (--set theta_hat=1): tracks (the linear loop)
 #   theta_hat = 1.005 (this file): lost -- the most sensitive of the four schemes;
 #   a scipy solve_ivp run (LSODA, rtol 1e-9) of the built loop: theta_hat = 1.0025

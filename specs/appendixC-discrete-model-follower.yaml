@@ -7,7 +7,7 @@ description: >
   sampled-data controller at 400 Hz with zero-order hold on u, the controller ODE advanced
   by one 4th-order Runge-Kutta step per sample (the controller split into its LTI part in
   feedback with the algebraic nonlinearity u_m = v_m - theta_hat G1~(xi_m)).
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   rk4 at 400 Hz reproduces the continuous-time loop (appendixA-model-follower) to
 #   plotting accuracy; cruder discretizations (euler, or much lower rates) degrade
 parameters:

@@ -16,7 +16,7 @@ description: >
   -psi3 xi1 - psi2 xi2 - psi1 xi3 (the report's OCR'd +psi3 xi1 is a sign slip; with
   s^3 + psi1 s^2 + psi2 s + psi3 = (s + 2)^3 Hurwitz), so xi -> 0, y -> r with bounded
   states.
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   augmented = 0 (this file): y -> r but the states are unbounded (finite escape of
 #     x1' = x1 + x1^3 + ...): montecarlo falsified
 #   augmented = 1 (--set augmented=1): tracks with bounded states (x1 -> the real root of

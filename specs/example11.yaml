@@ -6,7 +6,7 @@ description: >
   The plant y' = y^2 + u is L(I, 1/s, (.)^2). The undo design C = C_P M + F with C_P = 1
   gives y' = -y in the nominal loop, but F = (.)^2 is not incrementally stable, and a
   constant sensor bias u2 <= -0.5 makes the loop diverge.
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   incremental: falsified (F = (.)^2, growth order 1); theory: Lemma 10 does not apply
 #   montecarlo:  falsified, the counterexample stored. By hand, for a constant bias
 #     u2 = b and u1 = 0: y' = -(y + b) + y^2 - (y + b)^2 = -(1 + 2 b) y - b (1 + b),

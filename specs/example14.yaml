@@ -8,7 +8,7 @@ description: >
   y' = u1 + y^2 - (y + u2) - (y + u2)^2 - (y + u2)^3. F is still not incrementally
   stable (Theorem 13 does not cover this design), yet the cubic term dominates: with
   V = y^2, V' < 0 for |y| large enough, for every bounded u1, u2.
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   incremental: falsified   (F = (.)^2 is not incrementally stable, growth order 1)
 #   lyapunov:    proved      (V = y^2 certifies ultimate boundedness for |u1|, |u2| <= 1)
 #   montecarlo:  no_counterexample (bounded for bounded u1, u2 -- including sensor bias)

@@ -12,7 +12,7 @@ description: >
   -4, -4, -4) is stable: the loop is linear Hurwitz plus the bounded term tanh(x1), and
   with tanh(x1) replaced by c x1 its characteristic polynomial
   s^3 + (12 - c) s^2 + (48 - 12 c) s + 64 - 48 c is Hurwitz for every slope c in [0, 1].
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   incremental: falsified for F (grows like f''(x1) x2^2); M = Phi is unimodular (the
 #                report's claim) but not incrementally stable either (f'(x1) x2 term);
 #                f = tanh itself is incrementally stable (proved)

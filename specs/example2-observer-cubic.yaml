@@ -9,7 +9,7 @@ description: >
   beta > 1 (--set beta=2): y stays bounded for every d(0) (the (1 - beta) y^4 term of V'
   in (2.3) dominates). beta = 1, the exact cancellation, is only locally stable: for
   d(0) large enough y escapes in finite time.
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   beta = 1 (this file): montecarlo falsified, with the critical d(0) reported.
 #     Independent check (scipy LSODA, rtol 1e-10, alpha = 1, y(0) = 0): escape for
 #     d(0) > 1.6194 (to |y| = 1e6 within 20 s), bounded below.

@@ -9,7 +9,7 @@ description: >
   and 2 |d1| <= alpha2 (here |d1|, |d2| <= 1, so alpha1 = 2, alpha2 = 2). With
   V = (y - r)^2 / 2, V' <= -(y - r)^2 for delta >= 1: asymptotic tracking of the step r for
   every admissible disturbance. delta = 0 (--set delta=0) removes the damping.
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   delta = 1 (this file): lyapunov proved, montecarlo no_counterexample (y -> r)
 #   delta = 0 (--set delta=0): the report claims a finite escape time for any mismatch.
 #     Worked by hand: y' = (2 d1 - 1) y + r + d1^2 + d2 is LINEAR in y, so no finite

@@ -7,7 +7,7 @@ Every expected number is derived by hand (and re-derived numerically in the comm
 - 3u + tanh(u): the two terms move the same way, so ω = 3δ + 2 tanh(δ/2) (u = −δ/2).
 - u·|u|: (R + δ)|R + δ| − R|R| = 2Rδ + δ² (p = 1); y1·y2 with y1 on the sup norm: the same.
 - sat(2u): min(2δ, 2); max(u, 0): δ; sign: 2 for every δ > 0 (bounded, not continuous:
-  incrementally stable in the sup sense of DESIGN.md §2, φ̃ ≡ 2).
+  incrementally stable in the sup sense of docs/mathematics.md §2, φ̃ ≡ 2).
 - a linear map K u: ‖K‖∞ δ, the largest row sum of |K|.
 - −(1 − cos t) y² (r = cos t): sup over t of 2(2Rδ + δ²) (t = π).
 - dynamic lags x' = −a x + b h(y), out x, driven to steady state by constants: Δx → (b/a) ·

@@ -3,9 +3,10 @@
 Each spec in ``tests/audit_specs/model/`` (none of them in the catalog) is compared with its
 closed-loop equations derived by hand and transcribed below as plain numpy, at a few hundred
 random (t, x, w) points: the right-hand side ``loop.f`` and the signals y, u, ŷ, r, e.
-Conventions checked (DESIGN.md §2, specs/README.md): u = u1 + C(r − ŷ) with ŷ = y + u2 (for
-r = 0 the report's u = u1 − C(u2 + y)), the sensor disturbance u2 enters the loop only
-through the measurement; L plants realized as x_p' = A x_p + B(u + F(y)), y = M⁻¹(C x_p).
+Conventions checked (docs/mathematics.md §5, specs/README.md): u = u1 + C(r − ŷ) with
+ŷ = y + u2 (for r = 0 the report's u = u1 − C(u2 + y)), the sensor disturbance u2 enters
+the loop only through the measurement; L plants realized as x_p' = A x_p + B(u + F(y)),
+y = M⁻¹(C x_p).
 Realizations of LTI operators are compared by invariants (closed-loop poles against
 numpy.roots of den_P den_C + num_P num_C, transfer functions through scipy.signal).
 Tolerance: relative 1e-10 (absolute floor 1e-10 times 1 + |value|): both sides evaluate the

@@ -1,4 +1,4 @@
-"""The shipped catalog says what DESIGN.md §3 says, and specs/README.md's examples work.
+"""The shipped catalog says what docs/catalog.md says, and specs/README.md's examples work.
 
 Every ```yaml block of specs/README.md is merged into a catalog spec (a top-level block
 replaces those keys, an indented block replaces keys of the plant) and must pass
@@ -84,7 +84,7 @@ def test_every_spec_has_title_source_description_and_its_file_name(path: Path) -
     assert spec["name"] == path.stem
     assert spec["title"] and spec["description"]
     assert re.search(r"Appendix [ABC]|Section 2\.\d", spec["source"]), spec["source"]
-    assert "expected (DESIGN.md §3)" in path.read_text(encoding="utf-8") or "expect" in spec
+    assert "expected (docs/catalog.md)" in path.read_text(encoding="utf-8") or "expect" in spec
 
 
 @pytest.mark.parametrize("name", APPENDIX_A)

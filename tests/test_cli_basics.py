@@ -68,10 +68,10 @@ def test_specs_lists_all_eleven_with_titles_and_sources(run_cli) -> None:
 
 
 def test_every_spec_names_its_design_verdicts() -> None:
-    # Until every check named there is registered, the DESIGN.md §3 verdicts are a comment.
+    # Until every check named there is registered, the docs/catalog.md verdicts are a comment.
     for path in SPEC_FILES:
         text = path.read_text(encoding="utf-8")
-        assert "expected (DESIGN.md §3)" in text or "expect:" in text, path.name
+        assert "expected (docs/catalog.md)" in text or "expect:" in text, path.name
         assert "\ndescription:" in text, path.name
 
 

@@ -23,7 +23,7 @@ from tests.conftest import SPECS
 RTOL = 1e-10
 N = 400
 
-# C(s) of Appendix A (DESIGN.md §3), the H2 tracking compensator for 1/s^3.
+# C(s) of Appendix A (docs/catalog.md), the H2 tracking compensator for 1/s^3.
 C_NUM = [70.2223, 40.0553, 10.0]
 C_DEN = [1.0, 9.5219, 35.3333, 66.6297]
 # An independent realization of C(s) (scipy's controllable canonical form).

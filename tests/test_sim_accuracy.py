@@ -105,7 +105,7 @@ def test_reference_engine_gives_up_on_sliding_mode_instead_of_hanging() -> None:
     settings = SimulationSettings(horizon=4.0, max_evaluations=20_000)
     with pytest.raises(SolverError, match="discontinuous right-hand side"):
         simulate_batch(system, batch, settings, engine="reference")
-    # The fast engine chatters around y = r within O(h) and tracks (DESIGN §3: δ = 1).
+    # The fast engine chatters around y = r within O(h) and tracks (docs/catalog.md: δ = 1).
     fast = simulate_batch(system, batch, settings)
     assert not fast.diverged[0] and abs(fast.final_error[0]) < 1e-2
 

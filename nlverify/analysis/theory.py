@@ -1,4 +1,4 @@
-"""The theory verdict for an undo design C = C_P M + F (DESIGN.md §2, §4.3).
+"""The theory verdict for an undo design C = C_P M + F (docs/mathematics.md §6-§9, §10.3).
 
 Lemma 10: M, F incrementally stable and S(P, C_P) stable ⇒ S(𝒫, C_P M + F) stable.
 Theorem 13: with M incrementally stable, the undo design is stable for every C_P that

@@ -1,4 +1,4 @@
-"""Unimodularity of M: stable, bijective, with a stable inverse (DESIGN.md §2).
+"""Unimodularity of M: stable, bijective, with a stable inverse (docs/mathematics.md §3).
 
 Bijectivity: M⁻¹(M(y)) = y and M(M⁻¹(z)) = z, symbolically where sympy can simplify the
 compositions, and on samples (relative residuals). Stability of an algebraic map: a map

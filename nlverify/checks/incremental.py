@@ -1,5 +1,6 @@
 """The ``incremental`` check: incremental stability of the design's maps, unimodularity of
-M, and the Lemma 10 / Theorem 13 / Fact 12 verdict for undo designs (DESIGN.md §4.2-4.3)."""
+M, and the Lemma 10 / Theorem 13 / Fact 12 verdict for undo designs
+(docs/mathematics.md §10.2-10.3)."""
 
 from __future__ import annotations
 
