@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from nlverify.catalog import BENCH_SPEC
 from nlverify.model.build import build_system
+from nlverify.progress import Progress, no_progress
 from nlverify.sim.disturbances import draw
-from nlverify.sim.engine import Progress, SimulationSettings, no_progress, simulate_batch
+from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.spec.load import load_spec_file
+from nlverify.spec.package_data import BENCH_SPEC
 
 SAMPLING = (400.0, "rk4")
 

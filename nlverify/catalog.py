@@ -1,7 +1,7 @@
 """The shipped catalog: the specs of the report, with their titles and sources.
 
-They are package data (``nlverify/specs``, the repository's ``specs/`` folder), so an
-installed nlverify lists and checks them from any folder.
+They are package data (:data:`nlverify.spec.package_data.SPECS_DIR`), so an installed
+nlverify lists and checks them from any folder.
 """
 
 from __future__ import annotations
@@ -9,9 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from nlverify.spec.load import load_spec_file
-
-SPECS_DIR = Path(__file__).resolve().parent / "specs"
-BENCH_SPEC = SPECS_DIR / "appendixA-model-follower.yaml"
+from nlverify.spec.package_data import SPECS_DIR
 
 
 def catalog(directory: Path = SPECS_DIR) -> list[dict[str, str]]:

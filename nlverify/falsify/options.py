@@ -6,9 +6,9 @@ from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field, model_validator
 
-from nlverify.checks.options import CheckOptions
 from nlverify.sim.registry import CAMPAIGN_FAMILIES, ENGINE_NAMES, FAMILY_NAMES
 from nlverify.spec.models import ordered
+from nlverify.spec.options import CheckOptions
 
 if TYPE_CHECKING:  # the Literals are built from the registry, which mypy cannot follow
     Family = str
@@ -52,7 +52,7 @@ class Sweep(CheckOptions):
 
 
 class MonteCarloOptions(CheckOptions):
-    """Random and adversarial bounded-disturbance campaign on the closed loop.
+    """Random and adversarial bounded-disturbance search on the closed loop.
 
     ``samples`` trajectories split over ``families``; the sensor channel u2 is driven in
     every family unless the spec makes it absent (Fact 12). A trajectory fails when it
