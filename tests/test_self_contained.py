@@ -2,8 +2,9 @@
 
 Checked over every file git tracks: no mention of documents that live outside it (the
 product brief, the shared folder); every ``*.md`` a file names exists, relative to the
-repository root or to the citing file; every relative Markdown link resolves; and every
-``docs/PAGE.md §N`` citation names a section that page has.
+repository root or to the citing file (a bare file name: anywhere in the repository);
+every relative Markdown link resolves; and every ``docs/PAGE.md §N`` citation names a
+section that page has.
 """
 
 from __future__ import annotations
@@ -38,8 +39,14 @@ def tracked_text_files() -> list[Path]:
 FILES = tracked_text_files()
 
 
+BASENAMES = {p.name for p in FILES}
+
+
 def _exists(cited: str, citing: Path) -> bool:
-    return (ROOT / cited).exists() or (citing.parent / cited).exists()
+    # a bare name (code building a path such as ROOT / "docs" / "evidence.md") counts when
+    # some tracked file has it
+    return ((ROOT / cited).exists() or (citing.parent / cited).exists()
+            or ("/" not in cited and cited in BASENAMES))
 
 
 def _sections(page: Path) -> set[str]:
