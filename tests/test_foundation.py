@@ -335,12 +335,11 @@ def test_a_unit_and_a_used_system_pickle(tmp_path: Path) -> None:
     units = _units(tmp_path)
     assert pickle.loads(pickle.dumps(units[2])) == units[2]
     assert pickle.loads(pickle.dumps(units[2])).key == units[2].key
-    from nlverify.units import built_system
-
     import numpy as np
 
     from nlverify.sim.disturbances import draw
     from nlverify.sim.engine import SimulationSettings, simulate_batch
+    from nlverify.units import built_system
 
     _, system = built_system(units[0].spec_text, units[0].spec_file)
     batch = draw("constant", 3, system.loop.w_bound, seed=1)

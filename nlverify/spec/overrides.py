@@ -16,6 +16,7 @@ The stored spec text stays the file's: a run records its overrides beside it.
 from __future__ import annotations
 
 import copy
+import math
 import dataclasses
 import re
 from collections.abc import Mapping, Sequence
@@ -55,9 +56,10 @@ def parse_sets(items: Sequence[str]) -> tuple[tuple[str, Value], ...]:
         if not sep or not _NAME.match(name) or not text:
             raise UsageError(f"--set {item}: expected NAME=VALUE, e.g. --set theta_hat=1.5, "
                              "--set rate_hz=50 or --set u2.bound=0.4")
-        if text.lower().lstrip("+-") in ("nan", "inf", "infinity"):
-            raise UsageError(f"--set {item}: the value must be a finite number")
         value: Value = float(text) if _NUMBER.match(text) else text
+        if text.lower().lstrip("+-") in ("nan", "inf", "infinity") or (
+                isinstance(value, float) and not math.isfinite(value)):
+            raise UsageError(f"--set {item}: the value must be a finite number")
         out.append((name, value))
     return tuple(out)
 
