@@ -16,8 +16,8 @@ The stored spec text stays the file's: a run records its overrides beside it.
 from __future__ import annotations
 
 import copy
-import math
 import dataclasses
+import math
 import re
 from collections.abc import Mapping, Sequence
 from typing import Any
