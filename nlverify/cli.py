@@ -16,6 +16,7 @@ from rich.markup import escape
 
 from nlverify import __version__, render
 from nlverify.errors import NlverifyError, UsageError
+from nlverify.sim.registry import ENGINE_NAMES, engine_help, family_help
 from nlverify.verdicts import Outcome
 
 if TYPE_CHECKING:
@@ -75,6 +76,8 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
     from nlverify.app.validate import validate_specs
 
     checked = validate_specs(specs)
+    if len(checked) == 1 and checked[0].error is not None:
+        raise checked[0].error  # one file: its error, as every command reports one
     if as_json:
         render.print_json({"valid": [v.to_json() for v in checked if v.valid],
                            "invalid": [v.to_json() for v in checked if not v.valid]})
@@ -198,13 +201,16 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
 @cli.command()
 @json_option
 def specs(as_json: bool) -> None:
-    """List the shipped catalog of specs (specs/*.yaml) with titles and sources.
+    """List the shipped catalog of specs (specs/*.yaml) with titles and sources; the
+    caption says where the files are (in the package when nlverify is installed).
 
     \b
     Example:
       nlverify specs
+      nlverify specs --json
     """
     from nlverify.catalog import catalog
+    from nlverify.spec.package_data import SPECS_DIR
 
     entries = catalog()
     if as_json:
@@ -212,7 +218,7 @@ def specs(as_json: bool) -> None:
         return
     from rich.table import Table
 
-    table = Table(title="nlverify catalog")
+    table = Table(title="nlverify catalog", caption=f"specs/ is {escape(str(SPECS_DIR))}")
     for col in ("file", "title", "source"):
         table.add_column(col, overflow="fold")
     for e in entries:
@@ -295,15 +301,15 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.option("--disturbance", "disturbance", default="zero", show_default=True,
               metavar="FAMILY[:k=v,...]",
-              help="Disturbance family inside the spec's bounds: zero, constant, sinusoid, "
-                   "multisine, piecewise, noise, decaying, vertex (options e.g. "
+              help="Disturbance family inside the spec's bounds, with its options and "
+                   f"their defaults: {family_help()}; every family takes scale=1 (e.g. "
                    "piecewise:hold=0.5,scale=0.8).")
 @click.option("-n", "--trajectories", "n", type=click.IntRange(1, 50), default=None,
               help="Number of trajectories (default 1 for zero, else 3).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draws.")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
-@click.option("--engine", type=click.Choice(["fast", "reference", "numpy"]), default="fast",
-              show_default=True, help="fast: compiled RK4; reference: scipy solve_ivp.")
+@click.option("--engine", type=click.Choice(ENGINE_NAMES), default="fast",
+              show_default=True, help=engine_help())
 @click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
               show_default=True, help="Final time.")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
@@ -392,23 +398,64 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
               "diverged")
 
 
+@cli.command("lambda")
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@db_option
+@json_option
+@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+def lambda_(spec: str, sets: tuple[str, ...], db_path: str | None, as_json: bool,
+            no_store: bool) -> None:
+    """Solve a spec's λ program (lambda_program block) and re-simulate C(λ*).
+
+    Prints λ*, the small-gain margin, each iteration's objective and solver status, the
+    checkpoints and the predicted and measured tracking errors; stores the run.
+
+    \b
+    Example:
+      nlverify lambda specs/sec241-lambda.yaml
+    """
+    from nlverify.app.lambda_program import lambda_spec
+    from nlverify.store.db import default_db_path
+
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        result = lambda_spec(spec, db_path=db_path or default_db_path(), command=_command(),
+                             overrides=_sets(sets), store_results=not no_store,
+                             progress=progress)
+    run = result.run
+    if as_json:
+        render.print_json(result.to_json())
+    else:
+        con = render.console()
+        if result.evidence.iterations:
+            con.print(render.rows_table("convex-concave iterations", result.iteration_rows()))
+        con.print(render.rows_table("consistency checkpoints", result.checkpoint_rows()))
+        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
+                                       run.expectations))
+        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+        con.print(f"verdict: {run.outcome.word} ({stored})")
+    raise SystemExit(int(run.outcome))
+
+
 @cli.command()
 @click.argument("what", type=click.Choice(["spec", "campaign"]), default="spec")
 def schema(what: str) -> None:
-    """Print the JSON Schema of the spec (or campaign) format, for editors.
+    """Print the JSON Schema of the spec format, every check's options included (or of
+    the campaign format), for editors with a YAML language server.
 
     \b
     Example:
       nlverify schema > nlverify.schema.json
       nlverify schema campaign > campaign.schema.json
     """
-    from nlverify.campaign.model import Campaign
-    from nlverify.spec.models import Spec
+    if what == "campaign":
+        from nlverify.campaign.model import campaign_schema
 
-    model = Campaign if what == "campaign" else Spec
-    data = model.model_json_schema()
-    data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    data["title"] = f"nlverify {what}, format 1"
+        data = campaign_schema()
+    else:
+        from nlverify.app.schema import spec_schema
+
+        data = spec_schema()
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
 
 
@@ -448,9 +495,8 @@ def campaign(campaign_file: str, workers: int | None, executor: str | None,
     """
     from nlverify.app.campaign import run_campaign_file
 
-    command = "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with render.campaign_progress(sys.stderr.isatty()) as progress:
-        run = run_campaign_file(campaign_file, command=command, executor=executor,
+        run = run_campaign_file(campaign_file, command=_command(), executor=executor,
                                 workers=workers, scheduler=scheduler, resume=resume,
                                 junit=junit, db=db_path, progress=progress)
     if as_json:

@@ -11,7 +11,7 @@ from nlverify.evidence import NO_EVIDENCE, Evidence, decode_number, json_number
 
 
 class Verdict(enum.StrEnum):
-    """What a check concluded (docs/verdicts.md)."""
+    """What a check concluded (docs/verdicts.md §1)."""
 
     PROVED = "proved"  # a certificate, re-verified numerically
     FALSIFIED = "falsified"  # a stored, replayable counterexample
@@ -99,7 +99,7 @@ class Finding:
 
 
 class Outcome(enum.IntEnum):
-    """Exit codes, the same for every command (docs/verdicts.md)."""
+    """Exit codes, the same for every command (docs/verdicts.md §4)."""
 
     PASSED = 0
     FAILED = 1

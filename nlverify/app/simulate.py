@@ -76,7 +76,7 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
     overrides
         ``--set`` overrides, in order (parameters, sampling, reference, bounds).
     engine
-        "fast", "numpy" or "reference".
+        One of :data:`nlverify.sim.registry.ENGINES`.
     horizon
         Final time.
     error_estimate

@@ -237,3 +237,11 @@ def load_campaign_file(path: str | FsPath) -> LoadedCampaign:
     except pydantic.ValidationError as exc:
         raise validation_error(exc, tree, marks, file, model=Campaign) from None
     return LoadedCampaign(campaign, data.decode("utf-8"), file, marks)
+
+
+def campaign_schema() -> dict[str, Any]:
+    """The JSON Schema of the campaign format (``nlverify schema campaign``)."""
+    data = Campaign.model_json_schema()
+    data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    data["title"] = "nlverify campaign, format 1"
+    return data

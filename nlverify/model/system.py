@@ -15,7 +15,7 @@ import sympy as sp
 
 from nlverify.expr.compile import VectorFunction, compile_vector
 from nlverify.model.lti import StateSpaceMatrices
-from nlverify.spec.models import Sampling
+from nlverify.spec.models import LambdaProgram, Sampling
 
 T = sp.Symbol("t", real=True)
 R = sp.Symbol("r", real=True)
@@ -160,6 +160,8 @@ class System:
     maps: tuple[AlgebraicMap, ...]
     structure: LStructure | None
     loop: ClosedLoop
+    lambda_program: LambdaProgram | None = None  # the spec's block, checked when built
+    spec_file: str = ""  # the spec's path (a CSV log is read relative to it)
 
     def channel(self, name: str) -> Channel | None:
         return next((c for c in self.channels if c.name == name), None)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import re
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -56,6 +57,9 @@ def parse_sets(items: Sequence[str]) -> tuple[tuple[str, Value], ...]:
             raise UsageError(f"--set {item}: expected NAME=VALUE, e.g. --set theta_hat=1.5, "
                              "--set rate_hz=50 or --set u2.bound=0.4")
         value: Value = float(text) if _NUMBER.match(text) else text
+        if text.lower().lstrip("+-") in ("nan", "inf", "infinity") or (
+                isinstance(value, float) and not math.isfinite(value)):
+            raise UsageError(f"--set {item}: the value must be a finite number")
         out.append((name, value))
     return tuple(out)
 
