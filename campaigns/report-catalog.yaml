@@ -60,3 +60,6 @@ specs:
   # (the spec's grid); appendixA-sensitivity.yaml runs the fine grid.
   - path: ../specs/appendixA-*.yaml
   - path: ../specs/appendixC-discrete-model-follower.yaml
+  # Section 2.4.1: the lambda program on consistent data (proved) and on data no plant
+  # in the uncertainty set explains (falsified at the first checkpoint)
+  - path: ../specs/sec241-lambda*.yaml
