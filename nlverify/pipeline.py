@@ -16,6 +16,7 @@ from nlverify import __version__
 from nlverify.errors import UsageError
 from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
+from nlverify.spec.options import merge_options
 from nlverify.spec.overrides import Value
 from nlverify.verdicts import CheckResult, Expectation, Outcome, combined_verdict
 
@@ -128,21 +129,6 @@ def prepare(path: str, overrides: Sequence[tuple[str, Value]] = (),
     return Prepared(loaded, tuple(overrides), system, tuple(runnable), tuple(skipped))
 
 
-def _merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
-    """``base`` with ``override`` on top, nested option blocks merged key by key.
-
-    ``--bisect u2`` sets the channel of the spec's ``bisect:`` block and keeps its sign and
-    tolerance.
-    """
-    out = dict(base)
-    for key, value in override.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merged(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
 def plan_checks(loaded: LoadedSpec, only: str | None = None,
                 only_options: Mapping[str, Any] | None = None) -> list[PlannedCheck]:
     """Resolve the spec's check names and options against the registry.
@@ -169,7 +155,7 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     if only is not None:
         if only not in registry:
             raise UsageError(f"--only {only}: no such check (available: {', '.join(registry)})")
-        requested = {only: _merged(requested.get(only, {}), only_options or {})}
+        requested = {only: merge_options(requested.get(only, {}), only_options or {})}
     plan = []
     for name, raw in requested.items():
         check = registry[name]

@@ -24,6 +24,7 @@ import pydantic
 from nlverify.campaign.model import Entry, LoadedCampaign, Threshold, parse_threshold
 from nlverify.errors import UsageError
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part, validation_error
+from nlverify.spec.options import merge_options
 from nlverify.spec.overrides import Value, apply_overrides
 from nlverify.units import WorkUnit
 from nlverify.verdicts import Verdict
@@ -239,12 +240,10 @@ def _overrides(loaded: LoadedCampaign, i: int, spec: LoadedSpec, scenario: Scena
 def _options(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec, check: Any,
              name: str, scenario: Scenario) -> dict[str, Any]:
     """The check's options: the spec's, the entry's on top, then the scenario's axes."""
-    from nlverify.pipeline import _merged
-
     axis_values = {axis.partition(".")[2]: v for axis, v in scenario
                    if axis.partition(".")[0] == name and "." in axis}
-    raw = _merged(_merged(spec.spec.check_options().get(name, {}), entry.options.get(name, {})),
-                  axis_values)
+    spec_options = spec.spec.check_options().get(name, {})
+    raw = merge_options(merge_options(spec_options, entry.options.get(name, {})), axis_values)
     try:
         options = check.Options.model_validate(raw)
     except pydantic.ValidationError as exc:

@@ -1,7 +1,9 @@
-"""Base model for check options in specs: unknown keys refused, numbers finite."""
+"""Base model for check options in specs: unknown keys refused, numbers finite; merging
+option blocks given in several places (the spec, a flag, a campaign)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationInfo, field_validator
@@ -23,3 +25,18 @@ class CheckOptions(BaseModel):
     def _strict_scalars(cls, value: Any, info: ValidationInfo) -> Any:
         field = cls.model_fields.get(info.field_name or "")
         return value if field is None else strict_value(field.annotation, value)
+
+
+def merge_options(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override`` on top, nested option blocks merged key by key.
+
+    ``--bisect u2`` sets the channel of the spec's ``bisect:`` block and keeps its sign and
+    tolerance; a campaign's options go over the spec's the same way.
+    """
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_options(out[key], value)
+        else:
+            out[key] = value
+    return out
