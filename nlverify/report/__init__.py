@@ -1,0 +1,1 @@
+"""Self-contained HTML reports of stored runs: pages, templates and inline SVG plots."""

@@ -1,0 +1,148 @@
+"""Read-only access to the results database: ad-hoc SQL that cannot change anything.
+
+The connection is opened with ``mode=ro`` (``immutable=1`` on a read-only mount, where
+SQLite cannot create the shared-memory file of a WAL database), and an authorizer lets
+through only what reads: SELECT (with WITH and recursion), functions and the pragmas that
+describe the schema. A write is refused before it runs, with the statement kind named.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import sqlite3
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from nlverify.errors import UsageError
+
+# Pragmas that only describe the schema (with an argument: the table or index named).
+_SCHEMA_PRAGMAS = frozenset({"table_info", "table_xinfo", "table_list", "index_list",
+                             "index_info", "index_xinfo", "foreign_key_list"})
+_READING = frozenset({sqlite3.SQLITE_SELECT, sqlite3.SQLITE_READ, sqlite3.SQLITE_FUNCTION,
+                      sqlite3.SQLITE_RECURSIVE})
+# The authorizer's action codes, by name (the sqlite3 module's SQLITE_* integers also hold
+# result codes with the same values, so the names cannot be read back from the module).
+_ACTIONS = ("create index", "create table", "create temp index", "create temp table",
+            "create temp trigger", "create temp view", "create trigger", "create view",
+            "delete from", "drop index", "drop table", "drop temp index", "drop temp table",
+            "drop temp trigger", "drop temp view", "drop trigger", "drop view", "insert into",
+            "pragma", "read", "select", "transaction", "update", "attach", "detach",
+            "alter table", "reindex", "analyze", "create virtual table",
+            "drop virtual table", "function", "savepoint", "recursive")
+
+
+@dataclasses.dataclass(frozen=True)
+class QueryResult:
+    """The rows of a query and the names of its columns."""
+
+    columns: list[str]
+    rows: list[tuple[Any, ...]]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"columns": self.columns,
+                "rows": [dict(zip(self.columns, row, strict=True)) for row in self.rows]}
+
+
+class _Guard:
+    """The authorizer: allows reading, remembers the first thing it refused."""
+
+    def __init__(self) -> None:
+        self.refused: str | None = None
+
+    def __call__(self, action: int, arg1: str | None, arg2: str | None, db: str | None,
+                 trigger: str | None) -> int:
+        if action in _READING:
+            return sqlite3.SQLITE_OK
+        if action == sqlite3.SQLITE_PRAGMA and (arg2 is None or arg1 in _SCHEMA_PRAGMAS) \
+                and arg1 not in ("journal_mode", "wal_checkpoint", "optimize"):
+            return sqlite3.SQLITE_OK
+        if action == sqlite3.SQLITE_UPDATE and arg1 == "sqlite_master" and trigger is None \
+                and db == "main":
+            # SQLite's own parse of the schema (table-valued pragmas); a user's UPDATE of
+            # sqlite_master still fails, on the read-only connection.
+            return sqlite3.SQLITE_OK
+        if self.refused is None:
+            what = _ACTIONS[action - 1] if 1 <= action <= len(_ACTIONS) else f"action {action}"
+            if action == sqlite3.SQLITE_PRAGMA:
+                what += f" {arg1}" + (f" = {arg2}" if arg2 is not None else "")
+            elif action in (sqlite3.SQLITE_TRANSACTION, sqlite3.SQLITE_SAVEPOINT):
+                what = f"{arg1 or what}".lower() if action == sqlite3.SQLITE_TRANSACTION \
+                    else f"savepoint {arg2 or ''}".strip()
+            elif arg1:
+                what += f" {arg1}"
+            self.refused = what
+        return sqlite3.SQLITE_DENY
+
+
+@contextlib.contextmanager
+def readonly(path: str) -> Iterator[sqlite3.Connection]:
+    """A read-only connection to an existing results database.
+
+    Raises
+    ------
+    UsageError
+        When there is no database at ``path`` or it is not an SQLite database.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"no results database at {path} (run `nlverify check` first, or "
+                         "give --db PATH)")
+    uri = p.resolve().as_uri()
+    conn = None
+    for mode in ("mode=ro", "immutable=1"):
+        try:
+            conn = sqlite3.connect(f"{uri}?{mode}", uri=True, timeout=10.0)
+            conn.execute("select count(*) from sqlite_master").fetchone()
+            break
+        except sqlite3.OperationalError:
+            # mode=ro of a WAL database in a read-only folder cannot create its -shm file
+            if conn is not None:
+                conn.close()
+            conn = None
+        except sqlite3.DatabaseError as exc:
+            raise UsageError(f"{path}: is not a usable SQLite database ({exc})") from None
+    if conn is None:
+        raise UsageError(f"{path}: cannot be opened for reading")
+    try:
+        yield conn
+    finally:
+        conn.close()
+
+
+def run_query(path: str, sql: str, parameters: Sequence[Any] = ()) -> QueryResult:
+    """Run one reading SQL statement on the database at ``path``.
+
+    Raises
+    ------
+    UsageError
+        When the statement would write (INSERT, UPDATE, DELETE, CREATE, DROP, ATTACH, a
+        setting pragma, ...), is not one statement, or is not valid SQL.
+
+    Example
+    -------
+    >>> run_query("nlverify.db", "select id, spec_name from runs limit 1")  # doctest: +SKIP
+    """
+    with readonly(path) as conn:
+        guard = _Guard()
+        conn.set_authorizer(guard)
+        try:
+            cursor = conn.execute(sql, tuple(parameters))
+            rows = cursor.fetchall()
+        except sqlite3.DatabaseError as exc:
+            if guard.refused is not None or "readonly" in str(exc):
+                detail = f" (it would {guard.refused})" if guard.refused else ""
+                raise UsageError(f"query: statement refused{detail}: the database is "
+                                 "opened read-only; only reading statements (SELECT, WITH ... "
+                                 "SELECT, schema pragmas) run") from None
+            raise UsageError(f"query: {exc}") from None
+        except sqlite3.ProgrammingError as exc:
+            raise UsageError(f"query: {exc} (give one statement)") from None
+        except sqlite3.Warning as exc:  # several statements in one string
+            raise UsageError(f"query: {exc} (give one statement)") from None
+        columns = [d[0] for d in cursor.description or ()]
+    return QueryResult(columns, rows)
+
+
+__all__ = ["QueryResult", "readonly", "run_query"]
