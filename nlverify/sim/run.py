@@ -97,29 +97,42 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
 
 
 def plot_run(run: SimulationRun, out: str) -> None:
-    """An SVG of y, u and the loop states of every trajectory of the run."""
+    """An SVG of y, u, the disturbances w and the loop states of every trajectory.
+
+    Every line is in the legend by signal and trajectory (``y #2``), one colour per
+    trajectory, one line style per signal.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 12), sharex=True)
     names = run.system.output_names
     u_names = [s.name for s in run.system.u]
-    for key, trace in run.result.traces.items():
-        for i in range(trace.y.shape[1]):
-            axes[0].plot(trace.t, trace.y[:, i], label=f"{names[i]} #{key}")
-        for i in range(trace.u.shape[1]):
-            axes[1].plot(trace.t, trace.u[:, i], label=f"{u_names[i]} #{key}")
-        for i, name in enumerate(run.result.state_names):
-            axes[2].plot(trace.t, trace.x[:, i], lw=0.8,
-                         label=name if key == next(iter(run.result.traces)) else None)
-    for ax, title in zip(axes, ("outputs y", "inputs u (applied)", "loop states"),
-                         strict=True):
+    w_names = run.system.loop.w_names
+    styles = ("-", "--", ":", "-.")
+    for number, (key, trace) in enumerate(run.result.traces.items()):
+        colour = f"C{number % 10}"
+        # The free disturbances as the engine applied them, on (at most) 600 of the times.
+        times = trace.t[:: max(1, len(trace.t) // 600)]
+        signal = run.disturbance.select([int(key)])
+        w = np.array([signal.evaluate(t)[0] for t in times]).reshape(len(times), -1)
+        panels = ((axes[0], trace.t, trace.y, names), (axes[1], trace.t, trace.u, u_names),
+                  (axes[2], times, w, w_names),
+                  (axes[3], trace.t, trace.x, run.result.state_names))
+        for ax, t, values, labels in panels:
+            for i, name in enumerate(labels):
+                ax.plot(t, values[:, i], color=colour, ls=styles[i % len(styles)], lw=0.9,
+                        label=f"{name} #{key}")
+    titles = ("outputs y", "inputs u (applied)", "disturbances w (free channels)",
+              "loop states")
+    for ax, title in zip(axes, titles, strict=True):
         ax.set_title(title, loc="left", fontsize=10)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=4, loc="upper right")
-    axes[2].set_xlabel("t")
+        if ax.lines:
+            ax.legend(fontsize=7, ncol=4, loc="upper right")
+    axes[3].set_xlabel("t")
     fig.suptitle(f"{run.system.name}: {run.disturbance.family} disturbance, {run.engine} "
                  "engine", fontsize=11)
     fig.tight_layout()
