@@ -406,6 +406,37 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
 
 
 @cli.command()
+@click.argument("sql")
+@click.option("-p", "--param", "params", multiple=True, metavar="VALUE",
+              help="A value for the next ? placeholder of SQL (repeatable).")
+@db_option
+@json_option
+def query(sql: str, params: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
+    """Run one read-only SQL statement on the results database and print its rows.
+
+    The database is opened read-only: a statement that would write is refused (exit 2).
+    `nlverify results schema` documents the tables.
+
+    \b
+    Example:
+      nlverify query "select spec_name, count(*) from runs group by spec_name"
+      nlverify query "select * from runs where id like ?" -p 3f2a%
+    """
+    from nlverify.store.db import default_db_path
+    from nlverify.store.queries import run_query
+
+    result = run_query(db_path or default_db_path(), sql, params)
+    if as_json:
+        render.print_json(result.to_json())
+        return
+    rows = [{c: render.cell_text(v) for c, v in zip(result.columns, row, strict=True)}
+            for row in result.rows]
+    con = render.console()
+    con.print(render.rows_table(f"{len(rows)} row{'s' if len(rows) != 1 else ''}", rows)
+              if rows else f"no rows ({', '.join(result.columns) or 'no columns'})")
+
+
+@cli.command()
 def schema() -> None:
     """Print the JSON Schema of the spec format (for editors with a YAML language server).
 

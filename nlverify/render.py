@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import sys
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -18,8 +19,18 @@ _STYLE = {Verdict.PROVED: "green", Verdict.NO_COUNTEREXAMPLE: "green",
           Verdict.FALSIFIED: "red", Verdict.INCONCLUSIVE: "yellow"}
 
 
+# Off a terminal (a CI log, a pipe) nothing needs to fit 80 columns: tables take the
+# width their content needs, so names and file names are never cut or folded.
+LOG_WIDTH = 1000
+
+
 def console(stderr: bool = False) -> Console:
-    return Console(stderr=stderr, highlight=False, soft_wrap=False)
+    """The console of one output stream; off a terminal (and without ``$COLUMNS``) as
+    wide as the content."""
+    con = Console(stderr=stderr, highlight=False, soft_wrap=False)
+    if not con.is_terminal and not os.environ.get("COLUMNS"):
+        con.width = LOG_WIDTH
+    return con
 
 
 def print_json(data: Any) -> None:
@@ -54,6 +65,21 @@ def rows_table(title: str, rows: list[dict[str, str]]) -> Table:
     for row in rows:
         table.add_row(*(escape(str(v)) for v in row.values()))
     return table
+
+MISSING = "–"  # a value that is not there (NULL, NaN, no escape), in every table
+
+
+def cell_text(value: Any, digits: int = 6) -> str:
+    """A value for a table cell: numbers to ``digits`` significant digits, None and NaN as
+    ``–``, text as it is."""
+    if value is None or (isinstance(value, float) and value != value):
+        return MISSING
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return f"{value:.{digits}g}"
+    return str(value)
+
 
 def print_error(message: str) -> None:
     # The message is text from the spec: escape it, or '[/x]' in a key would be markup.
