@@ -146,3 +146,74 @@ def run_query(path: str, sql: str, parameters: Sequence[Any] = ()) -> QueryResul
 
 
 __all__ = ["QueryResult", "readonly", "run_query"]
+
+
+# What each table and column holds, in the words of `nlverify results schema` and the
+# README; a test fails when the database has a column that is not described here.
+TABLES: dict[str, tuple[str, dict[str, str]]] = {
+    "meta": ("settings of the store itself", {
+        "key": "setting name (schema_version)",
+        "value": "its value, as text",
+    }),
+    "specs": ("every spec text a run was computed from, once, by content hash", {
+        "hash": "SHA-256 of the spec text (primary key)",
+        "name": "the spec's name:",
+        "text": "the spec file's exact text (what replay and report rebuild from)",
+        "first_path": "the file it was first read from",
+        "first_seen": "when it was first stored (ISO 8601, UTC)",
+    }),
+    "runs": ("one row per stored run of check, incremental, rank or a campaign unit", {
+        "id": "run id (12 hex digits; every command accepts a unique prefix)",
+        "spec_hash": "the spec text it ran on (specs.hash)",
+        "spec_name": "the spec's name:",
+        "spec_path": "the file given on the command line",
+        "command": "the command line",
+        "tool_version": "nlverify version",
+        "started": "start time (ISO 8601, UTC, milliseconds)",
+        "finished": "end time (ISO 8601, UTC, milliseconds)",
+        "status": "passed | failed | inconclusive (the exit outcome)",
+        "design_verdict": "combined verdict of the checks: proved | falsified | "
+                          "no_counterexample | inconclusive",
+        "expectations_met": "1 when every expect: held, 0 when one did not, NULL without "
+                            "expect:",
+        "exit_code": "the exit code the run ended with (0, 1, 3)",
+        "seed": "the spec's seed",
+        "overrides": "JSON object: --set NAME=VALUE as applied",
+        "resolved": "JSON object: {\"checks\": {name: options with the defaults filled}}",
+        "expectations": "JSON list: {key, expected, actual, met} per expect: entry",
+        "campaign_id": "the campaign the run belongs to (NULL for a single check)",
+    }),
+    "check_results": ("one row per result: a check on one target", {
+        "id": "row id",
+        "run_id": "the run (runs.id)",
+        "position": "order of the result within its run",
+        "check_name": "the check (structure, incremental, montecarlo, ...)",
+        "target": "what it judged (loop, a map such as F, theta_hat=1.5, bisect:u2-)",
+        "verdict": "proved | falsified | no_counterexample | inconclusive",
+        "summary": "the result in one sentence",
+        "metrics": "JSON object of numbers (samples, failures, worst_margin, ...)",
+        "evidence": "JSON object with a \"kind\" (see the evidence kinds below)",
+    }),
+}
+
+# Example queries (`nlverify results schema`, README); a test runs each of them.
+EXAMPLES: tuple[tuple[str, str], ...] = (
+    ("specs that failed (exit 1) in the last 7 days",
+     "select spec_name, count(*) as runs, max(started) as last\n"
+     "from runs\n"
+     "where exit_code = 1\n"
+     "  and started >= strftime('%Y-%m-%dT%H:%M:%f', 'now', '-7 days')\n"
+     "group by spec_name order by last desc"),
+    ("the counterexamples of a run (give its id, or a prefix, as the parameter)",
+     "select r.target, c.key as number, json_extract(c.value, '$.family') as family,\n"
+     "       json_extract(c.value, '$.kind') as kind,\n"
+     "       json_extract(c.value, '$.metrics.escape_time') as escape_time,\n"
+     "       json_extract(c.value, '$.disturbance') as disturbance\n"
+     "from check_results r, json_each(r.evidence, '$.cases') c\n"
+     "where r.run_id like ? || '%' order by r.position, c.key"),
+    ("two runs compared: the results whose verdict changed",
+     "select a.check_name, a.target, a.verdict as before, b.verdict as after\n"
+     "from check_results a join check_results b\n"
+     "  on a.check_name = b.check_name and a.target = b.target\n"
+     "where a.run_id like ? || '%' and b.run_id like ? || '%' and a.verdict <> b.verdict"),
+)
