@@ -293,8 +293,9 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
         for c in result.cases:
             m = c.replayed
             table.add_row(str(c.number), c.target, f"{c.case['stage']} {c.case['index']}",
-                          str(c.case.get("kind", "")), str(m["escape_time"]),
-                          str(m["sup_state"]), str(m["final_error"]),
+                          render.cell_text(c.case.get("kind")),
+                          render.cell_text(m["escape_time"]), render.cell_text(m["sup_state"]),
+                          render.cell_text(m["final_error"]),
                           "[green]exactly[/]" if c.exact else "[red]NO[/]")
         con = render.console()
         con.print(table)

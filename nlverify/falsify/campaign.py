@@ -8,6 +8,7 @@ makes "reproduces its stored metrics exactly" hold bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Mapping
 from typing import Any
 
@@ -123,12 +124,21 @@ def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str
             scored.append((rank, first, -judged.margin[k], judged, int(k)))
     scored.sort(key=lambda item: item[:3])
     failing = [s for s in scored if s[0] < 3]
-    chosen = (failing or scored)[:limit]
-    records = []
-    for _, _, _, judged, k in chosen:
-        records.append(judged.record(k) | {
+    records: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    for _, _, _, judged, k in failing or scored:
+        record = judged.record(k)
+        # The same signal and initial state drawn twice (a random corner of the box that
+        # the vertex stage also tries) is one counterexample, kept once.
+        same = json.dumps([record["disturbance"]["params"], record["x0"]], sort_keys=True)
+        if same in seen:
+            continue
+        seen.add(same)
+        records.append(record | {
             "reason": judged.reason[k],
             "growth_rate": _num(judged.growth_rate[k]), "margin": _num(judged.margin[k])})
+        if len(records) == limit:
+            break
     return confirm(sim, records)
 
 
