@@ -9,10 +9,12 @@ simulation per generation) maximizes the margin of :func:`nlverify.falsify.simul
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
+from nlverify.checks.registry import no_progress
 from nlverify.falsify.cases import CaseBatch, initial_states
 from nlverify.falsify.simulate import Simulator, margin
 from nlverify.model.system import ClosedLoop
@@ -62,11 +64,15 @@ def optimize(sim: Simulator, seed: int) -> tuple[CaseBatch, dict[str, float]]:
     if not bounds or o.optimizer_iterations == 0:
         return cases_from_parameters(loop, np.zeros((0, len(bounds)))), {"evaluations": 0}
     seen: list[tuple[np.ndarray, np.ndarray]] = []
+    quiet = dataclasses.replace(sim, progress=no_progress)  # progress per generation only
 
     def objective(z: np.ndarray) -> np.ndarray:
         params = np.asarray(z).T  # vectorized: z is (dims, S)
-        score = margin(sim.run(cases_from_parameters(loop, params)), o)
+        score = margin(quiet.run(cases_from_parameters(loop, params)), o)
         seen.append((params, score))
+        # deferred updating: one call per generation, maxiter + 1 in all
+        sim.progress(f"generation {len(seen)} of {o.optimizer_iterations + 1}",
+                     len(seen) / (o.optimizer_iterations + 1))
         return -score
 
     # deferred: scipy.optimize costs a tenth of a second to import, and only runs use it

@@ -82,14 +82,18 @@ def run_campaign(system: System, options: MonteCarloOptions, seed: int,
     progress("montecarlo: random stage", 0.0)
     stages: list[Classified] = []
     random = random_cases(loop, options.families, options.samples, seed, options.horizon)
-    stages.append(classify(sim, random, sim.run(random)))
+    within = dataclasses.replace(sim, progress=lambda message, fraction: progress(
+        f"montecarlo: random stage, {message}", 0.4 * fraction))
+    stages.append(classify(sim, random, within.run(random)))
     optimizer: dict[str, float] = {}
     if options.adversarial:
         progress("montecarlo: box vertices", 0.4)
         vertices = vertex_cases(loop)
         stages.append(classify(sim, vertices, sim.run(vertices)))
         progress("montecarlo: optimizer", 0.5)
-        best, optimizer = adversarial.optimize(sim, seed)
+        searching = dataclasses.replace(sim, progress=lambda message, fraction: progress(
+            f"montecarlo: optimizer, {message}", 0.5 + 0.45 * fraction))
+        best, optimizer = adversarial.optimize(searching, seed)
         if len(best):
             stages.append(classify(sim, best, sim.run(best)))
     progress("montecarlo: confirming the kept cases", 0.95)

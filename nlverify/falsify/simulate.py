@@ -81,9 +81,16 @@ class Simulator:
                   "escape_time": np.zeros(n)}
         # A merged batch pays for the union of its families' terms (32 sines of the noise
         # family for every case): simulate each family on its own and put the rows back.
+        done = 0
         for rows, batch in cases.groups():
+            def moved(message: str, fraction: float, done: int = done, size: int = len(rows),
+                      family: str = batch.family) -> None:
+                # the fraction of the whole batch: moves per family group and per chunk
+                self.progress(f"{family}: {message}", (done + fraction * size) / n)
+
             result = simulate_batch(self.system, batch, settings, x0=cases.x0[rows],
-                                    engine=self.options.engine)
+                                    engine=self.options.engine, progress=moved)
+            done += len(rows)
             fields["sup_state"][rows] = np.max(result.sup_state, axis=1, initial=0.0)
             fields["final_state"][rows] = result.final_state
             for key in ("final_error", "sup_error", "escape_time"):
