@@ -38,7 +38,7 @@ def test_stored_cases_are_distinct_and_replay_prints_rounded_numbers(
 
 
 def test_progress_moves_within_the_random_stage_and_the_optimizer() -> None:
-    from nlverify.falsify.campaign import run_campaign
+    from nlverify.falsify.search import run_search
     from nlverify.falsify.options import MonteCarloOptions
     from nlverify.model.build import build_system
     from nlverify.spec.load import load_spec_file
@@ -46,7 +46,7 @@ def test_progress_moves_within_the_random_stage_and_the_optimizer() -> None:
     loaded = load_spec_file(str(SPECS / "example11.yaml"))
     options = MonteCarloOptions.model_validate({"samples": 70, "horizon": 5})
     seen: list[tuple[str, float]] = []
-    run_campaign(build_system(loaded), options, 0,
+    run_search(build_system(loaded), options, 0,
                  progress=lambda message, fraction: seen.append((message, fraction)))
     fractions = [f for _, f in seen]
     assert fractions == sorted(fractions) and fractions[-1] <= 1.0

@@ -13,9 +13,12 @@ import dataclasses
 import sqlite3
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from nlverify.errors import UsageError
+
+if TYPE_CHECKING:
+    from nlverify.store.db import Store
 
 # Pragmas that only describe the schema (with an argument: the table or index named).
 _SCHEMA_PRAGMAS = frozenset({"table_info", "table_xinfo", "table_list", "index_list",
@@ -76,35 +79,37 @@ class _Guard:
         return sqlite3.SQLITE_DENY
 
 
+def _connect(path: str) -> sqlite3.Connection:
+    """A read-only connection to an existing database: ``mode=ro``, or ``immutable=1``
+    where ``mode=ro`` cannot open it (a WAL database in a read-only folder)."""
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"no results database at {path} (run `nlverify check` first, or "
+                         "give --db PATH)")
+    uri = p.resolve().as_uri()
+    for mode in ("mode=ro", "immutable=1"):
+        conn = sqlite3.connect(f"{uri}?{mode}", uri=True, timeout=10.0)
+        try:
+            conn.execute("select count(*) from sqlite_master").fetchone()
+            return conn
+        except sqlite3.OperationalError:
+            conn.close()
+        except sqlite3.DatabaseError as exc:
+            conn.close()
+            raise UsageError(f"{path}: is not a usable SQLite database ({exc})") from None
+    raise UsageError(f"{path}: cannot be opened for reading")
+
+
 @contextlib.contextmanager
 def readonly(path: str) -> Iterator[sqlite3.Connection]:
-    """A read-only connection to an existing results database.
+    """A read-only connection to an existing results database, closed on exit.
 
     Raises
     ------
     UsageError
         When there is no database at ``path`` or it is not an SQLite database.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise UsageError(f"no results database at {path} (run `nlverify check` first, or "
-                         "give --db PATH)")
-    uri = p.resolve().as_uri()
-    conn = None
-    for mode in ("mode=ro", "immutable=1"):
-        try:
-            conn = sqlite3.connect(f"{uri}?{mode}", uri=True, timeout=10.0)
-            conn.execute("select count(*) from sqlite_master").fetchone()
-            break
-        except sqlite3.OperationalError:
-            # mode=ro of a WAL database in a read-only folder cannot create its -shm file
-            if conn is not None:
-                conn.close()
-            conn = None
-        except sqlite3.DatabaseError as exc:
-            raise UsageError(f"{path}: is not a usable SQLite database ({exc})") from None
-    if conn is None:
-        raise UsageError(f"{path}: cannot be opened for reading")
+    conn = _connect(path)
     try:
         yield conn
     finally:
@@ -145,7 +150,6 @@ def run_query(path: str, sql: str, parameters: Sequence[Any] = ()) -> QueryResul
     return QueryResult(columns, rows)
 
 
-__all__ = ["QueryResult", "readonly", "run_query"]
 
 
 # What each table and column holds, in the words of `nlverify results schema` and the
@@ -217,3 +221,28 @@ EXAMPLES: tuple[tuple[str, str], ...] = (
      "  on a.check_name = b.check_name and a.target = b.target\n"
      "where a.run_id like ? || '%' and b.run_id like ? || '%' and a.verdict <> b.verdict"),
 )
+
+
+def readonly_store(path: str) -> Store:
+    """The store at ``path`` opened read-only, also on a read-only mount (where SQLite
+    cannot create the shared-memory file of a WAL database, so it is read immutable).
+
+    Raises
+    ------
+    UsageError
+        When there is no database at ``path`` or it is not an SQLite database.
+    """
+    import sqlite_utils
+
+    from nlverify.store.db import Store
+    from nlverify.store.migrations import SCHEMA_VERSION, schema_version
+
+    conn = _connect(path)
+    db = sqlite_utils.Database(conn)
+    if schema_version(db) < SCHEMA_VERSION:
+        conn.close()
+        return Store.open(path, readonly=True)  # migrated in a private in-memory copy
+    return Store(db)
+
+
+__all__ = ["EXAMPLES", "TABLES", "QueryResult", "readonly", "readonly_store", "run_query"]
