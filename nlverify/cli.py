@@ -275,12 +275,12 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
         from rich.table import Table
 
         table = Table(title=f"replay of run {result.run_id} ({result.spec_name})")
-        for col in ("case", "target", "stage", "kind", "escape time", "sup |x|", "r(T)-y(T)",
+        for col in ("case", "target", "drawn as", "kind", "escape time", "sup |x|", "r(T)-y(T)",
                     "reproduced"):
             table.add_column(col, overflow="fold")
         for c in result.cases:
             m = c.replayed
-            table.add_row(str(c.number), c.target, f"{c.case['stage']} {c.case['index']}",
+            table.add_row(str(c.number), c.target, f"{c.case['stage']} draw #{c.case['index']}",
                           render.cell_text(c.case.get("kind")),
                           render.cell_text(m["escape_time"]), render.cell_text(m["sup_state"]),
                           render.cell_text(m["final_error"]),
@@ -391,6 +391,163 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
     con.print(f"agreement on the first {min(n, reference_n)}: {agreement}")
     con.print(f"{result.tracking} of {n} track (|y(20) - 1| < 0.05), {result.diverged} "
               "diverged")
+
+
+@cli.group()
+def results() -> None:
+    """Look at stored runs: list them, show one, compare two, describe the store.
+
+    Every subcommand opens the database read-only; run ids may be given by a unique
+    prefix.
+
+    \b
+    Example:
+      nlverify results list --spec example11 --since 7d
+      nlverify results show 3f2a
+      nlverify results compare 3f2a 9c01
+    """
+
+
+@results.command("list")
+@click.option("--spec", metavar="NAME", help="Only runs of this spec (its name:).")
+@click.option("--verdict", metavar="V",
+              help="Only runs with this design verdict (proved, falsified, "
+                   "no_counterexample, inconclusive) or outcome (passed, failed).")
+@click.option("--since", metavar="DATE", help="Only runs started since DATE (2026-01-31, "
+                                               "2026-01-31T14:00) or an age (7d, 12h, 2w).")
+@click.option("--campaign", metavar="ID", help="Only runs of this campaign.")
+@click.option("--limit", type=click.IntRange(1), metavar="N", help="The newest N runs.")
+@db_option
+@json_option
+def results_list(spec: str | None, verdict: str | None, since: str | None,
+                 campaign: str | None, limit: int | None, db_path: str | None,
+                 as_json: bool) -> None:
+    """List stored runs, oldest first.
+
+    \b
+    Example:
+      nlverify results list --verdict falsified --since 7d
+    """
+    from nlverify.app.results import list_runs
+    from nlverify.render_results import runs_table
+    from nlverify.store.db import default_db_path
+
+    runs = list_runs(db_path or default_db_path(), spec=spec, verdict=verdict, since=since,
+                     campaign=campaign, limit=limit)
+    if as_json:
+        render.print_json({"runs": [r.to_json() for r in runs]})
+        return
+    con = render.console()
+    con.print(runs_table(runs, f"{len(runs)} run{'s' if len(runs) != 1 else ''}") if runs
+              else "no runs match")
+
+
+@results.command("show")
+@click.argument("run_id", metavar="RUN")
+@click.option("--evidence", is_flag=True, help="Also print every result's evidence (JSON).")
+@db_option
+@json_option
+def results_show(run_id: str, evidence: bool, db_path: str | None, as_json: bool) -> None:
+    """Show a run: checks, verdicts, options, certificates and counterexamples.
+
+    \b
+    Example:
+      nlverify results show 3f2a --evidence
+    """
+    from nlverify.app.results import show_run
+    from nlverify.render_results import print_run
+    from nlverify.store.db import default_db_path
+
+    detail = show_run(db_path or default_db_path(), run_id)
+    if as_json:
+        render.print_json(detail.to_json())
+        return
+    print_run(render.console(), detail, evidence)
+
+
+@results.command("compare")
+@click.argument("run_a", metavar="RUN_A")
+@click.argument("run_b", metavar="RUN_B")
+@db_option
+@json_option
+def results_compare(run_a: str, run_b: str, db_path: str | None, as_json: bool) -> None:
+    """Compare two runs: verdict changes, metric deltas, options, the spec diff.
+
+    \b
+    Example:
+      nlverify results compare 3f2a 9c01
+    """
+    from nlverify.app.results import compare_runs
+    from nlverify.render_results import print_comparison
+    from nlverify.store.db import default_db_path
+
+    comparison = compare_runs(db_path or default_db_path(), run_a, run_b)
+    if as_json:
+        render.print_json(comparison.to_json())
+        return
+    print_comparison(render.console(), comparison)
+
+
+@results.command("schema")
+@json_option
+def results_schema(as_json: bool) -> None:
+    """Describe the results store: tables, columns, evidence kinds, example queries.
+
+    \b
+    Example:
+      nlverify results schema
+    """
+    from nlverify.app.results import schema as store_schema
+    from nlverify.render_results import print_schema
+
+    described = store_schema()
+    if as_json:
+        render.print_json(described.to_json())
+        return
+    print_schema(render.console(), described)
+
+
+@cli.command()
+@click.argument("run_id", metavar="RUN", required=False)
+@click.option("--campaign", "campaign", metavar="ID", help="Report a campaign: the spec × "
+              "scenario matrix and its sweeps.")
+@click.option("--index", "index", is_flag=True, help="Write the index of every stored run.")
+@click.option("-o", "--output", "output", metavar="PATH", type=click.Path(dir_okay=False),
+              help="The HTML file (default: reports/run-ID.html, reports/campaign-ID.html, "
+                   "reports/index.html).")
+@db_option
+@json_option
+def report(run_id: str | None, campaign: str | None, index: bool, output: str | None,
+           db_path: str | None, as_json: bool) -> None:
+    """Write a self-contained HTML report (no network needed to view it).
+
+    A run's report holds its verdicts, the Monte Carlo envelope of y(t) re-simulated from
+    the stored spec with the worst case and its disturbance, the growth plots ω(δ, R),
+    certificates' level sets, the λ-program iterations and sweep curves.
+
+    \b
+    Example:
+      nlverify report 3f2a
+      nlverify report --campaign nightly -o reports/nightly.html
+      nlverify report --index
+    """
+    from nlverify.app.report import report_campaign, report_index, report_run
+    from nlverify.store.db import default_db_path
+
+    if sum((run_id is not None, campaign is not None, index)) != 1:
+        raise UsageError("give one of RUN, --campaign ID or --index")
+    db = db_path or default_db_path()
+    if run_id is not None:
+        written = report_run(db, run_id, output)
+    elif campaign is not None:
+        written = report_campaign(db, campaign, output)
+    else:
+        written = report_index(db, output)
+    if as_json:
+        render.print_json(written.to_json())
+    else:
+        render.console().print(f"report written to {escape(str(written.path))} "
+                               f"({written.plots} plot{'s' if written.plots != 1 else ''})")
 
 
 @cli.command()

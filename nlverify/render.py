@@ -70,6 +70,13 @@ def rows_table(title: str, rows: list[dict[str, str]]) -> Table:
 MISSING = "–"  # a value that is not there (NULL, NaN, no escape), in every table
 
 
+def verdict_style(word: str) -> str:
+    """The colour of a verdict or outcome word ("" for any other word)."""
+    styles = {str(v): style for v, style in _STYLE.items()}
+    return styles.get(word) or {"passed": "green", "failed": "red",
+                                "inconclusive": "yellow"}.get(word, "")
+
+
 def cell_text(value: Any, digits: int = 6) -> str:
     """A value for a table cell: numbers to ``digits`` significant digits, None and NaN as
     ``–``, text as it is."""

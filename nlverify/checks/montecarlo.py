@@ -137,8 +137,10 @@ def search_result(target: str, search: Search, system: System | None = None
             metrics[f"kept_{kind}"] = count
         what = describe(worst, system) if system is not None else worst["family"]
         return CheckResult("montecarlo", target, Verdict.FALSIFIED,
-                           f"{worst['kind']} under {what} ({worst['stage']} case "
-                           f"{worst['index']}): {worst['reason']}; {failures} of {n} cases "
+                           # "draw", not "case": case numbers are replay --case's
+                           f"{worst['kind']} under {what} (the first stored case, "
+                           f"{worst['stage']} draw #{worst['index']}): {worst['reason']}; "
+                           f"{failures} of {n} cases "
                            f"fail ({_where(search)})", metrics, evidence)
     metrics["failure_bound"] = failure_bound(n)
     if system is not None and not search.channels:

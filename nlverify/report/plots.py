@@ -72,6 +72,10 @@ def envelope(t: np.ndarray, samples: np.ndarray, output: str, *,
                 label="nominal (no disturbance)")
     if worst is not None:
         ax.plot(worst[0], worst[1], color="tab:red", lw=1.4, label=_plain(worst_label))
+    spread = float(np.nanmax(np.abs(band))) if np.isfinite(band).any() else 1.0
+    if worst is not None and np.nanmax(np.abs(worst[1]), initial=0.0) > 10 * spread:
+        # a diverging worst case would flatten the band: linear near it, log beyond
+        ax.set_yscale("symlog", linthresh=max(spread, 1e-6))
     ax.set_title(f"{_plain(output)}(t): Monte Carlo envelope", loc="left", fontsize=10)
     ax.set_ylabel(_plain(output))
     ax.legend(fontsize=7, loc="best")

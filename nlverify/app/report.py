@@ -1,0 +1,148 @@
+"""`nlverify report RUN | --campaign ID | --index`: one self-contained HTML file.
+
+The store keeps metrics, not traces: a run's Monte Carlo envelope is re-simulated from the
+stored spec text, options, seed and worst case with the project's engine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+from nlverify.app.results import find_run, open_store
+from nlverify.errors import StoreError, UsageError
+from nlverify.evidence import SearchEvidence
+from nlverify.report import sections
+from nlverify.report.page import Page, Section, render
+from nlverify.store.db import StoredRun, now
+from nlverify.verdicts import CheckResult
+
+REPORTS = Path("reports")
+ENVELOPES = 2  # searches re-simulated per report (a sweep has one per grid value)
+
+
+@dataclasses.dataclass(frozen=True)
+class Written:
+    """A report written: where, about what, and how many plots it holds."""
+
+    path: Path
+    title: str
+    plots: int
+
+    def to_json(self) -> dict[str, object]:
+        return {"path": str(self.path), "title": self.title, "plots": self.plots}
+
+
+def run_file(run_id: str) -> str:
+    """The file name of a run's report (in the reports folder)."""
+    return f"run-{run_id}.html"
+
+
+def _write(page: Page, out: Path) -> Written:
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise UsageError(f"-o {out}: a report is an HTML file; name it *.html")
+    if out.is_dir():
+        raise UsageError(f"-o {out}: is a folder; give a file name such as {out / 'x.html'}")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(render(page), encoding="utf-8")
+    except OSError as exc:
+        raise StoreError(f"cannot write the report {out}: {exc.strerror}") from None
+    return Written(out, page.title, sum(len(s.plots) for s in page.sections))
+
+
+def _envelope_targets(results: list[CheckResult]) -> list[CheckResult]:
+    """The searches worth a re-simulated envelope: the whole loop first, then failures."""
+    searches = [r for r in results if isinstance(r.evidence, SearchEvidence)]
+    searches.sort(key=lambda r: (r.target != "loop", r.verdict.passed))
+    return searches[:ENVELOPES]
+
+
+def _search_sections(run: StoredRun, results: list[CheckResult], text: str | None
+                     ) -> list[Section]:
+    from nlverify.falsify.options import MonteCarloOptions
+    from nlverify.report.envelope import envelope
+    from nlverify.units import built_system
+
+    chosen = {id(r) for r in _envelope_targets(results)}
+    out = []
+    for result in results:
+        ev = result.evidence
+        if not isinstance(ev, SearchEvidence) or id(result) not in chosen:
+            continue
+        drawn = None
+        if text is not None:
+            options = MonteCarloOptions.model_validate(ev.options)
+            _, system = built_system(text, f"<spec of run {run.id}>",
+                                     tuple(ev.overrides.items()))
+            cases = ev.stored_cases()
+            seed = run.seed if options.seed is None else options.seed
+            drawn = envelope(system, options, seed, cases[0] if cases else None)
+        out.append(sections.search(result, drawn))
+    return out
+
+
+def run_page(run: StoredRun, results: list[CheckResult], text: str | None) -> Page:
+    """The report of one run, its sections chosen by what the run holds."""
+    parts: list[Section | None] = [sections.overview(run), sections.verdicts(run, results)]
+    parts += _search_sections(run, results, text)
+    parts += sections.sweeps(run.spec_name, results)
+    parts += [sections.growth(results),
+              sections.certificates(results), sections.lambda_program(results),
+              sections.metrics(results), sections.options(run), sections.spec_text(text)]
+    title = f"{run.spec_name}: {run.design_verdict}"
+    return Page(title, f"run {run.id}, {run.started[:19].replace('T', ' ')} UTC",
+                [p for p in parts if p is not None], now())
+
+
+def report_run(db_path: str, run_id: str, out: str | None = None) -> Written:
+    """Write the report of one run (default ``reports/run-ID.html``)."""
+    with open_store(db_path) as store:
+        run = find_run(store, run_id, db_path)
+        results = store.results(run.id)
+        text = store.spec_text(run.spec_hash)
+    page = run_page(run, results, text)
+    return _write(page, Path(out) if out else REPORTS / run_file(run.id))
+
+
+def _links(folder: Path) -> Callable[[StoredRun], str | None]:
+    """Links to the run reports that exist beside the page being written."""
+    def href(run: StoredRun) -> str | None:
+        return run_file(run.id) if (folder / run_file(run.id)).is_file() else None
+    return href
+
+
+def report_campaign(db_path: str, campaign_id: str, out: str | None = None) -> Written:
+    """Write a campaign's report: the spec × scenario matrix and its runs' sweeps."""
+    with open_store(db_path) as store:
+        runs = store.runs(campaign=campaign_id)
+        if not runs:
+            raise UsageError(f"no runs of campaign '{campaign_id}' in {db_path} "
+                             "(`nlverify results list` shows the campaign ids)")
+        results = {r.id: store.results(r.id) for r in runs}
+    path = Path(out) if out else REPORTS / f"campaign-{campaign_id}.html"
+    href = _links(path.parent)
+    curves: dict[str, dict[str, sections.Curve]] = {}
+    for run in runs:
+        for parameter, curve in sections.sweep_points(results[run.id]).items():
+            curves.setdefault(parameter, {})[run.spec_name] = curve
+    parts = [sections.matrix(runs, href)]
+    parts += [sections.sweep_section(parameter, found) for parameter, found in curves.items()]
+    parts.append(sections.runs_index(runs, href))
+    page = Page(f"campaign {campaign_id}", f"{len(runs)} runs of "
+                f"{len({r.spec_name for r in runs})} specs", parts, now())
+    return _write(page, path)
+
+
+def report_index(db_path: str, out: str | None = None) -> Written:
+    """Write the index of every stored run, linked to the run reports in the folder."""
+    with open_store(db_path) as store:
+        runs = store.runs()
+    path = Path(out) if out else REPORTS / "index.html"
+    href = _links(path.parent)
+    linked = sum(href(r) is not None for r in runs)
+    page = Page("nlverify results", f"{len(runs)} runs in {db_path}; {linked} with a "
+                "report in this folder (`nlverify report RUN` writes one)",
+                [sections.runs_index(runs, href)], now())
+    return _write(page, path)
