@@ -92,7 +92,13 @@ def run_page(run: StoredRun, results: list[CheckResult], text: str | None) -> Pa
               sections.certificates(results), sections.lambda_program(results),
               sections.metrics(results), sections.options(run), sections.spec_text(text)]
     title = f"{run.spec_name}: {run.design_verdict}"
-    return Page(title, f"run {run.id}, {run.started[:19].replace('T', ' ')} UTC",
+    subtitle = f"run {run.id}, {run.started[:19].replace('T', ' ')} UTC"
+    if text is not None:
+        from nlverify.spec.load import load_spec_text
+
+        spec_title = load_spec_text(text, f"<spec of run {run.id}>").spec.title
+        subtitle = f"{spec_title} — {subtitle}" if spec_title else subtitle
+    return Page(title, subtitle,
                 [p for p in parts if p is not None], now())
 
 
