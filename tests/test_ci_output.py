@@ -38,8 +38,8 @@ def test_stored_cases_are_distinct_and_replay_prints_rounded_numbers(
 
 
 def test_progress_moves_within_the_random_stage_and_the_optimizer() -> None:
-    from nlverify.falsify.search import run_search
     from nlverify.falsify.options import MonteCarloOptions
+    from nlverify.falsify.search import run_search
     from nlverify.model.build import build_system
     from nlverify.spec.load import load_spec_file
 

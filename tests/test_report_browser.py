@@ -1,0 +1,157 @@
+"""HTML reports opened in headless Chromium: each renders with no console message (the
+page's Content-Security-Policy turns any script or outside load into one), its plots are
+in the rendered DOM, a screenshot is saved; spec text renders as text, never as markup."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.browser import chromium, load
+from tests.conftest import SPECS, example11_spec
+
+pytestmark = pytest.mark.slow
+
+SEARCH = "{montecarlo: {samples: 21, horizon: 5, optimizer_iterations: 1, keep_cases: 4}}"
+XSS = "<script>alert(1)</script>"
+
+
+def _cli(*args: str) -> dict[str, object]:
+    from nlverify.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+        main([*args, "--json"])
+    return json.loads(out.getvalue())  # type: ignore[no-any-return]
+
+
+def _certificate_run(db: str) -> str:
+    """A stored run with a quadratic certificate of x1' = x2, x2' = -2 x1 - 3 x2: P from
+    A'P + PA = -I (scipy), V-dot = -|x|^2 sampled on a grid of the region."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    from nlverify.evidence import CertificateEvidence
+    from nlverify.store.db import RunRecord, Store, now
+    from nlverify.verdicts import CheckResult, Verdict
+
+    A = np.array([[0.0, 1.0], [-2.0, -3.0]])
+    P = solve_continuous_lyapunov(A.T, -np.eye(2))
+    grid = np.array([(a, b) for a in np.linspace(-2, 2, 9) for b in np.linspace(-2, 2, 9)])
+    samples = [[a, b, -(a * a + b * b)] for a, b in grid]
+    evidence = CertificateEvidence(method="lyapunov_equation", states=["x1", "x2"],
+                                   V="x' P x", P=P.tolist(), level=1.0,
+                                   region={"x1": [-2.0, 2.0], "x2": [-2.0, 2.0]},
+                                   solver="scipy", status="solved", samples=samples)
+    result = CheckResult("lyapunov", "loop", Verdict.PROVED, "V = x'Px decreases", {},
+                         evidence)
+    text = example11_spec("certified")
+    import hashlib
+
+    record = RunRecord(hashlib.sha256(text.encode()).hexdigest(), "certified", text,
+                       "certified.yaml", "nlverify check certified.yaml", "test", now(),
+                       now(), "passed", 0, 0, "proved")
+    store = Store.open(db)
+    try:
+        return store.write_run(record, [result])
+    finally:
+        store.close()
+
+
+def _campaign(db: str, folder: Path) -> None:
+    """Two specs x two scenarios stored as one campaign."""
+    from nlverify.app.check import check_spec  # noqa: F401 - the app layer is importable
+    from nlverify.pipeline import prepare, run_prepared, store_run
+    from nlverify.store.db import now
+    from nlverify.verdicts import judge
+
+    for name, bound in (("wide", "1.0"), ("narrow", "0.2")):
+        spec = folder / f"{name}.yaml"
+        spec.write_text(example11_spec(f"ex11-{name}", checks=SEARCH, u2_bound=bound))
+        for overrides in ((), (("u1.bound", 0.5),)):
+            prepared = prepare(str(spec), overrides)
+            started = now()
+            results = run_prepared(prepared)
+            outcome, expectations = judge(results, {})
+            store_run(db, prepared, results, outcome, expectations, command="test",
+                      started=started, campaign_id="nightly")
+
+
+@pytest.fixture(scope="module")
+def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    chromium()  # skip at once (saying why) when no browser can be had
+    folder = tmp_path_factory.mktemp("reports")
+    db = str(folder / "runs.db")
+    hostile = folder / "hostile.yaml"
+    hostile.write_text(example11_spec("hostile", header=f'title: "{XSS}"\n',
+                                      checks="[structure]"))
+    search = folder / "search.yaml"
+    search.write_text(example11_spec("ex11-search", checks=SEARCH))
+    sweep = folder / "sweep.yaml"
+    sweep.write_text((SPECS / "appendixA-model-follower.yaml").read_text().replace(
+        "values: [1.0, 1.005, 1.01, 1.05, 1.1, 1.25, 1.5, 2.0, 2.5, 3.0]",
+        "values: [1.0, 2.0, 3.0]"))
+    runs = {"hostile": _cli("check", str(hostile), "--db", db)["run_id"],
+            "search": _cli("check", str(search), "--db", db)["run_id"],
+            "growth": _cli("incremental", str(SPECS / "example11.yaml"), "--db", db)["run_id"],
+            "sweep": _cli("check", str(sweep), "--only", "montecarlo", "--db", db)["run_id"],
+            "certificate": _certificate_run(db)}
+    _campaign(db, folder)
+    out: dict[str, Path] = {}
+    for key, run_id in runs.items():
+        out[key] = Path(str(_cli("report", str(run_id), "--db", db, "-o",
+                                 str(folder / "html" / f"run-{run_id}.html"))["path"]))
+    out["campaign"] = Path(str(_cli("report", "--campaign", "nightly", "--db", db, "-o",
+                                    str(folder / "html" / "nightly.html"))["path"]))
+    out["index"] = Path(str(_cli("report", "--index", "--db", db, "-o",
+                                 str(folder / "html" / "index.html"))["path"]))
+    return out
+
+
+# Plots each report must show, as titles that matplotlib keeps beside its paths.
+PLOTS = {"search": ["y(t): Monte Carlo envelope", "disturbance of the worst case"],
+         "growth": ["F: growth of ω(δ, R)"],
+         "sweep": ["sweep over theta_hat (x: the point fails)"],
+         "certificate": ["Lyapunov certificate: level set and V̇ samples"],
+         "campaign": [], "index": [], "hostile": []}
+
+
+@pytest.mark.parametrize("key", list(PLOTS))
+def test_report_renders_in_chromium(reports: dict[str, Path], key: str,
+                                    tmp_path: Path) -> None:
+    page = reports[key]
+    shot = tmp_path / f"{key}.png"
+    loaded = load(page, shot)
+    assert loaded.console == []  # no error, no blocked script or outside load
+    assert shot.stat().st_size > 10_000  # a rendered page, not a blank one
+    assert "<script" not in loaded.dom.lower()
+    assert loaded.dom.count("<svg") == len(re.findall(r"<svg", page.read_text()))
+    texts = set(re.findall(r"<!-- (.*?) -->", loaded.dom))
+    for title in PLOTS[key]:
+        assert title in texts, (title, sorted(texts)[:20])
+
+
+def test_hostile_title_is_text(reports: dict[str, Path], tmp_path: Path) -> None:
+    loaded = load(reports["hostile"], tmp_path / "hostile.png")
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in loaded.dom
+    assert "<script>" not in loaded.dom and loaded.console == []
+
+
+def test_campaign_matrix_and_index_links(reports: dict[str, Path]) -> None:
+    html = reports["campaign"].read_text()
+    matrix = html[html.index("Spec × scenario"):html.index("</table>",
+                                                           html.index("Spec × scenario"))]
+    assert "u1.bound=0.5" in matrix and "nominal" in matrix
+    for spec, verdict in (("ex11-wide", "falsified"), ("ex11-narrow", "no_counterexample")):
+        row = matrix[matrix.index(f"<td>{spec}</td>"):]
+        row = row[:row.index("</tr>")]
+        assert row.count(f">{verdict}<") == 2, row
+    index = reports["index"].read_text()
+    for page in reports.values():
+        if page.name.startswith("run-"):
+            assert f'href="{page.name}"' in index
