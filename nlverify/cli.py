@@ -136,7 +136,8 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
         _print_skipped_and_note(con, run)
         stored = f"run {run.run_id} stored" if run.run_id else "not stored"
         con.print(f"verdict: {run.outcome.word} ({stored})")
-    raise SystemExit(int(run.outcome))
+        _print_store_error(run)
+    raise SystemExit(run.exit_code)
 
 
 @cli.command()
@@ -192,7 +193,8 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
         _print_skipped_and_note(con, run)
         stored = f"run {run.run_id} stored" if run.run_id else "not stored"
         con.print(f"verdict: {run.outcome.word} ({stored})")
-    raise SystemExit(int(run.outcome))
+        _print_store_error(run)
+    raise SystemExit(run.exit_code)
 
 
 @cli.command()
@@ -595,6 +597,13 @@ def schema() -> None:
     data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     data["title"] = "nlverify spec, format 1"
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
+
+
+def _print_store_error(run: CheckRun) -> None:
+    """After the verdicts: the store's failure (the run's verdicts were not stored)."""
+    if run.store_error is not None:
+        render.print_error(" ".join(f"{run.store_error} (the verdicts above were not "
+                                    "stored)".split()))
 
 
 def _print_skipped_and_note(con: Console, run: CheckRun) -> None:

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from nlverify import __version__
-from nlverify.errors import UsageError
+from nlverify.errors import NlverifyError, UsageError
 from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
 from nlverify.spec.overrides import Value
@@ -67,6 +67,7 @@ class CheckRun:
     outcome: Outcome
     expectations: list[Expectation]
     run_id: str | None
+    store_error: NlverifyError | None = None  # the run could not be written (exit 4)
 
     @property
     def skipped(self) -> tuple[tuple[str, str], ...]:
@@ -89,12 +90,19 @@ class CheckRun:
             "overrides": dict(self.prepared.overrides),
             "verdict": self.outcome.word,
             "design_verdict": self.design_verdict,
-            "exit_code": int(self.outcome),
+            "exit_code": self.exit_code,
             "checks": [r.to_json(evidence=evidence) for r in self.results],
             "expectations": [e.to_json() for e in self.expectations],
             "skipped": [{"check": c, "reason": why} for c, why in self.skipped],
             "note": self.note,
+            "store_error": None if self.store_error is None else self.store_error.to_json(),
         }
+
+    @property
+    def exit_code(self) -> int:
+        """The command's exit code: the outcome's, or the store error's when the run could
+        not be written."""
+        return self.store_error.exit_code if self.store_error else int(self.outcome)
 
 
 def prepare(path: str, overrides: Sequence[tuple[str, Value]] = (),

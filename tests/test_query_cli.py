@@ -93,7 +93,7 @@ def readonly_mount(tmp_path: Path) -> Iterator[Path]:
                                        capture_output=True, check=False).returncode != 0:
         pytest.skip("cannot mount a tmpfs here (needs root): read-only mount not tested")
     yield folder
-    subprocess.run(["umount", str(folder)], check=False)
+    subprocess.run(["umount", "-l", str(folder)], check=False)
 
 
 def test_query_reads_a_database_on_a_read_only_mount(run_cli: Cli, stored: Path,

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
+from nlverify.errors import StoreError, UsageError
 from nlverify.pipeline import CheckRun, prepare, run_prepared, store_run
 from nlverify.progress import Progress, no_progress
 from nlverify.spec.overrides import Value
@@ -24,16 +27,31 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     from nlverify.store.db import check_db_path, now
 
     if store_results:
+        _folder_writable(db_path)
         check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
     started = now()
     results = run_prepared(prepared, progress or no_progress)
     expect = {k: v for k, v in prepared.loaded.spec.expect.items()
               if only is None or k.partition(":")[0] == only}
     outcome, expectations = judge(results, expect)
-    run_id = None
+    run_id, failed = None, None
     if store_results:
         # The store is opened (and created) only now: an exception or an interrupt in a
         # check above leaves the database, or its absence, exactly as it was.
-        run_id = store_run(db_path, prepared, results, outcome, expectations,
-                           command=command, started=started)
-    return CheckRun(prepared, results, outcome, expectations, run_id)
+        try:
+            run_id = store_run(db_path, prepared, results, outcome, expectations,
+                               command=command, started=started)
+        except StoreError as exc:  # disk full, read-only: the verdicts are still shown
+            failed = exc
+    return CheckRun(prepared, results, outcome, expectations, run_id, failed)
+
+
+def _folder_writable(db_path: str) -> None:
+    """Refuse an existing database in a folder that cannot be written, saying so: SQLite
+    creates its journal (``-wal``, ``-shm``) beside the database to write it."""
+    p = Path(db_path)
+    if db_path != ":memory:" and p.is_file() and not os.access(p.parent, os.W_OK | os.X_OK):
+        raise UsageError(f"--db {db_path}: the folder {p.parent} is read-only, and SQLite "
+                         "writes its journal beside the database; give --db a file in a "
+                         "writable folder (the runs stored there can still be read: "
+                         "`nlverify results`, `nlverify query` open it read-only)")
