@@ -207,3 +207,12 @@ def test_envelope_band_holds_the_sampled_outputs() -> None:
     assert drawn.samples.shape == (10, len(drawn.t)) and np.isfinite(drawn.samples).all()
     assert drawn.nominal is not None and np.all(drawn.nominal == 0.0)
     assert drawn.t[0] == 0.0 and drawn.t[-1] == pytest.approx(2.0, abs=0.01)
+
+
+def test_readme_shows_the_tested_example_queries() -> None:
+    from nlverify.store.queries import EXAMPLES
+    from tests.conftest import ROOT
+
+    readme = (ROOT / "README.md").read_text()
+    for title, sql in EXAMPLES:
+        assert f"-- {title}\n{sql};\n" in readme, title

@@ -208,13 +208,16 @@ EXAMPLES: tuple[tuple[str, str], ...] = (
      "where exit_code = 1\n"
      "  and started >= strftime('%Y-%m-%dT%H:%M:%f', 'now', '-7 days')\n"
      "group by spec_name order by last desc"),
-    ("the counterexamples of a run (give its id, or a prefix, as the parameter)",
-     "select r.target, c.key as number, json_extract(c.value, '$.family') as family,\n"
+    ("the counterexamples of a run (its id, or a prefix, as the parameter), numbered as "
+     "replay --case numbers them",
+     "select row_number() over (order by r.position, c.key) - 1 as number, r.target,\n"
+     "       json_extract(c.value, '$.family') as family,\n"
      "       json_extract(c.value, '$.kind') as kind,\n"
      "       json_extract(c.value, '$.metrics.escape_time') as escape_time,\n"
      "       json_extract(c.value, '$.disturbance') as disturbance\n"
      "from check_results r, json_each(r.evidence, '$.cases') c\n"
-     "where r.run_id like ? || '%' order by r.position, c.key"),
+     "where r.run_id like ? || '%' and r.check_name = 'montecarlo'\n"
+     "order by number"),
     ("two runs compared: the results whose verdict changed",
      "select a.check_name, a.target, a.verdict as before, b.verdict as after\n"
      "from check_results a join check_results b\n"
