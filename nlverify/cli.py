@@ -431,7 +431,6 @@ def results_list(spec: str | None, verdict: str | None, since: str | None,
       nlverify results list --verdict falsified --since 7d
     """
     from nlverify.app.results import list_runs
-    from nlverify.render_results import runs_table
     from nlverify.store.db import default_db_path
 
     runs = list_runs(db_path or default_db_path(), spec=spec, verdict=verdict, since=since,
@@ -440,7 +439,7 @@ def results_list(spec: str | None, verdict: str | None, since: str | None,
         render.print_json({"runs": [r.to_json() for r in runs]})
         return
     con = render.console()
-    con.print(runs_table(runs, f"{len(runs)} run{'s' if len(runs) != 1 else ''}") if runs
+    con.print(render.runs_table(runs, f"{len(runs)} run{'s' if len(runs) != 1 else ''}") if runs
               else "no runs match")
 
 
@@ -457,14 +456,13 @@ def results_show(run_id: str, evidence: bool, db_path: str | None, as_json: bool
       nlverify results show 3f2a --evidence
     """
     from nlverify.app.results import show_run
-    from nlverify.render_results import print_run
     from nlverify.store.db import default_db_path
 
     detail = show_run(db_path or default_db_path(), run_id)
     if as_json:
         render.print_json(detail.to_json())
         return
-    print_run(render.console(), detail, evidence)
+    render.print_run(render.console(), detail, evidence)
 
 
 @results.command("compare")
@@ -480,14 +478,13 @@ def results_compare(run_a: str, run_b: str, db_path: str | None, as_json: bool) 
       nlverify results compare 3f2a 9c01
     """
     from nlverify.app.results import compare_runs
-    from nlverify.render_results import print_comparison
     from nlverify.store.db import default_db_path
 
     comparison = compare_runs(db_path or default_db_path(), run_a, run_b)
     if as_json:
         render.print_json(comparison.to_json())
         return
-    print_comparison(render.console(), comparison)
+    render.print_comparison(render.console(), comparison)
 
 
 @results.command("schema")
@@ -500,13 +497,12 @@ def results_schema(as_json: bool) -> None:
       nlverify results schema
     """
     from nlverify.app.results import schema as store_schema
-    from nlverify.render_results import print_schema
 
     described = store_schema()
     if as_json:
         render.print_json(described.to_json())
         return
-    print_schema(render.console(), described)
+    render.print_schema(render.console(), described)
 
 
 @cli.command()

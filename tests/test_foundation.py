@@ -384,7 +384,8 @@ LAYERS: list[set[str]] = [
     {"checks"},
     {"units", "catalog", "bench"},
     {"pipeline", "campaign"},
-    {"app", "report"},  # one module per command
+    {"report"},  # HTML pages and plots of stored runs
+    {"app"},  # one module per command
     {"render"},  # with cli, the only ones that know rich
     {"cli"},  # parses and renders
 ]

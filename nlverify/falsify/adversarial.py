@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from nlverify.checks.registry import no_progress
 from nlverify.falsify.cases import CaseBatch, initial_states
 from nlverify.falsify.simulate import Simulator, margin
 from nlverify.model.system import ClosedLoop
+from nlverify.progress import no_progress
 from nlverify.sim.disturbances import DisturbanceBatch
 
 F_MIN, F_MAX = 0.01, 2.0  # Hz, the range of the engine's sinusoid family
