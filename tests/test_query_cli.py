@@ -107,3 +107,11 @@ def test_query_reads_a_database_on_a_read_only_mount(run_cli: Cli, stored: Path,
                              str(readonly_mount / "archived.db"), "--json")
     assert code == 0, err
     assert json.loads(out)["rows"] == [{"spec_name": "example11"}]
+    archived = str(readonly_mount / "archived.db")
+    code, out, err = run_cli("results", "list", "--db", archived, "--json")
+    assert code == 0, err
+    (run,) = json.loads(out)["runs"]
+    code, _, err = run_cli("results", "show", run["id"][:4], "--db", archived)
+    assert code == 0, err
+    code, _, err = run_cli("replay", run["id"], "--db", archived)
+    assert code == 2 and "stored no montecarlo cases" in err  # it was read

@@ -56,6 +56,8 @@ def rank_specs(paths: Sequence[str], *, db_path: str, command: str,
         progress(f"rank: {path}", i / len(paths))
         run = check_spec(path, db_path=db_path, command=command, only="montecarlo",
                          store_results=store_results)
+        if run.store_error is not None:  # a ranking half stored would mislead: stop here
+            raise run.store_error
         parameter = parameters[path]
         sweep = next(r for r in run.results if isinstance(r.evidence, SweepEvidence))
         evidence = sweep.evidence
