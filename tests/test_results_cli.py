@@ -216,3 +216,28 @@ def test_readme_shows_the_tested_example_queries() -> None:
     readme = (ROOT / "README.md").read_text()
     for title, sql in EXAMPLES:
         assert f"-- {title}\n{sql};\n" in readme, title
+
+
+def test_envelope_worst_trace_ends_at_the_stored_escape_time() -> None:
+    """The worst stored case of Example 11 (|u2| <= 1) re-simulated for the report: its
+    trace stops where the stored metrics say the trajectory escaped (to within the
+    thinned trace's spacing), and its disturbance is the stored constant."""
+    from nlverify.falsify.options import MonteCarloOptions
+    from nlverify.falsify.search import run_search
+    from nlverify.report.envelope import envelope
+    from nlverify.units import built_system
+
+    _, system = built_system(example11_spec("e"), "<e>")
+    options = MonteCarloOptions.model_validate({"samples": 14, "horizon": 5,
+                                                "optimizer_iterations": 1})
+    worst = run_search(system, options, 0).kept[0]
+    drawn = envelope(system, options, 0, worst, trajectories=7)
+    assert drawn.worst is not None and drawn.disturbance is not None
+    escape = worst["metrics"]["escape_time"]
+    assert escape is not None
+    times = drawn.worst[0]
+    assert times[-1] <= escape + 1e-9 and escape - times[-1] <= 2 * (times[1] - times[0])
+    if set(worst["disturbance"]["params"]) == {"offset"}:
+        np.testing.assert_array_equal(drawn.disturbance[1],
+                                      np.tile(worst["disturbance"]["params"]["offset"],
+                                              (len(times), 1)))

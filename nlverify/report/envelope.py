@@ -19,6 +19,7 @@ from nlverify.sim.engine import simulate_batch
 
 TRAJECTORIES = 60  # re-simulated for the band (at most the run's own sample count)
 POINTS = 1200  # time points kept per curve: enough for the eye, small enough for the SVG
+DRAWN = 20_000  # random cases drawn (parameters only) to pick the envelope's from
 _CHUNK = 20  # traces kept per batch: bounds memory (each trace has up to 20,000 rows)
 
 
@@ -65,16 +66,21 @@ def _traces(system: System, sim: Simulator, cases: CaseBatch, keep_nominal: bool
 
 def envelope(system: System, options: MonteCarloOptions, seed: int,
              worst: Mapping[str, Any] | None, trajectories: int = TRAJECTORIES) -> Envelope:
-    """Re-simulate the run's random stage (its first ``trajectories`` cases, drawn from the
-    same seed and families), the nominal loop and the stored ``worst`` case."""
+    """Re-simulate ``trajectories`` of the run's random draws (spread evenly over its
+    random stage), the nominal loop and the stored ``worst`` case."""
     sim = Simulator(system, options)
     loop = system.loop
     n = max(1, min(trajectories, options.samples))
-    drawn = random_cases(loop, options.families, n, seed, options.horizon)
+    # The run's own draws, spread over its families (draw k is SeedSequence([seed, k]) in
+    # the family the run gave it); past DRAWN samples, n draws of the same families.
+    total = options.samples if options.samples <= DRAWN else n
+    drawn = random_cases(loop, options.families, total, seed, options.horizon)
+    picked = np.unique(np.linspace(0, total - 1, n).round().astype(int))
+    n = len(picked)
     samples: list[np.ndarray] = []
     t = rows = nominal = None
     for lo in range(0, n, _CHUNK):
-        part = drawn.select(np.arange(lo, min(n, lo + _CHUNK)))
+        part = drawn.select(picked[lo:lo + _CHUNK])
         traces, nominal_trace, times = _traces(system, sim, part, keep_nominal=lo == 0)
         if rows is None:
             rows = _rows(len(times))
