@@ -106,15 +106,18 @@ def growth(radii: Sequence[float], deltas: Sequence[float],
 
 
 def level_set(P: np.ndarray, level: float, states: Sequence[str],
-              region: Mapping[str, Sequence[float]], samples: np.ndarray) -> str:
-    """The certified sublevel set x'Px <= level of one or two states, the region checked
-    and the V-dot samples (rows (x..., V-dot)); one state: V-dot against x."""
+              region: Mapping[str, Sequence[float]], samples: np.ndarray,
+              center: np.ndarray | None = None) -> str:
+    """The certified sublevel set (x - c)'P(x - c) <= level of one or two states, the
+    region checked and the V-dot samples (rows (x..., V-dot)); one state: V-dot against x."""
+    c = np.zeros(len(states)) if center is None else np.asarray(center, dtype=float)
     fig, (ax,) = _figure(height=4.2 if len(states) == 2 else 3.2)
     P = np.atleast_2d(np.asarray(P, dtype=float))
     names = [_plain(s) for s in states]
     if len(states) == 1:
         edge = float(np.sqrt(level / P[0, 0]))
-        ax.axvspan(-edge, edge, color="tab:green", alpha=0.2, label=f"V <= {level:.4g}")
+        ax.axvspan(c[0] - edge, c[0] + edge, color="tab:green", alpha=0.2,
+                   label=f"V <= {level:.4g}")
         if len(samples):
             ax.scatter(samples[:, 0], samples[:, 1], s=6, color="tab:blue", label="V̇ samples")
         ax.axhline(0.0, color="black", lw=0.8)
@@ -126,7 +129,8 @@ def level_set(P: np.ndarray, level: float, states: Sequence[str],
         angle = np.linspace(0.0, 2 * np.pi, 241)
         circle = np.vstack([np.cos(angle), np.sin(angle)])
         curve = vectors @ (np.sqrt(level / eigenvalues)[:, None] * circle)
-        ax.plot(curve[0], curve[1], color="tab:green", lw=1.5, label=f"V = {level:.4g}")
+        ax.plot(c[0] + curve[0], c[1] + curve[1], color="tab:green", lw=1.5,
+                label=f"V = {level:.4g}")
         if len(samples):
             points = ax.scatter(samples[:, 0], samples[:, 1], c=samples[:, 2], s=6,
                                 cmap="coolwarm", label="V̇ samples")

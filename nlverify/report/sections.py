@@ -130,10 +130,13 @@ def certificates(results: Sequence[CheckResult]) -> Section | None:
                      f"{ev.solver} {ev.status}".strip() or "–", verdict_cell(str(r.verdict))])
         if ev.P is not None and ev.level is not None and len(ev.states) in (1, 2) and \
                 ev.level == ev.level and ev.level > 0:
-            samples = np.asarray(ev.samples, dtype=float).reshape(-1, len(ev.states) + 1) \
-                if ev.samples else np.zeros((0, len(ev.states) + 1))
+            width = len(ev.states) + 1  # a sample is (x..., V-dot); other rows are not drawn
+            samples = np.array([row for row in ev.samples if len(row) == width],
+                               dtype=float).reshape(-1, width)
+            # a set centred elsewhere than the origin (an equilibrium) says where
+            center = np.asarray(getattr(ev, "center", None) or np.zeros(len(ev.states)))
             plots.append(Plot(figures.level_set(np.asarray(ev.P), float(ev.level), ev.states,
-                                                ev.region, samples),
+                                                ev.region, samples, center),
                               f"{r.target}: the certified set V ≤ {number(ev.level)} "
                               f"({ev.method}) and V̇ at {len(samples)} samples"))
     if not rows:
