@@ -585,6 +585,46 @@ def query(sql: str, params: tuple[str, ...], db_path: str | None, as_json: bool)
               if rows else f"no rows ({', '.join(result.columns) or 'no columns'})")
 
 
+@cli.command("lambda")
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@db_option
+@json_option
+@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+def lambda_(spec: str, sets: tuple[str, ...], db_path: str | None, as_json: bool,
+            no_store: bool) -> None:
+    """Solve a spec's λ program (lambda_program block) and re-simulate C(λ*).
+
+    Prints λ*, the small-gain margin, each iteration's objective and solver status, the
+    checkpoints and the predicted and measured tracking errors; stores the run.
+
+    \b
+    Example:
+      nlverify lambda specs/sec241-lambda.yaml
+    """
+    from nlverify.app.lambda_program import lambda_spec
+    from nlverify.store.db import default_db_path
+
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        result = lambda_spec(spec, db_path=db_path or default_db_path(), command=_command(),
+                             overrides=_sets(sets), store_results=not no_store,
+                             progress=progress)
+    run = result.run
+    if as_json:
+        render.print_json(result.to_json())
+    else:
+        con = render.console()
+        if result.evidence.iterations:
+            con.print(render.rows_table("convex-concave iterations", result.iteration_rows()))
+        con.print(render.rows_table("consistency checkpoints", result.checkpoint_rows()))
+        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
+                                       run.expectations))
+        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+        con.print(f"verdict: {run.outcome.word} ({stored})")
+        _print_store_error(run)
+    raise SystemExit(run.exit_code)
+
+
 @cli.command()
 def schema() -> None:
     """Print the JSON Schema of the spec format, every check's options included (for

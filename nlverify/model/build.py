@@ -221,6 +221,8 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
               for f in functions.values()))),
         structure=_subs_structure(structure, numeric),
         loop=_subs_loop(loop, numeric),
+        lambda_program=spec.lambda_program,
+        spec_file=loaded.file,
     )
     return system
 

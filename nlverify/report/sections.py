@@ -16,6 +16,7 @@ import numpy as np
 from nlverify.evidence import (
     CertificateEvidence,
     GrowthEvidence,
+    LambdaProgramEvidence,
     SearchEvidence,
     SweepEvidence,
 )
@@ -151,12 +152,9 @@ def lambda_program(results: Sequence[CheckResult]) -> Section | None:
     plots, rows = [], []
     for r in results:
         ev = r.evidence
-        if ev.kind != "lambda_program":
+        if not isinstance(ev, LambdaProgramEvidence) or not ev.iterations:
             continue
-        # the kind is registered by the λ-program module; read through its attributes
-        iterations = list(getattr(ev, "iterations", []))
-        if not iterations:
-            continue
+        iterations = ev.iterations
         series: dict[str, list[float]] = {"objective": [it.objective for it in iterations]}
         for i in range(len(iterations[0].lam)):
             series[f"λ{i + 1}"] = [it.lam[i] for it in iterations]
