@@ -100,6 +100,7 @@ def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             "search": _cli("check", str(search), "--db", db)["run_id"],
             "growth": _cli("incremental", str(SPECS / "example11.yaml"), "--db", db)["run_id"],
             "sweep": _cli("check", str(sweep), "--only", "montecarlo", "--db", db)["run_id"],
+            "lambda": _cli("lambda", str(SPECS / "sec241-lambda.yaml"), "--db", db)["run_id"],
             "certificate": _certificate_run(db)}
     _campaign(db, folder)
     out: dict[str, Path] = {}
@@ -118,6 +119,7 @@ PLOTS = {"search": ["y(t): Monte Carlo envelope", "disturbance of the worst case
          "growth": ["F: growth of ω(δ, R)"],
          "sweep": ["sweep over theta_hat (x: the point fails)"],
          "certificate": ["Lyapunov certificate: level set and V̇ samples"],
+         "lambda": ["program: convex–concave iterations"],
          "campaign": [], "index": [], "hostile": []}
 
 

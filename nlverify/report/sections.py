@@ -150,10 +150,12 @@ def certificates(results: Sequence[CheckResult]) -> Section | None:
 def lambda_program(results: Sequence[CheckResult]) -> Section | None:
     """The λ program's convex–concave iterations: objective and λ per iterate."""
     plots, rows = [], []
+    seen: list[LambdaProgramEvidence] = []
     for r in results:
         ev = r.evidence
-        if not isinstance(ev, LambdaProgramEvidence) or not ev.iterations:
-            continue
+        if not isinstance(ev, LambdaProgramEvidence) or not ev.iterations or ev in seen:
+            continue  # one program can back several results (program, tracking)
+        seen.append(ev)
         iterations = ev.iterations
         series: dict[str, list[float]] = {"objective": [it.objective for it in iterations]}
         for i in range(len(iterations[0].lam)):
