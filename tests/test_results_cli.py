@@ -241,3 +241,21 @@ def test_envelope_worst_trace_ends_at_the_stored_escape_time() -> None:
         np.testing.assert_array_equal(drawn.disturbance[1],
                                       np.tile(worst["disturbance"]["params"]["offset"],
                                               (len(times), 1)))
+
+
+def test_report_of_a_run_whose_spec_no_longer_builds(run_cli: Cli, store: dict[str, str],
+                                                     tmp_path: Path) -> None:
+    """A spec text stored by another version that this one refuses: the report is still
+    written, saying why it has no envelope."""
+    import shutil
+
+    db = tmp_path / "copy.db"
+    shutil.copy(store["db"], db)
+    with sqlite3.connect(db) as conn:
+        conn.execute("update specs set text = replace(text, 'y**2', 'nosuch(y)')")
+    out_file = tmp_path / "r.html"
+    code, _, err = run_cli("report", store["falsified"], "--db", str(db), "-o",
+                           str(out_file))
+    assert code == 0, err
+    html = out_file.read_text()
+    assert "No envelope:" in html and "nosuch" in html and "Monte Carlo search" in html

@@ -10,8 +10,10 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
+import pydantic
+
 from nlverify.app.results import find_run, open_store
-from nlverify.errors import StoreError, UsageError
+from nlverify.errors import NlverifyError, StoreError, UsageError
 from nlverify.evidence import SearchEvidence
 from nlverify.report import sections
 from nlverify.report.page import Page, Section, render
@@ -71,15 +73,19 @@ def _search_sections(run: StoredRun, results: list[CheckResult], text: str | Non
         ev = result.evidence
         if not isinstance(ev, SearchEvidence) or id(result) not in chosen:
             continue
-        drawn = None
+        drawn, why = None, "the run's spec text is not stored"
         if text is not None:
-            options = MonteCarloOptions.model_validate(ev.options)
-            _, system = built_system(text, f"<spec of run {run.id}>",
-                                     tuple(ev.overrides.items()))
-            cases = ev.stored_cases()
-            seed = run.seed if options.seed is None else options.seed
-            drawn = envelope(system, options, seed, cases[0] if cases else None)
-        out.append(sections.search(result, drawn))
+            try:
+                options = MonteCarloOptions.model_validate(ev.options)
+                _, system = built_system(text, f"<spec of run {run.id}>",
+                                         tuple(ev.overrides.items()))
+                cases = ev.stored_cases()
+                seed = run.seed if options.seed is None else options.seed
+                drawn = envelope(system, options, seed, cases[0] if cases else None)
+            except (NlverifyError, pydantic.ValidationError) as exc:
+                # a run stored by another version may not rebuild: report the rest
+                why = " ".join(str(exc).split())
+        out.append(sections.search(result, drawn, None if drawn else why))
     return out
 
 

@@ -217,8 +217,10 @@ def sweeps(name: str, results: Sequence[CheckResult]) -> list[Section]:
             for parameter, curve in sweep_points(results).items()]
 
 
-def search(result: CheckResult, drawn: Envelope | None) -> Section:
-    """A Monte Carlo search: stages tried and failing, the envelope and the worst case."""
+def search(result: CheckResult, drawn: Envelope | None, why: str | None = None
+           ) -> Section:
+    """A Monte Carlo search: stages tried and failing, the envelope and the worst case
+    (``why`` the envelope is missing, if it is)."""
     ev = result.evidence
     assert isinstance(ev, SearchEvidence)
     rows = [[stage, tried, ev.failures.get(stage, 0)] for stage, tried in ev.tried.items()]
@@ -240,7 +242,8 @@ def search(result: CheckResult, drawn: Envelope | None) -> Section:
             f"{drawn.output}(t) of {len(drawn.samples)} trajectories re-simulated from the "
             "stored spec and options (the run's random draws), the nominal trajectory and "
             "the worst stored case; below, the disturbance that drove the worst case"))
-    return Section(f"Monte Carlo search: {result.target}", paragraphs=[result.summary],
+    notes = [result.summary] + ([f"No envelope: {why}."] if why else [])
+    return Section(f"Monte Carlo search: {result.target}", paragraphs=notes,
                    tables=tables, plots=plots)
 
 
