@@ -401,8 +401,9 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
               "diverged")
 
 
-@cli.group()
-def results() -> None:
+@cli.group(invoke_without_command=True, no_args_is_help=False)
+@click.pass_context
+def results(ctx: click.Context) -> None:
     """Look at stored runs: list them, show one, compare two, describe the store.
 
     Every subcommand opens the database read-only; run ids may be given by a unique
@@ -414,6 +415,8 @@ def results() -> None:
       nlverify results show 3f2a
       nlverify results compare 3f2a 9c01
     """
+    if ctx.invoked_subcommand is None:  # `nlverify results` alone: its help, not an error
+        click.echo(ctx.get_help())
 
 
 @results.command("list")

@@ -259,3 +259,9 @@ def test_report_of_a_run_whose_spec_no_longer_builds(run_cli: Cli, store: dict[s
     assert code == 0, err
     html = out_file.read_text()
     assert "No envelope:" in html and "nosuch" in html and "Monte Carlo search" in html
+
+
+def test_results_alone_prints_its_help(run_cli: Cli) -> None:
+    code, out, err = run_cli("results")
+    assert code == 0 and err == ""
+    assert all(name in out for name in ("list", "show", "compare", "schema"))
