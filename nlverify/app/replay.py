@@ -15,7 +15,7 @@ from nlverify.errors import UsageError
 from nlverify.evidence import CaseEvidence
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.search import replay_cases
-from nlverify.store.queries import readonly_store
+from nlverify.store.db import Store
 from nlverify.units import built_system
 
 
@@ -66,7 +66,7 @@ def replay_run(db_path: str, run_id: str, case: int | None = None) -> Replay:
         When the database or the run does not exist, the run has no stored cases, or
         ``case`` is out of range.
     """
-    store = readonly_store(db_path)  # also on a read-only mount
+    store = Store.open(db_path, readonly=True)  # also on a read-only mount
     try:
         run = store.run(run_id)
         if run is None:

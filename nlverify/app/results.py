@@ -20,7 +20,7 @@ import numpy as np
 from nlverify.errors import UsageError
 from nlverify.evidence import EVIDENCE_KINDS, CaseEvidence, jsonable
 from nlverify.store.db import Store, StoredCase, StoredRun
-from nlverify.store.queries import EXAMPLES, TABLES, readonly_store
+from nlverify.store.queries import EXAMPLES, TABLES
 from nlverify.verdicts import CheckResult
 
 if TYPE_CHECKING:
@@ -32,7 +32,7 @@ VERDICTS = ("proved", "falsified", "no_counterexample", "inconclusive")
 @contextmanager
 def open_store(db_path: str) -> Iterator[Store]:
     """The store at ``db_path``, read-only; a missing file is a usage error (never created)."""
-    store = readonly_store(db_path)
+    store = Store.open(db_path, readonly=True)
     try:
         yield store
     finally:

@@ -151,13 +151,10 @@ class Store:
     @classmethod
     def _open_readonly(cls, text: str) -> Store:
         p = Path(text)
-        if not p.is_file():
-            raise UsageError(f"no results database at {text} (run `nlverify check` first, "
-                             "or give --db PATH)")
-        if p.stat().st_size > 0 and not _looks_like_sqlite(p):
+        if p.is_file() and p.stat().st_size > 0 and not _looks_like_sqlite(p):
             raise UsageError(f"--db {text}: is not an SQLite database")
+        conn = connect_readonly(text)
         try:
-            conn = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True, timeout=10.0)
             db = sqlite_utils.Database(conn)
             if schema_version(db) < SCHEMA_VERSION:
                 memory = sqlite3.connect(":memory:")
@@ -283,6 +280,34 @@ class Store:
 
     def close(self) -> None:
         self.db.conn.close()
+
+
+def connect_readonly(path: str) -> sqlite3.Connection:
+    """A read-only connection to an existing database: ``mode=ro``, or ``immutable=1``
+    where ``mode=ro`` cannot open it (a WAL database on a read-only mount, where SQLite
+    cannot create the shared-memory file).
+
+    Raises
+    ------
+    UsageError
+        When there is no database at ``path``, or it is not a usable SQLite database.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"no results database at {path} (run `nlverify check` first, or "
+                         "give --db PATH)")
+    uri = p.resolve().as_uri()
+    for mode in ("mode=ro", "immutable=1"):
+        conn = sqlite3.connect(f"{uri}?{mode}", uri=True, timeout=10.0)
+        try:
+            conn.execute("select count(*) from sqlite_master").fetchone()
+            return conn
+        except sqlite3.OperationalError:
+            conn.close()
+        except sqlite3.DatabaseError as exc:
+            conn.close()
+            raise UsageError(f"{path}: is not a usable SQLite database ({exc})") from None
+    raise UsageError(f"{path}: cannot be opened for reading")
 
 
 def check_db_path(text: str) -> None:

@@ -12,13 +12,13 @@ import contextlib
 import dataclasses
 import sqlite3
 from collections.abc import Iterator, Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from nlverify.errors import UsageError
+from nlverify.store.db import connect_readonly
 
 if TYPE_CHECKING:
-    from nlverify.store.db import Store
+    pass
 
 # Pragmas that only describe the schema (with an argument: the table or index named).
 _SCHEMA_PRAGMAS = frozenset({"table_info", "table_xinfo", "table_list", "index_list",
@@ -79,27 +79,6 @@ class _Guard:
         return sqlite3.SQLITE_DENY
 
 
-def _connect(path: str) -> sqlite3.Connection:
-    """A read-only connection to an existing database: ``mode=ro``, or ``immutable=1``
-    where ``mode=ro`` cannot open it (a WAL database in a read-only folder)."""
-    p = Path(path)
-    if not p.is_file():
-        raise UsageError(f"no results database at {path} (run `nlverify check` first, or "
-                         "give --db PATH)")
-    uri = p.resolve().as_uri()
-    for mode in ("mode=ro", "immutable=1"):
-        conn = sqlite3.connect(f"{uri}?{mode}", uri=True, timeout=10.0)
-        try:
-            conn.execute("select count(*) from sqlite_master").fetchone()
-            return conn
-        except sqlite3.OperationalError:
-            conn.close()
-        except sqlite3.DatabaseError as exc:
-            conn.close()
-            raise UsageError(f"{path}: is not a usable SQLite database ({exc})") from None
-    raise UsageError(f"{path}: cannot be opened for reading")
-
-
 @contextlib.contextmanager
 def readonly(path: str) -> Iterator[sqlite3.Connection]:
     """A read-only connection to an existing results database, closed on exit.
@@ -109,7 +88,7 @@ def readonly(path: str) -> Iterator[sqlite3.Connection]:
     UsageError
         When there is no database at ``path`` or it is not an SQLite database.
     """
-    conn = _connect(path)
+    conn = connect_readonly(path)
     try:
         yield conn
     finally:
@@ -226,26 +205,4 @@ EXAMPLES: tuple[tuple[str, str], ...] = (
 )
 
 
-def readonly_store(path: str) -> Store:
-    """The store at ``path`` opened read-only, also on a read-only mount (where SQLite
-    cannot create the shared-memory file of a WAL database, so it is read immutable).
-
-    Raises
-    ------
-    UsageError
-        When there is no database at ``path`` or it is not an SQLite database.
-    """
-    import sqlite_utils
-
-    from nlverify.store.db import Store
-    from nlverify.store.migrations import SCHEMA_VERSION, schema_version
-
-    conn = _connect(path)
-    db = sqlite_utils.Database(conn)
-    if schema_version(db) < SCHEMA_VERSION:
-        conn.close()
-        return Store.open(path, readonly=True)  # migrated in a private in-memory copy
-    return Store(db)
-
-
-__all__ = ["EXAMPLES", "TABLES", "QueryResult", "readonly", "readonly_store", "run_query"]
+__all__ = ["EXAMPLES", "TABLES", "QueryResult", "readonly", "run_query"]
