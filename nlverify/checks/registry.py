@@ -48,7 +48,7 @@ class Check(Protocol):
 
 
 _CHECKS: dict[str, Check] = {}
-CHECK_MODULES = ("structure", "incremental", "montecarlo")
+CHECK_MODULES = ("structure", "incremental", "montecarlo", "lyapunov")
 
 
 def register(check: Check) -> Check:

@@ -1,0 +1,260 @@
+"""Ultimate bounds and regions of attraction of piecewise-polynomial loops, by SOS.
+
+With V = ξᵀPξ (ξ = x − x*) and the box |w_i| ≤ b_i:
+
+* ultimate bound: on every piece, −V' − ε(V − c) = σ₀ + λ(V − c) + Σ σ_k g_k with g_k the
+  box (b_i² − w_i²), the piece's conditions and their pairwise products (S-procedure),
+  so V' ≤ −ε(V − c) wherever V ≥ c for every admissible w: {V ≤ c} is invariant and
+  attracts every trajectory. The smallest such c is found by bisection on the level.
+* region of attraction (w = 0, x* an exact equilibrium): −V' − ε|ξ|² = σ₀ + λ(c − V) + ...,
+  so V' < 0 on {V ≤ c} minus x*: the sublevel set lies in the region of attraction. The
+  largest such c is found by bisection.
+
+Each bisection step is an SOS feasibility problem re-verified exactly (sos.py): the level
+reported is one whose identity holds in rationals.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Callable
+from fractions import Fraction
+
+import numpy as np
+import sympy as sp
+
+from nlverify.certify import exact
+from nlverify.certify.loop import CertLoop
+from nlverify.certify.polynomial import Poly, combine, constant, multiply, to_poly, variable
+from nlverify.certify.sos import SosProblem, SosResult, TooLarge, solve_sos, total_degree
+
+
+@dataclasses.dataclass(frozen=True)
+class LevelCertificate:
+    """The certified level c of V = ξᵀPξ (None: none found), with the solver's story."""
+
+    P: exact.RationalMatrix
+    level: Fraction | None
+    status: str  # the status at the decisive level
+    reason: str
+    steps: int
+    solve_time_s: float
+    margins: dict[str, float]
+    gram_sizes: int
+
+
+def quadratic(P: exact.RationalMatrix, n_vars: int, n_states: int) -> Poly:
+    """V = ξᵀPξ over the first n_states of n_vars variables."""
+    return combine(*[(P[i][j], multiply(variable(i, n_vars), variable(j, n_vars)))
+                     for i, j in itertools.product(range(n_states), repeat=2) if P[i][j]])
+
+
+def _derivative(V: Poly, rhs: list[Poly]) -> Poly:
+    """∇V · f for polynomial V and f."""
+    terms = []
+    for i, f in enumerate(rhs):
+        dV: Poly = {}
+        for m, c in V.items():
+            if m[i]:
+                dm = tuple(k - (idx == i) for idx, k in enumerate(m))
+                dV[dm] = dV.get(dm, Fraction(0)) + c * m[i]
+        terms.append((Fraction(1), multiply(dV, f)))
+    return combine(*terms)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Piece:
+    vdot: Poly
+    conditions: list[tuple[str, Poly]]
+    label: str
+
+
+def _pieces(cl: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
+    """V' on every polynomial piece, with the S-procedure's constraints: the box of w
+    (when ``with_box``; else w = 0), the piece's conditions and their pairwise products."""
+    assert cl.pieces is not None
+    variables = cl.variables if with_box else cl.states
+    n = len(variables)
+    nominal = {} if with_box else {s: 0 for s in cl.w}
+    box = [(f"|{s.name}| <= {float(b):g}",
+            combine((b * b, constant(1, n)), (Fraction(-1), to_poly(s ** 2, variables))))
+           for s, b in zip(cl.w, cl.w_bound, strict=True)] if with_box else []
+    out = []
+    for piece in cl.pieces:
+        rhs = [to_poly(sp.sympify(e).xreplace(nominal), variables) for e in piece.rhs]
+        conditions = [(f"{g} >= 0", to_poly(sp.sympify(g).xreplace(nominal), variables))
+                      for g in piece.conditions]
+        base = box + conditions
+        products = [(f"({a}) ({b})", multiply(pa, pb))
+                    for (a, pa), (b, pb) in itertools.combinations(base, 2)]
+        out.append(_Piece(_derivative(V, rhs), base + products, piece.label))
+    return out
+
+
+def _solve_level(pieces: list[_Piece], build: Callable[[_Piece], SosProblem], check: bool
+                 ) -> tuple[bool, list[SosResult]]:
+    """Every piece's program at one level; stops at the first piece that fails."""
+    results = []
+    for piece in pieces:
+        result = solve_sos(build(piece), check=check)
+        results.append(result)
+        if not (result.verified if check else result.solved):
+            return False, results
+    return True, results
+
+
+Feasible = Callable[[Fraction, bool], tuple[bool, list[SosResult]]]
+
+
+@dataclasses.dataclass
+class _Search:
+    """The levels tried, in order, with the solver's statuses."""
+
+    tried: list[tuple[Fraction, bool, str]] = dataclasses.field(default_factory=list)
+    seconds: float = 0.0
+
+    def run(self, feasible: Feasible, c: Fraction, check: bool = False
+            ) -> tuple[bool, list[SosResult]]:
+        ok, results = feasible(c, check)
+        self.seconds += sum(r.solve_time_s for r in results)
+        self.tried.append((c, ok, results[-1].status if results else "not_solved"))
+        return ok, results
+
+    def statuses(self) -> str:
+        """'infeasible at V-level 1 ... 4096; optimal_inaccurate at 16384'."""
+        groups: list[tuple[str, list[Fraction]]] = []
+        for c, ok, status in self.tried:
+            if ok:
+                continue
+            if groups and groups[-1][0] == status:
+                groups[-1][1].append(c)
+            else:
+                groups.append((status, [c]))
+        return "; ".join(f"{status} at V-level {float(min(cs)):.4g}"
+                         + (f" ... {float(max(cs)):.4g}" if len(cs) > 1 else "")
+                         for status, cs in groups)
+
+
+def _search(feasible: Feasible, max_level: Fraction, floor: Fraction, tolerance: float,
+            smallest: bool) -> tuple[Fraction | None, list[SosResult], _Search]:
+    """The smallest (or largest) level the solver finds feasible, by bracketing (levels
+    ×4 from 1 up to ``max_level``, or ÷4 down to ``floor``) and bisection to the relative
+    ``tolerance``; then the exact check there, and at the next levels found feasible
+    should it fail."""
+    search = _Search()
+    good: list[Fraction] = []
+
+    def attempt(c: Fraction) -> bool:
+        ok, _ = search.run(feasible, c)
+        if ok:
+            good.append(c)
+        return ok
+
+    c = Fraction(1)
+    ok = attempt(c)
+    if ok == smallest:  # move towards the other end until the answer flips
+        step = Fraction(1, 4)
+        while c > floor and attempt(c * step) == smallest:
+            c *= step
+        far = c * step
+    else:
+        step = Fraction(4)
+        while c < max_level and attempt(min(c * step, max_level)) != smallest:
+            c = min(c * step, max_level)
+        far = min(c * step, max_level)
+    lo, hi = sorted((c, far))
+    if good and (lo < floor or hi >= max_level or not any(lo <= g <= hi for g in good)):
+        lo = hi = (min(good) if smallest else max(good))
+    while hi - lo > tolerance * hi:
+        mid = exact.rational(float((lo + hi) / 2))
+        if attempt(mid) == smallest:
+            hi = mid
+        else:
+            lo = mid
+    for level in sorted(good, reverse=not smallest)[:4]:
+        ok, results = search.run(feasible, level, check=True)
+        if ok:
+            return level, results, search
+    return None, [], search
+
+
+def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
+                   max_level: float, tolerance: float) -> LevelCertificate:
+    """The smallest certified level c of the ultimate bound (see the module docstring)."""
+    n, ns = len(cl.variables), len(cl.states)
+    V = quadratic(P, n, ns)
+    eps = exact.rational(epsilon)
+    pieces = _pieces(cl, V, with_box=True)
+
+    def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
+        def problem(piece: _Piece) -> SosProblem:
+            target = combine((Fraction(-1), piece.vdot), (-eps, V), (eps * c, constant(1, n)))
+            constraints = [("V - c", combine((Fraction(1), V), (-c, constant(1, n)))),
+                           *piece.conditions]
+            return SosProblem(n, target, tuple(constraints), total_degree(target, constraints))
+        return _solve_level(pieces, problem, check)
+
+    try:
+        if cl.equilibrium:  # V' <= -eps V everywhere: x* attracts every trajectory
+            search = _Search()
+            ok, results = search.run(feasible, Fraction(0), check=True)
+            if ok:
+                return _certificate(P, Fraction(0), results, search, pieces)
+        level, results, search = _search(feasible, exact.rational(max_level),
+                                         exact.rational(1e-6), tolerance, smallest=True)
+    except TooLarge as exc:
+        return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
+    return _certificate(P, level, results, search, pieces)
+
+
+def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
+                         max_level: float, tolerance: float) -> LevelCertificate:
+    """The largest certified level c with {V ≤ c} inside the region of attraction of x*
+    for the nominal loop (w = 0)."""
+    ns = len(cl.states)
+    V = quadratic(P, ns, ns)
+    eps = exact.rational(epsilon)
+    pieces = _pieces(cl, V, with_box=False)
+    norm = quadratic(exact.identity(ns), ns, ns)
+
+    def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
+        def problem(piece: _Piece) -> SosProblem:
+            target = combine((Fraction(-1), piece.vdot), (-eps, norm))
+            constraints = [("c - V", combine((c, constant(1, ns)), (Fraction(-1), V))),
+                           *piece.conditions]
+            return SosProblem(ns, target, tuple(constraints),
+                              total_degree(target, constraints), min_half_degree=1)
+        return _solve_level(pieces, problem, check)
+
+    try:
+        level, results, search = _search(feasible, exact.rational(max_level),
+                                         exact.rational(1e-9), tolerance, smallest=False)
+    except TooLarge as exc:
+        return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
+    return _certificate(P, level, results, search, pieces)
+
+
+def _certificate(P: exact.RationalMatrix, level: Fraction | None, results: list[SosResult],
+                 search: _Search, pieces: list[_Piece]) -> LevelCertificate:
+    if level is not None:
+        status, reason = results[-1].status, ""
+    else:
+        status = search.tried[-1][2] if search.tried else "not_solved"
+        reason = (f"Clarabel: {search.statuses()}" if search.statuses() else
+                  "the solver's solutions did not pass the exact re-verification")
+    margins = {f"sos_margin_{k}": r.margin for k, r in enumerate(results)}
+    return LevelCertificate(P, level, status, reason, len(search.tried), search.seconds,
+                            margins, len(pieces))
+
+
+def normalized_lyapunov(a: np.ndarray | None, n: int) -> exact.RationalMatrix:
+    """P from AᵀP + PA + I = 0 scaled to λ_max(P) = 1 (the identity when A is None or not
+    Hurwitz), as rationals."""
+    import scipy.linalg as sla
+
+    if a is None or np.max(np.linalg.eigvals(a).real) >= 0:
+        return exact.identity(n)
+    P = sla.solve_continuous_lyapunov(a.T, -np.eye(n))
+    P = (P + P.T) / 2
+    return exact.rational_matrix(P / np.max(np.linalg.eigvalsh(P)), symmetric=True)

@@ -1,0 +1,157 @@
+"""The closed loop as the certificates see it: autonomous, centred, piecewise polynomial.
+
+From the built System: the free disturbances that the spec admits (bound > 0) become
+variables of a box, absent ones are zero, generated ones (d' = −d) are states. The loop
+is centred at its nominal equilibrium x* (w = 0), found by Newton from the spec's initial
+state and kept when the rational x* is an equilibrium exactly. ``sign(g)`` and ``|g|``
+of polynomial g split the loop into polynomial pieces on which σ g ≥ 0 (σ = ±1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from fractions import Fraction
+
+import numpy as np
+import sympy as sp
+
+from nlverify.certify import exact
+from nlverify.certify.polynomial import exact_expr, is_polynomial
+from nlverify.model.system import System, T
+
+_MAX_SWITCHES = 4  # 2^4 polynomial pieces at most
+
+
+@dataclasses.dataclass(frozen=True)
+class Piece:
+    """One polynomial piece: the right-hand side where every σ_k g_k ≥ 0."""
+
+    rhs: tuple[sp.Expr, ...]
+    conditions: tuple[sp.Expr, ...]  # each ≥ 0 on the piece
+    label: str
+
+
+@dataclasses.dataclass(frozen=True)
+class CertLoop:
+    """x' = f(x, w), |w_i| ≤ bound_i, in coordinates ξ = x − x* (named as the states)."""
+
+    states: tuple[sp.Symbol, ...]
+    w: tuple[sp.Symbol, ...]
+    w_bound: tuple[Fraction, ...]
+    rhs: tuple[sp.Expr, ...]  # of (ξ, w), exact rationals
+    center: tuple[Fraction, ...]  # x*
+    equilibrium: bool  # f(x*, 0) = 0 exactly
+    pieces: tuple[Piece, ...] | None  # None: not piecewise polynomial
+    why_not_polynomial: str
+    x0: tuple[Fraction, ...]
+    generated: tuple[int, ...]
+    generated_bound: tuple[float, ...]
+    switching: bool  # sign() or |.| in the loop
+
+    @property
+    def variables(self) -> tuple[sp.Symbol, ...]:
+        return (*self.states, *self.w)
+
+    @property
+    def names(self) -> list[str]:
+        return [s.name for s in self.states]
+
+
+def autonomy_reason(system: System) -> str | None:
+    """Why no certificate applies to this loop at all, or None."""
+    if system.sampling is not None:
+        return ("the controller is sampled (rate_hz): the certificates are for continuous "
+                "loops; remove controller.sampling to certify the continuous design")
+    if any(expr.has(T) for expr in system.loop.rhs):
+        return ("the loop is time-varying (the reference or a signal depends on t): the "
+                "certificates need an autonomous loop")
+    return None
+
+
+def certification_loop(system: System) -> CertLoop:
+    """Centre, substitute and split the system's closed loop (see the module docstring)."""
+    loop = system.loop
+    keep = [i for i, b in enumerate(loop.w_bound) if b > 0]
+    zero = {s: 0 for i, s in enumerate(loop.w) if i not in keep}
+    w = tuple(loop.w[i] for i in keep)
+    rhs = tuple(exact_expr(sp.sympify(e).xreplace(zero)) for e in loop.rhs)
+    center, is_equilibrium = _equilibrium(system, rhs, w)
+    shift = {s: s + sp.Rational(c.numerator, c.denominator)
+             for s, c in zip(loop.states, center, strict=True) if c != 0}
+    centred = tuple(sp.expand(e.xreplace(shift)) if shift else e for e in rhs)
+    pieces, reason = _pieces(centred, (*loop.states, *w))
+    switching = any(e.has(sp.sign, sp.Abs) for e in centred)
+    return CertLoop(
+        states=tuple(loop.states), w=w,
+        w_bound=tuple(exact.exact(loop.w_bound[i]) for i in keep), rhs=centred,
+        center=center, equilibrium=is_equilibrium, pieces=pieces, why_not_polynomial=reason,
+        x0=tuple(exact.exact(v) for v in loop.x0), generated=tuple(loop.generated_states),
+        generated_bound=tuple(float(b) for b in loop.generated_initial_bound),
+        switching=switching)
+
+
+def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, ...]
+                 ) -> tuple[tuple[Fraction, ...], bool]:
+    from nlverify.falsify.equilibria import newton_equilibria
+
+    loop = system.loop
+    start = np.atleast_2d(np.asarray(loop.x0, dtype=float))
+    candidates = [start[0]]
+    found = newton_equilibria(loop, 0.0, start, np.zeros((1, len(loop.w))))
+    if found.converged[0]:
+        candidates.insert(0, found.x[0])
+    nominal = {s: 0 for s in w}
+    for x in candidates:
+        center = tuple(exact.rational(v) for v in x)
+        point = {s: sp.Rational(c.numerator, c.denominator)
+                 for s, c in zip(loop.states, center, strict=True)}
+        values = [sp.sympify(e).xreplace(nominal).xreplace(point) for e in rhs]
+        if all(v == 0 for v in values):
+            return center, True
+    if found.converged[0]:
+        return tuple(exact.rational(v) for v in found.x[0]), False
+    return tuple(exact.exact(v) for v in start[0]), False
+
+
+def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
+            ) -> tuple[tuple[Piece, ...] | None, str]:
+    switches = sorted({a.args[0] for e in rhs for a in e.atoms(sp.sign, sp.Abs)},
+                      key=sp.default_sort_key)
+    for g in switches:
+        if not is_polynomial(g, variables):
+            return None, f"sign/abs of a non-polynomial argument {g}"
+    if len(switches) > _MAX_SWITCHES:
+        return None, (f"{len(switches)} switching surfaces (sign, abs); at most "
+                      f"{_MAX_SWITCHES} are split into polynomial pieces")
+    markers = [sp.Dummy(f"s{k}") for k in range(len(switches))]
+    marked = tuple(e.replace(sp.sign, lambda a: markers[switches.index(a)])
+                   .replace(sp.Abs, lambda a: markers[switches.index(a)] * a) for e in rhs)
+    # At g = 0, sign(g) = 0 is the midpoint of ±1: V' there lies between the pieces'
+    # values only if f is affine in each sign (checked on the sign-only marking).
+    signs_only = tuple(e.replace(sp.sign, lambda a: markers[switches.index(a)]) for e in rhs)
+    for e in signs_only:
+        if any(sp.degree(sp.expand(e), m) > 1 for m in markers if e.has(m)):
+            return None, "a sign() enters the loop non-affinely (e.g. squared)"
+    for e in marked:
+        if not is_polynomial(e, (*variables, *markers)):
+            bad = next(a for a in sp.preorder_traversal(e)
+                       if isinstance(a, sp.Function) and not isinstance(a, sp.Dummy))
+            return None, f"not polynomial: {type(bad).__name__.lower()}(...)"
+    pieces = []
+    for signs in itertools.product((1, -1), repeat=len(switches)):
+        values = dict(zip(markers, signs, strict=True))
+        pieces.append(Piece(tuple(sp.expand(e.xreplace(values)) for e in marked),
+                            tuple(sp.expand(s * g) for s, g in zip(signs, switches, strict=True)),
+                            ", ".join(f"{g} {'>=' if s > 0 else '<='} 0"
+                                      for s, g in zip(signs, switches, strict=True))))
+    return tuple(pieces), ""
+
+
+def jacobian_at_center(cl: CertLoop) -> np.ndarray | None:
+    """∂f/∂x at x* with w = 0 (None where the loop switches at x*, not differentiable)."""
+    if cl.switching:
+        return None
+    J = sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.states))
+    point = {s: 0 for s in cl.variables}
+    return np.array(J.xreplace(point).evalf(), dtype=float)

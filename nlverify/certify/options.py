@@ -1,0 +1,54 @@
+"""Options of the ``lyapunov`` check, as written under ``checks: {lyapunov: {...}}``."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field, field_validator
+
+from nlverify.checks.options import CheckOptions
+from nlverify.spec.models import strict_value
+
+Certificate = Literal["linearization", "polytope", "ultimate_bound", "region_of_attraction",
+                      "contraction"]
+
+
+def _boxes(value: Any) -> Any:
+    """Each entry a [lo, hi] pair of numbers with lo < hi."""
+    if isinstance(value, dict):
+        for name, pair in value.items():
+            strict_value(list[float], pair)
+            if not (isinstance(pair, list) and len(pair) == 2):
+                raise ValueError(f"{name}: expected [lo, hi], got {pair!r}")
+            if not pair[0] < pair[1]:
+                raise ValueError(f"{name}: expected lo < hi, got [{pair[0]}, {pair[1]}]")
+    return value
+
+
+class PolytopeOptions(CheckOptions):
+    """A box of states and of parameters whose vertex Jacobians span the polytope."""
+
+    states: dict[str, list[float]] = {}
+    parameters: dict[str, list[float]] = {}
+
+    _check = field_validator("states", "parameters", mode="before")(
+        lambda cls, value: _boxes(value))
+
+
+class LyapunovOptions(CheckOptions):
+    """``certificates``: which to seek (default: the linearization and the ultimate bound,
+    where they apply); ``epsilon``: V' ≤ −ε(V − c) outside the level set (ultimate bound),
+    V' ≤ −ε|x − x*|² inside it (region of attraction); ``max_level``, ``tolerance``: the
+    bisection on the level c of V (normalized so λ_max(P) = 1); ``polytope``: boxes of
+    states and parameters for a common quadratic Lyapunov function; ``region`` (per
+    state) or ``radius`` (around x*): the box of the contraction certificate."""
+
+    certificates: list[Certificate] | None = None
+    epsilon: float = Field(1e-3, gt=0)
+    max_level: float = Field(1e4, gt=1)
+    tolerance: float = Field(1e-3, gt=0, lt=1)
+    polytope: PolytopeOptions | None = None
+    region: dict[str, list[float]] = {}
+    radius: float = Field(10.0, gt=0)
+
+    _check = field_validator("region", mode="before")(lambda cls, value: _boxes(value))

@@ -1,0 +1,103 @@
+"""Exact polynomials for the SOS programs: sympy does the monomial bookkeeping.
+
+A polynomial is a mapping from exponent tuples (over a fixed tuple of variables) to
+rational coefficients. Floats of the model are taken as the binary numbers they are, so
+the polynomial verified is exactly the one the simulation integrates.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterable, Mapping, Sequence
+from fractions import Fraction
+
+import sympy as sp
+
+Monomial = tuple[int, ...]
+Poly = dict[Monomial, Fraction]
+
+
+def exact_expr(expr: sp.Expr) -> sp.Expr:
+    """``expr`` with every Float replaced by the rational number it stores."""
+    floats = expr.atoms(sp.Float)
+    return expr.xreplace({f: sp.Rational(f) for f in floats}) if floats else expr
+
+
+def is_polynomial(expr: sp.Expr, variables: Sequence[sp.Symbol]) -> bool:
+    return bool(sp.sympify(expr).is_polynomial(*variables))
+
+
+def to_poly(expr: sp.Expr, variables: Sequence[sp.Symbol]) -> Poly:
+    """The exact coefficients of a polynomial expression in ``variables``."""
+    poly = sp.Poly(sp.expand(exact_expr(expr)), *variables, domain=sp.QQ)
+    out: Poly = {}
+    for monomial, coefficient in poly.terms():
+        q = sp.Rational(coefficient)
+        if q != 0:
+            out[tuple(monomial)] = Fraction(int(q.p), int(q.q))
+    return out
+
+
+def to_expr(poly: Mapping[Monomial, Fraction], variables: Sequence[sp.Symbol]) -> sp.Expr:
+    return sp.Add(*[sp.Rational(c.numerator, c.denominator)
+                    * sp.Mul(*[v ** k for v, k in zip(variables, m, strict=True)])
+                    for m, c in poly.items()])
+
+
+def degree(poly: Mapping[Monomial, Fraction]) -> int:
+    return max((sum(m) for m in poly), default=0)
+
+
+def monomials(n: int, max_degree: int, min_degree: int = 0) -> list[Monomial]:
+    """Every exponent tuple of n variables with total degree in [min, max], graded."""
+    out = []
+    for d in range(min_degree, max_degree + 1):
+        for combo in itertools.combinations_with_replacement(range(n), d):
+            m = [0] * n
+            for i in combo:
+                m[i] += 1
+            out.append(tuple(m))
+    return out
+
+
+def add_monomials(a: Monomial, b: Monomial) -> Monomial:
+    return tuple(x + y for x, y in zip(a, b, strict=True))
+
+
+def multiply(a: Mapping[Monomial, Fraction], b: Mapping[Monomial, Fraction]) -> Poly:
+    out: Poly = {}
+    for (ma, ca), (mb, cb) in itertools.product(a.items(), b.items()):
+        m = add_monomials(ma, mb)
+        out[m] = out.get(m, Fraction(0)) + ca * cb
+    return {m: c for m, c in out.items() if c != 0}
+
+
+def combine(*terms: tuple[Fraction, Mapping[Monomial, Fraction]]) -> Poly:
+    """Σ c_k p_k."""
+    out: Poly = {}
+    for c, p in terms:
+        for m, v in p.items():
+            out[m] = out.get(m, Fraction(0)) + c * v
+    return {m: v for m, v in out.items() if v != 0}
+
+
+def gram_poly(basis: Sequence[Monomial], q: Sequence[Sequence[Fraction]]) -> Poly:
+    """zᵀ Q z for the monomial vector z of ``basis``."""
+    out: Poly = {}
+    for i, j in itertools.product(range(len(basis)), repeat=2):
+        if q[i][j]:
+            m = add_monomials(basis[i], basis[j])
+            out[m] = out.get(m, Fraction(0)) + q[i][j]
+    return {m: v for m, v in out.items() if v != 0}
+
+
+def constant(value: Fraction | int, n: int) -> Poly:
+    return {(0,) * n: Fraction(value)} if value else {}
+
+
+def variable(index: int, n: int) -> Poly:
+    return {tuple(int(i == index) for i in range(n)): Fraction(1)}
+
+
+def support(polys: Iterable[Mapping[Monomial, Fraction]]) -> set[Monomial]:
+    return {m for p in polys for m in p}

@@ -1,0 +1,233 @@
+"""Sum-of-squares feasibility by Gram matrices (cvxpy + Clarabel), re-verified exactly.
+
+The program: find SOS polynomials σ₀, σ_k with
+
+    p = σ₀ + Σ_k σ_k g_k            (an identity of polynomials),
+
+which proves p ≥ 0 wherever every g_k ≥ 0. Each σ is zᵀQz with a PSD Gram matrix Q over
+a monomial vector z. The solver's σ_k are made exactly SOS (Q = L Lᵀ with rational L),
+the remainder p − Σ σ_k g_k is computed in rationals, its Gram matrix projected onto the
+identity exactly, and that matrix is checked positive semidefinite by exact elimination.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping, Sequence
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+
+from nlverify.certify import exact
+from nlverify.certify.polynomial import (Monomial, Poly, combine, degree, gram_poly, monomials,
+                                         multiply)
+from nlverify.certify.solver import OPTIMAL, solve
+
+_FACE = 1e-9  # relative size of a diagonal entry taken as zero in the exact check
+_DROP = 1e-5  # ... and dropped from σ₀'s basis before solving again on the face
+_INTERIOR = 1e-7  # a margin above this leaves room for the exact projection
+_MAX_BASIS = 80  # Gram matrices larger than this make the exact check (and Clarabel) slow
+
+
+class TooLarge(Exception):
+    """The SOS program would be too large to solve and verify; the message says how."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SosProblem:
+    """p = σ₀ + Σ σ_k g_k over ``n`` variables, every term of total degree ≤ ``degree``."""
+
+    n: int
+    target: Poly
+    constraints: tuple[tuple[str, Poly], ...]
+    degree: int
+    min_half_degree: int = 0  # 1: no σ has a constant term (p vanishes to order 2 at 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SosResult:
+    """The solver's status, its margin (smallest eigenvalue bound of σ₀'s Gram matrix),
+    whether the identity was re-verified in exact arithmetic, and why not."""
+
+    status: str
+    margin: float
+    verified: bool
+    reason: str
+    solve_time_s: float
+    multipliers: dict[str, Poly] = dataclasses.field(default_factory=dict)
+
+    @property
+    def solved(self) -> bool:
+        """The solver found an interior solution (the exact check may still fail)."""
+        return self.status == OPTIMAL and self.margin > _INTERIOR
+
+
+def total_degree(problem_target: Poly, constraints: Sequence[tuple[str, Poly]]) -> int:
+    """The smallest even degree that holds p and every g_k."""
+    d = max([degree(problem_target), *(degree(g) for _, g in constraints)])
+    return d + d % 2
+
+
+def _bases(problem: SosProblem) -> list[list[Monomial]]:
+    half, low = problem.degree // 2, problem.min_half_degree
+    bases = [monomials(problem.n, half, low)]
+    for _, g in problem.constraints:
+        h = (problem.degree - degree(g)) // 2
+        bases.append(monomials(problem.n, h, low) if h >= low else [])
+    if max(len(b) for b in bases) > _MAX_BASIS:
+        raise TooLarge(f"a Gram matrix of {max(len(b) for b in bases)} monomials "
+                       f"({problem.n} variables, degree {problem.degree}); the limit is "
+                       f"{_MAX_BASIS}")
+    return bases
+
+
+def solve_sos(problem: SosProblem, *, check: bool = True) -> SosResult:
+    """Solve the Gram-matrix SDP, maximizing a common eigenvalue margin t of every Gram
+    matrix (capped at 1), and re-verify the identity exactly.
+
+    When the margin comes out zero (some σ is forced to vanish along monomials, as where p
+    vanishes on a whole face of the set), the monomials whose diagonal entries the solver
+    left at zero are dropped and the program is solved again on that face, so that the
+    solution verified is interior there.
+    """
+    bases = _bases(problem)
+    elapsed = 0.0
+    status, margin, values, seconds = _solve_once(problem, bases)
+    elapsed += seconds
+    if status != OPTIMAL:
+        return SosResult(status, float("nan"), False, f"solver status {status}", elapsed)
+    for _ in range(3):
+        if margin > _INTERIOR:
+            break
+        reduced = [_face(b, q, _DROP)[0] if q is not None else []
+                   for b, q in zip(bases, values, strict=True)]
+        if sum(map(len, reduced)) == sum(map(len, bases)):
+            break
+        status_r, margin_r, values_r, seconds = _solve_once(problem, reduced)
+        elapsed += seconds
+        if status_r != OPTIMAL:
+            break
+        bases, margin, values = reduced, margin_r, values_r
+    if not check:
+        return SosResult(status, margin, False, "not checked", elapsed)
+    started = time.perf_counter()
+    verified, reason, multipliers = verify(problem, bases, values)
+    return SosResult(status, margin, verified, reason,
+                     elapsed + time.perf_counter() - started, multipliers)
+
+
+def _solve_once(problem: SosProblem, bases: Sequence[Sequence[Monomial]]
+                ) -> tuple[str, float, list[np.ndarray | None], float]:
+    import cvxpy as cp
+    import scipy.sparse as sparse
+
+    rows: dict[Monomial, int] = {m: i for i, m in enumerate(problem.target)}
+    entries = []
+    for basis, g in zip(bases, _multiplied(problem), strict=True):
+        r, c, v = [], [], []
+        nb = len(basis)
+        for i in range(nb):
+            for j in range(nb):
+                for mg, coefficient in g.items():
+                    m = tuple(a + b + e for a, b, e in zip(basis[i], basis[j], mg, strict=True))
+                    r.append(rows.setdefault(m, len(rows)))
+                    c.append(i + j * nb)
+                    v.append(float(coefficient))
+        entries.append((r, c, v))
+    n_rows = len(rows)
+    rhs = np.zeros(n_rows)
+    for m, coefficient in problem.target.items():
+        rhs[rows[m]] = float(coefficient)
+    grams: list[Any] = []
+    expression: Any = 0
+    margin = cp.Variable()
+    constraints = [margin >= 0, margin <= 1]
+    for basis, (r, c, v) in zip(bases, entries, strict=True):
+        if not basis:
+            grams.append(None)
+            continue
+        q = cp.Variable((len(basis), len(basis)), symmetric=True)
+        grams.append(q)
+        a = sparse.csr_matrix((v, (r, c)), shape=(n_rows, len(basis) ** 2))
+        expression = expression + a @ cp.vec(q, order="F")
+        constraints.append(q - margin * np.eye(len(basis)) >> 0)
+    constraints.append(expression == rhs)
+    started = time.perf_counter()
+    status = solve(cp.Problem(cp.Maximize(margin), constraints))
+    elapsed = time.perf_counter() - started
+    if status != OPTIMAL:
+        return status, float("nan"), [], elapsed
+    return (status, float(margin.value),
+            [None if q is None else np.asarray(q.value) for q in grams], elapsed)
+
+
+def _multiplied(problem: SosProblem) -> list[Poly]:
+    """The polynomial each Gram matrix multiplies: 1 for σ₀, then every g_k."""
+    return [{(0,) * problem.n: Fraction(1)}] + [g for _, g in problem.constraints]
+
+
+def _face(basis: Sequence[Monomial], q: np.ndarray, threshold: float
+          ) -> tuple[list[Monomial], np.ndarray]:
+    """Keep the monomials whose diagonal entry is not (near) zero: in a PSD matrix the
+    rows of zero diagonal entries are zero."""
+    diagonal = np.diag(q)
+    keep = diagonal > threshold * max(1e-300, float(np.max(np.abs(diagonal), initial=0.0)))
+    return [m for m, k in zip(basis, keep, strict=True) if k], q[np.ix_(keep, keep)]
+
+
+def verify(problem: SosProblem, bases: Sequence[Sequence[Monomial]],
+           values: Sequence[np.ndarray | None]) -> tuple[bool, str, dict[str, Poly]]:
+    """Check p = σ₀ + Σ σ_k g_k in rational arithmetic.
+
+    The solver's Gram matrices are rounded to rationals (near-zero diagonal monomials
+    dropped), the exact residual of the identity is removed by the least-norm correction
+    of all their entries together (solved in rationals), and every corrected matrix is
+    checked positive semidefinite by exact elimination.
+    """
+    grams: list[tuple[list[Monomial], exact.RationalMatrix, Poly]] = []
+    names: list[str] = []
+    for basis, q, g, name in zip(bases, values, _multiplied(problem),
+                                 ["sigma0", *(n for n, _ in problem.constraints)], strict=True):
+        if q is None or not basis:
+            continue
+        kept, sub = _face(basis, (q + q.T) / 2, _FACE)
+        if kept:
+            grams.append((kept, exact.rational_matrix(sub, symmetric=True), g))
+            names.append(name)
+    residual = dict(problem.target)
+    for basis, q, g in grams:
+        residual = combine((Fraction(1), residual),
+                           (Fraction(-1), multiply(gram_poly(basis, q), g)))
+    if residual:
+        # unknowns: the upper-triangle entries of every Gram matrix; rows: monomials
+        columns: list[tuple[int, int, int]] = []
+        rows: dict[Monomial, dict[int, Fraction]] = {}
+        for k, (basis, _, g) in enumerate(grams):
+            for i in range(len(basis)):
+                for j in range(i, len(basis)):
+                    col = len(columns)
+                    columns.append((k, i, j))
+                    weight = Fraction(1 if i == j else 2)
+                    base = tuple(a + b for a, b in zip(basis[i], basis[j], strict=True))
+                    for mg, coefficient in g.items():
+                        m = tuple(a + b for a, b in zip(base, mg, strict=True))
+                        row = rows.setdefault(m, {})
+                        row[col] = row.get(col, Fraction(0)) + weight * coefficient
+        missing = [m for m in residual if m not in rows]
+        if missing:
+            return False, f"the residual has a monomial {missing[0]} no term can produce", {}
+        correction = exact.least_norm(rows, residual, len(columns))
+        if correction is None:
+            return False, "the identity's residual cannot be removed exactly", {}
+        for col, delta in correction.items():
+            k, i, j = columns[col]
+            grams[k][1][i][j] += delta
+            if i != j:
+                grams[k][1][j][i] += delta
+    for basis, q, _ in grams:
+        if not exact.is_psd(q):
+            return False, "a corrected Gram matrix is not positive semidefinite exactly", {}
+    return True, "", {name: gram_poly(basis, q)
+                      for name, (basis, q, _) in zip(names, grams, strict=True)}
