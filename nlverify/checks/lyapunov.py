@@ -34,8 +34,12 @@ def _why_not(name: Certificate, cl: CertLoop, options: LyapunovOptions) -> str |
 
 
 def requested(cl: CertLoop, options: LyapunovOptions) -> tuple[list[Certificate], list[str]]:
-    """The certificates to seek and the reasons of those that do not apply (default: the
-    linearization and the ultimate bound, plus polytope/contraction when configured)."""
+    """The certificates to seek and the reasons of those that do not apply.
+
+    By default: the linearization and the ultimate bound, plus the polytope and the
+    contraction when their boxes are given, keeping those that apply; certificates listed
+    explicitly are all sought (one that does not apply is inconclusive, with the reason).
+    """
     if options.certificates is not None:
         names = list(options.certificates)
     else:
@@ -46,6 +50,8 @@ def requested(cl: CertLoop, options: LyapunovOptions) -> tuple[list[Certificate]
             names.append("contraction")
     names = [n for n in _ORDER if n in names]
     reasons = [f"{n}: {r}" for n in names if (r := _why_not(n, cl, options))]
+    if options.certificates is None and len(reasons) < len(names):
+        names = [n for n in names if _why_not(n, cl, options) is None]
     return names, reasons
 
 
@@ -61,8 +67,11 @@ class LyapunovCheck:
         reason = autonomy_reason(system)
         if reason is not None:
             return reason
-        names, reasons = requested(certification_loop(system), options)
-        return "; ".join(reasons) if len(reasons) == len(names) else None
+        cl = certification_loop(system)
+        names, reasons = requested(cl, options)
+        if any(_why_not(n, cl, options) is None for n in names):
+            return None
+        return "; ".join(reasons) or "no certificate requested"
 
     def applies(self, system: System) -> bool:
         return self.accepts(system, LyapunovOptions()) is None
