@@ -196,6 +196,55 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
 
 
 @cli.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--certificate", "certificates", multiple=True, metavar="NAME",
+              type=click.Choice(["linearization", "polytope", "ultimate_bound",
+                                 "region_of_attraction", "contraction"]),
+              help="Seek this certificate (repeatable; default: the spec's lyapunov "
+                   "options, else the linearization and the ultimate bound).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@db_option
+@json_option
+@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
+            db_path: str | None, as_json: bool, no_store: bool) -> None:
+    """Prove stability with Lyapunov, LMI and SOS certificates (the `lyapunov` check).
+
+    Each certificate is re-verified in exact arithmetic before it is called proved;
+    the run is stored as by `check`.
+
+    \b
+    Example:
+      nlverify certify specs/example14.yaml
+      nlverify certify specs/example2-observer-cubic.yaml --certificate region_of_attraction
+    """
+    from nlverify.app.certify import certify_spec
+    from nlverify.store.db import default_db_path
+
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        run = certify_spec(spec, certificates=certificates, overrides=_sets(sets),
+                           db_path=db_path or default_db_path(), command=_command(),
+                           store_results=not no_store, progress=progress)
+    if as_json:
+        data = run.to_json()
+        data["certificates"] = [{"target": r.target, "evidence": r.evidence.to_json()}
+                                for r in run.results]
+        render.print_json(data)
+    else:
+        con = render.console()
+        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
+                                       run.expectations))
+        for result in run.results:
+            table = render.certificate_table(result)
+            if table is not None:
+                con.print(table)
+        _print_skipped_and_note(con, run)
+        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+        con.print(f"verdict: {run.outcome.word} ({stored})")
+    raise SystemExit(int(run.outcome))
+
+
+@cli.command()
 @json_option
 def specs(as_json: bool) -> None:
     """List the shipped catalog of specs (specs/*.yaml) with titles and sources.

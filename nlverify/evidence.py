@@ -275,13 +275,14 @@ class StiffnessEvidence(Evidence):
 @evidence_kind
 class CertificateEvidence(Evidence):
     """A Lyapunov-type certificate: V, its matrices, the certified set and how it was
-    re-verified."""
+    re-verified (``lyapunov`` check; fields in docs/evidence.md)."""
 
     kind: Literal["certificate"] = "certificate"
     method: str
     states: list[str]
     V: str = ""
     P: list[list[float]] | None = None
+    center: list[float] = []
     level: Number | None = None
     region: dict[str, list[float]] = {}
     rate: Number | None = None

@@ -99,3 +99,31 @@ def progress_bar(enabled: bool) -> Iterator[Callable[[str, float], None]]:
             bar.update(task, completed=min(max(fraction, 0.0), 1.0), description=message)
 
         yield update
+
+
+def certificate_table(result: CheckResult) -> Table | None:
+    """The certificate of a ``lyapunov`` result: V, P, level, region, bounds, solver."""
+    from nlverify.evidence import CertificateEvidence
+
+    e = result.evidence
+    if not isinstance(e, CertificateEvidence) or not (e.V or e.P):
+        return None
+    table = Table(title=f"{escape(result.target)}: {escape(e.method)} certificate",
+                  title_justify="left", show_header=False)
+    table.add_column("field")
+    table.add_column("value", overflow="fold")
+    rows = [("V", e.V), ("x*", ", ".join(f"{s} = {c:.6g}" for s, c in
+                                          zip(e.states, e.center, strict=False))),
+            ("P", "; ".join(" ".join(f"{v:.6g}" for v in row) for row in e.P or [])),
+            ("level", "" if e.level is None else f"V <= {e.level:.6g}"),
+            ("rate", "" if e.rate is None else f"{e.rate:.6g}"),
+            ("region", ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in
+                                 e.region.items())),
+            ("bounds", ", ".join(f"{k} = {v:.6g}" for k, v in e.bounds.items())),
+            ("margins", ", ".join(f"{k} = {v:.3g}" for k, v in e.margins.items())),
+            ("solver", f"{e.solver} ({e.status}), {e.solve_time_s or 0:.2f} s"),
+            ("re-verified", "; ".join(f"{k}: {v}" for k, v in e.rechecked.items()))]
+    for name, value in rows:
+        if value:
+            table.add_row(name, escape(value))
+    return table

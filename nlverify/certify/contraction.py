@@ -66,10 +66,10 @@ def contraction(cl: CertLoop, region: Mapping[str, tuple[float, float]]) -> Cont
         base[k] = lo
     vertices = []
     for choice in itertools.product((0, 1), repeat=len(uncertain)):
-        a = base.copy()
+        vertex = base.copy()
         for k, pick in zip(uncertain, choice, strict=True):
-            a[k] = ranges[k][pick]
-        vertices.append(a)
+            vertex[k] = ranges[k][pick]
+        vertices.append(vertex)
     names = [s.name for s in cl.states]
     slopes = {f"d{names[i]}'/d{names[j]}": list(r) for (i, j), r in ranges.items()}
     cert = decay_rate(vertices)
@@ -80,7 +80,7 @@ def contraction(cl: CertLoop, region: Mapping[str, tuple[float, float]]) -> Cont
         B = sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.w)) if cl.w else sp.zeros(n, 0)
         if cl.w and not any(e.free_symbols for e in B):
             root = np.linalg.cholesky(cert.P).T  # P = RᵀR, |R v| = |v|_P
-            b = np.array(B.evalf(), dtype=float)
-            gain = float(np.linalg.norm(root @ b, 2) / (cert.rate * np.sqrt(eig[0]))) * (1 + 1e-9)
+            spread = float(np.linalg.norm(root @ np.array(B.evalf(), dtype=float), 2))
+            gain = spread / (cert.rate * float(np.sqrt(eig[0]))) * (1 + 1e-9)
     return Contraction(cert, shown, slopes, len(vertices), gain, overshoot,
                        "" if cert.proved else cert.reason)

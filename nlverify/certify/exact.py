@@ -9,12 +9,14 @@ outward.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from fractions import Fraction
+from typing import TypeVar
 
 import numpy as np
 
 RationalMatrix = list[list[Fraction]]
+Key = TypeVar("Key", bound=Hashable)
 
 _GRID = 2 ** 40  # solver values are rounded to this dyadic grid: short exact numbers
 
@@ -137,8 +139,8 @@ def up(q: Fraction) -> float:
     return f if Fraction(f) >= q else math.nextafter(f, math.inf)
 
 
-def least_norm(rows: dict[object, dict[int, Fraction]], rhs: dict[object, Fraction],
-               n_columns: int) -> dict[int, Fraction] | None:
+def least_norm(rows: Mapping[Key, Mapping[int, Fraction]], rhs: Mapping[Key, Fraction]
+               ) -> dict[int, Fraction] | None:
     """The least-norm solution δ of A δ = b, exactly: δ = Aᵀy with (AAᵀ) y = b.
 
     ``rows`` maps a row key to its sparse entries; rows absent from ``rhs`` have b = 0.
@@ -148,21 +150,20 @@ def least_norm(rows: dict[object, dict[int, Fraction]], rhs: dict[object, Fracti
     index = {k: i for i, k in enumerate(keys)}
     n = len(keys)
     by_column: dict[int, list[tuple[int, Fraction]]] = {}
-    for k, entries in rows.items():
-        for col, v in entries.items():
+    for k, row in rows.items():
+        for col, v in row.items():
             by_column.setdefault(col, []).append((index[k], v))
     gram = [[Fraction(0)] * n for _ in range(n)]
-    for entries in by_column.values():
-        for a, va in entries:
-            for b, vb in entries:
-                gram[a][b] += va * vb
-    b = [rhs.get(k, Fraction(0)) for k in keys]
-    y = _solve_consistent(gram, b)
+    for column in by_column.values():
+        for i, vi in column:
+            for j, vj in column:
+                gram[i][j] += vi * vj
+    y = _solve_consistent(gram, [rhs.get(k, Fraction(0)) for k in keys])
     if y is None:
         return None
     out: dict[int, Fraction] = {}
-    for col, entries in by_column.items():
-        value = sum((v * y[r] for r, v in entries), Fraction(0))
+    for col, column in by_column.items():
+        value = sum((v * y[r] for r, v in column), Fraction(0))
         if value:
             out[col] = value
     return out

@@ -8,12 +8,13 @@ at the endpoints at 50 digits and widened outward.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import mpmath
 import sympy as sp
 from mpmath import iv
 
-Interval = object  # an mpmath interval (iv.mpf)
+Interval = Any  # an mpmath interval (iv.mpf); mpmath has no type hints
 
 
 class NoInterval(Exception):
@@ -29,26 +30,26 @@ def _widened(lo: object, hi: object) -> Interval:
 def _monotone(f: Callable[[object], object]) -> Callable[[Interval], Interval]:
     def apply(x: Interval) -> Interval:
         with mpmath.workdps(50):
-            return _widened(f(mpmath.mpf(x.a)), f(mpmath.mpf(x.b)))  # type: ignore[attr-defined]
+            return _widened(f(mpmath.mpf(x.a)), f(mpmath.mpf(x.b)))
     return apply
 
 
 def _cosh(x: Interval) -> Interval:
-    a, b = mpmath.mpf(x.a), mpmath.mpf(x.b)  # type: ignore[attr-defined]
+    a, b = mpmath.mpf(x.a), mpmath.mpf(x.b)
     with mpmath.workdps(50):
         low = mpmath.mpf(1) if a <= 0 <= b else mpmath.cosh(min(abs(a), abs(b)))
         return _widened(low, mpmath.cosh(max(abs(a), abs(b))))
 
 
 def _sign(x: Interval) -> Interval:
-    a, b = x.a, x.b  # type: ignore[attr-defined]
+    a, b = x.a, x.b
     return iv.mpf([-1 if a < 0 else (0 if a == 0 else 1), 1 if b > 0 else (0 if b == 0 else -1)])
 
 
-_FUNCTIONS: dict[type, Callable[[Interval], Interval]] = {
+_FUNCTIONS: dict[Any, Callable[[Interval], Interval]] = {
     sp.tanh: _monotone(mpmath.tanh), sp.atan: _monotone(mpmath.atan),
     sp.sinh: _monotone(mpmath.sinh), sp.exp: iv.exp, sp.log: iv.log, sp.cosh: _cosh,
-    sp.sin: iv.sin, sp.cos: iv.cos, sp.Abs: abs, sp.sign: _sign,
+    sp.sin: iv.sin, sp.cos: iv.cos, sp.Abs: lambda x: abs(x), sp.sign: _sign,
 }
 
 
@@ -61,7 +62,7 @@ def bound(expr: sp.Expr, box: Mapping[sp.Symbol, tuple[float, float]]) -> tuple[
         For a sub-expression with no rule (the message names it).
     """
     value = _eval(sp.sympify(expr), box)
-    lo, hi = mpmath.mpf(value.a), mpmath.mpf(value.b)  # type: ignore[attr-defined]
+    lo, hi = mpmath.mpf(value.a), mpmath.mpf(value.b)
     if not (mpmath.isfinite(lo) and mpmath.isfinite(hi)):
         raise NoInterval(f"{expr} is unbounded on the region")
     return (float(mpmath.fsub(lo, 0, rounding="d", prec=53)),
@@ -97,7 +98,7 @@ def _eval(e: sp.Expr, box: Mapping[sp.Symbol, tuple[float, float]]) -> Interval:
     if isinstance(e, sp.Min | sp.Max):
         parts = [_eval(a, box) for a in e.args]
         pick = min if isinstance(e, sp.Min) else max
-        return iv.mpf([pick(p.a for p in parts), pick(p.b for p in parts)])  # type: ignore
+        return iv.mpf([pick(p.a for p in parts), pick(p.b for p in parts)])
     rule = _FUNCTIONS.get(type(e))
     if rule is None or len(e.args) != 1:
         raise NoInterval(f"no interval rule for {type(e).__name__}")

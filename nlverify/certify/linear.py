@@ -80,26 +80,35 @@ def lyapunov_equation(a: np.ndarray) -> LinearCertificate:
                              time.perf_counter() - started)
 
 
-def _lmi(matrices: Sequence[np.ndarray], alpha: float) -> tuple[str, np.ndarray | None]:
-    """Feasibility of P ⪰ I, AᵀP + PA + 2αP ⪯ −I for every A (scale-free: any strict
-    solution can be scaled to this one)."""
-    import cvxpy as cp
+class _RateLMI:
+    """P ⪰ I, AᵀP + PA + 2αP ⪯ −I for every A, α a cvxpy Parameter so that the bisection
+    re-solves without recompiling (scale-free: any strict solution scales to this one)."""
 
-    n = len(matrices[0])
-    P = cp.Variable((n, n), symmetric=True)
-    constraints = [P >> np.eye(n)]
-    for a in matrices:
-        constraints.append(a.T @ P + P @ a + 2 * alpha * P << -np.eye(n))
-    status = solve(cp.Problem(cp.Minimize(0), constraints))
-    return status, (np.asarray(P.value) if status == OPTIMAL else None)
+    def __init__(self, matrices: Sequence[np.ndarray]) -> None:
+        import cvxpy as cp
+
+        n = len(matrices[0])
+        self.alpha = cp.Parameter(nonneg=True)
+        self.P = cp.Variable((n, n), symmetric=True)
+        constraints = [self.P >> np.eye(n)]
+        for a in matrices:
+            constraints.append(a.T @ self.P + self.P @ a + 2 * self.alpha * self.P
+                               << -np.eye(n))
+        self.problem = cp.Problem(cp.Minimize(0), constraints)
+
+    def __call__(self, alpha: float) -> tuple[str, np.ndarray | None]:
+        self.alpha.value = alpha
+        status = solve(self.problem)
+        return status, (np.asarray(self.P.value) if status == OPTIMAL else None)
 
 
-def decay_rate(matrices: Sequence[np.ndarray], tolerance: float = 1e-4, max_steps: int = 40
+def decay_rate(matrices: Sequence[np.ndarray], tolerance: float = 1e-3, max_steps: int = 40
                ) -> LinearCertificate:
     """The largest common decay rate α by bisection on the LMI, each step a cvxpy SDP;
     infeasible at α = 0: no common quadratic Lyapunov function exists."""
     started = time.perf_counter()
-    status, P = _lmi(matrices, 0.0)
+    lmi = _RateLMI(matrices)
+    status, P = lmi(0.0)
     if P is None:
         return LinearCertificate(None, float("nan"), status, False,
                                  f"the LMI is {status} at rate 0 (solver status {status})",
@@ -108,7 +117,7 @@ def decay_rate(matrices: Sequence[np.ndarray], tolerance: float = 1e-4, max_step
     lo, best, steps = 0.0, P, 1
     while hi - lo > tolerance * max(hi, 1e-12) and steps < max_steps:
         mid = (lo + hi) / 2
-        status_mid, P_mid = _lmi(matrices, mid)
+        _, P_mid = lmi(mid)
         steps += 1
         if P_mid is not None:
             lo, best = mid, P_mid

@@ -6,8 +6,8 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
-from nlverify.checks.options import CheckOptions
 from nlverify.spec.models import strict_value
+from nlverify.spec.options import CheckOptions
 
 Certificate = Literal["linearization", "polytope", "ultimate_bound", "region_of_attraction",
                       "contraction"]

@@ -9,19 +9,24 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 import sympy as sp
 
 from nlverify.certify import exact
-from nlverify.certify.bounded import (LevelCertificate, normalized_lyapunov,
-                                      region_of_attraction, ultimate_bound)
+from nlverify.certify.bounded import (
+    LevelCertificate,
+    normalized_lyapunov,
+    region_of_attraction,
+    ultimate_bound,
+)
 from nlverify.certify.contraction import contraction
-from nlverify.certify.evidence import CertificateEvidence, Method
 from nlverify.certify.linear import decay_rate, lyapunov_equation
 from nlverify.certify.loop import CertLoop, certification_loop, jacobian_at_center
 from nlverify.certify.options import LyapunovOptions
 from nlverify.certify.polynomial import exact_expr
+from nlverify.evidence import CertificateEvidence
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -31,7 +36,12 @@ CHECK = "lyapunov"
 def _result(target: str, verdict: Verdict, summary: str, metrics: Mapping[str, float],
             evidence: CertificateEvidence) -> CheckResult:
     return CheckResult(CHECK, target, verdict, summary,
-                       {k: float(v) for k, v in metrics.items()}, evidence.to_json())
+                       {k: float(v) for k, v in metrics.items()}, evidence)
+
+
+def _cert(**fields: Any) -> CertificateEvidence:
+    """Certificate evidence; every program here is solved by Clarabel through cvxpy."""
+    return CertificateEvidence(solver="CLARABEL", **fields)
 
 
 def _point(cl: CertLoop) -> str:
@@ -52,11 +62,11 @@ def linearization(cl: CertLoop) -> CheckResult:
     """Lyapunov's indirect method at x* for w = 0: Lyapunov equation and decay-rate LMI."""
     states = cl.names
     A = jacobian_at_center(cl)
-    method: Method = "lmi"
+    method = "lmi"
     if A is None or not np.isfinite(A).all():
         return _result("linearization", Verdict.INCONCLUSIVE,
                        "the loop is not differentiable at x* (sign or |.| switches there): "
-                       "no linearization", {}, CertificateEvidence(method=method, states=states))
+                       "no linearization", {}, _cert(method=method, states=states))
     eig = np.linalg.eigvals(A)
     abscissa = float(np.max(eig.real))
     where = _point(cl)
@@ -67,7 +77,7 @@ def linearization(cl: CertLoop) -> CheckResult:
                        f"unstable: the Jacobian at x* = {where} ({exactness}, w = 0) has the "
                        f"eigenvalue {worst.real:.6g}{worst.imag:+.6g}j in the right half-plane",
                        {"spectral_abscissa": abscissa},
-                       CertificateEvidence(method=method, states=states,
+                       _cert(method=method, states=states,
                                            center=[float(c) for c in cl.center],
                                            margins={"spectral_abscissa": abscissa}))
     equation = lyapunov_equation(A)
@@ -76,7 +86,7 @@ def linearization(cl: CertLoop) -> CheckResult:
                      for e in sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.variables)))
     scope = ("globally: the loop is linear" if linear else
              "locally (Lyapunov's indirect method)")
-    evidence = CertificateEvidence(
+    evidence = _cert(
         method=method, states=states, V=_V(lmi.P, cl) if lmi.P is not None else "",
         P=None if lmi.P is None else lmi.P.tolist(), center=[float(c) for c in cl.center],
         rate=lmi.rate, status=lmi.status, solve_time_s=lmi.solve_time_s + equation.solve_time_s,
@@ -85,7 +95,8 @@ def linearization(cl: CertLoop) -> CheckResult:
                    "lmi": "-(A'P + PA) - 2 rate P >= 0 in exact rationals",
                    "A": "the Jacobian's binary values, exactly"})
     metrics = {"rate": lmi.rate, "spectral_abscissa": abscissa,
-               "lyapunov_equation_rate": equation.rate, "solve_time_s": evidence.solve_time_s}
+               "lyapunov_equation_rate": equation.rate,
+               "solve_time_s": lmi.solve_time_s + equation.solve_time_s}
     if not (equation.verified and lmi.proved):
         return _result("linearization", Verdict.INCONCLUSIVE,
                        f"no verified quadratic Lyapunov function at x* = {where}: "
@@ -109,7 +120,7 @@ def polytope(system: System, options: LyapunovOptions,
     if box.parameters and rebuild is None:
         return _result("polytope", Verdict.INCONCLUSIVE,
                        "a parameter polytope needs the spec to rebuild the loop", {},
-                       CertificateEvidence(method="common_quadratic", states=states))
+                       _cert(method="common_quadratic", states=states))
     names = list(box.parameters)
     systems: list[System] = []
     for values in _corners([box.parameters[n] for n in names]):
@@ -125,7 +136,7 @@ def polytope(system: System, options: LyapunovOptions,
             return _result("polytope", Verdict.INCONCLUSIVE,
                            f"polytope.states: no state {unknown[0]} (states: "
                            f"{', '.join(symbols)})", {},
-                           CertificateEvidence(method="common_quadratic", states=states))
+                           _cert(method="common_quadratic", states=states))
         varying = [symbols[n] for n in box.states]
         if any(sp.degree(sp.expand(e), v) > 1 for e in J for v in varying if e.has(v)):
             note = ("the Jacobian is not multi-affine in the state box, so its vertices do "
@@ -146,7 +157,7 @@ def polytope(system: System, options: LyapunovOptions,
                     "do not bound the interval")
     cert = decay_rate(matrices)
     region = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in evidence_region.items())
-    evidence = CertificateEvidence(
+    evidence = _cert(
         method="common_quadratic", states=states, P=None if cert.P is None else cert.P.tolist(),
         region={k: list(v) for k, v in evidence_region.items()}, rate=cert.rate,
         status=cert.status, solve_time_s=cert.solve_time_s,
@@ -179,10 +190,10 @@ def _quadratic_P(cl: CertLoop) -> exact.RationalMatrix:
     return normalized_lyapunov(jacobian_at_center(cl), len(cl.states))
 
 
-def _level_evidence(method: Method, cl: CertLoop, cert: LevelCertificate,
+def _level_evidence(method: str, cl: CertLoop, cert: LevelCertificate,
                     region: dict[str, list[float]], bounds: dict[str, float],
                     epsilon: float) -> CertificateEvidence:
-    return CertificateEvidence(
+    return _cert(
         method=method, states=cl.names, V=_V(cert.P, cl), P=exact.to_float(cert.P).tolist(),
         center=[float(c) for c in cl.center],
         level=None if cert.level is None else exact.up(cert.level), region=region,
@@ -229,7 +240,7 @@ def ultimate(system: System, cl: CertLoop, options: LyapunovOptions) -> CheckRes
     cert = ultimate_bound(cl, P, epsilon=options.epsilon, max_level=options.max_level,
                           tolerance=options.tolerance)
     box = ", ".join(f"|{w.name}| <= {float(b):g}" for w, b in zip(cl.w, cl.w_bound, strict=True))
-    box = box or "no free disturbance"
+    box = box or "initial state (no free disturbance)"
     metrics: dict[str, float] = {"solve_time_s": cert.solve_time_s, "programs": cert.steps}
     if cert.level is None:
         evidence = _level_evidence("ultimate_bound", cl, cert, {}, {}, options.epsilon)
@@ -311,7 +322,7 @@ def incremental(cl: CertLoop, options: LyapunovOptions) -> CheckResult:
               for n, c in zip(cl.names, cl.center, strict=True)}
     found = contraction(cl, region)  # type: ignore[arg-type]
     cert = found.certificate
-    evidence = CertificateEvidence(
+    evidence = _cert(
         method="contraction", states=cl.names,
         P=None if cert is None or cert.P is None else cert.P.tolist(),
         region=found.region, rate=None if cert is None else cert.rate,

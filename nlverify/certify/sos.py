@@ -14,15 +14,22 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from fractions import Fraction
 from typing import Any
 
 import numpy as np
 
 from nlverify.certify import exact
-from nlverify.certify.polynomial import (Monomial, Poly, combine, degree, gram_poly, monomials,
-                                         multiply)
+from nlverify.certify.polynomial import (
+    Monomial,
+    Poly,
+    combine,
+    degree,
+    gram_poly,
+    monomials,
+    multiply,
+)
 from nlverify.certify.solver import OPTIMAL, solve
 
 _FACE = 1e-9  # relative size of a diagonal entry taken as zero in the exact check
@@ -159,7 +166,7 @@ def _solve_once(problem: SosProblem, bases: Sequence[Sequence[Monomial]]
     elapsed = time.perf_counter() - started
     if status != OPTIMAL:
         return status, float("nan"), [], elapsed
-    return (status, float(margin.value),
+    return (status, float(margin.value),  # type: ignore[arg-type]
             [None if q is None else np.asarray(q.value) for q in grams], elapsed)
 
 
@@ -188,18 +195,19 @@ def verify(problem: SosProblem, bases: Sequence[Sequence[Monomial]],
     """
     grams: list[tuple[list[Monomial], exact.RationalMatrix, Poly]] = []
     names: list[str] = []
-    for basis, q, g, name in zip(bases, values, _multiplied(problem),
-                                 ["sigma0", *(n for n, _ in problem.constraints)], strict=True):
-        if q is None or not basis:
+    for basis, value, g, name in zip(bases, values, _multiplied(problem),
+                                     ["sigma0", *(n for n, _ in problem.constraints)],
+                                     strict=True):
+        if value is None or not basis:
             continue
-        kept, sub = _face(basis, (q + q.T) / 2, _FACE)
+        kept, sub = _face(basis, (value + value.T) / 2, _FACE)
         if kept:
             grams.append((kept, exact.rational_matrix(sub, symmetric=True), g))
             names.append(name)
     residual = dict(problem.target)
-    for basis, q, g in grams:
+    for basis, gram, g in grams:
         residual = combine((Fraction(1), residual),
-                           (Fraction(-1), multiply(gram_poly(basis, q), g)))
+                           (Fraction(-1), multiply(gram_poly(basis, gram), g)))
     if residual:
         # unknowns: the upper-triangle entries of every Gram matrix; rows: monomials
         columns: list[tuple[int, int, int]] = []
@@ -218,7 +226,7 @@ def verify(problem: SosProblem, bases: Sequence[Sequence[Monomial]],
         missing = [m for m in residual if m not in rows]
         if missing:
             return False, f"the residual has a monomial {missing[0]} no term can produce", {}
-        correction = exact.least_norm(rows, residual, len(columns))
+        correction = exact.least_norm(rows, residual)
         if correction is None:
             return False, "the identity's residual cannot be removed exactly", {}
         for col, delta in correction.items():
@@ -226,8 +234,8 @@ def verify(problem: SosProblem, bases: Sequence[Sequence[Monomial]],
             grams[k][1][i][j] += delta
             if i != j:
                 grams[k][1][j][i] += delta
-    for basis, q, _ in grams:
-        if not exact.is_psd(q):
+    for _, gram, _ in grams:
+        if not exact.is_psd(gram):
             return False, "a corrected Gram matrix is not positive semidefinite exactly", {}
-    return True, "", {name: gram_poly(basis, q)
-                      for name, (basis, q, _) in zip(names, grams, strict=True)}
+    return True, "", {name: gram_poly(basis, gram)
+                      for name, (basis, gram, _) in zip(names, grams, strict=True)}

@@ -13,6 +13,7 @@ from pydantic import BaseModel
 from nlverify.certify.loop import CertLoop, autonomy_reason, certification_loop
 from nlverify.certify.options import Certificate, LyapunovOptions
 from nlverify.checks.registry import RunContext, register
+from nlverify.evidence import NoteEvidence
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -73,16 +74,14 @@ class LyapunovCheck:
             return None
         return "; ".join(reasons) or "no certificate requested"
 
-    def applies(self, system: System) -> bool:
-        return self.accepts(system, LyapunovOptions()) is None
-
     def run(self, system: System, options: LyapunovOptions, context: RunContext
             ) -> list[CheckResult]:
         from nlverify.certify import results as certify
 
         reason = autonomy_reason(system)
         if reason is not None:
-            return [CheckResult(self.name, "loop", Verdict.INCONCLUSIVE, reason)]
+            return [CheckResult(self.name, "loop", Verdict.INCONCLUSIVE, reason,
+                                evidence=NoteEvidence(reason=reason))]
         cl = certification_loop(system)
         names, _ = requested(cl, options)
         out = []
@@ -91,7 +90,8 @@ class LyapunovCheck:
             why = _why_not(name, cl, options)
             if why is not None:
                 out.append(CheckResult(self.name, name, Verdict.INCONCLUSIVE,
-                                       f"not applicable: {why}"))
+                                       f"not applicable: {why}",
+                                       evidence=NoteEvidence(reason=why)))
             elif name == "linearization":
                 out.append(certify.linearization(cl))
             elif name == "polytope":
