@@ -1,0 +1,283 @@
+"""The lyapunov check and its certificates against closed forms and independent solvers.
+
+Tolerances: bisection on the level stops at a relative 1e-3 (the default ``tolerance``),
+so a certified bound lies within [exact, exact·(1 + 1e-3)]; rates from the LMI bisection
+lie within [exact·(1 − 1e-3), exact].
+"""
+
+from __future__ import annotations
+
+import json
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from nlverify.certify import exact
+from nlverify.certify.linear import decay_rate, lyapunov_equation
+from nlverify.certify.polynomial import constant, to_poly
+from nlverify.certify.sos import SosProblem, solve_sos, total_degree
+from nlverify.evidence import CertificateEvidence, Evidence
+
+SPECS = Path(__file__).resolve().parent.parent / "specs"
+
+
+def _certify(run_cli, path: Path | str, *args: str) -> tuple[int, dict]:
+    code, out, err = run_cli("certify", str(path), "--json", "--no-store", *args)
+    assert code in (0, 1, 3), err
+    return code, json.loads(out)
+
+
+def _result(data: dict, target: str) -> dict:
+    return next(c for c in data["certificates"] if c["target"] == target) | next(
+        c for c in data["checks"] if c["target"] == target)
+
+
+def _spec(tmp_path: Path, name: str, body: str) -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(f"nlverify: 1\nname: {name}\n{body}")
+    return path
+
+
+# --- linear loops -------------------------------------------------------------------------
+
+def test_lyapunov_equation_matches_the_closed_form_of_a_diagonal_matrix():
+    a = np.diag([-1.0, -3.0])
+    cert = lyapunov_equation(a)
+    # A'P + PA + I = 0 with A diagonal: P = diag(1 / (2 |a_i|))
+    np.testing.assert_allclose(cert.P, np.diag([0.5, 1 / 6]), rtol=1e-12)
+    assert cert.verified and cert.rate > 0
+
+
+def test_lyapunov_equation_agrees_with_scipy_on_a_companion_matrix():
+    a = np.array([[0.0, 1.0], [-6.0, -5.0]])
+    cert = lyapunov_equation(a)
+    reference = sla.solve_continuous_lyapunov(a.T, -np.eye(2))
+    np.testing.assert_allclose(cert.P, reference, rtol=1e-12)
+    np.testing.assert_allclose(a.T @ cert.P + cert.P @ a, -np.eye(2), atol=1e-12)
+
+
+def test_decay_rate_lmi_reaches_the_known_rate():
+    # eigenvalues -2 and -3: the best quadratic decay rate is 2 (not attained exactly)
+    cert = decay_rate([np.array([[0.0, 1.0], [-6.0, -5.0]])])
+    assert cert.proved
+    assert 2 * (1 - 1e-3) <= cert.rate <= 2
+
+
+def test_polytope_without_common_quadratic_function_is_reported_infeasible():
+    a1 = np.array([[-1.0, 10.0], [0.0, -1.0]])
+    a2 = a1.T
+    # each vertex is Hurwitz, but their average has the eigenvalue +4: no common V
+    assert np.linalg.eigvals(a1).real.max() < 0 and np.linalg.eigvals(a2).real.max() < 0
+    assert np.linalg.eigvals((a1 + a2) / 2).real.max() == pytest.approx(4.0)
+    cert = decay_rate([a1, a2])
+    assert not cert.proved and cert.status == "infeasible"
+
+
+def test_linear_loop_rate_through_the_cli(run_cli, tmp_path):
+    path = _spec(tmp_path, "linear2", "plant:\n  states: {x1: 0, x2: 0}\n  inputs: [u]\n"
+                 "  outputs: {y: x1}\n  dynamics: {x1: x2, x2: u}\n"
+                 "controller: {map: \"-6*y - 5*x2\"}\n"
+                 "checks: {lyapunov: {certificates: [linearization]}}\n")
+    path.write_text(path.read_text().replace("outputs: {y: x1}", "outputs: {y: x1, x2: x2}"))
+    code, data = _certify(run_cli, path)
+    result = _result(data, "linearization")
+    assert code == 0 and result["verdict"] == "proved"
+    assert 2 * (1 - 1e-3) <= result["metrics"]["rate"] <= 2
+    assert "globally" in result["summary"]
+
+
+# --- Lur'e systems: the circle criterion as a polytope of gains ----------------------------
+
+def _circle_gain() -> float:
+    """k_c = −1 / min_ω Re G(jω) for G(s) = 1/(s² + 3s + 2); with a = ω²,
+    Re G = (2 − a)/(a² + 5a + 4), smallest at a = 2 + √18 (closed form)."""
+    a = 2 + np.sqrt(18.0)
+    return -1 / ((2 - a) / (a * a + 5 * a + 4))
+
+
+LURE = ("parameters: {kappa: 0}\n"
+        "plant:\n  states: {x1: 0, x2: 0}\n  inputs: [u]\n  outputs: {y: x1, x2: x2}\n"
+        "  dynamics: {x1: x2, x2: \"-2*x1 - 3*x2 + u\"}\n"
+        "controller: {map: \"-kappa*y\"}\n"
+        "checks: {lyapunov: {certificates: [polytope], polytope: "
+        "{parameters: {kappa: [0, KMAX]}}}}\n")
+
+
+@pytest.mark.parametrize("factor, proved", [(0.9, True), (1.1, False)])
+def test_lure_sector_inside_the_circle_criterion_is_proved_outside_not(
+        run_cli, tmp_path, factor, proved):
+    # x'' + 3x' + 2x = -phi(t, x) with phi in the sector [0, k]: a common quadratic
+    # Lyapunov function of the two vertices (gain 0 and k, a rank-one difference) exists
+    # exactly when the circle criterion 1 + k Re G(jw) > 0 holds.
+    k = factor * _circle_gain()
+    for gain in (0.0, k):  # both vertices are Hurwitz, so only the common V can fail
+        assert np.linalg.eigvals(np.array([[0, 1], [-2 - gain, -3]])).real.max() < 0
+    path = _spec(tmp_path, "lure", LURE.replace("KMAX", repr(float(k))))
+    code, data = _certify(run_cli, path)
+    result = _result(data, "polytope")
+    assert result["verdict"] == ("proved" if proved else "inconclusive")
+    assert code == (0 if proved else 3)
+
+
+# --- ultimate bounds -----------------------------------------------------------------------
+
+def _largest_root_of_the_worst_case(coefficients_of_y) -> float:
+    roots = np.roots(coefficients_of_y)
+    return float(max(r.real for r in roots if abs(r.imag) < 1e-9))
+
+
+def test_example14_is_proved_with_a_bound_containing_the_reachable_set(run_cli):
+    code, data = _certify(run_cli, SPECS / "example14.yaml")
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == "proved"
+    bounds = result["evidence"]["bounds"]
+    # y' = u1 - u2 + y^2 - y - (y + u2)^2 - (y + u2)^3 decreases in u2 (its derivative
+    # -1 - 2s - 3s^2, s = y + u2, has no real root), so the worst case is u1 = 1, u2 = -1:
+    # y' = -y^3 + 3y^2 - 2y + 2, whose real root 2.5214 bounds the reachable set above
+    worst = _largest_root_of_the_worst_case([-1, 3, -2, 2])
+    assert bounds["y_min"] <= -1 and bounds["y_max"] >= 2.5214
+    assert worst == pytest.approx(2.5214, abs=1e-4)
+    assert worst <= bounds["y_max"] <= worst * (1 + 1e-3)
+
+
+def test_example11_is_not_proved_and_says_why(run_cli):
+    code, data = _certify(run_cli, SPECS / "example11.yaml")
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == "inconclusive"
+    assert "infeasible" in result["summary"] and "montecarlo" in result["summary"]
+
+
+def test_well_designed_undo_is_proved(run_cli, tmp_path):
+    # y' = y^3 - (y + u2) - 2 (y + u2)^3 + u1: F = (.)^3, C_P = I + (.)^3
+    path = _spec(tmp_path, "undo-cubic",
+                 "plant: {class: L, output: [y], M: identity, P: {tf: {num: [1], den: [1, 0]}},"
+                 " F: [\"y**3\"]}\ncontroller: {undo: {C_P: {map: [\"e + e**3\"]}}}\n"
+                 "disturbances: {u1: {bound: 1.0}, u2: {bound: 1.0}}\n")
+    code, data = _certify(run_cli, path)
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == "proved"
+    # y' decreases in u2 (derivative -1 - 6 (y + u2)^2): the worst case u1 = 1, u2 = -1
+    # gives y' = y^3 - y + 1 - 2 (y - 1)^3 + 1 = -y^3 + 6y^2 - 7y + 4
+    worst = _largest_root_of_the_worst_case([-1, 6, -7, 4])
+    assert worst <= result["evidence"]["bounds"]["y_max"] <= worst * (1 + 1e-3)
+
+
+@pytest.mark.parametrize("b", [0.5, 2.0])
+def test_cubic_decay_has_its_exact_ultimate_bound(run_cli, tmp_path, b):
+    # x' = -x^3 + u1, |u1| <= b: every trajectory enters |x| <= b^(1/3), and no smaller set
+    path = _spec(tmp_path, "cubic", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x**3 + u\"}}\ncontroller: {map: \"0\"}\n"
+                 f"disturbances: {{u1: {{bound: {b}}}}}\n")
+    code, data = _certify(run_cli, path, "--certificate", "ultimate_bound")
+    result = _result(data, "ultimate_bound")
+    assert code == 0 and result["verdict"] == "proved"
+    exact_bound = b ** (1 / 3)
+    assert exact_bound <= result["evidence"]["bounds"]["sup_abs_y"] <= exact_bound * (1 + 1e-3)
+
+
+# --- regions of attraction and contraction --------------------------------------------------
+
+def test_example2_region_of_attraction_lies_inside_the_escape_threshold(run_cli):
+    from scipy.integrate import solve_ivp
+
+    code, data = _certify(run_cli, SPECS / "example2-observer-cubic.yaml",
+                          "--certificate", "region_of_attraction")
+    result = _result(data, "region_of_attraction")
+    assert result["verdict"] == "proved"
+    d_max = result["metrics"]["u20_max"]
+    # the escape threshold for y(0) = 0 is d(0) = 1.6194 (LSODA, rtol 1e-10, in the spec)
+    assert 0.5 < d_max < 1.6194
+    # independent check: from the certified edge the loop converges
+    sol = solve_ivp(lambda t, x: [-(x[0] + x[1]) + x[0] ** 3 - (x[0] + x[1]) ** 3, -x[1]],
+                    (0, 30), [0.0, d_max], rtol=1e-10, atol=1e-12)
+    assert sol.success and abs(sol.y[0, -1]) < 1e-6
+
+
+def test_contraction_rate_of_the_tanh_loop(run_cli, tmp_path):
+    # x' = -x + 0.5 tanh(x) + u1: slopes in [-1, -0.5], so the rate is 0.5 with P = 1
+    path = _spec(tmp_path, "tanh", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x + 0.5*tanh(x) + u\"}}\ncontroller: {map: \"0\"}\n"
+                 "disturbances: {u1: {bound: 1.0}}\n"
+                 "checks: {lyapunov: {certificates: [contraction], region: {x: [-50, 50]}}}\n")
+    code, data = _certify(run_cli, path)
+    result = _result(data, "contraction")
+    assert code == 0 and result["verdict"] == "proved"
+    assert 0.5 * (1 - 1e-6) <= result["metrics"]["rate"] <= 0.5
+    # incremental gain from u1 to x: 1 / rate = 2 (P = 1)
+    assert result["metrics"]["incremental_gain"] == pytest.approx(2.0, rel=1e-3)
+
+
+# --- trust ---------------------------------------------------------------------------------
+
+def test_exact_psd_check():
+    half = Fraction(1, 2)
+    assert exact.is_psd([[Fraction(1), Fraction(1)], [Fraction(1), Fraction(1)]])
+    assert not exact.is_psd([[Fraction(1), Fraction(1)], [Fraction(1), Fraction(1)]],
+                            strict=True)
+    assert not exact.is_psd([[Fraction(1), Fraction(2)], [Fraction(2), Fraction(1)]])
+    # a zero diagonal entry with a nonzero row is not PSD
+    assert not exact.is_psd([[Fraction(0), half], [half, Fraction(1)]])
+
+
+def test_sos_of_a_polynomial_that_is_negative_somewhere_is_not_verified():
+    import sympy as sp
+
+    x = sp.Symbol("x", real=True)
+    target = to_poly(x ** 4 - x ** 2, (x,))  # negative at x = 0.5
+    problem = SosProblem(1, target, (), total_degree(target, []))
+    assert not solve_sos(problem).verified
+    shifted = to_poly(x ** 4 - x ** 2 + sp.Rational(1, 4), (x,))  # (x^2 - 1/2)^2
+    assert solve_sos(SosProblem(1, shifted, (), 4)).verified
+    box = (("1 - x^2", to_poly(1 - x ** 2, (x,))),)
+    # 1 - x^2 >= 0 on the box: an S-procedure identity exists; without the box none
+    assert solve_sos(SosProblem(1, constant(1, 1) | {(2,): Fraction(-1)}, box, 2)).verified
+
+
+@pytest.mark.parametrize("status", ["optimal_inaccurate", "infeasible", "solver_error"])
+def test_a_status_other_than_optimal_never_proves(run_cli, monkeypatch, status):
+    import nlverify.certify.linear as linear
+    import nlverify.certify.sos as sos
+
+    monkeypatch.setattr(sos, "solve", lambda problem: status)
+    monkeypatch.setattr(linear, "solve", lambda problem: status)
+    code, data = _certify(run_cli, SPECS / "example14.yaml")
+    assert code == 3
+    for result in data["checks"]:
+        assert result["verdict"] == "inconclusive"
+
+
+def test_certificate_evidence_round_trips():
+    e = CertificateEvidence(method="ultimate_bound", states=["y"], V="y**2", P=[[1.0]],
+                            level=float("inf"), bounds={"sup_abs_y": 2.5}, status="optimal")
+    assert Evidence.from_json(e.to_json()) == e
+
+
+# --- applicability and options -------------------------------------------------------------
+
+def test_non_polynomial_loop_is_skipped_with_the_reason(run_cli, tmp_path):
+    path = _spec(tmp_path, "tanh-sos", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x + tanh(x) + u\"}}\ncontroller: {map: \"0\"}\n"
+                 "checks: {lyapunov: {certificates: [ultimate_bound]}}\n")
+    code, out, err = run_cli("check", str(path), "--no-store")
+    assert "skipped lyapunov" in out and "tanh" in out
+
+
+def test_sampled_controller_is_skipped(run_cli, tmp_path):
+    path = _spec(tmp_path, "sampled", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"x + u\"}}\n"
+                 "controller: {map: \"-2*y\", sampling: {rate_hz: 100, method: euler}}\n"
+                 "checks: [lyapunov]\n")
+    code, out, err = run_cli("check", str(path), "--no-store")
+    assert "skipped lyapunov" in out and "sampled" in out
+
+
+def test_bad_option_is_one_located_line(run_cli, tmp_path):
+    path = _spec(tmp_path, "bad", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x + u\"}}\ncontroller: {map: \"0\"}\n"
+                 "checks: {lyapunov: {region: {x: [2, 1]}}}\n")
+    code, out, err = run_cli("certify", str(path), "--no-store")
+    assert code == 2 and "checks.lyapunov.region" in err and "lo < hi" in err
+    assert len(err.strip().splitlines()) == 1
