@@ -12,6 +12,8 @@ description: >
 #   tracks for theta_hat from 1 up to 3 (the report's Figure 9: 1.25 ... 3); ranked first
 #   theta_hat = 1.5 (this file): tracks. A scipy solve_ivp run (LSODA, rtol 1e-9) of the
 #   built loop: y(20) = 1.0022, 0.9975, 0.9897 for theta_hat = 2, 2.5, 3 (tracks)
+#   lyapunov: the equilibrium y = r is locally exponentially stable, and the loop's
+#   Jacobian (affine in theta_hat) has one common quadratic Lyapunov function on [1, 3]
 parameters:
   theta_hat: 1.5
 plant:
@@ -29,6 +31,9 @@ controller:
 reference: {step: 1.0}
 checks:
   structure:
+  lyapunov:             # the linearized loop: one quadratic V for every theta_hat in [1, 3]
+    certificates: [linearization, polytope]
+    polytope: {parameters: {theta_hat: [1.0, 3.0]}}
   montecarlo:           # nominal loop (no disturbance), theta_hat on a grid
     samples: 1
     families: [zero]
@@ -36,4 +41,5 @@ checks:
     tracking: {final: 0.05}  # tracks: bounded with |y(20) - 1| < 0.05
     extend: 2
     sweep: {parameter: theta_hat, values: [1.0, 1.005, 1.01, 1.05, 1.1, 1.25, 1.5, 2.0, 2.5, 3.0]}
-expect: {montecarlo: no_counterexample, "montecarlo:theta_hat=3": no_counterexample}
+expect: {montecarlo: no_counterexample, "montecarlo:theta_hat=3": no_counterexample,
+         lyapunov: proved}

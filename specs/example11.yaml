@@ -24,5 +24,9 @@ controller:
 disturbances:
   u1: {bound: 1.0}
   u2: {bound: 1.0}
-checks: [structure, incremental, montecarlo]
-expect: {incremental: falsified, montecarlo: falsified}
+#   lyapunov: the nominal equilibrium is locally stable (linearization proved), but no
+#     certificate of ultimate boundedness exists (the SOS programs are infeasible): not
+#     proved, and the montecarlo counterexample shows why.
+checks: [structure, incremental, lyapunov, montecarlo]
+expect: {incremental: falsified, montecarlo: falsified, "lyapunov:linearization": proved,
+         "lyapunov:ultimate_bound": inconclusive}

@@ -28,4 +28,5 @@ checks:
   structure:
   incremental:
   montecarlo: {samples: 1000, optimizer_iterations: 4}
-expect: {montecarlo: no_counterexample, incremental: falsified, "incremental:F": falsified, "incremental:theory": inconclusive}
+  lyapunov:               # V = y^2: ultimate bound |y| <= 2.5222 (true worst case 2.5214)
+expect: {lyapunov: proved, "lyapunov:ultimate_bound": proved, montecarlo: no_counterexample, incremental: falsified, "incremental:F": falsified, "incremental:theory": inconclusive}

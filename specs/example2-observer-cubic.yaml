@@ -14,6 +14,8 @@ description: >
 #     Independent check (scipy LSODA, rtol 1e-10, alpha = 1, y(0) = 0): escape for
 #     d(0) > 1.6194 (to |y| = 1e6 within 20 s), bounded below.
 #   beta = 2 (--set beta=2): montecarlo no_counterexample for |d(0)| <= 10.
+#   lyapunov: with V from the linearization's Lyapunov equation, {V <= c} lies in the
+#     region of attraction; for y(0) = 0 it certifies |d(0)| <= 1.158 (< 1.6194).
 parameters:
   alpha: 1.0
   beta: 1.0
@@ -31,4 +33,6 @@ checks:
   montecarlo:            # the critical d(0): smallest escaping initial value of u2
     samples: 60
     bisect: {channel: u2, sign: positive, tolerance: 0.01}
-expect: {montecarlo: falsified}
+  lyapunov:              # a certified set of d(0) (with y(0) = 0), inside the threshold
+    certificates: [linearization, region_of_attraction]
+expect: {montecarlo: falsified, lyapunov: proved}

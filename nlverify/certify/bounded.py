@@ -27,7 +27,7 @@ import sympy as sp
 from nlverify.certify import exact
 from nlverify.certify.loop import CertLoop
 from nlverify.certify.polynomial import Poly, combine, constant, multiply, to_poly, variable
-from nlverify.certify.sos import SosProblem, SosResult, TooLarge, solve_sos, total_degree
+from nlverify.certify.sos import SosFamily, SosResult, SosSolver, TooLarge, total_degree
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,12 +92,12 @@ def _pieces(cl: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
     return out
 
 
-def _solve_level(pieces: list[_Piece], build: Callable[[_Piece], SosProblem], check: bool
+def _solve_level(solvers: list[SosSolver], c: Fraction, check: bool
                  ) -> tuple[bool, list[SosResult]]:
-    """Every piece's program at one level; stops at the first piece that fails."""
+    """Every piece's program at level c; stops at the first piece that fails."""
     results = []
-    for piece in pieces:
-        result = solve_sos(build(piece), check=check)
+    for solver in solvers:
+        result = solver.solve(c, check=check)
         results.append(result)
         if not (result.verified if check else result.solved):
             return False, results
@@ -185,27 +185,30 @@ def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
     n, ns = len(cl.variables), len(cl.states)
     V = quadratic(P, n, ns)
     eps = exact.rational(epsilon)
-    pieces = _pieces(cl, V, with_box=True)
-
-    def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
-        def problem(piece: _Piece) -> SosProblem:
-            target = combine((Fraction(-1), piece.vdot), (-eps, V), (eps * c, constant(1, n)))
-            constraints = [("V - c", combine((Fraction(1), V), (-c, constant(1, n)))),
-                           *piece.conditions]
-            return SosProblem(n, target, tuple(constraints), total_degree(target, constraints))
-        return _solve_level(pieces, problem, check)
-
+    one = constant(1, n)
     try:
+        solvers = []
+        for piece in _pieces(cl, V, with_box=True):
+            target = combine((Fraction(-1), piece.vdot), (-eps, V))
+            constraints = (("V - c", V, combine((Fraction(-1), one))),
+                           *((name, g, {}) for name, g in piece.conditions))
+            degree = total_degree(target, [(name, g) for name, g, _ in constraints])
+            solvers.append(SosSolver(SosFamily(n, target, combine((eps, one)), constraints,
+                                               degree)))
+
+        def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
+            return _solve_level(solvers, c, check)
+
         if cl.equilibrium:  # V' <= -eps V everywhere: x* attracts every trajectory
             search = _Search()
             ok, results = search.run(feasible, Fraction(0), check=True)
             if ok:
-                return _certificate(P, Fraction(0), results, search, pieces)
+                return _certificate(P, Fraction(0), results, search, len(solvers))
         level, results, search = _search(feasible, exact.rational(max_level),
                                          exact.rational(1e-6), tolerance, smallest=True)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
-    return _certificate(P, level, results, search, pieces)
+    return _certificate(P, level, results, search, len(solvers))
 
 
 def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
@@ -215,28 +218,29 @@ def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: floa
     ns = len(cl.states)
     V = quadratic(P, ns, ns)
     eps = exact.rational(epsilon)
-    pieces = _pieces(cl, V, with_box=False)
     norm = quadratic(exact.identity(ns), ns, ns)
-
-    def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
-        def problem(piece: _Piece) -> SosProblem:
-            target = combine((Fraction(-1), piece.vdot), (-eps, norm))
-            constraints = [("c - V", combine((c, constant(1, ns)), (Fraction(-1), V))),
-                           *piece.conditions]
-            return SosProblem(ns, target, tuple(constraints),
-                              total_degree(target, constraints), min_half_degree=1)
-        return _solve_level(pieces, problem, check)
-
     try:
+        solvers = []
+        for piece in _pieces(cl, V, with_box=False):
+            target = combine((Fraction(-1), piece.vdot), (-eps, norm))
+            constraints = (("c - V", combine((Fraction(-1), V)), constant(1, ns)),
+                           *((name, g, {}) for name, g in piece.conditions))
+            degree = total_degree(target, [(name, g) for name, g, _ in constraints])
+            solvers.append(SosSolver(SosFamily(ns, target, {}, constraints, degree,
+                                               min_half_degree=1)))
+
+        def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
+            return _solve_level(solvers, c, check)
+
         level, results, search = _search(feasible, exact.rational(max_level),
                                          exact.rational(1e-9), tolerance, smallest=False)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
-    return _certificate(P, level, results, search, pieces)
+    return _certificate(P, level, results, search, len(solvers))
 
 
 def _certificate(P: exact.RationalMatrix, level: Fraction | None, results: list[SosResult],
-                 search: _Search, pieces: list[_Piece]) -> LevelCertificate:
+                 search: _Search, pieces: int) -> LevelCertificate:
     if level is not None:
         status, reason = results[-1].status, ""
     else:
@@ -245,7 +249,7 @@ def _certificate(P: exact.RationalMatrix, level: Fraction | None, results: list[
                   "the solver's solutions did not pass the exact re-verification")
     margins = {f"sos_margin_{k}": r.margin for k, r in enumerate(results)}
     return LevelCertificate(P, level, status, reason, len(search.tried), search.seconds,
-                            margins, len(pieces))
+                            margins, pieces)
 
 
 def normalized_lyapunov(a: np.ndarray | None, n: int) -> exact.RationalMatrix:

@@ -123,6 +123,7 @@ def decay_rate(matrices: Sequence[np.ndarray], tolerance: float = 1e-3, max_step
             lo, best = mid, P_mid
         else:
             hi = mid
+    best = best / np.max(np.linalg.eigvalsh(best))  # shown and stored with λ_max(P) = 1
     rate, reason = certified_rate(matrices, best)
     return LinearCertificate(best, rate, OPTIMAL, np.isfinite(rate), reason,
                              time.perf_counter() - started, steps)

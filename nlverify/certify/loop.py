@@ -42,6 +42,7 @@ class CertLoop:
     rhs: tuple[sp.Expr, ...]  # of (ξ, w), exact rationals
     center: tuple[Fraction, ...]  # x*
     equilibrium: bool  # f(x*, 0) = 0 exactly
+    found: bool  # x* is an equilibrium, exactly or to Newton's tolerance
     pieces: tuple[Piece, ...] | None  # None: not piecewise polynomial
     why_not_polynomial: str
     x0: tuple[Fraction, ...]
@@ -76,7 +77,7 @@ def certification_loop(system: System) -> CertLoop:
     zero = {s: 0 for i, s in enumerate(loop.w) if i not in keep}
     w = tuple(loop.w[i] for i in keep)
     rhs = tuple(exact_expr(sp.sympify(e).xreplace(zero)) for e in loop.rhs)
-    center, is_equilibrium = _equilibrium(system, rhs, w)
+    center, is_equilibrium, found = _equilibrium(system, rhs, w)
     shift = {s: s + sp.Rational(c.numerator, c.denominator)
              for s, c in zip(loop.states, center, strict=True) if c != 0}
     centred = tuple(sp.expand(e.xreplace(shift)) if shift else e for e in rhs)
@@ -85,14 +86,17 @@ def certification_loop(system: System) -> CertLoop:
     return CertLoop(
         states=tuple(loop.states), w=w,
         w_bound=tuple(exact.exact(loop.w_bound[i]) for i in keep), rhs=centred,
-        center=center, equilibrium=is_equilibrium, pieces=pieces, why_not_polynomial=reason,
+        center=center, equilibrium=is_equilibrium, found=found, pieces=pieces,
+        why_not_polynomial=reason,
         x0=tuple(exact.exact(v) for v in loop.x0), generated=tuple(loop.generated_states),
         generated_bound=tuple(float(b) for b in loop.generated_initial_bound),
         switching=switching)
 
 
 def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, ...]
-                 ) -> tuple[tuple[Fraction, ...], bool]:
+                 ) -> tuple[tuple[Fraction, ...], bool, bool]:
+    """x* (rational), whether it is an equilibrium exactly, and whether it is one at all
+    (Newton converged); without one, the spec's x(0) is the centre."""
     from nlverify.falsify.equilibria import newton_equilibria
 
     loop = system.loop
@@ -108,10 +112,10 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
                  for s, c in zip(loop.states, center, strict=True)}
         values = [sp.sympify(e).xreplace(nominal).xreplace(point) for e in rhs]
         if all(v == 0 for v in values):
-            return center, True
+            return center, True, True
     if found.converged[0]:
-        return tuple(exact.rational(v) for v in found.x[0]), False
-    return tuple(exact.exact(v) for v in start[0]), False
+        return tuple(exact.rational(v) for v in found.x[0]), False, True
+    return tuple(exact.exact(v) for v in start[0]), False, False
 
 
 def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
@@ -149,8 +153,9 @@ def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
 
 
 def jacobian_at_center(cl: CertLoop) -> np.ndarray | None:
-    """∂f/∂x at x* with w = 0 (None where the loop switches at x*, not differentiable)."""
-    if cl.switching:
+    """∂f/∂x at x* with w = 0 (None without an equilibrium, or where the loop switches
+    and is not differentiable)."""
+    if cl.switching or not cl.found:
         return None
     J = sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.states))
     point = {s: 0 for s in cl.variables}

@@ -65,8 +65,8 @@ def linearization(cl: CertLoop) -> CheckResult:
     method = "lmi"
     if A is None or not np.isfinite(A).all():
         return _result("linearization", Verdict.INCONCLUSIVE,
-                       "the loop is not differentiable at x* (sign or |.| switches there): "
-                       "no linearization", {}, _cert(method=method, states=states))
+                       "no linearization: no equilibrium found, or the loop is not "
+                       "differentiable there", {}, _cert(method=method, states=states))
     eig = np.linalg.eigvals(A)
     abscissa = float(np.max(eig.real))
     where = _point(cl)

@@ -90,84 +90,148 @@ def _bases(problem: SosProblem) -> list[list[Monomial]]:
     return bases
 
 
+@dataclasses.dataclass(frozen=True)
+class SosFamily:
+    """The programs of one bisection on a level c: p(c) = target + c·target_level and
+    g_k(c) = g_k + c·level_k. They are compiled once, with c a cvxpy Parameter."""
+
+    n: int
+    target: Poly
+    target_level: Poly
+    constraints: tuple[tuple[str, Poly, Poly], ...]
+    degree: int
+    min_half_degree: int = 0
+
+    def at(self, c: Fraction) -> SosProblem:
+        return SosProblem(self.n, combine((Fraction(1), self.target), (c, self.target_level)),
+                          tuple((name, combine((Fraction(1), g), (c, level)))
+                                for name, g, level in self.constraints),
+                          self.degree, self.min_half_degree)
+
+
 def solve_sos(problem: SosProblem, *, check: bool = True) -> SosResult:
-    """Solve the Gram-matrix SDP, maximizing a common eigenvalue margin t of every Gram
-    matrix (capped at 1), and re-verify the identity exactly.
+    """Solve one SOS program (see :class:`SosSolver`)."""
+    family = SosFamily(problem.n, problem.target, {},
+                       tuple((name, g, {}) for name, g in problem.constraints),
+                       problem.degree, problem.min_half_degree)
+    return SosSolver(family).solve(Fraction(0), check=check)
+
+
+class SosSolver:
+    """Solves the Gram-matrix SDP of a family at a level c, maximizing a common eigenvalue
+    margin t of every Gram matrix (capped at 1), and (with ``check``) re-verifies the
+    identity exactly.
 
     When the margin comes out zero (some σ is forced to vanish along monomials, as where p
     vanishes on a whole face of the set), the monomials whose diagonal entries the solver
     left at zero are dropped and the program is solved again on that face, so that the
     solution verified is interior there.
     """
-    bases = _bases(problem)
-    elapsed = 0.0
-    status, margin, values, seconds = _solve_once(problem, bases)
-    elapsed += seconds
-    if status != OPTIMAL:
-        return SosResult(status, float("nan"), False, f"solver status {status}", elapsed)
-    for _ in range(3):
-        if margin > _INTERIOR:
-            break
-        reduced = [_face(b, q, _DROP)[0] if q is not None else []
-                   for b, q in zip(bases, values, strict=True)]
-        if sum(map(len, reduced)) == sum(map(len, bases)):
-            break
-        status_r, margin_r, values_r, seconds = _solve_once(problem, reduced)
-        elapsed += seconds
-        if status_r != OPTIMAL:
-            break
-        bases, margin, values = reduced, margin_r, values_r
-    if not check:
-        return SosResult(status, margin, False, "not checked", elapsed)
-    started = time.perf_counter()
-    verified, reason, multipliers = verify(problem, bases, values)
-    return SosResult(status, margin, verified, reason,
-                     elapsed + time.perf_counter() - started, multipliers)
+
+    def __init__(self, family: SosFamily) -> None:
+        self.family = family
+        self.bases = _bases(family.at(Fraction(0)))
+        self._compiled: dict[tuple[tuple[Monomial, ...], ...], _Compiled] = {}
+
+    def _run(self, bases: Sequence[Sequence[Monomial]], c: Fraction
+             ) -> tuple[str, float, list[np.ndarray | None], float]:
+        key = tuple(tuple(b) for b in bases)
+        if key not in self._compiled:
+            self._compiled[key] = _Compiled(self.family, bases)
+        return self._compiled[key].solve(c)
+
+    def solve(self, c: Fraction, *, check: bool = True) -> SosResult:
+        bases = self.bases
+        status, margin, values, elapsed = self._run(bases, c)
+        if status != OPTIMAL:
+            return SosResult(status, float("nan"), False, f"solver status {status}", elapsed)
+        for _ in range(3):
+            if margin > _INTERIOR:
+                break
+            reduced = [_face(b, q, _DROP)[0] if q is not None else []
+                       for b, q in zip(bases, values, strict=True)]
+            if sum(map(len, reduced)) == sum(map(len, bases)):
+                break
+            status_r, margin_r, values_r, seconds = self._run(reduced, c)
+            elapsed += seconds
+            if status_r != OPTIMAL:
+                break
+            bases, margin, values = reduced, margin_r, values_r
+        if not check:
+            return SosResult(status, margin, False, "not checked", elapsed)
+        started = time.perf_counter()
+        verified, reason, multipliers = verify(self.family.at(c), bases, values)
+        return SosResult(status, margin, verified, reason,
+                         elapsed + time.perf_counter() - started, multipliers)
 
 
-def _solve_once(problem: SosProblem, bases: Sequence[Sequence[Monomial]]
-                ) -> tuple[str, float, list[np.ndarray | None], float]:
-    import cvxpy as cp
-    import scipy.sparse as sparse
+class _Compiled:
+    """The cvxpy problem of a family on given bases, the level a Parameter."""
 
-    rows: dict[Monomial, int] = {m: i for i, m in enumerate(problem.target)}
-    entries = []
-    for basis, g in zip(bases, _multiplied(problem), strict=True):
-        r, c, v = [], [], []
-        nb = len(basis)
-        for i in range(nb):
-            for j in range(nb):
-                for mg, coefficient in g.items():
-                    m = tuple(a + b + e for a, b, e in zip(basis[i], basis[j], mg, strict=True))
-                    r.append(rows.setdefault(m, len(rows)))
-                    c.append(i + j * nb)
-                    v.append(float(coefficient))
-        entries.append((r, c, v))
-    n_rows = len(rows)
-    rhs = np.zeros(n_rows)
-    for m, coefficient in problem.target.items():
-        rhs[rows[m]] = float(coefficient)
-    grams: list[Any] = []
-    expression: Any = 0
-    margin = cp.Variable()
-    constraints = [margin >= 0, margin <= 1]
-    for basis, (r, c, v) in zip(bases, entries, strict=True):
-        if not basis:
-            grams.append(None)
-            continue
-        q = cp.Variable((len(basis), len(basis)), symmetric=True)
-        grams.append(q)
-        a = sparse.csr_matrix((v, (r, c)), shape=(n_rows, len(basis) ** 2))
-        expression = expression + a @ cp.vec(q, order="F")
-        constraints.append(q - margin * np.eye(len(basis)) >> 0)
-    constraints.append(expression == rhs)
-    started = time.perf_counter()
-    status = solve(cp.Problem(cp.Maximize(margin), constraints))
-    elapsed = time.perf_counter() - started
-    if status != OPTIMAL:
-        return status, float("nan"), [], elapsed
-    return (status, float(margin.value),  # type: ignore[arg-type]
-            [None if q is None else np.asarray(q.value) for q in grams], elapsed)
+    def __init__(self, family: SosFamily, bases: Sequence[Sequence[Monomial]]) -> None:
+        import cvxpy as cp
+        import scipy.sparse as sparse
+
+        rows: dict[Monomial, int] = {m: i for i, m in enumerate(family.target)}
+        polys: list[tuple[Poly, Poly]] = [({(0,) * family.n: Fraction(1)}, {})]
+        polys += [(g, level) for _, g, level in family.constraints]
+
+        def coefficients(basis: Sequence[Monomial], g: Poly) -> Any:
+            r, col, v = [], [], []
+            nb = len(basis)
+            for i in range(nb):
+                for j in range(nb):
+                    for mg, coefficient in g.items():
+                        m = tuple(a + b + e for a, b, e in
+                                  zip(basis[i], basis[j], mg, strict=True))
+                        r.append(rows.setdefault(m, len(rows)))
+                        col.append(i + j * nb)
+                        v.append(float(coefficient))
+            return r, col, v
+
+        triples = [(coefficients(b, g), coefficients(b, level) if level else None)
+                   for b, (g, level) in zip(bases, polys, strict=True)]
+        for m in family.target_level:
+            rows.setdefault(m, len(rows))
+        n_rows = len(rows)
+        rhs0, rhs1 = np.zeros(n_rows), np.zeros(n_rows)
+        for m, value in family.target.items():
+            rhs0[rows[m]] = float(value)
+        for m, value in family.target_level.items():
+            rhs1[rows[m]] = float(value)
+        self.level = cp.Parameter()
+        self.margin = cp.Variable()
+        self.grams: list[Any] = []
+        expression: Any = 0
+        constraints = [self.margin >= 0, self.margin <= 1]
+        for basis, (fixed, moving) in zip(bases, triples, strict=True):
+            if not basis:
+                self.grams.append(None)
+                continue
+            nb = len(basis)
+            q = cp.Variable((nb, nb), symmetric=True)
+            self.grams.append(q)
+            vec = cp.vec(q, order="F")
+            r, col, v = fixed
+            a0 = sparse.csr_matrix((v, (r, col)), shape=(n_rows, nb * nb))
+            expression = expression + a0 @ vec
+            if moving is not None:
+                r, col, v = moving
+                a1 = sparse.csr_matrix((v, (r, col)), shape=(n_rows, nb * nb))
+                expression = expression + self.level * (a1 @ vec)
+            constraints.append(q - self.margin * np.eye(nb) >> 0)
+        constraints.append(expression == rhs0 + self.level * rhs1)
+        self.problem = cp.Problem(cp.Maximize(self.margin), constraints)
+
+    def solve(self, c: Fraction) -> tuple[str, float, list[np.ndarray | None], float]:
+        self.level.value = float(c)
+        started = time.perf_counter()
+        status = solve(self.problem)
+        elapsed = time.perf_counter() - started
+        if status != OPTIMAL:
+            return status, float("nan"), [], elapsed
+        return (status, float(self.margin.value),  # type: ignore[arg-type]
+                [None if q is None else np.asarray(q.value) for q in self.grams], elapsed)
 
 
 def _multiplied(problem: SosProblem) -> list[Poly]:
