@@ -2,9 +2,10 @@
 
 From the built System: the free disturbances that the spec admits (bound > 0) become
 variables of a box, absent ones are zero, generated ones (d' = −d) are states. The loop
-is centred at its nominal equilibrium x* (w = 0), found by Newton from the spec's initial
-state and kept when the rational x* is an equilibrium exactly. ``sign(g)`` and ``|g|``
-of polynomial g split the loop into polynomial pieces on which σ g ≥ 0 (σ = ±1).
+is centred at its nominal equilibrium x* (w = 0), found by scipy's root finder from the
+spec's initial state and kept when the rational x* is an equilibrium exactly.
+``sign(g)`` and ``|g|`` of polynomial g split the loop into polynomial pieces on which
+σ g ≥ 0 (σ = ±1).
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class CertLoop:
     rhs: tuple[sp.Expr, ...]  # of (ξ, w), exact rationals
     center: tuple[Fraction, ...]  # x*
     equilibrium: bool  # f(x*, 0) = 0 exactly
-    found: bool  # x* is an equilibrium, exactly or to Newton's tolerance
+    found: bool  # x* is an equilibrium, exactly or to the root finder's tolerance
     pieces: tuple[Piece, ...] | None  # None: not piecewise polynomial
     why_not_polynomial: str
     x0: tuple[Fraction, ...]
@@ -96,15 +97,20 @@ def certification_loop(system: System) -> CertLoop:
 def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, ...]
                  ) -> tuple[tuple[Fraction, ...], bool, bool]:
     """x* (rational), whether it is an equilibrium exactly, and whether it is one at all
-    (Newton converged); without one, the spec's x(0) is the centre."""
-    from nlverify.falsify.equilibria import newton_equilibria
+    (the root finder converged); without one, the spec's x(0) is the centre."""
+    from scipy.optimize import root
 
     loop = system.loop
-    start = np.atleast_2d(np.asarray(loop.x0, dtype=float))
-    candidates = [start[0]]
-    found = newton_equilibria(loop, 0.0, start, np.zeros((1, len(loop.w))))
-    if found.converged[0]:
-        candidates.insert(0, found.x[0])
+    start = np.asarray(loop.x0, dtype=float)
+    zero = np.zeros(len(loop.w))
+    candidates = [start]
+    with np.errstate(all="ignore"):
+        solution = root(lambda x: loop.f(0.0, x, zero), start, method="hybr")
+        x = np.asarray(solution.x, dtype=float)
+        residual = np.abs(loop.f(0.0, x, zero)).max(initial=0.0)
+    converged = bool(np.isfinite(x).all() and residual <= 1e-10 * (1 + np.abs(x).max()))
+    if converged:
+        candidates.insert(0, x)
     nominal = {s: 0 for s in w}
     for x in candidates:
         center = tuple(exact.rational(v) for v in x)
@@ -113,9 +119,9 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
         values = [sp.sympify(e).xreplace(nominal).xreplace(point) for e in rhs]
         if all(v == 0 for v in values):
             return center, True, True
-    if found.converged[0]:
-        return tuple(exact.rational(v) for v in found.x[0]), False, True
-    return tuple(exact.exact(v) for v in start[0]), False, False
+    if converged:
+        return tuple(exact.rational(v) for v in x), False, True
+    return tuple(exact.exact(v) for v in start), False, False
 
 
 def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
@@ -139,9 +145,7 @@ def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
             return None, "a sign() enters the loop non-affinely (e.g. squared)"
     for e in marked:
         if not is_polynomial(e, (*variables, *markers)):
-            bad = next(a for a in sp.preorder_traversal(e)
-                       if isinstance(a, sp.Function) and not isinstance(a, sp.Dummy))
-            return None, f"not polynomial: {type(bad).__name__.lower()}(...)"
+            return None, f"not polynomial: {_offending(e, (*variables, *markers))}"
     pieces = []
     for signs in itertools.product((1, -1), repeat=len(switches)):
         values = dict(zip(markers, signs, strict=True))
@@ -150,6 +154,16 @@ def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
                             ", ".join(f"{g} {'>=' if s > 0 else '<='} 0"
                                       for s, g in zip(signs, switches, strict=True))))
     return tuple(pieces), ""
+
+
+def _offending(e: sp.Expr, variables: tuple[sp.Symbol, ...]) -> str:
+    """The first sub-expression that makes e non-polynomial, in words."""
+    for a in sp.preorder_traversal(e):
+        if isinstance(a, sp.Function) and not is_polynomial(a, variables):
+            return f"{type(a).__name__.lower()}(...)"
+        if isinstance(a, sp.Pow) and not is_polynomial(a, variables):
+            return f"the power {a}"
+    return str(e)
 
 
 def jacobian_at_center(cl: CertLoop) -> np.ndarray | None:

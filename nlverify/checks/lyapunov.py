@@ -26,7 +26,8 @@ def _why_not(name: Certificate, cl: CertLoop, options: LyapunovOptions) -> str |
     if name == "linearization" and cl.switching:
         return "the loop switches (sign, |.|): no linearization"
     if name == "linearization" and not cl.found:
-        return "Newton found no equilibrium of the nominal loop (w = 0) from the spec's x(0)"
+        return ("the root finder found no equilibrium of the nominal loop (w = 0) from the "
+                "spec's x(0)")
     if name == "polytope" and options.polytope is None:
         return "no polytope given (options: polytope: {states: ..., parameters: ...})"
     if name in ("ultimate_bound", "region_of_attraction") and cl.pieces is None:
