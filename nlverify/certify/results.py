@@ -196,7 +196,10 @@ def _level_evidence(method: str, cl: CertLoop, cert: LevelCertificate,
     return _cert(
         method=method, states=cl.names, V=_V(cert.P, cl), P=exact.to_float(cert.P).tolist(),
         center=[float(c) for c in cl.center],
-        level=None if cert.level is None else exact.up(cert.level), region=region,
+        # outward for a bound, inward for a set of initial states
+        level=None if cert.level is None else (
+            exact.down(cert.level) if method == "region_of_attraction" else exact.up(cert.level)),
+        region=region,
         margins={"epsilon": epsilon, **cert.margins}, bounds=bounds, status=cert.status,
         solve_time_s=cert.solve_time_s,
         rechecked={"identity": "SOS identity of every piece in exact rationals",
