@@ -16,6 +16,7 @@ from rich.markup import escape
 
 from nlverify import __version__, render
 from nlverify.errors import NlverifyError, UsageError
+from nlverify.sim.registry import ENGINE_NAMES, engine_help, family_help
 from nlverify.verdicts import Outcome
 
 if TYPE_CHECKING:
@@ -75,6 +76,8 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
     from nlverify.app.validate import validate_specs
 
     checked = validate_specs(specs)
+    if len(checked) == 1 and checked[0].error is not None:
+        raise checked[0].error  # one file: its error, as every command reports one
     if as_json:
         render.print_json({"valid": [v.to_json() for v in checked if v.valid],
                            "invalid": [v.to_json() for v in checked if not v.valid]})
@@ -247,13 +250,16 @@ def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
 @cli.command()
 @json_option
 def specs(as_json: bool) -> None:
-    """List the shipped catalog of specs (specs/*.yaml) with titles and sources.
+    """List the shipped catalog of specs (specs/*.yaml) with titles and sources; the
+    caption says where the files are (in the package when nlverify is installed).
 
     \b
     Example:
       nlverify specs
+      nlverify specs --json
     """
     from nlverify.catalog import catalog
+    from nlverify.spec.package_data import SPECS_DIR
 
     entries = catalog()
     if as_json:
@@ -261,7 +267,7 @@ def specs(as_json: bool) -> None:
         return
     from rich.table import Table
 
-    table = Table(title="nlverify catalog")
+    table = Table(title="nlverify catalog", caption=f"specs/ is {escape(str(SPECS_DIR))}")
     for col in ("file", "title", "source"):
         table.add_column(col, overflow="fold")
     for e in entries:
@@ -344,15 +350,15 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.option("--disturbance", "disturbance", default="zero", show_default=True,
               metavar="FAMILY[:k=v,...]",
-              help="Disturbance family inside the spec's bounds: zero, constant, sinusoid, "
-                   "multisine, piecewise, noise, decaying, vertex (options e.g. "
+              help="Disturbance family inside the spec's bounds, with its options and "
+                   f"their defaults: {family_help()}; every family takes scale=1 (e.g. "
                    "piecewise:hold=0.5,scale=0.8).")
 @click.option("-n", "--trajectories", "n", type=click.IntRange(1, 50), default=None,
               help="Number of trajectories (default 1 for zero, else 3).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draws.")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
-@click.option("--engine", type=click.Choice(["fast", "reference", "numpy"]), default="fast",
-              show_default=True, help="fast: compiled RK4; reference: scipy solve_ivp.")
+@click.option("--engine", type=click.Choice(ENGINE_NAMES), default="fast",
+              show_default=True, help=engine_help())
 @click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
               show_default=True, help="Final time.")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
@@ -443,18 +449,16 @@ def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
 
 @cli.command()
 def schema() -> None:
-    """Print the JSON Schema of the spec format (for editors with a YAML language server).
+    """Print the JSON Schema of the spec format, every check's options included (for
+    editors with a YAML language server).
 
     \b
     Example:
       nlverify schema > nlverify.schema.json
     """
-    from nlverify.spec.models import Spec
+    from nlverify.app.schema import spec_schema
 
-    data = Spec.model_json_schema()
-    data["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    data["title"] = "nlverify spec, format 1"
-    sys.stdout.write(json.dumps(data, indent=2) + "\n")
+    sys.stdout.write(json.dumps(spec_schema(), indent=2) + "\n")
 
 
 def _print_skipped_and_note(con: Console, run: CheckRun) -> None:

@@ -9,7 +9,7 @@ description: >
   and 2 |d1| <= alpha2 (here |d1|, |d2| <= 1, so alpha1 = 2, alpha2 = 2). With
   V = (y - r)^2 / 2, V' <= -(y - r)^2 for delta >= 1: asymptotic tracking of the step r for
   every admissible disturbance. delta = 0 (--set delta=0) removes the damping.
-# expected (DESIGN.md §3):
+# expected (docs/catalog.md):
 #   delta = 1 (this file): lyapunov proved, montecarlo no_counterexample (y -> r). The SOS
 #     certificate gives an ultimate bound |y - r| <= 0.003 (V' <= -0.001 (V - c) with c
 #     small): V' <= -2 (y - r)^2 holds exactly, but its identity is tight at the corner
