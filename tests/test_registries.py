@@ -156,14 +156,14 @@ def test_schema_refuses_what_the_checks_refuse(run_cli: Any) -> None:
     data["expect"] = {"montecarlo": "falsified"}
     assert not list(validator.iter_errors(data))
     for bad in ({"montecarlo": {"sampels": 50}}, {"montecarlo": {"families": ["brownian"]}},
-                {"montecarlo": {"engine": "rk45"}}, {"lyapunov": None}, ["lyapunov"],
+                {"montecarlo": {"engine": "rk45"}}, {"no_such_check": None}, ["no_such_check"],
                 {"incremental": {"samples": 4}}):
         data["checks"] = bad
         assert list(validator.iter_errors(data)), bad
     data["checks"] = ["montecarlo"]
     data["expect"] = {"montecarlo:loop": "falsified"}
     assert not list(validator.iter_errors(data))
-    data["expect"] = {"lyapunov": "proved"}
+    data["expect"] = {"no_such_check": "proved"}
     assert list(validator.iter_errors(data))
 
 
