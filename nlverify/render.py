@@ -122,7 +122,8 @@ def certificate_table(result: CheckResult) -> Table | None:
             ("bounds", ", ".join(f"{k} = {v:.6g}" for k, v in e.bounds.items())),
             ("margins", ", ".join(f"{k} = {v:.3g}" for k, v in e.margins.items())),
             ("solver", f"{e.solver} ({e.status}), {e.solve_time_s or 0:.2f} s"),
-            ("re-verified", "; ".join(f"{k}: {v}" for k, v in e.rechecked.items()))]
+            ("re-verified", "; ".join(f"{k}: {v}" for k, v in e.rechecked.items()
+                                      if not isinstance(v, list)))]
     for name, value in rows:
         if value:
             table.add_row(name, escape(value))

@@ -249,6 +249,39 @@ def test_a_status_other_than_optimal_never_proves(run_cli, monkeypatch, status):
         assert result["verdict"] == "inconclusive"
 
 
+def test_no_proof_without_the_exact_re_verification(run_cli, monkeypatch):
+    import nlverify.certify.sos as sos
+
+    monkeypatch.setattr(sos, "verify", lambda *args: (False, "tampered", {}))
+    code, data = _certify(run_cli, SPECS / "example14.yaml", "--certificate", "ultimate_bound")
+    assert _result(data, "ultimate_bound")["verdict"] == "inconclusive"
+
+
+def test_stored_multipliers_reproduce_the_identity_of_example14(run_cli):
+    # the stored σ's satisfy p = σ0 + Σ σ_k g_k up to the floats they are printed as
+    code, data = _certify(run_cli, SPECS / "example14.yaml", "--certificate", "ultimate_bound")
+    evidence = _result(data, "ultimate_bound")["evidence"]
+    (sigmas,) = evidence["rechecked"]["multipliers"]
+    assert evidence["rechecked"]["variables"] == ["xp1", "u1", "u2"]
+    assert set(sigmas) >= {"sigma0", "V - c"}
+    rng = np.random.default_rng(0)
+    c, eps = evidence["level"], evidence["margins"]["epsilon"]
+
+    def value(poly, point):
+        return sum(q * np.prod([x ** int(k) for x, k in zip(point, m.split(","), strict=True)])
+                   for m, q in poly.items())
+
+    for y, u1, u2 in rng.uniform(-3, 3, size=(20, 3)):
+        f = u1 - u2 + y ** 2 - y - (y + u2) ** 2 - (y + u2) ** 3
+        p = -2 * y * f - eps * (y ** 2 - c)
+        g = {"V - c": y ** 2 - c, "|u1| <= 1": 1 - u1 ** 2, "|u2| <= 1": 1 - u2 ** 2,
+             "(|u1| <= 1) (|u2| <= 1)": (1 - u1 ** 2) * (1 - u2 ** 2)}
+        point = (y, u1, u2)
+        rhs = value(sigmas["sigma0"], point) + sum(value(sigmas[k], point) * g[k]
+                                                   for k in sigmas if k != "sigma0")
+        assert rhs == pytest.approx(p, rel=1e-6, abs=1e-6)
+
+
 def test_certificate_evidence_round_trips():
     e = CertificateEvidence(method="ultimate_bound", states=["y"], V="y**2", P=[[1.0]],
                             level=float("inf"), bounds={"sup_abs_y": 2.5}, status="optimal")

@@ -42,6 +42,8 @@ class LevelCertificate:
     solve_time_s: float
     margins: dict[str, float]
     gram_sizes: int
+    # per piece, the exactly verified SOS multipliers: name -> {exponents: coefficient}
+    multipliers: list[dict[str, dict[str, float]]] = dataclasses.field(default_factory=list)
 
 
 def quadratic(P: exact.RationalMatrix, n_vars: int, n_states: int) -> Poly:
@@ -248,8 +250,10 @@ def _certificate(P: exact.RationalMatrix, level: Fraction | None, results: list[
         reason = (f"Clarabel: {search.statuses()}" if search.statuses() else
                   "the solver's solutions did not pass the exact re-verification")
     margins = {f"sos_margin_{k}": r.margin for k, r in enumerate(results)}
+    multipliers = [{name: {",".join(map(str, m)): float(q) for m, q in poly.items()}
+                    for name, poly in r.multipliers.items()} for r in results]
     return LevelCertificate(P, level, status, reason, len(search.tried), search.seconds,
-                            margins, pieces)
+                            margins, pieces, multipliers)
 
 
 def normalized_lyapunov(a: np.ndarray | None, n: int) -> exact.RationalMatrix:

@@ -8,7 +8,7 @@ the polynomial verified is exactly the one the simulation integrates.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from fractions import Fraction
 
 import sympy as sp
@@ -36,12 +36,6 @@ def to_poly(expr: sp.Expr, variables: Sequence[sp.Symbol]) -> Poly:
         if q != 0:
             out[tuple(monomial)] = Fraction(int(q.p), int(q.q))
     return out
-
-
-def to_expr(poly: Mapping[Monomial, Fraction], variables: Sequence[sp.Symbol]) -> sp.Expr:
-    return sp.Add(*[sp.Rational(c.numerator, c.denominator)
-                    * sp.Mul(*[v ** k for v, k in zip(variables, m, strict=True)])
-                    for m, c in poly.items()])
 
 
 def degree(poly: Mapping[Monomial, Fraction]) -> int:
@@ -97,7 +91,3 @@ def constant(value: Fraction | int, n: int) -> Poly:
 
 def variable(index: int, n: int) -> Poly:
     return {tuple(int(i == index) for i in range(n)): Fraction(1)}
-
-
-def support(polys: Iterable[Mapping[Monomial, Fraction]]) -> set[Monomial]:
-    return {m for p in polys for m in p}

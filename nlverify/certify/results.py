@@ -203,7 +203,9 @@ def _level_evidence(method: str, cl: CertLoop, cert: LevelCertificate,
         margins={"epsilon": epsilon, **cert.margins}, bounds=bounds, status=cert.status,
         solve_time_s=cert.solve_time_s,
         rechecked={"identity": "SOS identity of every piece in exact rationals",
-                   "pieces": cert.gram_sizes, "programs_solved": cert.steps})
+                   "pieces": cert.gram_sizes, "programs_solved": cert.steps,
+                   "variables": [v.name for v in cl.variables],
+                   "multipliers": cert.multipliers})
 
 
 def _boxes_of(cl: CertLoop, P: exact.RationalMatrix, level: Fraction
