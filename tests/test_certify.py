@@ -314,3 +314,23 @@ def test_bad_option_is_one_located_line(run_cli, tmp_path):
     code, out, err = run_cli("certify", str(path), "--no-store")
     assert code == 2 and "checks.lyapunov.region" in err and "lo < hi" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_flat_right_hand_side_is_not_taken_for_an_equilibrium(run_cli, tmp_path):
+    # x' = -x^63 is below 1e-18 at x = 0.5 but that is no equilibrium: no linearization
+    path = _spec(tmp_path, "flat", "plant: {states: {x: 0.5}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x**63 + u\"}}\ncontroller: {map: \"0\"}\n"
+                 "checks: {lyapunov: {certificates: [linearization]}}\n")
+    code, out, err = run_cli("check", str(path), "--no-store")
+    assert "skipped lyapunov" in out and "no equilibrium" in out
+
+
+def test_irrational_constants_are_taken_as_the_doubles_simulated(run_cli, tmp_path):
+    # x' = -pi x^3 + sqrt(2) u1, |u1| <= 0.5: the bound solves pi x^3 = sqrt(2)/2 exactly
+    path = _spec(tmp_path, "pi", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-pi*x**3 + sqrt(2)*u\"}}\ncontroller: {map: \"0\"}\n"
+                 "disturbances: {u1: {bound: 0.5}}\n")
+    code, data = _certify(run_cli, path, "--certificate", "ultimate_bound")
+    exact_bound = (np.sqrt(2) / 2 / np.pi) ** (1 / 3)
+    sup = _result(data, "ultimate_bound")["evidence"]["bounds"]["sup_abs_y"]
+    assert exact_bound <= sup <= exact_bound * (1 + 1e-3)

@@ -103,16 +103,26 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
     loop = system.loop
     start = np.asarray(loop.x0, dtype=float)
     zero = np.zeros(len(loop.w))
-    candidates = [start]
     with np.errstate(all="ignore"):
         solution = root(lambda x: loop.f(0.0, x, zero), start, method="hybr")
-        x = np.asarray(solution.x, dtype=float)
-        residual = np.abs(loop.f(0.0, x, zero)).max(initial=0.0)
-    converged = bool(np.isfinite(x).all() and residual <= 1e-10 * (1 + np.abs(x).max()))
+        found = np.asarray(solution.x, dtype=float)
+        residual = loop.f(0.0, found, zero)
+        # hybr's final Broyden Jacobian, J = Qᵀ R (Q and the packed R it returns)
+        jacobian = np.asarray(solution.fjac).T @ _triangular(solution.r, len(found))
+    size = 1 + float(np.abs(found).max(initial=0.0))
+    converged = bool(np.isfinite(found).all() and np.isfinite(residual).all()
+                     and np.abs(residual).max(initial=0.0) <= 1e-10 * size)
     if converged:
-        candidates.insert(0, x)
+        # a flat f (x^63 near 0.5) is tiny away from its root: require a small Newton step
+        try:
+            step = np.linalg.solve(jacobian, residual)
+            converged = bool(np.abs(step).max(initial=0.0) <= 1e-8 * size)
+        except np.linalg.LinAlgError:
+            converged = False
+    # the rounded root and the spec's x(0) are tried as exact equilibria first
+    candidates = [np.round(found, d) for d in (12, 9, 6)] if converged else []
     nominal = {s: 0 for s in w}
-    for x in candidates:
+    for x in [*candidates, start]:
         center = tuple(exact.rational(v) for v in x)
         point = {s: sp.Rational(c.numerator, c.denominator)
                  for s, c in zip(loop.states, center, strict=True)}
@@ -120,8 +130,15 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
         if all(v == 0 for v in values):
             return center, True, True
     if converged:
-        return tuple(exact.rational(v) for v in x), False, True
+        return tuple(exact.rational(v) for v in found), False, True
     return tuple(exact.exact(v) for v in start), False, False
+
+
+def _triangular(packed: np.ndarray, n: int) -> np.ndarray:
+    """The upper-triangular n × n matrix of its packed rows."""
+    r = np.zeros((n, n))
+    r[np.triu_indices(n)] = np.asarray(packed)
+    return r
 
 
 def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]

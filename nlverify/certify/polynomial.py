@@ -18,9 +18,18 @@ Poly = dict[Monomial, Fraction]
 
 
 def exact_expr(expr: sp.Expr) -> sp.Expr:
-    """``expr`` with every Float replaced by the rational number it stores."""
+    """``expr`` with every Float replaced by the rational number it stores, and every
+    other irrational constant (π, √2) by the double the simulation uses for it."""
+    expr = sp.sympify(expr)
     floats = expr.atoms(sp.Float)
-    return expr.xreplace({f: sp.Rational(f) for f in floats}) if floats else expr
+    if floats:
+        expr = expr.xreplace({f: sp.Rational(f) for f in floats})
+    constants = {a for a in sp.preorder_traversal(expr)
+                 if a.is_number and not a.is_Rational and not a.free_symbols}
+    if constants:
+        expr = expr.xreplace({a: sp.Rational(float(a)) for a in constants
+                              if a.is_real and a.is_finite})
+    return expr
 
 
 def is_polynomial(expr: sp.Expr, variables: Sequence[sp.Symbol]) -> bool:
