@@ -55,7 +55,10 @@ def _V(P: np.ndarray | exact.RationalMatrix, cl: CertLoop) -> str:
     shifted = [sp.Symbol(n) - sp.Float(float(c), 8) if c else sp.Symbol(n)
                for n, c in zip(cl.names, cl.center, strict=True)]
     x = sp.Matrix(shifted)
-    return str(sp.expand((x.T * sp.Matrix(np.round(p, 8)) * x)[0]).evalf(6))
+    v = sp.expand((x.T * sp.Matrix(np.round(p, 8)) * x)[0]).evalf(6)
+    # whole coefficients (to the 6 digits shown) without ".0": V = x**2, not 1.0*x**2
+    return str(v.xreplace({f: sp.Integer(round(f)) for f in v.atoms(sp.Float)
+                           if abs(f - round(f)) <= 1e-6 * max(1.0, abs(float(f)))}))
 
 
 def linearization(cl: CertLoop) -> CheckResult:
