@@ -134,8 +134,8 @@ def test_bad_check_options_are_refused_before_scipy_is_imported(tmp_path: Path) 
     # Check options are validated before the model is built, and the check modules import
     # scipy only where they compute: a mistyped option answers without paying for scipy.
     text = (SPECS / EX11).read_text().replace(
-        "checks: [structure, incremental, montecarlo]",
-        "checks: {incremental: {}, montecarlo: {samples: 1.5}}")
+        "checks: [structure, incremental, lyapunov, montecarlo]",
+        "checks: {incremental: {}, lyapunov: {}, montecarlo: {samples: 1.5}}")
     assert "samples: 1.5" in text
     path = tmp_path / "bad.yaml"
     path.write_text(text)

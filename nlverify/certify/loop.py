@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -83,6 +84,8 @@ def certification_loop(system: System) -> CertLoop:
              for s, c in zip(loop.states, center, strict=True) if c != 0}
     centred = tuple(sp.expand(e.xreplace(shift)) if shift else e for e in rhs)
     pieces, reason = _pieces(centred, (*loop.states, *w))
+    if pieces is None:  # say why in the loop's own coordinates, not the centred ones
+        reason = _pieces(rhs, (*loop.states, *w))[1] or reason
     switching = any(e.has(sp.sign, sp.Abs) for e in centred)
     return CertLoop(
         states=tuple(loop.states), w=w,
@@ -103,7 +106,8 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
     loop = system.loop
     start = np.asarray(loop.x0, dtype=float)
     zero = np.zeros(len(loop.w))
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "not making good progress": judged below
         solution = root(lambda x: loop.f(0.0, x, zero), start, method="hybr")
         found = np.asarray(solution.x, dtype=float)
         residual = loop.f(0.0, found, zero)
