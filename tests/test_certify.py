@@ -334,3 +334,23 @@ def test_irrational_constants_are_taken_as_the_doubles_simulated(run_cli, tmp_pa
     exact_bound = (np.sqrt(2) / 2 / np.pi) ** (1 / 3)
     sup = _result(data, "ultimate_bound")["evidence"]["bounds"]["sup_abs_y"]
     assert exact_bound <= sup <= exact_bound * (1 + 1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", ["example14.yaml", "example11.yaml",
+                                  "sec233-nonlinear-damping.yaml",
+                                  "example2-observer-cubic.yaml",
+                                  "appendixA-model-follower.yaml"])
+def test_catalog_lyapunov_expectations_hold(run_cli, spec):
+    code, data = _certify(run_cli, SPECS / spec)
+    assert code == 0, [(c["target"], c["verdict"], c["summary"]) for c in data["checks"]]
+    assert data["expectations"] and all(e["met"] for e in data["expectations"])
+
+
+def test_sec233_damping_certificate_bounds_the_tracking_error(run_cli):
+    # delta = 1: V = (y - r)^2 certifies |y - r| small ultimately for every |d1|, |d2| <= 1
+    code, data = _certify(run_cli, SPECS / "sec233-nonlinear-damping.yaml")
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == "proved"
+    bounds = result["evidence"]["bounds"]
+    assert bounds["y_min"] < 1 < bounds["y_max"] and bounds["y_max"] - 1 < 0.01
