@@ -194,6 +194,12 @@ def test_example2_region_of_attraction_lies_inside_the_escape_threshold(run_cli)
     sol = solve_ivp(lambda t, x: [-(x[0] + x[1]) + x[0] ** 3 - (x[0] + x[1]) ** 3, -x[1]],
                     (0, 30), [0.0, d_max], rtol=1e-10, atol=1e-12)
     assert sol.success and abs(sol.y[0, -1]) < 1e-6
+    # and on the stored samples V' < 0 wherever V <= c (x* = 0 aside)
+    evidence = result["evidence"]
+    P, c = np.array(evidence["P"]), evidence["level"]
+    inside = [(x, vdot) for *x, vdot in evidence["samples"]
+              if 0 < np.array(x) @ P @ np.array(x) <= c]
+    assert inside and all(vdot < 0 for _, vdot in inside)
 
 
 def test_contraction_rate_of_the_tanh_loop(run_cli, tmp_path):

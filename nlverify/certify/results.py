@@ -208,7 +208,30 @@ def _level_evidence(method: str, cl: CertLoop, cert: LevelCertificate,
         rechecked={"identity": "SOS identity of every piece in exact rationals",
                    "pieces": cert.gram_sizes, "programs_solved": cert.steps,
                    "variables": [v.name for v in cl.variables],
-                   "multipliers": cert.multipliers})
+                   "multipliers": cert.multipliers},
+        samples=_samples(cl, cert.P, cert.level))
+
+
+def _samples(cl: CertLoop, P: exact.RationalMatrix, level: Fraction | None
+             ) -> list[list[float]]:
+    """V' of the nominal loop (w = 0) on a 9-point-per-axis grid of 1.5 times the box of
+    V <= level, rows (x_1, ..., x_n, V'), for plots of loops with at most 3 states."""
+    n = len(cl.states)
+    if level is None or level <= 0 or n > 3:
+        return []
+    from nlverify.expr.compile import compile_vector
+
+    rhs = compile_vector([sp.sympify(e).xreplace({w: 0 for w in cl.w}) for e in cl.rhs],
+                         list(cl.states))
+    p = exact.to_float(P)
+    half = 1.5 * np.sqrt(float(level) * np.diag(np.linalg.inv(p)))
+    axes = [np.linspace(-h, h, 9) for h in half]
+    xi = np.array(np.meshgrid(*axes, indexing="ij")).reshape(n, -1).T
+    with np.errstate(all="ignore"):
+        f = np.asarray(rhs(*xi.T), dtype=float).reshape(n, -1).T
+    vdot = 2 * np.einsum("ki,ij,kj->k", xi, p, f)
+    centre = np.array([float(c) for c in cl.center])
+    return [[*(row + centre), v] for row, v in zip(xi, vdot, strict=True) if np.isfinite(v)]
 
 
 def _boxes_of(cl: CertLoop, P: exact.RationalMatrix, level: Fraction
