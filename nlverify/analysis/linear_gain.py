@@ -14,9 +14,8 @@ from collections.abc import Sequence
 import numpy as np
 import sympy as sp
 
+from nlverify.analysis.l1_norm import coordinates, l1_norm
 from nlverify.analysis.symbolic_bounds import polynomial_degree
-
-_MAX_POINTS = 400_000  # grid points of the impulse-response integral (stiff blocks: none)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,19 +58,18 @@ def linear_block(states: Sequence[sp.Symbol], dynamics: Sequence[sp.Expr],
 
 
 def incremental_gain(block: LinearBlock) -> float | None:
-    """γ = max_i Σ_j ‖h_ij‖₁ + |D_ij| for a Hurwitz block (None when A is not Hurwitz or
-    its time scales are too far apart for the grid).
+    """γ = max_i Σ_j ‖h_ij‖₁ + |D_ij| for a Hurwitz block, an upper bound on the exact value
+    (None when A is not Hurwitz, or in the rare case that the ℓ₁ bound cannot be verified).
 
-    The integral is the trapezoid rule on a grid of 1/50 of the fastest time constant,
-    up to 60 slowest time constants (the tail is below e^-60 of the peak), with the exact
-    transition matrix expm(A dt) per step: relative error about 1e-4 or less (3e-5 on a
-    first-order lag, an over-estimate there since |h| is convex).
+    Each ‖h_ij‖₁ is integrated between the sign changes of h_ij in closed form, with a
+    rigorous tail bound and every rounding error added (:mod:`nlverify.analysis.l1_norm`):
+    the time scales of the poles may be any distance apart.
 
     Example
     -------
     >>> b = LinearBlock(np.array([[-2.0]]), np.array([[3.0]]), np.array([[1.0]]),
     ...                 np.array([[1.0]]))
-    >>> round(incremental_gain(b), 3)  # 3/2 + 1
+    >>> round(incremental_gain(b), 9)  # 3/2 + 1
     2.5
     """
     A, B, C, D = block.A, block.B, block.C, block.D
@@ -80,21 +78,17 @@ def incremental_gain(block: LinearBlock) -> float | None:
         return float(np.max(direct.sum(axis=1))) if direct.size else 0.0
     if not block.hurwitz:
         return None
-    eig = np.linalg.eigvals(A)
-    fast, slow = float(np.max(np.abs(eig))), float(np.min(-eig.real))
-    dt = 1.0 / (50.0 * fast)
-    points = int(np.ceil(60.0 / slow / dt)) + 1
-    if points > _MAX_POINTS:
+    coords = coordinates(A)
+    if coords is None:
         return None
-    import scipy.linalg  # deferred: any scipy import costs a quarter second
-
-    step = scipy.linalg.expm(A * dt)
-    state = B.copy()  # e^{A t} B, advanced exactly
-    total = np.zeros((C.shape[0], B.shape[1]))
-    previous = np.abs(C @ state)
-    for _ in range(points - 1):
-        state = step @ state
-        current = np.abs(C @ state)
-        total += 0.5 * dt * (previous + current)
-        previous = current
-    return float(np.max((total + direct).sum(axis=1)))
+    rows = []
+    for i in range(C.shape[0]):
+        row = float(np.sum(direct[i]))
+        for j in range(B.shape[1]):
+            norm = l1_norm(A, B[:, j], C[i], coords)
+            if norm is None:
+                return None
+            row += norm
+        rows.append(float(np.nextafter(row * (1 + 4 * B.shape[1] * np.finfo(float).eps),
+                                       np.inf)))
+    return max(rows) if rows else 0.0

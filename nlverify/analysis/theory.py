@@ -15,7 +15,8 @@ import sympy as sp
 
 from nlverify.analysis.symbolic_bounds import polynomial_degree
 from nlverify.errors import ModelError
-from nlverify.model.lti import StateSpaceMatrices, feedback_poles
+from nlverify.model.lti import StateSpaceMatrices, feedback_matrix
+from nlverify.model.stability import stability
 from nlverify.model.system import AlgebraicMap, LStructure, System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -43,12 +44,11 @@ def loop_stability(s: LStructure) -> tuple[bool | None, dict[str, Any]]:
     if cp is None:
         return None, {"S(P, C_P)": "C_P is a nonlinear map; its loop with P is not decided here"}
     try:
-        poles = feedback_poles(s.P, cp)
+        verdict = stability(feedback_matrix(s.P, cp))
     except ModelError as exc:
         return False, {"S(P, C_P)": exc.message}
-    abscissa = float(np.max(poles.real)) if poles.size else -np.inf
-    return abscissa < 0, {"poles": [[float(p.real), float(p.imag)] for p in poles],
-                          "spectral_abscissa": abscissa}
+    return verdict.stable, {"poles": [[float(p.real), float(p.imag)] for p in verdict.poles],
+                            "spectral_abscissa": verdict.abscissa}
 
 
 def sensor_warning(system: System) -> str | None:

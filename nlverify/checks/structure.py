@@ -10,10 +10,12 @@ import numpy as np
 import sympy as sp
 from pydantic import BaseModel
 
+from nlverify.analysis.sampled_loop import sampled_loop_or_error
 from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
 from nlverify.expr.compile import compile_vector
-from nlverify.model.lti import StateSpaceMatrices, feedback_poles
+from nlverify.model.lti import StateSpaceMatrices, feedback_matrix
+from nlverify.model.stability import Stability, stability
 from nlverify.model.system import System, T
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -41,27 +43,49 @@ class StructureCheck:
         # absent channels are signals of bound 0: say how many the spec admits
         admitted = int(np.count_nonzero(loop.w_bound) +
                        np.count_nonzero(loop.generated_initial_bound))
+        poles: list[CheckResult] = []
+        s = system.structure
+        if s is not None and isinstance(s.C_P, StateSpaceMatrices):
+            poles.append(_poles_result("S(P, C_P)", stability(feedback_matrix(s.P, s.C_P))))
+        skipped = ""
+        if system.sampling is not None:
+            rate, method = float(system.sampling.rate_hz), str(system.sampling.method)
+            sampled = sampled_loop_or_error(system, rate, method)
+            if sampled.matrix is None:
+                skipped = (f"sampled-loop poles not computed ({rate:g} Hz, {method}): "
+                           f"{sampled.reason}")
+            else:
+                poles.append(_poles_result("sampled loop poles",
+                                           stability(sampled.matrix, "discrete"),
+                                           {"rate_hz": rate, "method": method}))
+        elif not poles:
+            A = _linear_loop_matrix(system)
+            if A is None:
+                skipped = ("closed-loop poles not computed: the loop is not linear "
+                           "time-invariant")
+            else:
+                poles.append(_poles_result("loop poles", stability(A)))
+        evidence = {"states": list(loop.state_names), "disturbances": list(loop.w_names),
+                    "controller": system.controller_form}
+        if skipped:
+            evidence["poles_not_computed"] = skipped
         results = [CheckResult(
             "structure", "loop", Verdict.PROVED,
             f"well posed: {len(loop.states)} states, {len(loop.w)} disturbance signals "
-            f"({admitted} admitted by the spec's bounds), no algebraic loop",
+            f"({admitted} admitted by the spec's bounds), no algebraic loop"
+            + (f"; {skipped}" if skipped else ""),
             metrics={"n_states": len(loop.states), "n_disturbances": len(loop.w),
                      "n_admitted": admitted},
-            evidence={"states": list(loop.state_names), "disturbances": list(loop.w_names),
-                      "controller": system.controller_form},
+            evidence=evidence,
         )]
-        s = system.structure
         if s is not None and not s.M_is_identity:
             results.append(_inverse_residual(system, options, context.seed))
-        if s is not None and isinstance(s.C_P, StateSpaceMatrices):
-            results.append(_poles_result("S(P, C_P)", feedback_poles(s.P, s.C_P)))
-        elif system.sampling is None and (A := _linear_loop_matrix(system)) is not None:
-            results.append(_poles_result("loop poles", np.linalg.eigvals(A)))
-        return results
+        return results + poles
 
 
-def _linear_loop_matrix(system: System) -> np.ndarray | None:
-    """A of x' = A x + B w + b(t) when the continuous loop is LTI in its own states, else None.
+def _linear_loop_matrix(system: System) -> sp.Matrix | None:
+    """A of x' = A x + B w + b(t) when the continuous loop is LTI in its own states, else None
+    (exact: the loop's coefficients are rationals).
 
     Generated disturbance states (d' = -d) are inputs to the loop, not part of it.
     """
@@ -74,7 +98,7 @@ def _linear_loop_matrix(system: System) -> np.ndarray | None:
     varying = {*loop.states, *loop.w, T}
     if any(entry.free_symbols & varying for entry in jacobian):
         return None
-    return np.array(jacobian.evalf(), dtype=float)
+    return jacobian
 
 
 def _inverse_residual(system: System, options: StructureOptions, seed: int) -> CheckResult:
@@ -114,19 +138,36 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
                        metrics=metrics, evidence={"z": points[k].tolist()})
 
 
-def _poles_result(target: str, poles: np.ndarray) -> CheckResult:
-    spectral_abscissa = float(np.max(poles.real)) if poles.size else -np.inf
-    evidence = {"poles": [[float(p.real), float(p.imag)] for p in poles]}
-    metrics = {"spectral_abscissa": spectral_abscissa, "n_poles": int(poles.size)}
-    listed = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" if abs(p.imag) > 1e-12 else f"{p.real:.4g}"
-                       for p in poles)
-    # Rounding puts a pole on the imaginary axis (an integrator) at about 1e-16 off it.
-    margin = 1e-9 * max(1.0, float(np.max(np.abs(poles)))) if poles.size else 0.0
-    if spectral_abscissa < -margin:
+def _poles_result(target: str, verdict: Stability, setting: dict[str, float | str] | None = None
+                  ) -> CheckResult:
+    """``proved`` when the exact Routh–Hurwitz (or, sampled, Schur) test passes; else
+    ``falsified``: not asymptotically stable is then exact too, with no margin to tune."""
+    poles = verdict.poles
+    evidence: dict[str, object] = {
+        "poles": [[float(p.real), float(p.imag)] for p in poles], "domain": verdict.domain,
+        "test": "Routh-Hurwitz on the exact characteristic polynomial" + (
+            " after z = (1 + s)/(1 - s)" if verdict.domain == "discrete" else ""),
+        **(setting or {})}
+    key = "spectral_abscissa" if verdict.domain == "continuous" else "spectral_radius"
+    metrics = {key: verdict.abscissa, "relative_margin": verdict.margin,
+               "n_poles": int(poles.size)}
+    if verdict.unstable is not None:
+        metrics["n_unstable"] = verdict.unstable
+    listed = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" if abs(p.imag) > 1e-12 * abs(p)
+                       else f"{p.real:.4g}" for p in poles)
+    where = ("" if setting is None else
+             f" at {setting['rate_hz']:g} Hz ({setting['method']}), |z| up to "
+             f"{verdict.abscissa:.6g}")
+    if verdict.stable:
         return CheckResult("structure", target, Verdict.PROVED,
-                           f"stable: closed-loop poles {listed}", metrics, evidence)
+                           f"stable{where}: closed-loop poles {listed}", metrics, evidence)
+    region = "in |z| >= 1" if verdict.domain == "discrete" else "in Re s >= 0"
+    why = (f"{verdict.unstable} pole(s) {region}" if verdict.unstable else
+           f"a pole on the {'unit circle' if verdict.domain == 'discrete' else 'imaginary axis'}"
+           " or beyond it (not asymptotically stable)")
     return CheckResult("structure", target, Verdict.FALSIFIED,
-                       f"not stable: closed-loop poles {listed}", metrics, evidence)
+                       f"not stable{where}: {why}; closed-loop poles {listed}", metrics,
+                       evidence)
 
 
 register(StructureCheck())

@@ -124,8 +124,9 @@ def _from_ss(ss: StateSpace, field: str) -> StateSpaceMatrices:
     return StateSpaceMatrices(A, B, C, D)
 
 
-def feedback_poles(plant: StateSpaceMatrices, controller: StateSpaceMatrices) -> np.ndarray:
-    """Poles of the unity-feedback loop u = −C y around an LTI plant (negative feedback).
+def feedback_matrix(plant: StateSpaceMatrices, controller: StateSpaceMatrices) -> sp.Matrix:
+    """A of the unity-feedback loop u = −C y around an LTI plant (negative feedback), in
+    exact rationals of the realizations' entries, state (plant, controller).
 
     Raises
     ------
@@ -137,21 +138,25 @@ def feedback_poles(plant: StateSpaceMatrices, controller: StateSpaceMatrices) ->
         raise ModelError(
             f"controller is {c.n_outputs}x{c.n_inputs} but the plant is "
             f"{p.n_outputs}x{p.n_inputs}")
-    E = np.eye(p.n_inputs) + c.D @ p.D
-    if abs(np.linalg.det(E)) < 1e-12:
+    Ap, Bp, Cp, Dp = (rational_matrix(a) for a in (p.A, p.B, p.C, p.D))
+    Ac, Bc, Cc, Dc = (rational_matrix(a) for a in (c.A, c.B, c.C, c.D))
+    E = sp.eye(p.n_inputs) + Dc * Dp
+    if E.det() == 0:
         raise ModelError("the loop has an ill-posed algebraic loop (I + D_c D_p singular)")
-    Ei = np.linalg.inv(E)
+    Ei = E.inv()
     # u = -(Cc xc + Dc y), y = Cp xp + Dp u  =>  u = -Ei (Cc xc + Dc Cp xp)
-    Ku_p = -Ei @ c.D @ p.C
-    Ku_c = -Ei @ c.C
-    y_p = p.C + p.D @ Ku_p
-    y_c = p.D @ Ku_c
-    top = np.hstack([p.A + p.B @ Ku_p, p.B @ Ku_c])
-    bottom = np.hstack([c.B @ y_p, c.A + c.B @ y_c])
-    A_cl = np.vstack([top, bottom])
-    return np.linalg.eigvals(A_cl) if A_cl.size else np.zeros(0)
+    Ku_p = -Ei * Dc * Cp
+    Ku_c = -Ei * Cc
+    y_p = Cp + Dp * Ku_p
+    y_c = Dp * Ku_c
+    top = (Ap + Bp * Ku_p).row_join(Bp * Ku_c)
+    bottom = (Bc * y_p).row_join(Ac + Bc * y_c)
+    return top.col_join(bottom)
 
 
 def rational_matrix(a: object) -> sp.Matrix:
     """A numeric matrix with exact rationals, so symbolic cancellation stays exact."""
-    return sp.Matrix(a).applyfunc(exact)  # not nsimplify: it sympifies strings
+    array = np.asarray(a, dtype=float)
+    # not nsimplify: it sympifies strings; shape kept for empty (0 x n) matrices
+    return sp.Matrix(array.shape[0], array.shape[1] if array.ndim == 2 else 1,
+                     [exact(v) for v in array.reshape(-1)])
