@@ -8,12 +8,14 @@ The method (docs/l1-gain.md):
   (A + αI)ᵀP + P(A + αI) = −I, so that ‖e^{As}‖ ≤ e^{−αs} in each block.
 - With g(t) = c A⁻¹ e^{At} b (g' = h, g(∞) = 0), ‖h‖₁ is the total variation of g: the
   sum of |g(z_{k+1}) − g(z_k)| over the sign changes z_k of h. The time axis is walked in
-  steps Δ on which h is certified to have no zero (|h(a)| > Δ sup|h'|) or to be monotone
-  (|h'(a)| > Δ sup|h''|, one zero at most, located); sup|h⁽ᵐ⁾| over [a, ∞) is bounded by
-  Σ_k ‖c_k‖ ‖A_k^m x_k(a)‖, which shrinks as fast modes die out, so steps grow with them.
-- The walk ends when every block but the slowest is below 1e-12 of the total: the
-  slowest block's own ∫|h_k| is summed in closed form (a geometric series over the
-  half-periods of a damped sinusoid), the others by their bound ‖c_k‖ ‖x_k‖ / α_k.
+  steps Δ on which h is certified to have no zero or to be monotone (one zero at most,
+  located), from its Taylor terms at a to order 3 and a bound on the fourth derivative:
+  sup|h⁽⁴⁾| over [a, ∞) ≤ Σ_k ‖c_k‖ ‖A_k⁴ x_k(a)‖, which shrinks as fast modes die out, so
+  steps grow with them.
+- The walk ends when the bound ‖c_k‖ ‖x_k‖ / α_k on what is left of every block sums to
+  below 1e-12 of the total, or when that holds for every block but one (in modal form):
+  that block's own ∫|h_k| is then summed in closed form (a geometric series over the
+  half-periods of a damped sinusoid), so a lightly damped pair is not walked to its end.
 - Every error term (zero location, rounding of the walk, of the similarity and of the
   sums) is added, so the result is ≥ the exact value.
 """
@@ -27,6 +29,7 @@ import numpy as np
 _EPS = float(np.finfo(float).eps)
 _TAIL = 1e-12         # the walk stops when the neglected blocks are below this of the total
 _MAX_STEPS = 200_000  # steps of the walk (sign changes cost a few each); beyond: None
+_ORDER = 4  # Taylor terms of h per step; the remainder is bounded through ‖Â⁴x‖
 _MODAL_CONDITION = 1e7  # eigenvector condition number up to which the modal form is used
 
 
@@ -42,6 +45,24 @@ class _Coordinates:
         self.alpha = alpha
         self.modal = modal
         self.condition = float(np.linalg.cond(S))
+        self.size = 0.0  # ‖A‖ as the eigen-decomposition saw it (balanced)
+
+    def propagate(self, s: float, x: np.ndarray) -> np.ndarray:
+        """e^{Âs} x: in closed form per block of the modal form, else scipy's expm."""
+        if not self.modal:
+            import scipy.linalg
+
+            return scipy.linalg.expm(self.A * s) @ x
+        out = np.empty_like(x)
+        for lo, hi in self.blocks:
+            decay = math.exp(self.A[lo, lo] * s)
+            if hi - lo == 1:
+                out[lo] = decay * x[lo]
+            else:
+                c, sn = math.cos(self.A[lo, lo + 1] * s), math.sin(self.A[lo, lo + 1] * s)
+                out[lo] = decay * (c * x[lo] + sn * x[lo + 1])
+                out[lo + 1] = decay * (c * x[lo + 1] - sn * x[lo])
+        return out
 
     def norms(self, v: np.ndarray) -> np.ndarray:
         """Euclidean norm of each block of v."""
@@ -97,8 +118,20 @@ def _lyapunov(A: np.ndarray) -> _Coordinates | None:
 
 
 def coordinates(A: np.ndarray) -> _Coordinates | None:
-    """Contracting block coordinates of a Hurwitz A (None when none could be verified)."""
-    return _modal(A) or _lyapunov(A)
+    """Contracting block coordinates of a Hurwitz A (None when none could be verified).
+
+    A is balanced first (an exact diagonal similarity by powers of 2): the eigenvalues of a
+    companion matrix with poles near −1e-9 ± 1e-6j are otherwise off by 1e-5 relative.
+    """
+    import scipy.linalg
+
+    balanced, T = scipy.linalg.matrix_balance(A, permute=False)
+    coords = _modal(balanced) or _lyapunov(balanced)
+    if coords is None:
+        return None
+    coords.S = T @ coords.S  # T is exact (powers of 2): κ(S) stays that of the rest
+    coords.size = float(np.linalg.norm(balanced, 2))
+    return coords
 
 
 def _block_tail(c: np.ndarray, x: np.ndarray, A: np.ndarray) -> float:
@@ -150,80 +183,110 @@ def l1_norm(A: np.ndarray, b: np.ndarray, c: np.ndarray,
     scale = float(np.sum(cn * coords.norms(x) / coords.alpha))  # ≥ ‖h‖₁ (block bound)
     if scale == 0.0:
         return 0.0
-    # The similarity's rounding moves h by about eps κ(S) of the block bound.
-    error = 16.0 * n * _EPS * coords.condition * scale
+    # The similarity's rounding moves A by about eps κ(S) ‖A‖, which moves each pole as
+    # much and ‖h‖₁ (∝ 1/α for a slow pole) by that over α of the block bound.
+    error = 16.0 * n * _EPS * coords.condition * scale * (
+        1.0 + coords.size / float(np.min(coords.alpha)))
     if coords.modal:  # blocks that carry nothing measurable: their whole bound is error
         negligible = cn * coords.norms(x) / coords.alpha <= 1e-14 * scale
         error += float(np.sum((cn * coords.norms(x) / coords.alpha)[negligible]))
         cn = np.where(negligible, 0.0, cn)
     q = np.linalg.solve(Ah.T, ch)  # g(x) = q·x
     qn = float(np.linalg.norm(q))
-    A1, A2 = Ah, Ah @ Ah
     anorm = float(np.linalg.norm(Ah, 2))
     floor = 2.0 ** math.floor(math.log2(1e-6 / anorm))
+    first = 2.0 ** math.ceil(math.log2(1.0 / anorm))
     steps: dict[int, np.ndarray] = {}
     slowest = float(np.min(coords.alpha))
-    total, drift = 0.0, 0.0
+    # Â^j for j ≤ 4 stacked, so one product gives x, Âx, ..., Â⁴x (rows of ``powers``)
+    stack = np.vstack([np.linalg.matrix_power(Ah, j) for j in range(_ORDER + 1)])
+    cnorm = float(np.linalg.norm(ch))
+    grow = anorm ** np.arange(_ORDER + 1)
+    total, drift, delta = 0.0, 0.0, 0.0
     g_prev = float(q @ x)
     for count in range(_MAX_STEPS):
-        xn = coords.norms(x)
-        tails = cn * (xn + drift) / coords.alpha
+        powers = (stack @ x).reshape(_ORDER + 1, n)
+        bn = np.sqrt(np.add.reduceat(powers * powers, coords.starts, axis=1)) @ cn
+        tails = cn * (np.sqrt(np.add.reduceat(x * x, coords.starts)) + drift) / coords.alpha
+        left = float(np.sum(tails))
+        if left <= _TAIL * total:  # everything left is negligible
+            return _outward(total + left + error, count)
         slow = int(np.argmax(tails))
-        rest = float(np.sum(tails) - tails[slow])
-        if coords.modal and rest <= _TAIL * tails[slow]:
+        rest = left - float(tails[slow])
+        if coords.modal and rest <= _TAIL * tails[slow]:  # one block left: closed form
             lo, hi = coords.blocks[slow]
             closed = _block_tail(ch[lo:hi], x[lo:hi], Ah[lo:hi, lo:hi])
             if rest <= _TAIL * (total + closed):
                 error += rest + cn[slow] * drift / coords.alpha[slow] + 8 * _EPS * closed
                 return _outward(total + closed + error, count)
-        elif not coords.modal and float(np.sum(tails)) <= _TAIL * total:
-            return _outward(total + float(np.sum(tails)) + error, count)
-        ax, a2x = A1 @ x, A2 @ x
-        y0, y1, y2 = float(ch @ x), float(ch @ ax), float(ch @ a2x)
-        err0 = float(np.linalg.norm(ch)) * drift + 4 * n * _EPS * float(cn @ xn)
-        err1 = err0 * anorm
-        K1 = float(cn @ coords.norms(ax)) + err1
-        K2 = float(cn @ coords.norms(a2x)) + err1 * anorm
-        reach = max((abs(y0) - err0) / K1 if K1 > 0 else math.inf,
-                    (abs(y1) - err1) / K2 if K2 > 0 else math.inf)
-        delta = floor if reach < 2 * floor else 2.0 ** math.floor(math.log2(reach / 2))
+        # Taylor terms y_j = h^(j)(a), j < 4, and K >= sup |h^(4)| over [a, ∞)
+        y = (powers[:_ORDER] @ ch).tolist()
+        err = (cnorm * drift * grow + 4 * n * _EPS * bn).tolist()
+        K = float(bn[_ORDER]) + err[_ORDER]
+        delta = 2 * delta if delta else first
+        while delta > floor and _lower(y, err, K, delta, 0) <= 0 and \
+                _lower(y, err, K, delta, 1) <= 0:
+            delta /= 2
         j = round(math.log2(delta))
         if j not in steps:
-            steps[j] = scipy.linalg.expm(Ah * delta)
-        E = steps[j]
-        x_next = E @ x
+            steps[j] = coords.propagate(delta, np.eye(n)) if coords.modal else \
+                scipy.linalg.expm(Ah * delta)
+        x_next = steps[j] @ x
         # rounding errors of x contract with it (‖E‖ ≤ e^{−α Δ}), new ones are added
         drift = drift * math.exp(-slowest * delta) + 4 * (n + 1) * _EPS * float(
             np.linalg.norm(x))
         g_next = float(q @ x_next)
         h_next = float(ch @ x_next)
-        if abs(y0) - err0 > K1 * delta:  # no zero in [a, a + Δ]: g is monotone there
+        if _lower(y, err, K, delta, 0) > 0:  # no zero in [a, a + Δ]: g is monotone there
             total += abs(g_next - g_prev)
-        elif abs(y1) - err1 > K2 * delta:  # h monotone: at most one zero
-            slope = abs(y1) - err1 - K2 * delta  # ≤ |h'| on the interval
-            if y0 * h_next < 0:
-                s = _zero(y0, y1, y2, delta)
-                xz = scipy.linalg.expm(Ah * s) @ x
+        elif (slope := _lower(y, err, K, delta, 1)) > 0:  # h monotone: one zero at most
+            if y[0] * h_next < 0:
+                s = _zero(y, delta)
+                for _ in range(3):  # Newton on the exact h: the cubic is a start
+                    xz = coords.propagate(s, x)
+                    s = min(max(s - float(ch @ xz) / float(ch @ (Ah @ xz)), 0.0), delta)
+                xz = coords.propagate(s, x)
                 gz, hz = float(q @ xz), float(ch @ xz)
                 total += abs(gz - g_prev) + abs(g_next - gz)
                 error += 2 * hz * hz / slope + qn * drift
             else:
                 total += abs(g_next - g_prev)
             # a zero within the rounding of h(a + Δ) may sit on either side of it
-            error += 2 * err0 * err0 / slope
-        else:  # not certified at the smallest step: bound ∫|h| on it directly
-            total += delta * (abs(y0) + err0) + K1 * delta * delta / 2
+            error += 2 * err[0] * err[0] / slope
+        else:  # not certified at the smallest step: ∫|h| <= Δ sup|h| on it
+            total += delta * _upper(y, err, K, delta)
         error += 2 * qn * drift
         x, g_prev = x_next, g_next
     return None
 
 
-def _zero(y0: float, y1: float, y2: float, delta: float) -> float:
-    """A point near the zero of h on [0, Δ] from its Taylor terms (Newton on a quadratic)."""
-    s = -y0 / y1
-    for _ in range(3):
-        s -= (y0 + y1 * s + y2 * s * s / 2) / (y1 + y2 * s)
-    return min(max(s, 0.0), delta)
+def _lower(y: list[float], err: list[float], K: float, delta: float, m: int) -> float:
+    """A lower bound of |h^(m)| on [a, a + Δ] from the Taylor terms at a and the bound K on
+    the fourth derivative: |y_m| − Σ_{j>m} |y_j| Δ^{j−m}/(j−m)! − K Δ^{4−m}/(4−m)!."""
+    value = abs(y[m]) - err[m]
+    for j in range(m + 1, _ORDER):
+        value -= (abs(y[j]) + err[j]) * delta ** (j - m) / math.factorial(j - m)
+    return value - K * delta ** (_ORDER - m) / math.factorial(_ORDER - m)
+
+
+def _upper(y: list[float], err: list[float], K: float, delta: float) -> float:
+    """An upper bound of |h| on [a, a + Δ], as :func:`_lower` with the signs turned."""
+    value = sum((abs(y[j]) + err[j]) * delta ** j / math.factorial(j) for j in range(_ORDER))
+    return value + K * delta ** _ORDER / math.factorial(_ORDER)
+
+
+def _zero(y: list[float], delta: float) -> float:
+    """A point near the zero of h on [0, Δ] from its Taylor terms (Newton on the cubic)."""
+    def p(s: float) -> float:
+        return y[0] + y[1] * s + y[2] * s * s / 2 + y[3] * s ** 3 / 6
+
+    def dp(s: float) -> float:
+        return y[1] + y[2] * s + y[3] * s * s / 2
+
+    s = min(max(-y[0] / y[1], 0.0), delta)
+    for _ in range(4):
+        s = min(max(s - p(s) / dp(s), 0.0), delta)
+    return s
 
 
 def _outward(value: float, terms: int) -> float:

@@ -17,7 +17,8 @@ VectorFunction = Callable[..., np.ndarray]
 
 
 def _as_expr(value: sp.Expr | float) -> sp.Expr:
-    return value if isinstance(value, sp.Basic) else sp.Float(value)
+    # an exact rational: sp.Float(value) would be printed to 15 digits
+    return value if isinstance(value, sp.Basic) else sp.Rational(float(value))
 
 
 def numerically_stable_form(expr: sp.Expr) -> sp.Expr:

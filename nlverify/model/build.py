@@ -11,9 +11,10 @@ import sympy as sp
 
 from nlverify.errors import ExpressionError, ModelError, SpecError, UsageError
 from nlverify.expr.functions import RESERVED_NAMES
-from nlverify.expr.parse import Namespace, UserFunction, parse_expression
+from nlverify.expr.parse import Namespace, UserFunction, exact, parse_expression
 from nlverify.expr.syntax import is_valid_identifier
 from nlverify.model import controllers
+from nlverify.model.discretize import discretize
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix, realize
 from nlverify.model.newton import numeric_inverse
 from nlverify.model.system import (
@@ -27,7 +28,7 @@ from nlverify.model.system import (
     T,
 )
 from nlverify.spec.load import LoadedSpec
-from nlverify.spec.models import FunctionDef, LPlant, ODEPlant
+from nlverify.spec.models import FunctionDef, LPlant, ODEPlant, Sampling
 from nlverify.spec.yamlsafe import Path
 
 RESERVED = RESERVED_NAMES | {"r", "e"} | set(keyword.kwlist) | set(keyword.softkwlist)
@@ -186,6 +187,7 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
 
     built = controllers.build_controller(ctx, spec.controller, plant_block, u, output_names,
                                          structure, base, taken)
+    _check_discretization(ctx, spec.controller.sampling, built.lti)
     if structure is not None and built.C_P is not None:
         structure = LStructure(structure.M, structure.M_inverse, structure.F, structure.P,
                                structure.M_is_identity, built.C_P)
@@ -198,8 +200,9 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
     unknown = sorted(set(symbolic) - set(values))
     if unknown:
         raise UsageError(f"'{unknown[0]}' is not a parameter of the spec")
-    numeric = {params[k]: sp.Float(v) if not float(v).is_integer() else sp.Integer(int(v))
-               for k, v in values.items() if k not in symbolic}
+    # exact rationals of the values as written: sp.Float would reach the kernels printed
+    # to 15 digits (0.12345678901234567 ran as 0.123456789012346)
+    numeric = {params[k]: exact(v) for k, v in values.items() if k not in symbolic}
     system = System(
         name=spec.name,
         plant=_subs_block(plant_block, numeric),
@@ -223,6 +226,17 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
         loop=_subs_loop(loop, numeric),
     )
     return system
+
+
+def _check_discretization(ctx: SpecContext, sampling: Sampling | None,
+                          lti: StateSpaceMatrices | None) -> None:
+    """A tustin controller whose bilinear map does not exist is a spec error, located."""
+    if sampling is None or lti is None or sampling.method != "tustin":
+        return
+    try:
+        discretize(lti, 1.0 / float(sampling.rate_hz), sampling.method)
+    except ModelError as exc:
+        raise ctx.fail(exc.message, ("controller", "sampling", "method")) from None
 
 
 def _functions(ctx: SpecContext, table: Mapping[str, str | float | FunctionDef],

@@ -68,7 +68,9 @@ def _from_polynomials(num: np.ndarray, den: np.ndarray, field: str) -> StateSpac
     if den.size == 0:
         raise ModelError("the denominator is zero", field=field + ".den")
     if num.size == 0:
-        num = np.zeros(1)
+        raise ModelError("the numerator is zero, so the operator is identically zero and its "
+                         "denominator means nothing; write {gain: 0} for a zero operator",
+                         field=field + ".num")
     if num.size > den.size:
         raise ModelError(
             f"improper transfer function (numerator degree {num.size - 1} > denominator "
@@ -96,9 +98,23 @@ def _roots(items: list[float | list[float]], field: str) -> np.ndarray:
 
 
 def _from_zpk(zpk: ZerosPolesGain, field: str) -> StateSpaceMatrices:
-    num = np.real(np.poly(_roots(zpk.zeros, field + ".zeros"))) * zpk.gain
-    den = np.real(np.poly(_roots(zpk.poles, field + ".poles")))
-    return _from_polynomials(np.atleast_1d(num), np.atleast_1d(den), field)
+    zeros = _roots(zpk.zeros, field + ".zeros")
+    poles = _roots(zpk.poles, field + ".poles")
+    if zpk.gain == 0:
+        raise ModelError("gain 0 makes the operator identically zero, so its zeros and poles "
+                         "mean nothing; write {gain: 0} for a zero operator",
+                         field=field + ".gain")
+    if zeros.size > poles.size:
+        raise ModelError(
+            f"improper transfer function ({zeros.size} zeros > {poles.size} poles); it "
+            "cannot be realized", field=field)
+    if poles.size == 0:
+        return StateSpaceMatrices(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
+                                  np.array([[float(zpk.gain)]]))
+    import scipy.signal  # here, not at the top: it takes over a second to import
+
+    A, B, C, D = scipy.signal.zpk2ss(zeros, poles, float(zpk.gain))
+    return StateSpaceMatrices(*(np.atleast_2d(np.real(m)).astype(float) for m in (A, B, C, D)))
 
 
 def _from_ss(ss: StateSpace, field: str) -> StateSpaceMatrices:

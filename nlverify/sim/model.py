@@ -25,6 +25,8 @@ import sympy as sp
 from nlverify.errors import ModelError
 from nlverify.expr.compile import numerically_stable_form
 from nlverify.expr.parse import exact
+from nlverify.model.discretize import discretize
+from nlverify.model.lti import rational_matrix
 from nlverify.model.system import R, System, T
 
 Step = Literal["rk4", "euler", "map"]
@@ -183,7 +185,13 @@ def _sim_model(ref: _Ref, sampling: Sampling) -> SimModel:
 
 def _discretized(system: System, period: float, method: str
                  ) -> tuple[list[sp.Expr], list[sp.Expr]]:
-    """x_c[k+1] and u[k] of the LTI controller discretized by scipy ``cont2discrete``."""
+    """x_c[k+1] and u[k] of the LTI controller discretized by scipy ``cont2discrete``.
+
+    Raises
+    ------
+    ModelError
+        When the controller is not LTI, or its tustin discretization does not exist.
+    """
     lti = system.controller_lti
     if lti is None:
         raise ModelError(f"sampling method '{method}' discretizes an LTI controller, but the "
@@ -193,12 +201,7 @@ def _discretized(system: System, period: float, method: str
     e = sp.Matrix([R - yhat[0], *(-s for s in yhat[1:])]).xreplace({R: system.reference})
     xc = sp.Matrix(system.controller.states)
     if lti.n_states == 0:
-        return [], list(sp.Matrix(lti.D) @ e)
-    name = "bilinear" if method == "tustin" else "zoh"
-    import scipy.signal  # deferred: importing it costs 0.4 s, most runs never discretize
-
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((lti.A, lti.B, lti.C, lti.D), period,
-                                                   method=name)
-    def m(a: np.ndarray) -> sp.Matrix:
-        return sp.Matrix(np.asarray(a, dtype=float).tolist())
-    return list(m(Ad) @ xc + m(Bd) @ e), list(m(Cd) @ xc + m(Dd) @ e)
+        return [], list(rational_matrix(lti.D) @ e)
+    # exact rationals of the doubles: sp.Matrix(floats) would reach the kernel at 15 digits
+    Ad, Bd, Cd, Dd = (rational_matrix(a) for a in discretize(lti, period, method))
+    return list(Ad @ xc + Bd @ e), list(Cd @ xc + Dd @ e)

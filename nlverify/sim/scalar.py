@@ -21,7 +21,9 @@ _CACHE: dict[str, dict[str, ScalarFunction]] = {}
 
 
 def _as_float(e: sp.Expr) -> sp.Expr:
-    return sp.Float(e) if e.is_number else e
+    # 17 significant digits print a double so that it reads back exactly (sp.Float's
+    # default 15 would round every constant)
+    return sp.Float(float(e), 17) if e.is_number else e
 
 
 def scalar_function(group: Group, model: SimModel) -> ScalarFunction:
