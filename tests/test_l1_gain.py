@@ -144,8 +144,8 @@ def test_incremental_controller_is_proved_with_the_exact_gain(run_cli, tmp_path:
                     "plant: {class: L, P: {tf: {num: [1.0], den: [1.0, 1.0]}}, F: ['0']}\n"
                     "controller:\n  zpk: {zeros: [], poles: [[-0.005, 0.999987]], gain: 1.0}\n"
                     "reference: {step: 1.0}\n")
-    code, out, err = run_cli("incremental", str(spec), "--map", "controller", "--radius", "1", "--radius", "10",
-                             "--delta", "1", "--json")
+    code, out, err = run_cli("incremental", str(spec), "--map", "controller", "--radius", "1",
+                             "--radius", "10", "--delta", "1", "--json")
     assert code == 0, err
     result = next(c for c in json.loads(out)["checks"] if c["target"] == "controller")
     assert result["verdict"] == "proved"

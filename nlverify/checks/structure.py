@@ -161,7 +161,7 @@ def _poles_result(target: str, verdict: Stability, setting: dict[str, float | st
     if verdict.stable:
         return CheckResult("structure", target, Verdict.PROVED,
                            f"stable{where}: closed-loop poles {listed}", metrics, evidence)
-    region = "in |z| >= 1" if verdict.domain == "discrete" else "in Re s >= 0"
+    region = "in |z| > 1" if verdict.domain == "discrete" else "in Re s > 0"
     why = (f"{verdict.unstable} pole(s) {region}" if verdict.unstable else
            f"a pole on the {'unit circle' if verdict.domain == 'discrete' else 'imaginary axis'}"
            " or beyond it (not asymptotically stable)")
