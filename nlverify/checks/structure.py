@@ -11,12 +11,13 @@ import sympy as sp
 from pydantic import BaseModel
 
 from nlverify.analysis.sampled_loop import sampled_loop_or_error
-from nlverify.checks.options import CheckOptions
 from nlverify.checks.registry import RunContext, register
+from nlverify.evidence import InverseEvidence, LoopEvidence, PolesEvidence
 from nlverify.expr.compile import compile_vector
 from nlverify.model.lti import StateSpaceMatrices, feedback_matrix
 from nlverify.model.stability import Stability, stability
 from nlverify.model.system import System, T
+from nlverify.spec.options import CheckOptions
 from nlverify.verdicts import CheckResult, Verdict
 
 
@@ -34,8 +35,8 @@ class StructureCheck:
                    "S(P, C_P) or of a linear loop")
     Options: type[BaseModel] = StructureOptions
 
-    def applies(self, system: System) -> bool:
-        return True
+    def accepts(self, system: System, options: StructureOptions) -> str | None:
+        return None
 
     def run(self, system: System, options: StructureOptions, context: RunContext
             ) -> list[CheckResult]:
@@ -65,10 +66,6 @@ class StructureCheck:
                            "time-invariant")
             else:
                 poles.append(_poles_result("loop poles", stability(A)))
-        evidence = {"states": list(loop.state_names), "disturbances": list(loop.w_names),
-                    "controller": system.controller_form}
-        if skipped:
-            evidence["poles_not_computed"] = skipped
         results = [CheckResult(
             "structure", "loop", Verdict.PROVED,
             f"well posed: {len(loop.states)} states, {len(loop.w)} disturbance signals "
@@ -76,7 +73,10 @@ class StructureCheck:
             + (f"; {skipped}" if skipped else ""),
             metrics={"n_states": len(loop.states), "n_disturbances": len(loop.w),
                      "n_admitted": admitted},
-            evidence=evidence,
+            evidence=LoopEvidence(states=list(loop.state_names),
+                                  disturbances=list(loop.w_names),
+                                  controller=system.controller_form,
+                                  poles_not_computed=skipped),
         )]
         if s is not None and not s.M_is_identity:
             results.append(_inverse_residual(system, options, context.seed))
@@ -122,7 +122,7 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
         return CheckResult("structure", "M", Verdict.PROVED,
                            f"M(M^-1(z)) = z on {options.samples} samples in "
                            f"|z| <= {options.radius:g} (max relative residual {worst:.1e})",
-                           metrics=metrics)
+                           metrics=metrics, evidence=InverseEvidence())
     if not finite.all():  # no real preimage there (exp: z <= 0), or the inverse overflowed
         k = int(np.flatnonzero(~finite)[0])
         return CheckResult("structure", "M", Verdict.FALSIFIED,
@@ -130,12 +130,12 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
                            f"z = {np.round(points[k], 6).tolist()}: {int((~finite).sum())} "
                            f"of {options.samples} samples in |z| <= {options.radius:g}, so "
                            "M is not onto (not unimodular)",
-                           metrics=metrics, evidence={"z": points[k].tolist()})
+                           metrics=metrics, evidence=InverseEvidence(z=points[k].tolist()))
     k = int(np.argmax(residual.max(axis=1)))
     return CheckResult("structure", "M", Verdict.FALSIFIED,
                        f"M(M^-1(z)) != z: relative residual {residual[k].max():.2e} at "
                        f"z = {np.round(points[k], 6).tolist()}",
-                       metrics=metrics, evidence={"z": points[k].tolist()})
+                       metrics=metrics, evidence=InverseEvidence(z=points[k].tolist()))
 
 
 def _poles_result(target: str, verdict: Stability, setting: dict[str, float | str] | None = None
@@ -143,11 +143,12 @@ def _poles_result(target: str, verdict: Stability, setting: dict[str, float | st
     """``proved`` when the exact Routh–Hurwitz (or, sampled, Schur) test passes; else
     ``falsified``: not asymptotically stable is then exact too, with no margin to tune."""
     poles = verdict.poles
-    evidence: dict[str, object] = {
-        "poles": [[float(p.real), float(p.imag)] for p in poles], "domain": verdict.domain,
-        "test": "Routh-Hurwitz on the exact characteristic polynomial" + (
+    evidence = PolesEvidence(
+        poles=[[float(p.real), float(p.imag)] for p in poles], domain=verdict.domain,
+        test="Routh-Hurwitz on the exact characteristic polynomial" + (
             " after z = (1 + s)/(1 - s)" if verdict.domain == "discrete" else ""),
-        **(setting or {})}
+        rate_hz=None if setting is None else float(setting["rate_hz"]),
+        method=None if setting is None else str(setting["method"]))
     key = "spectral_abscissa" if verdict.domain == "continuous" else "spectral_radius"
     metrics = {key: verdict.abscissa, "relative_margin": verdict.margin,
                "n_poles": int(poles.size)}

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 from fractions import Fraction
+from typing import Literal
 
 import numpy as np
 import sympy as sp
 
-Domain = str  # "continuous" (Re p < 0) or "discrete" (|p| < 1)
+Domain = Literal["continuous", "discrete"]  # Re p < 0, or |p| < 1
 
 
 @dataclasses.dataclass(frozen=True)

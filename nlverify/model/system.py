@@ -15,7 +15,7 @@ import sympy as sp
 
 from nlverify.expr.compile import VectorFunction, compile_vector
 from nlverify.model.lti import StateSpaceMatrices
-from nlverify.spec.models import Sampling
+from nlverify.spec.models import LambdaProgram, Sampling
 
 T = sp.Symbol("t", real=True)
 R = sp.Symbol("r", real=True)
@@ -103,6 +103,16 @@ class ClosedLoop:
     def w_names(self) -> tuple[str, ...]:
         return tuple(s.name for s in self.w)
 
+    # The compiled functions are closures (not picklable): a loop sent to another process
+    # goes without them and compiles them again there when first used.
+    _COMPILED = ("_rhs_fn", "_signal_fns")
+
+    def __getstate__(self) -> dict[str, object]:
+        return {k: v for k, v in self.__dict__.items() if k not in self._COMPILED}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+
     @functools.cached_property
     def _rhs_fn(self) -> VectorFunction:
         return compile_vector(self.rhs, [T, *self.states, *self.w])
@@ -150,6 +160,8 @@ class System:
     maps: tuple[AlgebraicMap, ...]
     structure: LStructure | None
     loop: ClosedLoop
+    lambda_program: LambdaProgram | None = None  # the spec's block, checked when built
+    spec_file: str = ""  # the spec's path (a CSV log is read relative to it)
 
     def channel(self, name: str) -> Channel | None:
         return next((c for c in self.channels if c.name == name), None)
