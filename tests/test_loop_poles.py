@@ -251,3 +251,19 @@ def test_zpk_realization_is_scipys(tmp_path: Path) -> None:
     for got, want in zip((P.A, P.B, P.C, P.D), (A, B, C, D), strict=True):
         np.testing.assert_array_equal(got, np.real(want))
 
+
+
+def test_check_json_lists_every_pole(run_cli, tmp_path: Path) -> None:
+    # P = (2s + 3)/(s² + 0.4s + 9) under C = (4s + 1)/(s + 10), continuous: the poles of
+    # python-control's feedback(P C), in full precision in --json.
+    path = tmp_path / "osc.yaml"
+    path.write_text(two_state_spec("zoh", 1.0).replace("  sampling: {rate_hz: 1.0, method: zoh}\n",
+                                                       ""))
+    code, out, err = run_cli("check", str(path), "--json", "--no-store")
+    assert code == 0, err
+    metrics = next(c for c in json.loads(out)["checks"] if c["target"] == "loop poles")["metrics"]
+    got = np.array([complex(metrics[f"pole{k}_re"], metrics[f"pole{k}_im"])
+                    for k in range(1, int(metrics["n_poles"]) + 1)])
+    expected = control.feedback(control.tf([2.0, 3.0], [1.0, 0.4, 9.0])
+                                * control.tf([4.0, 1.0], [1.0, 10.0]), 1).poles()
+    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(expected), rtol=1e-10)

@@ -154,6 +154,9 @@ def _poles_result(target: str, verdict: Stability, setting: dict[str, float | st
                "n_poles": int(poles.size)}
     if verdict.unstable is not None:
         metrics["n_unstable"] = verdict.unstable
+    # the poles themselves in full precision, also where --json leaves the evidence out
+    for k, p in enumerate(poles, start=1):
+        metrics[f"pole{k}_re"], metrics[f"pole{k}_im"] = float(p.real), float(p.imag)
     listed = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" if abs(p.imag) > 1e-12 * abs(p)
                        else f"{p.real:.4g}" for p in poles)
     where = ("" if setting is None else
