@@ -1,6 +1,6 @@
 """An upper bound on ‖h‖₁ = ∫₀^∞ |c e^{At} b| dt for Hurwitz A, with no cap on time scales.
 
-The method (docs/l1-gain.md):
+The method (docs/linear-loops.md):
 
 - Coordinates in which every block of A contracts in the Euclidean norm: the real modal
   form (1x1 and normal 2x2 blocks [[σ, ω], [−ω, σ]]) when the eigenvectors are well
