@@ -135,19 +135,21 @@ def test_random_blocks_against_the_modal_expansion() -> None:
         assert_bound(stated, exact_l1(A, B[:, 0], C[0]))
 
 
-def test_incremental_controller_is_proved_with_the_exact_gain(run_cli, tmp_path: Path
-                                                             ) -> None:
-    # The issue's controller: poles -0.005 ± 0.999987j. A Hurwitz A is a proof of
-    # incremental stability, with γ = ‖h‖₁ = 127.325 (not "keeps growing").
-    spec = tmp_path / "l1_light.yaml"
-    spec.write_text("nlverify: 1\nname: l1_light\n"
+@pytest.mark.parametrize(("zpk", "exact"), [
+    ("{zeros: [], poles: [[-0.005, 0.999987]], gain: 1.0}", damped_sinusoid_l1(0.005, 0.999987)),
+    ("{zeros: [], poles: [-0.1, -100], gain: 10.0}", 1.0)])
+def test_incremental_controller_is_proved_with_the_exact_gain(run_cli, tmp_path: Path,
+                                                             zpk: str, exact: float) -> None:
+    # The issue's controllers: a lightly damped pair (γ = ‖h‖₁ = 127.325, once called "not
+    # stable: keeps growing") and poles a factor 1000 apart (γ = 1, once no_counterexample).
+    # A Hurwitz A is a proof of incremental stability, with the gain.
+    spec = tmp_path / "linear.yaml"
+    spec.write_text("nlverify: 1\nname: linear\n"
                     "plant: {class: L, P: {tf: {num: [1.0], den: [1.0, 1.0]}}, F: ['0']}\n"
-                    "controller:\n  zpk: {zeros: [], poles: [[-0.005, 0.999987]], gain: 1.0}\n"
-                    "reference: {step: 1.0}\n")
+                    f"controller:\n  zpk: {zpk}\nreference: {{step: 1.0}}\n")
     code, out, err = run_cli("incremental", str(spec), "--map", "controller", "--radius", "1",
                              "--radius", "10", "--delta", "1", "--json")
     assert code == 0, err
     result = next(c for c in json.loads(out)["checks"] if c["target"] == "controller")
     assert result["verdict"] == "proved"
-    assert_bound(result["metrics"]["incremental_gain"], float(damped_sinusoid_l1(0.005,
-                                                                                0.999987)))
+    assert_bound(result["metrics"]["incremental_gain"], float(exact), 1000.0)
