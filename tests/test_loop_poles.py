@@ -267,3 +267,16 @@ def test_check_json_lists_every_pole(run_cli, tmp_path: Path) -> None:
     expected = control.feedback(control.tf([2.0, 3.0], [1.0, 0.4, 9.0])
                                 * control.tf([4.0, 1.0], [1.0, 10.0]), 1).poles()
     np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(expected), rtol=1e-10)
+
+
+def test_irrational_coefficients_are_judged_too(run_cli, tmp_path: Path) -> None:
+    # x1' = -sqrt(2) x1 + u, u = pi e = -pi x1: one pole at -(sqrt(2) + pi)
+    path = tmp_path / "irr.yaml"
+    path.write_text("nlverify: 1\nname: irr\nplant:\n  states: {x1: 0}\n  inputs: [u]\n"
+                    "  outputs: {y: x1}\n  dynamics: {x1: '-sqrt(2)*x1 + u'}\n"
+                    "controller:\n  map: ['pi*e']\nchecks: [structure]\n")
+    code, out, err = run_cli("check", str(path), "--json", "--no-store")
+    assert code == 0, err
+    result = next(c for c in json.loads(out)["checks"] if c["target"] == "loop poles")
+    assert result["verdict"] == "proved"
+    assert result["metrics"]["pole1_re"] == pytest.approx(-(math.sqrt(2) + math.pi), rel=1e-14)

@@ -49,10 +49,16 @@ class Stability:
         return float(np.max(values))
 
 
+def _fraction(v: object) -> Fraction:
+    """A rational entry exactly; any other number (sqrt(2), pi) as the double nearest it."""
+    if isinstance(v, sp.Rational):
+        return Fraction(int(v.p), int(v.q))
+    return Fraction(float(v))  # type: ignore[arg-type]
+
+
 def _fractions(A: np.ndarray | sp.Matrix) -> list[list[Fraction]]:
     if isinstance(A, sp.Matrix):
-        return [[Fraction(int(sp.Rational(v).p), int(sp.Rational(v).q)) for v in row]
-                for row in A.tolist()]
+        return [[_fraction(v) for v in row] for row in A.tolist()]
     return [[Fraction(float(v)) for v in row] for row in np.asarray(A, dtype=float)]
 
 
