@@ -16,6 +16,7 @@ import sympy as sp
 
 from nlverify.analysis.l1_norm import coordinates, l1_norm
 from nlverify.analysis.symbolic_bounds import polynomial_degree
+from nlverify.model.stability import stability
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,7 +30,8 @@ class LinearBlock:
 
     @property
     def hurwitz(self) -> bool:
-        return bool(self.A.size == 0 or np.max(np.linalg.eigvals(self.A).real) < 0)
+        """Every pole in Re s < 0, decided exactly (Routh array), not by rounded poles."""
+        return self.A.size == 0 or stability(self.A).stable
 
 
 def linear_block(states: Sequence[sp.Symbol], dynamics: Sequence[sp.Expr],
