@@ -136,7 +136,8 @@ def test_random_blocks_against_the_modal_expansion() -> None:
 
 
 @pytest.mark.parametrize(("zpk", "exact"), [
-    ("{zeros: [], poles: [[-0.005, 0.999987]], gain: 1.0}", damped_sinusoid_l1(0.005, 0.999987)),
+    pytest.param("{zeros: [], poles: [[-0.005, 0.999987]], gain: 1.0}",
+                 damped_sinusoid_l1(0.005, 0.999987), marks=pytest.mark.slow),  # 10 s
     ("{zeros: [], poles: [-0.1, -100], gain: 10.0}", 1.0)])
 def test_incremental_controller_is_proved_with_the_exact_gain(run_cli, tmp_path: Path,
                                                              zpk: str, exact: float) -> None:
