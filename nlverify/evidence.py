@@ -189,14 +189,21 @@ class LoopEvidence(Evidence):
     states: list[str]
     disturbances: list[str]
     controller: str
+    poles_not_computed: str = ""  # why the loop has no pole verdict (a nonlinear loop)
 
 
 @evidence_kind
 class PolesEvidence(Evidence):
-    """Closed-loop poles as [real, imaginary] pairs (continuous time: s-plane)."""
+    """Closed-loop poles as [real, imaginary] pairs: s-plane (``domain`` continuous) or
+    z-plane (discrete: a sampled loop at ``rate_hz`` with the controller's ``method``), and
+    the exact test that decided the verdict."""
 
     kind: Literal["poles"] = "poles"
     poles: list[list[float]]
+    domain: Literal["continuous", "discrete"] = "continuous"
+    test: str = ""
+    rate_hz: Number | None = None
+    method: str | None = None
 
 
 @evidence_kind
@@ -275,13 +282,14 @@ class StiffnessEvidence(Evidence):
 @evidence_kind
 class CertificateEvidence(Evidence):
     """A Lyapunov-type certificate: V, its matrices, the certified set and how it was
-    re-verified."""
+    re-verified (``lyapunov`` check; fields in docs/evidence.md)."""
 
     kind: Literal["certificate"] = "certificate"
     method: str
     states: list[str]
     V: str = ""
     P: list[list[float]] | None = None
+    center: list[float] = []
     level: Number | None = None
     region: dict[str, list[float]] = {}
     rate: Number | None = None

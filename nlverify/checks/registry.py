@@ -51,7 +51,7 @@ class Check(Protocol):
 
 
 _CHECKS: dict[str, Check] = {}
-CHECK_MODULES = ("structure", "incremental", "montecarlo", "lambda_program")
+CHECK_MODULES = ("structure", "incremental", "montecarlo", "lyapunov", "lambda_program")
 
 
 def register(check: Check) -> Check:
