@@ -21,6 +21,7 @@ specs:
   # Section 2.6.3 Example 2: beta = 1 escapes for d(0) > 1.6194 (scipy LSODA, rtol 1e-10);
   # beta = 2 stays bounded for every |d(0)| <= 10.
   - path: ../specs/example2-observer-cubic.yaml
+    checks: [structure, montecarlo]
     options: {montecarlo: {samples: 30}}
     grid: {axes: {beta: [1.0, 2.0]}}
     expect: {}
@@ -34,6 +35,7 @@ specs:
   # Section 2.3.3: delta = 1 tracks for every admissible d1, d2; delta = 0 grows without
   # bound for a constant d1 > 1/2 (y' = (2 d1 - 1) y + ... is linear: no finite escape).
   - path: ../specs/sec233-nonlinear-damping.yaml
+    checks: [structure, montecarlo]
     options: {montecarlo: {samples: 30}}
     grid: {axes: {delta: [1.0, 0.0]}}
     expect: {}
@@ -45,6 +47,12 @@ specs:
         expect: {"montecarlo:loop": falsified, "montecarlo:bisect:d1+": falsified}
         metrics: ["montecarlo:bisect:d1+.threshold <= 0.51",
                   "montecarlo:bisect:d1+.passing >= 0.49"]
+  # the Lyapunov certificates of those two designs as written (beta = 1, delta = 1),
+  # with the specs' own expectations
+  - path: ../specs/example2-observer-cubic.yaml
+    checks: [lyapunov]
+  - path: ../specs/sec233-nonlinear-damping.yaml
+    checks: [lyapunov]
   # Section 2.6.1 Example 1: the output-tracking law leaves unbounded zero dynamics; the
   # integrator-augmented design tracks with bounded states.
   - path: ../specs/example1-nmp.yaml
