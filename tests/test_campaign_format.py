@@ -110,6 +110,7 @@ def test_scheduler_needs_dask_and_resume_needs_a_known_campaign(run_cli, tmp_pat
 
 def test_cross_and_zip_grids_and_per_scenario_expectations(tmp_path: Path) -> None:
     text = campaign_text(
+        "    checks: [structure, montecarlo]\n"
         "    grid: {axes: {beta: [1.0, 2.0], montecarlo.samples: [3, 4, 5]}}\n"
         "    expect: {structure: proved}\n"
         "    metrics: [\"montecarlo:loop.samples >= 3\"]\n"
