@@ -255,7 +255,8 @@ def rank(specs: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
         return
     parameter = entries[0].parameter
     rows = [{"#": str(i + 1), "spec": e.spec,
-             f"passes up to {parameter}": "-" if e.passing is None else f"{e.passing:g}",
+             f"passing run of {parameter}": "-" if e.passing is None else
+             f"{e.start:g} to {e.passing:g}",
              "first failure": "-" if e.first_failing is None else f"{e.first_failing:g}",
              "run": e.run_id or ""} for i, e in enumerate(entries)]
     render.console().print(render.rows_table(f"ranking by {parameter}", rows))

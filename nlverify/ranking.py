@@ -9,6 +9,7 @@ from typing import Any
 
 from nlverify.checks.registry import Progress, no_progress
 from nlverify.errors import UsageError
+from nlverify.falsify.options import Sweep
 from nlverify.pipeline import check_spec, prepare
 
 
@@ -19,7 +20,8 @@ class RankEntry:
     spec: str
     file: str
     parameter: str
-    passing: float | None  # largest passing value (smallest for a sampling rate)
+    passing: float | None  # the sweep's limit: the last value passing from the grid's start
+    start: float  # the grid's first value (the nominal design)
     first_failing: float | None
     summary: str
     run_id: str | None
@@ -33,8 +35,8 @@ def rank_specs(paths: Sequence[str], *, db_path: str, command: str,
                ) -> list[RankEntry]:
     """Run the montecarlo sweep of every spec (each stored as a run) and rank them.
 
-    All specs must sweep the same parameter; the most robust design comes first (the
-    largest passing value, or the smallest passing rate for ``rate_hz``).
+    All specs must sweep the same parameter; the most robust design comes first: the one
+    whose passing run reaches farthest from its grid's first value (the nominal design).
 
     Raises
     ------
@@ -44,7 +46,9 @@ def rank_specs(paths: Sequence[str], *, db_path: str, command: str,
     """
     # Validate every spec and its sweep before running anything, so a bad argument writes
     # nothing.
-    parameters = {path: _swept_parameter(path) for path in paths}
+    sweeps = {path: _sweep(path) for path in paths}
+    parameters = {path: s.parameter for path, s in sweeps.items()}
+    starts = {path: float(s.values[0]) for path, s in sweeps.items()}
     if len(set(parameters.values())) > 1:
         listed = ", ".join(sorted(set(parameters.values())))
         raise UsageError(f"the specs sweep different parameters ({listed}); rank compares "
@@ -56,24 +60,22 @@ def rank_specs(paths: Sequence[str], *, db_path: str, command: str,
                          store_results=store_results)
         parameter = parameters[path]
         sweep = next(r for r in run.results if r.target == f"sweep:{parameter}")
-        key = "smallest_passing" if parameter == "rate_hz" else "largest_passing"
         entries.append(RankEntry(run.prepared.loaded.spec.name, path, parameter,
-                                 sweep.metrics.get(key), sweep.metrics.get("first_failing"),
-                                 sweep.summary, run.run_id))
-    rate = set(parameters.values()) == {"rate_hz"}
+                                 sweep.metrics.get("limit"), starts[path],
+                                 sweep.metrics.get("first_failing"), sweep.summary,
+                                 run.run_id))
 
     def robustness(e: RankEntry) -> float:
-        if e.passing is None:
-            return float("-inf")
-        return -e.passing if rate else e.passing
+        # how far from the nominal design the passing run reaches, along the grid
+        return float("-inf") if e.passing is None else abs(e.passing - e.start)
 
     return sorted(entries, key=robustness, reverse=True)
 
 
-def _swept_parameter(path: str) -> str:
+def _sweep(path: str) -> Sweep:
     plan = prepare(path, only="montecarlo").plan
     sweep = getattr(plan[0].options, "sweep", None)
-    if sweep is None:
+    if not isinstance(sweep, Sweep):
         raise UsageError(f"{path}: its montecarlo check has no sweep; add "
                          "'sweep: {parameter: NAME, values: [...]}' to rank it")
-    return str(sweep.parameter)
+    return sweep

@@ -116,7 +116,7 @@ def test_sweep_of_a_sampled_gain_stops_below_two_over_h(run_cli, db_path: Path) 
     code, by = montecarlo(run_cli, db_path, AUDIT / "sampled_gain_sweep.yaml")
     assert code == 1
     sweep = by["sweep:k"]
-    assert sweep["metrics"]["largest_passing"] == 19.5
+    assert sweep["metrics"]["limit"] == 19.5
     assert sweep["metrics"]["first_failing"] == 20.5
     for k in (5, 19, 19.5):
         assert by[f"k={k:g}"]["verdict"] == "no_counterexample"

@@ -199,7 +199,6 @@ def test_appendixC_sampling_rate_sweep_and_replay(run_cli, db_path: Path, tmp_pa
     assert verdicts["rate_hz=400"] == "no_counterexample"
     assert verdicts["rate_hz=1"] == "falsified"
     sweep = rows[-1]["metrics"]
-    assert 1 < sweep["smallest_passing"] <= 400 and sweep["first_failing"] < sweep[
-        "smallest_passing"]
+    assert 1 < sweep["limit"] <= 400 and sweep["first_failing"] < sweep["limit"]
     code, out, _ = run_cli("replay", json.loads(out)["run_id"], "--json")
     assert code == 0 and json.loads(out)["exact"] is True

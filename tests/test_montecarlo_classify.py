@@ -10,7 +10,6 @@ from nlverify.falsify.classify import classify
 from nlverify.falsify.equilibria import newton_equilibria
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
-from nlverify.falsify.sweep import passing_run
 from nlverify.model.build import build_system
 from nlverify.sim.disturbances import constant
 from nlverify.spec.load import load_spec_file
@@ -56,9 +55,3 @@ def test_finite_escape_is_told_from_exponential_growth() -> None:
     judged = classify(sim, cases, sim.run(cases))
     assert list(judged.kind) == ["bounded", "escape"]
 
-
-def test_sweep_passing_run_in_both_directions() -> None:
-    assert passing_run([1, 1.005, 3], [True, False, True]) == (1, 1.005)
-    assert passing_run([3, 1], [True, True]) == (3, None)
-    assert passing_run([400, 20, 3], [True, False, True], downward=True) == (400, 20)
-    assert passing_run([2, 1], [False, True]) == (1, 2)

@@ -20,7 +20,7 @@ from nlverify.falsify.campaign import Campaign, confirm, run_campaign
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
 from nlverify.falsify.stiffness import Stiffness, too_stiff
-from nlverify.falsify.sweep import passing_run
+from nlverify.falsify.sweep import sweep_outcome
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -174,26 +174,29 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
         result.metrics[sweep.parameter] = value
         results.append(result)
         passed.append(result.verdict.passed)
-    best, first_fail = passing_run(sweep.values, passed, downward=rate)
-    key = "smallest_passing" if rate else "largest_passing"
+    outcome = sweep_outcome(sweep.values, passed)
     metrics: dict[str, float] = {"points": len(sweep.values), "passing": sum(passed)}
-    if best is not None:
-        metrics[key] = best
-    if first_fail is not None:
-        metrics["first_failing"] = first_fail
+    if outcome.limit is not None:
+        metrics["limit"] = outcome.limit
+    if outcome.first_failing is not None:
+        metrics["first_failing"] = outcome.first_failing
     table = [{"value": v, "verdict": str(r.verdict), "summary": r.summary}
              for v, r in zip(sweep.values, results, strict=True)]
-    start = max(sweep.values) if rate else min(sweep.values)
-    held = (f"holds {'down' if rate else 'up'} to {sweep.parameter} = {best:g}"
-            if best is not None else f"fails already at {sweep.parameter} = {start:g}")
-    summary = (f"{held} on the grid {', '.join(f'{v:g}' for v in sweep.values)}"
-               + (f"; first failure at {first_fail:g}" if first_fail is not None else ""))
+    name, start = sweep.parameter, sweep.values[0]
+    held = (f"fails already at {name} = {start:g}, the grid's first value" if
+            outcome.limit is None else "passes on the whole grid" if
+            outcome.first_failing is None else
+            f"holds from {name} = {start:g} to {outcome.limit:g}, first failure at "
+            f"{outcome.first_failing:g}")
+    summary = (f"{held}; passing set {outcome.passing_text()} on the grid "
+               f"{', '.join(f'{v:g}' for v in sweep.values)} (in this order)")
     verdicts = {r.verdict for r in results}
     verdict = (Verdict.FALSIFIED if Verdict.FALSIFIED in verdicts else
                Verdict.INCONCLUSIVE if Verdict.INCONCLUSIVE in verdicts else
                Verdict.NO_COUNTEREXAMPLE)
     results.append(CheckResult("montecarlo", f"sweep:{sweep.parameter}", verdict, summary,
-                               metrics, {"points": table}))
+                               metrics, {"points": table, "passing": [
+                                   list(i) for i in outcome.intervals]}))
     return results
 
 

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from nlverify.checks.options import CheckOptions
+from nlverify.falsify.sweep import monotone
 from nlverify.spec.models import ordered
 
 Family = Literal["zero", "constant", "sinusoid", "multisine", "piecewise", "noise", "decaying",
@@ -41,11 +42,20 @@ class Bisect(CheckOptions):
 
 class Sweep(CheckOptions):
     """A spec parameter (or ``rate_hz``, the controller's sampling rate) on a grid: per
-    point a verdict; the largest passing value."""
+    point a verdict; the passing intervals and the limit, reading the grid as written
+    (from the nominal design outward, strictly increasing or strictly decreasing)."""
 
     parameter: str
     values: list[float] = Field(min_length=1, max_length=200)
     samples: int | None = Field(None, ge=1)
+
+    @model_validator(mode="after")
+    def _monotone(self) -> Sweep:
+        if not monotone(self.values):
+            raise ValueError("values must be strictly increasing or strictly decreasing as "
+                             "written: the sweep starts at the nominal design and moves away "
+                             "from it (write e.g. [-1, -2, -3] or [400, 20, 5])")
+        return self
 
 
 class MonteCarloOptions(CheckOptions):
