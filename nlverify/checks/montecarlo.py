@@ -113,6 +113,8 @@ def campaign_result(target: str, campaign: Campaign, system: System | None = Non
             metrics["worst_escape_time"] = float(escape)
         if worst["metrics"]["final_error"] not in (None, "inf", "-inf"):
             metrics["worst_final_error"] = abs(float(worst["metrics"]["final_error"]))
+        if worst["metrics"].get("window_error") not in (None, "inf", "-inf"):
+            metrics["worst_window_error"] = float(worst["metrics"]["window_error"])
     evidence = campaign.evidence()
     if campaign.falsified and worst is not None:
         kinds = {k: sum(1 for c in campaign.kept if c["kind"] == k)

@@ -33,8 +33,8 @@ CRITERION = (
     "equilibrium_tolerance*(1 + |x*|) at E, or its distance shrinking from E/2 to E at "
     "half the linearization's slowest rate a or faster, resolved for a >= 0.04/E, or "
     "halving); growth slower than about ln 2/(E/2), and a time-varying disturbance's "
-    "response decaying slower than that, are not resolved; tracking: |r(T) - y(T)| or "
-    "sup|r - y| after the transient over its bound")
+    "response decaying slower than that, are not resolved; tracking: sup|r - y| over the "
+    "final window (settings.tracking_window) or after the transient over its bound")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -19,8 +19,10 @@ B the state bound, T the horizon and E = extend·T:
   equilibrium_tolerance·(1 + |x*|) of it at E, or its distance to x* shrinking from E/2 to
   E at no less than half the rate a of the slowest mode of the linearization (or
   halving), which resolves decays a ≥ 0.02/(E/2).
-* **tracking**: bounded, but |r(T) − y(T)| or sup |r − y| (after the transient) exceeds
-  its bound.
+* **tracking**: bounded, but sup |r − y| over the final window [T − W, T] (``final``) or
+  after the transient (``sup``) exceeds its bound. A ``final`` violation whose error is
+  still shrinking at T (its sup over [T − W, T] below SHRINKING times that over
+  [T − 2W, T − W]) says so: a longer horizon may meet the bound.
 
 Only the ``candidates`` worst non-constant cases, and constant ones not yet settled at T,
 get the extended run; the others are judged on [0, T].
@@ -40,6 +42,7 @@ from nlverify.falsify.simulate import Outcomes, Simulator, margin
 from nlverify.model.system import T
 
 KINDS = ("escape", "unbounded", "tracking", "bounded")
+SHRINKING = 0.9  # window sup ratio below which the tracking error counts as shrinking
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,9 +129,10 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
 
     if o.tracking is not None:
         for k in np.flatnonzero(kind == "bounded"):
-            violated = _tracking_violation(base, int(k), o.tracking.final, o.tracking.sup)
+            violated = _tracking_violation(sim, base, int(k))
             if violated:
                 kind[k], reason[k] = "tracking", violated
+        _shrinking(sim, cases, base, kind, reason)
     return Classified(cases, base, score, kind, growth, reason, seen)
 
 
@@ -253,10 +257,33 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
                              f"[0, {2 * E:g}]")
 
 
-def _tracking_violation(base: Outcomes, k: int, final: float | None, sup: float | None
-                        ) -> str:
-    if final is not None and abs(base.final_error[k]) >= final:
-        return f"|r(T) - y(T)| = {abs(base.final_error[k]):.4g} >= {final:g}"
-    if sup is not None and base.sup_error[k] >= sup:
-        return f"sup |r - y| after the transient = {base.sup_error[k]:.4g} >= {sup:g}"
+def _tracking_violation(sim: Simulator, base: Outcomes, k: int) -> str:
+    tracking, window = sim.options.tracking, sim.window
+    assert tracking is not None
+    if tracking.final is not None and window is not None and \
+            base.window_error[k] >= tracking.final:
+        start = max(0.0, base.horizon - window)
+        return (f"sup |r - y| over [{start:g}, {base.horizon:g}] = "
+                f"{base.window_error[k]:.4g} >= {tracking.final:g}")
+    if tracking.sup is not None and base.sup_error[k] >= tracking.sup:
+        return f"sup |r - y| after the transient = {base.sup_error[k]:.4g} >= {tracking.sup:g}"
     return ""
+
+
+def _shrinking(sim: Simulator, cases: CaseBatch, base: Outcomes, kind: np.ndarray,
+               reason: list[str]) -> None:
+    """Say of the final-window violations whose error still shrinks at T that it does."""
+    window = sim.window
+    tracking = sim.options.tracking
+    if window is None or tracking is None or tracking.final is None or \
+            base.horizon < 2 * window:
+        return
+    rows = np.flatnonzero((kind == "tracking") & (base.window_error >= tracking.final))
+    if not rows.size:
+        return
+    before = sim.run(cases.select(rows), base.horizon - window).window_error
+    for k, earlier in zip(rows, before, strict=True):
+        if base.window_error[k] < SHRINKING * earlier:
+            reason[k] += (f"; the error is still shrinking at T (sup {earlier:.4g} over "
+                          f"[{base.horizon - 2 * window:g}, {base.horizon - window:g}]): a "
+                          "longer horizon may meet the bound")

@@ -17,11 +17,13 @@ DEFAULT_FAMILIES: tuple[Family, ...] = ("constant", "vertex", "sinusoid", "multi
 
 
 class Tracking(CheckOptions):
-    """Optional tracking criteria: ``final`` bounds |r(T) − y(T)|, ``sup`` bounds
+    """Optional tracking criteria: ``final`` bounds sup |r − y| over the final window
+    [T − ``window``, T] (default the last tenth of the horizon), ``sup`` bounds
     sup |r − y| after the engine's transient."""
 
     final: float | None = Field(None, gt=0)
     sup: float | None = Field(None, gt=0)
+    window: float | None = Field(None, gt=0)
 
 
 class Bisect(CheckOptions):
@@ -99,4 +101,11 @@ class MonteCarloOptions(CheckOptions):
                              f"horizon ({self.horizon:g})")
         if self.dt is not None:  # the plant step must fit inside the simulated time
             ordered(self.dt, self.horizon, "dt", "horizon")
+        if self.tracking is not None and self.tracking.window is not None:
+            if self.tracking.final is None:
+                raise ValueError("tracking.window is the window of the final bound: give "
+                                 "tracking.final as well")
+            if self.tracking.window > self.horizon:
+                raise ValueError(f"tracking.window ({self.tracking.window:g}) must not "
+                                 f"exceed the horizon ({self.horizon:g})")
         return self

@@ -3,6 +3,12 @@
 The margin of a case is one number, a violation when ≥ 1: for divergence
 log(1 + sup|x|)/log(1 + bound) below the state bound and 1 + (T − t_esc)/T beyond it; for
 a tracking bound the ratio error/bound. It is what the adversarial optimizer maximizes.
+
+A ``tracking.final`` bound is judged on sup |r − y| over the final window [T − W, T]
+(W = ``tracking.window``, default T/10), not at the one instant T: a loop on a limit
+cycle passing near r at T must not pass. The engine takes its tracking-error sup from
+the transient on, so the window's start is the engine's transient (a second run gives
+the window when a ``sup`` bound after another transient is asked for as well).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ class Outcomes:
     final_error: np.ndarray  # r(T) − y(T), NaN where diverged
     sup_error: np.ndarray  # sup |r − y| after the transient, inf where diverged
     escape_time: np.ndarray  # first time |x| ≥ threshold (or non-finite), NaN if none
+    window_error: np.ndarray  # sup |r − y| over the final window; NaN without final bound
 
     @property
     def diverged(self) -> np.ndarray:
@@ -39,7 +46,8 @@ class Outcomes:
     def row(self, k: int) -> dict[str, float]:
         """The stored metrics of case k (what replay must reproduce bit for bit)."""
         return {"sup_state": float(self.sup_state[k]), "final_error": float(self.final_error[k]),
-                "sup_error": float(self.sup_error[k]), "escape_time": float(self.escape_time[k])}
+                "sup_error": float(self.sup_error[k]), "escape_time": float(self.escape_time[k]),
+                "window_error": float(self.window_error[k])}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,45 +58,78 @@ class Simulator:
     options: MonteCarloOptions
     progress: Progress = no_progress
 
-    def settings(self, horizon: float | None = None, threshold: float | None = None
-                 ) -> SimulationSettings:
+    @property
+    def window(self) -> float | None:
+        """The length W of the final window of a ``tracking.final`` bound (None: none)."""
+        tracking = self.options.tracking
+        if tracking is None or tracking.final is None:
+            return None
+        return tracking.window if tracking.window is not None else self.options.horizon / 10
+
+    def _window_only(self) -> bool:
+        """Whether the engine's transient is the window's start (no separate sup bound)."""
+        tracking = self.options.tracking
+        return self.window is not None and (tracking is None or tracking.sup is None)
+
+    def settings(self, horizon: float | None = None, threshold: float | None = None,
+                 transient: float | None = None) -> SimulationSettings:
         o = self.options
         sampling: Any = "spec"
         if o.rate_hz is not None:
             spec = self.system.sampling
             sampling = (o.rate_hz, spec.method if spec is not None else "rk4")
-        return SimulationSettings(horizon=horizon or o.horizon, dt=o.dt, substeps=o.substeps,
+        end = horizon or o.horizon
+        if transient is None:
+            transient = o.transient
+            if self._window_only():
+                assert self.window is not None
+                transient = max(0.0, end - self.window)
+        return SimulationSettings(horizon=end, dt=o.dt, substeps=o.substeps,
                                   divergence_threshold=threshold or o.state_bound,
-                                  transient=o.transient, sampling=sampling)
+                                  transient=transient, sampling=sampling)
 
     def settings_json(self) -> dict[str, Any]:
         s = self.settings()
+        window = self.window
         return {"horizon": s.horizon, "dt": s.dt, "substeps": s.substeps,
                 "divergence_threshold": s.divergence_threshold, "transient": s.transient,
                 "sampling": list(s.sampling) if isinstance(s.sampling, tuple) else s.sampling,
-                "engine": self.options.engine}
+                "engine": self.options.engine,
+                "tracking_window": None if window is None else
+                [max(0.0, s.horizon - window), s.horizon]}
 
     def run(self, cases: CaseBatch, horizon: float | None = None,
             threshold: float | None = None) -> Outcomes:
         settings = self.settings(horizon, threshold)
-        if len(cases) == 0:
-            empty = np.zeros(0)
-            return Outcomes(settings.horizon, settings.divergence_threshold, empty,
-                            np.zeros((0, len(self.system.loop.states))), empty, empty, empty)
-        n = len(cases)
-        fields = {"sup_state": np.zeros(n), "final_state": np.zeros((n, len(cases.x0[0]))),
+        n, n_states = len(cases), len(self.system.loop.states)
+        fields = {"sup_state": np.zeros(n), "final_state": np.zeros((n, n_states)),
                   "final_error": np.zeros(n), "sup_error": np.zeros(n),
                   "escape_time": np.zeros(n)}
+        if n:
+            self._simulate(cases, settings, fields)
+        fields["window_error"] = np.full(n, np.nan)
+        if n and self.window is not None:
+            if self._window_only():
+                fields["window_error"] = fields["sup_error"].copy()
+            else:
+                window = {"sup_error": np.zeros(n)}
+                self._simulate(cases, self.settings(horizon, threshold, max(
+                    0.0, settings.horizon - self.window)), window)
+                fields["window_error"] = window["sup_error"]
+        return Outcomes(settings.horizon, settings.divergence_threshold, **fields)
+
+    def _simulate(self, cases: CaseBatch, settings: SimulationSettings,
+                  fields: dict[str, np.ndarray]) -> None:
+        """Fill the given fields of every case from one run with the settings."""
         # A merged batch pays for the union of its families' terms (32 sines of the noise
         # family for every case): simulate each family on its own and put the rows back.
         for rows, batch in cases.groups():
             result = simulate_batch(self.system, batch, settings, x0=cases.x0[rows],
                                     engine=self.options.engine)
-            fields["sup_state"][rows] = np.max(result.sup_state, axis=1, initial=0.0)
-            fields["final_state"][rows] = result.final_state
-            for key in ("final_error", "sup_error", "escape_time"):
-                fields[key][rows] = np.asarray(getattr(result, key), dtype=float)
-        return Outcomes(settings.horizon, settings.divergence_threshold, **fields)
+            for key, array in fields.items():
+                value = getattr(result, key)
+                array[rows] = (np.max(value, axis=1, initial=0.0) if key == "sup_state" else
+                               value)
 
 
 def margin(out: Outcomes, options: MonteCarloOptions) -> np.ndarray:
@@ -99,8 +140,8 @@ def margin(out: Outcomes, options: MonteCarloOptions) -> np.ndarray:
         score = np.where(out.diverged, np.maximum(late, 1.0), np.minimum(size, 1.0 - 1e-12))
         tracking = options.tracking
         if tracking is not None and tracking.final is not None:
-            score = np.maximum(score, np.nan_to_num(np.abs(out.final_error), nan=0.0)
-                               / tracking.final)
+            window = np.abs(out.window_error) / tracking.final
+            score = np.maximum(score, np.where(np.isfinite(window), window, 0.0))
         if tracking is not None and tracking.sup is not None:
             ratio = np.abs(out.sup_error) / tracking.sup
             score = np.maximum(score, np.where(np.isfinite(ratio), ratio, 0.0))
