@@ -320,11 +320,15 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
               show_default=True, help="fast: compiled RK4; reference: scipy solve_ivp.")
 @click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
               show_default=True, help="Final time.")
+@click.option("--dt", "dt", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Plant step of the fixed-step engines (default 1e-3, or the sample "
+                   "period / 10 for a sampled controller).")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
               metavar="OUT.svg", help="Write an SVG plot of y, u and the states.")
 @json_option
 def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[str, ...],
-             engine: str, horizon: float, plot: str | None, as_json: bool) -> None:
+             engine: str, horizon: float, dt: float | None, plot: str | None,
+             as_json: bool) -> None:
     """Simulate a few closed-loop trajectories of a spec; print their metrics.
 
     \b
@@ -343,7 +347,7 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
                          "exist or is not writable")
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
         run = simulate_spec(spec, family, options, n=n, seed=seed, overrides=_parse_sets(sets),
-                            engine=engine, horizon=horizon, progress=progress)
+                            engine=engine, horizon=horizon, dt=dt, progress=progress)
     if plot is not None:
         plot_run(run, plot)
     if as_json:
@@ -351,6 +355,8 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
         data["plot"] = plot
         render.print_json(data)
         return
+    for warning in run.warnings:
+        click.echo(f"warning: {warning}", err=True)
     r = run.result
     title = (f"{run.system.name}: {family} disturbance, {r.engine} engine, T = "
              f"{r.grid.horizon if r.grid else horizon:g}")

@@ -288,14 +288,36 @@ def _traces(keep: tuple[str, ...], metrics: Metrics, runner: Any, model: SimMode
 def _step_halving(runner: Any, model: SimModel, settings: SimulationSettings,
                   disturbance: DisturbanceBatch, x: np.ndarray, p: np.ndarray,
                   metrics: Metrics, prefix: int = 8) -> float:
-    """max over a prefix of the batch of |x_h(T) - x_{h/2}(T)| / max(1, |x_{h/2}(T)|)."""
+    """The step-halving error estimate over the whole trajectory of a prefix of the batch.
+
+    The prefix is run on the grid and on the grid of half the plant step, recorded in
+    full; the estimate is the max over the trajectories, the recorded instants common to
+    both grids and the signals (loop states, outputs, inputs) of |v_h(t) − v_{h/2}(t)|
+    divided by the signal's scale, its sup |v| over the trajectory (a signal identically
+    zero on both grids has no error). Trajectories that escape on either grid are left
+    out; NaN when none is left. For RK4 the difference is 15/16 of the error of the
+    coarse grid.
+    """
     k = min(prefix, len(x))
+    coarse = make_grid(model, settings.horizon, settings.dt, settings.substeps,
+                       settings.transient, settings.divergence_threshold)
     fine = make_grid(model, settings.horizon, settings.dt, settings.substeps,
                      settings.transient, settings.divergence_threshold, halve=True)
-    half, _ = runner(model, disturbance.select(slice(0, k)), x[:k], p[:k], fine, False)
+    rows = disturbance.select(slice(0, k))
+    half, fine_traces = runner(model, rows, x[:k], p[:k], fine, True)
+    _, coarse_traces = runner(model, rows, x[:k], p[:k], coarse, True)
     ok = np.isnan(metrics.escape_time[:k]) & np.isnan(half.escape_time)
-    if not ok.any():
-        return float("nan")
-    diff = np.abs(metrics.final_state[:k][ok] - half.final_state[ok])
-    scale = np.maximum(1.0, np.abs(half.final_state[ok]))
-    return float(np.max(diff / scale))
+    worst = float("nan")
+    for j in np.flatnonzero(ok):
+        a, b = coarse_traces[j], fine_traces[j]
+        # instants in units of the fine step: the coarse grid's are even
+        ia, ib = np.rint(a.t / fine.h).astype(np.int64), np.rint(b.t / fine.h).astype(np.int64)
+        _, pa, pb = np.intersect1d(ia, ib, assume_unique=True, return_indices=True)
+        va = np.hstack([a.x[pa], a.y[pa], a.u[pa]])
+        vb = np.hstack([b.x[pb], b.y[pb], b.u[pb]])
+        scale = np.max(np.abs(np.vstack([va, vb])), axis=0, initial=0.0)
+        diff = np.max(np.abs(va - vb), axis=0, initial=0.0)
+        used = scale > 0
+        error = float(np.max(diff[used] / scale[used], initial=0.0))
+        worst = error if np.isnan(worst) else max(worst, error)
+    return worst

@@ -18,6 +18,8 @@ from nlverify.sim.engine import (
     no_progress,
     simulate_batch,
 )
+from nlverify.sim.model import sim_model
+from nlverify.sim.stability import rk4_instability
 from nlverify.spec.load import load_spec_file
 
 
@@ -31,6 +33,7 @@ class SimulationRun:
     settings: SimulationSettings
     result: BatchResult
     engine: str
+    warnings: tuple[str, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         r = self.result
@@ -51,6 +54,7 @@ class SimulationRun:
             "step_halving_error": r.step_halving_error if r.step_halving_error is not None
             and np.isfinite(r.step_halving_error) else None,
             "transient": grid.transient if grid else None,
+            "warnings": list(self.warnings),
             "trajectories": [{"index": k, "disturbance": self.disturbance.case(k),
                               **r.summary(k)} for k in range(len(r))],
         }
@@ -59,7 +63,8 @@ class SimulationRun:
 def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] | None = None,
                   *, n: int | None = None, seed: int = 0,
                   overrides: Mapping[str, float] | None = None, engine: str = "fast",
-                  horizon: float = 20.0, error_estimate: bool = True,
+                  horizon: float = 20.0, dt: float | None = None,
+                  error_estimate: bool = True,
                   progress: Progress = no_progress) -> SimulationRun:
     """Simulate a few trajectories of a spec under a disturbance family.
 
@@ -79,6 +84,8 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
         "fast", "numpy" or "reference".
     horizon
         Final time.
+    dt
+        Plant step of the fixed-step engines (default: the engine's).
     error_estimate
         Also report the fast engine's step-halving error estimate.
     """
@@ -90,10 +97,24 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
         # Levels for the whole horizon: past the drawn ones the signal would stay constant.
         given.setdefault("horizon", horizon)
     batch = draw(family, count, system.loop.w_bound, seed=seed, **given)
-    settings = SimulationSettings(horizon=horizon, keep=tuple(str(k) for k in range(count)),
+    settings = SimulationSettings(horizon=horizon, dt=dt,
+                                  keep=tuple(str(k) for k in range(count)),
                                   error_estimate=error_estimate and engine != "reference")
     result = simulate_batch(system, batch, settings, engine=engine, progress=progress)
-    return SimulationRun(path, system, batch, settings, result, engine)
+    return SimulationRun(path, system, batch, settings, result, engine,
+                         step_warnings(system, settings, result, engine))
+
+
+def step_warnings(system: System, settings: SimulationSettings, result: BatchResult,
+                  engine: str) -> tuple[str, ...]:
+    """A warning when fixed-step RK4 amplifies a damped mode of the loop at the plant
+    step, linearized at the start and at the trajectories' final states."""
+    if engine == "reference" or result.grid is None:  # adaptive: no fixed step
+        return ()
+    model = sim_model(system, settings.sampling)
+    states = np.vstack([model.x0[None], result.final_state])
+    found = rk4_instability(model, result.grid.h, states)
+    return () if found is None else (found.message(),)
 
 
 def plot_run(run: SimulationRun, out: str) -> None:
