@@ -24,6 +24,8 @@ from nlverify.falsify.sweep import sweep_outcome
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
+KIND_WORDS = {"domain": "domain exit"}  # a kept case's kind, where its name is not a noun
+
 
 class MonteCarloCheck:
     name = "montecarlo"
@@ -118,12 +120,13 @@ def campaign_result(target: str, campaign: Campaign, system: System | None = Non
     evidence = campaign.evidence()
     if campaign.falsified and worst is not None:
         kinds = {k: sum(1 for c in campaign.kept if c["kind"] == k)
-                 for k in ("escape", "unbounded", "tracking")}
+                 for k in ("escape", "domain", "unbounded", "tracking")}
         for kind, count in kinds.items():
             metrics[f"kept_{kind}"] = count
         what = describe(worst, system) if system is not None else worst["family"]
         return CheckResult("montecarlo", target, Verdict.FALSIFIED,
-                           f"{worst['kind']} under {what} ({worst['stage']} case "
+                           f"{KIND_WORDS.get(worst['kind'], worst['kind'])} under {what} "
+                           f"({worst['stage']} case "
                            f"{worst['index']}): {worst['reason']}; {failures} of {n} cases "
                            f"fail ({_where(campaign)})", metrics, evidence)
     metrics["failure_bound"] = failure_bound(n)

@@ -16,14 +16,17 @@ import numpy as np
 from nlverify.checks.registry import Progress, no_progress
 from nlverify.falsify import adversarial
 from nlverify.falsify.cases import CaseBatch, from_records, random_cases, vertex_cases
-from nlverify.falsify.classify import Classified, classify
+from nlverify.falsify.classify import KINDS, Classified, classify
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
 from nlverify.model.system import System
 from nlverify.verdicts import json_number
 
 CRITERION = (
-    "escape: |x| reaches the state bound B (within T, or within the extended runs) and then "
+    "domain: a state becomes non-finite because an expression leaves its domain (sqrt or "
+    "log of a negative number, a division through zero), at the time and in the "
+    "expression stated; escape: |x| reaches the state bound B (within T, or within the "
+    "extended runs) and then "
     "grows faster than exponentially (B to B^1.5 in under a quarter of the time from B^0.5 "
     "to B); unbounded: reaches B without that, or in runs extended to E/2 and E = extend*T "
     "sup|x| grows by the growth ratio from [0, E/2] to [0, E] (for a constant disturbance "
@@ -115,14 +118,16 @@ def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str
         escape = np.nan_to_num(judged.outcomes.escape_time, nan=np.inf)
         growth = np.nan_to_num(judged.growth_rate, nan=0.0)
         for k in judged.order()[:limit]:
-            rank = ("escape", "unbounded", "tracking", "bounded").index(judged.kind[k])
-            # the order of Classified.order across stages: escapes earliest first,
-            # unbounded fastest growth first (not by margin: a huge tracking error at T
-            # of a case that diverges only later must not hide a faster divergence)
-            first = escape[k] if rank == 0 else -growth[k] if rank == 1 else 0.0
+            rank = KINDS.index(judged.kind[k])
+            # the order of Classified.order across stages: escapes and domain exits
+            # earliest first, unbounded fastest growth first (not by margin: a huge
+            # tracking error at T of a case that diverges only later must not hide a
+            # faster divergence)
+            first = (escape[k] if rank <= KINDS.index("domain") else -growth[k]
+                     if judged.kind[k] == "unbounded" else 0.0)
             scored.append((rank, first, -judged.margin[k], judged, int(k)))
     scored.sort(key=lambda item: item[:3])
-    failing = [s for s in scored if s[0] < 3]
+    failing = [s for s in scored if s[0] < KINDS.index("bounded")]
     chosen = (failing or scored)[:limit]
     records = []
     for _, _, _, judged, k in chosen:

@@ -19,6 +19,9 @@ B the state bound, T the horizon and E = extend·T:
   equilibrium_tolerance·(1 + |x*|) of it at E, or its distance to x* shrinking from E/2 to
   E at no less than half the rate a of the slowest mode of the linearization (or
   halving), which resolves decays a ≥ 0.02/(E/2).
+* **domain**: a state became non-finite because an expression left its domain (sqrt or
+  log of a negative number, a division through zero; :mod:`nlverify.sim.domain`), at
+  the time, from the last finite state and in the expression stated -- not an escape.
 * **tracking**: bounded, but sup |r − y| over the final window [T − W, T] (``final``) or
   after the transient (``sup``) exceeds its bound. A ``final`` violation whose error is
   still shrinking at T (its sup over [T − W, T] below SHRINKING times that over
@@ -41,7 +44,7 @@ from nlverify.falsify.equilibria import newton_equilibria, settles
 from nlverify.falsify.simulate import Outcomes, Simulator, margin
 from nlverify.model.system import T
 
-KINDS = ("escape", "unbounded", "tracking", "bounded")
+KINDS = ("escape", "domain", "unbounded", "tracking", "bounded")
 SHRINKING = 0.9  # window sup ratio below which the tracking error counts as shrinking
 
 
@@ -69,12 +72,13 @@ class Classified:
         return self.kind != "bounded"
 
     def order(self) -> np.ndarray:
-        """Worst first: escapes (earliest first), unbounded (fastest growth first),
+        """Worst first: escapes and domain exits (earliest first), unbounded (fastest
+        growth first),
         tracking violations and bounded cases (largest margin first)."""
         rank = np.array([KINDS.index(k) for k in self.kind])
         esc = np.nan_to_num(self.outcomes.escape_time, nan=np.inf)
         growth = -np.nan_to_num(self.growth_rate, nan=0.0)
-        return np.lexsort((-self.margin, growth, np.where(rank == 0, esc, 0.0), rank))
+        return np.lexsort((-self.margin, growth, np.where(rank <= 1, esc, 0.0), rank))
 
 
 def constant_signals(cases: CaseBatch, horizon: float) -> np.ndarray:
@@ -97,7 +101,9 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
     score = margin(base, o)
     horizon = base.horizon
 
-    gone = np.flatnonzero(base.diverged)
+    for k in np.flatnonzero(base.left_domain):
+        kind[k], reason[k] = "domain", str(base.domain[k])
+    gone = np.flatnonzero(base.diverged & ~base.left_domain)
     if gone.size:
         _escapes(sim, cases.select(gone), base, gone, kind, growth, reason)
 
@@ -201,7 +207,12 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
             d_mid = np.abs(half.final_state[const] - eq.x).max(axis=1)
             d_end = np.abs(ext.final_state[const] - eq.x).max(axis=1)
             away[const] = np.where(d_end > d_mid, np.log(d_end / d_mid) / (E / 2), np.nan)
-    late = np.flatnonzero(ext.diverged)
+    for exited in np.flatnonzero(ext.left_domain).tolist():
+        row = int(rows[exited])
+        kind[row], seen[row] = "domain", E
+        reason[row] = (f"below {ext.threshold:.0e} on [0, {base.horizon:g}]; then "
+                       f"{ext.domain[exited]}")
+    late = np.flatnonzero(ext.diverged & ~ext.left_domain)
     if late.size:  # diverged after T: a finite escape after a slow passage, or growth
         found = _acceleration(sim, sub.select(late), ext.escape_time[late], E,
                               ext.threshold)

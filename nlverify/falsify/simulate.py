@@ -38,6 +38,11 @@ class Outcomes:
     sup_error: np.ndarray  # sup |r − y| after the transient, inf where diverged
     escape_time: np.ndarray  # first time |x| ≥ threshold (or non-finite), NaN if none
     window_error: np.ndarray  # sup |r − y| over the final window; NaN without final bound
+    domain: np.ndarray  # str: how the case left the model's domain ("" where it did not)
+
+    @property
+    def left_domain(self) -> np.ndarray:
+        return self.domain != ""
 
     @property
     def diverged(self) -> np.ndarray:
@@ -47,7 +52,8 @@ class Outcomes:
         """The stored metrics of case k (what replay must reproduce bit for bit)."""
         return {"sup_state": float(self.sup_state[k]), "final_error": float(self.final_error[k]),
                 "sup_error": float(self.sup_error[k]), "escape_time": float(self.escape_time[k]),
-                "window_error": float(self.window_error[k])}
+                "window_error": float(self.window_error[k]),
+                "left_domain": float(self.domain[k] != "")}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,8 +111,9 @@ class Simulator:
         fields = {"sup_state": np.zeros(n), "final_state": np.zeros((n, n_states)),
                   "final_error": np.zeros(n), "sup_error": np.zeros(n),
                   "escape_time": np.zeros(n)}
+        domain = np.full(n, "", dtype=object)
         if n:
-            self._simulate(cases, settings, fields)
+            self._simulate(cases, settings, fields, domain)
         fields["window_error"] = np.full(n, np.nan)
         if n and self.window is not None:
             if self._window_only():
@@ -114,13 +121,15 @@ class Simulator:
             else:
                 window = {"sup_error": np.zeros(n)}
                 self._simulate(cases, self.settings(horizon, threshold, max(
-                    0.0, settings.horizon - self.window)), window)
+                    0.0, settings.horizon - self.window)), window, domain.copy())
                 fields["window_error"] = window["sup_error"]
-        return Outcomes(settings.horizon, settings.divergence_threshold, **fields)
+        return Outcomes(settings.horizon, settings.divergence_threshold, **fields,
+                        domain=domain)
 
     def _simulate(self, cases: CaseBatch, settings: SimulationSettings,
-                  fields: dict[str, np.ndarray]) -> None:
-        """Fill the given fields of every case from one run with the settings."""
+                  fields: dict[str, np.ndarray], domain: np.ndarray) -> None:
+        """Fill the given fields of every case, and how cases left the model's domain,
+        from one run with the settings."""
         # A merged batch pays for the union of its families' terms (32 sines of the noise
         # family for every case): simulate each family on its own and put the rows back.
         for rows, batch in cases.groups():
@@ -130,6 +139,8 @@ class Simulator:
                 value = getattr(result, key)
                 array[rows] = (np.max(value, axis=1, initial=0.0) if key == "sup_state" else
                                value)
+            for j, exit_ in result.domain.items():
+                domain[rows[j]] = exit_.describe()
 
 
 def margin(out: Outcomes, options: MonteCarloOptions) -> np.ndarray:

@@ -26,6 +26,7 @@ from nlverify.model.system import System
 from nlverify.sim import vectorized
 from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.disturbances import draw as draw_disturbance
+from nlverify.sim.domain import DomainExit, domain_exits
 from nlverify.sim.model import Sampling, SimModel, sim_model
 from nlverify.sim.stepping import Grid, Metrics, make_grid
 from nlverify.sim.vectorized import Trace
@@ -98,7 +99,9 @@ class BatchResult:
     """Per-trajectory metrics of a batch (N trajectories, n loop states).
 
     Diverged trajectories have ``sup_error`` = inf and ``final_error`` = NaN; their sups
-    and ``final_state`` are those of the last step below the threshold.
+    and ``final_state`` are those of the last step below the threshold. Those among them
+    that became non-finite because an expression left its domain are in ``domain`` (their
+    ``escape_time`` is the time they left it).
     """
 
     state_names: tuple[str, ...]
@@ -116,6 +119,8 @@ class BatchResult:
     elapsed_s: float = 0.0           # simulation wall time, compilation excluded
     grid: Grid | None = None
     compile_s: float = 0.0           # kernel compilation (0 when cached in this process)
+    # escaped trajectories that left the model's domain instead (sqrt of a negative, ...)
+    domain: dict[int, DomainExit] = dataclasses.field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.diverged)
@@ -124,9 +129,11 @@ class BatchResult:
         """Trajectory k's metrics as JSON-able data."""
         def num(v: float) -> float | None:
             return float(v) if np.isfinite(v) else None
+        exit_ = self.domain.get(k)
         return {
             "diverged": bool(self.diverged[k]),
             "escape_time": num(self.escape_time[k]),
+            "left_domain": None if exit_ is None else exit_.describe(),
             "sup_error": num(self.sup_error[k]),
             "final_error": num(self.final_error[k]),
             "sup_y": [num(v) for v in self.sup_y[k]],
@@ -207,6 +214,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     progress("simulation done", 1.0)
     metrics = Metrics.concatenate(parts) if parts else Metrics.empty(0, model)
     _escaped_at_start(metrics, x, settings.divergence_threshold)
+    exits = domain_exits(runner, model, grid, disturbance, x, p, metrics)
     elapsed = time.perf_counter() - started
     traces = _traces(settings.keep, metrics, runner, model, disturbance, x, p, grid)
     estimate = _step_halving(runner, model, settings, disturbance, x, p, metrics) \
@@ -215,7 +223,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
                        metrics.sup_error, metrics.final_error, metrics.final_state,
                        metrics.escape_time, ~np.isnan(metrics.escape_time), traces, estimate,
                        engine if runner is not vectorized.run_chunk else "numpy", elapsed,
-                       grid, compile_s)
+                       grid, compile_s, exits)
 
 
 def _escaped_at_start(metrics: Metrics, x0: np.ndarray, threshold: float) -> None:

@@ -155,7 +155,8 @@ def metrics_rows(run: SimulationRun) -> list[dict[str, Any]]:
     for k in range(len(r)):
         rows.append({
             "#": str(k),
-            "escape": "-" if np.isnan(r.escape_time[k]) else f"{r.escape_time[k]:.6g}",
+            "escape": "-" if np.isnan(r.escape_time[k]) else f"{r.escape_time[k]:.6g}" + (
+                " (left the domain)" if k in r.domain else ""),
             "sup |y|": ", ".join(f"{v:.4g}" for v in r.sup_y[k]),
             "sup |u|": ", ".join(f"{v:.4g}" for v in r.sup_u[k]),
             "sup |e| (t >= T/2)": f"{r.sup_error[k]:.4g}",
