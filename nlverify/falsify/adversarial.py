@@ -10,15 +10,14 @@ simulation per generation) maximizes the margin of :func:`nlverify.falsify.simul
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
 from nlverify.falsify.cases import CaseBatch, initial_states
 from nlverify.falsify.simulate import Simulator, margin
 from nlverify.model.system import ClosedLoop
-from nlverify.sim.disturbances import DisturbanceBatch
-
-F_MIN, F_MAX = 0.01, 2.0  # Hz, the range of the engine's sinusoid family
+from nlverify.sim.disturbances import DisturbanceBatch, family_options
 
 
 def _dims(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray]:
@@ -27,10 +26,12 @@ def _dims(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray]:
     return free, gen
 
 
-def parameter_bounds(loop: ClosedLoop) -> list[tuple[float, float]]:
-    """The search box: (c, log f, φ) per free channel, then g per generated channel."""
+def parameter_bounds(loop: ClosedLoop, fmin: float, fmax: float
+                     ) -> list[tuple[float, float]]:
+    """The search box: (c, log f, φ) per free channel, then g per generated channel,
+    with the frequency f in [fmin, fmax] Hz."""
     free, gen = _dims(loop)
-    return ([(-1.0, 1.0)] * len(free) + [(math.log(F_MIN), math.log(F_MAX))] * len(free)
+    return ([(-1.0, 1.0)] * len(free) + [(math.log(fmin), math.log(fmax))] * len(free)
             + [(0.0, 2 * math.pi)] * len(free) + [(-1.0, 1.0)] * len(gen))
 
 
@@ -54,11 +55,15 @@ def cases_from_parameters(loop: ClosedLoop, z: np.ndarray) -> CaseBatch:
     return CaseBatch("optimizer", batch, initial_states(loop, generated), np.arange(S))
 
 
-def optimize(sim: Simulator, seed: int) -> tuple[CaseBatch, dict[str, float]]:
-    """Run the optimizer; returns its best cases (best first) and what it cost."""
+def optimize(sim: Simulator, seed: int, sinusoid: Mapping[str, float]
+             ) -> tuple[CaseBatch, dict[str, float]]:
+    """Run the optimizer over biased sinusoids in the frequency range of the campaign's
+    sinusoid family (``sinusoid``: its options); returns its best cases (best first) and
+    what it cost."""
     o = sim.options
     loop = sim.system.loop
-    bounds = parameter_bounds(loop)
+    options, _ = family_options("sinusoid", dict(sinusoid))
+    bounds = parameter_bounds(loop, options["fmin"], options["fmax"])
     if not bounds or o.optimizer_iterations == 0:
         return cases_from_parameters(loop, np.zeros((0, len(bounds)))), {"evaluations": 0}
     seen: list[tuple[np.ndarray, np.ndarray]] = []

@@ -15,7 +15,13 @@ import numpy as np
 
 from nlverify.checks.registry import Progress, no_progress
 from nlverify.falsify import adversarial
-from nlverify.falsify.cases import CaseBatch, from_records, random_cases, vertex_cases
+from nlverify.falsify.cases import (
+    CaseBatch,
+    family_settings,
+    from_records,
+    random_cases,
+    vertex_cases,
+)
 from nlverify.falsify.classify import KINDS, Classified, classify
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
@@ -83,7 +89,10 @@ def run_campaign(system: System, options: MonteCarloOptions, seed: int,
     loop = system.loop
     progress("montecarlo: random stage", 0.0)
     stages: list[Classified] = []
-    random = random_cases(loop, options.families, options.samples, seed, options.horizon)
+    families = family_settings(options.families, options.family_options, sim.rate_hz,
+                               options.horizon)
+    random = random_cases(loop, options.families, options.samples, seed, options.horizon,
+                          families)
     stages.append(classify(sim, random, sim.run(random)))
     optimizer: dict[str, float] = {}
     if options.adversarial:
@@ -91,7 +100,9 @@ def run_campaign(system: System, options: MonteCarloOptions, seed: int,
         vertices = vertex_cases(loop)
         stages.append(classify(sim, vertices, sim.run(vertices)))
         progress("montecarlo: optimizer", 0.5)
-        best, optimizer = adversarial.optimize(sim, seed)
+        sinusoid = family_settings(["sinusoid"], options.family_options, sim.rate_hz,
+                                   options.horizon)["sinusoid"]
+        best, optimizer = adversarial.optimize(sim, seed, sinusoid)
         if len(best):
             stages.append(classify(sim, best, sim.run(best)))
     progress("montecarlo: confirming the kept cases", 0.95)
@@ -100,7 +111,8 @@ def run_campaign(system: System, options: MonteCarloOptions, seed: int,
         tried={c.cases.stage: len(c.cases) for c in stages},
         failures={c.cases.stage: int(c.failed.sum()) for c in stages},
         families=_random_families(options),
-        kept=kept, settings=sim.settings_json(), optimizer=optimizer,
+        kept=kept, settings=sim.settings_json() | {"family_options": families},
+        optimizer=optimizer,
         options=options.model_dump(mode="json"), overrides=dict(overrides or {}),
         channels=driven_channels(system))
 

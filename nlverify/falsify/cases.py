@@ -8,13 +8,13 @@ state, so that ``nlverify replay`` rebuilds exactly the same trajectory.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from nlverify.model.system import ClosedLoop
-from nlverify.sim.disturbances import DisturbanceBatch, constant, draw, from_cases
+from nlverify.sim.disturbances import FAMILIES, DisturbanceBatch, constant, draw, from_cases
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,9 +102,41 @@ def initial_states(loop: ClosedLoop, generated: np.ndarray) -> np.ndarray:
     return x0
 
 
+NYQUIST_FRACTION = 0.95  # a sampled loop's sinusoids and noise reach this of f_s / 2
+
+
+def family_settings(families: Sequence[str], given: Mapping[Any, Mapping[str, float]],
+                    rate_hz: float | None, horizon: float) -> dict[str, dict[str, float]]:
+    """Each family's options for a campaign: the spec's ``family_options`` over defaults.
+
+    A sampled loop is most fragile near the Nyquist frequency f_s / 2 (and at what
+    aliases onto the loop's band), so for a controller sampled at ``rate_hz`` the
+    sinusoids' ``fmax`` and the noise's ``bandwidth`` default to 0.95 f_s / 2 (when that
+    is above the continuous defaults of 2 and 5 Hz); piecewise levels cover the horizon.
+    """
+    out: dict[str, dict[str, float]] = {}
+    for family in families:
+        options: dict[str, float] = {}
+        if rate_hz is not None:
+            top = NYQUIST_FRACTION * rate_hz / 2
+            if family == "sinusoid":
+                options["fmax"] = max(FAMILIES[family][1]["fmax"], top)
+            elif family == "noise":
+                options["bandwidth"] = max(FAMILIES[family][1]["bandwidth"], top)
+        if family == "piecewise":
+            options["horizon"] = horizon
+        options.update(given.get(family, {}))
+        out[family] = options
+    return out
+
+
 def random_cases(loop: ClosedLoop, families: Sequence[str], samples: int, seed: int,
-                 horizon: float) -> CaseBatch:
+                 horizon: float, settings: Mapping[str, Mapping[str, float]] | None = None
+                 ) -> CaseBatch:
     """``samples`` cases split evenly over the families, each inside the bounds.
+
+    ``settings`` are the families' options (:func:`family_settings`); by default the
+    families' own, with piecewise levels over the horizon.
 
     Trajectory k's signal comes from ``SeedSequence([seed, k])`` (the engine's rule); the
     generated-disturbance initial values are uniform in their bounds (the corners for the
@@ -118,7 +150,7 @@ def random_cases(loop: ClosedLoop, families: Sequence[str], samples: int, seed: 
     for family, count in zip(families, counts, strict=True):
         if count == 0:
             continue
-        options = {"horizon": horizon} if family == "piecewise" else {}
+        options = dict((settings or family_settings(families, {}, None, horizon))[family])
         batch = draw(family, int(count), loop.w_bound, seed=seed, start=start, **options)
         index = start + np.arange(count)
         generated = np.empty((count, len(g_bound)))

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from nlverify.checks.options import CheckOptions
+from nlverify.errors import UsageError
 from nlverify.falsify.sweep import monotone
-from nlverify.spec.models import ordered
+from nlverify.sim.disturbances import FAMILIES, family_options
+from nlverify.spec.models import ordered, strict_value
 
 Family = Literal["zero", "constant", "sinusoid", "multisine", "piecewise", "noise", "decaying",
                  "vertex"]
@@ -63,7 +65,9 @@ class Sweep(CheckOptions):
 class MonteCarloOptions(CheckOptions):
     """Random and adversarial bounded-disturbance campaign on the closed loop.
 
-    ``samples`` trajectories split over ``families``; the sensor channel u2 is driven in
+    ``samples`` trajectories split over ``families`` (``family_options`` sets a family's
+    options: frequency range, hold time, ...; a sampled loop's sinusoids and noise reach
+    up to near the Nyquist frequency by default); the sensor channel u2 is driven in
     every family unless the spec makes it absent (Fact 12). A trajectory fails when it
     diverges (|x| above ``state_bound``, non-finite, finite escape), grows without bound
     (equilibrium and growth test on runs ``extend``/2 and ``extend`` times longer) or
@@ -78,6 +82,7 @@ class MonteCarloOptions(CheckOptions):
     substeps: int = Field(10, ge=1)
     families: list[Family] = Field(default_factory=lambda: list(DEFAULT_FAMILIES),
                                    min_length=1)
+    family_options: dict[Family, dict[str, float]] = Field(default_factory=dict)
     state_bound: float = Field(1e6, gt=0)
     tracking: Tracking | None = None
     transient: float | None = Field(None, ge=0)
@@ -93,6 +98,28 @@ class MonteCarloOptions(CheckOptions):
     sweep: Sweep | None = None
     engine: Literal["fast", "numpy", "reference"] = "fast"
     rate_hz: float | None = Field(None, gt=0)  # sample the controller at this rate instead
+
+    @field_validator("family_options", mode="before")
+    @classmethod
+    def _known_family_options(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        for family, given in value.items():
+            if family not in FAMILIES or not isinstance(given, dict):
+                continue  # pydantic names the unknown family or the wrong type
+            if "horizon" in given:
+                raise ValueError(f"{family}.horizon: the levels cover the campaign's horizon; "
+                                 "set checks.montecarlo.horizon instead")
+            for key, number in given.items():
+                try:
+                    strict_value(float, number)
+                except ValueError as exc:
+                    raise ValueError(f"{family}.{key}: {exc}") from None
+            try:
+                family_options(family, given)
+            except UsageError as exc:
+                raise ValueError(str(exc)) from None
+        return value
 
     @model_validator(mode="after")
     def _transient_inside_horizon(self) -> MonteCarloOptions:

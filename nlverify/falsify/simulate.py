@@ -65,6 +65,13 @@ class Simulator:
     progress: Progress = no_progress
 
     @property
+    def rate_hz(self) -> float | None:
+        """The controller's sampling rate in these runs (None: a continuous controller)."""
+        if self.options.rate_hz is not None:
+            return self.options.rate_hz
+        return None if self.system.sampling is None else float(self.system.sampling.rate_hz)
+
+    @property
     def window(self) -> float | None:
         """The length W of the final window of a ``tracking.final`` bound (None: none)."""
         tracking = self.options.tracking

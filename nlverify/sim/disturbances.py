@@ -217,7 +217,14 @@ FAMILIES: dict[str, tuple[Family | None, dict[str, float]]] = {
 takes ``scale`` (fraction of the bound used, default 1)."""
 
 
-def _options(family: str, given: dict[str, Any]) -> tuple[dict[str, float], float]:
+def family_options(family: str, given: dict[str, Any]) -> tuple[dict[str, float], float]:
+    """A family's options with its defaults filled in, and the scale; checked.
+
+    Raises
+    ------
+    UsageError
+        For an unknown family or option, or values out of range.
+    """
     if family not in FAMILIES:
         raise UsageError(f"unknown disturbance family '{family}' (families: "
                          f"{', '.join(FAMILIES)})")
@@ -269,7 +276,7 @@ def draw(family: str, n: int, bounds: np.ndarray, *, seed: int, start: int = 0,
     >>> batch.evaluate(0.3).shape
     (4, 1)
     """
-    opts, scale = _options(family, options)
+    opts, scale = family_options(family, options)
     if seed < 0 or start < 0:
         raise UsageError(f"the seed must be a whole number >= 0, got {seed}")
     b = np.asarray(bounds, dtype=float).reshape(-1) * scale
@@ -361,5 +368,5 @@ def parse_family(text: str) -> tuple[str, dict[str, float]]:
         except ValueError:
             raise UsageError(f"--disturbance {text}: expected FAMILY[:key=number,...], e.g. "
                              "sinusoid:fmax=1,scale=0.5") from None
-    _options(family.strip(), options)
+    family_options(family.strip(), options)
     return family.strip(), options

@@ -118,7 +118,16 @@ class _Trajectory:
 
     def _segment(self, t0: float, t1: float, x: np.ndarray, held: np.ndarray,
                  t_eval: np.ndarray) -> tuple[np.ndarray, np.ndarray, float | None]:
-        """One solve_ivp call on [t0, t1] (no jump inside)."""
+        """One solve_ivp call on [t0, t1] (no jump inside): the states at the instants
+        t_eval up to an escape, and the escape time (None if none).
+
+        The solver's dense output between its step ends is not error-controlled (on a
+        loop with a fast mode, at steps its stability limits, it was 1500 times worse
+        than the step ends). Each step's interpolant is checked by its defect at the
+        step's midpoint, |p'(t_m) - f(t_m, p(t_m))| times the step, against the
+        tolerance; the instants inside a step that fails are integrated to, one solve
+        per instant, so that their values are the solver's own step ends.
+        """
         self.undefined_at = None
         rhs = self.rhs(held, (t0 + t1) / 2)
         with np.errstate(all="ignore"):
@@ -126,20 +135,77 @@ class _Trajectory:
                 # Not finite where it starts: no step can be taken (solve_ivp would
                 # retry until the budget is spent).
                 return t_eval[:0], np.zeros((0, len(x))), t0
-            sol = scipy.integrate.solve_ivp(rhs, (t0, t1), x, t_eval=t_eval,
+            sol = scipy.integrate.solve_ivp(rhs, (t0, t1), x, dense_output=True,
                                             events=self.event, **self.options)
-        if sol.status == 1 and len(sol.t_events[0]):
-            return sol.t, sol.y.T, float(sol.t_events[0][0])
-        if sol.status < 0 and self.undefined_at is not None:
-            # The solver gave up where the model is not finite: a non-finite trajectory.
-            return sol.t, sol.y.T, float(self.undefined_at)
-        if sol.status < 0:
-            # Not an escape (the event catches those): say so, do not guess.
-            raise SolverError(f"reference engine: solve_ivp ({self.options['method']}) "
-                              f"gave up at t = {sol.t[-1] if len(sol.t) else t0:.6g} with "
-                              f"max |x| {np.max(np.abs(sol.y[:, -1])) if sol.y.size else 0:.3g}"
-                              f": {sol.message}")
-        return sol.t, sol.y.T, None
+            escape: float | None = None
+            if sol.status == 1 and len(sol.t_events[0]):
+                escape = float(sol.t_events[0][0])
+            elif sol.status < 0 and self.undefined_at is not None:
+                # The solver gave up where the model is not finite: a non-finite
+                # trajectory.
+                escape = float(self.undefined_at)
+            elif sol.status < 0:
+                # Not an escape (the event catches those): say so, do not guess.
+                raise SolverError(
+                    f"reference engine: solve_ivp ({self.options['method']}) gave up at "
+                    f"t = {sol.t[-1] if len(sol.t) else t0:.6g} with max |x| "
+                    f"{np.max(np.abs(sol.y[:, -1])) if sol.y.size else 0:.3g}: {sol.message}")
+            end = float(sol.t[-1])
+            instants = t_eval[t_eval <= end]
+            return instants, self._at(rhs, sol, instants), escape
+
+    def _at(self, rhs: Callable[[float, np.ndarray], np.ndarray], sol: Any,
+            instants: np.ndarray, refine: bool = True) -> np.ndarray:
+        """The states at the instants: the step ends where they are ones, the checked
+        interpolant inside a step; a step whose check fails is integrated again with
+        steps no longer than the instants' spacing (checked the same way), and where
+        that fails too, to each instant, so that its value is a step end."""
+        n = sol.y.shape[0]
+        out = np.empty((len(instants), n))
+        ends = sol.t
+        if len(ends) < 2:
+            out[:] = sol.y[:, -1]
+            return out
+        step = np.clip(np.searchsorted(ends, instants, side="left") - 1, 0, len(ends) - 2)
+        rtol, atol = self.options["rtol"], self.options["atol"]
+        for i in np.unique(step):
+            rows = np.flatnonzero(step == i)
+            a, b = float(ends[i]), float(ends[i + 1])
+            at_end = np.isclose(instants[rows], b, rtol=0.0, atol=1e-13 * max(1.0, abs(b)))
+            out[rows[at_end]] = sol.y[:, i + 1]
+            inner = rows[~at_end]
+            if not inner.size:
+                continue
+            if self._trusted(rhs, sol.sol, a, b, rtol, atol):
+                out[inner] = sol.sol(instants[inner]).T
+            elif refine:
+                spacing = float(np.min(np.diff(instants[inner]))) if inner.size > 1 else b - a
+                again = scipy.integrate.solve_ivp(rhs, (a, b), sol.y[:, i], dense_output=True,
+                                                  max_step=spacing, **self.options)
+                out[inner] = (self._at(rhs, again, instants[inner], refine=False)
+                              if again.status == 0 else np.nan)
+            else:
+                y, t = sol.y[:, i], a
+                for row in inner:  # one solve per instant: each value is a step end
+                    part = scipy.integrate.solve_ivp(rhs, (t, float(instants[row])), y,
+                                                     **self.options)
+                    if part.status < 0:
+                        out[row:] = np.nan
+                        break
+                    y, t = part.y[:, -1], float(instants[row])
+                    out[row] = y
+        return out
+
+    @staticmethod
+    def _trusted(rhs: Callable[[float, np.ndarray], np.ndarray], dense: Any, a: float,
+                 b: float, rtol: float, atol: float) -> bool:
+        """Whether the interpolant on [a, b] meets the tolerance by its midpoint defect."""
+        h = b - a
+        m, eps = (a + b) / 2, 1e-4 * h
+        p = dense(m)
+        slope = (dense(m + eps) - dense(m - eps)) / (2 * eps)
+        defect = h * np.abs(slope - rhs(m, p))
+        return bool(np.all(defect <= atol + rtol * np.abs(p)))
 
 
 def _run_continuous(tr: _Trajectory, x0: np.ndarray, times: np.ndarray
