@@ -84,7 +84,7 @@ def test_band_of_stability_is_an_interval_of_the_grid(run_cli, db_path: Path,
     sweep = rows[-1]
     assert code == 1 and "limit" not in sweep["metrics"]
     assert sweep["metrics"]["first_failing"] == 3
-    assert sweep["evidence"]["passing"] == [[1, -1]]
+    assert sweep["evidence"]["intervals"] == [[1, -1]]
 
 
 def test_negative_sampled_gain_holds_down_to_minus_twenty(run_cli, db_path: Path,
@@ -96,7 +96,8 @@ def test_negative_sampled_gain_holds_down_to_minus_twenty(run_cli, db_path: Path
     _, rows = _sweep(run_cli, db_path, spec)
     sweep = rows[-1]
     assert sweep["metrics"]["limit"] == -19.5 and sweep["metrics"]["first_failing"] == -20.5
-    assert sweep["evidence"]["passing"] == [[-5, -19.5]]
+    assert sweep["evidence"]["intervals"] == [[-5, -19.5]]
+    assert sweep["evidence"]["passing"] == -19.5 and sweep["evidence"]["downward"]
 
 
 @pytest.mark.parametrize("grid", ["[1, 3, 2]", "[1, 1, 2]"])

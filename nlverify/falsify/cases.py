@@ -1,4 +1,4 @@
-"""Cases of a campaign: a disturbance signal and an initial state per trajectory, replayable.
+"""Cases of a search: a disturbance signal and an initial state per trajectory, replayable.
 
 A case is stored as JSON (``record``): its stage, family, seed and index, the disturbance
 in the simulation engine's common form (``DisturbanceBatch.case``) and the full initial
@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from nlverify.model.system import ClosedLoop
-from nlverify.sim.disturbances import FAMILIES, DisturbanceBatch, constant, draw, from_cases
+from nlverify.sim.disturbances import DisturbanceBatch, constant, draw, from_cases
+from nlverify.sim.registry import FAMILIES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,9 +121,9 @@ def family_settings(families: Sequence[str], given: Mapping[Any, Mapping[str, fl
         if rate_hz is not None:
             top = NYQUIST_FRACTION * rate_hz / 2
             if family == "sinusoid":
-                options["fmax"] = max(FAMILIES[family][1]["fmax"], top)
+                options["fmax"] = max(FAMILIES[family].options["fmax"], top)
             elif family == "noise":
-                options["bandwidth"] = max(FAMILIES[family][1]["bandwidth"], top)
+                options["bandwidth"] = max(FAMILIES[family].options["bandwidth"], top)
         if family == "piecewise":
             options["horizon"] = horizon
         options.update(given.get(family, {}))

@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from nlverify.checks.options import CheckOptions
 from nlverify.errors import UsageError
 from nlverify.falsify.sweep import monotone
-from nlverify.sim.disturbances import FAMILIES, family_options
+from nlverify.sim.disturbances import family_options
+from nlverify.sim.registry import CAMPAIGN_FAMILIES, ENGINE_NAMES, FAMILIES, FAMILY_NAMES
 from nlverify.spec.models import ordered, strict_value
+from nlverify.spec.options import CheckOptions
 
-Family = Literal["zero", "constant", "sinusoid", "multisine", "piecewise", "noise", "decaying",
-                 "vertex"]
-DEFAULT_FAMILIES: tuple[Family, ...] = ("constant", "vertex", "sinusoid", "multisine",
-                                        "piecewise", "noise", "decaying")
+if TYPE_CHECKING:  # the Literals are built from the registry, which mypy cannot follow
+    Family = str
+    Engine = str
+else:
+    Family = Literal[FAMILY_NAMES]
+    Engine = Literal[ENGINE_NAMES]
 
 
 class Tracking(CheckOptions):
@@ -63,7 +66,7 @@ class Sweep(CheckOptions):
 
 
 class MonteCarloOptions(CheckOptions):
-    """Random and adversarial bounded-disturbance campaign on the closed loop.
+    """Random and adversarial bounded-disturbance search on the closed loop.
 
     ``samples`` trajectories split over ``families`` (``family_options`` sets a family's
     options: frequency range, hold time, ...; a sampled loop's sinusoids and noise reach
@@ -80,7 +83,7 @@ class MonteCarloOptions(CheckOptions):
     horizon: float = Field(20.0, gt=0)
     dt: float | None = Field(None, gt=0)  # plant step; default: the engine's
     substeps: int = Field(10, ge=1)
-    families: list[Family] = Field(default_factory=lambda: list(DEFAULT_FAMILIES),
+    families: list[Family] = Field(default_factory=lambda: list(CAMPAIGN_FAMILIES),
                                    min_length=1)
     family_options: dict[Family, dict[str, float]] = Field(default_factory=dict)
     state_bound: float = Field(1e6, gt=0)
@@ -96,7 +99,7 @@ class MonteCarloOptions(CheckOptions):
     keep_cases: int = Field(10, ge=1)
     bisect: Bisect | None = None
     sweep: Sweep | None = None
-    engine: Literal["fast", "numpy", "reference"] = "fast"
+    engine: Engine = "fast"
     rate_hz: float | None = Field(None, gt=0)  # sample the controller at this rate instead
 
     @field_validator("family_options", mode="before")

@@ -1,4 +1,4 @@
-"""One simulation of a batch of cases, reduced to the numbers a campaign judges.
+"""One simulation of a batch of cases, reduced to the numbers a search judges.
 
 The margin of a case is one number, a violation when ≥ 1: for divergence
 log(1 + sup|x|)/log(1 + bound) below the state bound and 1 + (T − t_esc)/T beyond it; for
@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from nlverify.checks.registry import Progress, no_progress
 from nlverify.falsify.cases import CaseBatch
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 
 
@@ -58,7 +58,7 @@ class Outcomes:
 
 @dataclasses.dataclass(frozen=True)
 class Simulator:
-    """Runs cases of one System with the campaign's settings."""
+    """Runs cases of one System with the search's settings."""
 
     system: System
     options: MonteCarloOptions
@@ -139,9 +139,16 @@ class Simulator:
         from one run with the settings."""
         # A merged batch pays for the union of its families' terms (32 sines of the noise
         # family for every case): simulate each family on its own and put the rows back.
+        done, n = 0, len(cases)
         for rows, batch in cases.groups():
+            def moved(message: str, fraction: float, done: int = done, size: int = len(rows),
+                      family: str = batch.family) -> None:
+                # the fraction of the whole batch: moves per family group and per chunk
+                self.progress(f"{family}: {message}", (done + fraction * size) / n)
+
             result = simulate_batch(self.system, batch, settings, x0=cases.x0[rows],
-                                    engine=self.options.engine)
+                                    engine=self.options.engine, progress=moved)
+            done += len(rows)
             for key, array in fields.items():
                 value = getattr(result, key)
                 array[rows] = (np.max(value, axis=1, initial=0.0) if key == "sup_state" else

@@ -16,31 +16,27 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from nlverify.errors import UsageError
 from nlverify.model.system import System
+from nlverify.progress import Progress, no_progress
 from nlverify.sim import vectorized
 from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.disturbances import draw as draw_disturbance
 from nlverify.sim.domain import DomainExit, domain_exits
 from nlverify.sim.model import Sampling, SimModel, sim_model
+from nlverify.sim.registry import ENGINES
 from nlverify.sim.stepping import Grid, Metrics, make_grid
 from nlverify.sim.vectorized import Trace
 
-ENGINES = ("fast", "numpy", "reference")
 CHUNK = 2048  # trajectories per chunk: bounds memory whatever N is
 
 __all__ = ["BatchResult", "SimulationSettings", "Trace", "simulate_batch", "ENGINES"]
 
-Progress = Callable[[str, float], None]
-
-
-def no_progress(message: str, fraction: float) -> None:
-    """The default progress callback: does nothing."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,7 +172,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     x0
         (N, n) initial loop states; default ``system.loop.x0`` for every trajectory.
     engine
-        "fast", "numpy" or "reference".
+        One of :data:`nlverify.sim.registry.ENGINES`.
     progress
         Called with (message, fraction done).
     parameters

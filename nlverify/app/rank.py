@@ -7,10 +7,12 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
-from nlverify.checks.registry import Progress, no_progress
+from nlverify.app.check import check_spec
 from nlverify.errors import UsageError
+from nlverify.evidence import SweepEvidence
 from nlverify.falsify.options import Sweep
-from nlverify.pipeline import check_spec, prepare
+from nlverify.pipeline import prepare
+from nlverify.progress import Progress, no_progress
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,12 +60,15 @@ def rank_specs(paths: Sequence[str], *, db_path: str, command: str,
         progress(f"rank: {path}", i / len(paths))
         run = check_spec(path, db_path=db_path, command=command, only="montecarlo",
                          store_results=store_results)
+        if run.store_error is not None:  # a ranking half stored would mislead: stop here
+            raise run.store_error
         parameter = parameters[path]
-        sweep = next(r for r in run.results if r.target == f"sweep:{parameter}")
+        sweep = next(r for r in run.results if isinstance(r.evidence, SweepEvidence))
+        evidence = sweep.evidence
+        assert isinstance(evidence, SweepEvidence)
         entries.append(RankEntry(run.prepared.loaded.spec.name, path, parameter,
-                                 sweep.metrics.get("limit"), starts[path],
-                                 sweep.metrics.get("first_failing"), sweep.summary,
-                                 run.run_id))
+                                 evidence.passing, starts[path], evidence.first_failing,
+                                 sweep.summary, run.run_id))
 
     def robustness(e: RankEntry) -> float:
         # how far from the nominal design the passing run reaches, along the grid

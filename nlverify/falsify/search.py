@@ -1,4 +1,4 @@
-"""One bounded-disturbance campaign on one System: random stage, box vertices, optimizer.
+"""One bounded-disturbance search on one System: random stage, box vertices, optimizer.
 
 The cases kept (the worst, failing ones first) are re-simulated together as one batch
 whose metrics are stored; ``nlverify replay`` re-runs exactly that batch, which is what
@@ -8,12 +8,13 @@ makes "reproduces its stored metrics exactly" hold bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from nlverify.checks.registry import Progress, no_progress
+from nlverify.evidence import SearchEvidence, json_number
 from nlverify.falsify import adversarial
 from nlverify.falsify.cases import (
     CaseBatch,
@@ -26,7 +27,7 @@ from nlverify.falsify.classify import KINDS, Classified, classify
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
 from nlverify.model.system import System
-from nlverify.verdicts import json_number
+from nlverify.progress import Progress, no_progress
 
 CRITERION = (
     "domain: a state becomes non-finite because an expression leaves its domain (sqrt or "
@@ -47,8 +48,8 @@ CRITERION = (
 
 
 @dataclasses.dataclass(frozen=True)
-class Campaign:
-    """What a campaign tried and the cases it keeps (records with their metrics)."""
+class Search:
+    """What a search tried and the cases it keeps (records with their metrics)."""
 
     tried: dict[str, int]  # cases per stage
     failures: dict[str, int]  # failing cases per stage
@@ -57,8 +58,9 @@ class Campaign:
     settings: dict[str, Any]
     optimizer: dict[str, float]
     options: dict[str, Any]
-    overrides: dict[str, float]
+    overrides: dict[str, float | str]
     channels: list[str]
+    index_range: tuple[int, int] | None = None
 
     @property
     def samples(self) -> int:
@@ -68,23 +70,32 @@ class Campaign:
     def falsified(self) -> bool:
         return any(self.failures.values())
 
-    def evidence(self) -> dict[str, Any]:
-        return {"tried": self.tried, "failures": self.failures, "families": self.families,
-                "cases": self.kept, "settings": self.settings, "optimizer": self.optimizer,
-                "options": self.options, "overrides": self.overrides,
-                "channels": self.channels, "criterion": CRITERION}
+    def evidence(self) -> SearchEvidence:
+        return SearchEvidence(tried=self.tried, failures=self.failures, families=self.families,
+                              cases=self.kept, settings=self.settings,
+                              optimizer=self.optimizer, options=self.options,
+                              overrides=self.overrides, channels=self.channels,
+                              criterion=CRITERION,
+                              index_range=None if self.index_range is None
+                              else list(self.index_range))
 
 
 def driven_channels(system: System) -> list[str]:
-    """The channels the campaign drives: every free or generated one not absent (u2
+    """The channels the search drives: every free or generated one not absent (u2
     included whenever the spec allows it, Fact 12)."""
     return [c.name for c in system.channels if not c.absent]
 
 
-def run_campaign(system: System, options: MonteCarloOptions, seed: int,
-                 overrides: Mapping[str, float] | None = None,
-                 progress: Progress = no_progress) -> Campaign:
-    """Random stage, then (``options.adversarial``) vertices and the optimizer."""
+def run_search(system: System, options: MonteCarloOptions, seed: int,
+               overrides: Mapping[str, float | str] | None = None,
+               progress: Progress = no_progress,
+               index_range: tuple[int, int] | None = None) -> Search:
+    """Random stage, then (``options.adversarial``) vertices and the optimizer.
+
+    ``index_range`` (start, stop): only the random cases with index in [start, stop), and
+    the adversarial stages only in the chunk that starts at 0, so that chunks of one
+    search together try exactly what the whole search tries.
+    """
     sim = Simulator(system, options)
     loop = system.loop
     progress("montecarlo: random stage", 0.0)
@@ -93,27 +104,36 @@ def run_campaign(system: System, options: MonteCarloOptions, seed: int,
                                options.horizon)
     random = random_cases(loop, options.families, options.samples, seed, options.horizon,
                           families)
-    stages.append(classify(sim, random, sim.run(random)))
+    if index_range is not None:
+        start, stop = index_range
+        random = random.select(np.flatnonzero((random.index >= start)
+                                               & (random.index < stop)))
+    within = dataclasses.replace(sim, progress=lambda message, fraction: progress(
+        f"montecarlo: random stage, {message}", 0.4 * fraction))
+    stages.append(classify(sim, random, within.run(random)))
     optimizer: dict[str, float] = {}
-    if options.adversarial:
+    if options.adversarial and (index_range is None or index_range[0] == 0):
         progress("montecarlo: box vertices", 0.4)
         vertices = vertex_cases(loop)
         stages.append(classify(sim, vertices, sim.run(vertices)))
         progress("montecarlo: optimizer", 0.5)
         sinusoid = family_settings(["sinusoid"], options.family_options, sim.rate_hz,
                                    options.horizon)["sinusoid"]
-        best, optimizer = adversarial.optimize(sim, seed, sinusoid)
+        searching = dataclasses.replace(sim, progress=lambda message, fraction: progress(
+            f"montecarlo: optimizer, {message}", 0.5 + 0.45 * fraction))
+        best, optimizer = adversarial.optimize(searching, seed, sinusoid)
         if len(best):
             stages.append(classify(sim, best, sim.run(best)))
     progress("montecarlo: confirming the kept cases", 0.95)
     kept = _keep(sim, stages, options.keep_cases)
-    return Campaign(
+    return Search(
         tried={c.cases.stage: len(c.cases) for c in stages},
         failures={c.cases.stage: int(c.failed.sum()) for c in stages},
         families=_random_families(options),
         kept=kept, settings=sim.settings_json() | {"family_options": families},
         optimizer=optimizer,
         options=options.model_dump(mode="json"), overrides=dict(overrides or {}),
+        index_range=index_range,
         channels=driven_channels(system))
 
 
@@ -140,12 +160,21 @@ def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str
             scored.append((rank, first, -judged.margin[k], judged, int(k)))
     scored.sort(key=lambda item: item[:3])
     failing = [s for s in scored if s[0] < KINDS.index("bounded")]
-    chosen = (failing or scored)[:limit]
-    records = []
-    for _, _, _, judged, k in chosen:
-        records.append(judged.record(k) | {
+    records: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    for _, _, _, judged, k in failing or scored:
+        record = judged.record(k)
+        # The same signal and initial state drawn twice (a random corner of the box that
+        # the vertex stage also tries) is one counterexample, kept once.
+        same = json.dumps([record["disturbance"]["params"], record["x0"]], sort_keys=True)
+        if same in seen:
+            continue
+        seen.add(same)
+        records.append(record | {
             "reason": judged.reason[k],
             "growth_rate": _num(judged.growth_rate[k]), "margin": _num(judged.margin[k])})
+        if len(records) == limit:
+            break
     return confirm(sim, records)
 
 
@@ -183,5 +212,5 @@ def _num(value: float) -> float | str | None:
     return json_number(float(value))
 
 
-__all__ = ["Campaign", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
-           "run_campaign"]
+__all__ = ["Search", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
+           "run_search"]
