@@ -31,7 +31,11 @@ class ReplayedCase:
 
     @property
     def exact(self) -> bool:
-        return self.stored == self.replayed
+        # Every metric stored is reproduced; a case stored by an earlier version records
+        # fewer of them (no window_error, left_domain) and is judged on those it has.
+        return bool(self.stored) and all(
+            key in self.replayed and self.replayed[key] == value
+            for key, value in self.stored.items())
 
     def to_json(self) -> dict[str, Any]:
         return {"case": self.number, "target": self.target, "stage": self.case["stage"],
