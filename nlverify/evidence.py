@@ -260,15 +260,18 @@ class SweepPoint(BaseModel):
 
 @evidence_kind
 class SweepEvidence(Evidence):
-    """A parameter swept over a grid: the verdict at each point and the robustness found
-    (``passing``: the largest passing value, the smallest for a sampling rate)."""
+    """A parameter swept over a grid: the verdict at each point and the robustness found,
+    reading the grid as written, from the nominal design outward (``passing``: the last
+    value of the passing run from the first grid value; ``intervals``: every run of
+    consecutive passing points, as [first, last])."""
 
     kind: Literal["sweep"] = "sweep"
     parameter: str
     points: list[SweepPoint]
     passing: Number | None = None
     first_failing: Number | None = None
-    downward: bool = False  # robustness grows downward (a sampling rate)
+    downward: bool = False  # the grid is written decreasing (e.g. a sampling rate)
+    intervals: list[list[Number]] = []
 
 
 @evidence_kind

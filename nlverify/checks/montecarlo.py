@@ -27,10 +27,12 @@ from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.search import Search, confirm, run_search
 from nlverify.falsify.simulate import Simulator
 from nlverify.falsify.stiffness import Stiffness, too_stiff
-from nlverify.falsify.sweep import passing_run
+from nlverify.falsify.sweep import sweep_outcome
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 from nlverify.verdicts import CheckResult, Verdict
+
+KIND_WORDS = {"domain": "domain exit"}  # a kept case's kind, where its name is not a noun
 
 
 class MonteCarloCheck:
@@ -129,18 +131,20 @@ def search_result(target: str, search: Search, system: System | None = None
             metrics["worst_escape_time"] = float(escape)
         if worst["metrics"]["final_error"] not in (None, "inf", "-inf"):
             metrics["worst_final_error"] = abs(float(worst["metrics"]["final_error"]))
+        if worst["metrics"].get("window_error") not in (None, "inf", "-inf"):
+            metrics["worst_window_error"] = float(worst["metrics"]["window_error"])
     evidence = search.evidence()
     if search.falsified and worst is not None:
         kinds = {k: sum(1 for c in search.kept if c["kind"] == k)
-                 for k in ("escape", "unbounded", "tracking")}
+                 for k in ("escape", "domain", "unbounded", "tracking")}
         for kind, count in kinds.items():
             metrics[f"kept_{kind}"] = count
         what = describe(worst, system) if system is not None else worst["family"]
         return CheckResult("montecarlo", target, Verdict.FALSIFIED,
                            # "draw", not "case": case numbers are replay --case's
-                           f"{worst['kind']} under {what} (the first stored case, "
-                           f"{worst['stage']} draw #{worst['index']}): {worst['reason']}; "
-                           f"{failures} of {n} cases "
+                           f"{KIND_WORDS.get(worst['kind'], worst['kind'])} under {what} "
+                           f"(the first stored case, {worst['stage']} draw "
+                           f"#{worst['index']}): {worst['reason']}; {failures} of {n} cases "
                            f"fail ({_where(search)})", metrics, evidence)
     metrics["failure_bound"] = failure_bound(n)
     if system is not None and not search.channels:
@@ -187,29 +191,32 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
                              overrides).with_metrics(**{sweep.parameter: value})
         results.append(result)
         passed.append(result.verdict.passed)
-    best, first_fail = passing_run(sweep.values, passed, downward=rate)
-    key = "smallest_passing" if rate else "largest_passing"
+    outcome = sweep_outcome(sweep.values, passed)
     metrics: dict[str, float] = {"points": len(sweep.values), "passing": sum(passed)}
-    if best is not None:
-        metrics[key] = best
-    if first_fail is not None:
-        metrics["first_failing"] = first_fail
+    if outcome.limit is not None:
+        metrics["limit"] = outcome.limit
+    if outcome.first_failing is not None:
+        metrics["first_failing"] = outcome.first_failing
     table = [SweepPoint(value=v, verdict=str(r.verdict), summary=r.summary)
              for v, r in zip(sweep.values, results, strict=True)]
-    start = max(sweep.values) if rate else min(sweep.values)
-    held = (f"holds {'down' if rate else 'up'} to {sweep.parameter} = {best:g}"
-            if best is not None else f"fails already at {sweep.parameter} = {start:g}")
-    summary = (f"{held} on the grid {', '.join(f'{v:g}' for v in sweep.values)}"
-               + (f"; first failure at {first_fail:g}" if first_fail is not None else ""))
+    name, start = sweep.parameter, sweep.values[0]
+    held = (f"fails already at {name} = {start:g}, the grid's first value" if
+            outcome.limit is None else "passes on the whole grid" if
+            outcome.first_failing is None else
+            f"holds from {name} = {start:g} to {outcome.limit:g}, first failure at "
+            f"{outcome.first_failing:g}")
+    summary = (f"{held}; passing set {outcome.passing_text()} on the grid "
+               f"{', '.join(f'{v:g}' for v in sweep.values)} (in this order)")
     verdicts = {r.verdict for r in results}
     verdict = (Verdict.FALSIFIED if Verdict.FALSIFIED in verdicts else
                Verdict.INCONCLUSIVE if Verdict.INCONCLUSIVE in verdicts else
                Verdict.NO_COUNTEREXAMPLE)
     results.append(CheckResult("montecarlo", f"sweep:{sweep.parameter}", verdict, summary,
-                               metrics, SweepEvidence(parameter=sweep.parameter,
-                                                      points=table, passing=best,
-                                                      first_failing=first_fail,
-                                                      downward=rate)))
+                               metrics, SweepEvidence(
+                                   parameter=sweep.parameter, points=table,
+                                   passing=outcome.limit, first_failing=outcome.first_failing,
+                                   downward=sweep.values[0] > sweep.values[-1],
+                                   intervals=[list(i) for i in outcome.intervals])))
     return results
 
 

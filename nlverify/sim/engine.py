@@ -27,6 +27,7 @@ from nlverify.progress import Progress, no_progress
 from nlverify.sim import vectorized
 from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.disturbances import draw as draw_disturbance
+from nlverify.sim.domain import DomainExit, domain_exits
 from nlverify.sim.model import Sampling, SimModel, sim_model
 from nlverify.sim.registry import ENGINES
 from nlverify.sim.stepping import Grid, Metrics, make_grid
@@ -94,7 +95,9 @@ class BatchResult:
     """Per-trajectory metrics of a batch (N trajectories, n loop states).
 
     Diverged trajectories have ``sup_error`` = inf and ``final_error`` = NaN; their sups
-    and ``final_state`` are those of the last step below the threshold.
+    and ``final_state`` are those of the last step below the threshold. Those among them
+    that became non-finite because an expression left its domain are in ``domain`` (their
+    ``escape_time`` is the time they left it).
     """
 
     state_names: tuple[str, ...]
@@ -112,6 +115,8 @@ class BatchResult:
     elapsed_s: float = 0.0           # simulation wall time, compilation excluded
     grid: Grid | None = None
     compile_s: float = 0.0           # kernel compilation (0 when cached in this process)
+    # escaped trajectories that left the model's domain instead (sqrt of a negative, ...)
+    domain: dict[int, DomainExit] = dataclasses.field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.diverged)
@@ -120,9 +125,11 @@ class BatchResult:
         """Trajectory k's metrics as JSON-able data."""
         def num(v: float) -> float | None:
             return float(v) if np.isfinite(v) else None
+        exit_ = self.domain.get(k)
         return {
             "diverged": bool(self.diverged[k]),
             "escape_time": num(self.escape_time[k]),
+            "left_domain": None if exit_ is None else exit_.describe(),
             "sup_error": num(self.sup_error[k]),
             "final_error": num(self.final_error[k]),
             "sup_y": [num(v) for v in self.sup_y[k]],
@@ -203,6 +210,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     progress("simulation done", 1.0)
     metrics = Metrics.concatenate(parts) if parts else Metrics.empty(0, model)
     _escaped_at_start(metrics, x, settings.divergence_threshold)
+    exits = domain_exits(runner, model, grid, disturbance, x, p, metrics)
     elapsed = time.perf_counter() - started
     traces = _traces(settings.keep, metrics, runner, model, disturbance, x, p, grid)
     estimate = _step_halving(runner, model, settings, disturbance, x, p, metrics) \
@@ -211,7 +219,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
                        metrics.sup_error, metrics.final_error, metrics.final_state,
                        metrics.escape_time, ~np.isnan(metrics.escape_time), traces, estimate,
                        engine if runner is not vectorized.run_chunk else "numpy", elapsed,
-                       grid, compile_s)
+                       grid, compile_s, exits)
 
 
 def _escaped_at_start(metrics: Metrics, x0: np.ndarray, threshold: float) -> None:
@@ -284,14 +292,36 @@ def _traces(keep: tuple[str, ...], metrics: Metrics, runner: Any, model: SimMode
 def _step_halving(runner: Any, model: SimModel, settings: SimulationSettings,
                   disturbance: DisturbanceBatch, x: np.ndarray, p: np.ndarray,
                   metrics: Metrics, prefix: int = 8) -> float:
-    """max over a prefix of the batch of |x_h(T) - x_{h/2}(T)| / max(1, |x_{h/2}(T)|)."""
+    """The step-halving error estimate over the whole trajectory of a prefix of the batch.
+
+    The prefix is run on the grid and on the grid of half the plant step, recorded in
+    full; the estimate is the max over the trajectories, the recorded instants common to
+    both grids and the signals (loop states, outputs, inputs) of |v_h(t) − v_{h/2}(t)|
+    divided by the signal's scale, its sup |v| over the trajectory (a signal identically
+    zero on both grids has no error). Trajectories that escape on either grid are left
+    out; NaN when none is left. For RK4 the difference is 15/16 of the error of the
+    coarse grid.
+    """
     k = min(prefix, len(x))
+    coarse = make_grid(model, settings.horizon, settings.dt, settings.substeps,
+                       settings.transient, settings.divergence_threshold)
     fine = make_grid(model, settings.horizon, settings.dt, settings.substeps,
                      settings.transient, settings.divergence_threshold, halve=True)
-    half, _ = runner(model, disturbance.select(slice(0, k)), x[:k], p[:k], fine, False)
+    rows = disturbance.select(slice(0, k))
+    half, fine_traces = runner(model, rows, x[:k], p[:k], fine, True)
+    _, coarse_traces = runner(model, rows, x[:k], p[:k], coarse, True)
     ok = np.isnan(metrics.escape_time[:k]) & np.isnan(half.escape_time)
-    if not ok.any():
-        return float("nan")
-    diff = np.abs(metrics.final_state[:k][ok] - half.final_state[ok])
-    scale = np.maximum(1.0, np.abs(half.final_state[ok]))
-    return float(np.max(diff / scale))
+    worst = float("nan")
+    for j in np.flatnonzero(ok):
+        a, b = coarse_traces[j], fine_traces[j]
+        # instants in units of the fine step: the coarse grid's are even
+        ia, ib = np.rint(a.t / fine.h).astype(np.int64), np.rint(b.t / fine.h).astype(np.int64)
+        _, pa, pb = np.intersect1d(ia, ib, assume_unique=True, return_indices=True)
+        va = np.hstack([a.x[pa], a.y[pa], a.u[pa]])
+        vb = np.hstack([b.x[pb], b.y[pb], b.u[pb]])
+        scale = np.max(np.abs(np.vstack([va, vb])), axis=0, initial=0.0)
+        diff = np.max(np.abs(va - vb), axis=0, initial=0.0)
+        used = scale > 0
+        error = float(np.max(diff[used] / scale[used], initial=0.0))
+        worst = error if np.isnan(worst) else max(worst, error)
+    return worst
