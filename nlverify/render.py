@@ -208,13 +208,15 @@ def campaign_table(run: CampaignRun) -> Table:
 
 
 def limits_table(run: CampaignRun) -> Table | None:
-    """Per spec with a one-axis grid: the passing run from the smallest value up."""
+    """Per spec with a one-axis grid: the passing run from its first value, the passing
+    set."""
     if not run.limits:
         return None
     rows = [{"spec": limit.spec, "axis": limit.axis, "points": str(limit.points),
              "passes up to": "-" if limit.passing_up_to is None else f"{limit.passing_up_to:g}",
              "first failure": "-" if limit.first_failing is None else
-             f"{limit.first_failing:g}"} for limit in run.limits]
+             f"{limit.first_failing:g}", "passing set": limit.passing}
+            for limit in run.limits]
     return rows_table("limits along the grid", rows)
 
 

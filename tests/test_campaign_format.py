@@ -225,3 +225,24 @@ def test_plain_progress_line_has_units_failures_and_eta() -> None:
     assert progress_line(state) == ("campaign: 5/10 units done, 1 failing, 0:08 elapsed, "
                                     "ETA 0:10")
     assert ProgressState(1, 10, 0, 3.0, done_before=1).eta is None  # nothing run yet
+
+
+def test_limits_follow_the_grid_order_and_unexpected_report_judges_only_expectations(
+        tmp_path: Path) -> None:
+    from nlverify.campaign.judge import judge_case, limits
+    from nlverify.verdicts import CheckResult, Verdict
+
+    text = campaign_text("    checks: [montecarlo]\n    unexpected: report\n    expect: {}\n"
+                         "    grid: {axes: {beta: [1.0, 1.5, 2.0, 3.0]}}\n    scenarios:\n"
+                         "      - when: {beta: 2.0}\n        expect: {montecarlo: falsified}\n")
+    plan = plan_campaign(load_campaign_file(write(tmp_path, text)))
+    passed = [True, True, False, True]  # made-up verdicts: this tests the bookkeeping
+    outcomes = []
+    for case, ok in zip(plan.cases, passed, strict=True):
+        verdict = Verdict.NO_COUNTEREXAMPLE if ok else Verdict.FALSIFIED
+        result = CheckResult("montecarlo", "loop", verdict, "")
+        outcomes.append(judge_case(case, [("run", [result])], [], [], 1.0))
+    assert [o.status for o in outcomes] == ["passed"] * 4  # only beta = 2 is judged
+    (limit,) = limits(outcomes)
+    assert (limit.passing_up_to, limit.first_failing) == (1.5, 2.0)
+    assert limit.passing == "1 to 1.5, 3"

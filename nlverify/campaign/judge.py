@@ -15,7 +15,7 @@ from typing import Any
 
 from nlverify.campaign.model import Threshold
 from nlverify.campaign.plan import Case
-from nlverify.falsify.sweep import passing_run
+from nlverify.falsify.sweep import sweep_outcome
 from nlverify.verdicts import CheckResult, Expectation, Outcome, judge
 
 
@@ -124,13 +124,15 @@ def _threshold(threshold: Threshold, results: Sequence[CheckResult]) -> Threshol
 
 @dataclasses.dataclass(frozen=True)
 class Limit:
-    """Along a one-axis grid: the last value of the passing run from the smallest value
-    up, and the first failing one (the limit of a design, e.g. in θ̂)."""
+    """Along a one-axis grid, in the grid's written order (from the nominal design away):
+    the last value of the passing run from the first grid value, the first failing one
+    (the limit of a design, e.g. in θ̂) and every passing interval in words."""
 
     spec: str
     axis: str
     passing_up_to: float | None
     first_failing: float | None
+    passing: str
     points: int
 
     def to_json(self) -> dict[str, Any]:
@@ -155,9 +157,9 @@ def limits(outcomes: Sequence[CaseOutcome], min_points: int = 3) -> list[Limit]:
     for (_, spec, axis), points in groups.items():
         if len(points) < min_points:
             continue
-        best, first = passing_run([v for v, _ in points], [p for _, p in points],
-                                  downward=axis.endswith("rate_hz"))
-        out.append(Limit(spec, axis, best, first, len(points)))
+        found = sweep_outcome([v for v, _ in points], [p for _, p in points])
+        out.append(Limit(spec, axis, found.limit, found.first_failing, found.passing_text(),
+                         len(points)))
     return out
 
 
