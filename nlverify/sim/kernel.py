@@ -30,6 +30,7 @@ import numba
 import numpy as np
 from numba.core.errors import NumbaError
 
+from nlverify.sim import specialized as _specialized
 from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
 from nlverify.sim.model import Group, SimModel
 from nlverify.sim.scalar import scalar_function
@@ -39,7 +40,7 @@ from nlverify.sim.vectorized import Trace
 COMPILE_SECONDS: dict[str, float] = {}
 THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
     os.cpu_count() or 1)
-_KERNELS: dict[str, _Compiled | None] = {}
+_KERNELS: dict[tuple[str, bool], _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
 RESYNC = 64  # steps between exact evaluations of the sines
 
@@ -167,23 +168,194 @@ def _cfunc(group: Group | None, model: SimModel) -> Any:
 
 @dataclasses.dataclass(frozen=True)
 class _Compiled:
-    """A model's functions and the layout the kernel needs."""
+    """A model's compiled code and the layout the kernel needs."""
 
-    functions: tuple[Any, ...]  # rhs, signals, measure, control_rhs, control_out
+    functions: tuple[Any, ...]  # generic: rhs, signals, measure, control_rhs, control_out
+    specialized: Any            # the generated kernel (:mod:`~nlverify.sim.specialized`)
     layout: np.ndarray          # int64 [sampled, step code, n_y, n_u, n_sig, n_held, n_meas]
     fast_index: np.ndarray
     ctrl_index: np.ndarray
 
 
-def _compile(model: SimModel) -> _Compiled:
-    groups = (model.rhs, model.signals, model.measure, model.control_rhs, model.control_out)
-    functions = tuple(_cfunc(g, model) for g in groups)
+def _compile(model: SimModel, specialized: bool) -> _Compiled:
     layout = np.array([model.mode == "sampled", _STEP_CODE[model.step], model.n_y,
                        model.n_u, len(model.signals.exprs), len(model.rhs.a),
                        len(model.measure.exprs) if model.measure is not None else 0],
                       dtype=np.int64)
-    return _Compiled(functions, layout, model.fast_index.astype(np.int64),
+    if specialized:
+        functions: tuple[Any, ...] = ()
+        kernel = _specialized.load(model)
+    else:
+        groups = (model.rhs, model.signals, model.measure, model.control_rhs,
+                  model.control_out)
+        functions, kernel = tuple(_cfunc(g, model) for g in groups), None
+    return _Compiled(functions, kernel, layout, model.fast_index.astype(np.int64),
                      model.control_index.astype(np.int64))
+
+
+@numba.njit(cache=True)
+def trajectory(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np.ndarray,
+            period: float, fast_index: np.ndarray, ctrl_index: np.ndarray, k: int,
+            x0: np.ndarray, P: np.ndarray, offset: np.ndarray, decay: np.ndarray,
+            rate: np.ndarray, amplitude: np.ndarray, frequency: np.ndarray,
+            phase: np.ndarray, levels: np.ndarray, hold: np.ndarray, h: float, samples: int,
+            substeps: int, transient: float, threshold: float, sup_state: np.ndarray,
+            sup_y: np.ndarray, sup_u: np.ndarray, sup_error: np.ndarray,
+            final_error: np.ndarray, final_state: np.ndarray, escape: np.ndarray,
+            trace: np.ndarray, stride: int) -> None:  # pragma: no cover - compiled
+    """Integrate trajectory k, folding it into its metrics (and trace)."""
+    sampled = layout[0] == 1
+    step_code, n_y, n_u, n_sig = layout[1], layout[2], layout[3], layout[4]
+    n_held, n_meas = layout[5], layout[6]
+    n_fast, n_ctrl, n_w = fast_index.shape[0], ctrl_index.shape[0], offset.shape[1]
+    recording = trace.shape[0] > 0
+    p = np.ascontiguousarray(P[k])
+    xs = np.empty(n_fast)
+    for i in range(n_fast):
+        xs[i] = x0[k, fast_index[i]]
+    xc = np.empty(n_ctrl)
+    for i in range(n_ctrl):
+        xc[i] = x0[k, ctrl_index[i]]
+    xc_next = xc.copy()
+    held = np.zeros(n_held)
+    yh = np.zeros(n_meas)
+    w0 = np.zeros(n_w)  # w at t, t + h/2 and t + h
+    wm = np.zeros(n_w)
+    w1 = np.zeros(n_w)
+    wa = np.zeros(n_w)  # the same within one segment of a step split at a jump
+    wb = np.zeros(n_w)
+    wc = np.zeros(n_w)
+    acc = np.empty(n_fast)
+    xt = np.empty(n_fast)
+    dx = np.empty(max(n_fast, 1))
+    c_acc = np.empty(n_ctrl)
+    ct = np.empty(n_ctrl)
+    dc = np.empty(max(n_ctrl, 1))
+    s = np.empty(n_sig)
+    sx = np.zeros(n_fast)
+    sc = np.zeros(n_ctrl)
+    sy = np.zeros(n_y)
+    su = np.zeros(n_u)
+    serr = 0.0
+    ferr = np.nan
+    alive = True
+    # A signal without time dependence is evaluated once, not twice a step.
+    varying = amplitude.shape[1] > 0 or levels.shape[1] > 0
+    for i in range(n_w):
+        varying = varying or decay[k, i] != 0.0
+    _disturbance(k, 0.0, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
+                 hold, w1)
+    # Piecewise-constant levels: each step uses the level it lies in, split at jumps.
+    jumps = levels.shape[1] > 1
+    tol = LEVEL_EPS * hold[k]
+    xa = np.empty(n_fast)
+    n_sines = amplitude.shape[1]
+    sn = np.empty((n_sines, n_w))
+    cs = np.empty((n_sines, n_w))
+    rc = np.empty((n_sines, n_w))
+    rs = np.empty((n_sines, n_w))
+    for i in range(n_sines):
+        for j in range(n_w):
+            rc[i, j] = math.cos(math.pi * frequency[k, i, j] * h)  # half a step
+            rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)
+    w0[:] = w1
+    wm[:] = w1
+    for sample in range(samples):
+        t_k = sample * substeps * h
+        if sampled:
+            measure(t_k, xs, held, w1, p, yh)
+            c_out(t_k, xc, yh, w1, p, held)
+            # The controller advances one period with ŷ held.
+            if step_code == 2:
+                c_rhs(t_k, xc, yh, w1, p, xc_next)
+            elif step_code == 1:
+                c_rhs(t_k, xc, yh, w1, p, dc)
+                for i in range(n_ctrl):
+                    xc_next[i] = xc[i] + period * dc[i]
+            else:
+                _rk4(c_rhs, t_k, period, xc, yh, w1, w1, w1, p, ct, c_acc, dc, xc_next)
+            for i in range(n_ctrl):
+                if not abs(xc_next[i]) <= threshold:
+                    alive = False
+            if not alive:
+                escape[k] = t_k + substeps * h
+                break
+        for i in range(n_ctrl):
+            sc[i] = max(sc[i], abs(xc[i]))
+        if sample == 0:
+            sig(0.0, xs, held, w1, p, s)
+            serr, ferr = _fold(0.0, xs, s, sx, sy, su, serr, transient)
+            if recording:
+                _record(trace, k, 0, xs, xc, s, fast_index, ctrl_index)
+        for j in range(substeps):
+            step = sample * substeps + j
+            t = step * h
+            if varying:
+                w0[:] = w1
+                if n_sines and step % RESYNC == 0:
+                    # Exact angles now and then: rounding in the rotations stays
+                    # below 1e-13 whatever the horizon.
+                    _sines(k, t, frequency, phase, sn, cs)
+                _advance(k, t + h / 2, offset, decay, rate, amplitude, levels, hold, sn,
+                         cs, rc, rs, wm)
+                _advance(k, t + h, offset, decay, rate, amplitude, levels, hold, sn, cs,
+                         rc, rs, w1)
+            if jumps:
+                lo_t, end = t, t + h
+                for i in range(n_fast):
+                    xa[i] = xs[i]
+                while True:
+                    hi_t = end
+                    j_next = _level(k, lo_t, levels, hold) + 1
+                    if j_next < levels.shape[1] and j_next * hold[k] < end - tol:
+                        hi_t = j_next * hold[k]
+                    if not hi_t > lo_t:
+                        break
+                    mid = (lo_t + hi_t) / 2
+                    _disturbance(k, lo_t, mid, offset, decay, rate, amplitude,
+                                 frequency, phase, levels, hold, wa)
+                    _disturbance(k, mid, mid, offset, decay, rate, amplitude,
+                                 frequency, phase, levels, hold, wb)
+                    _disturbance(k, hi_t, mid, offset, decay, rate, amplitude,
+                                 frequency, phase, levels, hold, wc)
+                    _rk4(rhs, lo_t, hi_t - lo_t, xa, held, wa, wb, wc, p, xt, acc, dx,
+                         xa)
+                    lo_t = hi_t
+                for i in range(n_fast):
+                    xt[i] = xa[i]
+            else:
+                _rk4(rhs, t, h, xs, held, w0, wm, w1, p, xt, acc, dx, xt)
+            for i in range(n_fast):
+                if not abs(xt[i]) <= threshold:
+                    alive = False
+            if not alive:
+                escape[k] = t + h
+                break
+            for i in range(n_fast):
+                xs[i] = xt[i]
+            if sampled and j == substeps - 1:
+                for i in range(n_ctrl):
+                    xc[i] = xc_next[i]
+                    sc[i] = max(sc[i], abs(xc[i]))
+            sig(t + h, xs, held, w1, p, s)
+            serr, ferr = _fold(t + h, xs, s, sx, sy, su, serr, transient)
+            if recording and (step + 1) % stride == 0:
+                _record(trace, k, (step + 1) // stride, xs, xc, s, fast_index,
+                        ctrl_index)
+        if not alive:
+            break
+    for i in range(n_fast):
+        sup_state[k, fast_index[i]] = sx[i]
+        final_state[k, fast_index[i]] = xs[i]
+    for i in range(n_ctrl):
+        sup_state[k, ctrl_index[i]] = sc[i]
+        final_state[k, ctrl_index[i]] = xc[i]
+    for i in range(n_y):
+        sup_y[k, i] = sy[i]
+    for i in range(n_u):
+        sup_u[k, i] = su[i]
+    sup_error[k] = serr
+    final_error[k] = ferr
 
 
 @numba.njit(cache=True, nogil=True)
@@ -196,190 +368,12 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
             sup_y: np.ndarray, sup_u: np.ndarray, sup_error: np.ndarray,
             final_error: np.ndarray, final_state: np.ndarray, escape: np.ndarray,
             trace: np.ndarray, stride: int) -> None:  # pragma: no cover - compiled
-    """Integrate trajectories lo..hi-1, folding each into its metrics (and trace)."""
-    sampled = layout[0] == 1
-    step_code, n_y, n_u, n_sig = layout[1], layout[2], layout[3], layout[4]
-    n_held, n_meas = layout[5], layout[6]
-    n_fast, n_ctrl, n_w = fast_index.shape[0], ctrl_index.shape[0], offset.shape[1]
-    recording = trace.shape[0] > 0
-    # RK4 as a loop over its stages.
-    node = np.array([0.0, 0.5, 0.5, 1.0])
-    weight = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+    """Integrate trajectories lo..hi-1 with the model's functions given as pointers."""
     for k in range(lo, hi):
-        p = np.ascontiguousarray(P[k])
-        xs = np.empty(n_fast)
-        for i in range(n_fast):
-            xs[i] = x0[k, fast_index[i]]
-        xc = np.empty(n_ctrl)
-        for i in range(n_ctrl):
-            xc[i] = x0[k, ctrl_index[i]]
-        xc_next = xc.copy()
-        held = np.zeros(n_held)
-        yh = np.zeros(n_meas)
-        w0 = np.zeros(n_w)  # w at t, t + h/2 and t + h
-        wm = np.zeros(n_w)
-        w1 = np.zeros(n_w)
-        wa = np.zeros(n_w)  # the same within one segment of a step split at a jump
-        wb = np.zeros(n_w)
-        wc = np.zeros(n_w)
-        acc = np.empty(n_fast)
-        xt = np.empty(n_fast)
-        dx = np.empty(max(n_fast, 1))
-        c_acc = np.empty(n_ctrl)
-        ct = np.empty(n_ctrl)
-        dc = np.empty(max(n_ctrl, 1))
-        s = np.empty(n_sig)
-        sx = np.zeros(n_fast)
-        sc = np.zeros(n_ctrl)
-        sy = np.zeros(n_y)
-        su = np.zeros(n_u)
-        serr = 0.0
-        ferr = np.nan
-        alive = True
-        # A signal without time dependence is evaluated once, not twice a step.
-        varying = amplitude.shape[1] > 0 or levels.shape[1] > 0
-        for i in range(n_w):
-            varying = varying or decay[k, i] != 0.0
-        _disturbance(k, 0.0, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
-                     hold, w1)
-        # Piecewise-constant levels: each step uses the level it lies in, split at jumps.
-        jumps = levels.shape[1] > 1
-        tol = LEVEL_EPS * hold[k]
-        xa = np.empty(n_fast)
-        n_sines = amplitude.shape[1]
-        sn = np.empty((n_sines, n_w))
-        cs = np.empty((n_sines, n_w))
-        rc = np.empty((n_sines, n_w))
-        rs = np.empty((n_sines, n_w))
-        for i in range(n_sines):
-            for j in range(n_w):
-                rc[i, j] = math.cos(math.pi * frequency[k, i, j] * h)  # half a step
-                rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)
-        w0[:] = w1
-        wm[:] = w1
-        for sample in range(samples):
-            t_k = sample * substeps * h
-            if sampled:
-                measure(t_k, xs, held, w1, p, yh)
-                c_out(t_k, xc, yh, w1, p, held)
-                # The controller advances one period with ŷ held.
-                if step_code == 2:
-                    c_rhs(t_k, xc, yh, w1, p, xc_next)
-                elif step_code == 1:
-                    c_rhs(t_k, xc, yh, w1, p, dc)
-                    for i in range(n_ctrl):
-                        xc_next[i] = xc[i] + period * dc[i]
-                else:
-                    for i in range(n_ctrl):
-                        ct[i] = xc[i]
-                        c_acc[i] = 0.0
-                    for stage in range(4):
-                        c_rhs(t_k + node[stage] * period, ct, yh, w1, p, dc)
-                        for i in range(n_ctrl):
-                            c_acc[i] += weight[stage] * dc[i]
-                            if stage < 3:
-                                ct[i] = xc[i] + node[stage + 1] * period * dc[i]
-                    for i in range(n_ctrl):
-                        xc_next[i] = xc[i] + period * c_acc[i]
-                for i in range(n_ctrl):
-                    if not abs(xc_next[i]) <= threshold:
-                        alive = False
-                if not alive:
-                    escape[k] = t_k + substeps * h
-                    break
-            for i in range(n_ctrl):
-                sc[i] = max(sc[i], abs(xc[i]))
-            if sample == 0:
-                sig(0.0, xs, held, w1, p, s)
-                serr, ferr = _fold(0.0, xs, s, sx, sy, su, serr, transient)
-                if recording:
-                    _record(trace, k, 0, xs, xc, s, fast_index, ctrl_index)
-            for j in range(substeps):
-                step = sample * substeps + j
-                t = step * h
-                if varying:
-                    w0[:] = w1
-                    if n_sines and step % RESYNC == 0:
-                        # Exact angles now and then: rounding in the rotations stays
-                        # below 1e-13 whatever the horizon.
-                        _sines(k, t, frequency, phase, sn, cs)
-                    _advance(k, t + h / 2, offset, decay, rate, amplitude, levels, hold, sn,
-                             cs, rc, rs, wm)
-                    _advance(k, t + h, offset, decay, rate, amplitude, levels, hold, sn, cs,
-                             rc, rs, w1)
-                if jumps:
-                    lo_t, end = t, t + h
-                    for i in range(n_fast):
-                        xa[i] = xs[i]
-                    while True:
-                        hi_t = end
-                        j_next = _level(k, lo_t, levels, hold) + 1
-                        if j_next < levels.shape[1] and j_next * hold[k] < end - tol:
-                            hi_t = j_next * hold[k]
-                        if not hi_t > lo_t:
-                            break
-                        mid = (lo_t + hi_t) / 2
-                        _disturbance(k, lo_t, mid, offset, decay, rate, amplitude,
-                                     frequency, phase, levels, hold, wa)
-                        _disturbance(k, mid, mid, offset, decay, rate, amplitude,
-                                     frequency, phase, levels, hold, wb)
-                        _disturbance(k, hi_t, mid, offset, decay, rate, amplitude,
-                                     frequency, phase, levels, hold, wc)
-                        _rk4(rhs, lo_t, hi_t - lo_t, xa, held, wa, wb, wc, p, xt, acc, dx,
-                             xa)
-                        lo_t = hi_t
-                    for i in range(n_fast):
-                        xt[i] = xa[i]
-                else:
-                    # The common case, written out: through _rk4 the kernel runs at half
-                    # the speed (the function argument defeats numba's inlining).
-                    for i in range(n_fast):
-                        xt[i] = xs[i]
-                        acc[i] = 0.0
-                    for stage in range(4):
-                        if stage == 0:
-                            rhs(t, xt, held, w0, p, dx)
-                        elif stage == 3:
-                            rhs(t + h, xt, held, w1, p, dx)
-                        else:
-                            rhs(t + h / 2, xt, held, wm, p, dx)
-                        for i in range(n_fast):
-                            acc[i] += weight[stage] * dx[i]
-                            if stage < 3:
-                                xt[i] = xs[i] + node[stage + 1] * h * dx[i]
-                    for i in range(n_fast):
-                        xt[i] = xs[i] + h * acc[i]
-                for i in range(n_fast):
-                    if not abs(xt[i]) <= threshold:
-                        alive = False
-                if not alive:
-                    escape[k] = t + h
-                    break
-                for i in range(n_fast):
-                    xs[i] = xt[i]
-                if sampled and j == substeps - 1:
-                    for i in range(n_ctrl):
-                        xc[i] = xc_next[i]
-                        sc[i] = max(sc[i], abs(xc[i]))
-                sig(t + h, xs, held, w1, p, s)
-                serr, ferr = _fold(t + h, xs, s, sx, sy, su, serr, transient)
-                if recording and (step + 1) % stride == 0:
-                    _record(trace, k, (step + 1) // stride, xs, xc, s, fast_index,
-                            ctrl_index)
-            if not alive:
-                break
-        for i in range(n_fast):
-            sup_state[k, fast_index[i]] = sx[i]
-            final_state[k, fast_index[i]] = xs[i]
-        for i in range(n_ctrl):
-            sup_state[k, ctrl_index[i]] = sc[i]
-            final_state[k, ctrl_index[i]] = xc[i]
-        for i in range(n_y):
-            sup_y[k, i] = sy[i]
-        for i in range(n_u):
-            sup_u[k, i] = su[i]
-        sup_error[k] = serr
-        final_error[k] = ferr
+        trajectory(rhs, sig, measure, c_rhs, c_out, layout, period, fast_index, ctrl_index,
+                   k, x0, P, offset, decay, rate, amplitude, frequency, phase, levels, hold,
+                   h, samples, substeps, transient, threshold, sup_state, sup_y, sup_u,
+                   sup_error, final_error, final_state, escape, trace, stride)
 
 
 @numba.njit(cache=True, inline="always")
@@ -416,6 +410,23 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
         trace[k, row, n + i] = s[i]
 
 
+def _threads(compiled: _Compiled, head: tuple[Any, ...], args: tuple[Any, ...], n: int
+             ) -> None:
+    """The generic kernel over threads: it releases the GIL, and threads share the
+    trajectories in blocks so that a thread whose trajectories escape early takes more."""
+    workers = min(THREADS, n)
+    kernel: Any = _kernel
+    if workers <= 1:
+        kernel(*head, 0, n, *args)
+        return
+    block = max(1, n // (4 * workers))
+    with concurrent.futures.ThreadPoolExecutor(workers) as pool:
+        futures = [pool.submit(functools.partial(kernel, *head, lo, min(n, lo + block), *args))
+                   for lo in range(0, n, block)]
+        for future in futures:
+            future.result()
+
+
 def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
           x0: np.ndarray, p: np.ndarray, grid: Grid, traces: bool
           ) -> tuple[Metrics, list[Trace] | None]:
@@ -433,20 +444,12 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
             grid.threshold, metrics.sup_state, metrics.sup_y, metrics.sup_u,
             metrics.sup_error, metrics.final_error, metrics.final_state,
             metrics.escape_time, trace, grid.stride)
-    # The kernel releases the GIL: threads share the trajectories, in blocks so that a
-    # thread whose trajectories escape early takes more of them.
-    workers = min(THREADS, n)
-    kernel: Any = _kernel
-    if workers <= 1:
-        kernel(*head, 0, n, *args)
+    if compiled.specialized is not None:
+        # Small chunks: a thread whose trajectories escape early takes more of them.
+        with numba.parallel_chunksize(max(1, n // (8 * THREADS))):
+            compiled.specialized(*head, *args)
     else:
-        block = max(1, n // (4 * workers))
-        with concurrent.futures.ThreadPoolExecutor(workers) as pool:
-            futures = [pool.submit(functools.partial(kernel, *head, lo, min(n, lo + block),
-                                                     *args))
-                       for lo in range(0, n, block)]
-            for future in futures:
-                future.result()
+        _threads(compiled, head, args, n)
     metrics.finish()
     if not traces:
         return metrics, None
@@ -460,20 +463,29 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
     return metrics, kept
 
 
-def compiled_runner(model: SimModel) -> Callable[..., tuple[Metrics, list[Trace] | None]] | None:
-    """The chunk runner of the compiled kernel, or None when numba cannot compile it."""
-    key = model.key()
+def compiled_runner(model: SimModel, specialized: bool = True
+                    ) -> Callable[..., tuple[Metrics, list[Trace] | None]] | None:
+    """The chunk runner of the compiled kernel, or None when numba cannot compile it.
+
+    ``specialized``: try the model's generated kernel first, then the generic one;
+    False: the generic kernel only.
+    """
+    key = (model.key(), specialized)
     if key not in _KERNELS:
         started = time.perf_counter()
-        try:
-            compiled = _compile(model)
-            _warm_up(compiled, model)
-        except (NumbaError, TypeError, ValueError, NameError, AttributeError):
-            # numba rejects this model (an unsupported function or type): use numpy.
-            _KERNELS[key] = None
-        else:
+        _KERNELS[key] = None
+        for kind in ((True, False) if specialized else (False,)):
+            try:
+                compiled = _compile(model, kind)
+                _warm_up(compiled, model)
+            except (NumbaError, TypeError, ValueError, NameError, AttributeError,
+                    _specialized.Unprintable, OSError):
+                # numba rejects this model (an unsupported function or type), or the
+                # cache cannot be written: the next kind, at last numpy.
+                continue
             _KERNELS[key] = compiled
-        COMPILE_SECONDS[key] = time.perf_counter() - started
+            break
+        COMPILE_SECONDS[model.key()] = time.perf_counter() - started
     ready = _KERNELS[key]
     if ready is None:
         return None
