@@ -351,43 +351,59 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
 
 
 @cli.command()
-@click.option("--n", "n", type=click.IntRange(1), default=10_000, show_default=True,
-              help="Trajectories on the fast engine.")
-@click.option("--reference-n", "reference_n", type=click.IntRange(0), default=4,
+@click.option("--n", "n", type=click.IntRange(1), default=2_000, show_default=True,
+              help="Trajectories on the fast engine and the hand-written kernel.")
+@click.option("--reference-n", "reference_n", type=click.IntRange(0), default=2,
               show_default=True, help="Trajectories (the first ones) on the reference engine.")
+@click.option("--plain-n", "plain_n", type=click.IntRange(0), default=2, show_default=True,
+              help="Trajectories (the first ones) on the plain solve_ivp loop.")
+@click.option("--rounds", type=click.IntRange(1), default=3, show_default=True,
+              help="Interleaved rounds of the fast engine and the hand-written kernel.")
+@click.option("--scaling", is_flag=True, help="Also N = 1e3, 1e4, 1e5 (throughput, memory).")
+@click.option("--horizons", is_flag=True, help="Also horizons 10, 20, 40 s at N.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the θ̂ draws.")
 @json_option
-def bench(n: int, reference_n: int, seed: int, as_json: bool) -> None:
-    """Benchmark the fast engine against the reference on the Appendix A campaign.
+def bench(n: int, reference_n: int, plain_n: int, rounds: int, scaling: bool, horizons: bool,
+          seed: int, as_json: bool) -> None:
+    """Benchmark the fast engine on the Appendix A campaign against plain solve_ivp, a
+    hand-written numba kernel and the reference engine, in one process.
 
-    θ̂ ~ U[1, 3] per trajectory, 20 s, 400 Hz RK4 controller, 10 plant substeps; the
-    reference engine (solve_ivp, rtol 1e-6, atol 1e-9) runs the first trajectories.
+    θ̂ ~ U[1, 3] per trajectory, 20 s, 400 Hz RK4 controller, 10 plant substeps.
 
     \b
     Example:
-      nlverify bench --n 10000 --reference-n 4
+      nlverify bench --n 2000 --scaling --horizons
     """
-    from nlverify.bench import run_bench
+    from nlverify.bench import CAMPAIGN, run_bench
 
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        result = run_bench(n, reference_n, seed, progress)
+        result = run_bench(n, reference_n, seed, progress, plain_n, rounds, scaling,
+                           horizons)
     if as_json:
         render.print_json(result.to_json())
         return
-    data = result.to_json()
-    rows = [{"": "fast (compiled RK4)", "trajectories": str(n),
-             "seconds": f"{result.fast_seconds:.3g}",
-             "trajectories/s": f"{result.fast_per_second:.4g}"},
-            {"": "reference (solve_ivp)", "trajectories": str(reference_n),
-             "seconds": f"{result.reference_seconds:.3g}",
-             "trajectories/s": f"{result.reference_per_second:.4g}"}]
     con = render.console()
-    con.print(render.rows_table(data["campaign"], rows))
+    labels = {"fast": "fast engine (generated kernel)",
+              "handwritten": "hand-written numba kernel (benchmarks/)",
+              "plain_solve_ivp": "plain solve_ivp per trajectory (benchmarks/)",
+              "reference": "reference engine (solve_ivp)"}
+    rows = [{"": labels[key], "trajectories": str(row.n), "horizon": f"{row.horizon:g}",
+             "seconds": f"{row.seconds:.3g}", "trajectories/s": f"{row.per_second:.4g}",
+             "fast engine ratio": f"{result.ratio(key):.3g}x"}
+            for key, row in result.rows.items()]
+    con.print(render.rows_table(CAMPAIGN, rows))
+    con.print(f"fast engine: {result.ratio('plain_solve_ivp'):.4g}x plain solve_ivp, "
+              f"{result.ratio('handwritten'):.3g}x the hand-written kernel; compile "
+              f"{result.compile_seconds:.2f} s")
+    extra = [{"": "fast engine", "trajectories": str(r.n), "horizon": f"{r.horizon:g}",
+              "seconds": f"{r.seconds:.3g}", "trajectories/s": f"{r.per_second:.4g}",
+              "peak traced MiB": f"{r.peak_traced_mib or 0:.1f}",
+              "peak RSS MiB": f"{r.peak_rss_mib or 0:.0f}"}
+             for r in (*result.scaling, *result.horizons)]
+    if extra:
+        con.print(render.rows_table("scaling in N and in the horizon", extra))
     agreement = ", ".join(f"{k} {v:.3g}" for k, v in result.agreement.items())
-    con.print(f"ratio {result.ratio:.4g}x; compile {result.compile_seconds:.2f} s; "
-              f"peak memory {result.peak_traced_mib:.1f} MiB traced, "
-              f"{result.peak_rss_mib:.0f} MiB process RSS")
-    con.print(f"agreement on the first {min(n, reference_n)}: {agreement}")
+    con.print(f"agreement: {agreement}")
     con.print(f"{result.tracking} of {n} track (|y(20) - 1| < 0.05), {result.diverged} "
               "diverged")
 

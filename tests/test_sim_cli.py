@@ -75,19 +75,32 @@ def test_simulate_zoh_on_a_nonlinear_controller_is_a_spec_problem(run_cli: Cli,
     assert code == 2 and "not LTI" in err
 
 
-def test_bench_reports_throughput_agreement_and_memory(run_cli: Cli) -> None:
-    code, out, err = run_cli("bench", "--n", "8", "--reference-n", "1", "--json")
+def test_bench_reports_four_implementations_their_ratios_and_agreement(run_cli: Cli
+                                                                       ) -> None:
+    code, out, err = run_cli("bench", "--n", "8", "--reference-n", "1", "--plain-n", "1",
+                             "--rounds", "1", "--horizons", "--json")
     assert code == 0, err
     data = json.loads(out)
-    assert data["n"] == 8 and data["reference_n"] == 1
-    assert data["ratio"] == pytest.approx(data["fast_trajectories_per_second"]
-                                          / data["reference_trajectories_per_second"])
-    # Same sampled algorithm; the plant integrated by RK4 (h = 1/4000) vs DOP853 at rtol 1e-6.
-    assert data["agreement"]["max_final_error_difference"] < 1e-5
-    assert data["agreement"]["diverged_flags_equal"] == 1.0
-    assert 0 < data["peak_traced_mib"] < 1024
-    code, out, _ = run_cli("bench", "--n", "2", "--reference-n", "0")
-    assert code == 0 and "trajectories/s" in out
+    rows = data["rows"]
+    assert set(rows) == {"fast", "handwritten", "plain_solve_ivp", "reference"}
+    assert rows["fast"]["n"] == 8 and rows["reference"]["n"] == 1
+    fast = rows["fast"]["trajectories_per_second"]
+    for key in ("plain_solve_ivp", "handwritten", "reference"):
+        ratio = data[f"ratio_to_{key}"]
+        assert ratio == pytest.approx(fast / rows[key]["trajectories_per_second"])
+    agreement = data["agreement"]
+    # The hand-written kernel integrates the same grid: round-off only.
+    assert agreement["handwritten_max_final_state_difference"] < 1e-10
+    assert agreement["handwritten_max_sup_y_difference"] < 1e-12
+    # RK4 (h = 1/4000) against RK45 / DOP853 at rtol 1e-6 on the same sampled algorithm.
+    assert agreement["plain_max_final_state_difference"] < 1e-4
+    assert agreement["reference_max_final_state_difference"] < 1e-4
+    assert agreement["reference_diverged_flags_equal"] == 1.0
+    assert [r["horizon"] for r in data["horizons"]] == [10.0, 20.0, 40.0]
+    assert all(0 < r["peak_traced_mib"] < 1024 for r in data["horizons"])
+    code, out, _ = run_cli("bench", "--n", "2", "--reference-n", "0", "--plain-n", "0",
+                           "--rounds", "1")
+    assert code == 0 and "trajectories/s" in out and "hand-written" in out
 
 
 def test_theta_hat_draws_are_uniform_on_1_3_and_prefix_stable() -> None:

@@ -217,6 +217,19 @@ def _state_feedback(ctx: SpecContext, lin: Linearization, C: StateSpaceMatrices,
     return BuiltController(parts.block([law]), yhat, plant.states, None, ())
 
 
+def _cancelled(d: sp.Expr) -> sp.Expr:
+    """d with the common factors of its rational parts cancelled, where that pays.
+
+    Only cancellation: sp.simplify also tries trigsimp and factor, which on the
+    derivatives of tanh or sin cost tens of seconds and leave the form no shorter.
+    Bounded by size (sympy takes no time limit): larger expressions are kept as they are.
+    """
+    if not d.has(sp.Pow) or d.count_ops() >= 200:
+        return d
+    cancelled = sp.cancel(sp.together(d))
+    return cancelled if sp.count_ops(cancelled) < sp.count_ops(d) else d
+
+
 def _observer(ctx: SpecContext, spec: Observer, lin: Linearization, C: StateSpaceMatrices,
               plant: Block, u: sp.Symbol, dyn: tuple[sp.Expr, ...], h: sp.Expr, parts: _Parts
               ) -> BuiltController:
@@ -241,8 +254,7 @@ def _observer(ctx: SpecContext, spec: Observer, lin: Linearization, C: StateSpac
         dynamics = [c + li * innovation for c, li in zip(chain, L, strict=True)]
     parts.states += est
     parts.x0 += [0.0] * n
-    parts.dynamics += [sp.simplify(d) if d.has(sp.Pow) and d.count_ops() < 200 else d
-                       for d in dynamics]
+    parts.dynamics += [_cancelled(d) for d in dynamics]
     return BuiltController(parts.block([law]), (yhat,), plant.outputs, None, ())
 
 

@@ -23,12 +23,13 @@ import functools
 import math
 import os
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numba
 import numpy as np
-from numba.core.errors import NumbaError
+from numba.core.errors import NumbaError, NumbaExperimentalFeatureWarning
 
 from nlverify.sim import specialized as _specialized
 from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
@@ -476,8 +477,12 @@ def compiled_runner(model: SimModel, specialized: bool = True
         _KERNELS[key] = None
         for kind in ((True, False) if specialized else (False,)):
             try:
-                compiled = _compile(model, kind)
-                _warm_up(compiled, model)
+                with warnings.catch_warnings():
+                    # The generic kernel takes its functions as first-class function
+                    # values on purpose (one compiled loop for every model).
+                    warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+                    compiled = _compile(model, kind)
+                    _warm_up(compiled, model)
             except (NumbaError, TypeError, ValueError, NameError, AttributeError,
                     _specialized.Unprintable, OSError):
                 # numba rejects this model (an unsupported function or type), or the
@@ -496,6 +501,14 @@ def compiled_runner(model: SimModel, specialized: bool = True
         return _call(ready, model, disturbance, x0, p, grid, traces)
 
     return run_chunk
+
+
+def kernel_kind(model: SimModel) -> str | None:
+    """Which compiled kernel runs the model: "specialized", "generic", or None (numpy)."""
+    ready = _KERNELS.get((model.key(), True))
+    if ready is None:
+        return None
+    return "generic" if ready.specialized is None else "specialized"
 
 
 def _warm_up(compiled: _Compiled, model: SimModel) -> None:

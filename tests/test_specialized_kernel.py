@@ -1,0 +1,117 @@
+"""The three fixed-step engines against each other: the generated (specialized) numba
+kernel, the generic numba kernel and the numpy engine integrate the same grid with the
+same arithmetic, so their metrics agree to round-off (1e-12 relative to max(1, |value|)).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nlverify.model.build import build_system
+from nlverify.sim import kernel, specialized, vectorized
+from nlverify.sim.disturbances import draw
+from nlverify.sim.model import sim_model
+from nlverify.sim.stepping import Metrics, make_grid
+from nlverify.spec.load import load_spec_file
+
+ROOT = Path(__file__).resolve().parent.parent
+CATALOG = sorted((ROOT / "specs").glob("*.yaml"))
+AUDIT = sorted((ROOT / "tests" / "audit_specs").glob("*/*.yaml"))
+RTOL = 1e-12
+FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
+          "escape_time")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Generated kernels go to a fresh directory, not the user's cache."""
+    folder = tmp_path_factory.mktemp("kernels")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("NLVERIFY_CACHE_DIR", str(folder))
+        yield folder
+
+
+def _agree(a: Metrics, b: Metrics, what: str) -> None:
+    for field in FIELDS:
+        x, y = getattr(a, field), getattr(b, field)
+        assert np.array_equal(np.isnan(x), np.isnan(y)), f"{what}: {field} NaN pattern"
+        ok = ~np.isnan(y)
+        scale = np.maximum(1.0, np.abs(np.where(np.isfinite(y), y, 1.0)))[ok]
+        with np.errstate(invalid="ignore"):  # inf - inf where both are inf
+            diff = np.where(x[ok] == y[ok], 0.0, np.abs(x[ok] - y[ok]))
+        assert np.all(diff <= RTOL * scale), (
+            f"{what}: {field} differs by {np.max(diff / scale):.3g} (relative)")
+
+
+def _three_engines(path: Path, family: str, horizon: float = 2.0) -> None:
+    spec = load_spec_file(str(path))
+    system = build_system(spec)
+    model = sim_model(system)
+    n = 5
+    grid = make_grid(model, horizon, None, 4, None, 1e6)
+    options = {"horizon": horizon, "hold": 0.3} if family == "piecewise" else {}
+    batch = draw(family, n, system.loop.w_bound, seed=3, **options)
+    rng = np.random.default_rng(1)
+    x0 = np.tile(model.x0, (n, 1)) + 0.05 * rng.standard_normal((n, model.n_states))
+    p = np.tile(model.p_nominal, (n, 1))
+    fast = kernel.compiled_runner(model)
+    generic = kernel.compiled_runner(model, specialized=False)
+    if fast is None or generic is None:
+        # numba cannot compile this model (a numeric inverse): the numpy engine runs it.
+        assert kernel.kernel_kind(model) is None
+        with pytest.raises(specialized.Unprintable):
+            specialized.module_source(model)
+        return
+    assert kernel.kernel_kind(model) == "specialized"
+    a, _ = fast(model, batch, x0, p, grid)
+    b, _ = generic(model, batch, x0, p, grid)
+    c, _ = vectorized.run_chunk(model, batch, x0, p, grid)
+    _agree(a, b, f"{path.name} specialized vs generic")
+    _agree(a, c, f"{path.name} specialized vs numpy")
+
+
+@pytest.mark.parametrize("name", ["appendixA-model-follower.yaml", "example11.yaml"])
+def test_specialized_generic_and_numpy_agree(name: str) -> None:
+    _three_engines(ROOT / "specs" / name, "noise")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", CATALOG + AUDIT, ids=lambda p: p.stem)
+@pytest.mark.parametrize("family", ["noise", "piecewise"])
+def test_every_catalog_and_audit_spec_agrees_on_the_three_engines(path: Path,
+                                                                  family: str) -> None:
+    _three_engines(path, family)
+
+
+def test_generated_source_holds_no_spec_text(tmp_path: Path) -> None:
+    """Names from the spec never reach the source: symbols become array elements."""
+    spec = tmp_path / "names.yaml"
+    spec.write_text("""
+nlverify: 1
+name: names
+parameters: {zz_gain_q: 3.0}
+plant:
+  states: {zz_state_q: 0.5}
+  inputs: [u]
+  outputs: {y: zz_state_q}
+  dynamics: {zz_state_q: "-zz_gain_q*zz_state_q + sin(u)"}
+controller: {gain: 2}
+""")
+    model = sim_model(build_system(load_spec_file(str(spec)), symbolic=["zz_gain_q"]))
+    source = specialized.module_source(model)
+    assert "zz_" not in source
+    assert "math.sin(" in source
+
+
+def test_a_second_process_loads_the_kernel_from_the_disk_cache(cache: Path) -> None:
+    """The generated module and numba's machine code stay in the cache directory."""
+    model = sim_model(build_system(load_spec_file(str(ROOT / "specs" / "example11.yaml"))))
+    assert kernel.compiled_runner(model) is not None
+    (module,) = [p for p in cache.rglob("m*.py")
+                 if p.read_text() == specialized.module_source(model)]
+    cached = list((module.parent / "__pycache__").glob(f"{module.stem}.kernel-*.nbi"))
+    assert cached, "numba wrote no cache index for the kernel"
