@@ -74,15 +74,22 @@ class _Trajectory:
             ) -> Callable[[float, np.ndarray], np.ndarray]:
         """The guarded right-hand side on a segment whose levels are those at level_at."""
         f, p, w, limit = self.f, self.p, self.w, 10 * self.grid.threshold
+        # Without sines or decays the signal is constant on a segment (segments end at
+        # the jumps): evaluated once, not at every one of the solver's stages.
+        params = w.params
+        fixed = None if "amplitude" in params or np.any(params.get("decay", 0.0)) else \
+            w.evaluate(level_at, level_at)[0]
 
         def guarded(t: float, x: np.ndarray) -> np.ndarray:
             self.budget -= 1
             if self.budget < 0:
                 raise _Stalled
-            if not np.all(np.isfinite(x)) or (len(x) and np.max(np.abs(x)) > limit):
+            # One reduction tests both: NaN fails the comparison.
+            if len(x) and not np.max(np.abs(x)) <= limit:
                 return np.full(len(x), np.nan)
             try:
-                value = np.array(f(t, x, held, w.evaluate(t, level_at)[0], p), dtype=float)
+                value = np.array(f(t, x, held, w.evaluate(t, level_at)[0] if fixed is None
+                                   else fixed, p), dtype=float)
             except (ArithmeticError, ValueError):
                 # 1/0, log(0), exp overflow in the math module: inf / nan in numpy.
                 value = np.full(len(x), np.nan)
