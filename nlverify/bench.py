@@ -37,8 +37,10 @@ import numpy as np
 from nlverify.model.build import build_system
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
+from nlverify.sim import kernel
 from nlverify.sim.disturbances import draw
 from nlverify.sim.engine import BatchResult, SimulationSettings, simulate_batch
+from nlverify.sim.model import sim_model
 from nlverify.spec.load import load_spec_file
 
 SPEC = Path(__file__).resolve().parent.parent / "specs" / "appendixA-model-follower.yaml"
@@ -177,7 +179,10 @@ def run_bench(n: int = 2_000, reference_n: int = 2, seed: int = 0,
     size = max(n, reference_n, plain_n, *(SCALING_N if scaling else ()))
     campaign = _Campaign(size, seed)
     progress("compiling", 0.0)
-    compile_seconds, _ = _timed(lambda: campaign.fast(1, 0.01))
+    # The campaign runs on the specialized kernel whatever N (below SPECIALIZE_WORK the
+    # engine would choose the generic one to save compiling).
+    compile_seconds, _ = _timed(lambda: kernel.compiled_runner(sim_model(campaign.system,
+                                                                         SAMPLING)))
     handwritten = _benchmarks("handwritten")
     if handwritten is not None:
         handwritten.run(campaign.theta[:1], horizon=0.01)

@@ -5,7 +5,8 @@ same arithmetic, so their metrics agree to round-off (1e-12 relative to max(1, |
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import json
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CATALOG = sorted((ROOT / "specs").glob("*.yaml"))
 AUDIT = sorted((ROOT / "tests" / "audit_specs").glob("*/*.yaml"))
 RTOL = 1e-12
+Cli = Callable[..., tuple[int, str, str]]
 FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
           "escape_time")
 
@@ -115,3 +117,24 @@ def test_a_second_process_loads_the_kernel_from_the_disk_cache(cache: Path) -> N
                  if p.read_text() == specialized.module_source(model)]
     cached = list((module.parent / "__pycache__").glob(f"{module.stem}.kernel-*.nbi"))
     assert cached, "numba wrote no cache index for the kernel"
+
+
+def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(run_cli: Cli,
+                                                                       cache: Path) -> None:
+    """A short batch of a new model runs on the generic kernel (compiling the specialized
+    one would cost more than it saves); once the specialized kernel is on disk, every
+    batch uses it. Both answer the same."""
+    path = ROOT / "specs" / "example14.yaml"
+    model = sim_model(build_system(load_spec_file(str(path))))
+    small = model.n_states  # any work far below the threshold
+    assert small < kernel.SPECIALIZE_WORK
+    assert not kernel.worth_specializing(model, small)
+    assert kernel.worth_specializing(model, kernel.SPECIALIZE_WORK)
+    code, before, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
+    assert code == 0, err
+    assert kernel.kernel_kind(model) is None  # the specialized kernel was not compiled
+    assert kernel.compiled_runner(model) is not None
+    assert kernel.worth_specializing(model, small)
+    code, after, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
+    assert code == 0, err
+    assert json.loads(after)["trajectories"] == json.loads(before)["trajectories"]

@@ -190,7 +190,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     grid = make_grid(model, settings.horizon, settings.dt, settings.substeps,
                      settings.transient, settings.divergence_threshold)
     started = time.perf_counter()
-    runner = _runner(engine, model, settings)
+    runner = _runner(engine, model, settings, n * grid.steps)
     compile_s = time.perf_counter() - started
     started = time.perf_counter()
     parts = []
@@ -228,7 +228,8 @@ def _escaped_at_start(metrics: Metrics, x0: np.ndarray, threshold: float) -> Non
         metrics.finish()
 
 
-def _runner(engine: str, model: SimModel, settings: SimulationSettings) -> Any:
+def _runner(engine: str, model: SimModel, settings: SimulationSettings, work: int
+            ) -> Any:
     if engine == "reference":
         from nlverify.sim import reference
 
@@ -237,7 +238,7 @@ def _runner(engine: str, model: SimModel, settings: SimulationSettings) -> Any:
     if engine == "fast":
         from nlverify.sim import kernel
 
-        compiled = kernel.compiled_runner(model)
+        compiled = kernel.compiled_runner(model, kernel.worth_specializing(model, work))
         if compiled is not None:
             return compiled
     return vectorized.run_chunk

@@ -44,6 +44,10 @@ THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 
 _KERNELS: dict[tuple[str, bool], _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
 RESYNC = 64  # steps between exact evaluations of the sines
+# Plant steps of a batch from which compiling the specialized kernel pays: it compiles in
+# tens of seconds and runs about twice as fast as the generic one, which runs some 2e7
+# steps a second on two cores.
+SPECIALIZE_WORK = 500_000_000
 
 
 @numba.njit(cache=True, inline="always")
@@ -411,12 +415,10 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
         trace[k, row, n + i] = s[i]
 
 
-def _threads(compiled: _Compiled, head: tuple[Any, ...], args: tuple[Any, ...], n: int
-             ) -> None:
-    """The generic kernel over threads: it releases the GIL, and threads share the
-    trajectories in blocks so that a thread whose trajectories escape early takes more."""
+def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int) -> None:
+    """A kernel over threads: it releases the GIL, and threads share the trajectories in
+    blocks so that a thread whose trajectories escape early takes more of them."""
     workers = min(THREADS, n)
-    kernel: Any = _kernel
     if workers <= 1:
         kernel(*head, 0, n, *args)
         return
@@ -445,12 +447,7 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
             grid.threshold, metrics.sup_state, metrics.sup_y, metrics.sup_u,
             metrics.sup_error, metrics.final_error, metrics.final_state,
             metrics.escape_time, trace, grid.stride)
-    if compiled.specialized is not None:
-        # Small chunks: a thread whose trajectories escape early takes more of them.
-        with numba.parallel_chunksize(max(1, n // (8 * THREADS))):
-            compiled.specialized(*head, *args)
-    else:
-        _threads(compiled, head, args, n)
+    _threads(_kernel if compiled.specialized is None else compiled.specialized, head, args, n)
     metrics.finish()
     if not traces:
         return metrics, None
@@ -501,6 +498,18 @@ def compiled_runner(model: SimModel, specialized: bool = True
         return _call(ready, model, disturbance, x0, p, grid, traces)
 
     return run_chunk
+
+
+def worth_specializing(model: SimModel, work: int) -> bool:
+    """Whether a batch of ``work`` plant steps should run on the model's specialized
+    kernel: when it is loaded or on disk already (nothing to compile), or the batch is
+    large enough to pay for compiling it; otherwise the generic kernel runs it."""
+    if (model.key(), True) in _KERNELS or work >= SPECIALIZE_WORK:
+        return True
+    try:
+        return _specialized.is_cached(model)
+    except _specialized.Unprintable:
+        return False
 
 
 def kernel_kind(model: SimModel) -> str | None:

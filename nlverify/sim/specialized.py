@@ -7,7 +7,7 @@ model's expression groups are printed by sympy's Python code printer (after CSE)
 source of a small module, as functions that write into their output array; the module's
 ``kernel`` passes them to :func:`nlverify.sim.kernel.trajectory`, which numba then
 compiles for these very functions (inlined into the step loop), and runs the trajectories
-over threads with ``prange``.
+shared by threads (it releases the GIL).
 
 The source is written only from the sympy expressions the model holds, never from spec
 text: symbols become indexed array elements (``_X[0]``), numbers are printed by sympy.
@@ -39,6 +39,7 @@ from nlverify.sim.model import Group, SimModel
 GROUPS = ("rhs", "signals", "measure", "control_rhs", "control_out")
 _ARGS = ("_X", "_A", "_W", "_P")
 _MODULES: dict[str, ModuleType] = {}
+_ON_DISK: dict[str, bool] = {}
 
 
 class Unprintable(Exception):
@@ -135,12 +136,12 @@ def step_source(name: str, group: Group | None, model: SimModel) -> str:
 
 
 _KERNEL = """
-@numba.njit(cache=True, parallel=True, nogil=True)
-def kernel(layout, period, fast_index, ctrl_index, x0, P, offset, decay, rate, amplitude,
-           frequency, phase, levels, hold, h, samples, substeps, transient, threshold,
-           sup_state, sup_y, sup_u, sup_error, final_error, final_state, escape, trace,
-           stride):
-    for k in numba.prange(x0.shape[0]):
+@numba.njit(cache=True, nogil=True)
+def kernel(layout, period, fast_index, ctrl_index, lo, hi, x0, P, offset, decay, rate,
+           amplitude, frequency, phase, levels, hold, h, samples, substeps, transient,
+           threshold, sup_state, sup_y, sup_u, sup_error, final_error, final_state, escape,
+           trace, stride):
+    for k in range(lo, hi):
         trajectory(layout, period, fast_index, ctrl_index, k, x0, P, offset, decay, rate,
                    amplitude, frequency, phase, levels, hold, h, samples, substeps,
                    transient, threshold, sup_state, sup_y, sup_u, sup_error, final_error,
@@ -207,6 +208,32 @@ def _folder() -> Path:
     return folder
 
 
+def _name(source: str) -> str:
+    return "m" + hashlib.sha256(source.encode()).hexdigest()[:32]
+
+
+def is_cached(model: SimModel) -> bool:
+    """Whether numba's machine code for the model's kernel is on disk already (asked
+    once per model and process: printing the source costs a fraction of a second)."""
+    key = model.key()
+    if key not in _ON_DISK:
+        _ON_DISK[key] = _on_disk(model)
+    return _ON_DISK[key]
+
+
+def _on_disk(model: SimModel) -> bool:
+    source = module_source(model)
+    name = _name(source)
+    if name in _MODULES:
+        return True
+    path = cache_dir() / "kernels" / _version() / f"{name}.py"
+    try:
+        return path.read_text() == source and any(
+            (path.parent / "__pycache__").glob(f"{name}.kernel-*.nbi"))
+    except OSError:
+        return False
+
+
 def load(model: SimModel) -> Any:
     """The model's specialized ``kernel`` (compiled lazily by numba, or from its cache).
 
@@ -216,7 +243,7 @@ def load(model: SimModel) -> Any:
         When the model cannot be written as numba source.
     """
     source = module_source(model)
-    name = "m" + hashlib.sha256(source.encode()).hexdigest()[:32]
+    name = _name(source)
     if name not in _MODULES:
         folder = _folder()
         path = folder / f"{name}.py"
