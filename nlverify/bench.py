@@ -42,8 +42,8 @@ from nlverify.sim.disturbances import draw
 from nlverify.sim.engine import BatchResult, SimulationSettings, simulate_batch
 from nlverify.sim.model import sim_model
 from nlverify.spec.load import load_spec_file
+from nlverify.spec.package_data import BENCH_SPEC
 
-SPEC = Path(__file__).resolve().parent.parent / "specs" / "appendixA-model-follower.yaml"
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 SAMPLING = (400.0, "rk4")
 CAMPAIGN = ("Appendix A model follower, theta_hat ~ U[1, 3], 400 Hz rk4 controller, 10 "
@@ -128,7 +128,7 @@ class _Campaign:
     """The built system and the draws, shared by every row."""
 
     def __init__(self, n: int, seed: int) -> None:
-        self.system: System = build_system(load_spec_file(str(SPEC)), symbolic=["theta_hat"])
+        self.system: System = build_system(load_spec_file(str(BENCH_SPEC)), symbolic=["theta_hat"])
         self.theta = theta_hats(n, seed)
         self.zero = draw("zero", n, self.system.loop.w_bound, seed=seed)
 

@@ -305,3 +305,64 @@ class NoteEvidence(Evidence):
 
 
 NO_EVIDENCE = NoteEvidence()
+
+
+class LambdaIteration(BaseModel):
+    """One iterate of the λ program's convex–concave procedure (the first is the start)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    lam: list[float]
+    objective: Number
+    status: str
+    accepted: bool
+    solve_time_s: Number
+
+
+class LambdaCheckpoint(BaseModel):
+    """‖η₁‖_t against γ‖η₂(λ*)‖_t and the largest γ‖η₂(λ)‖_t any admissible λ reaches."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    t: Number
+    eta1_norm: Number
+    gamma_eta2_norm: Number
+    reachable: Number
+    satisfied: bool
+
+
+@evidence_kind
+class LambdaProgramEvidence(Evidence):
+    """The λ program (``lambda`` check): λ*, the small-gain margin, the iterations and the
+    tracking errors (docs/lambda-program.md).
+
+    ``status``: solved, infeasible (``failing_checkpoint`` is the time no admissible λ
+    satisfies), data_diverged (the spec's plant diverges under C0), no_start or
+    solver_failed. Errors are ‖r − ŷ‖₂ on [0, horizon]; ``measured_*`` are None where the
+    loop was not re-simulated (λ* = 0 or no solution), ``predicted_*`` where no program
+    was solved.
+    """
+
+    kind: Literal["lambda_program"] = "lambda_program"
+    status: str
+    reason: str
+    gamma: Number
+    budget: Number
+    lam: list[float]
+    small_gain: Number  # γ ‖λ*‖₁
+    small_gain_certified: Number  # γ Σ |λᵢ| ‖Q_ci‖∞ with the certified upper bounds
+    basis_norms: list[float]  # certified upper bounds of ‖Q_ci‖∞
+    bezout_residual: Number
+    iterations: list[LambdaIteration]
+    checkpoints: list[LambdaCheckpoint]
+    failing_checkpoint: Number | None
+    horizon: Number
+    predicted_error_c0: Number | None
+    predicted_error: Number | None
+    measured_error_c0: Number | None
+    measured_error: Number | None
+    measured_escape_time: Number | None
+    nominal_stable: bool  # C(λ*) stabilizes P0 (its closed-loop poles, recomputed)
+    controller: dict[str, list[float]]  # C(λ*) as num/den
+    data: str  # "simulation" or the CSV file
+    filtering: str
+    simulation: str
+    solve_time_s: Number

@@ -66,7 +66,7 @@ def replay_run(db_path: str, run_id: str, case: int | None = None) -> Replay:
         When the database or the run does not exist, the run has no stored cases, or
         ``case`` is out of range.
     """
-    store = Store.open(db_path, readonly=True)
+    store = Store.open(db_path, readonly=True)  # also on a read-only mount
     try:
         run = store.run(run_id)
         if run is None:
