@@ -131,7 +131,7 @@ def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(run_cli: 
     assert not kernel.worth_specializing(model, small)
     assert kernel.worth_specializing(model, kernel.SPECIALIZE_WORK)
     code, before, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
-    assert code == 0, err
+    assert code == 0, before + err
     assert kernel.kernel_kind(model) is None  # the specialized kernel was not compiled
     assert kernel.compiled_runner(model) is not None
     assert kernel.worth_specializing(model, small)
