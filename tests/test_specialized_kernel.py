@@ -1,6 +1,10 @@
-"""The three fixed-step engines against each other: the generated (specialized) numba
-kernel, the generic numba kernel and the numpy engine integrate the same grid with the
-same arithmetic, so their metrics agree to round-off (1e-12 relative to max(1, |value|)).
+"""The three fixed-step engines against each other on the same grid.
+
+The specialized and the generic numba kernels do the same arithmetic in the same order:
+their metrics agree to 1e-12 relative to max(1, |value|). The numpy engine evaluates the
+expressions through numpy (other groupings, x**2 as a power), so its round-off differs at
+1e-16 per step, and a loop that grows (a state at 1e4 over the horizon) amplifies that:
+against it the tolerance is 1e-9.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CATALOG = sorted((ROOT / "specs").glob("*.yaml"))
 AUDIT = sorted((ROOT / "tests" / "audit_specs").glob("*/*.yaml"))
 RTOL = 1e-12
+RTOL_NUMPY = 1e-9
 Cli = Callable[..., tuple[int, str, str]]
 FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
           "escape_time")
@@ -37,7 +42,7 @@ def cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
         yield folder
 
 
-def _agree(a: Metrics, b: Metrics, what: str) -> None:
+def _agree(a: Metrics, b: Metrics, what: str, rtol: float = RTOL) -> None:
     for field in FIELDS:
         x, y = getattr(a, field), getattr(b, field)
         assert np.array_equal(np.isnan(x), np.isnan(y)), f"{what}: {field} NaN pattern"
@@ -45,7 +50,7 @@ def _agree(a: Metrics, b: Metrics, what: str) -> None:
         scale = np.maximum(1.0, np.abs(np.where(np.isfinite(y), y, 1.0)))[ok]
         with np.errstate(invalid="ignore"):  # inf - inf where both are inf
             diff = np.where(x[ok] == y[ok], 0.0, np.abs(x[ok] - y[ok]))
-        assert np.all(diff <= RTOL * scale), (
+        assert np.all(diff <= rtol * scale), (
             f"{what}: {field} differs by {np.max(diff / scale):.3g} (relative)")
 
 
@@ -73,7 +78,7 @@ def _three_engines(path: Path, family: str, horizon: float = 2.0) -> None:
     b, _ = generic(model, batch, x0, p, grid)
     c, _ = vectorized.run_chunk(model, batch, x0, p, grid)
     _agree(a, b, f"{path.name} specialized vs generic")
-    _agree(a, c, f"{path.name} specialized vs numpy")
+    _agree(a, c, f"{path.name} specialized vs numpy", RTOL_NUMPY)
 
 
 @pytest.mark.parametrize("name", ["appendixA-model-follower.yaml", "example11.yaml"])
