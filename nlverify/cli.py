@@ -201,6 +201,55 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
 
 
 @cli.command()
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("--certificate", "certificates", multiple=True, metavar="NAME",
+              type=click.Choice(["linearization", "polytope", "ultimate_bound",
+                                 "region_of_attraction", "contraction"]),
+              help="Seek this certificate (repeatable; default: the spec's lyapunov "
+                   "options, else the linearization and the ultimate bound).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@db_option
+@json_option
+@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
+            db_path: str | None, as_json: bool, no_store: bool) -> None:
+    """Prove stability with Lyapunov, LMI and SOS certificates (the `lyapunov` check).
+
+    Each certificate is re-verified in exact arithmetic before it is called proved;
+    the run is stored as by `check`.
+
+    \b
+    Example:
+      nlverify certify specs/example14.yaml
+      nlverify certify specs/example2-observer-cubic.yaml --certificate region_of_attraction
+    """
+    from nlverify.app.certify import certify_spec
+    from nlverify.store.db import default_db_path
+
+    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
+        run = certify_spec(spec, certificates=certificates, overrides=_sets(sets),
+                           db_path=db_path or default_db_path(), command=_command(),
+                           store_results=not no_store, progress=progress)
+    if as_json:
+        data = run.to_json()
+        data["certificates"] = [{"target": r.target, "evidence": r.evidence.to_json()}
+                                for r in run.results]
+        render.print_json(data)
+    else:
+        con = render.console()
+        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
+                                       run.expectations))
+        for result in run.results:
+            table = render.certificate_table(result)
+            if table is not None:
+                con.print(table)
+        _print_skipped_and_note(con, run)
+        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+        con.print(f"verdict: {run.outcome.word} ({stored})")
+    raise SystemExit(int(run.outcome))
+
+
+@cli.command()
 @json_option
 def specs(as_json: bool) -> None:
     """List the shipped catalog of specs (specs/*.yaml) with titles and sources; the
@@ -251,7 +300,8 @@ def rank(specs: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
         return
     parameter = entries[0].parameter
     rows = [{"#": str(i + 1), "spec": e.spec,
-             f"passes up to {parameter}": "-" if e.passing is None else f"{e.passing:g}",
+             f"passing run of {parameter}": "-" if e.passing is None else
+             f"{e.start:g} to {e.passing:g}",
              "first failure": "-" if e.first_failing is None else f"{e.first_failing:g}",
              "run": e.run_id or ""} for i, e in enumerate(entries)]
     render.console().print(render.rows_table(f"ranking by {parameter}", rows))
@@ -315,11 +365,15 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
               show_default=True, help=engine_help())
 @click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
               show_default=True, help="Final time.")
+@click.option("--dt", "dt", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Plant step of the fixed-step engines (default 1e-3, or the sample "
+                   "period / 10 for a sampled controller).")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
               metavar="OUT.svg", help="Write an SVG plot of y, u and the states.")
 @json_option
 def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[str, ...],
-             engine: str, horizon: float, plot: str | None, as_json: bool) -> None:
+             engine: str, horizon: float, dt: float | None, plot: str | None,
+             as_json: bool) -> None:
     """Simulate a few closed-loop trajectories of a spec; print their metrics.
 
     \b
@@ -338,7 +392,7 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
                          "exist or is not writable")
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
         run = simulate_spec(spec, family, options, n=n, seed=seed, overrides=_sets(sets),
-                            engine=engine, horizon=horizon, progress=progress)
+                            engine=engine, horizon=horizon, dt=dt, progress=progress)
     if plot is not None:
         plot_run(run, plot)
     if as_json:
@@ -346,6 +400,8 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
         data["plot"] = plot
         render.print_json(data)
         return
+    for warning in run.warnings:
+        click.echo(f"warning: {warning}", err=True)
     r = run.result
     title = (f"{run.system.name}: {family} disturbance, {r.engine} engine, T = "
              f"{r.grid.horizon if r.grid else horizon:g}")

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from nlverify.sim.registry import CAMPAIGN_FAMILIES, ENGINE_NAMES, FAMILY_NAMES
-from nlverify.spec.models import ordered
+from nlverify.errors import UsageError
+from nlverify.falsify.sweep import monotone
+from nlverify.sim.disturbances import family_options
+from nlverify.sim.registry import CAMPAIGN_FAMILIES, ENGINE_NAMES, FAMILIES, FAMILY_NAMES
+from nlverify.spec.models import ordered, strict_value
 from nlverify.spec.options import CheckOptions
 
 if TYPE_CHECKING:  # the Literals are built from the registry, which mypy cannot follow
@@ -19,11 +22,13 @@ else:
 
 
 class Tracking(CheckOptions):
-    """Optional tracking criteria: ``final`` bounds |r(T) − y(T)|, ``sup`` bounds
+    """Optional tracking criteria: ``final`` bounds sup |r − y| over the final window
+    [T − ``window``, T] (default the last tenth of the horizon), ``sup`` bounds
     sup |r − y| after the engine's transient."""
 
     final: float | None = Field(None, gt=0)
     sup: float | None = Field(None, gt=0)
+    window: float | None = Field(None, gt=0)
 
 
 class Bisect(CheckOptions):
@@ -44,17 +49,28 @@ class Bisect(CheckOptions):
 
 class Sweep(CheckOptions):
     """A spec parameter (or ``rate_hz``, the controller's sampling rate) on a grid: per
-    point a verdict; the largest passing value."""
+    point a verdict; the passing intervals and the limit, reading the grid as written
+    (from the nominal design outward, strictly increasing or strictly decreasing)."""
 
     parameter: str
     values: list[float] = Field(min_length=1, max_length=200)
     samples: int | None = Field(None, ge=1)
 
+    @model_validator(mode="after")
+    def _monotone(self) -> Sweep:
+        if not monotone(self.values):
+            raise ValueError("values must be strictly increasing or strictly decreasing as "
+                             "written: the sweep starts at the nominal design and moves away "
+                             "from it (write e.g. [-1, -2, -3] or [400, 20, 5])")
+        return self
+
 
 class MonteCarloOptions(CheckOptions):
     """Random and adversarial bounded-disturbance search on the closed loop.
 
-    ``samples`` trajectories split over ``families``; the sensor channel u2 is driven in
+    ``samples`` trajectories split over ``families`` (``family_options`` sets a family's
+    options: frequency range, hold time, ...; a sampled loop's sinusoids and noise reach
+    up to near the Nyquist frequency by default); the sensor channel u2 is driven in
     every family unless the spec makes it absent (Fact 12). A trajectory fails when it
     diverges (|x| above ``state_bound``, non-finite, finite escape), grows without bound
     (equilibrium and growth test on runs ``extend``/2 and ``extend`` times longer) or
@@ -69,6 +85,7 @@ class MonteCarloOptions(CheckOptions):
     substeps: int = Field(10, ge=1)
     families: list[Family] = Field(default_factory=lambda: list(CAMPAIGN_FAMILIES),
                                    min_length=1)
+    family_options: dict[Family, dict[str, float]] = Field(default_factory=dict)
     state_bound: float = Field(1e6, gt=0)
     tracking: Tracking | None = None
     transient: float | None = Field(None, ge=0)
@@ -85,6 +102,28 @@ class MonteCarloOptions(CheckOptions):
     engine: Engine = "fast"
     rate_hz: float | None = Field(None, gt=0)  # sample the controller at this rate instead
 
+    @field_validator("family_options", mode="before")
+    @classmethod
+    def _known_family_options(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        for family, given in value.items():
+            if family not in FAMILIES or not isinstance(given, dict):
+                continue  # pydantic names the unknown family or the wrong type
+            if "horizon" in given:
+                raise ValueError(f"{family}.horizon: the levels cover the campaign's horizon; "
+                                 "set checks.montecarlo.horizon instead")
+            for key, number in given.items():
+                try:
+                    strict_value(float, number)
+                except ValueError as exc:
+                    raise ValueError(f"{family}.{key}: {exc}") from None
+            try:
+                family_options(family, given)
+            except UsageError as exc:
+                raise ValueError(str(exc)) from None
+        return value
+
     @model_validator(mode="after")
     def _transient_inside_horizon(self) -> MonteCarloOptions:
         if self.transient is not None and self.transient >= self.horizon:
@@ -92,4 +131,11 @@ class MonteCarloOptions(CheckOptions):
                              f"horizon ({self.horizon:g})")
         if self.dt is not None:  # the plant step must fit inside the simulated time
             ordered(self.dt, self.horizon, "dt", "horizon")
+        if self.tracking is not None and self.tracking.window is not None:
+            if self.tracking.final is None:
+                raise ValueError("tracking.window is the window of the final bound: give "
+                                 "tracking.final as well")
+            if self.tracking.window > self.horizon:
+                raise ValueError(f"tracking.window ({self.tracking.window:g}) must not "
+                                 f"exceed the horizon ({self.horizon:g})")
         return self

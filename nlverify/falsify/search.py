@@ -16,15 +16,24 @@ import numpy as np
 
 from nlverify.evidence import SearchEvidence, json_number
 from nlverify.falsify import adversarial
-from nlverify.falsify.cases import CaseBatch, from_records, random_cases, vertex_cases
-from nlverify.falsify.classify import Classified, classify
+from nlverify.falsify.cases import (
+    CaseBatch,
+    family_settings,
+    from_records,
+    random_cases,
+    vertex_cases,
+)
+from nlverify.falsify.classify import KINDS, Classified, classify
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 
 CRITERION = (
-    "escape: |x| reaches the state bound B (within T, or within the extended runs) and then "
+    "domain: a state becomes non-finite because an expression leaves its domain (sqrt or "
+    "log of a negative number, a division through zero), at the time and in the "
+    "expression stated; escape: |x| reaches the state bound B (within T, or within the "
+    "extended runs) and then "
     "grows faster than exponentially (B to B^1.5 in under a quarter of the time from B^0.5 "
     "to B); unbounded: reaches B without that, or in runs extended to E/2 and E = extend*T "
     "sup|x| grows by the growth ratio from [0, E/2] to [0, E] (for a constant disturbance "
@@ -34,8 +43,8 @@ CRITERION = (
     "equilibrium_tolerance*(1 + |x*|) at E, or its distance shrinking from E/2 to E at "
     "half the linearization's slowest rate a or faster, resolved for a >= 0.04/E, or "
     "halving); growth slower than about ln 2/(E/2), and a time-varying disturbance's "
-    "response decaying slower than that, are not resolved; tracking: |r(T) - y(T)| or "
-    "sup|r - y| after the transient over its bound")
+    "response decaying slower than that, are not resolved; tracking: sup|r - y| over the "
+    "final window (settings.tracking_window) or after the transient over its bound")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +100,10 @@ def run_search(system: System, options: MonteCarloOptions, seed: int,
     loop = system.loop
     progress("montecarlo: random stage", 0.0)
     stages: list[Classified] = []
-    random = random_cases(loop, options.families, options.samples, seed, options.horizon)
+    families = family_settings(options.families, options.family_options, sim.rate_hz,
+                               options.horizon)
+    random = random_cases(loop, options.families, options.samples, seed, options.horizon,
+                          families)
     if index_range is not None:
         start, stop = index_range
         random = random.select(np.flatnonzero((random.index >= start)
@@ -105,9 +117,11 @@ def run_search(system: System, options: MonteCarloOptions, seed: int,
         vertices = vertex_cases(loop)
         stages.append(classify(sim, vertices, sim.run(vertices)))
         progress("montecarlo: optimizer", 0.5)
+        sinusoid = family_settings(["sinusoid"], options.family_options, sim.rate_hz,
+                                   options.horizon)["sinusoid"]
         searching = dataclasses.replace(sim, progress=lambda message, fraction: progress(
             f"montecarlo: optimizer, {message}", 0.5 + 0.45 * fraction))
-        best, optimizer = adversarial.optimize(searching, seed)
+        best, optimizer = adversarial.optimize(searching, seed, sinusoid)
         if len(best):
             stages.append(classify(sim, best, sim.run(best)))
     progress("montecarlo: confirming the kept cases", 0.95)
@@ -116,7 +130,8 @@ def run_search(system: System, options: MonteCarloOptions, seed: int,
         tried={c.cases.stage: len(c.cases) for c in stages},
         failures={c.cases.stage: int(c.failed.sum()) for c in stages},
         families=_random_families(options),
-        kept=kept, settings=sim.settings_json(), optimizer=optimizer,
+        kept=kept, settings=sim.settings_json() | {"family_options": families},
+        optimizer=optimizer,
         options=options.model_dump(mode="json"), overrides=dict(overrides or {}),
         index_range=index_range,
         channels=driven_channels(system))
@@ -135,14 +150,16 @@ def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str
         escape = np.nan_to_num(judged.outcomes.escape_time, nan=np.inf)
         growth = np.nan_to_num(judged.growth_rate, nan=0.0)
         for k in judged.order()[:limit]:
-            rank = ("escape", "unbounded", "tracking", "bounded").index(judged.kind[k])
-            # the order of Classified.order across stages: escapes earliest first,
-            # unbounded fastest growth first (not by margin: a huge tracking error at T
-            # of a case that diverges only later must not hide a faster divergence)
-            first = escape[k] if rank == 0 else -growth[k] if rank == 1 else 0.0
+            rank = KINDS.index(judged.kind[k])
+            # the order of Classified.order across stages: escapes and domain exits
+            # earliest first, unbounded fastest growth first (not by margin: a huge
+            # tracking error at T of a case that diverges only later must not hide a
+            # faster divergence)
+            first = (escape[k] if rank <= KINDS.index("domain") else -growth[k]
+                     if judged.kind[k] == "unbounded" else 0.0)
             scored.append((rank, first, -judged.margin[k], judged, int(k)))
     scored.sort(key=lambda item: item[:3])
-    failing = [s for s in scored if s[0] < 3]
+    failing = [s for s in scored if s[0] < KINDS.index("bounded")]
     records: list[dict[str, Any]] = []
     seen: set[str] = set()
     for _, _, _, judged, k in failing or scored:
