@@ -25,7 +25,12 @@ from nlverify.spec.load import load_spec_file
 
 ROOT = Path(__file__).resolve().parent.parent
 CATALOG = sorted((ROOT / "specs").glob("*.yaml"))
-AUDIT = sorted((ROOT / "tests" / "audit_specs").glob("*/*.yaml"))
+# Each model compiles its own kernel (tens of seconds): the audit specs that exercise what
+# the catalog does not (a Newton inverse, realizations of every LTI form, a generated
+# disturbance, a sampled LTI controller), so that the matrix fits the CI budget.
+AUDIT = [ROOT / "tests" / "audit_specs" / p for p in (
+    "model/m-newton.yaml", "model/ss-ss.yaml", "model/zpk-zpk.yaml", "model/undo-dynamic.yaml",
+    "campaign/decaying_sensor_error.yaml", "campaign/sampled_gain_sweep.yaml")]
 RTOL = 1e-12
 RTOL_NUMPY = 1e-9
 Cli = Callable[..., tuple[int, str, str]]
