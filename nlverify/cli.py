@@ -439,7 +439,7 @@ def bench(n: int, reference_n: int, plain_n: int, rounds: int, scaling: bool, ho
     Example:
       nlverify bench --n 2000 --scaling --horizons
     """
-    from nlverify.bench import CAMPAIGN, run_bench
+    from nlverify.app.bench import CAMPAIGN, run_bench
 
     with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
         result = run_bench(n, reference_n, seed, progress, plain_n, rounds, scaling,

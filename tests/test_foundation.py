@@ -381,7 +381,7 @@ LAYERS: list[set[str]] = [
     {"sim"},
     {"analysis", "falsify", "certify", "youla"},  # the mathematics of the checks
     {"checks"},
-    {"units", "catalog", "bench"},
+    {"units", "catalog"},
     {"pipeline", "campaign"},
     {"report"},  # HTML pages and plots of stored runs
     {"app"},  # one module per command

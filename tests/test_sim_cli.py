@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nlverify.bench import theta_hats
+from nlverify.app.bench import theta_hats
 
 ROOT = Path(__file__).resolve().parent.parent
 EX11 = str(ROOT / "specs" / "example11.yaml")

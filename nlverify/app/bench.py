@@ -44,7 +44,7 @@ from nlverify.sim.model import sim_model
 from nlverify.spec.load import load_spec_file
 from nlverify.spec.package_data import BENCH_SPEC
 
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 SAMPLING = (400.0, "rk4")
 CAMPAIGN = ("Appendix A model follower, theta_hat ~ U[1, 3], 400 Hz rk4 controller, 10 "
             "plant RK4 substeps")
