@@ -209,7 +209,7 @@ def test_a_rate_sweep_finds_the_sampling_boundary(run_cli, tmp_path: Path) -> No
     path.write_text(text)
     code, out, err = run_cli("check", str(path), "--json", "--no-store")
     sweep = next(c for c in json.loads(out)["checks"] if c["target"] == "sweep:rate_hz")
-    assert sweep["metrics"]["smallest_passing"] == 25.5
+    assert sweep["metrics"]["limit"] == 25.5
     assert sweep["metrics"]["first_failing"] == 24.5
     assert 24.5 < critical_rate(50.0) < 25.5
 
