@@ -22,12 +22,12 @@ from collections.abc import Callable
 from fractions import Fraction
 
 import numpy as np
-import sympy as sp
 
 from nlverify.certify import exact
 from nlverify.certify.loop import CertLoop
 from nlverify.certify.polynomial import Poly, combine, constant, multiply, to_poly, variable
 from nlverify.certify.sos import SosFamily, SosResult, SosSolver, TooLarge, total_degree
+from nlverify.expr.compile import as_expr
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,8 +84,8 @@ def _pieces(cl: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
            for s, b in zip(cl.w, cl.w_bound, strict=True)] if with_box else []
     out = []
     for piece in cl.pieces:
-        rhs = [to_poly(sp.sympify(e).xreplace(nominal), variables) for e in piece.rhs]
-        conditions = [(f"{g} >= 0", to_poly(sp.sympify(g).xreplace(nominal), variables))
+        rhs = [to_poly(as_expr(e).xreplace(nominal), variables) for e in piece.rhs]
+        conditions = [(f"{g} >= 0", to_poly(as_expr(g).xreplace(nominal), variables))
                       for g in piece.conditions]
         base = box + conditions
         products = [(f"({a}) ({b})", multiply(pa, pb))

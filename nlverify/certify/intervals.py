@@ -14,6 +14,8 @@ import mpmath
 import sympy as sp
 from mpmath import iv
 
+from nlverify.expr.compile import as_expr
+
 Interval = Any  # an mpmath interval (iv.mpf); mpmath has no type hints
 
 
@@ -61,7 +63,7 @@ def bound(expr: sp.Expr, box: Mapping[sp.Symbol, tuple[float, float]]) -> tuple[
     NoInterval
         For a sub-expression with no rule (the message names it).
     """
-    value = _eval(sp.sympify(expr), box)
+    value = _eval(as_expr(expr), box)
     lo, hi = mpmath.mpf(value.a), mpmath.mpf(value.b)
     if not (mpmath.isfinite(lo) and mpmath.isfinite(hi)):
         raise NoInterval(f"{expr} is unbounded on the region")

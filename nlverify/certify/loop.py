@@ -20,6 +20,7 @@ import sympy as sp
 
 from nlverify.certify import exact
 from nlverify.certify.polynomial import exact_expr, is_polynomial
+from nlverify.expr.compile import as_expr
 from nlverify.model.system import System, T
 
 _MAX_SWITCHES = 4  # 2^4 polynomial pieces at most
@@ -78,7 +79,7 @@ def certification_loop(system: System) -> CertLoop:
     keep = [i for i, b in enumerate(loop.w_bound) if b > 0]
     zero = {s: 0 for i, s in enumerate(loop.w) if i not in keep}
     w = tuple(loop.w[i] for i in keep)
-    rhs = tuple(exact_expr(sp.sympify(e).xreplace(zero)) for e in loop.rhs)
+    rhs = tuple(exact_expr(as_expr(e).xreplace(zero)) for e in loop.rhs)
     center, is_equilibrium, found = _equilibrium(system, rhs, w)
     shift = {s: s + sp.Rational(c.numerator, c.denominator)
              for s, c in zip(loop.states, center, strict=True) if c != 0}
@@ -130,7 +131,7 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
         center = tuple(exact.rational(v) for v in x)
         point = {s: sp.Rational(c.numerator, c.denominator)
                  for s, c in zip(loop.states, center, strict=True)}
-        values = [sp.sympify(e).xreplace(nominal).xreplace(point) for e in rhs]
+        values = [as_expr(e).xreplace(nominal).xreplace(point) for e in rhs]
         if all(v == 0 for v in values):
             return center, True, True
     if converged:

@@ -13,6 +13,8 @@ from fractions import Fraction
 
 import sympy as sp
 
+from nlverify.expr.compile import as_expr
+
 Monomial = tuple[int, ...]
 Poly = dict[Monomial, Fraction]
 
@@ -20,7 +22,7 @@ Poly = dict[Monomial, Fraction]
 def exact_expr(expr: sp.Expr) -> sp.Expr:
     """``expr`` with every Float replaced by the rational number it stores, and every
     other irrational constant (π, √2) by the double the simulation uses for it."""
-    expr = sp.sympify(expr)
+    expr = as_expr(expr)
     floats = expr.atoms(sp.Float)
     if floats:
         expr = expr.xreplace({f: sp.Rational(f) for f in floats})
@@ -33,7 +35,7 @@ def exact_expr(expr: sp.Expr) -> sp.Expr:
 
 
 def is_polynomial(expr: sp.Expr, variables: Sequence[sp.Symbol]) -> bool:
-    return bool(sp.sympify(expr).is_polynomial(*variables))
+    return bool(as_expr(expr).is_polynomial(*variables))
 
 
 def to_poly(expr: sp.Expr, variables: Sequence[sp.Symbol]) -> Poly:

@@ -27,6 +27,7 @@ from nlverify.certify.loop import CertLoop, certification_loop, jacobian_at_cent
 from nlverify.certify.options import LyapunovOptions
 from nlverify.certify.polynomial import exact_expr
 from nlverify.evidence import CertificateEvidence
+from nlverify.expr.compile import as_expr
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -221,7 +222,7 @@ def _samples(cl: CertLoop, P: exact.RationalMatrix, level: Fraction | None
         return []
     from nlverify.expr.compile import compile_vector
 
-    rhs = compile_vector([sp.sympify(e).xreplace({w: 0 for w in cl.w}) for e in cl.rhs],
+    rhs = compile_vector([as_expr(e).xreplace({w: 0 for w in cl.w}) for e in cl.rhs],
                          list(cl.states))
     p = exact.to_float(P)
     half = 1.5 * np.sqrt(float(level) * np.diag(np.linalg.inv(p)))
@@ -251,7 +252,7 @@ def _output_bound(system: System, cl: CertLoop, P: exact.RationalMatrix, level: 
     y = system.loop.signals.get("y")
     if not y:
         return None
-    expr = exact_expr(sp.sympify(y[0]).xreplace({w: 0 for w in system.loop.w}))
+    expr = exact_expr(as_expr(y[0]).xreplace({w: 0 for w in system.loop.w}))
     h = [sp.diff(expr, s) for s in cl.states]
     centre = {s: sp.Rational(c.numerator, c.denominator)
               for s, c in zip(cl.states, cl.center, strict=True)}

@@ -16,9 +16,14 @@ import sympy as sp
 VectorFunction = Callable[..., np.ndarray]
 
 
-def _as_expr(value: sp.Expr | float) -> sp.Expr:
-    # an exact rational: sp.Float(value) would be printed to 15 digits
-    return value if isinstance(value, sp.Basic) else sp.Rational(float(value))
+def as_expr(value: sp.Basic | float) -> sp.Expr:
+    """A sympy expression, or a number as the exact rational of its double (sp.Float would
+    be printed to 15 digits). Never text: nothing here parses a string."""
+    if isinstance(value, sp.Basic):
+        return value
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return sp.Rational(float(value)) if isinstance(value, float) else sp.Integer(value)
+    raise TypeError(f"not an expression: {type(value).__name__}")
 
 
 def numerically_stable_form(expr: sp.Expr) -> sp.Expr:
@@ -51,7 +56,7 @@ def compile_vector(
     >>> f(np.array([1.0, 2.0]), 3.0).tolist()
     [[3.0, 6.0], [2.0, 2.0]]
     """
-    forms = [numerically_stable_form(_as_expr(e)) if simplify else _as_expr(e) for e in exprs]
+    forms = [numerically_stable_form(as_expr(e)) if simplify else as_expr(e) for e in exprs]
     raw = sp.lambdify(list(args), forms, modules="numpy", cse=True)
     count = len(forms)
 
