@@ -4,7 +4,7 @@ JUnit structure, exit codes and the shipped catalog campaign.
 The design is the report's §2.6.3 Example 2, y' = y^3 + u with u = -alpha y_hat - beta
 y_hat^3 on y_hat = y + d, d' = -d, |d(0)| <= 10: beta = 1 escapes for d(0) above 1.6194
 (scipy LSODA, rtol 1e-10; the box vertex d(0) = 10 is one), beta > 1 stays bounded for
-every d(0) (DESIGN.md §3), so the verdicts below come from that analysis.
+every d(0) (docs/catalog.md), so the verdicts below come from that analysis.
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 The specialized and the generic numba kernels do the same arithmetic in the same order:
 their metrics agree to 1e-12 relative to max(1, |value|). The numpy engine evaluates the
 expressions through numpy (other groupings, x**2 as a power), so its round-off differs at
-1e-16 per step, and a loop that grows (a state at 1e4 over the horizon) amplifies that:
-against it the tolerance is 1e-9.
+1e-16 per step, and a loop that grows amplifies that (a state at 1e4 over the horizon;
+the unstable zero dynamics of example1-nmp reach 1.7e-9): against it the tolerance is 1e-8.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ AUDIT = [ROOT / "tests" / "audit_specs" / p for p in (
     "model/m-newton.yaml", "model/ss-ss.yaml", "model/zpk-zpk.yaml", "model/undo-dynamic.yaml",
     "campaign/decaying_sensor_error.yaml", "campaign/sampled_gain_sweep.yaml")]
 RTOL = 1e-12
-RTOL_NUMPY = 1e-9
+RTOL_NUMPY = 1e-8
 Cli = Callable[..., tuple[int, str, str]]
 FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
           "escape_time")
@@ -129,12 +129,16 @@ def test_a_second_process_loads_the_kernel_from_the_disk_cache(cache: Path) -> N
     assert cached, "numba wrote no cache index for the kernel"
 
 
-def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(run_cli: Cli,
-                                                                       cache: Path) -> None:
+def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(
+        run_cli: Cli, cache: Path, tmp_path: Path) -> None:
     """A short batch of a new model runs on the generic kernel (compiling the specialized
     one would cost more than it saves); once the specialized kernel is on disk, every
     batch uses it. Both answer the same."""
-    path = ROOT / "specs" / "example14.yaml"
+    # a model no other test compiles, so that no kernel of it is on disk or in memory yet
+    path = tmp_path / "fresh.yaml"
+    path.write_text("nlverify: 1\nname: fresh\nplant: {states: {x: 0}, outputs: {y: x}, "
+                    "dynamics: {x: '-x - 0.3173*x**3 + u'}}\ncontroller: {gain: 1.5}\n"
+                    "reference: {step: 1.0}\n")
     model = sim_model(build_system(load_spec_file(str(path))))
     small = model.n_states  # any work far below the threshold
     assert small < kernel.SPECIALIZE_WORK
