@@ -136,10 +136,7 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
             loaded.spec.name
         con = render.console()
         con.print(render.verdict_table(title, run.results, run.expectations))
-        _print_skipped_and_note(con, run)
-        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
-        con.print(f"verdict: {run.outcome.word} ({stored})")
-        _print_store_error(run)
+        _print_run_end(con, run)
     raise SystemExit(run.exit_code)
 
 
@@ -193,10 +190,7 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
                 con.print(growth)
         con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
                                        run.expectations))
-        _print_skipped_and_note(con, run)
-        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
-        con.print(f"verdict: {run.outcome.word} ({stored})")
-        _print_store_error(run)
+        _print_run_end(con, run)
     raise SystemExit(run.exit_code)
 
 
@@ -243,10 +237,8 @@ def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
             table = render.certificate_table(result)
             if table is not None:
                 con.print(table)
-        _print_skipped_and_note(con, run)
-        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
-        con.print(f"verdict: {run.outcome.word} ({stored})")
-    raise SystemExit(int(run.outcome))
+        _print_run_end(con, run)
+    raise SystemExit(run.exit_code)
 
 
 @cli.command()
@@ -694,9 +686,7 @@ def lambda_(spec: str, sets: tuple[str, ...], db_path: str | None, as_json: bool
         con.print(render.rows_table("consistency checkpoints", result.checkpoint_rows()))
         con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
                                        run.expectations))
-        stored = f"run {run.run_id} stored" if run.run_id else "not stored"
-        con.print(f"verdict: {run.outcome.word} ({stored})")
-        _print_store_error(run)
+        _print_run_end(con, run)
     raise SystemExit(run.exit_code)
 
 
@@ -729,11 +719,16 @@ def _print_store_error(run: CheckRun) -> None:
                                     "stored)".split()))
 
 
-def _print_skipped_and_note(con: Console, run: CheckRun) -> None:
+def _print_run_end(con: Console, run: CheckRun) -> None:
+    """What follows a run's tables: skipped checks, the override note, the verdict and
+    where it was stored (or why it could not be)."""
     for name, reason in run.skipped:
         con.print(f"skipped {escape(name)}: {escape(reason)}")
     if run.note:
         con.print(f"note: {escape(run.note)}")
+    stored = f"run {run.run_id} stored" if run.run_id else "not stored"
+    con.print(f"verdict: {run.outcome.word} ({stored})")
+    _print_store_error(run)
 
 
 @cli.command()
