@@ -9,7 +9,6 @@ database and JUnit paths. Errors are located like spec errors: FILE:LINE:COL: fi
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 import operator
 import re
@@ -21,9 +20,9 @@ import pydantic
 from pydantic import AfterValidator, BeforeValidator, Field, WithJsonSchema
 
 from nlverify.errors import SpecError
-from nlverify.spec.load import read_input_file, validation_error
+from nlverify.spec.load import LoadedDocument, read_input_file, validation_error
 from nlverify.spec.models import Count, Name, Seed, Strict
-from nlverify.spec.yamlsafe import Marks, Path, format_path, load_yaml
+from nlverify.spec.yamlsafe import load_yaml
 from nlverify.verdicts import Verdict
 
 AXIS_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$"
@@ -191,29 +190,14 @@ class Campaign(Strict):
 
 
 @dataclasses.dataclass(frozen=True)
-class LoadedCampaign:
+class LoadedCampaign(LoadedDocument):
     """A validated campaign with its text, content hash and line marks."""
 
     campaign: Campaign
-    text: str
-    file: str
-    marks: Marks
-
-    @property
-    def hash(self) -> str:
-        return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
 
     @property
     def folder(self) -> FsPath:
         return FsPath(self.file).parent
-
-    def error(self, message: str, path: Path, hint: str = "") -> SpecError:
-        for end in range(len(path), -1, -1):
-            mark = self.marks.get(tuple(path[:end]))
-            if mark is not None:
-                return SpecError(message, file=self.file, line=mark[0], col=mark[1],
-                                 field=format_path(path), hint=hint)
-        return SpecError(message, file=self.file, field=format_path(path), hint=hint)
 
 
 def load_campaign_file(path: str | FsPath) -> LoadedCampaign:
@@ -236,7 +220,7 @@ def load_campaign_file(path: str | FsPath) -> LoadedCampaign:
         campaign = Campaign.model_validate(tree)
     except pydantic.ValidationError as exc:
         raise validation_error(exc, tree, marks, file, model=Campaign) from None
-    return LoadedCampaign(campaign, data.decode("utf-8"), file, marks)
+    return LoadedCampaign(data.decode("utf-8"), file, marks, campaign)
 
 
 def campaign_schema() -> dict[str, Any]:

@@ -21,10 +21,10 @@ from nlverify.spec.yamlsafe import MAX_BYTES, Marks, Path, format_path, load_yam
 
 
 @dataclasses.dataclass(frozen=True)
-class LoadedSpec:
-    """A validated spec with the text it came from, its content hash and line marks."""
+class LoadedDocument:
+    """A validated YAML document (a spec, a campaign) with the text it came from, its
+    content hash and line marks, which locate errors as file:line:col."""
 
-    spec: Spec
     text: str
     file: str
     marks: Marks
@@ -45,6 +45,13 @@ class LoadedSpec:
         line, col = self.locate(path)
         return SpecError(message, file=self.file, line=line, col=col, field=format_path(path),
                          hint=hint)
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadedSpec(LoadedDocument):
+    """A validated spec with the text it came from, its content hash and line marks."""
+
+    spec: Spec
 
 
 def load_spec_file(path: str | FsPath) -> LoadedSpec:
@@ -98,7 +105,7 @@ def load_spec_text(data: bytes | str, file: str = "<spec>") -> LoadedSpec:
         spec = Spec.model_validate(tree)
     except pydantic.ValidationError as exc:
         raise validation_error(exc, tree, marks, file) from None
-    return LoadedSpec(spec=spec, text=text, file=file, marks=marks)
+    return LoadedSpec(text=text, file=file, marks=marks, spec=spec)
 
 
 def validate_part(loaded: LoadedSpec, model: type[pydantic.BaseModel], data: Any,
