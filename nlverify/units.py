@@ -17,7 +17,7 @@ from typing import Any
 
 from nlverify.checks.registry import RunContext, get_check
 from nlverify.errors import ModelError, UsageError
-from nlverify.model.build import build_system
+from nlverify.model.build import Template, build_template, instantiate
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import LoadedSpec, load_spec_text
@@ -56,7 +56,11 @@ class WorkUnit:
 
 @dataclasses.dataclass(frozen=True)
 class Rebuild:
-    """The spec's System with more overrides (a sweep's grid value); picklable."""
+    """The spec's System with more overrides (a sweep's grid value); picklable.
+
+    A parameter's value is substituted into the spec's built template (see
+    :func:`built_system`): a sweep over a parameter builds the model once.
+    """
 
     spec_text: str
     spec_file: str
@@ -67,8 +71,10 @@ class Rebuild:
 
 
 # Per process: building a System (sympy) and compiling its functions (numba) costs seconds;
-# a worker given many units of one spec builds it once.
+# a worker given many units of one spec builds it once, and its template (the System
+# before parameter values) once for all the parameter values it is given.
 _SYSTEMS: dict[tuple[str, str, Overrides], tuple[Applied, System]] = {}
+_TEMPLATES: dict[tuple[str, str, Overrides], Template] = {}
 _CACHE_LIMIT = 32
 
 
@@ -81,22 +87,40 @@ def built_system(spec_text: str, spec_file: str, overrides: Sequence[tuple[str, 
     SpecError, UsageError
         For a bad spec or override.
     """
-    key = (hashlib.sha256(spec_text.encode("utf-8")).hexdigest(), spec_file,
-           tuple(overrides))
+    digest = hashlib.sha256(spec_text.encode("utf-8")).hexdigest()
+    key = (digest, spec_file, tuple(overrides))
     if key not in _SYSTEMS:
         applied = apply_overrides(load_spec_text(spec_text, spec_file), overrides)
-        system = build(applied)
-        if len(_SYSTEMS) >= _CACHE_LIMIT:
-            _SYSTEMS.pop(next(iter(_SYSTEMS)))
-        _SYSTEMS[key] = (applied, system)
+        # the spec as changed by the overrides that are not parameter values
+        shape = (digest, spec_file, tuple(o for o in overrides if o[0] not in applied.parameters))
+        if shape not in _TEMPLATES:
+            _remember(_TEMPLATES, shape, template(applied))
+        _remember(_SYSTEMS, key, (applied, build(applied, _TEMPLATES[shape])))
     return _SYSTEMS[key]
 
 
-def build(applied: Applied) -> System:
-    """The System of a spec with its overrides; a model error located in the spec."""
+def _remember(cache: dict[Any, Any], key: Any, value: Any) -> None:
+    if len(cache) >= _CACHE_LIMIT:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+
+
+def template(applied: Applied) -> Template:
+    """The spec's template (every parameter symbolic); a model error located in the spec."""
     loaded: LoadedSpec = applied.loaded
     try:
-        system = build_system(loaded, applied.parameters)
+        return build_template(loaded)
+    except ModelError as exc:
+        raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
+                           ) from None
+
+
+def build(applied: Applied, built: Template) -> System:
+    """The System of a spec with its overrides, from its template; a model error located
+    in the spec."""
+    loaded: LoadedSpec = applied.loaded
+    try:
+        system = instantiate(built, applied.parameters)
     except ModelError as exc:
         raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
                            ) from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import keyword
 import re
 from collections.abc import Collection, Mapping
@@ -134,6 +135,16 @@ class SpecContext:
         return symbol(name)
 
 
+@dataclasses.dataclass(frozen=True)
+class Template:
+    """A spec's System before any parameter value is substituted (every parameter a
+    symbol, ``system.parameters`` the values the spec writes): what building costs, done
+    once for all the values a sweep or a campaign gives the parameters."""
+
+    system: System
+    symbols: dict[str, sp.Symbol]
+
+
 def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = None, *,
                  symbolic: Collection[str] = ()) -> System:
     """Build the closed-loop System a spec describes.
@@ -153,6 +164,56 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
     SpecError
         With the location of the first problem.
     """
+    spec = loaded.spec
+    _values({**spec.parameters, **spec.plant.parameters}, overrides)  # bad names first
+    return instantiate(build_template(loaded), overrides, symbolic=symbolic)
+
+
+def _values(defaults: Mapping[str, float], overrides: Mapping[str, float] | None
+            ) -> dict[str, float]:
+    values = dict(defaults)
+    for name, value in (overrides or {}).items():
+        if name not in values:
+            known = ", ".join(sorted(values)) or "none"
+            raise UsageError(f"--set {name}: no such parameter (parameters: {known})")
+        values[name] = float(value)
+    return values
+
+
+def instantiate(template: Template, overrides: Mapping[str, float] | None = None, *,
+                symbolic: Collection[str] = ()) -> System:
+    """The System of a template with parameter values substituted (see
+    :func:`build_system`): the same System, expression for expression, as building the
+    spec with these overrides, since building substitutes the values only at its end."""
+    base = template.system
+    values = _values(base.parameters, overrides)
+    unknown = sorted(set(symbolic) - set(values))
+    if unknown:
+        raise UsageError(f"'{unknown[0]}' is not a parameter of the spec")
+    # exact rationals of the values as written: sp.Float would reach the kernels printed
+    # to 15 digits (0.12345678901234567 ran as 0.123456789012346)
+    numeric = {template.symbols[k]: exact(v) for k, v in values.items() if k not in symbolic}
+    return dataclasses.replace(
+        base,
+        plant=_subs_block(base.plant, numeric),
+        measured=_subs(base.measured, numeric),
+        controller=_subs_block(base.controller, numeric),
+        reference=base.reference.xreplace(numeric),
+        channels=tuple(_subs_channel(c, numeric) for c in base.channels),
+        parameters=values,
+        maps=tuple(_subs_map(m, numeric) for m in base.maps),
+        structure=_subs_structure(base.structure, numeric),
+        loop=_subs_loop(base.loop, numeric))
+
+
+def build_template(loaded: LoadedSpec) -> Template:
+    """Build a spec's System with every parameter left symbolic.
+
+    Raises
+    ------
+    SpecError
+        With the location of the first problem.
+    """
     ctx = SpecContext(loaded)
     spec = loaded.spec
     plant = spec.plant
@@ -165,11 +226,6 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
         for name, value in table.items():
             params[name] = ctx.name(name, (*scope, name), taken)
             values[name] = value
-    for name, value in (overrides or {}).items():
-        if name not in values:
-            known = ", ".join(sorted(values)) or "none"
-            raise UsageError(f"--set {name}: no such parameter (parameters: {known})")
-        values[name] = float(value)
 
     functions = _functions(ctx, plant.functions, params, taken)
     base = Namespace(dict(params), functions)
@@ -196,38 +252,30 @@ def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = Non
     channels = _channels(ctx, spec, u, built.yhat, exogenous, base)
     loop = assemble(plant_block, u, built.measured, built.yhat, built.block, reference,
                     channels)
-
-    unknown = sorted(set(symbolic) - set(values))
-    if unknown:
-        raise UsageError(f"'{unknown[0]}' is not a parameter of the spec")
-    # exact rationals of the values as written: sp.Float would reach the kernels printed
-    # to 15 digits (0.12345678901234567 ran as 0.123456789012346)
-    numeric = {params[k]: exact(v) for k, v in values.items() if k not in symbolic}
     system = System(
         name=spec.name,
-        plant=_subs_block(plant_block, numeric),
+        plant=plant_block,
         u=u,
         output_names=output_names,
-        measured=_subs(built.measured, numeric),
+        measured=built.measured,
         yhat=built.yhat,
-        controller=_subs_block(built.block, numeric),
+        controller=built.block,
         controller_form=spec.controller.form,
         controller_lti=built.lti,
-        reference=reference.xreplace(numeric),
+        reference=reference,
         sampling=spec.controller.sampling,
-        channels=tuple(_subs_channel(c, numeric) for c in channels),
+        channels=tuple(channels),
         parameters=values,
-        maps=tuple(_subs_map(m, numeric) for m in (
-            *((structure.M, structure.M_inverse, structure.F) if structure else ()),
-            *built.maps,
-            *(AlgebraicMap(f.name, f.args, (f.body,), "a function of the spec")
-              for f in functions.values()))),
-        structure=_subs_structure(structure, numeric),
-        loop=_subs_loop(loop, numeric),
+        maps=(*((structure.M, structure.M_inverse, structure.F) if structure else ()),
+              *built.maps,
+              *(AlgebraicMap(f.name, f.args, (f.body,), "a function of the spec")
+                for f in functions.values())),
+        structure=structure,
+        loop=loop,
         lambda_program=spec.lambda_program,
         spec_file=loaded.file,
     )
-    return system
+    return Template(system, params)
 
 
 def _check_discretization(ctx: SpecContext, sampling: Sampling | None,

@@ -4,22 +4,71 @@ y = M⁻¹(z) enters the symbolic model as implemented functions: lambdified cod
 vectorized damped Newton solve of M(y) = z started at y = z, with a continuation from
 y = 0 for the points that start leaves unsolved, and a point whose residual does not fall
 below the tolerance evaluates to NaN (read downstream as a failure, never as a number).
+Each function carries its :class:`NumericInverse` (M, y and M's parameters), from which
+:mod:`nlverify.sim.inverse` compiles the same algorithm, point by point, for the numba
+kernel.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
 import sympy as sp
-from sympy.core.function import UndefinedFunction
+from sympy.core.function import AppliedUndef, UndefinedFunction
 from sympy.utilities.lambdify import implemented_function
 
 from nlverify.expr.compile import compile_vector
 
 MAX_ITERATIONS = 60
 TOLERANCE = 1e-12  # on |M(y) - z| / (1 + |z|)
+FAILURE = 1e3 * TOLERANCE  # a final residual above it (relative, as TOLERANCE) is NaN
+HALVINGS = 30  # damping: at most this many halvings of a Newton step
 CONTINUATION_STAGES = 8
+STAGES = np.linspace(1.0 / CONTINUATION_STAGES, 1.0, CONTINUATION_STAGES)  # λ of the path
+
+
+@dataclasses.dataclass(frozen=True)
+class NumericInverse:
+    """What a numerically inverted M is: M(y) with the other symbols ``params`` of M."""
+
+    M: tuple[sp.Expr, ...]
+    y: tuple[sp.Symbol, ...]
+    params: tuple[sp.Symbol, ...]
+
+
+def inverse_of(expr: sp.Basic) -> tuple[NumericInverse, int] | None:
+    """(the inverse, the component k) of an application ``Minv_k(z, params)``, else None."""
+    if isinstance(expr, AppliedUndef):
+        inverse = getattr(type(expr), "inverse", None)
+        if isinstance(inverse, NumericInverse):
+            return inverse, int(type(expr).component)
+    return None
+
+
+def numeric_inverses(exprs: tuple[sp.Expr, ...]) -> tuple[NumericInverse, ...]:
+    """The numeric inverses the expressions apply, in a deterministic order."""
+    found = {hit[0] for e in exprs for a in e.atoms(AppliedUndef)
+             if (hit := inverse_of(a)) is not None}
+    return tuple(sorted(found, key=repr))
+
+
+def solve_linear(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with J x = b for a stack of p×p systems (J (N, p, p), b (N, p)); NaN rows where
+    J is exactly singular, as LAPACK reports it (a zero pivot), instead of an error for
+    the whole stack."""
+    with np.errstate(all="ignore"):
+        try:
+            return np.linalg.solve(J, b[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            out = np.full(b.shape, np.nan)
+            for i in range(len(b)):
+                try:
+                    out[i] = np.linalg.solve(J[i], b[i])
+                except np.linalg.LinAlgError:
+                    pass
+            return out
 
 
 def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
@@ -62,8 +111,7 @@ def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
             # solved in a few steps, and a converged point cannot be improved further.
             g, za, qa = guess[:, active], z[:, active], q[:, active]
             J = jacobian(g, qa)
-            with np.errstate(all="ignore"):
-                step = np.linalg.solve(J, -(forward(g, qa) - za).T[..., None])[..., 0].T
+            step = solve_linear(J, -(forward(g, qa) - za).T).T
             step = np.where(np.isfinite(step), step, 0.0)
             # Damping by the natural monotonicity test (Deuflhard): halve the step while
             # the Newton correction at the trial point, J⁻¹(M(trial) − z) with this J, is
@@ -71,10 +119,9 @@ def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
             # the scaling of M's components (y2 + y1³ next to y1 + sin y1/2).
             size = np.abs(step).max(axis=0)
             t = np.ones(active.size)
-            for _ in range(30):
+            for _ in range(HALVINGS):
                 r = forward(g + t * step, qa) - za
-                with np.errstate(all="ignore"):
-                    level = np.abs(np.linalg.solve(J, r.T[..., None])[..., 0].T).max(axis=0)
+                level = np.abs(solve_linear(J, r.T).T).max(axis=0)
                 better = level < size
                 if better.all():
                     break
@@ -95,19 +142,22 @@ def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
         guess = newton(z, q, z.copy(), scale)
         left = ~(residual_of(guess, z, q) <= TOLERANCE * scale) & np.isfinite(arrays).all(axis=0)
         if left.any():
+            # the path starts at M(0), which must be finite (per point: M's parameters may
+            # differ between points)
+            left[left] = np.isfinite(forward(np.zeros((p, int(left.sum()))), q[:, left])
+                                     ).all(axis=0)
+        if left.any():
             zl, ql = z[:, left], q[:, left]
-            start = np.zeros((p, int(left.sum())))
-            origin = forward(start, ql)
-            if np.isfinite(origin).all():
-                path = start
-                for lam in np.linspace(1.0 / CONTINUATION_STAGES, 1.0, CONTINUATION_STAGES):
-                    path = newton(origin + lam * (zl - origin), ql, path, scale[left])
-                # Keep whichever start came closer (the first may have stalled only at
-                # round-off, just above the tolerance).
-                closer = residual_of(path, zl, ql) < residual_of(guess[:, left], zl, ql)
-                guess[:, np.flatnonzero(left)[closer]] = path[:, closer]
+            path = np.zeros((p, int(left.sum())))
+            origin = forward(path, ql)
+            for lam in STAGES:
+                path = newton(origin + lam * (zl - origin), ql, path, scale[left])
+            # Keep whichever start came closer (the first may have stalled only at
+            # round-off, just above the tolerance).
+            closer = residual_of(path, zl, ql) < residual_of(guess[:, left], zl, ql)
+            guess[:, np.flatnonzero(left)[closer]] = path[:, closer]
         residual = residual_of(guess, z, q)
-        guess[:, ~(residual <= 1e3 * TOLERANCE * scale)] = np.nan
+        guess[:, ~(residual <= FAILURE * scale)] = np.nan
         return guess.reshape((p, *shape))
 
     return solve
@@ -141,8 +191,9 @@ def numeric_inverse(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
         entry = sensitivity[0][k, i] if i < p else sensitivity[1 + i - p][k, 0]
         return entry.xreplace(at)
 
+    inverse = NumericInverse(tuple(M), tuple(y), params)
     functions = [implemented_function(
-        UndefinedFunction(f"Minv_{k + 1}", fdiff=derivative),
+        UndefinedFunction(f"Minv_{k + 1}", fdiff=derivative, inverse=inverse, component=k),
         lambda *args, k=k: solve(*args)[k]) for k in range(p)]
     return tuple(f(*z, *params) for f in functions)
 

@@ -27,6 +27,7 @@ from nlverify.expr.compile import numerically_stable_form
 from nlverify.expr.parse import exact
 from nlverify.model.discretize import discretize
 from nlverify.model.lti import rational_matrix
+from nlverify.model.newton import numeric_inverses
 from nlverify.model.system import R, System, T
 from nlverify.spec.models import SAMPLING_METHODS
 
@@ -43,7 +44,9 @@ class Group:
     a: tuple[sp.Symbol, ...]
 
     def key(self) -> str:
-        return repr((self.exprs, self.x, self.a))
+        # A numeric inverse prints as Minv_k(z) whatever M it inverts: the Ms are part of
+        # the key, or two models differing only in M would share compiled code.
+        return repr((self.exprs, self.x, self.a, numeric_inverses(self.exprs)))
 
 
 @dataclasses.dataclass(frozen=True)
