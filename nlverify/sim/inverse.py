@@ -36,10 +36,14 @@ from nlverify.model.newton import (
 )
 
 # error_model="numpy" on every function here: 1/0 is inf (then a failed point), never an
-# exception, which a cfunc could not propagate.
+# exception, which a cfunc could not propagate. M and its Jacobian are cfuncs with one
+# signature, f(y, q, out), so that the algorithm takes them as first-class functions: it
+# is compiled once and cached on disk, and a new M costs only its two small functions.
+_VECTOR = numba.types.float64[::1]
+SIGNATURE = numba.types.void(_VECTOR, _VECTOR, _VECTOR)
 
 
-@numba.njit(error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _largest(v: np.ndarray) -> float:  # pragma: no cover - compiled
     """max_i |v_i|, NaN when some v_i is NaN (as numpy's max)."""
     largest = 0.0
@@ -51,21 +55,18 @@ def _largest(v: np.ndarray) -> float:  # pragma: no cover - compiled
     return largest
 
 
-@numba.njit(error_model="numpy")
-def _residual(forward: Any, y: np.ndarray, z: np.ndarray,
-              q: np.ndarray) -> float:  # pragma: no cover - compiled
+@numba.njit(cache=True, error_model="numpy")
+def _residual(forward: Any, y: np.ndarray, z: np.ndarray, q: np.ndarray,
+              m: np.ndarray) -> float:  # pragma: no cover - compiled
     """max_i |M_i(y) − z_i|, inf where it is not a number."""
-    m = forward(y, q)
-    r = 0.0
+    forward(y, q, m)
     for i in range(z.shape[0]):
-        d = abs(m[i] - z[i])
-        if d != d:
-            return math.inf
-        r = max(r, d)
-    return r
+        m[i] -= z[i]
+    r = _largest(m)
+    return math.inf if r != r else r
 
 
-@numba.njit(error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _linear(J: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
     """out = J⁻¹ b by elimination with partial pivoting; NaN when J is singular."""
     p = b.shape[0]
@@ -95,24 +96,23 @@ def _linear(J: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: n
         out[c] = s / A[c, c]
 
 
-@numba.njit(error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _newton(forward: Any, jacobian: Any, z: np.ndarray, q: np.ndarray, y: np.ndarray,
             scale: float) -> None:  # pragma: no cover - compiled
     """Damped Newton on M(y) = z from y, in place."""
     p = z.shape[0]
-    if _residual(forward, y, z, q) <= TOLERANCE * scale:
+    m = np.empty(p)
+    if _residual(forward, y, z, q, m) <= TOLERANCE * scale:
         return
-    J = np.empty((p, p))
+    entries = np.empty(p * p)
     r = np.empty(p)
     step = np.empty(p)
     correction = np.empty(p)
     trial = np.empty(p)
     for _ in range(MAX_ITERATIONS):
-        entries = jacobian(y, q)
-        for i in range(p):
-            for j in range(p):
-                J[i, j] = entries[i * p + j]
-        m = forward(y, q)
+        jacobian(y, q, entries)
+        J = entries.reshape((p, p))
+        forward(y, q, m)
         for i in range(p):
             r[i] = -(m[i] - z[i])
         _linear(J, r, step)
@@ -125,7 +125,7 @@ def _newton(forward: Any, jacobian: Any, z: np.ndarray, q: np.ndarray, y: np.nda
         for _ in range(HALVINGS):
             for i in range(p):
                 trial[i] = y[i] + t * step[i]
-            m = forward(trial, q)
+            forward(trial, q, m)
             for i in range(p):
                 r[i] = m[i] - z[i]
             _linear(J, r, correction)
@@ -136,43 +136,37 @@ def _newton(forward: Any, jacobian: Any, z: np.ndarray, q: np.ndarray, y: np.nda
             y[i] = y[i] + t * step[i]
         if not t * size > 0:
             return
-        if _residual(forward, y, z, q) <= TOLERANCE * scale:
+        if _residual(forward, y, z, q, m) <= TOLERANCE * scale:
             return
 
 
-@numba.njit(error_model="numpy")
-def _solve(forward: Any, jacobian: Any, p: int, values: Any, Y: np.ndarray,
+@numba.njit(cache=True, error_model="numpy")
+def _solve(forward: Any, jacobian: Any, p: int, values: np.ndarray, Y: np.ndarray,
            offset: int) -> None:  # pragma: no cover - compiled
     """Y[offset:offset + p] = M⁻¹(z) for values = (z, M's parameters); NaN on failure."""
-    n = len(values)
-    z = np.empty(p)
-    q = np.empty(n - p)
+    z = values[:p].copy()
+    q = values[p:].copy()
     finite = True
-    for i in range(n):
-        v = values[i]
-        finite = finite and math.isfinite(v)
-        if i < p:
-            z[i] = v
-        else:
-            q[i - p] = v
+    for i in range(values.shape[0]):
+        finite = finite and math.isfinite(values[i])
     scale = 1.0 + _largest(z)
+    m = np.empty(p)
     y = z.copy()
     _newton(forward, jacobian, z, q, y, scale)
-    best = _residual(forward, y, z, q)
+    best = _residual(forward, y, z, q, m)
     if not best <= TOLERANCE * scale and finite:
         path = np.zeros(p)
-        m = forward(path, q)
         origin = np.empty(p)
+        forward(path, q, origin)
         for i in range(p):
-            origin[i] = m[i]
-            finite = finite and math.isfinite(m[i])
+            finite = finite and math.isfinite(origin[i])
         if finite:
             target = np.empty(p)
             for lam in STAGES:
                 for i in range(p):
                     target[i] = origin[i] + lam * (z[i] - origin[i])
                 _newton(forward, jacobian, target, q, path, scale)
-            closer = _residual(forward, path, z, q)
+            closer = _residual(forward, path, z, q, m)
             if closer < best:
                 best = closer
                 y[:] = path
@@ -182,35 +176,44 @@ def _solve(forward: Any, jacobian: Any, p: int, values: Any, Y: np.ndarray,
         Y[offset + i] = y[i]
 
 
-def _scalar(exprs: Sequence[sp.Expr], inverse: NumericInverse) -> Any:
-    """``f(y, q) -> tuple`` of expressions of M's y and parameters, compiled."""
+def _cfunc(exprs: Sequence[sp.Expr], inverse: NumericInverse) -> Any:
+    """The cfunc ``f(y, q, out)`` of expressions of M's y and parameters q."""
     Yb, Qb = sp.IndexedBase("_Yv"), sp.IndexedBase("_Q")
     index = {**{s: Yb[i] for i, s in enumerate(inverse.y)},
              **{s: Qb[i] for i, s in enumerate(inverse.params)}}
     # the forms the numpy solve evaluates (expr.compile), constants as exact doubles
     forms = tuple(sp.Float(float(f), 17) if f.is_number else f.xreplace(index)
                   for f in (numerically_stable_form(as_expr(e)) for e in exprs))
-    return numba.njit(sp.lambdify([Yb, Qb], forms, modules="math", cse=True),
-                      error_model="numpy")
+    inner = numba.njit(sp.lambdify([Yb, Qb], forms, modules="math", cse=True),
+                       error_model="numpy")
+    count = len(forms)
+
+    def write(y: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+        r = inner(y, q)
+        for i in range(count):
+            out[i] = r[i]
+
+    return numba.cfunc(SIGNATURE, error_model="numpy")(write)
 
 
 @functools.lru_cache(maxsize=64)
 def compiled_solver(inverse: NumericInverse) -> Callable[..., None]:
-    """``solve(values, Y, offset)``: M⁻¹ at values = (z, parameters) into Y, compiled."""
-    forward = _scalar(inverse.M, inverse)
-    J = sp.Matrix(inverse.M).jacobian(sp.Matrix(inverse.y))
-    jacobian = _scalar(list(J), inverse)
-    p = len(inverse.y)
+    """``solve(values, Y, offset)``: M⁻¹ at values = (z, parameters), a tuple, into Y."""
+    forward = _cfunc(inverse.M, inverse)
+    jacobian = _cfunc(list(sp.Matrix(inverse.M).jacobian(sp.Matrix(inverse.y))), inverse)
+    p, n = len(inverse.y), len(inverse.y) + len(inverse.params)
 
     @numba.njit(error_model="numpy")
     def solve(values: Any, Y: np.ndarray, offset: int) -> None:  # pragma: no cover
-        _solve(forward, jacobian, p, values, Y, offset)
+        v = np.empty(n)
+        for i in range(n):
+            v[i] = values[i]
+        _solve(forward, jacobian, p, v, Y, offset)
 
     return solve
 
 
 def _stage(arguments: Any, solve: Any, offset: int, rest: Any) -> Any:
-    @numba.njit(error_model="numpy")
     def run(t: float, X: np.ndarray, A: np.ndarray, W: np.ndarray, P: np.ndarray,
             Y: np.ndarray) -> Any:  # pragma: no cover - compiled
         solve(arguments(t, X, A, W, P, Y), Y, offset)
@@ -226,15 +229,20 @@ def with_inverses(body: Callable[..., tuple[float, ...]],
 
     ``stages``: (the solve's arguments as a function of (t, x, a, w, p, Y), the inverse,
     its offset in Y); ``body`` reads the solutions from Y. ``f`` itself is plain Python
-    (the kernel ``njit``-compiles it; the reference engine calls it as it is).
+    (the kernel ``njit``-compiles it; the reference engine calls it as it is), and so is
+    the first stage within it (one function less to compile).
     """
     run: Any = numba.njit(body, error_model="numpy")
-    for arguments, inverse, offset in reversed(stages):
-        run = _stage(numba.njit(arguments, error_model="numpy"), compiled_solver(inverse),
-                     offset, run)
+    for arguments, inverse, offset in reversed(stages[1:]):
+        run = numba.njit(_stage(numba.njit(arguments, error_model="numpy"),
+                                compiled_solver(inverse), offset, run), error_model="numpy")
+    arguments = numba.njit(stages[0][0], error_model="numpy")
+    solve, offset = compiled_solver(stages[0][1]), stages[0][2]
 
     def function(t: float, X: np.ndarray, A: np.ndarray, W: np.ndarray,
                  P: np.ndarray) -> tuple[float, ...]:
-        return run(t, X, A, W, P, np.empty(size))
+        Y = np.empty(size)
+        solve(arguments(t, X, A, W, P, Y), Y, offset)
+        return run(t, X, A, W, P, Y)
 
     return function
