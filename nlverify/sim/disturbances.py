@@ -109,7 +109,7 @@ class DisturbanceBatch:
         if "amplitude" in p:
             w += np.sum(p["amplitude"] * np.sin(2 * np.pi * p["frequency"] * tt[:, None, None]
                                                 + p["phase"]), axis=1)
-        if "levels" in p:
+        if "levels" in p and p["levels"].shape[1]:  # a batch's full form may hold none
             levels = p["levels"]
             at = tt if level_at is None else np.broadcast_to(
                 np.asarray(level_at, dtype=float), (n,))
