@@ -72,9 +72,11 @@ def _three_engines(path: Path, family: str, horizon: float = 2.0) -> None:
     p = np.tile(model.p_nominal, (n, 1))
     fast = kernel.compiled_runner(model)
     generic = kernel.compiled_runner(model, specialized=False)
-    if fast is None or generic is None:
-        # numba cannot compile this model (a numeric inverse): the numpy engine runs it.
-        assert kernel.kernel_kind(model) is None
+    assert fast is not None and generic is not None
+    if kernel.kernel_kind(model) == "generic":
+        # a numeric inverse of M: the generic kernel calls its compiled Newton (against
+        # the numpy engine in tests/test_compiled_inverse.py, whose Python Newton at every
+        # step is too slow for this matrix); the specialized one cannot print it
         with pytest.raises(specialized.Unprintable):
             specialized.module_source(model)
         return
