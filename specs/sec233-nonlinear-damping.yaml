@@ -11,9 +11,11 @@ description: >
   every admissible disturbance. delta = 0 (--set delta=0) removes the damping.
 # expected (docs/catalog.md):
 #   delta = 1 (this file): lyapunov proved, montecarlo no_counterexample (y -> r). The SOS
-#     certificate gives an ultimate bound |y - r| <= 0.003 (V' <= -0.001 (V - c) with c
-#     small): V' <= -2 (y - r)^2 holds exactly, but its identity is tight at the corner
-#     d1 = d2 = 1, where no interior solution exists to round exactly.
+#     certificate proves exponential tracking: V = (y - r)^2 has V' <= -1.9 V for every
+#     admissible d1, d2 (the exact rate is 2: V' = -2V at d1 = d2 = 1, y > r, where the
+#     damping exactly matches the mismatch). V' is concave in (d1, d2) on each sign piece,
+#     so it is checked at the box's vertices, where the tight identity keeps an interior
+#     solution that rounds exactly.
 #   delta = 0 (--set delta=0): the report claims a finite escape time for any mismatch.
 #     Worked by hand: y' = (2 d1 - 1) y + r + d1^2 + d2 is LINEAR in y, so no finite
 #     escape is possible for bounded d1, d2; a constant d1 > 1/2 gives exponential growth
@@ -42,4 +44,5 @@ checks:
     bisect: {channel: d1, sign: both, criterion: bounded}   # smallest d1 that unbounds
   lyapunov:             # V = (y - r)^2 on the four sign pieces of the damping term
     tolerance: 0.05
+    epsilon: 1.9        # V' <= -1.9 V: |y - r| <= |y(0) - r| e^(-0.95 t)
 expect: {montecarlo: no_counterexample, lyapunov: proved}

@@ -353,10 +353,120 @@ def test_catalog_lyapunov_expectations_hold(run_cli, spec):
     assert data["expectations"] and all(e["met"] for e in data["expectations"])
 
 
-def test_sec233_damping_certificate_bounds_the_tracking_error(run_cli):
-    # delta = 1: V = (y - r)^2 certifies |y - r| small ultimately for every |d1|, |d2| <= 1
-    code, data = _certify(run_cli, SPECS / "sec233-nonlinear-damping.yaml")
+@pytest.mark.parametrize("overrides, epsilon, proved", [
+    ((), 1.9, True), (("delta=2",), 1.9, True), ((), 2.1, False), (("delta=0",), 1.9, False)])
+def test_sec233_damping_proves_exponential_tracking(run_cli, overrides, epsilon, proved):
+    # e = y - r, V = e^2: V' = -2e^2 + 2e (2 y d1 + d1^2 + d2 - delta sgn(e)(2 + 2|y|)).
+    # For delta >= 1 the bracket is <= 0 on every sign piece (|2 y d1| <= 2|y|,
+    # d1^2 + d2 <= 2), so V' <= -2V, with equality at d1 = d2 = 1, y > r, delta = 1: the
+    # rate 1.9 is proved and 2.1 is not. delta = 0 with a constant d1 = 1 gives
+    # e' = e + 3 (r = 1): unbounded, so no ultimate bound can be proved.
+    args = [a for o in overrides for a in ("--set", o)]
+    code, data = _certify(run_cli, SPECS / "sec233-nonlinear-damping.yaml", "--certificate",
+                          "ultimate_bound", "--set", f"checks.lyapunov.epsilon={epsilon}",
+                          *args)
     result = _result(data, "ultimate_bound")
-    assert result["verdict"] == "proved"
-    bounds = result["evidence"]["bounds"]
-    assert bounds["y_min"] < 1 < bounds["y_max"] and bounds["y_max"] - 1 < 0.01
+    assert result["verdict"] == ("proved" if proved else "inconclusive")
+    if proved:
+        assert result["evidence"]["level"] == 0  # V' <= -eps V: tracking, not a bound
+        assert "exponentially" in result["summary"]
+
+
+# --- polynomial V of a chosen degree --------------------------------------------------------
+
+DUFFING = ("plant: {states: {x1: 0, x2: 0}, inputs: [u], outputs: {y: x1, x2: x2},"
+           " dynamics: {x1: x2, x2: \"-x1**3 - x2 + u\"}}\ncontroller: {map: \"0\"}\n"
+           "disturbances: {u1: {bound: 1.0}}\n")
+
+
+def _bang_bang_amplitude() -> float:
+    """sup |x1| on the limit cycle of x1'' + x1' + x1^3 = sign(x1'), an admissible input
+    (|u1| <= 1) that pumps energy in: a lower bound of any ultimate bound (scipy,
+    rtol 1e-9; the switching is located by events)."""
+    from scipy.integrate import solve_ivp
+
+    x, t, peak = [0.0, 1e-9], 0.0, 0.0
+    while t < 60:
+        sign = 1.0 if x[1] > 0 else -1.0
+
+        def turn(t, x):
+            return x[1]
+        turn.terminal, turn.direction = True, -sign
+        sol = solve_ivp(lambda t, x, sign=sign: [x[1], -x[0] ** 3 - x[1] + sign], (t, 60), x,
+                        rtol=1e-9, atol=1e-12, events=turn, dense_output=True)
+        if t > 30:
+            peak = max(peak, float(np.abs(sol.y[0]).max()))
+        t, x = float(sol.t[-1]), [float(sol.y[0, -1]), -sign * 1e-12]
+    return peak
+
+
+def test_duffing_needs_a_quartic_v(run_cli, tmp_path):
+    # x1' = x2, x2' = -x1^3 - x2 + u1: no quadratic V = x'Px works, for along
+    # x2 = -lam x1^3 V' = 2 lam (p22 - lam (p22 - p12)) x1^6 + O(x1^4) -> +inf for small
+    # lam > 0. A quartic V does: the certified bound must contain the limit cycle that the
+    # admissible u1 = sign(x2) drives (|x1| up to about 1.304).
+    quadratic = _spec(tmp_path, "duffing2", DUFFING)
+    code, data = _certify(run_cli, quadratic, "--certificate", "ultimate_bound")
+    assert _result(data, "ultimate_bound")["verdict"] == "inconclusive"
+    quartic = _spec(tmp_path, "duffing4", DUFFING + "checks: {lyapunov: {degree: 4}}\n")
+    code, data = _certify(run_cli, quartic, "--certificate", "ultimate_bound")
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == "proved", result["summary"]
+    reached = _bang_bang_amplitude()
+    assert reached == pytest.approx(1.3043, abs=1e-3)
+    bound = result["evidence"]["bounds"]["sup_abs_y"]
+    assert reached <= bound < 1.5
+    # the stored V and s satisfy V >= s x1^2 and V' <= -eps (V - 1) on random samples
+    evidence = result["evidence"]
+    coefficients = evidence["rechecked"]["V_coefficients"]
+    s, eps = evidence["margins"]["s"], evidence["margins"]["epsilon"]
+
+    def V(x1, x2):
+        return sum(c * x1 ** int(m.split(",")[0]) * x2 ** int(m.split(",")[1])
+                   for m, c in coefficients.items())
+
+    rng = np.random.default_rng(1)
+    for x1, x2, u in rng.uniform(-3, 3, size=(200, 3)) * [1, 1, 1 / 3]:
+        h = 1e-6
+        dv1 = (V(x1 + h, x2) - V(x1 - h, x2)) / (2 * h)
+        dv2 = (V(x1, x2 + h) - V(x1, x2 - h)) / (2 * h)
+        vdot = dv1 * x2 + dv2 * (-x1 ** 3 - x2 + u)
+        assert V(x1, x2) >= s * x1 ** 2 - 1e-9
+        assert vdot <= -eps * (V(x1, x2) - 1) + 1e-6
+
+
+def test_quartic_v_of_the_cubic_decay_meets_its_exact_bound(run_cli, tmp_path):
+    # x' = -x^3 + u1, |u1| <= 2: the exact ultimate bound is 2^(1/3); a quartic V found by
+    # SOS (epsilon searched on a grid) comes within 1 %
+    path = _spec(tmp_path, "cubic4", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x**3 + u\"}}\ncontroller: {map: \"0\"}\n"
+                 "disturbances: {u1: {bound: 2.0}}\n"
+                 "checks: {lyapunov: {degree: 4, certificates: [ultimate_bound]}}\n")
+    code, data = _certify(run_cli, path)
+    result = _result(data, "ultimate_bound")
+    assert code == 0 and result["verdict"] == "proved"
+    exact_bound = 2 ** (1 / 3)
+    assert exact_bound <= result["evidence"]["bounds"]["sup_abs_y"] <= exact_bound * 1.01
+
+
+def test_quartic_v_without_the_exact_re_verification_is_not_proved(run_cli, tmp_path,
+                                                                   monkeypatch):
+    import nlverify.certify.polylyap as polylyap
+
+    monkeypatch.setattr(polylyap, "verify", lambda *args: (False, "tampered", {}))
+    path = _spec(tmp_path, "cubic4", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x**3 + u\"}}\ncontroller: {map: \"0\"}\n"
+                 "disturbances: {u1: {bound: 2.0}}\n"
+                 "checks: {lyapunov: {degree: 4, certificates: [ultimate_bound]}}\n")
+    code, data = _certify(run_cli, path)
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == "inconclusive" and "tampered" in result["summary"]
+
+
+def test_odd_degree_is_one_located_line(run_cli, tmp_path):
+    path = _spec(tmp_path, "odd", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
+                 " dynamics: {x: \"-x + u\"}}\ncontroller: {map: \"0\"}\n"
+                 "checks: {lyapunov: {degree: 3}}\n")
+    code, out, err = run_cli("certify", str(path), "--no-store")
+    assert code == 2 and "checks.lyapunov.degree" in err and "even" in err
+    assert len(err.strip().splitlines()) == 1

@@ -25,8 +25,26 @@ import numpy as np
 
 from nlverify.certify import exact
 from nlverify.certify.loop import CertLoop
-from nlverify.certify.polynomial import Poly, combine, constant, multiply, to_poly, variable
-from nlverify.certify.sos import SosFamily, SosResult, SosSolver, TooLarge, total_degree
+from nlverify.certify.polynomial import (
+    Poly,
+    combine,
+    constant,
+    degree_in,
+    derivative,
+    multiply,
+    substitute,
+    to_poly,
+    variable,
+)
+from nlverify.certify.sos import (
+    SosFamily,
+    SosProblem,
+    SosResult,
+    SosSolver,
+    TooLarge,
+    solve_sos,
+    total_degree,
+)
 from nlverify.expr.compile import as_expr
 
 
@@ -41,9 +59,11 @@ class LevelCertificate:
     steps: int
     solve_time_s: float
     margins: dict[str, float]
-    gram_sizes: int
+    programs_count: int  # SOS programs per level (pieces, or vertices of each piece)
     # per piece, the exactly verified SOS multipliers: name -> {exponents: coefficient}
     multipliers: list[dict[str, dict[str, float]]] = dataclasses.field(default_factory=list)
+    # per program: its piece (and vertex of the box of w) and its variables
+    programs: list[dict[str, object]] = dataclasses.field(default_factory=list)
 
 
 def quadratic(P: exact.RationalMatrix, n_vars: int, n_states: int) -> Poly:
@@ -52,27 +72,25 @@ def quadratic(P: exact.RationalMatrix, n_vars: int, n_states: int) -> Poly:
                      for i, j in itertools.product(range(n_states), repeat=2) if P[i][j]])
 
 
-def _derivative(V: Poly, rhs: list[Poly]) -> Poly:
+def derivative_along(V: Poly, rhs: list[Poly]) -> Poly:
     """∇V · f for polynomial V and f."""
-    terms = []
-    for i, f in enumerate(rhs):
-        dV: Poly = {}
-        for m, c in V.items():
-            if m[i]:
-                dm = tuple(k - (idx == i) for idx, k in enumerate(m))
-                dV[dm] = dV.get(dm, Fraction(0)) + c * m[i]
-        terms.append((Fraction(1), multiply(dV, f)))
-    return combine(*terms)
+    return combine(*[(Fraction(1), multiply(derivative(V, i), f)) for i, f in enumerate(rhs)])
 
 
 @dataclasses.dataclass(frozen=True)
 class _Piece:
+    """V' on one polynomial piece with the S-procedure's constraints: the box of w, the
+    piece's conditions and their pairwise products (``conditions``); ``own``: those free
+    of the box (the conditions and their products)."""
+
     vdot: Poly
     conditions: list[tuple[str, Poly]]
+    own: list[tuple[str, Poly]]
     label: str
+    rhs: list[Poly]
 
 
-def _pieces(cl: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
+def pieces_of(cl: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
     """V' on every polynomial piece, with the S-procedure's constraints: the box of w
     (when ``with_box``; else w = 0), the piece's conditions and their pairwise products."""
     assert cl.pieces is not None
@@ -88,9 +106,81 @@ def _pieces(cl: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
         conditions = [(f"{g} >= 0", to_poly(as_expr(g).xreplace(nominal), variables))
                       for g in piece.conditions]
         base = box + conditions
-        products = [(f"({a}) ({b})", multiply(pa, pb))
-                    for (a, pa), (b, pb) in itertools.combinations(base, 2)]
-        out.append(_Piece(_derivative(V, rhs), base + products, piece.label))
+        pairs = list(itertools.combinations(range(len(base)), 2))
+        products = [(f"({base[i][0]}) ({base[j][0]})", multiply(base[i][1], base[j][1]))
+                    for i, j in pairs]
+        own = conditions + [p for (i, j), p in zip(pairs, products, strict=True)
+                            if i >= len(box)]
+        out.append(_Piece(derivative_along(V, rhs), base + products, own, piece.label, rhs))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _Program:
+    """One SOS program of the bisection: p(c) = target + c·level on a piece (or on one
+    vertex of the box of w), with the constraints (name, g, level) and the variables."""
+
+    n: int
+    target: Poly
+    level: Poly
+    constraints: tuple[tuple[str, Poly, Poly], ...]
+    label: str
+    variables: tuple[str, ...]
+
+
+def _concave_in_w(cl: CertLoop, target: Poly, conditions: list[tuple[str, Poly]]) -> bool:
+    """Is the target concave in w on the piece? Affine in w, or quadratic with
+    −vᵀ(∂²p/∂w²)v ≥ 0 there (an SOS program in (x, v), re-verified exactly)."""
+    ns, n = len(cl.states), len(cl.variables)
+    w = range(ns, n)
+    order = degree_in(target, w)
+    if order <= 1:
+        return True
+    if order > 2:
+        return False
+    # ∂²p/∂w_a∂w_b depends on x only; the w slots carry the direction v
+    terms = []
+    for a, b in itertools.product(w, repeat=2):
+        hessian = derivative(derivative(target, a), b)
+        terms.append((Fraction(-1), multiply(hessian, multiply(variable(a, n), variable(b, n)))))
+    q = combine(*terms)
+    if not q:
+        return True
+    try:
+        return solve_sos(SosProblem(n, q, tuple(conditions),
+                                    total_degree(q, conditions))).verified
+    except TooLarge:
+        return False
+
+
+def _programs(cl: CertLoop, piece: _Piece, target: Poly, level: Poly,
+              extra: tuple[tuple[str, Poly, Poly], ...]) -> list[_Program]:
+    """The piece's program over (x, w) with the box, or, when the target is concave in w
+    and no condition involves w, one program over x per vertex of the box: a concave
+    function's minimum over the box is at a vertex. The vertex programs are smaller and,
+    where the certificate is tight at a vertex (a damping term that exactly matches the
+    disturbance's worst case), they keep an interior solution the box program lacks."""
+    ns, n = len(cl.states), len(cl.variables)
+    w = list(range(ns, n))
+    constraints = (*extra, *((name, g, {}) for name, g in piece.conditions))
+    whole = [_Program(n, target, level, constraints, piece.label,
+                      tuple(v.name for v in cl.variables))]
+    own = [*((name, g) for name, g, _ in extra), *piece.own]
+    if not w or any(degree_in(g, w) for _, g in own) or any(
+            degree_in(g, w) for _, _, g in extra):
+        return whole
+    if not _concave_in_w(cl, target, piece.own):
+        return whole
+    out = []
+    for signs in itertools.product((1, -1), repeat=len(w)):
+        values = {i: s * b for i, s, b in zip(w, signs, cl.w_bound, strict=True)}
+        at = ", ".join(f"{cl.w[i - ns].name} = {float(v):g}" for i, v in values.items())
+        out.append(_Program(
+            ns, substitute(target, values), substitute(level, values),
+            tuple((name, substitute(g, values), substitute(lv, values))
+                  for name, g, lv in (*extra, *((nm, g, {}) for nm, g in piece.own))),
+            f"{piece.label}; {at}" if piece.label else at,
+            tuple(v.name for v in cl.states)))
     return out
 
 
@@ -189,14 +279,15 @@ def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
     eps = exact.rational(epsilon)
     one = constant(1, n)
     try:
-        solvers = []
-        for piece in _pieces(cl, V, with_box=True):
+        programs = []
+        for piece in pieces_of(cl, V, with_box=True):
             target = combine((Fraction(-1), piece.vdot), (-eps, V))
-            constraints = (("V - c", V, combine((Fraction(-1), one))),
-                           *((name, g, {}) for name, g in piece.conditions))
-            degree = total_degree(target, [(name, g) for name, g, _ in constraints])
-            solvers.append(SosSolver(SosFamily(n, target, combine((eps, one)), constraints,
-                                               degree)))
+            programs += _programs(cl, piece, target, combine((eps, one)),
+                                  (("V - c", V, combine((Fraction(-1), one))),))
+        solvers = [SosSolver(SosFamily(
+            p.n, p.target, p.level, p.constraints,
+            total_degree(p.target, [(name, g) for name, g, _ in p.constraints])))
+            for p in programs]
 
         def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
             return _solve_level(solvers, c, check)
@@ -205,12 +296,12 @@ def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
             search = _Search()
             ok, results = search.run(feasible, Fraction(0), check=True)
             if ok:
-                return _certificate(P, Fraction(0), results, search, len(solvers))
+                return _certificate(P, Fraction(0), results, search, programs)
         level, results, search = _search(feasible, exact.rational(max_level),
                                          exact.rational(1e-6), tolerance, smallest=True)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
-    return _certificate(P, level, results, search, len(solvers))
+    return _certificate(P, level, results, search, programs)
 
 
 def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
@@ -222,14 +313,17 @@ def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: floa
     eps = exact.rational(epsilon)
     norm = quadratic(exact.identity(ns), ns, ns)
     try:
-        solvers = []
-        for piece in _pieces(cl, V, with_box=False):
+        programs = []
+        for piece in pieces_of(cl, V, with_box=False):
             target = combine((Fraction(-1), piece.vdot), (-eps, norm))
-            constraints = (("c - V", combine((Fraction(-1), V)), constant(1, ns)),
-                           *((name, g, {}) for name, g in piece.conditions))
-            degree = total_degree(target, [(name, g) for name, g, _ in constraints])
-            solvers.append(SosSolver(SosFamily(ns, target, {}, constraints, degree,
-                                               min_half_degree=1)))
+            programs.append(_Program(
+                ns, target, {}, (("c - V", combine((Fraction(-1), V)), constant(1, ns)),
+                                 *((name, g, {}) for name, g in piece.conditions)),
+                piece.label, tuple(cl.names)))
+        solvers = [SosSolver(SosFamily(
+            p.n, p.target, p.level, p.constraints,
+            total_degree(p.target, [(name, g) for name, g, _ in p.constraints]),
+            min_half_degree=1)) for p in programs]
 
         def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
             return _solve_level(solvers, c, check)
@@ -238,11 +332,11 @@ def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: floa
                                          exact.rational(1e-9), tolerance, smallest=False)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
-    return _certificate(P, level, results, search, len(solvers))
+    return _certificate(P, level, results, search, programs)
 
 
 def _certificate(P: exact.RationalMatrix, level: Fraction | None, results: list[SosResult],
-                 search: _Search, pieces: int) -> LevelCertificate:
+                 search: _Search, programs: list[_Program]) -> LevelCertificate:
     if level is not None:
         status, reason = results[-1].status, ""
     else:
@@ -252,8 +346,10 @@ def _certificate(P: exact.RationalMatrix, level: Fraction | None, results: list[
     margins = {f"sos_margin_{k}": r.margin for k, r in enumerate(results)}
     multipliers = [{name: {",".join(map(str, m)): float(q) for m, q in poly.items()}
                     for name, poly in r.multipliers.items()} for r in results]
+    shown: list[dict[str, object]] = [{"piece": p.label, "variables": list(p.variables)}
+             for p in programs[:len(results)]]
     return LevelCertificate(P, level, status, reason, len(search.tried), search.seconds,
-                            margins, pieces, multipliers)
+                            margins, len(programs), multipliers, shown)
 
 
 def normalized_lyapunov(a: np.ndarray | None, n: int) -> exact.RationalMatrix:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import warnings
+from collections.abc import Sequence
 from fractions import Fraction
 
 import numpy as np
@@ -127,6 +128,7 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
     # the rounded root and the spec's x(0) are tried as exact equilibria first
     candidates = [np.round(found, d) for d in (12, 9, 6)] if converged else []
     nominal = {s: 0 for s in w}
+    candidates += _on_switches(loop.states, [as_expr(e).xreplace(nominal) for e in rhs], start)
     for x in [*candidates, start]:
         center = tuple(exact.rational(v) for v in x)
         point = {s: sp.Rational(c.numerator, c.denominator)
@@ -137,6 +139,25 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
     if converged:
         return tuple(exact.rational(v) for v in found), False, True
     return tuple(exact.exact(v) for v in start), False, False
+
+
+def _on_switches(states: Sequence[sp.Symbol], rhs: Sequence[sp.Expr], start: np.ndarray
+                 ) -> list[np.ndarray]:
+    """Points of x(0) moved along one state onto a rational root of a switching argument
+    (sign(g), |g|): a discontinuous loop's equilibrium often lies on its switching surface
+    (sign(0) = 0), where the root finder cannot converge."""
+    out = []
+    point = dict(zip(states, (sp.Rational(exact.exact(v)) for v in start), strict=True))
+    for g in {a.args[0] for e in rhs for a in e.atoms(sp.sign, sp.Abs)}:
+        for k, s in enumerate(states):
+            restricted = g.xreplace({x: v for x, v in point.items() if x != s})
+            if s in restricted.free_symbols and is_polynomial(restricted, [s]):
+                for root in sp.Poly(restricted, s).ground_roots():
+                    if root.is_Rational:
+                        x = np.array(start, dtype=float)
+                        x[k] = float(root)
+                        out.append(x)
+    return out
 
 
 def _triangular(packed: np.ndarray, n: int) -> np.ndarray:

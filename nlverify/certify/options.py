@@ -41,7 +41,9 @@ class LyapunovOptions(CheckOptions):
     V' ≤ −ε|x − x*|² inside it (region of attraction); ``max_level``, ``tolerance``: the
     bisection on the level c of V (normalized so λ_max(P) = 1); ``polytope``: boxes of
     states and parameters for a common quadratic Lyapunov function; ``region`` (per
-    state) or ``radius`` (around x*): the box of the contraction certificate."""
+    state) or ``radius`` (around x*): the box of the contraction certificate; ``degree``: of
+    V in the ultimate bound (2: ξᵀPξ with P from the Lyapunov equation; 4, 6, 8: a
+    polynomial V searched by SOS together with its multipliers)."""
 
     certificates: list[Certificate] | None = None
     epsilon: float = Field(1e-3, gt=0)
@@ -50,5 +52,13 @@ class LyapunovOptions(CheckOptions):
     polytope: PolytopeOptions | None = None
     region: dict[str, list[float]] = {}
     radius: float = Field(10.0, gt=0)
+    degree: int = Field(2, ge=2, le=8)
 
     _check = field_validator("region", mode="before")(lambda cls, value: _boxes(value))
+
+    @field_validator("degree")
+    @classmethod
+    def _even(cls, value: int) -> int:
+        if value % 2:
+            raise ValueError(f"expected an even degree (2, 4, 6 or 8), got {value}")
+        return value

@@ -96,6 +96,34 @@ def gram_poly(basis: Sequence[Monomial], q: Sequence[Sequence[Fraction]]) -> Pol
     return {m: v for m, v in out.items() if v != 0}
 
 
+def derivative(poly: Mapping[Monomial, Fraction], index: int) -> Poly:
+    """∂p/∂x_index."""
+    out: Poly = {}
+    for m, c in poly.items():
+        if m[index]:
+            dm = tuple(k - (i == index) for i, k in enumerate(m))
+            out[dm] = out.get(dm, Fraction(0)) + c * m[index]
+    return out
+
+
+def degree_in(poly: Mapping[Monomial, Fraction], indices: Sequence[int]) -> int:
+    """The total degree of p in the variables ``indices`` alone."""
+    return max((sum(m[i] for i in indices) for m in poly), default=0)
+
+
+def substitute(poly: Mapping[Monomial, Fraction], values: Mapping[int, Fraction]) -> Poly:
+    """p with x_i = values[i], over the variables left (their order kept)."""
+    keep = [i for i in range(len(next(iter(poly), ()))) if i not in values]
+    out: Poly = {}
+    for m, c in poly.items():
+        for i, v in values.items():
+            c *= v ** m[i]
+        if c:
+            key = tuple(m[i] for i in keep)
+            out[key] = out.get(key, Fraction(0)) + c
+    return {m: v for m, v in out.items() if v != 0}
+
+
 def constant(value: Fraction | int, n: int) -> Poly:
     return {(0,) * n: Fraction(value)} if value else {}
 

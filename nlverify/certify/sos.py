@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from fractions import Fraction
 from typing import Any
 
@@ -77,7 +77,7 @@ def total_degree(problem_target: Poly, constraints: Sequence[tuple[str, Poly]]) 
     return d + d % 2
 
 
-def _bases(problem: SosProblem) -> list[list[Monomial]]:
+def bases_of(problem: SosProblem) -> list[list[Monomial]]:
     half, low = problem.degree // 2, problem.min_half_degree
     bases = [monomials(problem.n, half, low)]
     for _, g in problem.constraints:
@@ -130,7 +130,7 @@ class SosSolver:
 
     def __init__(self, family: SosFamily) -> None:
         self.family = family
-        self.bases = _bases(family.at(Fraction(0)))
+        self.bases = bases_of(family.at(Fraction(0)))
         self._compiled: dict[tuple[tuple[Monomial, ...], ...], _Compiled] = {}
 
     def _run(self, bases: Sequence[Sequence[Monomial]], c: Fraction
@@ -145,18 +145,8 @@ class SosSolver:
         status, margin, values, elapsed = self._run(bases, c)
         if status != OPTIMAL:
             return SosResult(status, float("nan"), False, f"solver status {status}", elapsed)
-        for _ in range(3):
-            if margin > _INTERIOR:
-                break
-            reduced = [_face(b, q, _DROP)[0] if q is not None else []
-                       for b, q in zip(bases, values, strict=True)]
-            if sum(map(len, reduced)) == sum(map(len, bases)):
-                break
-            status_r, margin_r, values_r, seconds = self._run(reduced, c)
-            elapsed += seconds
-            if status_r != OPTIMAL:
-                break
-            bases, margin, values = reduced, margin_r, values_r
+        bases, margin, values, elapsed = reduce_faces(
+            lambda reduced: self._run(reduced, c), bases, margin, values, elapsed)
         if not check:
             return SosResult(status, margin, False, "not checked", elapsed)
         started = time.perf_counter()
@@ -165,31 +155,62 @@ class SosSolver:
                          elapsed + time.perf_counter() - started, multipliers)
 
 
+def gram_map(basis: Sequence[Monomial], g: Poly, rows: dict[Monomial, int]) -> Any:
+    """The sparse map vec(Q) (column-major) -> coefficients of (zᵀQz)·g, as (row, column,
+    value) triples; new monomials get the next rows."""
+    r, col, v = [], [], []
+    nb = len(basis)
+    for i in range(nb):
+        for j in range(nb):
+            for mg, coefficient in g.items():
+                m = tuple(a + b + e for a, b, e in zip(basis[i], basis[j], mg, strict=True))
+                r.append(rows.setdefault(m, len(rows)))
+                col.append(i + j * nb)
+                v.append(float(coefficient))
+    return r, col, v
+
+
+def sparse_map(triples: Any, n_rows: int, size: int) -> Any:
+    import scipy.sparse as sparse
+
+    r, col, v = triples
+    return sparse.csr_matrix((v, (r, col)), shape=(n_rows, size * size))
+
+
+Run = Callable[[list[list[Monomial]]], tuple[str, float, list[np.ndarray | None], float]]
+
+
+def reduce_faces(run: Run, bases: list[list[Monomial]], margin: float,
+                 values: list[np.ndarray | None], elapsed: float
+                 ) -> tuple[list[list[Monomial]], float, list[np.ndarray | None], float]:
+    """Where the margin is zero, drop the monomials whose diagonal entries the solver left
+    at zero and solve again on that face (at most three times): the bases, margin and
+    Gram matrices of the last optimal solve, and the seconds spent in all."""
+    for _ in range(3):
+        if margin > _INTERIOR:
+            break
+        reduced = [face(b, q, _DROP)[0] if q is not None else []
+                   for b, q in zip(bases, values, strict=True)]
+        if sum(map(len, reduced)) == sum(map(len, bases)):
+            break
+        status, margin_r, values_r, seconds = run(reduced)
+        elapsed += seconds
+        if status != OPTIMAL:
+            break
+        bases, margin, values = reduced, margin_r, values_r
+    return bases, margin, values, elapsed
+
+
 class _Compiled:
     """The cvxpy problem of a family on given bases, the level a Parameter."""
 
     def __init__(self, family: SosFamily, bases: Sequence[Sequence[Monomial]]) -> None:
         import cvxpy as cp
-        import scipy.sparse as sparse
 
         rows: dict[Monomial, int] = {m: i for i, m in enumerate(family.target)}
         polys: list[tuple[Poly, Poly]] = [({(0,) * family.n: Fraction(1)}, {})]
         polys += [(g, level) for _, g, level in family.constraints]
-
-        def coefficients(basis: Sequence[Monomial], g: Poly) -> Any:
-            r, col, v = [], [], []
-            nb = len(basis)
-            for i in range(nb):
-                for j in range(nb):
-                    for mg, coefficient in g.items():
-                        m = tuple(a + b + e for a, b, e in
-                                  zip(basis[i], basis[j], mg, strict=True))
-                        r.append(rows.setdefault(m, len(rows)))
-                        col.append(i + j * nb)
-                        v.append(float(coefficient))
-            return r, col, v
-
-        triples = [(coefficients(b, g), coefficients(b, level) if level else None)
+        triples = [(gram_map(b, g, rows), gram_map(b, level, rows) if level else None)
                    for b, (g, level) in zip(bases, polys, strict=True)]
         for m in family.target_level:
             rows.setdefault(m, len(rows))
@@ -212,13 +233,9 @@ class _Compiled:
             q = cp.Variable((nb, nb), symmetric=True)
             self.grams.append(q)
             vec = cp.vec(q, order="F")
-            r, col, v = fixed
-            a0 = sparse.csr_matrix((v, (r, col)), shape=(n_rows, nb * nb))
-            expression = expression + a0 @ vec
+            expression = expression + sparse_map(fixed, n_rows, nb) @ vec
             if moving is not None:
-                r, col, v = moving
-                a1 = sparse.csr_matrix((v, (r, col)), shape=(n_rows, nb * nb))
-                expression = expression + self.level * (a1 @ vec)
+                expression = expression + self.level * (sparse_map(moving, n_rows, nb) @ vec)
             constraints.append(q - self.margin * np.eye(nb) >> 0)
         constraints.append(expression == rhs0 + self.level * rhs1)
         self.problem = cp.Problem(cp.Maximize(self.margin), constraints)
@@ -234,12 +251,12 @@ class _Compiled:
                 [None if q is None else np.asarray(q.value) for q in self.grams], elapsed)
 
 
-def _multiplied(problem: SosProblem) -> list[Poly]:
+def multiplied(problem: SosProblem) -> list[Poly]:
     """The polynomial each Gram matrix multiplies: 1 for σ₀, then every g_k."""
     return [{(0,) * problem.n: Fraction(1)}] + [g for _, g in problem.constraints]
 
 
-def _face(basis: Sequence[Monomial], q: np.ndarray, threshold: float
+def face(basis: Sequence[Monomial], q: np.ndarray, threshold: float
           ) -> tuple[list[Monomial], np.ndarray]:
     """Keep the monomials whose diagonal entry is not (near) zero: in a PSD matrix the
     rows of zero diagonal entries are zero."""
@@ -259,12 +276,12 @@ def verify(problem: SosProblem, bases: Sequence[Sequence[Monomial]],
     """
     grams: list[tuple[list[Monomial], exact.RationalMatrix, Poly]] = []
     names: list[str] = []
-    for basis, value, g, name in zip(bases, values, _multiplied(problem),
+    for basis, value, g, name in zip(bases, values, multiplied(problem),
                                      ["sigma0", *(n for n, _ in problem.constraints)],
                                      strict=True):
         if value is None or not basis:
             continue
-        kept, sub = _face(basis, (value + value.T) / 2, _FACE)
+        kept, sub = face(basis, (value + value.T) / 2, _FACE)
         if kept:
             grams.append((kept, exact.rational_matrix(sub, symmetric=True), g))
             names.append(name)
