@@ -13,10 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import SPECS
+from tests.conftest import ROOT, SPECS
 
 Cli = Callable[..., tuple[int, str, str]]
 EX11 = str(SPECS / "example11.yaml")
+CAMPAIGNS = ROOT / "campaigns"
 
 
 @pytest.fixture
@@ -57,6 +58,7 @@ def test_a_full_disk_still_prints_the_verdicts_then_exit_4(run_cli: Cli, tmpfs: 
     assert code == 4, err
     assert "structure" in out and "proved" in out and "not stored" in out
     assert "cannot write the run" in err and "not stored" in err
+    assert f"the disk holding {db} is full" in err  # not only SQLite's "disk I/O error"
     assert len(err.strip().splitlines()) == 1
     code, out, _ = run_cli("check", EX11, "--only", "structure", "--db", db, "--json")
     data = json.loads(out)  # one JSON object: the verdicts and the store's error
@@ -77,5 +79,7 @@ def test_an_existing_database_in_a_read_only_folder_is_named_so(run_cli: Cli, tm
     code, out, err = run_cli("check", EX11, "--only", "structure", "--db", db)
     assert code == 2 and out == ""
     assert f"the folder {tmpfs} is read-only" in err and "not a usable" not in err
+    code, out, err = run_cli("campaign", str(CAMPAIGNS / "benchmark.yaml"), "--db", db)
+    assert code == 2 and f"the folder {tmpfs} is read-only" in err  # before any unit runs
     code, out, _ = run_cli("results", "list", "--db", db, "--json")  # still readable
     assert code == 0 and len(json.loads(out)["runs"]) == 1

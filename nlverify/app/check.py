@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
-from nlverify.errors import StoreError, UsageError
+from nlverify.errors import StoreError
 from nlverify.pipeline import CheckRun, prepare, run_prepared, store_run
 from nlverify.progress import Progress, no_progress
 from nlverify.spec.overrides import Value
@@ -27,7 +25,6 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     from nlverify.store.db import check_db_path, now
 
     if store_results:
-        _folder_writable(db_path)
         check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
     started = now()
     results = run_prepared(prepared, progress or no_progress)
@@ -45,13 +42,3 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
             failed = exc
     return CheckRun(prepared, results, outcome, expectations, run_id, failed)
 
-
-def _folder_writable(db_path: str) -> None:
-    """Refuse an existing database in a folder that cannot be written, saying so: SQLite
-    creates its journal (``-wal``, ``-shm``) beside the database to write it."""
-    p = Path(db_path)
-    if db_path != ":memory:" and p.is_file() and not os.access(p.parent, os.W_OK | os.X_OK):
-        raise UsageError(f"--db {db_path}: the folder {p.parent} is read-only, and SQLite "
-                         "writes its journal beside the database; give --db a file in a "
-                         "writable folder (the runs stored there can still be read: "
-                         "`nlverify results`, `nlverify query` open it read-only)")

@@ -14,7 +14,7 @@ import sqlite3
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from nlverify.errors import StoreError, UsageError
+from nlverify.errors import UsageError
 from nlverify.store.db import RunRecord, Store, now
 from nlverify.verdicts import CheckResult
 
@@ -121,5 +121,4 @@ def _write(store: Store, step: Any) -> None:
         with store.db.atomic():  # one transaction; write_run inside it is a savepoint
             step()
     except sqlite3.Error as exc:
-        raise StoreError(f"cannot write the campaign to the results database: {exc}"
-                         ) from None
+        raise store.write_error("the campaign", exc) from None

@@ -8,6 +8,7 @@ import dataclasses
 import datetime as dt
 import json
 import os
+import shutil
 import sqlite3
 import uuid
 from collections.abc import Iterable
@@ -107,6 +108,9 @@ class StoredCase:
     case: dict[str, Any]
     result: CheckResult
 
+# Free space below which a failed write is put down to a full disk.
+FULL_DISK_BYTES = 1 << 20
+
 
 class Store:
     """The results database.
@@ -203,8 +207,20 @@ class Store:
                 if rows:
                     self.db.table("check_results").insert_all(rows)
         except sqlite3.Error as exc:
-            raise StoreError(f"cannot write the run to the results database: {exc}") from None
+            raise self.write_error("the run", exc) from None
         return run.run_id
+
+    def write_error(self, what: str, exc: sqlite3.Error) -> StoreError:
+        """The error of a failed write of ``what``, naming a full disk as such: SQLite says
+        "disk I/O error" when its ``-shm`` or ``-wal`` file cannot grow."""
+        reason = str(exc)
+        path = next((row[2] for row in self.db.execute("pragma database_list")
+                     if row[1] == "main" and row[2]), None)
+        if path is not None:
+            free = shutil.disk_usage(Path(path).parent).free
+            if free < FULL_DISK_BYTES:
+                reason += f" (the disk holding {path} is full: {free} bytes free)"
+        return StoreError(f"cannot write {what} to the results database: {reason}")
 
     def runs(self, *, spec: str | None = None, verdict: str | None = None,
              since: str | None = None, campaign: str | None = None,
@@ -317,8 +333,9 @@ def check_db_path(text: str) -> None:
     ------
     UsageError
         When the path is a directory or another non-regular file, a file that is not an
-        SQLite database (or a damaged one), a file that cannot be opened for writing, or
-        a new file in a folder that does not exist or cannot be written.
+        SQLite database (or a damaged one), a file that cannot be opened for writing or
+        lies in a folder that cannot be written (SQLite writes its journal there), or a
+        new file in a folder that does not exist or cannot be written.
     """
     if text == ":memory:":
         return
@@ -332,6 +349,11 @@ def check_db_path(text: str) -> None:
         if p.stat().st_size > 0 and not _looks_like_sqlite(p):
             raise UsageError(f"--db {text}: is not an SQLite database; refusing to "
                              "overwrite it")
+        if not os.access(p.parent, os.W_OK | os.X_OK):
+            raise UsageError(f"--db {text}: the folder {p.parent} is read-only, and SQLite "
+                             "writes its journal beside the database; give --db a file in "
+                             "a writable folder (the runs stored there can still be read: "
+                             "`nlverify results`, `nlverify query` open it read-only)")
         try:  # opening for writing changes nothing; root passes permission bits, so try it
             os.close(os.open(p, os.O_RDWR))
         except OSError as exc:
