@@ -400,6 +400,7 @@ def _bang_bang_amplitude() -> float:
     return peak
 
 
+@pytest.mark.slow
 def test_duffing_needs_a_quartic_v(run_cli, tmp_path):
     # x1' = x2, x2' = -x1^3 - x2 + u1: no quadratic V = x'Px works, for along
     # x2 = -lam x1^3 V' = 2 lam (p22 - lam (p22 - p12)) x1^6 + O(x1^4) -> +inf for small

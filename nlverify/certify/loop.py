@@ -33,7 +33,7 @@ class Piece:
 
     rhs: tuple[sp.Expr, ...]
     conditions: tuple[sp.Expr, ...]  # each ≥ 0 on the piece
-    label: str
+    label: str  # the conditions in the loop's own coordinates
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,7 +85,10 @@ def certification_loop(system: System) -> CertLoop:
     shift = {s: s + sp.Rational(c.numerator, c.denominator)
              for s, c in zip(loop.states, center, strict=True) if c != 0}
     centred = tuple(sp.expand(e.xreplace(shift)) if shift else e for e in rhs)
-    pieces, reason = _pieces(centred, (*loop.states, *w))
+    # the pieces' labels in the loop's own coordinates (the conditions are centred)
+    back = {s: s - sp.Rational(c.numerator, c.denominator)
+            for s, c in zip(loop.states, center, strict=True) if c != 0}
+    pieces, reason = _pieces(centred, (*loop.states, *w), back)
     if pieces is None:  # say why in the loop's own coordinates, not the centred ones
         reason = _pieces(rhs, (*loop.states, *w))[1] or reason
     switching = any(e.has(sp.sign, sp.Abs) for e in centred)
@@ -167,7 +170,8 @@ def _triangular(packed: np.ndarray, n: int) -> np.ndarray:
     return r
 
 
-def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
+def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...],
+            back: dict[sp.Symbol, sp.Expr] | None = None
             ) -> tuple[tuple[Piece, ...] | None, str]:
     switches = sorted({a.args[0] for e in rhs for a in e.atoms(sp.sign, sp.Abs)},
                       key=sp.default_sort_key)
@@ -194,7 +198,8 @@ def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
         values = dict(zip(markers, signs, strict=True))
         pieces.append(Piece(tuple(sp.expand(e.xreplace(values)) for e in marked),
                             tuple(sp.expand(s * g) for s, g in zip(signs, switches, strict=True)),
-                            ", ".join(f"{g} {'>=' if s > 0 else '<='} 0"
+                            ", ".join(f"{sp.expand(g.xreplace(back or {}))} "
+                                      f"{'>=' if s > 0 else '<='} 0"
                                       for s, g in zip(signs, switches, strict=True))))
     return tuple(pieces), ""
 
