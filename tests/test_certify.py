@@ -372,6 +372,23 @@ def test_sec233_damping_proves_exponential_tracking(run_cli, overrides, epsilon,
         assert "exponentially" in result["summary"]
 
 
+@pytest.mark.parametrize("k, proved", [(2.0, False), (0.5, True)])
+def test_a_worst_case_inside_the_box_is_not_reduced_to_its_vertices(run_cli, tmp_path, k,
+                                                                     proved):
+    # x' = (-1 + k (1 - u1^2)) x, |u1| <= 1: at the vertices u1 = +-1, x' = -x, but u1 = 0
+    # gives x' = (k - 1) x, unstable for k = 2. V' is convex in u1 there, so only the box
+    # program is sound: it must fail for k = 2 and prove x -> 0 for k = 0.5 (rate 1/2).
+    path = _spec(tmp_path, "peak", "plant: {states: {x: 1}, inputs: [u], outputs: {y: x},"
+                 f" dynamics: {{x: \"-x + {k}*(1 - u**2)*x\"}}}}\ncontroller: {{map: \"0\"}}\n"
+                 "disturbances: {u1: {bound: 1.0}}\n"
+                 "checks: {lyapunov: {certificates: [ultimate_bound]}}\n")
+    code, data = _certify(run_cli, path)
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == ("proved" if proved else "inconclusive")
+    if proved:
+        assert result["evidence"]["level"] == 0
+
+
 # --- polynomial V of a chosen degree --------------------------------------------------------
 
 DUFFING = ("plant: {states: {x1: 0, x2: 0}, inputs: [u], outputs: {y: x1, x2: x2},"

@@ -43,7 +43,8 @@ class LyapunovOptions(CheckOptions):
     states and parameters for a common quadratic Lyapunov function; ``region`` (per
     state) or ``radius`` (around x*): the box of the contraction certificate; ``degree``: of
     V in the ultimate bound (2: ξᵀPξ with P from the Lyapunov equation; 4, 6, 8: a
-    polynomial V searched by SOS together with its multipliers)."""
+    polynomial V searched by SOS together with its multipliers, ε then searched on a grid
+    instead of ``epsilon``)."""
 
     certificates: list[Certificate] | None = None
     epsilon: float = Field(1e-3, gt=0)
