@@ -453,6 +453,26 @@ def test_duffing_needs_a_quartic_v(run_cli, tmp_path):
         assert vdot <= -eps * (V(x1, x2) - 1) + 1e-6
 
 
+def test_quartic_v_tightens_example14s_lower_bound(run_cli, tmp_path):
+    # The reachable set is [-1, 2.5214]: y' decreases in u2, so the extremes are the roots
+    # of the worst cases u1 = -u2 = 1 (2.5214) and u1 = -u2 = -1 (y' = -2 + y^2 - y -
+    # (y + 1)^2 - (y + 1)^3, root -1). V = p y^2 (centred at x* = 0) gives a symmetric
+    # interval, so its lower end is at most -2.5214; an asymmetric quartic V gets close to -1.
+    text = (SPECS / "example14.yaml").read_text()
+    assert "\n  lyapunov: " in text
+    path = tmp_path / "example14-quartic.yaml"
+    path.write_text(text.replace("\n  lyapunov: ", "\n  lyapunov: {degree: 4} ", 1))
+    code, data = _certify(run_cli, path, "--certificate", "ultimate_bound")
+    result = _result(data, "ultimate_bound")
+    assert result["verdict"] == "proved", result["summary"]
+    bounds = result["evidence"]["bounds"]
+    worst = _largest_root_of_the_worst_case([-1, 3, -2, 2])
+    assert worst <= bounds["y_max"] <= worst * 1.01
+    # y' at u1 = -u2 = -1 is -y^3 - 3y^2 - 6y - 4 = -(y + 1)(y^2 + 2y + 4): one real root
+    assert _largest_root_of_the_worst_case([-1, -3, -6, -4]) == pytest.approx(-1.0)
+    assert -1.2 <= bounds["y_min"] <= -1
+
+
 def test_quartic_v_of_the_cubic_decay_meets_its_exact_bound(run_cli, tmp_path):
     # x' = -x^3 + u1, |u1| <= 2: the exact ultimate bound is 2^(1/3); a quartic V found by
     # SOS (epsilon searched on a grid) comes within 1 %

@@ -228,8 +228,8 @@ class _Search:
                          for status, cs in groups)
 
 
-def _search(feasible: Feasible, max_level: Fraction, floor: Fraction, tolerance: float,
-            smallest: bool) -> tuple[Fraction | None, list[SosResult], _Search]:
+def search_level(feasible: Feasible, max_level: Fraction, floor: Fraction, tolerance: float,
+                 smallest: bool) -> tuple[Fraction | None, list[SosResult], _Search]:
     """The smallest (or largest) level the solver finds feasible, by bracketing (levels
     ×4 from 1 up to ``max_level``, or ÷4 down to ``floor``) and bisection to the relative
     ``tolerance``; then the exact check there, and at the next levels found feasible
@@ -297,7 +297,7 @@ def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
             ok, results = search.run(feasible, Fraction(0), check=True)
             if ok:
                 return _certificate(P, Fraction(0), results, search, programs)
-        level, results, search = _search(feasible, exact.rational(max_level),
+        level, results, search = search_level(feasible, exact.rational(max_level),
                                          exact.rational(1e-6), tolerance, smallest=True)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
@@ -328,7 +328,7 @@ def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: floa
         def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
             return _solve_level(solvers, c, check)
 
-        level, results, search = _search(feasible, exact.rational(max_level),
+        level, results, search = search_level(feasible, exact.rational(max_level),
                                          exact.rational(1e-9), tolerance, smallest=False)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)

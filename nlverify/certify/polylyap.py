@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from nlverify.certify import exact
-from nlverify.certify.bounded import derivative_along, pieces_of
+from nlverify.certify.bounded import derivative_along, pieces_of, search_level
 from nlverify.certify.loop import CertLoop
 from nlverify.certify.polynomial import (
     Monomial,
@@ -49,7 +49,10 @@ from nlverify.certify.polynomial import (
 from nlverify.certify.solver import solve
 from nlverify.certify.sos import (
     OPTIMAL,
+    SosFamily,
     SosProblem,
+    SosResult,
+    SosSolver,
     TooLarge,
     bases_of,
     gram_map,
@@ -258,6 +261,34 @@ def polynomial_bound(cl: CertLoop, size: Poly, d: int, tolerance: float
                 multipliers)
     return _none(f"the exact re-verification failed: {reason}", OPTIMAL, steps,
                  time.perf_counter() - started)
+
+
+def output_range(V: Poly, h: Poly, n: int, tolerance: float
+                 ) -> tuple[Fraction | None, Fraction | None, float, int]:
+    """Certified β₊, β₋ with −β₋ ≤ h ≤ β₊ on {V ≤ 1} (None: none found): the smallest β
+    with β ∓ h = σ₀ + σ₁(1 − V), by bisection on β, each re-verified exactly; the seconds
+    and programs spent."""
+    one = constant(1, n)
+    slack = combine((Fraction(1), one), (Fraction(-1), V))
+    out: list[Fraction | None] = []
+    seconds, steps = 0.0, 0
+    for sign in (Fraction(-1), Fraction(1)):
+        target = combine((sign, h))
+        nothing: Poly = {}
+        solver = SosSolver(SosFamily(n, target, one, (("1 - V", slack, nothing),),
+                                     total_degree(target, [("1 - V", slack)])))
+
+        def feasible(c: Fraction, check: bool, solver: SosSolver = solver
+                     ) -> tuple[bool, list[SosResult]]:
+            result = solver.solve(c, check=check)
+            return (result.verified if check else result.solved), [result]
+
+        level, _, search = search_level(feasible, Fraction(10) ** 6, Fraction(1, 10 ** 9),
+                                        tolerance, smallest=True)
+        out.append(level)
+        seconds += search.seconds
+        steps += len(search.tried)
+    return out[0], out[1], seconds, steps
 
 
 def _reduce(identities: Sequence[_Identity], bases: list[list[list[Monomial]]],

@@ -25,7 +25,7 @@ from nlverify.certify.contraction import contraction
 from nlverify.certify.linear import decay_rate, lyapunov_equation
 from nlverify.certify.loop import CertLoop, certification_loop, jacobian_at_center
 from nlverify.certify.options import LyapunovOptions
-from nlverify.certify.polylyap import polynomial_bound
+from nlverify.certify.polylyap import output_range, polynomial_bound
 from nlverify.certify.polynomial import (
     Poly,
     combine,
@@ -378,8 +378,18 @@ def _polynomial_ultimate(system: System, cl: CertLoop, options: LyapunovOptions
     radius = Fraction(exact.sqrt_up(1 / cert.s))
     bounds: dict[str, float]
     if output is not None:
+        # each side: the tighter of 1/sqrt(s) and the range of h over V <= 1 (both proved)
+        above, below, seconds, programs = output_range(cert.V, output[0], ns,
+                                                       options.tolerance)
+        metrics["solve_time_s"] += seconds
+        metrics["programs"] += programs
+        evidence = evidence.model_copy(update={
+            "solve_time_s": metrics["solve_time_s"],
+            "rechecked": {**evidence.rechecked, "programs_solved": metrics["programs"],
+                          "output_range": "beta -+ (y - y*) = s0 + s1 (1 - V), exact"}})
         y_star = output[1]
-        bounds = {"y_min": exact.down(y_star - radius), "y_max": exact.up(y_star + radius)}
+        bounds = {"y_min": exact.down(y_star - min(radius, below or radius)),
+                  "y_max": exact.up(y_star + min(radius, above or radius))}
         bounds["sup_abs_y"] = max(abs(bounds["y_min"]), abs(bounds["y_max"]))
         claim = f"y in [{bounds['y_min']:.6g}, {bounds['y_max']:.6g}]"
     else:
