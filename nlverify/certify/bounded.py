@@ -6,6 +6,8 @@ With V = ξᵀPξ (ξ = x − x*) and the box |w_i| ≤ b_i:
   box (b_i² − w_i²), the piece's conditions and their pairwise products (S-procedure),
   so V' ≤ −ε(V − c) wherever V ≥ c for every admissible w: {V ≤ c} is invariant and
   attracts every trajectory. The smallest such c is found by bisection on the level.
+  Where the target is concave in w on a piece whose conditions do not involve w, the
+  piece's program is replaced by one over x per vertex of the box (see ``_programs``).
 * region of attraction (w = 0, x* an exact equilibrium): −V' − ε|ξ|² = σ₀ + λ(c − V) + ...,
   so V' < 0 on {V ≤ c} minus x*: the sublevel set lies in the region of attraction. The
   largest such c is found by bisection.
@@ -46,6 +48,8 @@ from nlverify.certify.sos import (
     total_degree,
 )
 from nlverify.expr.compile import as_expr
+
+_MAX_VERTEX_DIMENSION = 4  # at most 2^4 vertex programs replace one box program
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,7 +170,7 @@ def _programs(cl: CertLoop, piece: _Piece, target: Poly, level: Poly,
     whole = [_Program(n, target, level, constraints, piece.label,
                       tuple(v.name for v in cl.variables))]
     own = [*((name, g) for name, g, _ in extra), *piece.own]
-    if not w or any(degree_in(g, w) for _, g in own) or any(
+    if not w or len(w) > _MAX_VERTEX_DIMENSION or any(degree_in(g, w) for _, g in own) or any(
             degree_in(g, w) for _, _, g in extra):
         return whole
     if not _concave_in_w(cl, target, piece.own):

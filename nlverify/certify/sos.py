@@ -5,9 +5,11 @@ The program: find SOS polynomials σ₀, σ_k with
     p = σ₀ + Σ_k σ_k g_k            (an identity of polynomials),
 
 which proves p ≥ 0 wherever every g_k ≥ 0. Each σ is zᵀQz with a PSD Gram matrix Q over
-a monomial vector z. The solver's σ_k are made exactly SOS (Q = L Lᵀ with rational L),
-the remainder p − Σ σ_k g_k is computed in rationals, its Gram matrix projected onto the
-identity exactly, and that matrix is checked positive semidefinite by exact elimination.
+a monomial vector z. The re-check is rounding and projection (Peyrl and Parrilo, 2008):
+the solver's interior Gram matrices are rounded to rationals, projected orthogonally onto
+the affine space of the identity's coefficient equations in exact arithmetic (the
+least-norm correction of all their entries together), and each projected matrix is
+checked positive semidefinite by exact LDLᵀ elimination.
 """
 
 from __future__ import annotations
