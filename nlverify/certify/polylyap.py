@@ -230,7 +230,7 @@ def polynomial_bound(cl: CertLoop, size: Poly, d: int, tolerance: float
         if eps not in tried:
             tried[eps] = program.maximize_s(eps)
         status, s = tried[eps]
-        return s if status == OPTIMAL and s > 0 else -math.inf
+        return s if status == OPTIMAL and s > 1e-12 else -math.inf  # s > 0 once rounded
 
     best = max(_GRID, key=at)
     for step in (Fraction(10) ** Fraction(1, 4), Fraction(10) ** Fraction(1, 8)):
@@ -275,8 +275,12 @@ def output_range(V: Poly, h: Poly, n: int, tolerance: float
     for sign in (Fraction(-1), Fraction(1)):
         target = combine((sign, h))
         nothing: Poly = {}
-        solver = SosSolver(SosFamily(n, target, one, (("1 - V", slack, nothing),),
-                                     total_degree(target, [("1 - V", slack)])))
+        try:
+            solver = SosSolver(SosFamily(n, target, one, (("1 - V", slack, nothing),),
+                                         total_degree(target, [("1 - V", slack)])))
+        except TooLarge:
+            out.append(None)
+            continue
 
         def feasible(c: Fraction, check: bool, solver: SosSolver = solver
                      ) -> tuple[bool, list[SosResult]]:
