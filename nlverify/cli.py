@@ -712,6 +712,84 @@ def schema(what: str) -> None:
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
 
 
+@cli.group(invoke_without_command=True)
+@click.pass_context
+def design(ctx: click.Context) -> None:
+    """Design controllers from a spec's plant and write them into a new spec.
+
+    \b
+    Example:
+      nlverify design damping specs/sec233-nonlinear-damping.yaml -o damped.yaml
+    """
+    if ctx.invoked_subcommand is None:
+        click.echo(ctx.get_help())
+
+
+@design.command("damping")
+@click.argument("spec", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", "output", required=True, metavar="NEW.yaml",
+              type=click.Path(dir_okay=False), help="The spec to write (never the input).")
+@click.option("--poles", metavar="P1,P2,...", default=None,
+              help="Place the poles of A - BK here (n values, conjugate pairs as "
+                   "-1+2j,-1-2j); write --poles=-1,-2.")
+@click.option("--lqr-q", "lqr_q", metavar="Q1[,Q2,...]", default=None,
+              help="LQR state weight: the diagonal of Q, or one value for that times I "
+                   "(the default is LQR with Q = I, R = 1).")
+@click.option("--lqr-r", "lqr_r", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="LQR input weight R > 0 (default 1).")
+@click.option("--gain-parameter", "gain_name", default="delta", show_default=True,
+              metavar="NAME", help="Spec parameter scaling the damping term (1 as designed; "
+                                   "--set NAME=0 gives the undamped law).")
+@click.option("--force", is_flag=True, help="Replace NEW.yaml if it exists.")
+@json_option
+def design_damping(spec: str, output: str, poles: str | None, lqr_q: str | None,
+                   lqr_r: float | None, gain_name: str, force: bool, as_json: bool) -> None:
+    """Nonlinear-damping controller (report §2.3.3) for a plant in controllable canonical
+    form with bounded disturbances inside its nonlinearities.
+
+    The plant must read x' = A x + B[alpha(x, d) + beta(x, d)(u + u1)] + d4(d): one
+    input entering one state equation, the others linear in the states, every state
+    measured (an output equal to it), the disturbances d free signals with bounds, a
+    step reference (or none) on the first output's state. With xi = x - x_r the law is
+
+    \b
+      u = -(alpha(x) + K xi)/beta(x) + v,
+      v = -delta sgn(beta) sgn(xi' P B) phi(x),
+
+    K from pole placement (--poles) or LQR (default Q = I, R = 1), P from
+    (A - BK)' P + P (A - BK) + I = 0, and phi >= |Delta(x, d)| for every admissible d,
+    built symbolically from the mismatch Delta and re-checked on dense samples. Then
+    V = xi' P xi decreases along the loop wherever xi' Q xi > 2 xi' P d4.
+
+    NEW.yaml is the input spec with this controller (a `map`), a parameter `delta` = 1,
+    no expect: block, and a comment header with A, B, K, the poles, P, Delta and phi.
+    Check it with `nlverify check NEW.yaml`, and the undamped law with
+    `--set delta=0`. A plant outside the form is refused with the form expected (exit 2).
+
+    \b
+    Example:
+      nlverify design damping specs/sec233-nonlinear-damping.yaml -o damped.yaml
+      nlverify design damping plant.yaml -o damped.yaml --poles=-2,-3
+      nlverify check damped.yaml --only montecarlo --set delta=0
+    """
+    from nlverify.app.design import design_damping_file
+    from nlverify.design.gain import GainChoice, parse_poles, parse_weights
+
+    if poles is not None and (lqr_q is not None or lqr_r is not None):
+        raise UsageError("give --poles or the LQR weights (--lqr-q, --lqr-r), not both")
+    choice = GainChoice(poles=parse_poles(poles)) if poles is not None else GainChoice(
+        lqr_q=parse_weights(lqr_q) if lqr_q is not None else None,
+        lqr_r=1.0 if lqr_r is None else lqr_r)
+    written = design_damping_file(spec, output, choice, gain_name=gain_name, force=force)
+    if as_json:
+        render.print_json(written.to_json())
+        return
+    con = render.console()
+    for line in written.header:
+        con.print(escape(line), soft_wrap=True)
+    con.print(f"written to {escape(written.output)}")
+
+
 def _print_store_error(run: CheckRun) -> None:
     """After the verdicts: the store's failure (the run's verdicts were not stored)."""
     if run.store_error is not None:

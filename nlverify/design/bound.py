@@ -1,0 +1,132 @@
+"""Bounds over a box of disturbances, built symbolically: sup and inf of |e(x, d)|.
+
+:func:`magnitude_bound` returns an expression B(x) with |e(x, d)| ≤ B(x) for every x and
+every d in the box |d_k| ≤ γ_k; :func:`lower_bound` one with |e(x, d)| ≥ L(x) > 0. Each rule
+is an inequality that holds for real numbers, so the result is a bound by construction:
+
+- a term free of d bounds itself: |e| ≤ |e|;
+- a polynomial in d with coefficients c_m(x): |Σ c_m d^m| ≤ Σ |c_m| γ^m (the expansion
+  cancels what does not depend on d, e.g. (x + d)² − x² = 2xd + d²);
+- |a + b| ≤ |a| + |b|, |ab| = |a||b|, |aⁿ| = |a|ⁿ, |1/a| ≤ 1/L(a);
+- |sin|, |cos|, |tanh|, |sign|, |sat| ≤ 1, |atan| ≤ π/2, |min(a, b)|, |max(a, b)| ≤
+  max(|a|, |b|);
+- below: for a + b with a free of d and b ≥ 0 (sympy proves it, e.g. a square),
+  |a + b| ≥ a; else ≥ a − |b|, accepted only where sympy proves the result positive.
+
+Anything else (exp or log of a disturbance, a power with a non-integer exponent) is
+refused with the subexpression that stops the construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import sympy as sp
+
+_BOUNDED = {sp.sin: sp.Integer(1), sp.cos: sp.Integer(1), sp.tanh: sp.Integer(1),
+            sp.sign: sp.Integer(1), sp.atan: sp.pi / 2}
+
+
+class NoBound(Exception):  # noqa: N818 - a result of the construction, not a failure of it
+    """No bound could be built; ``term`` is the subexpression the rules cannot bound."""
+
+    def __init__(self, term: sp.Expr, why: str) -> None:
+        self.term = term
+        self.why = why
+        super().__init__(f"{why}: {term}")
+
+
+def magnitude_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
+    """B(x) ≥ sup over the box of |expr(x, d)|.
+
+    Raises
+    ------
+    NoBound
+        When a subexpression is outside the rules above.
+    """
+    ws = tuple(box)
+    if not expr.has(*ws):
+        return sp.Abs(expr)
+    expanded = sp.expand(expr, power_exp=False, log=False)
+    try:
+        poly = sp.Poly(expanded, *ws)
+    except sp.PolynomialError:
+        return _tree_bound(expanded, box)
+    total: sp.Expr = sp.Integer(0)
+    for exps, coeff in poly.terms():
+        if coeff.has(*ws):  # a generator hid inside a coefficient (Poly's EX domain)
+            return _tree_bound(expanded, box)
+        total += sp.Abs(coeff) * sp.Mul(*(box[w] ** e for w, e in zip(ws, exps, strict=True)))
+    return total
+
+
+def _tree_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
+    ws = tuple(box)
+    if not expr.has(*ws):
+        return sp.Abs(expr)
+    if expr in box:
+        return box[expr]
+    if isinstance(expr, sp.Add | sp.Mul):
+        free = expr.func(*[a for a in expr.args if not a.has(*ws)])
+        parts = [_tree_bound(a, box) for a in expr.args if a.has(*ws)]
+        return expr.func(sp.Abs(free), *parts)
+    if isinstance(expr, sp.Pow):
+        base, exponent = expr.args
+        if exponent.has(*ws) or not exponent.is_integer:
+            raise NoBound(expr, "a power of a disturbance with a non-integer or disturbed "
+                                "exponent")
+        if exponent > 0:
+            return _tree_bound(base, box) ** exponent
+        return 1 / lower_bound(base, box) ** (-exponent)
+    if isinstance(expr, sp.Abs):
+        return magnitude_bound(expr.args[0], box)
+    if isinstance(expr, sp.Min | sp.Max):
+        return sp.Max(*[magnitude_bound(a, box) for a in expr.args])
+    if expr.func in _BOUNDED:
+        return _BOUNDED[expr.func]
+    raise NoBound(expr, "no rule bounds this function of a disturbance")
+
+
+def lower_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
+    """L(x) with 0 < L(x) ≤ inf over the box of |expr(x, d)|, proved positive by sympy.
+
+    Raises
+    ------
+    NoBound
+        When no positive lower bound follows from the rules.
+    """
+    bound = _lower(expr, box)
+    if bound.is_positive is not True:
+        raise NoBound(expr, "cannot show that it stays away from zero over the disturbance "
+                            f"box (the best lower bound found, {bound}, is not provably "
+                            "positive)")
+    return bound
+
+
+def _lower(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
+    ws = tuple(box)
+    if not expr.has(*ws):
+        return sp.Abs(expr)
+    if isinstance(expr, sp.Mul):
+        return sp.Mul(*[_lower(a, box) for a in expr.args])
+    if isinstance(expr, sp.Pow) and expr.args[1].is_integer and expr.args[1] > 0 and \
+            not expr.args[1].has(*ws):
+        return _lower(expr.args[0], box) ** expr.args[1]
+    if isinstance(expr, sp.Add):
+        nominal = expr.xreplace(dict.fromkeys(ws, sp.Integer(0)))
+        sign = _sign_somewhere(nominal)
+        free = sp.Add(*[sign * a for a in expr.args if not a.has(*ws)])
+        lost = [magnitude_bound(a, box) for a in expr.args
+                if a.has(*ws) and (sign * a).is_nonnegative is not True]
+        return free - sp.Add(*lost)
+    raise NoBound(expr, "no rule bounds this expression away from zero")
+
+
+def _sign_somewhere(expr: sp.Expr) -> int:
+    """The sign of ``expr`` at the origin of its symbols (or +1 where it vanishes there):
+    a lower bound of |e| for a sign-definite e is one of ±e."""
+    value = expr.xreplace(dict.fromkeys(expr.free_symbols, sp.Integer(0)))
+    try:
+        return -1 if bool(value < 0) else 1
+    except TypeError:
+        return 1
