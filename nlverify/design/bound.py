@@ -5,6 +5,9 @@ every d in the box |d_k| ≤ γ_k; :func:`lower_bound` one with |e(x, d)| ≥ L(
 is an inequality that holds for real numbers, so the result is a bound by construction:
 
 - a term free of d bounds itself: |e| ≤ |e|;
+- a globally Lipschitz function (constant L, from the function registry) of an argument
+  a(x, d) is f(a(x, 0)) + ε with |ε| ≤ L |a(x, d) − a(x, 0)|, so that the nominal part
+  cancels (tanh(x + d) − tanh(x) is bounded by |d|);
 - a polynomial in d with coefficients c_m(x): |Σ c_m d^m| ≤ Σ |c_m| γ^m (the expansion
   cancels what does not depend on d, e.g. (x + d)² − x² = 2xd + d²);
 - |a + b| ≤ |a| + |b|, |ab| = |a||b|, |aⁿ| = |a|ⁿ, |1/a| ≤ 1/L(a);
@@ -23,6 +26,10 @@ from collections.abc import Mapping
 
 import sympy as sp
 
+from nlverify.expr.functions import KNOWN_FUNCTIONS
+
+_LIPSCHITZ = {f.sympy_name: sp.Rational(repr(f.lipschitz)) for f in KNOWN_FUNCTIONS.values()
+              if f.lipschitz is not None and f.max_args == 1 and f.sympy_name != "sat"}
 _BOUNDED = {sp.sin: sp.Integer(1), sp.cos: sp.Integer(1), sp.tanh: sp.Integer(1),
             sp.sign: sp.Integer(1), sp.atan: sp.pi / 2}
 
@@ -44,9 +51,17 @@ def magnitude_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
     NoBound
         When a subexpression is outside the rules above.
     """
-    ws = tuple(box)
-    if not expr.has(*ws):
+    if not expr.has(*box):
         return sp.Abs(expr)
+    if any(isinstance(p, sp.Pow) and p.exp.is_negative and p.base.has(*box)
+           for p in sp.preorder_traversal(expr)):
+        # one fraction, so that the expansion below never expands a disturbed denominator
+        # (its written form, 3 + (x + d)**2, is what the lower bound reads)
+        numerator, denominator = sp.fraction(sp.together(expr))
+        if denominator.has(*box):
+            return magnitude_bound(numerator, box) / lower_bound(denominator, box)
+    expr, box = _split_lipschitz(expr, box)
+    ws = tuple(box)
     expanded = sp.expand(expr, power_exp=False, log=False)
     try:
         poly = sp.Poly(expanded, *ws)
@@ -58,6 +73,28 @@ def magnitude_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
             return _tree_bound(expanded, box)
         total += sp.Abs(coeff) * sp.Mul(*(box[w] ** e for w, e in zip(ws, exps, strict=True)))
     return total
+
+
+def _split_lipschitz(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]
+                     ) -> tuple[sp.Expr, dict[sp.Symbol, sp.Expr]]:
+    """Each f(a(x, d)) of a globally Lipschitz f (constant L) as f(a(x, 0)) + ε with
+    |ε| ≤ L·|a(x, d) − a(x, 0)|: the nominal f(a(x, 0)) then cancels against α(x)."""
+    ws = tuple(box)
+    out = dict(box)
+    replace: dict[sp.Expr, sp.Expr] = {}
+    for node in sp.preorder_traversal(expr):
+        if not isinstance(node, sp.Function) or len(node.args) != 1 or \
+                not node.args[0].has(*ws) or any(node.has(t) for t in replace):
+            continue
+        lipschitz = _LIPSCHITZ.get(type(node).__name__)
+        if lipschitz is None:
+            continue
+        arg = node.args[0]
+        nominal = arg.xreplace(dict.fromkeys(ws, sp.Integer(0)))
+        eps = sp.Dummy("eps", real=True)
+        out[eps] = lipschitz * magnitude_bound(arg - nominal, box)
+        replace[node] = node.func(nominal) + eps
+    return (expr.xreplace(replace), out) if replace else (expr, out)
 
 
 def _tree_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:

@@ -64,9 +64,14 @@ def design_damping(plant: CanonicalPlant, linear: LinearDesign, delta: sp.Symbol
     beta_sign = check_beta_sign(plant, samples, seed)
     sign_beta = beta_sign.sign
     # u1 is inside α_d already (the form reads the plant with u + u1 for u)
-    mismatch = (plant.alpha_d + Kxi) / plant.beta_d - (plant.alpha + Kxi) / plant.beta
-    numerator, denominator = sp.fraction(sp.together(mismatch))
-    numerator = sp.expand(numerator)
+    # One fraction over β β_d, written by hand: sp.together would clear the decimals of K
+    # into large integers.
+    if plant.beta_d == plant.beta:
+        numerator, denominator = sp.expand(plant.alpha_d - plant.alpha), plant.beta
+    else:
+        numerator = sp.expand((plant.alpha_d + Kxi) * plant.beta
+                              - (plant.alpha + Kxi) * plant.beta_d)
+        denominator = plant.beta * plant.beta_d
     delta_expr = numerator / denominator
     try:
         phi0 = magnitude_bound(numerator, box) / lower_bound(denominator, box) \
