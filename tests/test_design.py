@@ -8,7 +8,6 @@ design damping`; tests/test_design_cli.py goes through the CLI).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 

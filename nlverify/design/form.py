@@ -97,19 +97,12 @@ def canonical_form(loaded: LoadedSpec, system: System) -> CanonicalPlant:
                            "design is for a single input", ("plant",), EXPECTED)
     u = system.u[0]
     measured = _measured(loaded, system)
-    w, w_bound, u1 = _disturbances(loaded, system)
+    w, w_bound, u1, absent = _disturbances(loaded, system)
     dyn_paths = _dynamics_paths(loaded, system)
-    values: dict[sp.Symbol, sp.Expr] = {u: u + u1} if u1 != 0 else {}
+    values: dict[sp.Symbol, sp.Expr] = {u: u + u1, **dict.fromkeys(absent, sp.Integer(0))}
     # Not expanded: the written structure (1 + (x + d)**2) is what the lower bound of β
     # over the disturbance box reads.
     f = [e.xreplace(values) for e in plant.dynamics]
-    allowed = {*states, u, *w}
-    for i, e in enumerate(f):
-        extra = e.free_symbols - allowed
-        if extra:
-            name = sorted(s.name for s in extra)[0]
-            why = ("the plant is time-varying" if T in extra else f"it uses '{name}'")
-            raise loaded.error(f"not in canonical form: {why}", dyn_paths[i], EXPECTED)
     gains: list[sp.Expr] = []
     for i, e in enumerate(f):
         g = _input_gain(e, u)
@@ -180,9 +173,12 @@ def _measured(loaded: LoadedSpec, system: System) -> tuple[str, ...]:
 
 
 def _disturbances(loaded: LoadedSpec, system: System
-                  ) -> tuple[tuple[sp.Symbol, ...], tuple[sp.Rational, ...], sp.Expr]:
-    """The free disturbance symbols with their bounds, and the actuator term u1."""
+                  ) -> tuple[tuple[sp.Symbol, ...], tuple[sp.Rational, ...], sp.Expr,
+                             tuple[sp.Symbol, ...]]:
+    """The free disturbance symbols with their bounds, the actuator term u1 and the
+    symbols of absent channels (bound 0)."""
     w: list[sp.Symbol] = []
+    absent: list[sp.Symbol] = []
     bounds: list[sp.Rational] = []
     u1: sp.Expr = sp.Integer(0)
     for c in system.channels:
@@ -192,6 +188,7 @@ def _disturbances(loaded: LoadedSpec, system: System
                                "design needs sup-norm bounds", path,
                                "give it a bound: {bound: ...}")
         if c.absent:
+            absent.extend(c.symbols)
             continue
         if c.role == "sensor":
             raise loaded.error("the damping design assumes the states are measured exactly; "
@@ -203,7 +200,7 @@ def _disturbances(loaded: LoadedSpec, system: System
             bounds.append(sp.Rational(repr(float(bound))))
         if c.role == "actuator":
             u1 = c.symbols[0]
-    return tuple(w), tuple(bounds), u1
+    return tuple(w), tuple(bounds), u1, tuple(absent)
 
 
 def _dynamics_paths(loaded: LoadedSpec, system: System) -> list[tuple[str | int, ...]]:
