@@ -8,6 +8,7 @@ file says exactly what was designed.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -85,9 +86,23 @@ def header_lines(loaded: LoadedSpec, design: DampingDesign, gain_name: str,
         f"{gain_name} = 1: V = xi' P xi has V' <= -xi' Q xi + 2 xi' P d4 for every admissible "
         f"d ({gain_name} >= 1 keeps this; {gain_name} = 0 is the undamped law).",
     ]
+    if gain_name in loaded.spec.parameters:
+        lines.append(f"The input's parameter {gain_name} (was "
+                     f"{loaded.spec.parameters[gain_name]:g}) is now the damping gain, set to 1.")
+    if _plant_parameters(loaded):
+        lines.append("alpha, beta and K hold the parameters' values as written: --set on a "
+                     "plant parameter makes a plant the controller was not designed for.")
     if loaded.spec.controller.sampling is not None:
         lines.append("The input's controller was sampled; the designed one is continuous.")
     return lines
+
+
+def _plant_parameters(loaded: LoadedSpec) -> list[str]:
+    """The parameters the plant uses (its own, and top-level ones its text names)."""
+    plant = loaded.spec.plant
+    text = plant.model_dump_json()
+    used = [n for n in loaded.spec.parameters if re.search(rf"\b{re.escape(n)}\b", text)]
+    return [*plant.parameters, *used]
 
 
 def _check_round_trip(text: str, file: str, design: DampingDesign, gain_name: str) -> None:
