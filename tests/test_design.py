@@ -140,7 +140,7 @@ CASES = [("report", REPORT, 1.0, ["d1", "d2"]), ("second", SECOND, 1.0, ["d1", "
          ("third", THIRD, 0.5, ["d1", "d2", "d3"])]
 
 
-@pytest.mark.parametrize(("name", "text", "r", "channels"), CASES)
+@pytest.mark.parametrize(("name", "text", "r", "channels"), CASES, ids=[c[0] for c in CASES])
 def test_phi_bounds_the_hand_written_mismatch(designs, name, text, r, channels) -> None:
     data, out = designs(text)
     system = build_system(load_spec_file(out))
@@ -167,7 +167,7 @@ def test_phi_bounds_the_hand_written_mismatch(designs, name, text, r, channels) 
     assert np.max(np.abs(delta) / phi_fn(*x, r)) > 0.5
 
 
-@pytest.mark.parametrize(("name", "text", "r", "channels"), CASES)
+@pytest.mark.parametrize(("name", "text", "r", "channels"), CASES, ids=[c[0] for c in CASES])
 def test_lyapunov_function_decreases_on_the_designed_loop(designs, name, text, r,
                                                           channels) -> None:
     """V = ξᵀP̄ξ: V̇ ≤ −ξᵀQξ + 2ξᵀP̄d₄ at random states and admissible disturbances, on the
@@ -192,9 +192,13 @@ def test_lyapunov_function_decreases_on_the_designed_loop(designs, name, text, r
     d4 = np.zeros((N, n))
     if name == "third":
         d4[:, 1] = w[:, loop.w_names.index("d3")]
-    allowed = -np.einsum("ni,ni->n", xi, xi) + 2 * np.einsum("ni,ij,nj->n", xi, P, d4)
-    scale = 1 + np.abs(xi).sum(axis=1) ** 2 * (1 + np.abs(xdot).sum(axis=1))
-    assert np.all(vdot <= allowed + 1e-9 * scale)
+    q = np.einsum("ni,ni->n", xi, xi)
+    allowed = -q + 2 * np.einsum("ni,ij,nj->n", xi, P, d4)
+    # the design's Q differs from I by the 12-digit rounding of K and P̄ (about 1e-11)
+    assert np.all(vdot <= allowed + 1e-9 * (1 + q))
+    # and the damping term is what makes it hold: without it (δ = 0) V̇ exceeds the bound
+    undamped = build_system(load_spec_file(out), {"delta": 0.0}).loop.f(0.0, x, w)
+    assert np.any(2 * np.einsum("ni,ij,nj->n", xi, P, undamped) > allowed + 1e-3 * (1 + q))
 
 
 def test_magnitude_bound_rules_hold_on_samples() -> None:
