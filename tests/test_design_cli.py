@@ -100,7 +100,7 @@ BAD = [
     ("sensor noise", SECOND.replace("u1: {bound: 0.2}", "u2: {bound: [0.1, 0.1]}"),
      "disturbances.u2: the damping design assumes the states are measured exactly"),
     ("no bound", SECOND.replace("(x1 + d1)**2", "exp(x1*d1)"),
-     "no bounding function φ_Δ"),
+     "in.yaml:6:3: plant.dynamics: no bounding function φ_Δ"),
     ("beta vanishes", SECOND.replace("(1 + x1**2)*u", "(1 + x1)*u"),
      "changes sign or vanishes"),
     ("step reference needed", SECOND.replace("reference: {step: 1.0}",

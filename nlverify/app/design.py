@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from nlverify.design.gain import GainChoice
-from nlverify.errors import NlverifyError, UsageError
+from nlverify.errors import ModelError, NlverifyError, UsageError
 from nlverify.expr.functions import RESERVED_NAMES
 
 DEFAULT_GAIN_NAME = "delta"
@@ -59,6 +59,7 @@ def design_damping_file(spec: str, output: str, choice: GainChoice, *,
     from nlverify.design.form import canonical_form
     from nlverify.design.gain import linear_design
     from nlverify.design.spec_out import designed_spec_text
+    from nlverify.model.build import field_path
     from nlverify.pipeline import prepare
     from nlverify.spec.load import load_spec_file
 
@@ -68,9 +69,12 @@ def design_damping_file(spec: str, output: str, choice: GainChoice, *,
     prepared = prepare(spec)
     plant = canonical_form(prepared.loaded, prepared.system)
     linear = linear_design(plant.A, plant.b, choice)
-    design = design_damping(plant, linear, sp.Symbol(gain_name, real=True), samples=samples,
-                            seed=prepared.loaded.spec.seed)
-    text, controller, header = designed_spec_text(prepared.loaded, design, gain_name)
+    try:
+        design = design_damping(plant, linear, sp.Symbol(gain_name, real=True),
+                                samples=samples, seed=prepared.loaded.spec.seed)
+        text, controller, header = designed_spec_text(prepared.loaded, design, gain_name)
+    except ModelError as exc:  # located like every spec error: FILE:LINE:COL: field: ...
+        raise prepared.loaded.error(exc.message, field_path(exc.field)) from None
     _write_validated(text, output)
     from nlverify.design.printer import spec_text
 
