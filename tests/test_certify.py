@@ -458,11 +458,9 @@ def test_quartic_v_tightens_example14s_lower_bound(run_cli, tmp_path):
     # of the worst cases u1 = -u2 = 1 (2.5214) and u1 = -u2 = -1 (y' = -2 + y^2 - y -
     # (y + 1)^2 - (y + 1)^3, root -1). V = p y^2 (centred at x* = 0) gives a symmetric
     # interval, so its lower end is at most -2.5214; an asymmetric quartic V gets close to -1.
-    text = (SPECS / "example14.yaml").read_text()
-    assert "\n  lyapunov: " in text
-    path = tmp_path / "example14-quartic.yaml"
-    path.write_text(text.replace("\n  lyapunov: ", "\n  lyapunov: {degree: 4} ", 1))
-    code, data = _certify(run_cli, path, "--certificate", "ultimate_bound")
+    # (--set writes the whole number 4 as the integer the option needs)
+    code, data = _certify(run_cli, SPECS / "example14.yaml", "--certificate", "ultimate_bound",
+                          "--set", "checks.lyapunov.degree=4")
     result = _result(data, "ultimate_bound")
     assert result["verdict"] == "proved", result["summary"]
     bounds = result["evidence"]["bounds"]

@@ -146,6 +146,7 @@ def _write(tree: dict[str, Any], path: tuple[str, ...], value: Value, name: str)
             raise UsageError(f"--set {name}: {'.'.join(path)} is not a field of this spec "
                              f"({part} is not a block)")
         node = child
-    # integers stay integers (counts, seeds), as they would be written in YAML
+    # A whole number is written as YAML would read it, an integer (counts, seeds, degrees),
+    # unless it replaces a float: number fields take integers, integer fields refuse 4.0.
     node[path[-1]] = int(value) if isinstance(value, float) and value.is_integer() and \
-        isinstance(node.get(path[-1]), int) else value
+        not isinstance(node.get(path[-1]), float) else value
