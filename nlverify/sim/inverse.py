@@ -70,6 +70,9 @@ def _residual(forward: Any, y: np.ndarray, z: np.ndarray, q: np.ndarray,
 def _linear(J: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
     """out = J⁻¹ b by elimination with partial pivoting; NaN when J is singular."""
     p = b.shape[0]
+    if p == 1:  # the common case, without the copies
+        out[0] = b[0] / J[0, 0] if J[0, 0] != 0.0 else np.nan
+        return
     A = J.copy()
     x = b.copy()
     for c in range(p):
@@ -98,17 +101,13 @@ def _linear(J: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: n
 
 @numba.njit(cache=True, error_model="numpy")
 def _newton(forward: Any, jacobian: Any, z: np.ndarray, q: np.ndarray, y: np.ndarray,
-            scale: float) -> None:  # pragma: no cover - compiled
-    """Damped Newton on M(y) = z from y, in place."""
+            scale: float, work: np.ndarray, entries: np.ndarray
+            ) -> None:  # pragma: no cover - compiled
+    """Damped Newton on M(y) = z from y, in place (work: (5, p), entries: p² buffers)."""
     p = z.shape[0]
-    m = np.empty(p)
+    m, r, step, correction, trial = work[0], work[1], work[2], work[3], work[4]
     if _residual(forward, y, z, q, m) <= TOLERANCE * scale:
         return
-    entries = np.empty(p * p)
-    r = np.empty(p)
-    step = np.empty(p)
-    correction = np.empty(p)
-    trial = np.empty(p)
     for _ in range(MAX_ITERATIONS):
         jacobian(y, q, entries)
         J = entries.reshape((p, p))
@@ -144,28 +143,30 @@ def _newton(forward: Any, jacobian: Any, z: np.ndarray, q: np.ndarray, y: np.nda
 def _solve(forward: Any, jacobian: Any, p: int, values: np.ndarray, Y: np.ndarray,
            offset: int) -> None:  # pragma: no cover - compiled
     """Y[offset:offset + p] = M⁻¹(z) for values = (z, M's parameters); NaN on failure."""
-    z = values[:p].copy()
-    q = values[p:].copy()
+    z = values[:p]
+    q = values[p:]
     finite = True
     for i in range(values.shape[0]):
         finite = finite and math.isfinite(values[i])
     scale = 1.0 + _largest(z)
-    m = np.empty(p)
-    y = z.copy()
-    _newton(forward, jacobian, z, q, y, scale)
+    work = np.empty((8, p))  # Newton's five buffers, then y, the path and its target
+    entries = np.empty(p * p)
+    m, y = work[0], work[5]
+    y[:] = z
+    _newton(forward, jacobian, z, q, y, scale, work, entries)
     best = _residual(forward, y, z, q, m)
     if not best <= TOLERANCE * scale and finite:
-        path = np.zeros(p)
-        origin = np.empty(p)
-        forward(path, q, origin)
+        path, target = work[6], work[7]
+        path[:] = 0.0
+        forward(path, q, target)  # M(0), the path's origin
+        origin = target.copy()
         for i in range(p):
             finite = finite and math.isfinite(origin[i])
         if finite:
-            target = np.empty(p)
             for lam in STAGES:
                 for i in range(p):
                     target[i] = origin[i] + lam * (z[i] - origin[i])
-                _newton(forward, jacobian, target, q, path, scale)
+                _newton(forward, jacobian, target, q, path, scale, work, entries)
             closer = _residual(forward, path, z, q, m)
             if closer < best:
                 best = closer
