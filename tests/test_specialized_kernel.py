@@ -86,14 +86,17 @@ def _three_engines(path: Path, family: str, horizon: float = 2.0) -> None:
     _agree(a, c, f"{path.name} specialized vs numpy", RTOL_NUMPY)
 
 
+# The specialized loop has two paths: w the same at every step (zero, constant, vertex)
+# and w evaluated per step (sines, decays, levels split at their jumps).
 @pytest.mark.parametrize("name", ["appendixA-model-follower.yaml", "example11.yaml"])
-def test_specialized_generic_and_numpy_agree(name: str) -> None:
-    _three_engines(ROOT / "specs" / name, "noise")
+@pytest.mark.parametrize("family", ["constant", "noise"])
+def test_specialized_generic_and_numpy_agree(name: str, family: str) -> None:
+    _three_engines(ROOT / "specs" / name, family)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", CATALOG + AUDIT, ids=lambda p: p.stem)
-@pytest.mark.parametrize("family", ["noise", "piecewise"])
+@pytest.mark.parametrize("family", ["constant", "noise", "piecewise", "decaying"])
 def test_every_catalog_and_audit_spec_agrees_on_the_three_engines(path: Path,
                                                                   family: str) -> None:
     _three_engines(path, family)

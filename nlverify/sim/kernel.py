@@ -44,20 +44,20 @@ THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 
 _KERNELS: dict[tuple[str, bool], _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
 RESYNC = 64  # steps between exact evaluations of the sines
-# Plant steps of a batch from which compiling the specialized kernel pays: it compiles in
-# tens of seconds and runs about twice as fast as the generic one, which runs some 2e7
-# steps a second on two cores.
-SPECIALIZE_WORK = 500_000_000
+# Plant steps of a batch from which compiling the specialized kernel pays: it costs some
+# 13 s more to compile than the generic one for a new model (under load) and saves some
+# 4e-7 s a step (1.4e7 against 2e6 plant steps a second on the bench model, two cores).
+SPECIALIZE_WORK = 30_000_000
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _level(k: int, t: float, levels: np.ndarray, hold: np.ndarray
            ) -> int:  # pragma: no cover - compiled
     """Index of the level in force at t (as disturbances.level_index)."""
     return min(max(int(math.floor(t / hold[k] + LEVEL_EPS)), 0), levels.shape[1] - 1)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _disturbance(k: int, t: float, t_level: float, offset: np.ndarray, decay: np.ndarray,
                  rate: np.ndarray, amplitude: np.ndarray, frequency: np.ndarray,
                  phase: np.ndarray, levels: np.ndarray, hold: np.ndarray,
@@ -79,7 +79,7 @@ def _disturbance(k: int, t: float, t_level: float, offset: np.ndarray, decay: np
         out[j] = value
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _sines(k: int, t: float, frequency: np.ndarray, phase: np.ndarray, sn: np.ndarray,
            cs: np.ndarray) -> None:  # pragma: no cover - compiled
     """sin and cos of every component's angle at time t."""
@@ -90,7 +90,7 @@ def _sines(k: int, t: float, frequency: np.ndarray, phase: np.ndarray, sn: np.nd
             cs[i, j] = math.cos(angle)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _advance(k: int, t: float, offset: np.ndarray, decay: np.ndarray, rate: np.ndarray,
              amplitude: np.ndarray, levels: np.ndarray, hold: np.ndarray, sn: np.ndarray,
              cs: np.ndarray, rc: np.ndarray, rs: np.ndarray,

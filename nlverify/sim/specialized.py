@@ -1,27 +1,28 @@
 """The specialized kernel: one numba module generated per model, cached on disk.
 
 The generic kernel (:mod:`nlverify.sim.kernel`) calls the model's functions through
-pointers, which numba cannot inline: every right-hand-side evaluation is an opaque call
-that returns a tuple, and the step loop around it cannot be optimized across it. Here the
-model's expression groups are printed by sympy's Python code printer (after CSE) into the
-source of a small module, as functions that write into their output array; the module's
-``kernel`` passes them to :func:`nlverify.sim.kernel.trajectory`, which numba then
-compiles for these very functions (inlined into the step loop), and runs the trajectories
-shared by threads (it releases the GIL).
+pointers, which numba cannot inline, and keeps the states, signals and sups in arrays,
+which every store may alias. Here the whole trajectory loop is written out for one
+model: its expression groups are printed by sympy's Python code printer (after CSE) as
+functions of tuples returning tuples, and the loop of
+:func:`nlverify.sim.kernel.trajectory` with the model's sizes, mode and controller step
+filled in, the states, held values, signals and running sups as tuples of scalars (LLVM
+keeps them in registers and inlines the small functions). The operations and their order
+are the generic kernel's, so both give the same metrics.
 
 The source is written only from the sympy expressions the model holds, never from spec
-text: symbols become indexed array elements (``_X[0]``), numbers are printed by sympy.
-The module lives in a user cache directory (``$NLVERIFY_CACHE_DIR``, else
-``$XDG_CACHE_HOME/nlverify``, else ``~/.cache/nlverify``), named by a hash of the model's
-expressions, numba's version and the kernel's source, and numba caches its machine code
-next to it (``cache=True``): a second run of the same model compiles nothing.
+text: symbols become tuple elements (``_X[0]``), numbers are printed by sympy. The
+module lives in a user cache directory (``$NLVERIFY_CACHE_DIR``, else
+``$XDG_CACHE_HOME/nlverify``, else ``~/.cache/nlverify``), named by a hash of its source
+under a folder named by numba's version and this package's kernel sources, and numba
+caches its machine code next to it (``cache=True``): a second run of the same model
+compiles nothing.
 """
 
 from __future__ import annotations
 
 import hashlib
 import importlib.util
-import inspect
 import os
 import sys
 import tempfile
@@ -36,6 +37,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from nlverify.model.system import T
 from nlverify.sim.model import Group, SimModel
+from nlverify.sim.scalar import _as_float
 
 GROUPS = ("rhs", "signals", "measure", "control_rhs", "control_out")
 _ARGS = ("_X", "_A", "_W", "_P")
@@ -60,80 +62,227 @@ def _printer() -> PythonCodePrinter:
                               "allow_unknown_functions": False})
 
 
+_JIT = "@numba.njit(cache=True, error_model='numpy')\n"
+
+
+def _float(code: str, expr: sp.Expr) -> str:
+    """The code of an entry, made a float where the printer may write an integer (a
+    branch of a Piecewise, floor, ceiling): the tuple stays homogeneous. Elsewhere
+    float() would only cost numba a call to type."""
+    return f"float({code})" if expr.has(sp.Piecewise, sp.floor, sp.ceiling) else code
+
+
 def group_source(name: str, group: Group | None, model: SimModel) -> str:
-    """``def name(t, _X, _A, _W, _P, _out)`` writing the group's values into ``_out``.
+    """``def name(t, _X, _A, _W, _P)`` returning the group's values as a tuple.
+
+    The arguments are tuples (the states, the held values, w and p): numba keeps tuples
+    in registers, where arrays are memory that every store may alias.
 
     Raises
     ------
     Unprintable
         When an expression holds a function the printer does not know.
     """
-    time = _printer().doprint(T)
-    head = f"@numba.njit(cache=True, inline='always', error_model='numpy')\n" \
-           f"def {name}({time}, _X, _A, _W, _P, _out):\n"
+    printer = _printer()
+    head = _JIT + f"def {name}({printer.doprint(T)}, _X, _A, _W, _P):\n"
     if group is None or not group.exprs:
-        return head + "    return None\n"
+        return head + "    return ()\n"
     bases = [sp.IndexedBase(a) for a in _ARGS]
     index = {s: base[i] for base, symbols in zip(bases, (group.x, group.a, model.w, model.p),
                                                  strict=True) for i, s in enumerate(symbols)}
-    exprs = [(sp.Float(e) if e.is_number else e).xreplace(index) for e in group.exprs]
+    exprs = [_as_float(e).xreplace(index) for e in group.exprs]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"))
-    printer = _printer()
     lines = [f"    {printer.doprint(s)} = {printer.doprint(e)}" for s, e in replacements]
-    lines += [f"    _out[{i}] = {printer.doprint(e)}" for i, e in enumerate(reduced)]
-    if printer._not_supported or any(m not in ("math",) for m in printer.module_imports):
+    lines.append(f"    return {_tuple([_float(printer.doprint(e), e) for e in reduced])}")
+    if printer._not_supported or any(m != "math" for m in printer.module_imports):
         raise Unprintable(f"{name}: {sorted(map(str, printer._not_supported))}")
     return head + "\n".join(lines) + "\n"
 
 
-def step_source(name: str, group: Group | None, model: SimModel) -> str:
-    """One RK4 step of a group as ``name(t, h, x, a, w0, wm, w1, p, xt, acc, dx, out)``.
+def _tuple(items: list[str] | range | tuple[str, ...]) -> str:
+    return "(" + "".join(f"{i}, " for i in items) + ")"
 
-    The same arithmetic as :func:`nlverify.sim.kernel._rk4`, in the same order (so that
-    the engines agree to the last bit), with the stages in scalar locals: through arrays
-    every store may alias every load, and the step runs at a third of the speed.
+
+def _each(n: int, template: str) -> str:
+    """The tuple of ``template`` with {i} = 0..n-1."""
+    return _tuple([template.format(i=i) for i in range(n)])
+
+
+def step_source(name: str, derivative: str, n: int) -> str:
+    """One RK4 step ``name(t, h, x, a, w0, wm, w1, p)`` of ``derivative``: the new state.
+
+    The arithmetic of :func:`nlverify.sim.kernel._rk4`, in the same order (the engines
+    agree to the last bit), on tuples.
     """
-    head = f"@numba.njit(cache=True, inline='always', error_model='numpy')\n" \
-           f"def {name}(t, h, x, a, w0, wm, w1, p, xt, acc, dx, out):\n"
-    n = 0 if group is None else len(group.x)
-    if group is None or n == 0:
-        return head + "    return None\n"
-    names = {"x": len(group.x), "a": len(group.a), "w": len(model.w), "p": len(model.p)}
-    symbols = {k: [sp.Symbol(f"_{k}{i}") for i in range(m)] for k, m in names.items()}
-    time = sp.Symbol("_t")
-    index = dict(zip((T, *group.x, *group.a, *model.w, *model.p),
-                     (time, *[s for k in names for s in symbols[k]]), strict=True))
-    exprs = [(sp.Float(e) if e.is_number else e).xreplace(index) for e in group.exprs]
-    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"))
-    printer = _printer()
-    arguments = ", ".join(printer.doprint(s) for s in (time, *index.values())
-                          if s is not time)
-    body = [f"    {printer.doprint(s)} = {printer.doprint(e)}" for s, e in replacements]
-    body.append(f"    return ({', '.join(printer.doprint(e) for e in reduced)},)")
-    if printer._not_supported or any(m != "math" for m in printer.module_imports):
-        raise Unprintable(f"{name}: {sorted(map(str, printer._not_supported))}")
-    f = f"_{name}_f"
-    derivative = (f"@numba.njit(cache=True, inline='always', error_model='numpy')\n"
-                  f"def {f}(_t, {arguments}):\n" + "\n".join(body) + "\n")
-    a = ", ".join(f"a[{i}]" for i in range(names["a"]))
-    p = ", ".join(f"p[{i}]" for i in range(names["p"]))
-
-    def call(t: str, x: list[str], w: str) -> str:
-        args = [*x, a, *(f"{w}[{j}]" for j in range(names["w"])), p]
-        return f"{f}({t}, {', '.join(s for s in args if s)})"
-
-    x = [f"x{i}" for i in range(n)]
-    lines = [f"    {', '.join(x)}, = {', '.join(f'x[{i}]' for i in range(n))},",
-             f"    k = {call('t', x, 'w0')}"]
+    lines = [_JIT + f"def {name}(t, h, x, a, w0, wm, w1, p):",
+             f"    k = {derivative}(t, x, a, w0, p)"]
     lines += [f"    acc{i} = 1.0 / 6.0 * k[{i}]" for i in range(n)]
     for weight, node, t, w in (("1.0 / 3.0", "0.5", "t + h / 2", "wm"),
                                ("1.0 / 3.0", "0.5", "t + h / 2", "wm"),
                                ("1.0 / 6.0", "1.0", "t + h", "w1")):
-        stage = [f"x{i} + {node} * h * k[{i}]" for i in range(n)]
-        lines += [f"    k = {call(t, stage, w)}"]
+        lines.append(f"    k = {derivative}({t}, {_each(n, f'x[{{i}}] + {node} * h * k[{{i}}]')}"
+                     f", a, {w}, p)")
         lines += [f"    acc{i} += {weight} * k[{i}]" for i in range(n)]
-    lines += [f"    out[{i}] = x{i} + h * acc{i}" for i in range(n)]
-    return derivative + "\n\n" + head + "\n".join(lines) + "\n"
+    lines.append(f"    return {_each(n, 'x[{i}] + h * acc{i}')}")
+    return "\n".join(lines) + "\n"
+
+
+def _sups(name: str, n: int, values: str, offset: int = 0) -> str:
+    """``name = (max(name[i], abs(values[offset + i])), ...)``: a running sup."""
+    return f"{name} = {_each(n, f'max({name}[{{i}}], abs({values}[{offset} + {{i}}]))')}"
+
+
+def _indent(lines: list[str], level: int = 1) -> list[str]:
+    return ["    " * level + line for line in lines]
+
+
+def _function(head: str, body: list[str]) -> str:
+    return _JIT + f"def {head}:\n" + "\n".join(_indent(body)) + "\n"
+
+
+def helpers_source(model: SimModel) -> str:
+    """The per-step bookkeeping of :func:`nlverify.sim.kernel.trajectory` (the escape
+    test, the folds into the sups, a trace row) as small functions of tuples: each is
+    typed once by numba, wherever the loop calls it."""
+    n_f, n_c = len(model.fast_index), len(model.control_index)
+    n_sig, n_y, n_u = len(model.signals.exprs), model.n_y, model.n_u
+    fast = [int(i) for i in model.fast_index]
+    ctrl = [int(i) for i in model.control_index]
+    parts = []
+    for name, n in (("_beyond_fast", n_f), ("_beyond_control", n_c)):
+        test = " or ".join(f"not abs(x[{i}]) <= threshold" for i in range(n)) or "False"
+        parts.append(_function(f"{name}(x, threshold)", [f"return {test}"]))
+    parts.append(_function("_sup_control(sc, xc)", [_sups("sc", n_c, "xc"), "return sc"]))
+    parts.append(_function("_fold(t, xs, s, sx, sy, su, serr, transient)", [
+        _sups("sx", n_f, "xs"), _sups("sy", n_y, "s"), _sups("su", n_u, "s", n_y),
+        f"error = s[{n_sig - 1}] - s[0]", "if t >= transient - 1e-12:",
+        "    serr = max(serr, abs(error))", "return sx, sy, su, serr, error"]))
+    stores = [f"trace[k, row, {c}] = xs[{i}]" for i, c in enumerate(fast)]
+    stores += [f"trace[k, row, {c}] = xc[{i}]" for i, c in enumerate(ctrl)]
+    stores += [f"trace[k, row, {model.n_states + i}] = s[{i}]" for i in range(n_sig)]
+    parts.append(_function("_record(trace, k, row, xs, xc, s)",
+                           ["if row < trace.shape[1]:", *_indent(stores)]))
+    return "\n\n".join(parts)
+
+
+def loop_source(model: SimModel) -> str:
+    """``trajectory(...)``: the generic kernel's loop (:func:`nlverify.sim.kernel.
+    trajectory`) written out for this model.
+
+    The sizes, the mode and the controller's step are known here, so the states, the
+    held values, the signals and the running sups are tuples of scalars, and the branches
+    of another mode or step are not written. The disturbance family is data (it varies
+    per batch): a constant one (no sines, decay or levels) takes a loop where w is the
+    same at every stage, the others are evaluated as in the generic kernel and unpacked
+    into tuples once a step. The operations and their order are the generic kernel's:
+    the metrics agree to the last bit.
+    """
+    n_f, n_c, n_w = len(model.fast_index), len(model.control_index), len(model.w)
+    n_held = len(model.rhs.a)
+    n_meas = len(model.measure.exprs) if model.measure is not None else 0
+    sampled = model.mode == "sampled"
+
+    def unpack(buffer: str) -> str:
+        return _each(n_w, f"{buffer}[{{i}}]")
+
+    fold = "sx, sy, su, serr, ferr = _fold({t}, xs, s, sx, sy, su, serr, transient)"
+    varying = [
+        "if varying:",
+        "    w0 = w1",
+        "    if n_sines and step % RESYNC == 0:",
+        "        _sines(k, t, frequency, phase, sn, cs)",
+        "    _advance(k, t + h / 2, offset, decay, rate, amplitude, levels, hold, sn, cs, "
+        "rc, rs, wab)",
+        "    _advance(k, t + h, offset, decay, rate, amplitude, levels, hold, sn, cs, rc, "
+        "rs, w1b)",
+        f"    wm = {unpack('wab')}", f"    w1 = {unpack('w1b')}",
+        "if jumps:",
+        "    lo_t, end = t, t + h",
+        "    xa = xs",
+        "    while True:",
+        "        hi_t = end",
+        "        j_next = _level(k, lo_t, levels, hold) + 1",
+        "        if j_next < levels.shape[1] and j_next * hold[k] < end - tol:",
+        "            hi_t = j_next * hold[k]",
+        "        if not hi_t > lo_t:",
+        "            break",
+        "        mid = (lo_t + hi_t) / 2",
+        *(f"        _disturbance(k, {at}, mid, offset, decay, rate, amplitude, frequency, "
+          f"phase, levels, hold, {b})"
+          for at, b in (("lo_t", "wab"), ("mid", "wbb"), ("hi_t", "wcb"))),
+        f"        xa = _rk4(lo_t, hi_t - lo_t, xa, held, {unpack('wab')}, {unpack('wbb')}, "
+        f"{unpack('wcb')}, p)",
+        "        lo_t = hi_t",
+        "    xt = xa",
+        "else:",
+        "    xt = _rk4(t, h, xs, held, w0, wm, w1, p)"]
+
+    def substeps(constant: bool) -> list[str]:
+        """The plant steps of one sample."""
+        advance = ["xt = _rk4(t, h, xs, held, w1, w1, w1, p)"] if constant else varying
+        return ["for j in range(substeps):",
+                *_indent(["step = sample * substeps + j", "t = step * h", *advance,
+                          "if _beyond_fast(xt, threshold):",
+                          "    escape[k] = t + h", "    alive = False", "    break",
+                          "xs = xt",
+                          *(["if j == substeps - 1:", "    xc = xc_next",
+                             "    sc = _sup_control(sc, xc)"] if sampled else []),
+                          "s = sig(t + h, xs, held, w1, p)", fold.format(t="t + h"),
+                          "if recording and (step + 1) % stride == 0:",
+                          "    _record(trace, k, (step + 1) // stride, xs, xc, s)"])]
+
+    control = {"map": ["xc_next = c_rhs(t_k, xc, yh, w1, p)"],
+               "euler": ["dc = c_rhs(t_k, xc, yh, w1, p)",
+                         f"xc_next = {_each(n_c, 'xc[{i}] + period * dc[{i}]')}"],
+               "rk4": ["xc_next = _rk4_control(t_k, period, xc, yh, w1, w1, w1, p)"]}
+    sample = ["t_k = sample * substeps * h"]
+    if sampled:
+        sample += ["yh = measure(t_k, xs, held, w1, p)", "held = c_out(t_k, xc, yh, w1, p)",
+                   *control[model.step],
+                   "if _beyond_control(xc_next, threshold):",
+                   "    escape[k] = t_k + substeps * h", "    break"]
+    sample += ["sc = _sup_control(sc, xc)",
+               "if sample == 0:",
+               "    s = sig(0.0, xs, held, w1, p)", "    " + fold.format(t="0.0"),
+               "    if recording:", "        _record(trace, k, sample, xs, xc, s)",
+               "if constant:", *_indent(substeps(True)),
+               "else:", *_indent(substeps(False)),
+               "if not alive:", "    break"]
+    fast = [int(i) for i in model.fast_index]
+    ctrl = [int(i) for i in model.control_index]
+    zeros = {n: _each(n, "0.0") for n in (n_f, n_c, model.n_y, model.n_u, n_held, n_meas)}
+    body = ["recording = trace.shape[0] > 0",
+            f"p = {_each(len(model.p), 'P[k, {i}]')}",
+            f"xs = {_tuple([f'x0[k, {c}]' for c in fast])}",
+            f"xc = {_tuple([f'x0[k, {c}]' for c in ctrl])}",
+            "xc_next = xc", f"held = {zeros[n_held]}", f"yh = {zeros[n_meas]}",
+            *(f"{b} = np.zeros({n_w})" for b in ("w1b", "wab", "wbb", "wcb")),
+            f"sx = {zeros[n_f]}", f"sc = {zeros[n_c]}", f"sy = {zeros[model.n_y]}",
+            f"su = {zeros[model.n_u]}", "serr = 0.0", "ferr = np.nan", "alive = True",
+            "varying = amplitude.shape[1] > 0 or levels.shape[1] > 0",
+            f"for i in range({n_w}):", "    varying = varying or decay[k, i] != 0.0",
+            "_disturbance(k, 0.0, 0.0, offset, decay, rate, amplitude, frequency, phase, "
+            "levels, hold, w1b)",
+            f"w1 = {unpack('w1b')}", "w0 = w1", "wm = w1",
+            "jumps = levels.shape[1] > 1", "constant = not varying and not jumps",
+            "tol = LEVEL_EPS * hold[k]",
+            "n_sines = amplitude.shape[1]",
+            *(f"{b} = np.empty((n_sines, {n_w}))" for b in ("sn", "cs", "rc", "rs")),
+            "for i in range(n_sines):", f"    for j in range({n_w}):",
+            "        rc[i, j] = math.cos(math.pi * frequency[k, i, j] * h)",
+            "        rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)",
+            "for sample in range(samples):", *_indent(sample)]
+    body += [f"sup_state[k, {c}] = sx[{i}]" for i, c in enumerate(fast)]
+    body += [f"final_state[k, {c}] = xs[{i}]" for i, c in enumerate(fast)]
+    body += [f"sup_state[k, {c}] = sc[{i}]" for i, c in enumerate(ctrl)]
+    body += [f"final_state[k, {c}] = xc[{i}]" for i, c in enumerate(ctrl)]
+    body += [f"sup_y[k, {i}] = sy[{i}]" for i in range(model.n_y)]
+    body += [f"sup_u[k, {i}] = su[{i}]" for i in range(model.n_u)]
+    body += ["sup_error[k] = serr", "final_error[k] = ferr"]
+    return _function("trajectory(period, k, x0, P, offset, decay, rate, amplitude, "
+                     "frequency, phase, levels, hold, h, samples, substeps, transient, "
+                     "threshold, sup_state, sup_y, sup_u, sup_error, final_error, "
+                     "final_state, escape, trace, stride)", body)
 
 
 _KERNEL = """
@@ -143,34 +292,12 @@ def kernel(layout, period, fast_index, ctrl_index, lo, hi, x0, P, offset, decay,
            threshold, sup_state, sup_y, sup_u, sup_error, final_error, final_state, escape,
            trace, stride):
     for k in range(lo, hi):
-        trajectory(layout, period, fast_index, ctrl_index, k, x0, P, offset, decay, rate,
-                   amplitude, frequency, phase, levels, hold, h, samples, substeps,
-                   transient, threshold, sup_state, sup_y, sup_u, sup_error, final_error,
-                   final_state, escape, trace, stride)
+        trajectory(period, k, x0, P, offset, decay, rate, amplitude, frequency, phase,
+                   levels, hold, h, samples, substeps, transient, threshold, sup_state,
+                   sup_y, sup_u, sup_error, final_error, final_state, escape, trace, stride)
 """
 _NAMES = {"rhs": "rhs", "signals": "sig", "measure": "measure", "control_rhs": "c_rhs",
           "control_out": "c_out"}
-
-
-def _without_pointers(function: Any, parameters: str, calls: tuple[str, str] = ("", "")
-                      ) -> str:
-    """The source of a kernel function with its function arguments made module globals.
-
-    The step loop is written once, in :mod:`nlverify.sim.kernel`: a function argument is
-    a pointer numba cannot inline, a global function is compiled into the loop.
-    """
-    source = inspect.getsource(function.py_func)
-    if source.count(parameters) != 1 or not source.startswith("@numba.njit(cache=True"):
-        raise Unprintable(f"the kernel's {function.__name__} changed shape")
-    return source.replace(parameters, "", 1).replace(*calls)
-
-
-def _loop_source() -> str:
-    from nlverify.sim import kernel  # deferred: the kernel module imports this one
-
-    source = _without_pointers(kernel.trajectory, "rhs: Any, sig: Any, measure: Any, "
-                               "c_rhs: Any, c_out: Any, ", ("_rk4(rhs, ", "_rk4("))
-    return source.replace("_rk4(c_rhs, ", "_rk4_control(")
 
 
 def module_source(model: SimModel) -> str:
@@ -191,14 +318,14 @@ def module_source(model: SimModel) -> str:
 def _module_source(model: SimModel) -> str:
     groups = model.groups()
     parts = ["# Generated by nlverify from a model's sympy expressions; do not edit.\n"
-             "from __future__ import annotations\n\nimport math\nfrom typing import Any\n\n"
-             "import numba\nimport numpy as np\n\n"
+             "import math\n\nimport numba\nimport numpy as np\n\n"
              "from nlverify.sim.kernel import (LEVEL_EPS, RESYNC, _advance, _disturbance,\n"
-             "                                 _fold, _level, _record, _sines)\n"]
+             "                                 _level, _sines)\n"]
     parts += [group_source(_NAMES[name], groups.get(name), model) for name in GROUPS]
-    parts += [step_source("_rk4", model.rhs, model),
-              step_source("_rk4_control", model.control_rhs, model)]
-    return "\n\n".join([*parts, _loop_source(), _KERNEL])
+    parts.append(step_source("_rk4", "rhs", len(model.rhs.x)))
+    if model.control_rhs is not None and model.step == "rk4":
+        parts.append(step_source("_rk4_control", "c_rhs", len(model.control_rhs.x)))
+    return "\n\n".join([*parts, helpers_source(model), loop_source(model), _KERNEL])
 
 
 def _version() -> str:
