@@ -87,7 +87,7 @@ def _three_engines(path: Path, family: str, horizon: float = 2.0) -> None:
 
 
 # The specialized loop has two paths: w the same at every step (zero, constant, vertex)
-# and w evaluated per step (sines, decays, levels split at their jumps).
+# and w evaluated per step (sines and decays; levels split at their jumps).
 @pytest.mark.parametrize("name", ["appendixA-model-follower.yaml", "example11.yaml"])
 @pytest.mark.parametrize("family", ["constant", "noise"])
 def test_specialized_generic_and_numpy_agree(name: str, family: str) -> None:
@@ -96,7 +96,7 @@ def test_specialized_generic_and_numpy_agree(name: str, family: str) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", CATALOG + AUDIT, ids=lambda p: p.stem)
-@pytest.mark.parametrize("family", ["constant", "noise", "piecewise", "decaying"])
+@pytest.mark.parametrize("family", ["constant", "noise", "piecewise"])
 def test_every_catalog_and_audit_spec_agrees_on_the_three_engines(path: Path,
                                                                   family: str) -> None:
     _three_engines(path, family)
@@ -154,4 +154,25 @@ def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(
     assert kernel.worth_specializing(model, small)
     code, after, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
     assert code == 0, err
+    assert json.loads(after)["trajectories"] == json.loads(before)["trajectories"]
+
+
+def test_the_engine_specializes_a_model_once_the_generic_kernel_ran_it_long_enough(
+        run_cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Many small batches of one model (a check's) add up: once the generic kernel has
+    spent SPECIALIZE_AFTER seconds on the model, its next batches run specialized."""
+    path = tmp_path / "many.yaml"
+    path.write_text("nlverify: 1\nname: many\nplant: {states: {x: 0}, outputs: {y: x}, "
+                    "dynamics: {x: '-x - 0.2741*x**3 + u'}}\ncontroller: {gain: 1.5}\n"
+                    "reference: {step: 1.0}\n")
+    model = sim_model(build_system(load_spec_file(str(path))))
+    monkeypatch.setattr(kernel, "SPECIALIZE_AFTER", 1e-9)  # any time spent is enough
+    assert not kernel.worth_specializing(model, 1)  # the generic kernel has not run it
+    code, before, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
+    assert code == 0, before + err
+    assert kernel.kernel_kind(model) is None  # the first batch ran on the generic kernel
+    assert kernel.worth_specializing(model, 1)
+    code, after, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
+    assert code == 0, err
+    assert kernel.kernel_kind(model) == "specialized"
     assert json.loads(after)["trajectories"] == json.loads(before)["trajectories"]

@@ -44,10 +44,15 @@ THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 
 _KERNELS: dict[tuple[str, bool], _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
 RESYNC = 64  # steps between exact evaluations of the sines
-# Plant steps of a batch from which compiling the specialized kernel pays: it costs some
-# 13 s more to compile than the generic one for a new model (under load) and saves some
-# 4e-7 s a step (1.4e7 against 2e6 plant steps a second on the bench model, two cores).
+# When compiling a model's specialized kernel pays (it runs 5-7x faster than the generic
+# one and costs 4-6 s of CPU more to compile): for a batch of SPECIALIZE_WORK plant steps
+# (some 4e-7 s saved a step at 2e6 steps a second on two cores), and once the generic
+# kernel has run the model for SPECIALIZE_AFTER seconds in this process, as long as the
+# compile would take (ski rental: never more than twice the cost of the better choice,
+# whatever the batches still to come).
 SPECIALIZE_WORK = 30_000_000
+SPECIALIZE_AFTER = 5.0
+_GENERIC_SECONDS: dict[str, float] = {}
 
 
 @numba.njit(cache=True)
@@ -495,16 +500,25 @@ def compiled_runner(model: SimModel, specialized: bool = True
     def run_chunk(model: SimModel, disturbance: DisturbanceBatch, x0: np.ndarray,
                   p: np.ndarray, grid: Grid, traces: bool = False
                   ) -> tuple[Metrics, list[Trace] | None]:
-        return _call(ready, model, disturbance, x0, p, grid, traces)
+        started = time.perf_counter()
+        result = _call(ready, model, disturbance, x0, p, grid, traces)
+        if ready.specialized is None:
+            spent = _GENERIC_SECONDS.get(model.key(), 0.0)
+            _GENERIC_SECONDS[model.key()] = spent + time.perf_counter() - started
+        return result
 
     return run_chunk
 
 
 def worth_specializing(model: SimModel, work: int) -> bool:
     """Whether a batch of ``work`` plant steps should run on the model's specialized
-    kernel: when it is loaded or on disk already (nothing to compile), or the batch is
-    large enough to pay for compiling it; otherwise the generic kernel runs it."""
-    if (model.key(), True) in _KERNELS or work >= SPECIALIZE_WORK:
+    kernel: when it is loaded or on disk already (nothing to compile), when the batch is
+    large enough to pay for compiling it, or when the generic kernel has spent as long on
+    the model in this process as compiling would take; otherwise the generic kernel runs
+    it."""
+    key = model.key()
+    if ((key, True) in _KERNELS or work >= SPECIALIZE_WORK
+            or _GENERIC_SECONDS.get(key, 0.0) >= SPECIALIZE_AFTER):
         return True
     try:
         return _specialized.is_cached(model)
