@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import warnings
+from collections.abc import Sequence
 from fractions import Fraction
 
 import numpy as np
@@ -32,7 +33,7 @@ class Piece:
 
     rhs: tuple[sp.Expr, ...]
     conditions: tuple[sp.Expr, ...]  # each ≥ 0 on the piece
-    label: str
+    label: str  # the conditions in the loop's own coordinates
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +85,10 @@ def certification_loop(system: System) -> CertLoop:
     shift = {s: s + sp.Rational(c.numerator, c.denominator)
              for s, c in zip(loop.states, center, strict=True) if c != 0}
     centred = tuple(sp.expand(e.xreplace(shift)) if shift else e for e in rhs)
-    pieces, reason = _pieces(centred, (*loop.states, *w))
+    # the pieces' labels in the loop's own coordinates (the conditions are centred)
+    back = {s: s - sp.Rational(c.numerator, c.denominator)
+            for s, c in zip(loop.states, center, strict=True) if c != 0}
+    pieces, reason = _pieces(centred, (*loop.states, *w), back)
     if pieces is None:  # say why in the loop's own coordinates, not the centred ones
         reason = _pieces(rhs, (*loop.states, *w))[1] or reason
     switching = any(e.has(sp.sign, sp.Abs) for e in centred)
@@ -127,6 +131,7 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
     # the rounded root and the spec's x(0) are tried as exact equilibria first
     candidates = [np.round(found, d) for d in (12, 9, 6)] if converged else []
     nominal = {s: 0 for s in w}
+    candidates += _on_switches(loop.states, [as_expr(e).xreplace(nominal) for e in rhs], start)
     for x in [*candidates, start]:
         center = tuple(exact.rational(v) for v in x)
         point = {s: sp.Rational(c.numerator, c.denominator)
@@ -139,6 +144,25 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
     return tuple(exact.exact(v) for v in start), False, False
 
 
+def _on_switches(states: Sequence[sp.Symbol], rhs: Sequence[sp.Expr], start: np.ndarray
+                 ) -> list[np.ndarray]:
+    """Points of x(0) moved along one state onto a rational root of a switching argument
+    (sign(g), |g|): a discontinuous loop's equilibrium often lies on its switching surface
+    (sign(0) = 0), where the root finder cannot converge."""
+    out = []
+    point = dict(zip(states, (sp.Rational(exact.exact(v)) for v in start), strict=True))
+    for g in {a.args[0] for e in rhs for a in e.atoms(sp.sign, sp.Abs)}:
+        for k, s in enumerate(states):
+            restricted = g.xreplace({x: v for x, v in point.items() if x != s})
+            if s in restricted.free_symbols and is_polynomial(restricted, [s]):
+                for root in sp.Poly(restricted, s).ground_roots():
+                    if root.is_Rational:
+                        x = np.array(start, dtype=float)
+                        x[k] = float(root)
+                        out.append(x)
+    return out
+
+
 def _triangular(packed: np.ndarray, n: int) -> np.ndarray:
     """The upper-triangular n × n matrix of its packed rows."""
     r = np.zeros((n, n))
@@ -146,7 +170,8 @@ def _triangular(packed: np.ndarray, n: int) -> np.ndarray:
     return r
 
 
-def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
+def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...],
+            back: dict[sp.Symbol, sp.Expr] | None = None
             ) -> tuple[tuple[Piece, ...] | None, str]:
     switches = sorted({a.args[0] for e in rhs for a in e.atoms(sp.sign, sp.Abs)},
                       key=sp.default_sort_key)
@@ -173,7 +198,8 @@ def _pieces(rhs: tuple[sp.Expr, ...], variables: tuple[sp.Symbol, ...]
         values = dict(zip(markers, signs, strict=True))
         pieces.append(Piece(tuple(sp.expand(e.xreplace(values)) for e in marked),
                             tuple(sp.expand(s * g) for s, g in zip(signs, switches, strict=True)),
-                            ", ".join(f"{g} {'>=' if s > 0 else '<='} 0"
+                            ", ".join(f"{sp.expand(g.xreplace(back or {}))} "
+                                      f"{'>=' if s > 0 else '<='} 0"
                                       for s, g in zip(signs, switches, strict=True))))
     return tuple(pieces), ""
 
