@@ -379,7 +379,8 @@ LAYERS: list[set[str]] = [
     {"spec"},
     {"model", "store"},  # the store knows results, not checks
     {"sim"},
-    {"analysis", "falsify", "certify", "youla"},  # the mathematics of the checks
+    # the mathematics of the checks and of `nlverify design`
+    {"analysis", "falsify", "certify", "youla", "design"},
     {"checks"},
     {"units", "catalog"},
     {"pipeline", "campaign"},
