@@ -44,20 +44,25 @@ THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 
 _KERNELS: dict[tuple[str, bool], _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
 RESYNC = 64  # steps between exact evaluations of the sines
-# Plant steps of a batch from which compiling the specialized kernel pays: it compiles in
-# tens of seconds and runs about twice as fast as the generic one, which runs some 2e7
-# steps a second on two cores.
-SPECIALIZE_WORK = 500_000_000
+# When compiling a model's specialized kernel pays (it runs 5-7x faster than the generic
+# one and costs 4-6 s of CPU more to compile): for a batch of SPECIALIZE_WORK plant steps
+# (some 4e-7 s saved a step at 2e6 steps a second on two cores), and once the generic
+# kernel has run the model for SPECIALIZE_AFTER seconds in this process, as long as the
+# compile would take (ski rental: never more than twice the cost of the better choice,
+# whatever the batches still to come).
+SPECIALIZE_WORK = 30_000_000
+SPECIALIZE_AFTER = 5.0
+_GENERIC_SECONDS: dict[str, float] = {}
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _level(k: int, t: float, levels: np.ndarray, hold: np.ndarray
            ) -> int:  # pragma: no cover - compiled
     """Index of the level in force at t (as disturbances.level_index)."""
     return min(max(int(math.floor(t / hold[k] + LEVEL_EPS)), 0), levels.shape[1] - 1)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _disturbance(k: int, t: float, t_level: float, offset: np.ndarray, decay: np.ndarray,
                  rate: np.ndarray, amplitude: np.ndarray, frequency: np.ndarray,
                  phase: np.ndarray, levels: np.ndarray, hold: np.ndarray,
@@ -79,7 +84,7 @@ def _disturbance(k: int, t: float, t_level: float, offset: np.ndarray, decay: np
         out[j] = value
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _sines(k: int, t: float, frequency: np.ndarray, phase: np.ndarray, sn: np.ndarray,
            cs: np.ndarray) -> None:  # pragma: no cover - compiled
     """sin and cos of every component's angle at time t."""
@@ -90,7 +95,7 @@ def _sines(k: int, t: float, frequency: np.ndarray, phase: np.ndarray, sn: np.nd
             cs[i, j] = math.cos(angle)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _advance(k: int, t: float, offset: np.ndarray, decay: np.ndarray, rate: np.ndarray,
              amplitude: np.ndarray, levels: np.ndarray, hold: np.ndarray, sn: np.ndarray,
              cs: np.ndarray, rc: np.ndarray, rs: np.ndarray,
@@ -495,16 +500,25 @@ def compiled_runner(model: SimModel, specialized: bool = True
     def run_chunk(model: SimModel, disturbance: DisturbanceBatch, x0: np.ndarray,
                   p: np.ndarray, grid: Grid, traces: bool = False
                   ) -> tuple[Metrics, list[Trace] | None]:
-        return _call(ready, model, disturbance, x0, p, grid, traces)
+        started = time.perf_counter()
+        result = _call(ready, model, disturbance, x0, p, grid, traces)
+        if ready.specialized is None:
+            spent = _GENERIC_SECONDS.get(model.key(), 0.0)
+            _GENERIC_SECONDS[model.key()] = spent + time.perf_counter() - started
+        return result
 
     return run_chunk
 
 
 def worth_specializing(model: SimModel, work: int) -> bool:
     """Whether a batch of ``work`` plant steps should run on the model's specialized
-    kernel: when it is loaded or on disk already (nothing to compile), or the batch is
-    large enough to pay for compiling it; otherwise the generic kernel runs it."""
-    if (model.key(), True) in _KERNELS or work >= SPECIALIZE_WORK:
+    kernel: when it is loaded or on disk already (nothing to compile), when the batch is
+    large enough to pay for compiling it, or when the generic kernel has spent as long on
+    the model in this process as compiling would take; otherwise the generic kernel runs
+    it."""
+    key = model.key()
+    if ((key, True) in _KERNELS or work >= SPECIALIZE_WORK
+            or _GENERIC_SECONDS.get(key, 0.0) >= SPECIALIZE_AFTER):
         return True
     try:
         return _specialized.is_cached(model)
