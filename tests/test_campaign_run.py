@@ -146,7 +146,10 @@ def _stop_after(args: list[str], db: Path, units: int, how: signal.Signals
 @pytest.mark.slow
 def test_resume_after_sigkill_and_ctrl_c_runs_every_unit_exactly_once(run_cli, tmp_path: Path
                                                                       ) -> None:
-    path = make_campaign(tmp_path, betas="[1.0, 2.0, 3.0, 4.0]")
+    # 12 units: after two kills the Ctrl-C must still find units to run (with two workers
+    # a kill lands a unit or two after the count it waited for)
+    path = make_campaign(tmp_path, betas="[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]")
+    total = 12
     whole = tmp_path / "whole.db"
     code, _, err = run_cli("campaign", str(path), "--db", str(whole), "--executor", "serial")
     assert code == 0, err
@@ -158,31 +161,34 @@ def test_resume_after_sigkill_and_ctrl_c_runs_every_unit_exactly_once(run_cli, t
         (campaign_id, status), = conn.execute("select id, status from campaigns").fetchall()
     assert status == "running"
     first = _done(db)
-    assert 1 <= first < 8
+    assert 1 <= first < total - 4
     _stop_after([*args, "--resume", campaign_id], db, first + 2, signal.SIGKILL)
     assert integrity(db) == "ok"
     second = _done(db)
-    assert first + 2 <= second < 8
-    code, err = _stop_after([*args, "--resume", campaign_id], db, second + 1, signal.SIGINT)
+    assert first + 2 <= second < total - 1
+    # one worker for the Ctrl-C: the next unit has just started when the signal lands
+    # (with two, the last two could both finish before it is handled)
+    one = [*args[:-1], "1"]
+    code, err = _stop_after([*one, "--resume", campaign_id], db, second + 1, signal.SIGINT)
     assert code == 130 and f"--resume {campaign_id}" in err, err
     assert integrity(db) == "ok"
     with sqlite3.connect(db) as conn:
         assert conn.execute("select status, exit_code from campaigns").fetchone() == (
             "interrupted", 130)
     before = _done(db)
-    assert before > second and f"{before} of 8 units are stored" in err
+    assert before > second and f"{before} of {total} units are stored" in err
     code, out, err = run_cli(*args, "--resume", campaign_id[:6], "--json")
     assert code == 0, err
     data = json.loads(out)
-    assert data["campaign_id"] == campaign_id and data["units"] == 8
-    assert data["units_run"] == 8 - before
+    assert data["campaign_id"] == campaign_id and data["units"] == total
+    assert data["units_run"] == total - before
     assert integrity(db) == "ok"
     with sqlite3.connect(db) as conn:
         units = conn.execute("select count(*), count(distinct key), count(run_id) from "
                              "campaign_units").fetchone()
         runs = conn.execute("select count(*) from runs").fetchone()[0]
         status = conn.execute("select status, exit_code from campaigns").fetchone()
-    assert units == (8, 8, 8) and runs == 8  # every unit once, no run stored twice
+    assert units == (total, total, total) and runs == total  # every unit once, no run stored twice
     assert status == ("passed", 0)
     assert stored(db) == stored(whole)
 

@@ -124,9 +124,15 @@ controller: {gain: 2}
     assert "math.sin(" in source
 
 
-def test_a_second_process_loads_the_kernel_from_the_disk_cache(cache: Path) -> None:
+def test_a_second_process_loads_the_kernel_from_the_disk_cache(cache: Path, tmp_path: Path
+                                                              ) -> None:
     """The generated module and numba's machine code stay in the cache directory."""
-    model = sim_model(build_system(load_spec_file(str(ROOT / "specs" / "example11.yaml"))))
+    # a model no other test compiles: one already loaded in this process (by a test of
+    # another module, with another cache directory) would write nothing here
+    path = tmp_path / "cached.yaml"
+    path.write_text("nlverify: 1\nname: cached\nplant: {states: {x: 0}, outputs: {y: x}, "
+                    "dynamics: {x: '-x - 0.5119*x**3 + u'}}\ncontroller: {gain: 1.5}\n")
+    model = sim_model(build_system(load_spec_file(str(path))))
     assert kernel.compiled_runner(model) is not None
     (module,) = [p for p in cache.rglob("m*.py")
                  if p.read_text() == specialized.module_source(model)]
