@@ -125,12 +125,21 @@ def _done(db: Path) -> int:
     return int(row[0])
 
 
+def _default_sigint() -> None:
+    # A child inherits an ignored or blocked SIGINT (and Python then installs no Ctrl-C
+    # handler): the test process may have either from what ran in it before (under xdist
+    # the campaign ignored Ctrl-C); a user's terminal starts the command with neither.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _stop_after(args: list[str], db: Path, units: int, how: signal.Signals
                 ) -> tuple[int, str]:
     """Start the campaign as a real process and, once ``units`` are stored, SIGKILL it
     with its pool workers, or send it SIGINT (Ctrl-C); its exit code and stderr."""
     proc = subprocess.Popen(_cli(*args), env=_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_default_sigint)
     deadline = time.monotonic() + 300
     while _done(db) < units and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
