@@ -7,8 +7,8 @@ or ``no_counterexample`` with the number of trajectories N and the rule-of-three
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 from pydantic import BaseModel
@@ -24,7 +24,7 @@ from nlverify.evidence import (
 )
 from nlverify.falsify.bisect import bisect
 from nlverify.falsify.options import MonteCarloOptions
-from nlverify.falsify.search import Search, confirm, run_search
+from nlverify.falsify.search import KeptCase, Search, confirm, run_search
 from nlverify.falsify.simulate import Simulator
 from nlverify.falsify.stiffness import Stiffness, too_stiff
 from nlverify.falsify.sweep import sweep_outcome
@@ -93,11 +93,11 @@ def _stiff_result(target: str, stiff: Stiffness) -> CheckResult:
                                                      stiff.eigenvalue.imag]))
 
 
-def describe(record: Mapping[str, Any], system: System) -> str:
+def describe(case: KeptCase, system: System) -> str:
     """A case in words: its family, the constant values or bounds, d(0)."""
     loop = system.loop
-    family = record["family"]
-    params = record["disturbance"]["params"]
+    family = case.family
+    params = case.disturbance.params
     parts = []
     constant = set(params) <= {"offset"} or family in ("constant", "vertex")
     offsets = np.asarray(params.get("offset", [0.0] * len(loop.w)), dtype=float).reshape(-1)
@@ -108,7 +108,7 @@ def describe(record: Mapping[str, Any], system: System) -> str:
         parts.append(f"{family} disturbance")
     for i, bound in zip(loop.generated_states, loop.generated_initial_bound, strict=True):
         if bound > 0:
-            parts.append(f"{loop.states[i].name}(0) = {record['x0'][i] + 0.0:.6g}")
+            parts.append(f"{loop.states[i].name}(0) = {case.x0[i] + 0.0:.6g}")
     return ", ".join(parts) or "no disturbance"
 
 
@@ -122,29 +122,29 @@ def search_result(target: str, search: Search, system: System | None = None
     """The CheckResult of a search (the worst kept case first in the evidence)."""
     n = search.samples
     failures = sum(search.failures.values())
-    worst = search.kept[0] if search.kept else None
+    kept = search.kept_cases()
+    worst = kept[0] if kept else None
     metrics: dict[str, float] = {"samples": n, "failures": failures}
     if worst is not None:
-        metrics["worst_margin"] = float(worst["margin"] or 0.0)
-        escape = worst["metrics"]["escape_time"]
-        if escape is not None:
-            metrics["worst_escape_time"] = float(escape)
-        if worst["metrics"]["final_error"] not in (None, "inf", "-inf"):
-            metrics["worst_final_error"] = abs(float(worst["metrics"]["final_error"]))
-        if worst["metrics"].get("window_error") not in (None, "inf", "-inf"):
-            metrics["worst_window_error"] = float(worst["metrics"]["window_error"])
+        metrics["worst_margin"] = 0.0 if math.isnan(worst.margin) else worst.margin
+        if not math.isnan(worst.metrics.escape_time):
+            metrics["worst_escape_time"] = worst.metrics.escape_time
+        if math.isfinite(worst.metrics.final_error):
+            metrics["worst_final_error"] = abs(worst.metrics.final_error)
+        if math.isfinite(worst.metrics.window_error):
+            metrics["worst_window_error"] = worst.metrics.window_error
     evidence = search.evidence()
     if search.falsified and worst is not None:
-        kinds = {k: sum(1 for c in search.kept if c["kind"] == k)
+        kinds = {k: sum(1 for c in kept if c.kind == k)
                  for k in ("escape", "domain", "unbounded", "tracking")}
         for kind, count in kinds.items():
             metrics[f"kept_{kind}"] = count
-        what = describe(worst, system) if system is not None else worst["family"]
+        what = describe(worst, system) if system is not None else worst.family
         return CheckResult("montecarlo", target, Verdict.FALSIFIED,
                            # "draw", not "case": case numbers are replay --case's
-                           f"{KIND_WORDS.get(worst['kind'], worst['kind'])} under {what} "
-                           f"(the first stored case, {worst['stage']} draw "
-                           f"#{worst['index']}): {worst['reason']}; {failures} of {n} cases "
+                           f"{KIND_WORDS.get(worst.kind, worst.kind)} under {what} "
+                           f"(the first stored case, {worst.stage} draw "
+                           f"#{worst.index}): {worst.reason}; {failures} of {n} cases "
                            f"fail ({_where(search)})", metrics, evidence)
     metrics["failure_bound"] = failure_bound(n)
     if system is not None and not search.channels:

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
-from nlverify.evidence import SearchEvidence, json_number
+from nlverify.evidence import Number, SearchEvidence, json_number
 from nlverify.falsify import adversarial
 from nlverify.falsify.cases import (
     CaseBatch,
@@ -47,6 +49,39 @@ CRITERION = (
     "final window (settings.tracking_window) or after the transient over its bound")
 
 
+class KeptSignal(BaseModel):
+    """The disturbance of a kept case: its family's parameters (as ``replay`` reads them)."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+    params: dict[str, Any]
+
+
+class KeptMetrics(BaseModel):
+    """The re-simulated metrics of a kept case that a verdict's summary cites (NaN where
+    the metric does not apply: no escape, no tracking window)."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+    escape_time: Number = math.nan
+    final_error: Number = math.nan
+    window_error: Number = math.nan
+
+
+class KeptCase(BaseModel):
+    """A kept case, typed: the view of one record of ``SearchEvidence.cases``, which stays
+    free-form JSON so that ``replay`` rebuilds the case from every key the search wrote."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+    stage: str
+    family: str
+    index: int
+    kind: str
+    reason: str
+    margin: Number = math.nan
+    x0: list[float]
+    disturbance: KeptSignal
+    metrics: KeptMetrics = KeptMetrics()
+
+
 @dataclasses.dataclass(frozen=True)
 class Search:
     """What a search tried and the cases it keeps (records with their metrics)."""
@@ -69,6 +104,10 @@ class Search:
     @property
     def falsified(self) -> bool:
         return any(self.failures.values())
+
+    def kept_cases(self) -> list[KeptCase]:
+        """The kept cases, typed, worst first."""
+        return [KeptCase.model_validate(record) for record in self.kept]
 
     def evidence(self) -> SearchEvidence:
         return SearchEvidence(tried=self.tried, failures=self.failures, families=self.families,
@@ -212,5 +251,5 @@ def _num(value: float) -> float | str | None:
     return json_number(float(value))
 
 
-__all__ = ["Search", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
+__all__ = ["Search", "KeptCase", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
            "run_search"]
