@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -13,6 +13,16 @@ ROOT = Path(__file__).resolve().parent.parent
 SPECS = ROOT / "specs"
 
 CliResult = tuple[int, str, str]
+
+
+@pytest.fixture(scope="module")
+def kernel_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Generated and compiled kernels go to a fresh directory (one per test module), not
+    the user's cache: use with ``pytestmark = pytest.mark.usefixtures("kernel_cache")``."""
+    folder = tmp_path_factory.mktemp("kernels")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("NLVERIFY_CACHE_DIR", str(folder))
+        yield folder
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ measured: 2e-16).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -33,17 +33,11 @@ ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "tests" / "audit_specs" / "model" / "m-newton-montecarlo.yaml"
 FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
           "escape_time")
+pytestmark = pytest.mark.usefixtures("kernel_cache")
 Cli = Callable[..., tuple[int, str, str]]
 y1, y2 = sp.symbols("y1 y2", real=True)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Compiled kernels go to a fresh directory, not the user's cache."""
-    folder = tmp_path_factory.mktemp("kernels")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("NLVERIFY_CACHE_DIR", str(folder))
-        yield folder
 
 
 def _compiled(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...], z: np.ndarray

@@ -10,7 +10,7 @@ the unstable zero dynamics of example1-nmp reach 1.7e-9): against it the toleran
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -33,18 +33,12 @@ AUDIT = [ROOT / "tests" / "audit_specs" / p for p in (
     "campaign/decaying_sensor_error.yaml", "campaign/sampled_gain_sweep.yaml")]
 RTOL = 1e-12
 RTOL_NUMPY = 1e-8
+pytestmark = pytest.mark.usefixtures("kernel_cache")
 Cli = Callable[..., tuple[int, str, str]]
 FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
           "escape_time")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Generated kernels go to a fresh directory, not the user's cache."""
-    folder = tmp_path_factory.mktemp("kernels")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("NLVERIFY_CACHE_DIR", str(folder))
-        yield folder
 
 
 def _agree(a: Metrics, b: Metrics, what: str, rtol: float = RTOL) -> None:
@@ -124,8 +118,8 @@ controller: {gain: 2}
     assert "math.sin(" in source
 
 
-def test_a_second_process_loads_the_kernel_from_the_disk_cache(cache: Path, tmp_path: Path
-                                                              ) -> None:
+def test_a_second_process_loads_the_kernel_from_the_disk_cache(kernel_cache: Path,
+                                                              tmp_path: Path) -> None:
     """The generated module and numba's machine code stay in the cache directory."""
     # a model no other test compiles: one already loaded in this process (by a test of
     # another module, with another cache directory) would write nothing here
@@ -134,14 +128,14 @@ def test_a_second_process_loads_the_kernel_from_the_disk_cache(cache: Path, tmp_
                     "dynamics: {x: '-x - 0.5119*x**3 + u'}}\ncontroller: {gain: 1.5}\n")
     model = sim_model(build_system(load_spec_file(str(path))))
     assert kernel.compiled_runner(model) is not None
-    (module,) = [p for p in cache.rglob("m*.py")
+    (module,) = [p for p in kernel_cache.rglob("m*.py")
                  if p.read_text() == specialized.module_source(model)]
     cached = list((module.parent / "__pycache__").glob(f"{module.stem}.kernel-*.nbi"))
     assert cached, "numba wrote no cache index for the kernel"
 
 
 def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(
-        run_cli: Cli, cache: Path, tmp_path: Path) -> None:
+        run_cli: Cli, kernel_cache: Path, tmp_path: Path) -> None:
     """A short batch of a new model runs on the generic kernel (compiling the specialized
     one would cost more than it saves); once the specialized kernel is on disk, every
     batch uses it. Both answer the same."""
@@ -157,7 +151,7 @@ def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(
     assert kernel.worth_specializing(model, kernel.SPECIALIZE_WORK)
     code, before, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
     assert code == 0, before + err
-    assert kernel.kernel_kind(model) is None  # the specialized kernel was not compiled
+    assert kernel.kernel_kind(model) == "generic"  # the specialized one was not compiled
     assert kernel.compiled_runner(model) is not None
     assert kernel.worth_specializing(model, small)
     code, after, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
@@ -178,7 +172,7 @@ def test_the_engine_specializes_a_model_once_the_generic_kernel_ran_it_long_enou
     assert not kernel.worth_specializing(model, 1)  # the generic kernel has not run it
     code, before, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
     assert code == 0, before + err
-    assert kernel.kernel_kind(model) is None  # the first batch ran on the generic kernel
+    assert kernel.kernel_kind(model) == "generic"  # the first batch ran on it
     assert kernel.worth_specializing(model, 1)
     code, after, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
     assert code == 0, err

@@ -527,11 +527,14 @@ def worth_specializing(model: SimModel, work: int) -> bool:
 
 
 def kernel_kind(model: SimModel) -> str | None:
-    """Which compiled kernel runs the model: "specialized", "generic", or None (numpy)."""
-    ready = _KERNELS.get((model.key(), True))
-    if ready is None:
-        return None
-    return "generic" if ready.specialized is None else "specialized"
+    """Which compiled kernel this process has run the model on: "specialized" (asked for
+    and compiled), "generic" (asked for, or the fallback of the specialized one), or None
+    (numpy, or not compiled yet)."""
+    for specialized in (True, False):
+        ready = _KERNELS.get((model.key(), specialized))
+        if ready is not None:
+            return "generic" if ready.specialized is None else "specialized"
+    return None
 
 
 def _warm_up(compiled: _Compiled, model: SimModel) -> None:
