@@ -178,7 +178,7 @@ def _candidates(rng: np.random.Generator, n: int, count: int, radius: float, del
     vertices = radius * rng.choice([-1.0, 1.0], size=(q, n))
     u = np.vstack([uniform, logmag, vertices, carried, np.zeros((1, n))])
     # half the pairs on the vertices of v's box (where monotone maps move most)
-    v = rng.uniform(-delta, delta, size=u.shape)
+    v = np.asarray(rng.uniform(-delta, delta, size=u.shape))
     v[::2] = delta * rng.choice([-1.0, 1.0], size=v[::2].shape)
     # parameters uniform in their range, a quarter of them at its ends (t = horizon)
     p = np.column_stack([np.where(rng.random(len(u)) < 0.25, rng.choice([lo, hi], len(u)),

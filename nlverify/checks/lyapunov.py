@@ -79,7 +79,13 @@ class LyapunovCheck:
 
     def run(self, system: System, options: LyapunovOptions, context: RunContext
             ) -> list[CheckResult]:
-        from nlverify.certify import results as certify
+        from nlverify.certify.kinds import (
+            contraction,
+            linearization,
+            polytope,
+            region_of_attraction,
+            ultimate_bound,
+        )
 
         reason = autonomy_reason(system)
         if reason is not None:
@@ -96,15 +102,15 @@ class LyapunovCheck:
                                        f"not applicable: {why}",
                                        evidence=NoteEvidence(reason=why)))
             elif name == "linearization":
-                out.append(certify.linearization(cl))
+                out.append(linearization.linearization(cl))
             elif name == "polytope":
-                out.append(certify.polytope(system, options, context.rebuild))
+                out.append(polytope.polytope(system, options, context.rebuild))
             elif name == "ultimate_bound":
-                out.append(certify.ultimate(system, cl, options))
+                out.append(ultimate_bound.ultimate_bound(system, cl, options))
             elif name == "region_of_attraction":
-                out.append(certify.attraction(cl, options))
+                out.append(region_of_attraction.region_of_attraction(cl, options))
             else:
-                out.append(certify.incremental(cl, options))
+                out.append(contraction.contraction(cl, options))
         context.progress("lyapunov", 1.0)
         return out
 

@@ -1,21 +1,25 @@
 """Registry of the functions an expression may call, each declaring what is known of it.
 
 The incremental-stability analysis reads the declared properties (bounded, total, odd,
-globally Lipschitz) to prove what sampling can only suggest; nothing else in the package
-keeps a list of functions or of their properties. sympy is imported only when a function
+globally Lipschitz, smooth, continuous) to prove what sampling can only suggest; nothing
+else in the package keeps a list of functions or of their properties. Every analysis
+that differentiates asks :func:`kinks` (or :func:`is_smooth`) first: a function declared
+non-smooth has no derivative at its kinks, and sympy's derivative there (Heaviside with
+H(0) = 1/2) is the average of the pieces', not a Jacobian. sympy is imported only when a function
 is built, so the syntax check of the spec loader does not pay for importing it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import sympy as sp
 
 
-PROPERTIES = ("bounded", "total", "odd", "lipschitz")
+PROPERTIES = ("bounded", "total", "odd", "lipschitz", "smooth", "continuous")
 """What every registered function declares about itself (all are required fields)."""
 
 
@@ -36,6 +40,11 @@ class KnownFunction:
         h(−u) = −h(u).
     lipschitz
         A global Lipschitz constant, or None when h is not globally Lipschitz.
+    smooth
+        Continuously differentiable wherever it is defined. False for a function with
+        kinks (abs, min, max, sat) or jumps (sign).
+    continuous
+        Continuous wherever it is defined. False for a function with jumps (sign).
     """
 
     name: str
@@ -46,6 +55,8 @@ class KnownFunction:
     total: bool
     odd: bool
     lipschitz: float | None
+    smooth: bool
+    continuous: bool
 
     def build(self, *args: sp.Expr) -> sp.Expr:
         """The sympy expression of this function applied to ``args``."""
@@ -59,9 +70,11 @@ class KnownFunction:
 
 
 def _unary(name: str, sympy_name: str, *, bounded: bool, total: bool, odd: bool,
-           lipschitz: float | None) -> KnownFunction:
+           lipschitz: float | None, smooth: bool = True, continuous: bool = True
+           ) -> KnownFunction:
     return KnownFunction(name=name, min_args=1, max_args=1, sympy_name=sympy_name,
-                         bounded=bounded, total=total, odd=odd, lipschitz=lipschitz)
+                         bounded=bounded, total=total, odd=odd, lipschitz=lipschitz,
+                         smooth=smooth, continuous=continuous)
 
 
 KNOWN_FUNCTIONS: dict[str, KnownFunction] = {
@@ -75,13 +88,15 @@ KNOWN_FUNCTIONS: dict[str, KnownFunction] = {
         _unary("sqrt", "sqrt", bounded=False, total=False, odd=False, lipschitz=None),
         _unary("tanh", "tanh", bounded=True, total=True, odd=True, lipschitz=1.0),
         _unary("atan", "atan", bounded=True, total=True, odd=True, lipschitz=1.0),
-        _unary("abs", "Abs", bounded=False, total=True, odd=False, lipschitz=1.0),
-        _unary("sign", "sign", bounded=True, total=True, odd=True, lipschitz=None),
-        _unary("sat", "sat", bounded=True, total=True, odd=True, lipschitz=1.0),
+        _unary("abs", "Abs", bounded=False, total=True, odd=False, lipschitz=1.0,
+               smooth=False),
+        _unary("sign", "sign", bounded=True, total=True, odd=True, lipschitz=None,
+               smooth=False, continuous=False),
+        _unary("sat", "sat", bounded=True, total=True, odd=True, lipschitz=1.0, smooth=False),
         KnownFunction(name="min", min_args=2, max_args=None, sympy_name="Min", bounded=False,
-                      total=True, odd=False, lipschitz=1.0),
+                      total=True, odd=False, lipschitz=1.0, smooth=False, continuous=True),
         KnownFunction(name="max", min_args=2, max_args=None, sympy_name="Max", bounded=False,
-                      total=True, odd=False, lipschitz=1.0),
+                      total=True, odd=False, lipschitz=1.0, smooth=False, continuous=True),
     )
 }
 
@@ -89,3 +104,47 @@ KNOWN_FUNCTIONS: dict[str, KnownFunction] = {
 SPECIAL_FORMS = frozenset({"diff"})
 
 RESERVED_NAMES = frozenset(KNOWN_FUNCTIONS) | SPECIAL_FORMS | frozenset({"t", "pi"})
+
+
+@functools.cache
+def _nonsmooth_classes() -> tuple[tuple[type, ...], tuple[type, ...]]:
+    """(every sympy class that is not smooth, those of them that jump), from the
+    declarations above; sympy's own piecewise forms, which differentiation and
+    simplification produce from them, are added to both."""
+    import sympy as sp
+
+    x = sp.symbols("x1:3", real=True)
+    kinked: set[type] = {sp.Heaviside, sp.Piecewise, sp.DiracDelta}
+    jumping: set[type] = {sp.Heaviside, sp.Piecewise, sp.DiracDelta}
+    for known in KNOWN_FUNCTIONS.values():
+        if known.smooth:
+            continue
+        built = known.build(*x[:known.min_args])
+        classes = {type(node) for node in sp.preorder_traversal(built) if not node.is_Atom}
+        kinked |= classes
+        if not known.continuous:
+            jumping |= classes
+    return tuple(kinked), tuple(jumping)
+
+
+def kinks(expr: sp.Basic) -> set[sp.Basic]:
+    """The sub-expressions of ``expr`` that are not smooth (a declared non-smooth function
+    applied, or a piecewise form sympy made of one)."""
+    import sympy as sp
+
+    kinked, _ = _nonsmooth_classes()
+    return {node for node in sp.preorder_traversal(expr) if isinstance(node, kinked)}
+
+
+def jumps(expr: sp.Basic) -> set[sp.Basic]:
+    """The sub-expressions of ``expr`` that are not continuous (sign, Heaviside, ...)."""
+    import sympy as sp
+
+    _, jumping = _nonsmooth_classes()
+    return {node for node in sp.preorder_traversal(expr) if isinstance(node, jumping)}
+
+
+def is_smooth(expr: sp.Basic) -> bool:
+    """True when nothing in ``expr`` is declared non-smooth, so its derivatives are
+    derivatives everywhere it is defined."""
+    return not kinks(expr)

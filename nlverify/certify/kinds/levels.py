@@ -1,0 +1,80 @@
+"""The level-set certificates' shared parts: the quadratic V from the linearization, the
+evidence of a level, V' samples for plots and the bounding box of {V <= c}.
+
+``proved`` only when the certificate passed the exact re-verification, ``falsified``
+only with an instability proof, otherwise ``inconclusive`` with the reason.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+
+from nlverify.certify import exact
+from nlverify.certify.bounded import (
+    LevelCertificate,
+    normalized_lyapunov,
+)
+from nlverify.certify.kinds.common import certificate, quadratic_text
+from nlverify.certify.loop import CertLoop, jacobian_at_center
+from nlverify.evidence import CertificateEvidence
+from nlverify.expr.compile import as_expr
+
+
+def quadratic_P(cl: CertLoop) -> exact.RationalMatrix:
+    return normalized_lyapunov(jacobian_at_center(cl), len(cl.states))
+
+
+def level_evidence(method: str, cl: CertLoop, cert: LevelCertificate,
+                    region: dict[str, list[float]], bounds: dict[str, float],
+                    epsilon: float) -> CertificateEvidence:
+    return certificate(
+        method=method, states=cl.names, V=quadratic_text(cert.P, cl),
+        P=exact.to_float(cert.P).tolist(),
+        center=[float(c) for c in cl.center],
+        # outward for a bound, inward for a set of initial states
+        level=None if cert.level is None else (
+            exact.down(cert.level) if method == "region_of_attraction" else exact.up(cert.level)),
+        region=region,
+        margins={"epsilon": epsilon, **cert.margins}, bounds=bounds, status=cert.status,
+        solve_time_s=cert.solve_time_s,
+        rechecked={"identity": "SOS identity of every piece in exact rationals",
+                   "programs": cert.programs_count, "programs_solved": cert.steps,
+                   "program_pieces": cert.programs,
+                   "variables": [v.name for v in cl.variables],
+                   "multipliers": cert.multipliers},
+        samples=vdot_samples(cl, cert.P, cert.level))
+
+
+def vdot_samples(cl: CertLoop, P: exact.RationalMatrix, level: Fraction | None
+             ) -> list[list[float]]:
+    """V' of the nominal loop (w = 0) on a 9-point-per-axis grid of 1.5 times the box of
+    V <= level, rows (x_1, ..., x_n, V'), for plots of loops with at most 3 states."""
+    n = len(cl.states)
+    if level is None or level <= 0 or n > 3:
+        return []
+    from nlverify.expr.compile import compile_vector
+
+    rhs = compile_vector([as_expr(e).xreplace({w: 0 for w in cl.w}) for e in cl.rhs],
+                         list(cl.states))
+    p = exact.to_float(P)
+    half = 1.5 * np.sqrt(float(level) * np.diag(np.linalg.inv(p)))
+    axes = [np.linspace(-h, h, 9) for h in half]
+    xi = np.array(np.meshgrid(*axes, indexing="ij")).reshape(n, -1).T
+    with np.errstate(all="ignore"):
+        f = np.asarray(rhs(*xi.T), dtype=float).reshape(n, -1).T
+    vdot = 2 * np.einsum("ki,ij,kj->k", xi, p, f)
+    centre = np.array([float(c) for c in cl.center])
+    return [[*(row + centre), v] for row, v in zip(xi, vdot, strict=True) if np.isfinite(v)]
+
+
+def bounding_box(cl: CertLoop, P: exact.RationalMatrix, level: Fraction
+              ) -> dict[str, list[float]]:
+    """The bounding box of {V ≤ c}: x*_i ± sqrt(c (P⁻¹)_ii), rounded outward."""
+    inverse = exact.inverse(P)
+    out = {}
+    for i, (name, c) in enumerate(zip(cl.names, cl.center, strict=True)):
+        r = Fraction(exact.sqrt_up(level * inverse[i][i]))
+        out[name] = [exact.down(c - r), exact.up(c + r)]
+    return out
