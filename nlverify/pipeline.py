@@ -12,7 +12,6 @@ import difflib
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
-from nlverify import __version__
 from nlverify.errors import NlverifyError, UsageError
 from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
@@ -203,15 +202,11 @@ def store_run(db_path: str, prepared: Prepared, results: list[CheckResult],
     from nlverify.store.db import RunRecord, Store, now
 
     loaded = prepared.loaded
-    record = RunRecord(
+    record = RunRecord.of(
         spec_hash=loaded.hash, spec_name=loaded.spec.name, spec_text=loaded.text,
-        spec_path=loaded.file, command=command, tool_version=__version__,
-        started=started, finished=now(), status=outcome.word, seed=loaded.spec.seed,
-        exit_code=int(outcome),
-        design_verdict=str(combined_verdict([r.verdict for r in results])),
-        expectations=[e.to_json() for e in expectations],
-        overrides=dict(prepared.overrides), resolved=prepared.resolved,
-        campaign_id=campaign_id)
+        spec_path=loaded.file, command=command, started=started, finished=now(),
+        outcome=outcome, seed=loaded.spec.seed, results=results, expectations=expectations,
+        overrides=dict(prepared.overrides), resolved=prepared.resolved, campaign_id=campaign_id)
     store = Store.open(db_path)
     try:
         return store.write_run(record, results)

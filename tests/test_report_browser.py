@@ -38,7 +38,7 @@ def _certificate_run(db: str) -> str:
 
     from nlverify.evidence import CertificateEvidence
     from nlverify.store.db import RunRecord, Store, now
-    from nlverify.verdicts import CheckResult, Verdict
+    from nlverify.verdicts import CheckResult, Outcome, Verdict
 
     A = np.array([[0.0, 1.0], [-2.0, -3.0]])
     P = solve_continuous_lyapunov(A.T, -np.eye(2))
@@ -53,9 +53,11 @@ def _certificate_run(db: str) -> str:
     text = example11_spec("certified")
     import hashlib
 
-    record = RunRecord(hashlib.sha256(text.encode()).hexdigest(), "certified", text,
-                       "certified.yaml", "nlverify check certified.yaml", "test", now(),
-                       now(), "passed", 0, 0, "proved")
+    record = RunRecord.of(spec_hash=hashlib.sha256(text.encode()).hexdigest(),
+                          spec_name="certified", spec_text=text, spec_path="certified.yaml",
+                          command="nlverify check certified.yaml", started=now(),
+                          finished=now(), outcome=Outcome.PASSED, seed=0, results=[result],
+                          overrides={}, resolved={})
     store = Store.open(db)
     try:
         return store.write_run(record, [result])

@@ -16,11 +16,10 @@ import time
 from collections.abc import Callable, Generator, Mapping, Sequence
 from typing import TYPE_CHECKING, Literal
 
-from nlverify import __version__
 from nlverify.campaign.plan import Case, PlannedUnit
 from nlverify.store.campaigns import commit_unit
 from nlverify.store.db import RunRecord, Store, now
-from nlverify.verdicts import CheckResult, Outcome, Verdict, combined_verdict, judge
+from nlverify.verdicts import CheckResult, Outcome, Verdict, judge
 
 if TYPE_CHECKING:
     from nlverify.units import WorkUnit
@@ -189,14 +188,11 @@ def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
 def _run_record(case: Case, unit: PlannedUnit, outcome: UnitOutcome, status: Outcome,
                 command: str, campaign_id: str) -> RunRecord:
     work = unit.work
-    return RunRecord(spec_hash=work.spec_hash, spec_name=case.spec_name,
-                     spec_text=work.spec_text, spec_path=work.spec_file, command=command,
-                     tool_version=__version__, started=outcome.started,
-                     finished=outcome.finished, status=status.word, seed=work.seed,
-                     exit_code=int(status),
-                     design_verdict=str(combined_verdict([r.verdict for r in outcome.results])),
-                     overrides=dict(work.overrides),
-                     resolved={"checks": {work.check: dict(work.options)},
-                               "index_range": None if work.index_range is None
-                               else list(work.index_range)},
-                     campaign_id=campaign_id)
+    return RunRecord.of(spec_hash=work.spec_hash, spec_name=case.spec_name,
+                        spec_text=work.spec_text, spec_path=work.spec_file, command=command,
+                        started=outcome.started, finished=outcome.finished, outcome=status,
+                        seed=work.seed, results=outcome.results, overrides=dict(work.overrides),
+                        resolved={"checks": {work.check: dict(work.options)},
+                                  "index_range": None if work.index_range is None
+                                  else list(work.index_range)},
+                        campaign_id=campaign_id)

@@ -11,15 +11,16 @@ import os
 import shutil
 import sqlite3
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import sqlite_utils
 
+from nlverify import __version__
 from nlverify.errors import StoreError, UsageError
 from nlverify.store.migrations import SCHEMA_VERSION, migrate, schema_version
-from nlverify.verdicts import CheckResult
+from nlverify.verdicts import CheckResult, Expectation, Outcome, combined_verdict
 
 DEFAULT_DB = "nlverify.db"
 
@@ -33,37 +34,14 @@ def now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds")
 
 
-@dataclasses.dataclass(frozen=True)
-class RunRecord:
-    """A run as it is written: what ran, on which spec, when, and how it ended."""
-
-    spec_hash: str
-    spec_name: str
-    spec_text: str
-    spec_path: str
-    command: str
-    tool_version: str
-    started: str
-    finished: str
-    status: str  # the outcome word of the exit code: passed | failed | inconclusive
-    seed: int
-    exit_code: int
-    design_verdict: str  # the combined verdict of the checks, whatever was expected
-    expectations: list[dict[str, Any]] = dataclasses.field(default_factory=list)
-    overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
-    resolved: dict[str, Any] = dataclasses.field(default_factory=dict)
-    campaign_id: str | None = None
-    run_id: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex[:12])
-
-    @property
-    def expectations_met(self) -> bool | None:
-        """Whether every ``expect:`` held (None: the spec states none)."""
-        return all(e["met"] for e in self.expectations) if self.expectations else None
+# The JSON-encoded columns of ``runs`` and the value an empty one decodes to.
+_JSON_COLUMNS = {"overrides": "{}", "resolved": "{}", "expectations": "[]"}
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class StoredRun:
-    """A run as read back from the store."""
+    """A row of ``runs``, decoded: its fields are the table's columns, one for one (a test
+    holds them, the live schema, ``queries.TABLES`` and docs/store.md together)."""
 
     id: str
     spec_hash: str
@@ -73,9 +51,9 @@ class StoredRun:
     tool_version: str
     started: str
     finished: str
-    status: str
-    design_verdict: str
-    expectations_met: bool | None
+    status: str  # the outcome word of the exit code: passed | failed | inconclusive
+    design_verdict: str  # the combined verdict of the checks, whatever was expected
+    expectations_met: bool | None  # whether every expect: held (None: the spec states none)
     exit_code: int
     seed: int
     overrides: dict[str, Any]
@@ -84,18 +62,53 @@ class StoredRun:
     campaign_id: str | None
 
     @classmethod
-    def from_row(cls, row: dict[str, Any]) -> StoredRun:
-        met = row["expectations_met"]
-        return cls(row["id"], row["spec_hash"], row["spec_name"], row["spec_path"] or "",
-                   row["command"], row["tool_version"], row["started"], row["finished"],
-                   row["status"], row["design_verdict"],
-                   None if met is None else bool(met), int(row["exit_code"]),
-                   int(row["seed"]), json.loads(row["overrides"] or "{}"),
-                   json.loads(row["resolved"] or "{}"),
-                   json.loads(row["expectations"] or "[]"), row["campaign_id"])
+    def from_row(cls, row: Mapping[str, Any]) -> StoredRun:
+        """The run of a ``runs`` row (a mapping of column to stored value)."""
+        values = {f.name: row[f.name] for f in dataclasses.fields(cls)}
+        for name, empty in _JSON_COLUMNS.items():
+            values[name] = json.loads(values[name] or empty)
+        met = values["expectations_met"]
+        values.update(spec_path=values["spec_path"] or "",
+                      expectations_met=None if met is None else bool(met),
+                      exit_code=int(values["exit_code"]), seed=int(values["seed"]))
+        return cls(**values)
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RunRecord(StoredRun):
+    """A run as it is written: its ``runs`` row and the spec text it was computed from."""
+
+    spec_text: str
+    id: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex[:12])
+
+    @classmethod
+    def of(cls, *, spec_hash: str, spec_name: str, spec_text: str, spec_path: str,
+           command: str, started: str, finished: str, outcome: Outcome, seed: int,
+           results: Sequence[CheckResult], expectations: Sequence[Expectation] = (),
+           overrides: Mapping[str, Any], resolved: Mapping[str, Any],
+           campaign_id: str | None = None) -> RunRecord:
+        """The record of a run that ended with ``outcome`` after computing ``results``:
+        the one constructor of ``check`` and of a campaign's units."""
+        listed = [e.to_json() for e in expectations]
+        return cls(spec_hash=spec_hash, spec_name=spec_name, spec_text=spec_text,
+                   spec_path=spec_path, command=command, tool_version=__version__,
+                   started=started, finished=finished, status=outcome.word,
+                   design_verdict=str(combined_verdict([r.verdict for r in results])),
+                   expectations_met=all(e["met"] for e in listed) if listed else None,
+                   exit_code=int(outcome), seed=seed, overrides=dict(overrides),
+                   resolved=dict(resolved), expectations=listed, campaign_id=campaign_id)
+
+    def row(self) -> dict[str, Any]:
+        """The ``runs`` row: every column of :class:`StoredRun`, JSON columns encoded."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(StoredRun)}
+        for name in _JSON_COLUMNS:
+            out[name] = json.dumps(out[name], default=_json_default)
+        met = self.expectations_met
+        out["expectations_met"] = None if met is None else int(met)
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,7 +195,7 @@ class Store:
         StoreError
             When the database cannot be written (nothing of the run is kept).
         """
-        rows = [_result_row(run.run_id, i, r) for i, r in enumerate(results)]
+        rows = [_result_row(run.id, i, r) for i, r in enumerate(results)]
         try:
             # db.atomic(), not `with conn:` — sqlite-utils commits each insert on its own
             # unless a transaction is already open, which `with conn:` does not do.
@@ -191,24 +204,12 @@ class Store:
                     {"hash": run.spec_hash, "name": run.spec_name, "text": run.spec_text,
                      "first_path": run.spec_path, "first_seen": run.started},
                     pk="hash", ignore=True)
-                met = run.expectations_met
-                self.db.table("runs").insert({
-                    "id": run.run_id, "spec_hash": run.spec_hash, "spec_name": run.spec_name,
-                    "spec_path": run.spec_path, "command": run.command,
-                    "tool_version": run.tool_version, "started": run.started,
-                    "finished": run.finished, "status": run.status, "seed": run.seed,
-                    "exit_code": run.exit_code, "design_verdict": run.design_verdict,
-                    "expectations_met": None if met is None else int(met),
-                    "expectations": json.dumps(run.expectations),
-                    "overrides": json.dumps(run.overrides),
-                    "resolved": json.dumps(run.resolved, default=_json_default),
-                    "campaign_id": run.campaign_id,
-                }, pk="id")
+                self.db.table("runs").insert(run.row(), pk="id")
                 if rows:
                     self.db.table("check_results").insert_all(rows)
         except sqlite3.Error as exc:
             raise self.write_error("the run", exc) from None
-        return run.run_id
+        return run.id
 
     def write_error(self, what: str, exc: sqlite3.Error) -> StoreError:
         """The error of a failed write of ``what``, naming a full disk as such: SQLite says
