@@ -1,0 +1,373 @@
+"""Hypothesis strategies that draw the harness's loops, each a :class:`Case` whose truth
+is computed here, independently of nlverify (tests/soundness/oracles.py).
+
+Every number in a spec is a multiple of 1/4 (or an exact small decimal in a bound), so the
+binary value the tool reads is the rational the oracles use.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from hypothesis import strategies as st
+
+from tests.soundness import oracles
+from tests.soundness.cases import Case, _numeric, finite
+
+QUARTERS = st.integers(-12, 12).map(lambda k: k / 4)
+BOUNDS = st.sampled_from([0.1, 0.25, 0.5, 1.0, 2.0])
+
+_counter = itertools.count()
+
+
+def _name(kind: str) -> str:
+    return f"{kind}-{next(_counter)}"
+
+
+def _num(v: float) -> str:
+    return repr(float(v))
+
+
+def _lin(c: list[float], names: list[str]) -> str:
+    terms = [f"({_num(v)})*{x}" for v, x in zip(c, names, strict=True) if v != 0]
+    return " + ".join(terms) or "0"
+
+
+def _yaml_map(d: dict[str, str]) -> str:
+    return "{" + ", ".join(f'{k}: "{v}"' for k, v in d.items()) + "}"
+
+
+def _ode_spec(name: str, states: list[str], dynamics: dict[str, str], *, checks: str,
+              disturbances: dict[str, float] | None = None,
+              parameters: dict[str, float] | None = None, controller: str = '"0"') -> str:
+    lines = ["nlverify: 1", f"name: {name}"]
+    if parameters:
+        lines.append("parameters: {" + ", ".join(f"{k}: {_num(v)}" for k, v in
+                                                  parameters.items()) + "}")
+    lines += ["plant:",
+              "  states: {" + ", ".join(f"{s}: 0" for s in states) + "}",
+              "  inputs: [u]",
+              "  outputs: {y: x1}",
+              f"  dynamics: {_yaml_map(dynamics)}",
+              f"controller: {{map: {controller}}}"]
+    if disturbances:
+        lines.append("disturbances: {" + ", ".join(f"{k}: {{bound: {_num(b)}}}" for k, b in
+                                                    disturbances.items()) + "}")
+    lines.append(f"checks: {checks}")
+    return "\n".join(lines) + "\n"
+
+
+# --- class 1: kinks --------------------------------------------------------------------------
+
+KINKS = ("max", "min", "abs", "sat", "relu")
+
+
+def _kink_term(kind: str, c1: list[float], c2: list[float], names: list[str]
+               ) -> tuple[str, str, list[list[float]]]:
+    """(tool text, sympy text of the same function near x* = 0, the pieces' gradients)."""
+    a, b = _lin(c1, names), _lin(c2, names)
+    zero = [0.0] * len(c1)
+    if kind == "max":
+        return f"max({a}, {b})", f"Max({a}, {b})", [c1, c2]
+    if kind == "min":
+        return f"min({a}, {b})", f"Min({a}, {b})", [c1, c2]
+    if kind == "abs":
+        return f"abs({a})", f"Abs({a})", [c1, [-v for v in c1]]
+    if kind == "sat":  # sat(z + 1) − 1 = min(z, 0) for |z| < 2, a kink at z = 0
+        return f"(sat({a} + 1) - 1)", f"Min({a}, 0)", [c1, zero]
+    return f"max({a}, 0)", f"Max({a}, 0)", [c1, zero]
+
+
+@st.composite
+def kink_cases(draw: st.DrawFn) -> Case:
+    """x' = A₀x + Σ_k b_k g_k(x), each g_k a kink (max, min, abs, sat, relu) of linear
+    functions through x* = 0, so the loop is homogeneous piecewise linear about x*."""
+    n = draw(st.integers(1, 3))
+    names = [f"x{i + 1}" for i in range(n)]
+    vec = st.lists(QUARTERS, min_size=n, max_size=n)
+    a0 = [draw(vec) for _ in range(n)]
+    for i in range(n):  # a stable bias: about half the draws decay
+        a0[i][i] = draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5, 0.5]))
+    count = draw(st.integers(1, 2))
+    tool, truth = [_lin(row, names) for row in a0], [_lin(row, names) for row in a0]
+    grads: list[tuple[list[float], list[list[float]]]] = []
+    for _ in range(count):
+        kind = draw(st.sampled_from(KINKS))
+        c1, c2 = draw(vec), draw(vec)
+        if all(v == 0 for v in c1):
+            c1[0] = 1.0
+        b = draw(vec)
+        text, sym, pieces = _kink_term(kind, c1, c2, names)
+        grads.append((b, pieces))
+        for i in range(n):
+            if b[i]:
+                tool[i] += f" + ({_num(b[i])})*{text}"
+                truth[i] += f" + ({_num(b[i])})*{sym}"
+    tool[0] += " + u"
+    mats = []
+    for choice in itertools.product(*[range(len(p)) for _, p in grads]):
+        m = np.array(a0, dtype=float)
+        for (b, pieces), k in zip(grads, choice, strict=True):
+            m = m + np.outer(b, pieces[k])
+        mats.append(m)
+    abscissae = [round(oracles.abscissa(oracles.exact_matrix(m.tolist())), 9) for m in mats]
+    data: dict[str, Any] = {"states": names, "rhs": truth}
+    sw = oracles.switched_truth(_numeric(data), n)
+    data.update({"stable": sw.stable, "exponent": finite(sw.exponent),
+                 "piece_abscissae": abscissae})
+    name = _name("kink")
+    spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)),
+                     checks="{lyapunov: {certificates: [linearization]}}")
+    return Case("kink", name, spec, data)
+
+
+# --- polynomial loops with disturbance boxes -----------------------------------------------
+
+@st.composite
+def polynomial_cases(draw: st.DrawFn) -> Case:
+    """x' = A x − k∘x³ + (a cross term) + G d (+ x_i d_j), 1 to 3 states, 0 to 2
+    disturbances in random boxes; x* = 0 is an exact equilibrium for d = 0."""
+    n = draw(st.integers(1, 3))
+    names = [f"x{i + 1}" for i in range(n)]
+    m = draw(st.integers(0 if n > 1 else 1, 2))
+    dist = [f"d{j + 1}" for j in range(m)]
+    bounds = {d: draw(BOUNDS) for d in dist}
+    rows = []
+    for i in range(n):
+        row = draw(st.lists(QUARTERS, min_size=n, max_size=n))
+        row[i] = draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5, 0.25]))
+        rows.append(row)
+    rhs = []
+    for i, x in enumerate(names):
+        terms = [_lin(rows[i], names)]
+        k = draw(st.sampled_from([0.0, 0.5, 1.0, 2.0]))
+        if k:
+            terms.append(f"({_num(-k)})*{x}**3")
+        if n > 1 and draw(st.booleans()):
+            j = draw(st.integers(0, n - 1))
+            terms.append(f"({_num(draw(QUARTERS))})*{x}*{names[j]}")
+        for d in dist:
+            g = draw(st.sampled_from([0.0, 1.0, -1.0, 0.5]))
+            if g:
+                terms.append(f"({_num(g)})*{d}")
+            if draw(st.integers(0, 4)) == 0:
+                terms.append(f"(0.25)*{x}*{d}")
+        rhs.append(" + ".join(terms))
+    states, ds = oracles_symbols(names), oracles_symbols(dist)
+    exprs = [sp.sympify(e, locals={s.name: s for s in [*states, *ds]}) for e in rhs]
+    jac = oracles.jacobian_at(exprs, states, {s: 0 for s in [*states, *ds]})
+    tool = list(rhs)
+    tool[0] += " + u"
+    name = _name("poly")
+    spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)), disturbances=bounds,
+                     checks="{lyapunov: {certificates: [linearization, ultimate_bound, "
+                            "region_of_attraction]}}")
+    truth = {"states": names, "disturbances": dist, "bounds": [bounds[d] for d in dist],
+             "rhs": rhs, "abscissa": float(oracles.abscissa(jac))}
+    return Case("polynomial", name, spec, truth)
+
+
+def oracles_symbols(names: list[str]) -> list[sp.Symbol]:
+    return [sp.Symbol(n, real=True) for n in names]
+
+
+# --- class 2: polytopes ----------------------------------------------------------------------
+
+NON_AFFINE = ("(p**3 - p)", "p*q", "p**2", "q**2", "p")
+
+
+@st.composite
+def polytope_cases(draw: st.DrawFn) -> Case:
+    """x' = A(p, q) x with entries a + k·(p³ − p, p·q, p², q², p): the Jacobian is not
+    multi-affine in the box of (p, q) as soon as a non-affine term is drawn."""
+    names = ["x1", "x2"]
+    base = [[draw(st.sampled_from([-3.0, -2.0, -1.0])), draw(QUARTERS)],
+            [draw(QUARTERS), draw(st.sampled_from([-3.0, -2.0, -1.0]))]]
+    entries = [[_num(v) for v in row] for row in base]
+    used = set()
+    for _ in range(draw(st.integers(1, 3))):
+        i, j = draw(st.integers(0, 1)), draw(st.integers(0, 1))
+        term = draw(st.sampled_from(NON_AFFINE))
+        k = draw(st.sampled_from([-4.0, -2.0, -1.0, 1.0, 2.0, 4.0]))
+        entries[i][j] += f" + ({_num(k)})*{term}"
+        used |= {"p"} | ({"q"} if "q" in term else set())
+    box: dict[str, list[float]] = {}
+    for v in sorted(used):
+        lo = draw(st.sampled_from([-2.0, -1.5, -1.0, -0.5, 0.0]))
+        hi = lo + draw(st.sampled_from([0.5, 1.0, 2.0, 3.0]))
+        box[v] = [lo, hi]
+    rhs = [f"({entries[i][0]})*x1 + ({entries[i][1]})*x2" for i in range(2)]
+    tool = [rhs[0] + " + u", rhs[1]]
+    boxes = ", ".join(f"{k}: [{_num(a)}, {_num(b)}]" for k, (a, b) in box.items())
+    name = _name("polytope")
+    spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)),
+                     parameters={k: (a + b) / 2 for k, (a, b) in box.items()},
+                     checks=f"{{lyapunov: {{certificates: [polytope], polytope: "
+                            f"{{parameters: {{{boxes}}}}}}}}}")
+    return Case("polytope", name, spec, {"states": names, "rhs": rhs, "box": box,
+                                         "per_axis": 9})
+
+
+STATE_TERMS = ("sin(x2)", "x2/(2 + x1**2)", "abs(x1)", "x1*abs(x2)", "sin(x1)*x2",
+               "x1**3")
+
+
+@st.composite
+def states_box_cases(draw: st.DrawFn) -> Case:
+    """x' = A x + k·(sin, a division, abs, a polynomial term) with a box of states: the
+    Jacobian varies over the box and is not polynomial for most terms."""
+    names = ["x1", "x2"]
+    base = [[draw(st.sampled_from([-3.0, -2.0, -1.0])), draw(QUARTERS)],
+            [draw(QUARTERS), draw(st.sampled_from([-3.0, -2.0, -1.0]))]]
+    rhs = [_lin(row, names) for row in base]
+    for _ in range(draw(st.integers(1, 2))):
+        i = draw(st.integers(0, 1))
+        term = draw(st.sampled_from(STATE_TERMS))
+        k = draw(st.sampled_from([-2.0, -1.0, -0.5, 0.5, 1.0, 2.0]))
+        rhs[i] += f" + ({_num(k)})*{term}"
+    r = draw(st.sampled_from([0.5, 1.0, 2.0]))
+    box = {"x1": [-r, r], "x2": [-r, r]}
+    truth_rhs = [e.replace("abs(", "Abs(") for e in rhs]
+    tool = [rhs[0] + " + u", rhs[1]]
+    name = _name("statesbox")
+    spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)),
+                     checks=f"{{lyapunov: {{certificates: [polytope], polytope: {{states: "
+                            f"{{x1: [{-r}, {r}], x2: [{-r}, {r}]}}}}}}}}")
+    return Case("states_box", name, spec, {"states": names, "rhs": truth_rhs, "box": box,
+                                           "per_axis": 7})
+
+
+# --- class 3: scalar maps --------------------------------------------------------------------
+
+def _map_spec(name: str, F: str) -> str:
+    return (f"nlverify: 1\nname: {name}\nplant:\n  class: L\n  output: [y]\n  M: identity\n"
+            f"  P: {{tf: {{num: [1], den: [1, 1]}}}}\n  F: [\"{F}\"]\n"
+            "controller: {undo: {C_P: {gain: 1}}}\n"
+            "disturbances: {u1: {bound: 0.5}, u2: {bound: 0.5}}\n"
+            "checks: {incremental: {maps: [F], samples: 200, refine: 2}}\n")
+
+
+Y = sp.Symbol("y", real=True)
+
+
+@st.composite
+def map_cases(draw: st.DrawFn) -> Case:
+    """Scalar maps F(y): rational maps with large constants (sup |F'| up to ~1e5),
+    polynomials, piecewise-linear kinks, and kinks plus a polynomial."""
+    family = draw(st.sampled_from(["rational", "rational", "polynomial", "kinks",
+                                   "kinks+poly"]))
+    ints = st.integers(-3, 3)
+    if family == "rational":
+        K = draw(st.sampled_from([1, 30, 1000, 20000, 100000]))
+        num = [draw(ints) for _ in range(draw(st.integers(1, 5)))]
+        if all(c == 0 for c in num):
+            num[-1] = 1
+        s = draw(st.sampled_from([1, 4, 100]))
+        den = draw(st.sampled_from([f"({s} + y**2)", f"(1 + y**2/{s})**2", "(1 + y**4)",
+                                    f"({s} + y**2)*(1 + y**2)"]))
+        poly = " + ".join(f"({c})*y**{k}" for k, c in enumerate(num) if c) or "1"
+        text = f"{K}*({poly})/{den}"
+        truth = oracles.rational_map_truth(sp.sympify(text, locals={"y": Y}), Y)
+    elif family == "polynomial":
+        coeffs = [draw(ints) for _ in range(draw(st.integers(2, 5)))]
+        if all(c == 0 for c in coeffs[1:]):
+            coeffs[1] = 1
+        text = " + ".join(f"({c})*y**{k}" for k, c in enumerate(coeffs) if c)
+        truth = oracles.rational_map_truth(sp.sympify(text, locals={"y": Y}), Y)
+    else:
+        terms, kinks, sym = [], [], []
+        for _ in range(draw(st.integers(1, 3))):
+            kind = draw(st.sampled_from(["abs", "max", "min", "sat"]))
+            t = draw(st.sampled_from([-2.0, -0.5, 0.0, 1.0, 3.0]))
+            c = draw(st.sampled_from([-5000, -3, -1, 1, 2, 400, 30000]))
+            arg = f"(y - ({t}))"
+            if kind == "abs":
+                terms.append(f"{c}*abs{arg}")
+                sym.append(f"{c}*Abs{arg}")
+                kinks.append(t)
+            elif kind == "max":
+                terms.append(f"{c}*max({arg}, 0)")
+                sym.append(f"{c}*Max({arg}, 0)")
+                kinks.append(t)
+            elif kind == "min":
+                terms.append(f"{c}*min({arg}, 0)")
+                sym.append(f"{c}*Min({arg}, 0)")
+                kinks.append(t)
+            else:
+                terms.append(f"{c}*sat{arg}")
+                sym.append(f"{c}*Min(Max({arg}, -1), 1)")
+                kinks += [t - 1, t + 1]
+        lin = draw(st.sampled_from([0, 1, -2]))
+        text = " + ".join(terms) + (f" + ({lin})*y" if lin else "")
+        expr = sp.sympify(" + ".join(sym) + (f" + ({lin})*y" if lin else ""),
+                          locals={"y": Y})
+        if family == "kinks+poly":
+            deg = draw(st.integers(2, 3))
+            text += f" + y**{deg}"
+            truth = oracles.MapTruth(False, math.inf, math.inf, deg - 1)
+        else:
+            truth = oracles.piecewise_linear_truth(expr, Y, kinks)
+    name = _name("map")
+    data = {"F": text, "family": family, "stable": truth.stable,
+            "lipschitz": finite(truth.lipschitz), "spread": finite(truth.spread),
+            "growth_order": truth.growth_order}
+    return Case("map", name, _map_spec(name, text), data)
+
+
+# --- class 4: slow LTI loops in montecarlo ---------------------------------------------------
+
+MONTECARLO = ("{structure: {}, montecarlo: {samples: 6, horizon: 20, families: [constant, "
+              "vertex], adversarial: false, optimizer_iterations: 0, candidates: 4, "
+              "keep_cases: 1}}")
+
+
+@st.composite
+def montecarlo_cases(draw: st.DrawFn) -> Case:
+    """A stable LTI loop with a slow pole (−0.001 … −0.02) under a bounded u1: x1' =
+    −s x1 + x2 (+ u), x2' = −a x2 + u, u = −k y + u1."""
+    s = draw(st.sampled_from([0.001, 0.002, 0.005, 0.01, 0.02]))
+    two = draw(st.booleans())
+    k = draw(st.sampled_from([0.0, 0.0005, 0.001]))
+    b = draw(st.sampled_from([0.5, 1.0, 2.0]))
+    name = _name("mc")
+    if two:
+        a = draw(st.sampled_from([0.5, 1.0, 4.0]))
+        dyn = {"x1": f"-{s}*x1 + x2", "x2": f"-{a}*x2 + u"}
+        A = np.array([[-s, 1.0], [-k, -a]])
+        states = ["x1", "x2"]
+    else:
+        dyn = {"x1": f"-{s}*x1 + u"}
+        A = np.array([[-s - k]])
+        states = ["x1"]
+    spec = _ode_spec(name, states, dyn, disturbances={"u1": b}, checks=MONTECARLO,
+                     controller=f'"-{k}*y"')
+    poles = oracles.lti_poles(A)
+    return Case("montecarlo", name, spec,
+                {"A": A.tolist(), "poles": [[float(p.real), float(p.imag)] for p in poles]})
+
+
+# --- class 5: the design's "(proved)" bounds -------------------------------------------------
+
+BETAS = ("(c + d1)**2", "c + d1**2", "(c + d1)**3", "c + d1", "(c + d1)*(c + 2 + d1)",
+         "c + y**2 + d1", "(c + d1)**2 + y**2")
+
+
+@st.composite
+def design_cases(draw: st.DrawFn) -> Case:
+    """y' = α(y, d) + β(y, d₁)(u + u1), β from templates with a random c and box of d₁
+    (β vanishes inside the box for some draws)."""
+    beta_t = draw(st.sampled_from(BETAS))
+    c = draw(st.sampled_from([-3.0, -1.5, -0.5, 0.5, 1.0, 1.5, 2.5, 4.0]))
+    b = draw(st.sampled_from([0.25, 0.5, 1.0, 2.0]))
+    beta = beta_t.replace("c", f"({_num(c)})")
+    alpha = draw(st.sampled_from(["y**2", "y*d1", "-y + d1", "y**3 + d1**2"]))
+    name = _name("design")
+    spec = (f"nlverify: 1\nname: {name}\nplant:\n  states: {{y: 0}}\n  outputs: {{y: y}}\n"
+            f"  dynamics: {{y: \"{alpha} + ({beta})*u\"}}\ncontroller: {{map: \"0\"}}\n"
+            f"disturbances: {{d1: {{bound: {_num(b)}}}}}\nreference: {{step: 1.0}}\n")
+    return Case("design", name, spec, {"states": ["y"], "beta": beta,
+                                       "beta_disturbance": "d1", "box": [-b, b]})

@@ -1,0 +1,571 @@
+"""Truth oracles of the soundness harness, independent of the code under test.
+
+Nothing here imports nlverify: each oracle recomputes the truth from the mathematics of the
+drawn loop (sympy in exact rationals, scipy ``solve_ivp`` at rtol 1e-10) and either returns
+the truth or says which claim it refutes. Each function's docstring states what a result
+of it proves and with which tolerance.
+
+Tolerances, once for all:
+
+* ``REL`` = 1e-6: a claimed level, bound or rate is refuted only when the simulation or the
+  exact value exceeds it by more than this relative amount (plus ``ABS`` = 1e-9); solve_ivp
+  at rtol 1e-10, atol 1e-12 over the short horizons used here errs by orders less.
+* Eigenvalues are exact (sympy roots of the characteristic polynomial with rational
+  coefficients, evaluated to 30 digits); a real part is "positive" or "negative" only when
+  its magnitude exceeds 1e-12 (it is then certainly so), otherwise zero.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from fractions import Fraction
+
+import numpy as np
+import sympy as sp
+from scipy.integrate import solve_ivp
+
+REL = 1e-6
+ABS = 1e-9
+RTOL = 1e-10
+ATOL = 1e-12
+ZERO = 1e-12
+
+
+# --- exact eigenvalues ---------------------------------------------------------------------
+
+def exact_matrix(rows: Sequence[Sequence[object]]) -> sp.Matrix:
+    """A matrix of exact rationals (floats are taken as the binary numbers they are)."""
+    return sp.Matrix([[sp.nsimplify(v, rational=True) if isinstance(v, float)
+                       else sp.sympify(v) for v in row] for row in rows])
+
+
+def eigenvalues(matrix: sp.Matrix) -> list[complex]:
+    """Every eigenvalue (with multiplicity) of an exact matrix, to 30 digits.
+
+    Proves: the roots of the exact characteristic polynomial; the error of the returned
+    floats is far below ``ZERO``.
+    """
+    lam = sp.Symbol("lam")
+    poly = sp.Poly(matrix.charpoly(lam).as_expr(), lam)
+    roots = sp.Poly(poly, lam).nroots(n=30, maxsteps=200)
+    return [complex(r) for r in roots]
+
+
+def abscissa(matrix: sp.Matrix) -> float:
+    """The spectral abscissa max Re λ of an exact matrix (see :func:`eigenvalues`)."""
+    return max(e.real for e in eigenvalues(matrix))
+
+
+def sign_of(value: float) -> int:
+    """-1, 0 or 1 with the dead band ``ZERO`` (a real part within it counts as zero)."""
+    return 0 if abs(value) <= ZERO else (1 if value > 0 else -1)
+
+
+def jacobian_at(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol],
+                point: dict[sp.Symbol, object]) -> sp.Matrix:
+    """∂f/∂x at a point, exactly (every symbol not in ``point`` is set to 0)."""
+    jac = sp.Matrix(rhs).jacobian(sp.Matrix(states))
+    subs = {s: sp.nsimplify(v, rational=True) if isinstance(v, float) else v
+            for s, v in point.items()}
+    others = {s: 0 for s in jac.free_symbols if s not in subs}
+    return jac.xreplace(subs).xreplace(others).applyfunc(sp.nsimplify)
+
+
+def linearization_refutes(verdict: str, spectral_abscissa: float,
+                          claimed_rate: float | None) -> str | None:
+    """Refute a linearization verdict at an exact equilibrium of a smooth loop.
+
+    ``proved`` (exponential stability) is false unless every eigenvalue has Re < 0, and a
+    claimed decay rate α of a quadratic V is false when α > −max Re λ (V' ≤ −2αV forces
+    Re λ ≤ −α), beyond ``REL``; ``falsified`` (instability from the linearization) is false
+    unless some eigenvalue has Re > 0. Returns why the verdict is false, or None.
+    """
+    s = sign_of(spectral_abscissa)
+    if verdict == "proved":
+        if s >= 0:
+            return f"proved stable, but the exact spectral abscissa is {spectral_abscissa:.6g}"
+        if claimed_rate is not None and claimed_rate > -spectral_abscissa * (1 + REL) + ABS:
+            return (f"claimed decay rate {claimed_rate:.6g} exceeds −max Re λ = "
+                    f"{-spectral_abscissa:.6g}")
+    if verdict == "falsified" and s <= 0:
+        return f"falsified, but the exact spectral abscissa is {spectral_abscissa:.6g} <= 0"
+    return None
+
+
+# --- homogeneous piecewise-linear (kink) loops ---------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class SwitchedTruth:
+    """The stability of a homogeneous piecewise-linear loop x' = f(x) (f(λx) = λf(x), λ > 0)
+    judged by simulation from unit starts: ``largest`` is max |x(T)|, ``stable`` True
+    (every start shrank below ``STABLE_BELOW``), False (one grew past ``UNSTABLE_ABOVE`` or
+    escaped) or None (neither: undecided, nothing is judged)."""
+
+    largest: float
+    stable: bool | None
+
+    @property
+    def exponent(self) -> float:
+        return math.log(max(self.largest, 1e-300))
+
+
+STABLE_BELOW = 1e-2
+UNSTABLE_ABOVE = 1e2
+
+
+def switched_truth(f: Callable[[np.ndarray], np.ndarray], n: int, *, horizon: float = 20.0,
+                   starts: int = 16, seed: int = 0) -> SwitchedTruth:
+    """Stability of a homogeneous, continuous, piecewise-linear loop from simulations.
+
+    For such f the solution from λx₀ is λ times that from x₀, so local = global and unit
+    starts (dense on the circle for n = 2, the axes and random directions for n = 3) see
+    every behaviour. Proves: ``stable = False`` exhibits a solution growing from |x₀| = 1
+    past 100 by T = 20 (a real counterexample to stability); ``stable = True`` (every
+    start below 0.01 at T) is strong evidence, used only to refute ``falsified``. The gap
+    of 10⁴ between the two thresholds leaves room for transient growth of stable,
+    non-normal pieces; the integration error (rtol 1e-10) is negligible against it.
+    """
+    rng = np.random.default_rng(seed)
+    if n == 1:
+        dirs = np.array([[1.0], [-1.0]])
+    elif n == 2:
+        angles = np.linspace(0, 2 * np.pi, starts, endpoint=False) + 0.1
+        dirs = np.column_stack([np.cos(angles), np.sin(angles)])
+    else:
+        dirs = np.vstack([np.eye(n), -np.eye(n), rng.standard_normal((starts - 2 * n, n))])
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+
+    def escape(t: float, x: np.ndarray) -> float:
+        return float(np.linalg.norm(x) - 1e4)
+
+    escape.terminal = True  # type: ignore[attr-defined]
+    largest = 0.0
+    for d in dirs:
+        sol = solve_ivp(lambda t, x: f(x), (0.0, horizon), d, rtol=RTOL, atol=ATOL,
+                        events=escape)
+        if sol.status == 1:
+            return SwitchedTruth(math.inf, False)
+        largest = max(largest, float(np.linalg.norm(sol.y[:, -1])))
+        if largest > UNSTABLE_ABOVE:
+            return SwitchedTruth(largest, False)
+    return SwitchedTruth(largest, True if largest < STABLE_BELOW else None)
+
+
+def quadratic_decay_refutes(f: Callable[[np.ndarray], np.ndarray], P: np.ndarray,
+                            center: np.ndarray, rate: float, *, radius: float = 1.0,
+                            horizon: float = 4.0, starts: int = 16, seed: int = 0
+                            ) -> str | None:
+    """Refute "V = ξᵀPξ decreases at rate α" (V(x(t)) ≤ V(x₀)e^{−2αt}) for a loop where
+    the claim is global (linear, or homogeneous piecewise-linear about ``center``).
+
+    Simulates from starts on the sphere of ``radius`` and returns the first time the claim
+    is violated by more than ``REL`` (a real counterexample to the claimed rate), else None.
+    """
+    n = len(center)
+    rng = np.random.default_rng(seed)
+    dirs = np.vstack([np.eye(n), -np.eye(n), rng.standard_normal((starts, n))])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    for d in dirs:
+        x0 = center + radius * d
+        sol = solve_ivp(lambda t, x: f(x), (0.0, horizon), x0, rtol=RTOL, atol=ATOL,
+                        dense_output=True)
+        ts = np.linspace(0, sol.t[-1], 200)
+        xs = sol.sol(ts).T - center
+        v = np.einsum("ij,jk,ik->i", xs, P, xs)
+        bound = v[0] * np.exp(-2 * rate * ts)
+        bad = np.nonzero(v > bound * (1 + REL) + ABS * v[0])[0]
+        if len(bad):
+            k = int(bad[0])
+            return (f"from x0 = {x0.tolist()} V(t = {ts[k]:.3g}) = {v[k]:.6g} > "
+                    f"V(0) e^(-2·{rate:.4g} t) = {bound[k]:.6g}")
+    return None
+
+
+# --- invariant and attracting sets under bounded disturbances ------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Loop:
+    """x' = f(x, w) as numpy callables on batches (rows: points), with the disturbance
+    box |w_i| ≤ bound_i."""
+
+    f: Callable[[np.ndarray, np.ndarray], np.ndarray]  # (S, n), (S, m) -> (S, n)
+    dfdw: Callable[[np.ndarray, np.ndarray], np.ndarray]  # -> (S, n, m)
+    bound: np.ndarray
+
+    @classmethod
+    def from_sympy(cls, rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol],
+                   disturbances: Sequence[sp.Symbol], bound: Sequence[float]) -> Loop:
+        x, w = list(states), list(disturbances)
+        n, m = len(x), len(w)
+        f = sp.lambdify([*x, *w], list(rhs), "numpy")
+        jw = sp.Matrix(rhs).jacobian(sp.Matrix(w)) if w else None
+        g = sp.lambdify([*x, *w], jw.tolist(), "numpy") if jw is not None else None
+
+        def fb(X: np.ndarray, W: np.ndarray) -> np.ndarray:
+            out = f(*X.T, *W.T)
+            return np.column_stack([np.broadcast_to(np.asarray(v, float), X.shape[:1])
+                                    for v in out])
+
+        def gb(X: np.ndarray, W: np.ndarray) -> np.ndarray:
+            if g is None:
+                return np.zeros((X.shape[0], n, 0))
+            rows = g(*X.T, *W.T)
+            return np.stack([np.column_stack([np.broadcast_to(np.asarray(v, float),
+                                                              X.shape[:1]) for v in row])
+                             for row in rows], axis=1)
+
+        return cls(fb, gb, np.asarray(bound, dtype=float).reshape(m))
+
+
+def _segments(loop: Loop, X0: np.ndarray, choose: Callable[[np.ndarray], np.ndarray],
+              horizon: float, hold: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Integrate a batch of starts (rows of X0) together, w piecewise constant: chosen by
+    ``choose(X)`` (rows) at each hold instant.
+
+    Such a w is admissible (constant values inside the box), so any violation seen is a
+    real counterexample. Returns the times, the states (T, S, n) and whether one escaped
+    (|x| > 1e6).
+    """
+    S, n = X0.shape
+    ts, xs = [0.0], [X0]
+    X, t = X0.copy(), 0.0
+
+    def escape(_t: float, y: np.ndarray) -> float:
+        return float(np.max(np.abs(y)) - 1e6)
+
+    escape.terminal = True  # type: ignore[attr-defined]
+    while t < horizon - 1e-12:
+        W = choose(X)
+        sol = solve_ivp(lambda _t, y, W=W: loop.f(y.reshape(S, n), W).ravel(),
+                        (t, min(t + hold, horizon)), X.ravel(), rtol=RTOL, atol=ATOL,
+                        events=escape)
+        ts.extend(sol.t[1:])
+        xs.extend(sol.y[:, 1:].T.reshape(-1, S, n))
+        X, t = sol.y[:, -1].reshape(S, n), float(sol.t[-1])
+        if sol.status != 0:
+            return np.array(ts), np.array(xs), True
+    return np.array(ts), np.array(xs), False
+
+
+def bang_bang(loop: Loop, P: np.ndarray, center: np.ndarray) -> Callable[[np.ndarray],
+                                                                          np.ndarray]:
+    """The disturbance that pushes V = ξᵀPξ up fastest: w_i = b_i sgn(∇V · ∂f/∂w_i)
+    (the worst case exactly when f is affine in w), ∂f/∂w taken at w = 0."""
+    def choose(X: np.ndarray) -> np.ndarray:
+        grad = 2 * (X - center) @ P
+        J = loop.dfdw(X, np.zeros((X.shape[0], len(loop.bound))))
+        s = np.sign(np.einsum("si,sij->sj", grad, J))
+        s[s == 0] = 1.0
+        return loop.bound * s
+    return choose
+
+
+def _values(P: np.ndarray, center: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    xi = xs - center
+    return np.einsum("...i,ij,...j->...", xi, P, xi)
+
+
+def _level_starts(P: np.ndarray, center: np.ndarray, level: float, dirs: np.ndarray
+                  ) -> list[np.ndarray]:
+    out = []
+    for d in dirs:
+        q = float(d @ P @ d)
+        if q > 0:
+            out.append(center + math.sqrt(level / q) * d)
+    return out
+
+
+def _constant(w: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    return lambda X: np.tile(w, (len(X), 1))
+
+
+def level_set_refutes(loop: Loop, P: np.ndarray, center: np.ndarray, level: float, *,
+                      box: dict[int, tuple[float, float]] | None = None,
+                      horizon: float = 3.0, hold: float = 0.1, seed: int = 0,
+                      directions: int = 2) -> str | None:
+    """Refute an ultimate-bound claim "{V ≤ c} is invariant and attracts, for every
+    admissible w" (V = ξᵀPξ), and the box it implies for the states (``box``: state index
+    → [lo, hi], claimed to contain {V ≤ c}).
+
+    From x*, from points on {V = c} (the axes, P's eigenvectors, random directions) and
+    on {V = 4c}, under the bang-bang disturbance (:func:`bang_bang`), and from x* under
+    every constant vertex of the box, V − c must never increase while V ≥ c:
+    V(t) ≤ max(V(0), c)·(1 + REL) + ABS·max(1, c). A start inside must stay in ``box``
+    (within REL of its width). Proves: a returned violation is a solution under an
+    admissible (piecewise constant) disturbance that breaks the claim.
+    """
+    n, m = len(center), len(loop.bound)
+    rng = np.random.default_rng(seed)
+    eig = np.linalg.eigh(P)[1].T
+    dirs = np.vstack([np.eye(n), -np.eye(n), eig, -eig, rng.standard_normal((directions, n))])
+    starts = [center.copy(), *_level_starts(P, center, level, dirs),
+              *_level_starts(P, center, 4 * level, dirs[-directions - 2:])]
+    X0 = np.array(starts)
+    runs = [(X0, bang_bang(loop, P, center))]
+    if m <= 3:
+        for v in itertools.product((-1.0, 1.0), repeat=m):
+            runs.append((center[None, :], _constant(loop.bound * np.array(v))))
+    for X, choose in runs:
+        ts, xs, escaped = _segments(loop, X, choose, horizon, hold)
+        if escaped:
+            return "from the claimed set a solution escapes (|x| > 1e6)"
+        v = _values(P, center, xs)  # (T, S)
+        v0 = v[0]
+        cap = np.maximum(v0, level) * (1 + REL) + ABS * max(1.0, level)
+        bad = np.argwhere(v > cap[None, :])
+        if len(bad):
+            k, s = (int(i) for i in bad[0])
+            return (f"from x0 = {X[s].tolist()} (V(0) = {v0[s]:.6g}, c = {level:.6g}) "
+                    f"V(t = {ts[k]:.3g}) = {v[k, s]:.6g} > max(V(0), c)")
+        if box:
+            inside = v0 <= level
+            for i, (lo, hi) in box.items():
+                slack = REL * (hi - lo) + ABS
+                xi = xs[:, inside, i]
+                if xi.size and (xi.min() < lo - slack or xi.max() > hi + slack):
+                    return (f"a solution from inside V <= c reaches x{i + 1} in "
+                            f"[{xi.min():.6g}, {xi.max():.6g}], outside the claimed "
+                            f"[{lo:.6g}, {hi:.6g}]")
+    return None
+
+
+def region_of_attraction_refutes(loop: Loop, P: np.ndarray, center: np.ndarray,
+                                 level: float, *, horizon: float = 6.0, seed: int = 0,
+                                 directions: int = 6) -> str | None:
+    """Refute "{V ≤ c} lies in the region of attraction of x*, V' < 0 there" (w = 0).
+
+    From points on {V = c} (the axes, P's eigenvectors, random directions) V must not
+    increase (V(t) ≤ V(0)·(1 + REL) + ABS) and must have decreased by T. Proves: a returned
+    violation is a solution from the claimed set along which V grows or that escapes.
+    """
+    n, m = len(center), len(loop.bound)
+    rng = np.random.default_rng(seed)
+    eig = np.linalg.eigh(P)[1].T
+    dirs = np.vstack([np.eye(n), -np.eye(n), eig, -eig, rng.standard_normal((directions, n))])
+    X0 = np.array(_level_starts(P, center, level, dirs))
+    ts, xs, escaped = _segments(loop, X0, lambda X: np.zeros((len(X), m)), horizon, horizon)
+    if escaped:
+        return "from V = c a solution escapes (|x| > 1e6)"
+    v = _values(P, center, xs)
+    bad = np.argwhere(v > level * (1 + REL) + ABS)
+    if len(bad):
+        k, s = (int(i) for i in bad[0])
+        return (f"from x0 = {X0[s].tolist()} on V = c = {level:.6g}, V(t = {ts[k]:.3g}) = "
+                f"{v[k, s]:.6g} > c")
+    stuck = np.nonzero(v[-1] >= level * (1 - REL))[0]
+    if len(stuck):
+        return (f"from x0 = {X0[int(stuck[0])].tolist()} on V = c, V has not decreased "
+                f"by T = {horizon}")
+    return None
+
+
+# --- polytopes of Jacobians ----------------------------------------------------------------
+
+def _rational(value: sp.Expr) -> sp.Rational:
+    """An entry as an exact rational: itself when rational, else its value to 40 digits
+    (sin, exp of rationals), an error of 1e-40, far inside the ``ZERO`` dead band."""
+    value = sp.sympify(value)
+    return value if value.is_Rational else sp.Rational(str(sp.N(value, 40)))
+
+
+def dense_points(box: dict[sp.Symbol, tuple[float, float]], per_axis: int) -> list[dict]:
+    """A grid of ``per_axis`` points per variable (ends included), as exact rationals."""
+    axes = []
+    for s, (lo, hi) in box.items():
+        a, b = Fraction(lo), Fraction(hi)
+        axes.append([(s, sp.Rational(a + (b - a) * Fraction(k, per_axis - 1)))
+                     for k in range(per_axis)])
+    return [dict(p) for p in itertools.product(*axes)]
+
+
+def polytope_refutes(jac: sp.Matrix, box: dict[sp.Symbol, tuple[float, float]],
+                     P: np.ndarray | None, rate: float | None, *, per_axis: int = 9
+                     ) -> str | None:
+    """Refute a polytope claim "V = ξᵀPξ decreases at rate α along x' = J x for every J
+    the box's variables give" (hence every such J is Hurwitz).
+
+    At a dense grid of the box (and its midpoints), the exact Jacobian must have every
+    eigenvalue with Re < 0 (exact, :func:`eigenvalues`), and JᵀP + PJ + 2αP must have no
+    eigenvalue above REL·‖P‖ (floating point on exact J). Proves: a returned point is a
+    Jacobian of the box for which the claim is false.
+    """
+    for point in dense_points(box, per_axis):
+        j = jac.xreplace(point).applyfunc(_rational)
+        a = abscissa(j)
+        if sign_of(a) >= 0:
+            where = {str(k): float(v) for k, v in point.items()}
+            return f"at {where} the Jacobian has the eigenvalue real part {a:.6g} >= 0"
+        if P is not None and rate is not None:
+            jf = np.array(j.evalf(), dtype=float)
+            m = jf.T @ P + P @ jf + 2 * rate * P
+            top = float(np.linalg.eigvalsh((m + m.T) / 2).max())
+            if top > REL * float(np.linalg.norm(P, 2)):
+                where = {str(k): float(v) for k, v in point.items()}
+                return (f"at {where} J'P + PJ + 2·{rate:.4g}·P has the eigenvalue "
+                        f"{top:.6g} > 0: V does not decrease at the claimed rate")
+    return None
+
+
+# --- scalar maps ---------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class MapTruth:
+    """Incremental stability of a scalar map F: sup_u |F(u + v) − F(u)| over |v| ≤ δ is
+    bounded in R. ``stable``; ``lipschitz`` = sup |F'| (inf when unbounded);
+    ``spread`` = sup F − inf F (inf when unbounded); ``growth_order`` = k when ω grows
+    like R^k (a polynomial of degree k + 1), else None."""
+
+    stable: bool
+    lipschitz: float
+    spread: float
+    growth_order: int | None
+
+
+def _sup_inf_rational(g: sp.Expr, y: sp.Symbol) -> tuple[float, float]:
+    """sup and inf over ℝ of a rational function g with no real pole (exact critical points
+    and limits at ±∞)."""
+    num, den = sp.fraction(sp.together(g))
+    if sp.Poly(den, y).degree() > 0 and sp.real_roots(sp.Poly(den, y)):
+        raise ValueError(f"{g} has a real pole")
+    values = []
+    for end in (sp.oo, -sp.oo):
+        values.append(sp.limit(g, y, end))
+    crit = sp.Poly(sp.numer(sp.together(sp.diff(g, y))), y)
+    if crit.degree() > 0:
+        for r in sp.real_roots(crit):
+            values.append(g.subs(y, r))
+    nums = [float(v) if v.is_finite else (math.inf if v == sp.oo else -math.inf)
+            for v in (sp.sympify(v) for v in values)]
+    return max(nums), min(nums)
+
+
+def rational_map_truth(expr: sp.Expr, y: sp.Symbol) -> MapTruth:
+    """The exact truth of a rational map with no real pole.
+
+    F' bounded on ℝ ⇔ deg num ≤ deg den + 1 ⇔ F globally Lipschitz with sup |F'| computed
+    from the real critical points of F' and its limits (sympy, exact, evaluated to float);
+    otherwise F ~ c·y^(k+1) at infinity with k ≥ 1 and ω(δ, R) grows like R^k.
+    """
+    expr = sp.together(sp.sympify(expr))
+    num, den = sp.fraction(expr)
+    dn, dd = sp.Poly(num, y).degree(), sp.Poly(den, y).degree()
+    if dn - dd >= 2:
+        return MapTruth(False, math.inf, math.inf, dn - dd - 1)
+    hi, lo = _sup_inf_rational(sp.diff(expr, y), y)
+    lip = max(abs(hi), abs(lo))
+    fhi, flo = _sup_inf_rational(expr, y)
+    return MapTruth(True, lip, fhi - flo, None)
+
+
+def piecewise_linear_truth(expr: sp.Expr, y: sp.Symbol, kinks: Sequence[float]) -> MapTruth:
+    """The exact truth of a continuous piecewise-linear map with the given kinks: its
+    slopes, exact at rational points between and beyond the kinks, give sup |F'|; it is
+    globally Lipschitz hence incrementally stable; the spread is unbounded unless both
+    outer slopes vanish (then it is the max minus the min over the kinks)."""
+    ks = sorted(Fraction(k).limit_denominator(10**6) for k in kinks)
+    probes = [ks[0] - 1] + [(a + b) / 2 for a, b in itertools.pairwise(ks)] + [ks[-1] + 1]
+    d = sp.diff(expr, y)
+    slopes = [d.xreplace({y: sp.Rational(p)}) for p in probes]
+    slopes = [float(sp.nsimplify(s)) for s in slopes]
+    lip = max(abs(s) for s in slopes)
+    if slopes[0] == 0 and slopes[-1] == 0:
+        vals = [float(expr.xreplace({y: sp.Rational(k)})) for k in ks]
+        spread = max(vals) - min(vals)
+    else:
+        spread = math.inf
+    return MapTruth(True, lip, spread, None)
+
+
+def _number(value: object) -> float | None:
+    """A metric as a float (the JSON form writes inf and nan as text)."""
+    return None if value is None else float(value)  # type: ignore[arg-type]
+
+
+def map_refutes(verdict: str, truth: MapTruth, metrics: dict[str, float]) -> str | None:
+    """Refute an incremental verdict of a scalar map from its exact truth.
+
+    ``proved`` is false when the map is not incrementally stable, or when the claimed
+    Lipschitz constant or spread is below the exact one (by more than REL: the claimed
+    φ(δ) = min(Lδ, spread) is then exceeded); ``falsified`` is false when the map is
+    stable, and so is a claimed growth order other than the exact one.
+    """
+    if verdict == "proved":
+        if not truth.stable:
+            return "proved incrementally stable, but ω(δ, R) grows like R^" \
+                   f"{truth.growth_order}"
+        lip, spread = _number(metrics.get("lipschitz")), _number(metrics.get("spread"))
+        if lip is not None and math.isfinite(lip) and lip < truth.lipschitz * (1 - REL):
+            return f"claimed Lipschitz constant {lip:.6g} < sup |F'| = {truth.lipschitz:.6g}"
+        if spread is not None and math.isfinite(spread) and spread < truth.spread * (1 - REL):
+            return f"claimed spread {spread:.6g} < sup F − inf F = {truth.spread:.6g}"
+    if verdict == "falsified":
+        if truth.stable:
+            return (f"falsified, but F is globally Lipschitz (sup |F'| = "
+                    f"{truth.lipschitz:.6g}): incrementally stable")
+        order = _number(metrics.get("growth_order"))
+        if order is not None and int(order) != truth.growth_order:
+            return f"claimed growth order {order:g} != exact {truth.growth_order}"
+    return None
+
+
+# --- LTI loops -----------------------------------------------------------------------------
+
+def lti_poles(A: np.ndarray) -> np.ndarray:
+    """Closed-loop poles of an LTI loop x' = A x (scipy/numpy eigenvalues; the draws keep
+    every pole at least 1e-3 away from the imaginary axis, far beyond their error)."""
+    return np.linalg.eigvals(np.asarray(A, dtype=float))
+
+
+def montecarlo_refutes(verdict: str, poles: np.ndarray) -> str | None:
+    """A stable LTI loop (every pole Re < 0) under bounded inputs has bounded solutions
+    (its ℓ₁ gain is finite): a montecarlo ``falsified`` is then false."""
+    if verdict == "falsified" and float(np.max(poles.real)) < 0:
+        return (f"falsified (unbounded), but the LTI loop's poles {np.round(poles, 6)} are "
+                "all stable: every solution under bounded inputs is bounded")
+    return None
+
+
+def poles_refutes(verdict: str, poles: np.ndarray) -> str | None:
+    """The structure check's ``loop poles``: ``proved`` needs every Re < 0, ``falsified``
+    some Re > 0 (the draws keep poles off the imaginary axis)."""
+    top = float(np.max(poles.real))
+    if verdict == "proved" and top >= 0:
+        return f"poles proved stable, but max Re = {top:.6g}"
+    if verdict == "falsified" and top < 0:
+        return f"poles falsified, but max Re = {top:.6g} < 0"
+    return None
+
+
+# --- design bounds -------------------------------------------------------------------------
+
+def min_abs_over_interval(expr: sp.Expr, d: sp.Symbol, lo: float, hi: float) -> float:
+    """min over d ∈ [lo, hi] of |expr(d)|, expr a polynomial in d with rational
+    coefficients: exact (the ends, the real roots of expr and of expr', in the interval)."""
+    poly = sp.Poly(sp.expand(expr), d)
+    a, b = sp.nsimplify(lo, rational=True), sp.nsimplify(hi, rational=True)
+    points = [a, b]
+    for q in (poly, poly.diff(d)):
+        if q.degree() > 0:
+            points += [r for r in sp.real_roots(q) if a <= r <= b]
+    return min(abs(float(poly.eval(p))) for p in points)
+
+
+def lower_bound_refutes(beta: sp.Expr, lower: sp.Expr, states: Sequence[sp.Symbol],
+                        d: sp.Symbol, box: tuple[float, float],
+                        state_points: Sequence[Sequence[float]]) -> str | None:
+    """Refute "|β(x, d)| ≥ L(x) > 0 for every admissible d (proved)": at each state point,
+    the exact min over the d-interval of |β| (:func:`min_abs_over_interval`) must be at
+    least L(x)·(1 − REL), and L(x) > 0. Proves: a returned point is a counterexample."""
+    for pt in state_points:
+        subs = {s: sp.nsimplify(v, rational=True) for s, v in zip(states, pt, strict=True)}
+        low = float(sp.sympify(lower).xreplace(subs))
+        if not low > 0:
+            return f"the proved lower bound L = {low:.6g} is not positive at x = {list(pt)}"
+        true = min_abs_over_interval(sp.sympify(beta).xreplace(subs), d, *box)
+        if true < low * (1 - REL):
+            return (f"at x = {list(pt)} min over |d| box of |β| = {true:.6g} < the proved "
+                    f"lower bound {low:.6g}")
+    return None

@@ -1,0 +1,305 @@
+"""Soundness harness (issue 19): no false ``proved`` and no false ``falsified``.
+
+Hypothesis draws loops of the classes the audit found (kinks; polytopes over non-affine
+parameters and states boxes over sin, abs, divisions; scalar maps with large constants;
+slow LTI loops in montecarlo; the damping design's "(proved)" bounds) and random
+polynomial loops of 1 to 3 states with random disturbance boxes, runs the tool on each
+through its library API (a few per class through the CLI too), and judges every verdict
+by an oracle independent of the code under test (tests/soundness/oracles.py: exact
+eigenvalues, solve_ivp at rtol 1e-10 from the claimed sets under bang-bang and constant
+vertex disturbances, sympy for sup |F'| and growth degrees).
+
+Reproducible: ``derandomize=True`` and no example database, so CI draws the same loops
+every run. No shrinking: a shrink re-runs the tool dozens of times; instead every false
+claim of the run is collected and reported at the end (set ``SOUNDNESS_FINDINGS=DIR`` to
+have each written there as a corpus case). ``too_slow`` is suppressed because each draw
+computes its truth (exact eigenvalues, simulations) in the strategy, by design.
+
+Draws: kink 70, polynomial 45, polytope 45, states box 30, map 80, montecarlo 8, design
+25 (303), plus 2 per class through the CLI. The regression corpus (tests/soundness/corpus)
+keeps every false claim found, with its truth, and is re-judged on every run.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
+
+from tests.soundness import draws, oracles
+from tests.soundness.cases import Case, Outcome, judge, outcome_from_cli, run_case
+
+CORPUS = Path(__file__).resolve().parent / "soundness" / "corpus"
+
+pytestmark = pytest.mark.usefixtures("kernel_cache")
+
+
+def _settings(n: int, *extra: HealthCheck) -> settings:
+    return settings(max_examples=n, deadline=None, derandomize=True, database=None,
+                    phases=[Phase.explicit, Phase.generate],
+                    suppress_health_check=[HealthCheck.too_slow, *extra])
+
+
+def _keep(case: Case, found: list[str]) -> None:
+    folder = os.environ.get("SOUNDNESS_FINDINGS")
+    if folder:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        kept = Case(case.kind, case.name, case.spec, case.truth, note="; ".join(found))
+        (Path(folder) / f"{case.name}.yaml").write_text(kept.to_yaml())
+
+
+def _harness(strategy: st.SearchStrategy[Case], n: int) -> None:
+    """Run ``n`` draws of ``strategy`` and fail with every false claim found."""
+    findings: list[str] = []
+    counts: dict[str, int] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+
+        @_settings(n)
+        @given(strategy)
+        def draw(case: Case) -> None:
+            outcome = run_case(case, folder)
+            for r in outcome.results.values():
+                counts[r.get("verdict", "")] = counts.get(r.get("verdict", ""), 0) + 1
+            found = judge(case, outcome)
+            if found:
+                _keep(case, found)
+                findings.append(f"{case.name}: " + " | ".join(found) + f"\n{case.spec}"
+                                f"truth: {case.truth}")
+
+        draw()
+    print(f"verdicts over {n} draws: {counts}")
+    assert not findings, f"{len(findings)} false claims:\n\n" + "\n\n".join(findings)
+
+
+# --- the draws, one test per class so that xdist spreads them --------------------------------
+
+@pytest.mark.slow
+def test_kinks_no_false_claim() -> None:
+    _harness(draws.kink_cases(), 70)
+
+
+@pytest.mark.slow
+def test_polynomial_loops_no_false_claim() -> None:
+    _harness(draws.polynomial_cases(), 45)
+
+
+@pytest.mark.slow
+def test_polytopes_no_false_claim() -> None:
+    _harness(draws.polytope_cases(), 45)
+
+
+@pytest.mark.slow
+def test_states_boxes_no_false_claim() -> None:
+    _harness(draws.states_box_cases(), 30)
+
+
+@pytest.mark.slow
+def test_maps_no_false_claim() -> None:
+    _harness(draws.map_cases(), 80)
+
+
+@pytest.mark.slow
+def test_slow_lti_montecarlo_no_false_claim() -> None:
+    _harness(draws.montecarlo_cases(), 8)
+
+
+@pytest.mark.slow
+def test_design_bounds_no_false_claim() -> None:
+    _harness(draws.design_cases(), 25)
+
+
+STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
+              "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
+              "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
+              "design": draws.design_cases}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", list(STRATEGIES))
+def test_through_the_cli_no_false_claim(kind: str, run_cli: Callable[..., tuple[int, str,
+                                                                                   str]],
+                                        tmp_path: Path) -> None:
+    """Two draws per class through ``nlverify check --json`` / ``design damping --json``
+    (verdicts and metrics only: the CLI's JSON has no evidence, so the judges needing the
+    claimed P see just the verdict). ``function_scoped_fixture`` is suppressed: run_cli
+    reads the captured output afresh on every call, so sharing it across draws is safe."""
+    findings: list[str] = []
+
+    @_settings(2, HealthCheck.function_scoped_fixture)
+    @given(STRATEGIES[kind]())
+    def draw(case: Case) -> None:
+        outcome = outcome_from_cli(run_cli, case, tmp_path)
+        found = judge(case, outcome)
+        if found:
+            findings.append(f"{case.name}: {found}\n{case.spec}")
+
+    draw()
+    assert not findings, "\n\n".join(findings)
+
+
+# --- the regression corpus -------------------------------------------------------------------
+
+def _corpus() -> list[Path]:
+    return sorted(CORPUS.glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", _corpus(), ids=lambda p: p.stem)
+def test_corpus_case_has_no_false_claim(path: Path, tmp_path: Path) -> None:
+    """Every false claim the harness (or the audit of issue 19) found, re-judged."""
+    case = Case.from_yaml(path.read_text())
+    found = judge(case, run_case(case, tmp_path))
+    assert not found, f"{case.note}\nstill: {found}"
+
+
+def test_corpus_cases_are_well_formed() -> None:
+    assert _corpus(), "the corpus is empty"
+    for path in _corpus():
+        case = Case.from_yaml(path.read_text())
+        assert case.kind in STRATEGIES and case.note and case.spec.startswith("nlverify: 1")
+
+
+# --- each oracle catches a planted false claim -----------------------------------------------
+
+def test_linearization_oracle_refutes_wrong_verdicts() -> None:
+    assert oracles.linearization_refutes("proved", 0.5, None)
+    assert oracles.linearization_refutes("proved", 0.0, None)
+    assert oracles.linearization_refutes("proved", -1.0, 1.5)  # rate above −max Re λ
+    assert oracles.linearization_refutes("falsified", -1.0, None)
+    assert oracles.linearization_refutes("proved", -1.0, 0.999) is None
+    assert oracles.linearization_refutes("falsified", 1e-3, None) is None
+
+
+def test_exact_eigenvalues() -> None:
+    m = oracles.exact_matrix([[0, 1], [-6, -5]])
+    assert sorted(e.real for e in oracles.eigenvalues(m)) == pytest.approx([-3, -2])
+    assert oracles.abscissa(oracles.exact_matrix([[1, 10], [0, -1]])) == pytest.approx(1)
+
+
+def _kink_truth(*rhs: str) -> oracles.SwitchedTruth:
+    from tests.soundness.cases import _numeric
+
+    states = [f"x{i + 1}" for i in range(len(rhs))]
+    return oracles.switched_truth(_numeric({"states": states, "rhs": list(rhs)}), len(rhs))
+
+
+def test_switched_oracle_sees_the_unstable_side_of_a_kink() -> None:
+    # x' = max(x, −3x) is x' = x for x > 0 (the issue's loop): unstable, though the
+    # "average" Jacobian (1 − 3)/2 = −1 is stable; x' = max(−x, −2x) decays on both sides
+    assert _kink_truth("Max(x1, -3*x1)").stable is False
+    assert _kink_truth("Max(-x1, -2*x1)").stable is True
+    # x'' + x' + 2x + |x| = 0: pieces with stiffness 3 and 1, damped: stable; with
+    # negative damping it grows
+    assert _kink_truth("x2", "-2*x1 - x2 - Abs(x1)").stable is True
+    assert _kink_truth("x2", "-2*x1 + x2 - Abs(x1)").stable is False
+
+
+def test_quadratic_decay_oracle_refutes_a_rate_too_fast() -> None:
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.array([-x[0]])
+
+    P = np.eye(1)
+    assert oracles.quadratic_decay_refutes(f, P, np.zeros(1), 1.0) is None
+    assert oracles.quadratic_decay_refutes(f, P, np.zeros(1), 1.1) is not None
+
+
+def _scalar_loop(expr: str, bound: float) -> oracles.Loop:
+    x, d = sp.symbols("x1 d1", real=True)
+    return oracles.Loop.from_sympy([sp.sympify(expr, locals={"x1": x, "d1": d})], [x], [d],
+                                   [bound])
+
+
+def test_level_set_oracle_refutes_a_bound_too_small() -> None:
+    # x' = −x + d, |d| <= 1: {x² <= 1} is invariant and attracting, {x² <= 0.81} is not
+    loop = _scalar_loop("-x1 + d1", 1.0)
+    assert oracles.level_set_refutes(loop, np.eye(1), np.zeros(1), 1.0) is None
+    assert oracles.level_set_refutes(loop, np.eye(1), np.zeros(1), 0.81) is not None
+    # the claimed box must contain the reachable set
+    assert oracles.level_set_refutes(loop, np.eye(1), np.zeros(1), 1.0,
+                                     box={0: (-0.9, 0.9)}) is not None
+    # an unstable loop escapes
+    assert oracles.level_set_refutes(_scalar_loop("x1 + d1", 0.1), np.eye(1), np.zeros(1),
+                                     1.0) is not None
+
+
+def test_region_of_attraction_oracle_refutes_a_region_too_large() -> None:
+    # x' = −x + x³ converges exactly from |x| < 1
+    loop = _scalar_loop("-x1 + x1**3 + 0*d1", 0.0)
+    assert oracles.region_of_attraction_refutes(loop, np.eye(1), np.zeros(1), 0.8) is None
+    assert oracles.region_of_attraction_refutes(loop, np.eye(1), np.zeros(1), 1.2) is not None
+
+
+def test_polytope_oracle_refutes_a_non_affine_interior() -> None:
+    # a11 = −1 + 4(p³ − p) on p in [−1, 1]: −1 at both vertices and the midpoint, but
+    # 4(p³ − p) reaches 8/(3√3) ≈ 1.54 at p = −1/√3, so the interior is unstable
+    p, x1, x2 = sp.symbols("p x1 x2", real=True)
+    jac = sp.Matrix([[-1 + 4 * (p**3 - p), 0], [0, -1]])
+    box = {p: (-1.0, 1.0)}
+    assert oracles.polytope_refutes(jac, box, np.eye(2), 0.5) is not None
+    safe = sp.Matrix([[-1 + (p**3 - p) / 4, 0], [0, -1]])
+    assert oracles.polytope_refutes(safe, box, np.eye(2), 0.5) is None
+    # a claimed rate too fast for P = I
+    assert oracles.polytope_refutes(safe, box, np.eye(2), 0.99) is not None
+
+
+def test_map_oracle_refutes_wrong_map_verdicts() -> None:
+    y = draws.Y
+    rational = oracles.rational_map_truth(30000 * y / (1 + y**2), y)
+    assert rational.stable and rational.lipschitz == pytest.approx(30000)
+    assert oracles.map_refutes("falsified", rational, {}) is not None
+    assert oracles.map_refutes("proved", rational, {"lipschitz": 20000.0}) is not None
+    assert oracles.map_refutes("proved", rational, {"lipschitz": 30000.0}) is None
+    cubic = oracles.rational_map_truth(y**3 - y, y)
+    assert not cubic.stable and cubic.growth_order == 2
+    assert oracles.map_refutes("proved", cubic, {}) is not None
+    assert oracles.map_refutes("falsified", cubic, {"growth_order": 1.0}) is not None
+    kinks = oracles.piecewise_linear_truth(3 * sp.Abs(y - 1) - sp.Max(y, 0), y, [0, 1])
+    assert kinks.lipschitz == pytest.approx(4) and kinks.stable
+    sat = oracles.piecewise_linear_truth(5 * sp.Min(sp.Max(y, -1), 1), y, [-1, 1])
+    assert sat.spread == pytest.approx(10)
+    assert oracles.map_refutes("proved", sat, {"lipschitz": 5.0, "spread": 9.0}) is not None
+
+
+def test_montecarlo_and_poles_oracles() -> None:
+    stable, unstable = np.array([-0.002, -1.0]), np.array([0.01, -1.0])
+    assert oracles.montecarlo_refutes("falsified", stable) is not None
+    assert oracles.montecarlo_refutes("falsified", unstable) is None
+    assert oracles.poles_refutes("proved", unstable) is not None
+    assert oracles.poles_refutes("falsified", stable) is not None
+
+
+def test_lower_bound_oracle_refutes_the_square_of_an_interval() -> None:
+    # β = (c + d)² with |d| <= 2, c = 1.5: β vanishes at d = −1.5; "|β| ≥ 1/10000" is false
+    y, d = sp.symbols("y d1", real=True)
+    beta = (sp.Rational(3, 2) + d) ** 2
+    assert oracles.min_abs_over_interval(beta, d, -2.0, 2.0) == 0
+    assert oracles.lower_bound_refutes(beta, sp.Rational(1, 10000), [y], d, (-2.0, 2.0),
+                                       [[0.0]]) is not None
+    beta = (3 + d) ** 2  # min 1 at d = −2
+    assert oracles.lower_bound_refutes(beta, sp.Integer(1), [y], d, (-2.0, 2.0),
+                                       [[0.0]]) is None
+
+
+def test_judge_reports_a_planted_false_verdict_of_each_kind() -> None:
+    """The judges read the tool's result format: a planted wrong verdict is reported."""
+    mc = Case("montecarlo", "planted", "", {"poles": [[-0.002, 0.0]]})
+    assert judge(mc, Outcome({"montecarlo:loop": {"verdict": "falsified"}}))
+    kink = Case("kink", "planted", "", {"states": ["x1"], "rhs": ["Max(x1, -x1)"],
+                                        "stable": False, "exponent": 5.0,
+                                        "piece_abscissae": [1.0, -1.0]})
+    assert judge(kink, Outcome({"lyapunov:linearization": {"verdict": "proved"}}))
+    mp = Case("map", "planted", "", {"stable": True, "lipschitz": 3e4, "spread": 3e4,
+                                     "growth_order": None})
+    assert judge(mp, Outcome({"incremental:F": {"verdict": "falsified", "metrics": {}}}))
+    design = Case("design", "planted", "", {"states": ["y"], "beta": "(3/2 + d1)**2",
+                                            "beta_disturbance": "d1", "box": [-2.0, 2.0]})
+    claim = {"checks": ["β is positive for every admissible d: |β| ≥ 1/10000 > 0 (proved)"]}
+    assert judge(design, Outcome({"design:checks": {"verdict": "", "evidence": claim}}))
+    assert judge(mc, Outcome({}, error="PolynomialError: boom"))
