@@ -6,13 +6,18 @@ import json
 import sqlite3
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
+
+if TYPE_CHECKING:
+    from nlverify.model.system import System
 
 ROOT = Path(__file__).resolve().parent.parent
 SPECS = ROOT / "specs"
 
 CliResult = tuple[int, str, str]
+Cli = Callable[..., CliResult]  # the run_cli fixture's type
 
 
 @pytest.fixture(scope="module")
@@ -23,6 +28,32 @@ def kernel_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("NLVERIFY_CACHE_DIR", str(folder))
         yield folder
+
+
+@pytest.fixture
+def tmpfs_mount(tmp_path: Path) -> Iterator[Callable[..., Path]]:
+    """A factory of folders on their own tmpfs (``size``, e.g. "1m"; ``readonly``),
+    unmounted afterwards; the test is skipped where mounting needs a root this is not."""
+    import shutil
+    import subprocess
+
+    mounted: list[Path] = []
+
+    def mount(name: str, *, size: str = "4m", readonly: bool = False) -> Path:
+        folder = tmp_path / name
+        folder.mkdir()
+        command = shutil.which("mount")
+        options = f"size={size}" + (",ro" if readonly else "")
+        if command is None or subprocess.run(
+                [command, "-t", "tmpfs", "-o", options, "tmpfs", str(folder)],
+                capture_output=True, check=False).returncode != 0:
+            pytest.skip("cannot mount a tmpfs here (needs root and mount)")
+        mounted.append(folder)
+        return folder
+
+    yield mount
+    for folder in mounted:
+        subprocess.run(["umount", "-l", str(folder)], check=False)
 
 
 @pytest.fixture
@@ -74,3 +105,11 @@ def stored_results(db_path: Path, run_id: str, check: str) -> list[dict[str, obj
                             [run_id, check]).fetchall()
     return [{"target": t, "verdict": v, "metrics": json.loads(m), "evidence": json.loads(e)}
             for t, v, m, e in rows]
+
+
+def system_of(path: str | Path) -> System:
+    """The built system of a spec file (load, validate, build)."""
+    from nlverify.model.build import build_system
+    from nlverify.spec.load import load_spec_file
+
+    return build_system(load_spec_file(path))

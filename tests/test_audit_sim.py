@@ -22,10 +22,9 @@ import scipy.signal
 from scipy.integrate import solve_ivp
 
 from nlverify.sim.disturbances import FAMILIES, draw
+from tests.conftest import Cli
 
 from .hang import no_hang
-
-Cli = Callable[..., tuple[int, str, str]]
 
 # A lightly damped oscillator 1/(s^2 + 0.2 s + 4) in state space, a lead compensator
 # C(s) = (2 s + 3)/(0.1 s + 1) = 20 - 170/(s + 10), started off equilibrium.

@@ -5,12 +5,9 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable
 from pathlib import Path
 
-from tests.conftest import SPECS, stored_results
-
-Cli = Callable[..., tuple[int, str, str]]
+from tests.conftest import SPECS, Cli, stored_results
 
 
 def test_stored_cases_are_distinct_and_replay_prints_rounded_numbers(

@@ -12,7 +12,6 @@ measured: 2e-16).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -20,21 +19,18 @@ import pytest
 import scipy.optimize
 import sympy as sp
 
-from nlverify.model.build import build_system
 from nlverify.model.newton import FAILURE, NumericInverse, newton_solver
 from nlverify.sim import kernel, vectorized
 from nlverify.sim.disturbances import draw
 from nlverify.sim.inverse import compiled_solver
 from nlverify.sim.model import sim_model
 from nlverify.sim.stepping import Metrics, make_grid
-from nlverify.spec.load import load_spec_file
+from tests.conftest import ROOT, Cli, system_of
 
-ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "tests" / "audit_specs" / "model" / "m-newton-montecarlo.yaml"
 FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
           "escape_time")
 pytestmark = pytest.mark.usefixtures("kernel_cache")
-Cli = Callable[..., tuple[int, str, str]]
 y1, y2 = sp.symbols("y1 y2", real=True)
 
 
@@ -91,7 +87,7 @@ def _agree(a: Metrics, b: Metrics) -> None:
 
 @pytest.mark.slow
 def test_the_generic_kernel_runs_the_numeric_inverse_as_the_numpy_engine() -> None:
-    system = build_system(load_spec_file(str(SPEC)))
+    system = system_of(SPEC)
     model = sim_model(system)
     run = kernel.compiled_runner(model)
     assert run is not None and kernel.kernel_kind(model) == "generic"
@@ -116,7 +112,7 @@ def test_a_loop_reaching_a_value_without_preimage_fails_in_both(tmp_path: Path) 
     path.write_text("nlverify: 1\nname: fold\nplant:\n  class: L\n  M: {map: ['y**2 + exp(y)']}"
                     "\n  P: {tf: {num: [1], den: [1, 1]}}\n  F: ['0']\n  x0: [0.9]\n"
                     "controller: {gain: 0.01}\n")
-    system = build_system(load_spec_file(str(path)))
+    system = system_of(path)
     model = sim_model(system)
     run = kernel.compiled_runner(model)
     assert run is not None
@@ -142,5 +138,5 @@ def test_check_runs_the_numeric_inverse_compiled(run_cli: Cli, tmp_path: Path) -
     (result,) = json.loads(out)["checks"]
     assert result["verdict"] == "no_counterexample" and result["metrics"]["samples"] == 6
     # the model the check simulated (equal expressions, equal key) ran on the kernel
-    model = sim_model(build_system(load_spec_file(str(path))))
+    model = sim_model(system_of(path))
     assert kernel.kernel_kind(model) == "generic"

@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from nlverify.model.build import build_system
 from nlverify.sim.model import sim_model
 from nlverify.sim.scalar import scalar_functions
-from nlverify.spec.load import load_spec_file
+from tests.conftest import system_of
 
 K = 0.12345678901234567  # 17 significant digits; 15 would give 0.123456789012346
 
@@ -44,7 +43,7 @@ controller:
 def test_a_parameter_reaches_the_kernel_unrounded(tmp_path: Path) -> None:
     path = tmp_path / "p.yaml"
     path.write_text(ODE)
-    model = sim_model(build_system(load_spec_file(path)), "continuous")
+    model = sim_model(system_of(path), "continuous")
     rhs = scalar_functions(model)["rhs"]
     (value,) = rhs(0.0, np.array([1.0]), np.zeros(0), np.zeros(len(model.w)), np.zeros(0))
     assert value == -K  # bit for bit
@@ -54,7 +53,7 @@ def test_discretized_controller_matrices_reach_the_kernel_unrounded(tmp_path: Pa
     for method, name in (("zoh", "zoh"), ("tustin", "bilinear")):
         path = tmp_path / f"{method}.yaml"
         path.write_text(SAMPLED.replace("METHOD", method))
-        system = build_system(load_spec_file(path))
+        system = system_of(path)
         model = sim_model(system)
         step = scalar_functions(model)["control_rhs"]
         lti = system.controller_lti

@@ -17,8 +17,8 @@ import sys
 from pathlib import Path
 
 from nlverify.expr.syntax import PARSE_FILENAME
+from tests.conftest import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 CORPUS = Path(__file__).resolve().parent / "golden" / "bad"
 
 SCRIPT = r'''

@@ -76,7 +76,8 @@ def _answer(data: bytes | str) -> LoadedSpec | None:
             build_system(loaded)
             plan_checks(loaded)
     except UserError as exc:
-        assert str(exc).startswith("fuzz.yaml") or exc.exit_code == 2
+        # a user error names the file it is about, and exits 2
+        assert str(exc).startswith("fuzz.yaml") and exc.exit_code == 2, str(exc)
         loaded = None
     return loaded
 

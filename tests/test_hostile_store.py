@@ -186,8 +186,10 @@ def test_db_naming_a_fifo(run_cli, tmp_path: Path) -> None:
     _refused(run_cli, tmp_path, fifo, "not a regular file")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_db_in_a_read_only_folder(run_cli, tmp_path: Path) -> None:
+def test_db_in_a_read_only_folder(run_cli, tmp_path: Path, tmpfs_mount) -> None:
+    if os.geteuid() == 0:  # root writes into a folder without write bits: mount it read-only
+        _refused(run_cli, tmp_path, tmpfs_mount("ro", readonly=True) / "r.db", "not writable")
+        return
     folder = tmp_path / "ro"
     folder.mkdir()
     folder.chmod(0o555)

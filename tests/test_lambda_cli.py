@@ -5,16 +5,13 @@ loop (the true plants here are LTI)."""
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.signal
 
-from tests.conftest import SPECS
-
-Cli = Callable[..., tuple[int, str, str]]
+from tests.conftest import SPECS, Cli
 
 LAG_PLANT = ("plant:\n  states: {x1: 0, x2: 0}\n  inputs: [u]\n  outputs: {y: x1}\n"
              "  dynamics: {x1: \"x2\", x2: \"5*(u - x1 - 1.2*x2)\"}\n")

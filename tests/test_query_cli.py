@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import json
 import sqlite3
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import SPECS
-
-Cli = Callable[..., tuple[int, str, str]]
+from tests.conftest import SPECS, Cli
 
 
 @pytest.fixture
@@ -80,27 +78,12 @@ def test_tables_are_not_cut_off_a_terminal(run_cli: Cli, monkeypatch: pytest.Mon
         assert sum(name in line for line in lines) == 1, name
 
 
-@pytest.fixture
-def readonly_mount(tmp_path: Path) -> Iterator[Path]:
-    """A folder on a read-only tmpfs mount (needs root and mount; skipped otherwise)."""
-    import shutil
-    import subprocess
-
-    folder = tmp_path / "archive"
-    folder.mkdir()
-    mount = shutil.which("mount")
-    if mount is None or subprocess.run([mount, "-t", "tmpfs", "tmpfs", str(folder)],
-                                       capture_output=True, check=False).returncode != 0:
-        pytest.skip("cannot mount a tmpfs here (needs root): read-only mount not tested")
-    yield folder
-    subprocess.run(["umount", "-l", str(folder)], check=False)
-
-
 def test_query_reads_a_database_on_a_read_only_mount(run_cli: Cli, stored: Path,
-                                                     readonly_mount: Path) -> None:
+                                                     tmpfs_mount: Callable[..., Path]) -> None:
     import shutil
     import subprocess
 
+    readonly_mount = tmpfs_mount("archive")
     shutil.copy(stored, readonly_mount / "archived.db")
     subprocess.run(["mount", "-o", "remount,ro", str(readonly_mount)], check=True)
     code, out, err = run_cli("query", "select spec_name from runs", "--db",

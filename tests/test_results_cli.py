@@ -8,15 +8,12 @@ import io
 import json
 import re
 import sqlite3
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.conftest import SPECS, example11_spec
-
-Cli = Callable[..., tuple[int, str, str]]
+from tests.conftest import SPECS, Cli, example11_spec
 
 # A short search of Example 11: falsified for |u2| <= 1 (constant u2 <= -0.5 diverges),
 # no counterexample for |u2| <= 0.2.

@@ -14,10 +14,8 @@ from nlverify.model.system import System
 from nlverify.sim.disturbances import constant, draw
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.spec.load import load_spec_file
+from tests.conftest import SPECS
 from tests.hang import no_hang
-
-ROOT = Path(__file__).resolve().parent.parent
-SPECS = ROOT / "specs"
 
 ESCAPE = """
 nlverify: 1

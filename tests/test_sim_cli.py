@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from nlverify.app.bench import theta_hats
+from tests.conftest import ROOT, Cli
 
-ROOT = Path(__file__).resolve().parent.parent
 EX11 = str(ROOT / "specs" / "example11.yaml")
 APPC = str(ROOT / "specs" / "appendixC-discrete-model-follower.yaml")
-Cli = Callable[..., tuple[int, str, str]]
 
 
 def test_simulate_prints_metrics_and_writes_the_plot(run_cli: Cli, tmp_path: Path) -> None:

@@ -23,15 +23,14 @@ def test_every_family_stays_inside_the_bounds(family: str) -> None:
     assert np.all(sup[:, 2] == 0.0)  # a zero bound means no disturbance on that channel
 
 
-@pytest.mark.parametrize("family", ["constant", "sinusoid", "multisine", "piecewise", "noise",
-                                    "decaying", "vertex"])
+@pytest.mark.parametrize("family", list(FAMILIES))
 def test_trajectory_k_is_the_same_whatever_batch_computes_it(family: str) -> None:
     whole = draw(family, 12, BOUNDS, seed=3)
     tail = draw(family, 5, BOUNDS, seed=3, start=7)
     for t in (0.0, 1.3, 17.9):
         np.testing.assert_array_equal(whole.evaluate(t)[7:], tail.evaluate(t))
     other = draw(family, 12, BOUNDS, seed=4)
-    if family != "vertex":  # vertices are deterministic
+    if FAMILIES[family].random:  # zero and vertex draw the same whatever the seed
         assert not np.allclose(whole.evaluate(1.3), other.evaluate(1.3))
 
 

@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
 from pathlib import Path
 
-from tests.conftest import SPECS
-
-Cli = Callable[..., tuple[int, str, str]]
+from tests.conftest import SPECS, Cli
 
 
 def test_plot_legend_names_every_trajectory_and_draws_the_disturbances(

@@ -10,7 +10,6 @@ the unstable zero dynamics of example1-nmp reach 1.7e-9): against it the toleran
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +21,8 @@ from nlverify.sim.disturbances import draw
 from nlverify.sim.model import sim_model
 from nlverify.sim.stepping import Metrics, make_grid
 from nlverify.spec.load import load_spec_file
+from tests.conftest import ROOT, Cli, system_of
 
-ROOT = Path(__file__).resolve().parent.parent
 CATALOG = sorted((ROOT / "specs").glob("*.yaml"))
 # Each model compiles its own kernel (tens of seconds): the audit specs that exercise what
 # the catalog does not (a Newton inverse, realizations of every LTI form, a generated
@@ -34,7 +33,6 @@ AUDIT = [ROOT / "tests" / "audit_specs" / p for p in (
 RTOL = 1e-12
 RTOL_NUMPY = 1e-8
 pytestmark = pytest.mark.usefixtures("kernel_cache")
-Cli = Callable[..., tuple[int, str, str]]
 FIELDS = ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
           "escape_time")
 
@@ -126,7 +124,7 @@ def test_a_second_process_loads_the_kernel_from_the_disk_cache(kernel_cache: Pat
     path = tmp_path / "cached.yaml"
     path.write_text("nlverify: 1\nname: cached\nplant: {states: {x: 0}, outputs: {y: x}, "
                     "dynamics: {x: '-x - 0.5119*x**3 + u'}}\ncontroller: {gain: 1.5}\n")
-    model = sim_model(build_system(load_spec_file(str(path))))
+    model = sim_model(system_of(path))
     assert kernel.compiled_runner(model) is not None
     (module,) = [p for p in kernel_cache.rglob("m*.py")
                  if p.read_text() == specialized.module_source(model)]
@@ -144,7 +142,7 @@ def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(
     path.write_text("nlverify: 1\nname: fresh\nplant: {states: {x: 0}, outputs: {y: x}, "
                     "dynamics: {x: '-x - 0.3173*x**3 + u'}}\ncontroller: {gain: 1.5}\n"
                     "reference: {step: 1.0}\n")
-    model = sim_model(build_system(load_spec_file(str(path))))
+    model = sim_model(system_of(path))
     small = model.n_states  # any work far below the threshold
     assert small < kernel.SPECIALIZE_WORK
     assert not kernel.worth_specializing(model, small)
@@ -167,7 +165,7 @@ def test_the_engine_specializes_a_model_once_the_generic_kernel_ran_it_long_enou
     path.write_text("nlverify: 1\nname: many\nplant: {states: {x: 0}, outputs: {y: x}, "
                     "dynamics: {x: '-x - 0.2741*x**3 + u'}}\ncontroller: {gain: 1.5}\n"
                     "reference: {step: 1.0}\n")
-    model = sim_model(build_system(load_spec_file(str(path))))
+    model = sim_model(system_of(path))
     monkeypatch.setattr(kernel, "SPECIALIZE_AFTER", 1e-9)  # any time spent is enough
     assert not kernel.worth_specializing(model, 1)  # the generic kernel has not run it
     code, before, err = run_cli("simulate", str(path), "--horizon", "1", "--json")

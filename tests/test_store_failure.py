@@ -5,33 +5,23 @@ from __future__ import annotations
 
 import contextlib
 import json
-import shutil
 import sqlite3
 import subprocess
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, SPECS
+from tests.conftest import ROOT, SPECS, Cli
 
-Cli = Callable[..., tuple[int, str, str]]
 EX11 = str(SPECS / "example11.yaml")
 CAMPAIGNS = ROOT / "campaigns"
 
 
 @pytest.fixture
-def tmpfs(tmp_path: Path) -> Iterator[Path]:
-    """A small tmpfs (1 MiB; needs root and mount, skipped otherwise)."""
-    folder = tmp_path / "small"
-    folder.mkdir()
-    mount = shutil.which("mount")
-    if mount is None or subprocess.run(
-            [mount, "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(folder)],
-            capture_output=True, check=False).returncode != 0:
-        pytest.skip("cannot mount a tmpfs here (needs root): store failures not tested")
-    yield folder
-    subprocess.run(["umount", "-l", str(folder)], check=False)
+def tmpfs(tmpfs_mount: Callable[..., Path]) -> Path:
+    """A small tmpfs (1 MiB) to fill."""
+    return tmpfs_mount("small", size="1m")
 
 
 def _fill(folder: Path) -> None:

@@ -6,7 +6,6 @@ results bit for bit, as building the spec with ``--set`` at that value from scra
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,8 +15,8 @@ import sympy as sp
 from nlverify import units
 from nlverify.model.build import build_template, instantiate
 from nlverify.spec.load import load_spec_text
+from tests.conftest import Cli
 
-Cli = Callable[..., tuple[int, str, str]]
 # x' = -a x + x^3/4 + u + u1 with u = -y_hat/2: the parameter enters the dynamics, the
 # measured signal and the reference.
 SPEC = """nlverify: 1

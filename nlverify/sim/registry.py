@@ -14,20 +14,23 @@ from collections.abc import Mapping
 
 @dataclasses.dataclass(frozen=True)
 class FamilyDecl:
-    """One disturbance family: its options with their defaults, what it draws, and
-    whether the ``montecarlo`` check draws from it by default."""
+    """One disturbance family: its options with their defaults, what it draws, whether
+    the ``montecarlo`` check draws from it by default, and whether its draws depend on
+    the seed (``random``)."""
 
     name: str
     description: str
     options: Mapping[str, float]
     in_campaign: bool = True
+    random: bool = True
 
 
 _FAMILIES = (
-    FamilyDecl("zero", "no disturbance (the nominal loop)", {}, in_campaign=False),
+    FamilyDecl("zero", "no disturbance (the nominal loop)", {}, in_campaign=False,
+               random=False),
     FamilyDecl("constant", "a constant bias, uniform in the bound box", {}),
     FamilyDecl("vertex", "a constant bias at a vertex of the bound box (vertex k: bit i of "
-               "k gives the sign of channel i)", {}),
+               "k gives the sign of channel i)", {}, random=False),
     FamilyDecl("sinusoid", "one sine per channel, frequency log-uniform in [fmin, fmax] Hz, "
                "random amplitude and phase", {"fmin": 0.01, "fmax": 2.0}),
     FamilyDecl("multisine", "a sum of `components` sines at the harmonics of f0 Hz, random "
