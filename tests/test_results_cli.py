@@ -206,13 +206,13 @@ def test_envelope_band_holds_the_sampled_outputs() -> None:
     assert drawn.t[0] == 0.0 and drawn.t[-1] == pytest.approx(2.0, abs=0.01)
 
 
-def test_readme_shows_the_tested_example_queries() -> None:
+def test_the_docs_show_the_tested_example_queries() -> None:
     from nlverify.store.queries import EXAMPLES
     from tests.conftest import ROOT
 
-    readme = (ROOT / "README.md").read_text()
+    page = (ROOT / "docs" / "reports.md").read_text()
     for title, sql in EXAMPLES:
-        assert f"-- {title}\n{sql};\n" in readme, title
+        assert f"-- {title}\n{sql};\n" in page, title
 
 
 def test_envelope_worst_trace_ends_at_the_stored_escape_time() -> None:

@@ -86,3 +86,9 @@ def test_a_missing_section_would_be_caught() -> None:
     have = _sections(ROOT / "docs" / "mathematics.md")
     assert {"2", "3", "6", "9", "10.2", "10.3"} <= have
     assert "99" not in have
+
+
+def test_the_readme_lists_every_page_of_the_docs() -> None:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        assert f"](docs/{page.name})" in readme, f"README does not list docs/{page.name}"

@@ -132,7 +132,7 @@ def run_query(path: str, sql: str, parameters: Sequence[Any] = ()) -> QueryResul
 
 
 # What each table and column holds, in the words of `nlverify results schema` and the
-# README; a test fails when the database has a column that is not described here.
+# docs/store.md; a test fails when the database has a column that is not described here.
 TABLES: dict[str, tuple[str, dict[str, str]]] = {
     "meta": ("settings of the store itself", {
         "key": "setting name (schema_version)",
@@ -179,7 +179,7 @@ TABLES: dict[str, tuple[str, dict[str, str]]] = {
     }),
 }
 
-# Example queries (`nlverify results schema`, README); a test runs each of them.
+# Example queries (`nlverify results schema`, docs/reports.md); a test runs each of them.
 EXAMPLES: tuple[tuple[str, str], ...] = (
     ("specs that failed (exit 1) in the last 7 days",
      "select spec_name, count(*) as runs, max(started) as last\n"
