@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 from nlverify.checks.registry import RunContext, get_check
@@ -68,6 +68,13 @@ class Rebuild:
 
     def __call__(self, extra: Mapping[str, Value]) -> System:
         return built_system(self.spec_text, self.spec_file, (*self.overrides, *extra.items()))[1]
+
+    def symbolic(self, names: Collection[str]) -> System:
+        """The spec's System with the parameters ``names`` left as symbols (the others as
+        the overrides set them): the polytope certificate differentiates in them."""
+        applied = apply_overrides(load_spec_text(self.spec_text, self.spec_file),
+                                  self.overrides)
+        return instantiate(template(applied), applied.parameters, symbolic=names)
 
 
 # Per process: building a System (sympy) and compiling its functions (numba) costs seconds;

@@ -40,7 +40,9 @@ class LyapunovOptions(CheckOptions):
     where they apply); ``epsilon``: V' ≤ −ε(V − c) outside the level set (ultimate bound),
     V' ≤ −ε|x − x*|² inside it (region of attraction); ``max_level``, ``tolerance``: the
     bisection on the level c of V (normalized so λ_max(P) = 1); ``polytope``: boxes of
-    states and parameters for a common quadratic Lyapunov function; ``region`` (per
+    states and parameters for a common quadratic Lyapunov function; ``max_boxes``: the
+    sub-boxes the polytope and contraction certificates may split their box into, where
+    the Jacobian is enclosed rather than taken at vertices; ``region`` (per
     state) or ``radius`` (around x*): the box of the contraction certificate; ``degree``: of
     V in the ultimate bound (2: ξᵀPξ with P from the Lyapunov equation; 4, 6, 8: a
     polynomial V searched by SOS together with its multipliers, ε then searched on a grid
@@ -51,6 +53,7 @@ class LyapunovOptions(CheckOptions):
     max_level: float = Field(1e4, gt=1)
     tolerance: float = Field(1e-3, gt=0, lt=1)
     polytope: PolytopeOptions | None = None
+    max_boxes: int = Field(64, ge=1, le=1024)
     region: dict[str, list[float]] = {}
     radius: float = Field(10.0, gt=0)
     degree: int = Field(2, ge=2, le=8)

@@ -13,19 +13,29 @@ is an inequality that holds for real numbers, so the result is a bound by constr
 - |a + b| ≤ |a| + |b|, |ab| = |a||b|, |aⁿ| = |a|ⁿ, |1/a| ≤ 1/L(a);
 - |sin|, |cos|, |tanh|, |sign|, |sat| ≤ 1, |atan| ≤ π/2, |min(a, b)|, |max(a, b)| ≤
   max(|a|, |b|);
-- below: for a + b with a free of d and b ≥ 0 (sympy proves it, e.g. a square),
-  |a + b| ≥ a; else ≥ a − |b|, accepted only where sympy proves the result positive.
+- below: a function of the disturbances alone is enclosed over the box with arb ball
+  arithmetic (:mod:`nlverify.certify.intervals`): |e| ≥ the least |value| of the
+  enclosure, nothing where the enclosure contains 0; |ab| ≥ L(a)L(b) and |aⁿ| ≥ L(a)ⁿ
+  only for lower bounds shown ≥ 0 (a lower bound below 0 says nothing of |a|, and its
+  square would be a false positive one); for a + Σ b_i with a free of d, |a + Σ b_i| ≥
+  σa + Σ L(b_i) − Σ' |b_i| (σ = ±1, the first sum over the b_i that σb_i ≥ 0 is shown
+  for, e.g. a square), accepted only where the result is shown positive.
 
-Anything else (exp or log of a disturbance, a power with a non-integer exponent) is
-refused with the subexpression that stops the construction.
+"Shown" is sympy's assumptions (1 + x² > 0 for real x) for an expression of the states,
+and the arb enclosure for a number. Anything else (exp or log of a disturbance, a power
+with a non-integer exponent) is refused with the subexpression that stops the
+construction.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from fractions import Fraction
 
 import sympy as sp
 
+from nlverify.certify.intervals import Interval, NoInterval, enclose
 from nlverify.expr.functions import KNOWN_FUNCTIONS
 
 _LIPSCHITZ = {f.sympy_name: sp.Rational(repr(f.lipschitz)) for f in KNOWN_FUNCTIONS.values()
@@ -125,7 +135,8 @@ def _tree_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
 
 
 def lower_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
-    """L(x) with 0 < L(x) ≤ inf over the box of |expr(x, d)|, proved positive by sympy.
+    """L(x) with 0 < L(x) ≤ inf over the box of |expr(x, d)|, shown positive (sympy for
+    an expression of the states, an arb enclosure for a number).
 
     Raises
     ------
@@ -133,7 +144,7 @@ def lower_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
         When no positive lower bound follows from the rules.
     """
     bound = _lower(expr, box)
-    if bound.is_positive is not True:
+    if not _shown(bound, strict=True):
         raise NoBound(expr, "cannot show that it stays away from zero over the disturbance "
                             f"box (the best lower bound found, {bound}, is not provably "
                             "positive)")
@@ -141,22 +152,80 @@ def lower_bound(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
 
 
 def _lower(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
+    """A lower bound of |expr| over the box; it may be ≤ 0 (then it says nothing)."""
     ws = tuple(box)
     if not expr.has(*ws):
         return sp.Abs(expr)
+    if expr.free_symbols <= set(ws):
+        return _enclosed_lower(expr, box)
     if isinstance(expr, sp.Mul):
-        return sp.Mul(*[_lower(a, box) for a in expr.args])
+        return sp.Mul(*[_nonnegative(_lower(a, box)) for a in expr.args])
     if isinstance(expr, sp.Pow) and expr.args[1].is_integer and expr.args[1] > 0 and \
             not expr.args[1].has(*ws):
-        return _lower(expr.args[0], box) ** expr.args[1]
+        return _nonnegative(_lower(expr.args[0], box)) ** expr.args[1]
     if isinstance(expr, sp.Add):
         nominal = expr.xreplace(dict.fromkeys(ws, sp.Integer(0)))
         sign = _sign_somewhere(nominal)
         free = sp.Add(*[sign * a for a in expr.args if not a.has(*ws)])
-        lost = [magnitude_bound(a, box) for a in expr.args
-                if a.has(*ws) and (sign * a).is_nonnegative is not True]
-        return free - sp.Add(*lost)
+        disturbed = [a for a in expr.args if a.has(*ws)]
+        # σb ≥ 0 (a square): |σb| = σb, so its own lower bound adds; any other b costs |b|
+        kept = [a for a in disturbed if (sign * a).is_nonnegative is True]
+        lost = [magnitude_bound(a, box) for a in disturbed if a not in kept]
+        return free + sp.Add(*[_nonnegative(_lower_or_zero(a, box)) for a in kept]) \
+            - sp.Add(*lost)
     raise NoBound(expr, "no rule bounds this expression away from zero")
+
+
+def _lower_or_zero(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
+    try:
+        return _lower(expr, box)
+    except NoBound:
+        return sp.Integer(0)  # |e| ≥ 0 always holds
+
+
+def _nonnegative(bound: sp.Expr) -> sp.Expr:
+    """The bound where it is shown ≥ 0, else 0: a lower bound below 0 holds for |a|
+    trivially, and multiplied or raised to a power it would claim what does not hold
+    ((c − 2)² > 0 from |c + d| ≥ c − 2 with |d| ≤ 2 and c < 2, where c + d vanishes)."""
+    return bound if _shown(bound, strict=False) else sp.Integer(0)
+
+
+def _shown(value: sp.Expr, *, strict: bool) -> bool:
+    """value > 0 (strict) or ≥ 0, shown: by an arb enclosure for a number, by sympy's
+    assumptions for an expression of the states."""
+    if value.free_symbols:
+        return (value.is_positive if strict else value.is_nonnegative) is True
+    try:
+        enclosed = enclose(value, {})
+    except NoInterval:
+        return False
+    return enclosed.positive() if strict else bool(enclosed.lo >= 0)
+
+
+def _enclosed_lower(expr: sp.Expr, box: Mapping[sp.Symbol, sp.Expr]) -> sp.Expr:
+    """inf |expr| over the box, from below, for a function of the disturbances alone: the
+    least |value| of its arb enclosure, rounded down to 6 digits."""
+    ranges = {w: (-sp.Rational(g), sp.Rational(g)) for w, g in box.items()
+              if w in expr.free_symbols}
+    try:
+        enclosed = enclose(expr, ranges)
+    except NoInterval as exc:
+        raise NoBound(expr, f"no enclosure over the disturbance box ({exc})") from None
+    if not (enclosed.positive() or enclosed.negative()):
+        lo, hi = enclosed.floats()
+        raise NoBound(expr, f"its enclosure over the disturbance box, [{lo:.6g}, {hi:.6g}] "
+                            "(arb ball arithmetic), contains 0: it may vanish")
+    return _rounded_down(enclosed.magnitude())
+
+
+def _rounded_down(value: Interval) -> sp.Rational:
+    """A decimal with 6 significant digits at most, ≤ the interval's lower end (> 0)."""
+    low = value.fractions[0]
+    # the decimal exponent of low, to within one (enough: the result stays ≤ low)
+    digits = 6 - (len(str(low.numerator)) - len(str(low.denominator)))
+    scale = Fraction(10) ** digits
+    q = Fraction(math.floor(low * scale)) / scale
+    return sp.Rational(q.numerator, q.denominator)
 
 
 def _sign_somewhere(expr: sp.Expr) -> int:

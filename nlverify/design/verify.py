@@ -18,6 +18,7 @@ from nlverify.design.bound import NoBound, lower_bound
 from nlverify.design.form import CanonicalPlant
 from nlverify.errors import ModelError
 from nlverify.expr.compile import compile_vector
+from nlverify.expr.functions import jumps
 from nlverify.model.system import R
 
 MAX_VERTICES = 1024
@@ -26,18 +27,21 @@ INTERIOR = 16  # random disturbance points inside the box, besides the vertices
 
 @dataclasses.dataclass(frozen=True)
 class SignCheck:
-    """sgn β, and whether |β_d| ≥ L > 0 was proved (sympy) or only seen on samples."""
+    """sgn β, and whether |β_d| ≥ L > 0 was proved (the rules of design/bound.py: sympy
+    for expressions of the states, arb enclosures for numbers and functions of the
+    disturbances alone) or only seen on samples, and then why not proved."""
 
     sign: int
     proved: bool
     lower: str  # the proved lower bound L(x), or "" when only sampled
     samples: int
+    why: str = ""  # why no lower bound was proved
 
     def describe(self) -> str:
         word = "positive" if self.sign > 0 else "negative"
         if self.proved:
             return f"β is {word} for every admissible d: |β| ≥ {self.lower} > 0 (proved)"
-        return f"β is {word} on {self.samples} samples (not proved symbolically)"
+        return f"β is {word} on {self.samples} samples (not proved: {self.why})"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,8 +103,9 @@ def _evaluate(plant: CanonicalPlant, exprs: list[sp.Expr], xs: np.ndarray, ws: n
 def check_beta_sign(plant: CanonicalPlant, samples: int, seed: int) -> SignCheck:
     """The sign of β_d: constant over the states and the box, or a ModelError.
 
-    Proved when sympy shows a positive lower bound of |β_d| (and β_d is continuous: no
-    sign()); always also checked on the samples.
+    Proved when the rules of :func:`lower_bound` show a positive lower bound of |β_d|
+    and β_d is continuous (no jump, nlverify.expr.functions: a β that jumps can change
+    sign without vanishing); always also checked on the samples.
     """
     at_ref = plant.beta.xreplace({**dict(zip(plant.states, plant.x_ref, strict=True))})
     value = float(at_ref.xreplace({R: plant.r_value}))
@@ -110,12 +115,15 @@ def check_beta_sign(plant: CanonicalPlant, samples: int, seed: int) -> SignCheck
                          field="plant.dynamics")
     sign = 1 if value > 0 else -1
     box = dict(zip(plant.w, plant.w_bound, strict=True))
-    lower = ""
-    if not plant.beta_d.has(sp.sign):
+    lower, why = "", ""
+    jumping = sorted(jumps(plant.beta_d), key=sp.default_sort_key)
+    if jumping:
+        why = f"β jumps at {jumping[0]} = 0, so it may change sign without vanishing"
+    else:
         try:
             lower = str(lower_bound(plant.beta_d, box))
-        except NoBound:
-            lower = ""
+        except NoBound as exc:
+            why = f"{exc.why}: {exc.term}"
     xs, ws = _grid(plant, samples, seed)
     beta = _evaluate(plant, [plant.beta_d], xs, ws)[0]
     bad = np.flatnonzero(~(sign * beta > 0) & np.isfinite(beta))
@@ -125,7 +133,7 @@ def check_beta_sign(plant: CanonicalPlant, samples: int, seed: int) -> SignCheck
                          f"{xs[k].tolist()}, d = {ws[k].tolist()}: {beta[k]:.6g}); the design "
                          "needs β of one sign for every state and admissible disturbance",
                          field="plant.dynamics")
-    return SignCheck(sign, bool(lower), lower, len(xs))
+    return SignCheck(sign, bool(lower), lower, len(xs), why)
 
 
 def check_bound(plant: CanonicalPlant, delta: sp.Expr, phi: sp.Expr, samples: int,

@@ -21,30 +21,37 @@ def contraction(cl: CertLoop, options: LyapunovOptions) -> CheckResult:
     region = {n: tuple(options.region.get(n, (float(c) - options.radius,
                                               float(c) + options.radius)))
               for n, c in zip(cl.names, cl.center, strict=True)}
-    found = contraction_metric(cl, region)  # type: ignore[arg-type]
+    found = contraction_metric(cl, region, options.max_boxes)  # type: ignore[arg-type]
     cert = found.certificate
     evidence = certificate(
         method="contraction", states=cl.names,
         P=None if cert is None or cert.P is None else cert.P.tolist(),
         region=found.region, rate=None if cert is None else cert.rate,
-        margins={"vertices": float(found.vertices)},
+        margins={"vertices": float(found.vertices), "boxes": float(found.boxes)},
         bounds={"incremental_gain": found.gain, "overshoot": found.overshoot},
         status="" if cert is None else cert.status,
         solve_time_s=0.0 if cert is None else cert.solve_time_s,
         rechecked={"slopes": {k: v for k, v in found.slopes.items()},
-                   "lmi": "every vertex of the interval Jacobian in exact rationals"})
+                   "enclosure": "each Jacobian entry over every sub-box, arb ball "
+                                "arithmetic (derivatives through kinks as the hull of the "
+                                "pieces')",
+                   "lmi": "every vertex of the sub-boxes' interval Jacobians in exact "
+                          "rationals"})
     area = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, (lo, hi) in found.region.items())
     if cert is None or not cert.proved:
         return result("contraction", Verdict.INCONCLUSIVE,
                        f"no contraction metric on {area}: {found.reason}",
-                       {"vertices": found.vertices}, evidence)
+                       {"vertices": found.vertices, "boxes": found.boxes}, evidence)
     gain = (f"; incremental gain |dx| <= {found.gain:.4g} sup|dw| ultimately"
             if np.isfinite(found.gain) else "")
     return result("contraction", Verdict.PROVED,
                    f"contracting with rate {cert.rate:.6g} in the metric P for trajectories in "
-                   f"{area} (slopes bounded by interval arithmetic, {found.vertices} vertex "
-                   f"LMIs re-verified exactly): |dx(t)| <= {found.overshoot:.4g} e^(-"
+                   f"{area} (the Jacobian enclosed by arb ball arithmetic over "
+                   f"{found.boxes} sub-box{'es' if found.boxes > 1 else ''}, "
+                   f"{found.vertices} vertex LMIs re-verified exactly): |dx(t)| <= "
+                   f"{found.overshoot:.4g} e^(-"
                    f"{cert.rate:.4g} t) |dx(0)|{gain}",
                    {"rate": cert.rate, "incremental_gain": found.gain,
                     "overshoot": found.overshoot, "vertices": found.vertices,
+                    "boxes": found.boxes,
                     "solve_time_s": cert.solve_time_s}, evidence)
