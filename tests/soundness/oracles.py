@@ -50,8 +50,16 @@ def eigenvalues(matrix: sp.Matrix) -> list[complex]:
     """
     lam = sp.Symbol("lam")
     poly = sp.Poly(matrix.charpoly(lam).as_expr(), lam)
-    roots = sp.Poly(poly, lam).nroots(n=30, maxsteps=200)
-    return [complex(r) for r in roots]
+    out: list[complex] = []
+    # irreducible factors over ℚ have simple roots, where nroots converges
+    for factor, multiplicity in sp.factor_list(poly)[1]:
+        factor = sp.Poly(factor, lam)
+        if factor.degree() == 1:
+            roots = [-factor.all_coeffs()[1] / factor.all_coeffs()[0]]
+        else:
+            roots = factor.nroots(n=30, maxsteps=500)
+        out += [complex(r) for r in roots] * multiplicity
+    return out
 
 
 def abscissa(matrix: sp.Matrix) -> float:
