@@ -260,6 +260,28 @@ def l1_norm(A: np.ndarray, b: np.ndarray, c: np.ndarray,
     return None
 
 
+def peak_bound(A: np.ndarray, x: np.ndarray, c: np.ndarray,
+               coords: _Coordinates | None = None) -> float | None:
+    """An upper bound on sup_{t ≥ 0} |c e^{At} x| for Hurwitz A (a free response's peak).
+
+    In the coordinates of :func:`coordinates` every block contracts, ‖e^{Â_k t}‖ ≤ 1, so
+    |c e^{At} x| ≤ Σ_k ‖(cS)_k‖ ‖(S⁻¹x)_k‖; the rounding of the similarity (about
+    eps κ(S) of it) is added. None when A is not Hurwitz (no contracting coordinates).
+
+    Example
+    -------
+    >>> peak_bound(np.array([[-2.0]]), np.array([3.0]), np.array([1.0])) >= 3.0
+    True
+    """
+    coords = coords if coords is not None else coordinates(A)
+    if coords is None:
+        return None
+    n = coords.A.shape[0]
+    value = float(np.sum(coords.norms(c @ coords.S)
+                         * coords.norms(np.linalg.solve(coords.S, x))))
+    return _outward(value * (1.0 + 16.0 * n * _EPS * coords.condition), n)
+
+
 def _lower(y: list[float], err: list[float], K: float, delta: float, m: int) -> float:
     """A lower bound of |h^(m)| on [a, a + Δ] from the Taylor terms at a and the bound K on
     the fourth derivative: |y_m| − Σ_{j>m} |y_j| Δ^{j−m}/(j−m)! − K Δ^{4−m}/(4−m)!."""

@@ -1,8 +1,11 @@
 """The ``montecarlo`` check: bounded-disturbance searches, thresholds and sweeps.
 
-Verdicts: ``falsified`` with the worst cases stored (replayable with ``nlverify replay``),
+Verdicts: ``falsified`` with the worst cases stored (replayable with ``nlverify replay``);
+``inconclusive`` when no case fails but some are undecided (still growing at the end of a
+horizon that cannot show the growth sustained, or a simulation beyond a proved bound);
 or ``no_counterexample`` with the number of trajectories N and the rule-of-three bound
-3/N on the failure probability under the sampling distribution.
+3/N on the failure probability under the sampling distribution. For a stable LTI loop
+the ℓ₁ bound on y and x decides boundedness, and the summary states it.
 """
 
 from __future__ import annotations
@@ -134,6 +137,11 @@ def search_result(target: str, search: Search, system: System | None = None
         if math.isfinite(worst.metrics.window_error):
             metrics["worst_window_error"] = worst.metrics.window_error
     evidence = search.evidence()
+    bound = search.linear_bound
+    proved = ("" if bound is None else
+              f"; bounded for every admitted disturbance: {bound.describe()}")
+    if bound is not None:
+        metrics |= {"l1_bound_y": bound.y, "l1_bound_x": bound.x}
     if search.falsified and worst is not None:
         kinds = {k: sum(1 for c in kept if c.kind == k)
                  for k in ("escape", "domain", "unbounded", "tracking")}
@@ -145,16 +153,26 @@ def search_result(target: str, search: Search, system: System | None = None
                            f"{KIND_WORDS.get(worst.kind, worst.kind)} under {what} "
                            f"(the first stored case, {worst.stage} draw "
                            f"#{worst.index}): {worst.reason}; {failures} of {n} cases "
-                           f"fail ({_where(search)})", metrics, evidence)
+                           f"fail ({_where(search)}){proved}", metrics, evidence)
+    if search.inconclusive and worst is not None:
+        undecided = sum(search.undecided.values())
+        metrics["undecided"] = undecided
+        what = describe(worst, system) if system is not None else worst.family
+        where = ", ".join(f"{stage} {search.undecided.get(stage, 0)}/{count}"
+                          for stage, count in search.tried.items())
+        return CheckResult("montecarlo", target, Verdict.INCONCLUSIVE,
+                           f"undecided under {what} (the first stored case, {worst.stage} "
+                           f"draw #{worst.index}): {worst.reason}; {undecided} of {n} cases "
+                           f"undecided ({where}), none fails", metrics, evidence)
     metrics["failure_bound"] = failure_bound(n)
     if system is not None and not search.channels:
         return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
                            "no disturbance is admitted (every channel absent): the nominal "
-                           "trajectory passes", metrics, evidence)
+                           f"trajectory passes{proved}", metrics, evidence)
     return CheckResult("montecarlo", target, Verdict.NO_COUNTEREXAMPLE,
                        f"no counterexample in {n} trajectories ({_where(search)}): failure "
                        f"probability < {failure_bound(n):.2g} under the sampling distribution "
-                       "(95%, about 3/N)", metrics, evidence)
+                       f"(95%, about 3/N){proved}", metrics, evidence)
 
 
 def failure_bound(n: int) -> float:

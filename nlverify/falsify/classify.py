@@ -1,34 +1,54 @@
-"""Classify trajectories as bounded, unbounded, finite escape, or a tracking violation.
+"""Classify trajectories as bounded, unbounded, finite escape, a tracking violation or
+undecided.
 
 A fixed run to a threshold mistakes slow divergence for boundedness (Example 11 with a
-constant sensor bias just below −0.5 grows like e^(εt), at −0.5 linearly). The rules, with
-B the state bound, T the horizon and E = extend·T:
+constant sensor bias just below −0.5 grows like e^(εt), at −0.5 linearly), and a growth
+test on a fixed extension mistakes a slow transient for divergence (a stable loop with a
+pole at −0.01 still rises at t = 100). The rules, with B the state bound, T the horizon:
 
+* **linear loops**: when the whole simulated loop is continuous, linear time-invariant
+  and its poles are proved stable (exact Routh test), every trajectory is bounded, and
+  the ℓ₁ bound on y and x (:func:`linear_bound`) is what decides: no case is
+  ``unbounded`` or an ``escape``. A simulation that exceeds the bound contradicts the
+  proof (the engine's step is too coarse): ``undecided``, saying so.
 * **escape**: |x| reaches B within T, and the growth is faster than exponential: the time
   from B to B^(3/2) is at most a quarter of the time from B^(1/2) to B (for exponential
   growth the two are equal; for x' = x^2 the second is 10^3 times shorter).
 * **unbounded**: |x| reaches B without that acceleration (exponential growth, rate
-  ln(B^(1/2))/(t(B) − t(B^(1/2)))), or, in runs extended to E/2 and E, |x| reaches B (then
-  the same acceleration test tells a finite escape after a slow passage from growth) or
-  the sup norm keeps growing: s_E ≥ growth_ratio·s_(E/2) with s = sup|x| for a constant
-  disturbance (scale-free: x' = εx + b gives e^(εE/2) + 1 ≥ 2 however small b is) and
-  s = 1 + sup|x| for a time-varying one, over [0, E] to [0, 2E] as well (linear growth
-  gives ratios near 2, a bounded trajectory near 1, a slow stable loop levels off),
-  unless (constant disturbances, constant reference) the trajectory
-  settles on an equilibrium x* with a Hurwitz Jacobian: within
-  equilibrium_tolerance·(1 + |x*|) of it at E, or its distance to x* shrinking from E/2 to
-  E at no less than half the rate a of the slowest mode of the linearization (or
-  halving), which resolves decays a ≥ 0.02/(E/2).
+  ln(B^(1/2))/(t(B) − t(B^(1/2)))), or, in runs extended to E/4, E/2 and E, |x| reaches B
+  (then the same acceleration test tells a finite escape after a slow passage from
+  growth), or the sup norm grows by the growth ratio from [0, E/2] to [0, E] and the
+  growth is *sustained*: with ℓ₁ and ℓ₂ the growth of ln σ over [E/4, E/2] and
+  [E/2, E] (σ = sup|x| for a constant disturbance, which is scale-free: x' = εx + b
+  grows however small b is; 1 + sup|x| for a time-varying one, whose sup rises by chance
+  as signals line up), an exponential has ℓ₂/ℓ₁ = 2 and a power law t^p has ℓ₂/ℓ₁ = 1,
+  while a transient levelling off has ℓ₂ ≪ ℓ₁. Sustained means ℓ₂/ℓ₁ in [1.5, 2.5]
+  (the two stretches' rates agree within a quarter: the rate is at least four times the
+  fit's error) or in [0.75, 1.5) (the two exponents of t agree within a quarter).
+  Unless, for constant disturbances and a constant reference, the trajectory settles on
+  an equilibrium x* with a Hurwitz Jacobian: within equilibrium_tolerance·(1 + |x*|) of
+  it at E, or its distance to x* shrinking from E/2 to E at no less than half the rate a
+  of the slowest mode of the linearization (or halving).
+* **the extended horizon** E (:func:`time_scale`) covers the loop's own time scales:
+  E = max(extend·T, time_constants/a), a = min |Re λ| over the eigenvalues λ of the
+  loop's Jacobian at its nominal equilibrium and of the controller's own dynamics, at
+  most horizon_budget·T. Where the budget stops it, growth that does not reach B is
+  ``undecided`` ("still growing at T = E"), never ``unbounded``: a mode slower than the
+  horizon looks like growth. A loop with kinks (max, min, sat, abs, sign, ...) has no one
+  Jacobian at a kink (sympy's averages its pieces): E is then KINKED·extend·T, said so.
+* **undecided**: growth by the growth ratio that is not sustained, or seen only on a
+  horizon the budget cut short: still growing at T = E, neither bounded nor a
+  counterexample (the check's verdict is then ``inconclusive``).
 * **domain**: a state became non-finite because an expression left its domain (sqrt or
   log of a negative number, a division through zero; :mod:`nlverify.sim.domain`), at
   the time, from the last finite state and in the expression stated -- not an escape.
-* **tracking**: bounded, but sup |r − y| over the final window [T − W, T] (``final``) or
-  after the transient (``sup``) exceeds its bound. A ``final`` violation whose error is
-  still shrinking at T (its sup over [T − W, T] below SHRINKING times that over
-  [T − 2W, T − W]) says so: a longer horizon may meet the bound.
+* **tracking**: bounded (or undecided), but sup |r − y| over the final window
+  [T − W, T] (``final``) or after the transient (``sup``) exceeds its bound. A ``final``
+  violation whose error is still shrinking at T (its sup over [T − W, T] below SHRINKING
+  times that over [T − 2W, T − W]) says so: a longer horizon may meet the bound.
 
 Only the ``candidates`` worst non-constant cases, and constant ones not yet settled at T,
-get the extended run; the others are judged on [0, T].
+get the extended runs; the others are judged on [0, T].
 """
 
 from __future__ import annotations
@@ -38,14 +58,24 @@ import math
 from typing import Any
 
 import numpy as np
+import sympy as sp
 
+from nlverify.analysis.l1_norm import coordinates, l1_norm, peak_bound
+from nlverify.analysis.linear_gain import linear_block
+from nlverify.expr.functions import kinks
 from nlverify.falsify.cases import CaseBatch
-from nlverify.falsify.equilibria import newton_equilibria, settles
+from nlverify.falsify.equilibria import Equilibria, jacobian, newton_equilibria
 from nlverify.falsify.simulate import Outcomes, Simulator, margin
-from nlverify.model.system import T
+from nlverify.model.stability import stability
+from nlverify.model.system import System, T
+from nlverify.sim.model import sim_model
 
-KINDS = ("escape", "domain", "unbounded", "tracking", "bounded")
+KINDS = ("escape", "domain", "unbounded", "tracking", "undecided", "bounded")
+FAILING = KINDS[:KINDS.index("undecided")]  # the kinds that are counterexamples
 SHRINKING = 0.9  # window sup ratio below which the tracking error counts as shrinking
+KINKED = 4.0  # a kinked loop's extended horizon, in units of extend·T
+EXPONENTIAL = (1.5, 2.5)  # ℓ₂/ℓ₁ of sustained exponential growth (2: exact)
+POWER = (0.75, 1.5)  # ℓ₂/ℓ₁ of sustained growth like a power of t (1: exact)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,16 +99,219 @@ class Classified:
 
     @property
     def failed(self) -> np.ndarray:
-        return self.kind != "bounded"
+        """The counterexamples (not the bounded cases, nor the undecided ones)."""
+        return np.isin(self.kind, FAILING)
+
+    @property
+    def undecided(self) -> np.ndarray:
+        return self.kind == "undecided"
 
     def order(self) -> np.ndarray:
         """Worst first: escapes and domain exits (earliest first), unbounded (fastest
         growth first),
-        tracking violations and bounded cases (largest margin first)."""
+        tracking violations, undecided and bounded cases (largest margin first)."""
         rank = np.array([KINDS.index(k) for k in self.kind])
         esc = np.nan_to_num(self.outcomes.escape_time, nan=np.inf)
         growth = -np.nan_to_num(self.growth_rate, nan=0.0)
         return np.lexsort((-self.margin, growth, np.where(rank <= 1, esc, 0.0), rank))
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeScale:
+    """The extended horizon E of the growth test, the horizon the loop's slowest mode
+    asks for, and why E is what it is."""
+
+    horizon: float  # E
+    needed: float  # time_constants/a (inf for a mode on the axis); E itself when kinked
+    slowest: float  # a = min |Re λ| (1/s); NaN where no Jacobian is trusted
+    reason: str
+
+    @property
+    def covered(self) -> bool:
+        """Whether E reaches the horizon the slowest mode asks for (not cut by the
+        budget): only then may growth short of B count as unbounded."""
+        return self.horizon >= self.needed
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearBound:
+    """sup|y| ≤ y and sup|x| ≤ x (max over outputs, over states) for every admitted
+    disturbance and initial state of a stable LTI loop."""
+
+    y: float
+    x: float
+
+    def describe(self) -> str:
+        return (f"the loop is linear time-invariant with stable poles (exact Routh test): "
+                f"sup|y| <= {self.y:.6g}, sup|x| <= {self.x:.6g} for every admitted "
+                "disturbance (the l1 norms of its impulse responses times the bounds, plus "
+                "the free response's peak)")
+
+
+# keyed by id: a System holds arrays and is not hashable; the entry keeps it alive, so
+# that the id cannot be reused while the entry exists (a search classifies three stages
+# and a bisection dozens of batches, each asking the same)
+_LINEAR: dict[int, tuple[System, LinearBound | None]] = {}
+
+
+def linear_bound(sim: Simulator) -> LinearBound | None:
+    """The ℓ₁ bound of a loop that is continuous, LTI and proved stable, else None.
+
+    x' = A x + B w + b(t), y = C x + D w + d(t) with |w_j| ≤ b_j and the initial state x0
+    (generated disturbances anywhere in |d_i(0)| ≤ D_i): for every output row c,
+    sup|c x| ≤ peak(c, x0) + Σ_i D_i peak(c, e_i) + Σ_j ‖c e^{At} B_j‖₁ b_j
+    + Σ_k ‖c e^{At} e_k‖₁ sup|b_k| (:mod:`nlverify.analysis.l1_norm`, outward), and
+    |D| b + sup|d| for y. The offsets' sups over t ≥ 0 come from sympy's interval
+    arithmetic; where it finds none (or the loop is sampled, or a pole is not proved
+    stable, or no contracting coordinates are verified) there is no bound.
+    """
+    system = sim.system
+    entry = _LINEAR.get(id(system))
+    if entry is None or entry[0] is not system:
+        if len(_LINEAR) > 64:
+            _LINEAR.clear()
+        entry = (system, _linear_bound(sim))
+        _LINEAR[id(system)] = entry
+    return entry[1]
+
+
+def _linear_bound(sim: Simulator) -> LinearBound | None:
+    system = sim.system
+    loop = system.loop
+    if not loop.states or sim_model(system, sim.settings().sampling).mode != "continuous":
+        return None
+    outputs = loop.signals.get("y", ())
+    block = linear_block(loop.states, loop.rhs, outputs, loop.w)
+    if block is None:
+        return None
+    # the poles decided on the exact (rational) Jacobian, as the structure check does
+    if not stability(sp.Matrix(loop.rhs).jacobian(sp.Matrix(loop.states))).stable:
+        return None
+    zero = {s: sp.Integer(0) for s in (*loop.states, *loop.w)}
+    offsets = [_sup_in_time(sp.sympify(e).xreplace(zero)) for e in (*loop.rhs, *outputs)]
+    if any(v is None for v in offsets):
+        return None
+    sups = np.array(offsets, dtype=float)
+    A = block.A
+    coords = coordinates(A)
+    if coords is None:
+        return None
+    n = len(loop.states)
+    x0 = np.array(loop.x0, dtype=float)
+    spread = np.zeros(n)  # the box of initial states: generated ones anywhere in ±D_i
+    for i, bound in zip(loop.generated_states, loop.generated_initial_bound, strict=True):
+        x0[i], spread[i] = 0.0, float(bound)
+    eye = np.eye(n)
+
+    def row_bound(c: np.ndarray) -> float | None:
+        terms = [peak_bound(A, x0, c, coords)]
+        terms += [peak_bound(A, eye[i], c, coords) for i in np.flatnonzero(spread)]
+        terms += [l1_norm(A, block.B[:, j], c, coords) for j in range(block.B.shape[1])]
+        terms += [l1_norm(A, eye[k], c, coords) for k in np.flatnonzero(sups[:n])]
+        if any(t is None for t in terms):
+            return None
+        weights = np.concatenate([[1.0], spread[spread > 0], loop.w_bound,
+                                  sups[:n][sups[:n] > 0]])
+        return float(np.dot(np.array(terms, dtype=float), weights))
+
+    found = [row_bound(c) for c in (*eye, *block.C)]  # the states, then the outputs
+    if any(v is None for v in found):
+        return None
+    values = np.array(found, dtype=float)
+    ys = values[n:] + np.abs(block.D) @ loop.w_bound + sups[n:]
+    eps = float(np.finfo(float).eps)
+    return LinearBound(y=float(np.nextafter(np.max(ys, initial=0.0) * (1 + 8 * eps),
+                                            math.inf)),
+                       x=float(np.max(values[:n])))
+
+
+def _sup_in_time(expr: sp.Expr) -> float | None:
+    """An upper bound on sup_{t ≥ 0} |expr(t)| (sympy's AccumBounds), None if none."""
+    if expr.free_symbols - {T}:
+        return None
+    if not expr.has(T):
+        value = complex(expr)
+        return abs(value.real) if value.imag == 0 else None
+    try:
+        bounds = expr.subs(T, sp.AccumBounds(0, sp.oo))
+    except (TypeError, ValueError, NotImplementedError):
+        return None
+    if not isinstance(bounds, sp.AccumBounds) or not (bounds.min.is_finite and
+                                                      bounds.max.is_finite):
+        return None
+    return float(max(abs(bounds.min), abs(bounds.max)))
+
+
+def time_scale(sim: Simulator, horizon: float) -> TimeScale:
+    """The extended horizon E for runs of length ``horizon`` (see the module docstring)."""
+    o = sim.options
+    base, budget = o.extend * horizon, o.horizon_budget * horizon
+    loop = sim.system.loop
+    kinked = sorted({str(k) for e in loop.rhs for k in kinks(e)}, key=len)
+    if kinked:
+        E = min(KINKED * base, budget)
+        return TimeScale(E, E, math.nan, (
+            f"the loop has kinks ({', '.join(kinked[:3])}): one Jacobian there averages "
+            "its pieces, so the horizon is not taken from its modes but set to "
+            f"{KINKED:g}·extend·T = {E:g}"))
+    rates, where = _slowest_modes(sim)
+    if rates.size == 0:
+        return TimeScale(base, base, math.nan, f"{where}; E = extend·T = {base:g}")
+    a = float(np.min(np.abs(rates.real)))
+    needed = o.time_constants / a if a > 0 else math.inf
+    E = min(max(base, needed), budget)
+    said = (f"the slowest mode ({where}) decays or grows at a = {a:.3g}/s: "
+            f"{o.time_constants:g}/a = {needed:.4g}")
+    if needed > budget:
+        said += f", beyond the budget horizon_budget·T = {budget:g}, which stops it"
+    return TimeScale(E, needed, a, f"{said}; E = {E:g}")
+
+
+def _slowest_modes(sim: Simulator) -> tuple[np.ndarray, str]:
+    """The eigenvalues of the loop's Jacobian at its nominal equilibrium (w = 0, Newton
+    from x0; at x0 itself where Newton does not converge) and of the controller's own
+    dynamics, and where they were taken."""
+    loop = sim.system.loop
+    w = np.zeros((1, len(loop.w)))
+    eq = newton_equilibria(loop, 0.0, loop.x0[None, :], w)
+    at = eq.x if eq.converged[0] else loop.x0[None, :]
+    with np.errstate(all="ignore"):
+        J = jacobian(loop, 0.0, at, w)[0]
+    where = ("the linearization at the nominal equilibrium" if eq.converged[0] else
+             "the Jacobian at x0, no nominal equilibrium found")
+    eig = [np.linalg.eigvals(J)] if np.isfinite(J).all() else []
+    controller = sim.system.controller_lti
+    if controller is not None and controller.A.size:
+        eig.append(np.linalg.eigvals(controller.A))
+        where += " and the controller's poles"
+    if not eig:
+        return np.zeros(0), "no finite Jacobian at the nominal equilibrium"
+    return np.concatenate(eig), where
+
+
+def settles(equilibria: Equilibria, x_mid: np.ndarray, x_end: np.ndarray,
+            tolerance: float, interval: float) -> np.ndarray:
+    """Where a trajectory settles on a stable equilibrium x*: at the end it is within
+    ``tolerance``·(1 + |x*|) of x*, or its distance to x* shrank over the ``interval``
+    from ``x_mid`` to ``x_end`` at least as fast as half the slowest rate a of the
+    linearization predicts (factor e^(−a·interval/2)), or halved.
+
+    The linearization's rate is what makes a slow but stable approach visible: a loop
+    whose slowest mode decays at a = 0.01/s closes only 1 − e^(−0.5) = 39 % of its
+    distance in 50 s, never halving it; the rate test accepts it while a trajectory that
+    drifts without approaching x* (no equilibrium near, or an unstable one) is refused.
+    Decays resolved this way: factors ≤ 0.99, i.e. a ≥ 0.02/interval; slower ones must
+    halve their distance.
+    """
+    with np.errstate(all="ignore"):
+        d_end = np.abs(x_end - equilibria.x).max(axis=1)
+        d_mid = np.abs(x_mid - equilibria.x).max(axis=1)
+        size = 1.0 + np.abs(equilibria.x).max(axis=1)
+        close = d_end <= tolerance * size
+        factor = np.exp(0.5 * equilibria.abscissa * interval)  # abscissa = −a < 0
+        factor = np.where(factor <= 0.99, np.maximum(factor, 0.5), 0.5)
+        approaching = d_end <= factor * d_mid
+    return equilibria.stable & (close | approaching)
 
 
 def constant_signals(cases: CaseBatch, horizon: float) -> np.ndarray:
@@ -99,8 +332,45 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
     reason = ["bounded on [0, T]"] * n
     seen = np.full(n, np.nan)
     score = margin(base, o)
-    horizon = base.horizon
+    bound = linear_bound(sim)
+    if bound is not None:
+        _linear(base, bound, kind, reason)
+    else:
+        _nonlinear(sim, cases, base, score, kind, growth, reason, seen)
+    if o.tracking is not None:
+        for k in np.flatnonzero(np.isin(kind, ("bounded", "undecided"))):
+            violated = _tracking_violation(sim, base, int(k))
+            if violated:
+                kind[k], reason[k] = "tracking", violated
+        _shrinking(sim, cases, base, kind, reason)
+    return Classified(cases, base, score, kind, growth, reason, seen)
 
+
+def _linear(base: Outcomes, bound: LinearBound, kind: np.ndarray, reason: list[str]
+            ) -> None:
+    """Every case of a stable LTI loop is bounded by ``bound``; a simulation beyond it
+    (above the bound on x or y, or reaching B below the bound) contradicts the proof."""
+    slack = 1e-6  # the fixed-step engine's error on a bound that is tight to 1e-9
+    for k in range(len(kind)):
+        beyond = base.sup_state[k] > bound.x * (1 + slack) or \
+            base.sup_output[k] > bound.y * (1 + slack)
+        if beyond or (base.diverged[k] and base.threshold <= bound.x):
+            kind[k] = "undecided"
+            reason[k] = (f"the simulation contradicts the proved bound: sup|x| = "
+                         f"{base.sup_state[k]:.6g}, sup|y| = {base.sup_output[k]:.6g} on "
+                         f"[0, {base.horizon:g}] against {bound.describe()}; the engine's "
+                         "step is too coarse for this loop (give checks.montecarlo.dt)")
+        else:
+            reason[k] = f"bounded: {bound.describe()}"
+
+
+def _nonlinear(sim: Simulator, cases: CaseBatch, base: Outcomes, score: np.ndarray,
+               kind: np.ndarray, growth: np.ndarray, reason: list[str],
+               seen: np.ndarray) -> None:
+    """Escapes, domain exits, settling and sustained growth (the module docstring)."""
+    o = sim.options
+    n = len(cases)
+    horizon = base.horizon
     for k in np.flatnonzero(base.left_domain):
         kind[k], reason[k] = "domain", str(base.domain[k])
     gone = np.flatnonzero(base.diverged & ~base.left_domain)
@@ -132,14 +402,6 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
         if chosen.size:
             _extended(sim, cases.select(chosen), base, chosen, steady, kind, growth, reason,
                       seen)
-
-    if o.tracking is not None:
-        for k in np.flatnonzero(kind == "bounded"):
-            violated = _tracking_violation(sim, base, int(k))
-            if violated:
-                kind[k], reason[k] = "tracking", violated
-        _shrinking(sim, cases, base, kind, reason)
-    return Classified(cases, base, score, kind, growth, reason, seen)
 
 
 def _escapes(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
@@ -192,21 +454,25 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
               steady: np.ndarray, kind: np.ndarray, growth: np.ndarray,
               reason: list[str], seen: np.ndarray) -> None:
     o = sim.options
-    E = o.extend * base.horizon
-    half, ext = sim.run(sub, E / 2), sim.run(sub, E)
+    scale = time_scale(sim, base.horizon)
+    E = scale.horizon
+    quarter, half, ext = sim.run(sub, E / 4), sim.run(sub, E / 2), sim.run(sub, E)
     loop = sim.system.loop
     settle = np.zeros(len(rows), dtype=bool)
-    away = np.full(len(rows), np.nan)  # rate of moving away from the equilibrium found
+    # the distance to the equilibrium found (NaN where none): |x − x*| ~ e^(a t) exactly
+    # for a linear loop, so its growth is the rate of an unstable equilibrium
+    away = np.full((len(rows), 3), np.nan)
+    unstable = np.zeros(len(rows), dtype=bool)
     const = np.flatnonzero(steady[rows] & ~ext.diverged)
     if const.size:
         w = sub.evaluate(0.0)[const]
         eq = newton_equilibria(loop, E, ext.final_state[const], w)
         settle[const] = settles(eq, half.final_state[const], ext.final_state[const],
                                 o.equilibrium_tolerance, E / 2)
+        unstable[const] = eq.converged & (eq.abscissa > 0)
         with np.errstate(all="ignore"):  # NaN where Newton found no equilibrium
-            d_mid = np.abs(half.final_state[const] - eq.x).max(axis=1)
-            d_end = np.abs(ext.final_state[const] - eq.x).max(axis=1)
-            away[const] = np.where(d_end > d_mid, np.log(d_end / d_mid) / (E / 2), np.nan)
+            for i, run in enumerate((quarter, half, ext)):
+                away[const, i] = np.abs(run.final_state[const] - eq.x).max(axis=1)
     for exited in np.flatnonzero(ext.left_domain).tolist():
         row = int(rows[exited])
         kind[row], seen[row] = "domain", E
@@ -222,50 +488,62 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
             seen[k] = E
             reason[k] = f"below {ext.threshold:.0e} on [0, {base.horizon:g}]; then {text}"
     for j, k in enumerate(rows):
-        s_t, s_h, s_e = base.sup_state[k], half.sup_state[j], ext.sup_state[j]
-        # The growth test: with a constant disturbance the loop is autonomous and any
-        # growth of sup|x| that is not a settling is divergence, at any amplitude
-        # (x' = εx + b grows by e^(εE/2) + 1 ≥ 2 from [0, E/2] to [0, E] however small
-        # b is); an offset of 1 would hide small amplitudes. A time-varying disturbance
-        # keeps the offset 1: its sup rises by chance as signals line up.
-        offset = 0.0 if steady[k] else 1.0
         if ext.diverged[j]:
             continue
         if settle[j]:
             reason[k] = f"settles on a stable equilibrium by t = {E:g}"
-        elif s_e > s_h and offset + s_e >= o.growth_ratio * (offset + s_h):
-            grows = (f"unbounded: sup|x| grows from {s_h:.4g} on [0, {E / 2:g}] to "
-                     f"{s_e:.4g} on [0, {E:g}]")
-            if np.isfinite(away[j]):  # exact for a linear loop: |x - x*| ~ e^(a t)
-                rate = float(away[j])
-                reason[k] = (f"{grows}, moving away from the unstable equilibrium at "
-                             f"{rate:.3g}/s")
-            else:
-                rate = math.log((offset + s_e) / max(offset + s_h, 1e-300)) / (E / 2)
-                reason[k] = f"{grows} (rate about {rate:.3g}/s)" + (
-                    ", no stable equilibrium approached" if steady[k] else "")
-            kind[k], growth[k] = "unbounded", rate
-        else:
-            reason[k] = (f"bounded: sup|x| {s_t:.4g} on [0, {base.horizon:g}], {s_h:.4g} on "
-                         f"[0, {E / 2:g}], {s_e:.4g} on [0, {E:g}]")
-    # A time-varying disturbance on a slow but stable loop raises sup|x| for a while
-    # (x' = -0.02 x + w: 14 on [0, 50], 22 on [0, 100], then levelling off): its growth
-    # must go on over [E, 2E] as well before it counts.
-    rising = np.flatnonzero(~steady[rows] & ~ext.diverged & (kind[rows] == "unbounded"))
-    if rising.size:
-        again = sim.run(sub.select(rising), 2 * E)
-        for i, j in enumerate(rising.tolist()):
-            k, s_e, s_2 = int(rows[j]), ext.sup_state[j], again.sup_state[i]
-            if again.diverged[i]:
-                reason[k] += (f"; |x| reaches {again.threshold:.0e} at "
-                              f"t = {again.escape_time[i]:.4g}")
-            elif 1.0 + s_2 >= o.growth_ratio * (1.0 + s_e):
-                reason[k] += f", {s_2:.4g} on [0, {2 * E:g}]"
-            else:
-                kind[k], growth[k] = "bounded", np.nan
-                reason[k] = (f"bounded: sup|x| {half.sup_state[j]:.4g} on [0, {E / 2:g}], "
-                             f"{s_e:.4g} on [0, {E:g}], levelling off at {s_2:.4g} on "
-                             f"[0, {2 * E:g}]")
+            continue
+        sups = np.array([quarter.sup_state[j], half.sup_state[j], ext.sup_state[j]])
+        kind[k], growth[k], reason[k] = _growth(
+            sups, base.sup_state[k], base.horizon, bool(steady[k]),
+            away[j] if unstable[j] else None, scale, o.growth_ratio)
+
+
+def _growth(sups: np.ndarray, s_t: float, horizon: float, steady: bool,
+            away: np.ndarray | None, scale: TimeScale, ratio: float
+            ) -> tuple[str, float, str]:
+    """(kind, rate, reason) of a trajectory below B from its sup|x| over [0, E/4],
+    [0, E/2] and [0, E] (the module docstring's growth test); ``away``: its distances
+    to an unstable equilibrium at E/4, E/2, E, which give the rate when they grow."""
+    E = scale.horizon
+    # The growth test: with a constant disturbance the loop is autonomous and any
+    # growth of sup|x| that is not a settling is divergence, at any amplitude
+    # (x' = εx + b grows by e^(εE/2) + 1 ≥ 2 from [0, E/2] to [0, E] however small
+    # b is); an offset of 1 would hide small amplitudes. A time-varying disturbance
+    # keeps the offset 1: its sup rises by chance as signals line up.
+    sigma = sups + (0.0 if steady else 1.0)
+    shown = (f"sup|x| {sups[0]:.4g} on [0, {E / 4:g}], {sups[1]:.4g} on [0, {E / 2:g}], "
+             f"{sups[2]:.4g} on [0, {E:g}]")
+    if not (sups[2] > sups[1] and sigma[2] >= ratio * sigma[1]):
+        return "bounded", math.nan, f"bounded: sup|x| {s_t:.4g} on [0, {horizon:g}], {shown}"
+    leaving = away is not None and bool(np.all(np.diff(away) > 0))
+    series = away if leaving and away is not None else sigma
+    with np.errstate(all="ignore"):
+        first = float(np.log(series[1] / series[0]))
+        second = float(np.log(series[2] / series[1]))
+        pace = second / first if first > 0 else math.inf
+    if not scale.covered:
+        return "undecided", math.nan, (
+            f"still growing at T = {E:g} ({shown}): {scale.reason}; a mode that slow "
+            "looks like growth on a shorter horizon")
+    rate = second / (E / 2)  # the later stretch: the nearest to the asymptotic rate
+    if EXPONENTIAL[0] <= pace <= EXPONENTIAL[1]:
+        stretches = (f"{first / (E / 4):.3g}/s over [{E / 4:g}, {E / 2:g}], "
+                     f"{rate:.3g}/s over [{E / 2:g}, {E:g}]")
+        how = (f"moving away from the unstable equilibrium at {rate:.3g}/s ({stretches})"
+               if leaving else f"exponential at about {rate:.3g}/s ({stretches})")
+        return "unbounded", rate, f"unbounded: {shown}, sustained: {how}"
+    if POWER[0] <= pace < POWER[1]:
+        p1, p2 = first / math.log(2.0), second / math.log(2.0)
+        return "unbounded", rate, (f"unbounded: {shown}, sustained: growing like t^"
+                                   f"{p2:.2g} (exponents {p1:.2g} over [E/4, E/2], "
+                                   f"{p2:.2g} over [E/2, E])")
+    trend = "levelling off" if pace < POWER[0] else "only late"
+    return "undecided", math.nan, (
+        f"still growing at T = {E:g} ({shown}) but not sustained ({trend}: the growth of "
+        f"ln sup|x| over [{E / 2:g}, {E:g}] is {pace:.3g} times that over "
+        f"[{E / 4:g}, {E / 2:g}], neither an exponential's 2 nor a power law's 1); "
+        f"{scale.reason}")
 
 
 def _tracking_violation(sim: Simulator, base: Outcomes, k: int) -> str:

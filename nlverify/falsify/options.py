@@ -75,7 +75,9 @@ class MonteCarloOptions(CheckOptions):
     diverges (|x| above ``state_bound``, non-finite, finite escape), grows without bound
     (equilibrium and growth test on runs ``extend``/2 and ``extend`` times longer) or
     violates a
-    ``tracking`` bound.
+    ``tracking`` bound. The extended runs reach ``time_constants`` time constants
+    1/|Re λ| of the loop's slowest mode, at most ``horizon_budget`` times the horizon;
+    growth that a budget-limited horizon cannot show to be sustained is undecided.
     """
 
     samples: int = Field(200, ge=1, le=1_000_000)
@@ -90,6 +92,8 @@ class MonteCarloOptions(CheckOptions):
     tracking: Tracking | None = None
     transient: float | None = Field(None, ge=0)
     extend: float = Field(5.0, gt=1)
+    time_constants: float = Field(10.0, gt=0)  # of the slowest mode, in the extended runs
+    horizon_budget: float = Field(100.0, gt=1)  # the extended runs' end, at most, times T
     growth_ratio: float = Field(1.5, gt=1)
     equilibrium_tolerance: float = Field(0.02, gt=0)
     candidates: int = Field(16, ge=1)
@@ -129,6 +133,10 @@ class MonteCarloOptions(CheckOptions):
         if self.transient is not None and self.transient >= self.horizon:
             raise ValueError(f"transient ({self.transient:g}) must be shorter than the "
                              f"horizon ({self.horizon:g})")
+        if self.horizon_budget < self.extend:
+            raise ValueError(f"horizon_budget ({self.horizon_budget:g}) must be at least "
+                             f"extend ({self.extend:g}): the extended runs end at "
+                             "extend·horizon or later")
         if self.dt is not None:  # the plant step must fit inside the simulated time
             ordered(self.dt, self.horizon, "dt", "horizon")
         if self.tracking is not None and self.tracking.window is not None:

@@ -25,27 +25,33 @@ from nlverify.falsify.cases import (
     random_cases,
     vertex_cases,
 )
-from nlverify.falsify.classify import KINDS, Classified, classify
+from nlverify.falsify.classify import KINDS, Classified, LinearBound, classify, linear_bound
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 
 CRITERION = (
-    "domain: a state becomes non-finite because an expression leaves its domain (sqrt or "
+    "bounded: for a continuous LTI loop with poles proved stable, every case, by the l1 "
+    "bound on y and x (a simulation beyond it is undecided: the engine's step); domain: a "
+    "state becomes non-finite because an expression leaves its domain (sqrt or "
     "log of a negative number, a division through zero), at the time and in the "
     "expression stated; escape: |x| reaches the state bound B (within T, or within the "
     "extended runs) and then "
     "grows faster than exponentially (B to B^1.5 in under a quarter of the time from B^0.5 "
-    "to B); unbounded: reaches B without that, or in runs extended to E/2 and E = extend*T "
+    "to B); unbounded: reaches B without that, or in runs extended to E/4, E/2 and E "
     "sup|x| grows by the growth ratio from [0, E/2] to [0, E] (for a constant disturbance "
-    "sup|x| itself, at any amplitude; for a time-varying one 1 + sup|x|, from [0, E] to "
-    "[0, 2E] as well), unless (constant "
+    "sup|x| itself, at any amplitude; for a time-varying one 1 + sup|x|) and the growth is "
+    "sustained: ln sup|x| grows over [E/2, E] 1.5 to 2.5 times (exponential) or 0.75 to "
+    "1.5 times (a power of t) as much as over [E/4, E/2]; E = max(extend*T, "
+    "time_constants/a), a the smallest |Re lambda| of the loop's Jacobian at its nominal "
+    "equilibrium and of the controller, at most horizon_budget*T (a loop with kinks: "
+    "4*extend*T); unless (constant "
     "disturbance) it settles on an equilibrium with Hurwitz Jacobian (within "
     "equilibrium_tolerance*(1 + |x*|) at E, or its distance shrinking from E/2 to E at "
-    "half the linearization's slowest rate a or faster, resolved for a >= 0.04/E, or "
-    "halving); growth slower than about ln 2/(E/2), and a time-varying disturbance's "
-    "response decaying slower than that, are not resolved; tracking: sup|r - y| over the "
+    "half the linearization's slowest rate a or faster, or halving); undecided: growth by "
+    "the growth ratio that is not sustained, or on a horizon the budget cut short of "
+    "time_constants/a (still growing at T = E); tracking: sup|r - y| over the "
     "final window (settings.tracking_window) or after the transient over its bound")
 
 
@@ -96,6 +102,13 @@ class Search:
     overrides: dict[str, float | str]
     channels: list[str]
     index_range: tuple[int, int] | None = None
+    undecided: dict[str, int] = dataclasses.field(default_factory=dict)  # per stage
+    linear_bound: LinearBound | None = None  # the l1 bound that decided boundedness
+
+    @property
+    def inconclusive(self) -> bool:
+        """No counterexample, but some case neither bounded nor failing."""
+        return not self.falsified and any(self.undecided.values())
 
     @property
     def samples(self) -> int:
@@ -173,7 +186,9 @@ def run_search(system: System, options: MonteCarloOptions, seed: int,
         optimizer=optimizer,
         options=options.model_dump(mode="json"), overrides=dict(overrides or {}),
         index_range=index_range,
-        channels=driven_channels(system))
+        channels=driven_channels(system),
+        undecided={c.cases.stage: int(c.undecided.sum()) for c in stages},
+        linear_bound=linear_bound(sim))
 
 
 def _random_families(options: MonteCarloOptions) -> dict[str, int]:

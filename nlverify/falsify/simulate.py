@@ -33,6 +33,7 @@ class Outcomes:
     horizon: float
     threshold: float
     sup_state: np.ndarray  # max over states of sup |x_i|
+    sup_output: np.ndarray  # max over outputs of sup |y_i| (what an l1 bound bounds)
     final_state: np.ndarray  # (N, n)
     final_error: np.ndarray  # r(T) − y(T), NaN where diverged
     sup_error: np.ndarray  # sup |r − y| after the transient, inf where diverged
@@ -115,7 +116,8 @@ class Simulator:
             threshold: float | None = None) -> Outcomes:
         settings = self.settings(horizon, threshold)
         n, n_states = len(cases), len(self.system.loop.states)
-        fields = {"sup_state": np.zeros(n), "final_state": np.zeros((n, n_states)),
+        fields = {"sup_state": np.zeros(n), "sup_y": np.zeros(n),
+                  "final_state": np.zeros((n, n_states)),
                   "final_error": np.zeros(n), "sup_error": np.zeros(n),
                   "escape_time": np.zeros(n)}
         domain = np.full(n, "", dtype=object)
@@ -130,8 +132,9 @@ class Simulator:
                 self._simulate(cases, self.settings(horizon, threshold, max(
                     0.0, settings.horizon - self.window)), window, domain.copy())
                 fields["window_error"] = window["sup_error"]
+        sup_output = fields.pop("sup_y")
         return Outcomes(settings.horizon, settings.divergence_threshold, **fields,
-                        domain=domain)
+                        sup_output=sup_output, domain=domain)
 
     def _simulate(self, cases: CaseBatch, settings: SimulationSettings,
                   fields: dict[str, np.ndarray], domain: np.ndarray) -> None:
@@ -151,8 +154,8 @@ class Simulator:
             done += len(rows)
             for key, array in fields.items():
                 value = getattr(result, key)
-                array[rows] = (np.max(value, axis=1, initial=0.0) if key == "sup_state" else
-                               value)
+                array[rows] = (np.max(value, axis=1, initial=0.0)
+                               if key in ("sup_state", "sup_y") else value)
             for j, exit_ in result.domain.items():
                 domain[rows[j]] = exit_.describe()
 
