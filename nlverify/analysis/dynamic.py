@@ -17,6 +17,7 @@ import numpy as np
 import sympy as sp
 
 from nlverify.analysis.incremental import growth_exponent
+from nlverify.certify.pieces import selection_jacobian
 from nlverify.expr.compile import compile_vector
 from nlverify.model.system import T
 from nlverify.progress import Progress, no_progress
@@ -173,8 +174,8 @@ def _stiff_steps(states: Sequence[sp.Symbol], dynamics: Sequence[sp.Expr],
     stability interval, so that a fast but stable controller is not seen to diverge."""
     if not states:
         return 0
-    J = compile_vector(list(sp.Matrix(list(dynamics)).jacobian(list(states))),
-                       [T, *states, *inputs])
+    # at a kink, one piece's modes (sympy's derivative there averages the pieces)
+    J = compile_vector(list(selection_jacobian(dynamics, states)), [T, *states, *inputs])
     rho = 0.0
     for level in (0.0, 1.0, -1.0):
         values = J(0.0, *x0, *([level] * len(inputs)))

@@ -5,7 +5,9 @@ variables of a box, absent ones are zero, generated ones (d' = −d) are states.
 is centred at its nominal equilibrium x* (w = 0), found by scipy's root finder from the
 spec's initial state and kept when the rational x* is an equilibrium exactly.
 ``sign(g)`` and ``|g|`` of polynomial g split the loop into polynomial pieces on which
-σ g ≥ 0 (σ = ±1).
+σ g ≥ 0 (σ = ±1). The loop *switches* when anything in it is declared non-smooth
+(:func:`nlverify.expr.functions.kinks`: max, min, sat, abs, sign, ...): its Jacobian is
+then not one matrix, and :mod:`nlverify.certify.pieces` finds the pieces active at x*.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ import numpy as np
 import sympy as sp
 
 from nlverify.certify import exact
+from nlverify.certify.pieces import switching_arguments
 from nlverify.certify.polynomial import exact_expr, is_polynomial
 from nlverify.expr.compile import as_expr
+from nlverify.expr.functions import kinks
 from nlverify.model.system import System, T
 
 _MAX_SWITCHES = 4  # 2^4 polynomial pieces at most
@@ -52,7 +56,7 @@ class CertLoop:
     x0: tuple[Fraction, ...]
     generated: tuple[int, ...]
     generated_bound: tuple[float, ...]
-    switching: bool  # sign() or |.| in the loop
+    switching: bool  # a kink (max, min, sat, abs, sign, ...) in the loop
 
     @property
     def variables(self) -> tuple[sp.Symbol, ...]:
@@ -91,7 +95,7 @@ def certification_loop(system: System) -> CertLoop:
     pieces, reason = _pieces(centred, (*loop.states, *w), back)
     if pieces is None:  # say why in the loop's own coordinates, not the centred ones
         reason = _pieces(rhs, (*loop.states, *w))[1] or reason
-    switching = any(e.has(sp.sign, sp.Abs) for e in centred)
+    switching = any(kinks(e) for e in centred)
     return CertLoop(
         states=tuple(loop.states), w=w,
         w_bound=tuple(exact.exact(loop.w_bound[i]) for i in keep), rhs=centred,
@@ -147,11 +151,13 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
 def _on_switches(states: Sequence[sp.Symbol], rhs: Sequence[sp.Expr], start: np.ndarray
                  ) -> list[np.ndarray]:
     """Points of x(0) moved along one state onto a rational root of a switching argument
-    (sign(g), |g|): a discontinuous loop's equilibrium often lies on its switching surface
-    (sign(0) = 0), where the root finder cannot converge."""
+    (sign(g), |g|, the difference of two arguments of max or min): a discontinuous loop's
+    equilibrium often lies on its switching surface (sign(0) = 0), where the root finder
+    cannot converge, and a kinked one there is where its linearization must look at
+    every piece."""
     out = []
     point = dict(zip(states, (sp.Rational(exact.exact(v)) for v in start), strict=True))
-    for g in {a.args[0] for e in rhs for a in e.atoms(sp.sign, sp.Abs)}:
+    for g in sorted(set(switching_arguments(rhs)), key=sp.default_sort_key):
         for k, s in enumerate(states):
             restricted = g.xreplace({x: v for x, v in point.items() if x != s})
             if s in restricted.free_symbols and is_polynomial(restricted, [s]):
@@ -215,8 +221,8 @@ def _offending(e: sp.Expr, variables: tuple[sp.Symbol, ...]) -> str:
 
 
 def jacobian_at_center(cl: CertLoop) -> np.ndarray | None:
-    """∂f/∂x at x* with w = 0 (None without an equilibrium, or where the loop switches
-    and is not differentiable)."""
+    """∂f/∂x at x* with w = 0 (None without an equilibrium, or where the loop has a kink:
+    then :mod:`nlverify.certify.pieces` gives the Jacobians of the pieces active at x*)."""
     if cl.switching or not cl.found:
         return None
     J = sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.states))

@@ -23,11 +23,13 @@ _ORDER: tuple[Certificate, ...] = ("linearization", "polytope", "ultimate_bound"
 
 def _why_not(name: Certificate, cl: CertLoop, options: LyapunovOptions) -> str | None:
     """Why one certificate does not apply to this loop, or None."""
-    if name == "linearization" and cl.switching:
-        return "the loop switches (sign, |.|): no linearization"
     if name == "linearization" and not cl.found:
         return ("the root finder found no equilibrium of the nominal loop (w = 0) from the "
                 "spec's x(0)")
+    if name == "linearization" and cl.switching:
+        from nlverify.certify.kinds.linearization import not_applicable
+
+        return not_applicable(cl)  # at a kink it looks at every piece; at a jump, none
     if name == "polytope" and options.polytope is None:
         return "no polytope given (options: polytope: {states: ..., parameters: ...})"
     if name in ("ultimate_bound", "region_of_attraction") and cl.pieces is None:

@@ -14,7 +14,9 @@ from nlverify.analysis.sampled_loop import sampled_loop_or_error
 from nlverify.checks.registry import RunContext, register
 from nlverify.evidence import InverseEvidence, LoopEvidence, PolesEvidence
 from nlverify.expr.compile import compile_vector
+from nlverify.expr.functions import kinks
 from nlverify.model.lti import StateSpaceMatrices, feedback_matrix
+from nlverify.model.newton import numeric_inverses
 from nlverify.model.stability import Stability, stability
 from nlverify.model.system import System, T
 from nlverify.spec.options import CheckOptions
@@ -94,8 +96,11 @@ def _linear_loop_matrix(system: System) -> sp.Matrix | None:
     if not own:
         return None
     x = sp.Matrix([loop.states[i] for i in own])
-    jacobian = sp.Matrix([loop.rhs[i] for i in own]).jacobian(x)
     varying = {*loop.states, *loop.w, T}
+    # a kink in the states (max, sat, abs, ...) is no linear term, whatever its derivative
+    if any(k.free_symbols & set(loop.states) for i in own for k in kinks(loop.rhs[i])):
+        return None
+    jacobian = sp.Matrix([loop.rhs[i] for i in own]).jacobian(x)
     if any(entry.free_symbols & varying for entry in jacobian):
         return None
     return jacobian
@@ -118,23 +123,26 @@ def _inverse_residual(system: System, options: StructureOptions, seed: int) -> C
     worst = float(np.max(residual[finite])) if finite.any() else float("inf")
     metrics = {"max_relative_residual": worst, "samples": options.samples,
                "non_finite": int((~finite).sum())}
+    # a numeric M^-1 on a jumping M: Newton's method does not apply, the samples decide
+    caveat = "".join(f"; {inv.caveat}" for inv in numeric_inverses(s.M_inverse.outputs)
+                     if inv.caveat)
     if finite.all() and worst <= options.tolerance:
         return CheckResult("structure", "M", Verdict.PROVED,
                            f"M(M^-1(z)) = z on {options.samples} samples in "
-                           f"|z| <= {options.radius:g} (max relative residual {worst:.1e})",
-                           metrics=metrics, evidence=InverseEvidence())
+                           f"|z| <= {options.radius:g} (max relative residual {worst:.1e})"
+                           f"{caveat}", metrics=metrics, evidence=InverseEvidence())
     if not finite.all():  # no real preimage there (exp: z <= 0), or the inverse overflowed
         k = int(np.flatnonzero(~finite)[0])
         return CheckResult("structure", "M", Verdict.FALSIFIED,
                            f"M^-1(z) is not finite (no real preimage) at "
                            f"z = {np.round(points[k], 6).tolist()}: {int((~finite).sum())} "
                            f"of {options.samples} samples in |z| <= {options.radius:g}, so "
-                           "M is not onto (not unimodular)",
+                           f"M is not onto (not unimodular){caveat}",
                            metrics=metrics, evidence=InverseEvidence(z=points[k].tolist()))
     k = int(np.argmax(residual.max(axis=1)))
     return CheckResult("structure", "M", Verdict.FALSIFIED,
                        f"M(M^-1(z)) != z: relative residual {residual[k].max():.2e} at "
-                       f"z = {np.round(points[k], 6).tolist()}",
+                       f"z = {np.round(points[k], 6).tolist()}{caveat}",
                        metrics=metrics, evidence=InverseEvidence(z=points[k].tolist()))
 
 

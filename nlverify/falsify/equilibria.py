@@ -4,6 +4,11 @@ For a constant w the loop x' = f(t, x, w) (with a constant reference) is autonom
 trajectory is bounded for certain when it converges to an equilibrium whose Jacobian is
 Hurwitz, and cannot settle when the only equilibria near it are unstable or there is none.
 Newton's method runs on all trajectories at once from their final states.
+
+At a kink (:func:`nlverify.expr.functions.kinks`) the Jacobian is a piece's: Newton steps
+with the Jacobian of one piece (:func:`nlverify.certify.pieces.selection_jacobian`), and
+an equilibrium on a kink is judged by every piece active there (stable only when each
+piece's Jacobian is Hurwitz, unknown at a jump), never by sympy's average of the pieces.
 """
 
 from __future__ import annotations
@@ -11,8 +16,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import sympy as sp
 
+from nlverify.certify.pieces import piece_jacobians_near, selection_jacobian, switching_arguments
 from nlverify.expr.compile import VectorFunction, compile_vector
 from nlverify.model.system import ClosedLoop, T
 
@@ -24,36 +29,42 @@ class Equilibria:
 
     x: np.ndarray  # (N, n)
     converged: np.ndarray  # (N,) bool
-    abscissa: np.ndarray  # (N,) max Re eig(J(x*)); NaN where not converged
+    abscissa: np.ndarray  # (N,) max Re eig(J(x*)), at a kink over every active piece's
+    # J; NaN where not converged or not decided (a jump, too many kink points)
 
     @property
     def stable(self) -> np.ndarray:
         return self.converged & (self.abscissa < 0)
 
 
+KINK_TOLERANCE = 1e-9  # |switching argument| <= this·(1 + |x*|): x* is on the kink
+MAX_KINK_POINTS = 16  # distinct equilibria on kinks judged piece by piece, per call
+
 # keyed by id: a ClosedLoop holds arrays and is not hashable; the loop is kept alive with
-# its compiled Jacobian so that the id cannot be reused while the entry exists
-_JACOBIANS: dict[int, tuple[ClosedLoop, VectorFunction]] = {}
+# its compiled functions so that the id cannot be reused while the entry exists
+_JACOBIANS: dict[int, tuple[ClosedLoop, VectorFunction, VectorFunction | None]] = {}
 
 
-def _jacobian_fn(loop: ClosedLoop) -> VectorFunction:
+def _compiled(loop: ClosedLoop) -> tuple[VectorFunction, VectorFunction | None]:
+    """The selection Jacobian (one piece's at a kink; sign() differentiates to 0) and the
+    switching arguments of the loop's kinks (None: the loop has none)."""
     entry = _JACOBIANS.get(id(loop))
     if entry is None or entry[0] is not loop:
         if len(_JACOBIANS) > 64:
             _JACOBIANS.clear()
-        # sign() differentiates to DiracDelta: zero almost everywhere, which is what a
-        # Newton step and an eigenvalue test away from the switching surface need
-        J = sp.Matrix(loop.rhs).jacobian(sp.Matrix(loop.states)).replace(
-            sp.DiracDelta, lambda *args: sp.Integer(0))
-        entry = (loop, compile_vector(list(J), [T, *loop.states, *loop.w]))
+        args = [T, *loop.states, *loop.w]
+        J = selection_jacobian(loop.rhs, loop.states)
+        switches = switching_arguments(loop.rhs)
+        entry = (loop, compile_vector(list(J), args),
+                 compile_vector(switches, args) if switches else None)
         _JACOBIANS[id(loop)] = entry
-    return entry[1]
+    return entry[1], entry[2]
 
 
 def jacobian(loop: ClosedLoop, t: float, x: np.ndarray, w: np.ndarray) -> np.ndarray:
     """The Jacobian ∂f/∂x at (t, x, w), shape (N, n, n)."""
     n = len(loop.states)
-    flat = _jacobian_fn(loop)(t, *np.atleast_2d(x).T, *np.atleast_2d(w).T)
+    flat = _compiled(loop)[0](t, *np.atleast_2d(x).T, *np.atleast_2d(w).T)
     return np.moveaxis(flat.reshape(n, n, -1), -1, 0)
 
 
@@ -102,30 +113,52 @@ def newton_equilibria(loop: ClosedLoop, t: float, x_start: np.ndarray, w: np.nda
         if finite.any():
             eig[finite] = np.linalg.eigvals(J[finite]).real.max(axis=1)
         abscissa[good] = eig
+        _on_kinks(loop, t, x, w, good, abscissa)
     x[~converged] = np.nan
     return Equilibria(x, converged, abscissa)
 
 
-def settles(equilibria: Equilibria, x_mid: np.ndarray, x_end: np.ndarray,
-            tolerance: float, interval: float) -> np.ndarray:
-    """Where a trajectory settles on a stable equilibrium x*: at the end it is within
-    ``tolerance``·(1 + |x*|) of x*, or its distance to x* shrank over the ``interval``
-    from ``x_mid`` to ``x_end`` at least as fast as half the slowest rate a of the
-    linearization predicts (factor e^(−a·interval/2)), or halved.
-
-    The linearization's rate is what makes a slow but stable approach visible: a loop
-    whose slowest mode decays at a = 0.01/s closes only 1 − e^(−0.5) = 39 % of its
-    distance in 50 s, never halving it; the rate test accepts it while a trajectory that
-    drifts without approaching x* (no equilibrium near, or an unstable one) is refused.
-    Decays resolved this way: factors ≤ 0.99, i.e. a ≥ 0.02/interval; slower ones must
-    halve their distance.
-    """
+def _on_kinks(loop: ClosedLoop, t: float, x: np.ndarray, w: np.ndarray, good: np.ndarray,
+              abscissa: np.ndarray) -> None:
+    """Replace, in place, the abscissa of the equilibria that lie on a kink by the largest
+    over the pieces active there (NaN where those are unknown, or past
+    ``MAX_KINK_POINTS`` distinct points): one piece's Jacobian says nothing of the others."""
+    switches = _compiled(loop)[1]
+    if switches is None:
+        return
     with np.errstate(all="ignore"):
-        d_end = np.abs(x_end - equilibria.x).max(axis=1)
-        d_mid = np.abs(x_mid - equilibria.x).max(axis=1)
-        size = 1.0 + np.abs(equilibria.x).max(axis=1)
-        close = d_end <= tolerance * size
-        factor = np.exp(0.5 * equilibria.abscissa * interval)  # abscissa = −a < 0
-        factor = np.where(factor <= 0.99, np.maximum(factor, 0.5), 0.5)
-        approaching = d_end <= factor * d_mid
-    return equilibria.stable & (close | approaching)
+        gaps = np.abs(switches(t, *x[good].T, *w[good].T)).min(axis=0)
+    size = 1.0 + np.abs(x[good]).max(axis=1)
+    on = good[~(gaps > KINK_TOLERANCE * size)]
+    judged: dict[bytes, float] = {}
+    for k in on:
+        key = np.concatenate([x[k], w[k]]).round(9).tobytes()
+        if key not in judged:
+            judged[key] = (_pieces_abscissa(loop, t, x[k], w[k])
+                           if len(judged) < MAX_KINK_POINTS else np.nan)
+        abscissa[k] = judged[key]
+
+
+def _pieces_abscissa(loop: ClosedLoop, t: float, x: np.ndarray, w: np.ndarray) -> float:
+    found = piece_jacobians(loop, t, x, w)
+    if not found or not all(np.isfinite(a).all() for a in found):
+        return np.nan
+    return max(float(np.linalg.eigvals(a).real.max()) for a in found)
+
+
+def piece_jacobians(loop: ClosedLoop, t: float, x: np.ndarray, w: np.ndarray
+                    ) -> list[np.ndarray]:
+    """The Jacobians ∂f/∂x of every piece active at one point (x, w) (n,), (m,): the one
+    Jacobian away from kinks, each active piece's on a kink (within ``KINK_TOLERANCE``),
+    none where the pieces are unknown (a jump, an undecided kink)."""
+    switches = _compiled(loop)[1]
+    size = 1.0 + float(np.abs(x).max(initial=0.0))
+    if switches is not None:
+        with np.errstate(all="ignore"):
+            gaps = np.abs(switches(t, *x, *w)).ravel()
+        if not np.all(gaps > KINK_TOLERANCE * size):
+            point = {T: t, **dict(zip(loop.states, x, strict=True)),
+                     **dict(zip(loop.w, w, strict=True))}
+            found = piece_jacobians_near(loop.rhs, loop.states, point, KINK_TOLERANCE * size)
+            return found or []
+    return [jacobian(loop, t, x[None, :], w[None, :])[0]]

@@ -5,7 +5,8 @@ axis to ±2.83). A stable loop with a mode faster than that blows up numerically
 search would report a finite escape the loop does not have (x' = −x + 10⁶(r − x) at the
 default step 10⁻³: hλ = −1000). Fast *unstable* modes are no such artefact: the loop
 diverges anyway. The test looks at the Jacobian at the nominal start (x0, w = 0, t = 0)
-only; a loop that turns stiff elsewhere is not caught.
+only (at a kink, at every piece active there); a loop that turns stiff elsewhere is not
+caught.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from nlverify.falsify.equilibria import jacobian
+from nlverify.falsify.equilibria import piece_jacobians
 from nlverify.falsify.simulate import Simulator
 from nlverify.sim.model import sim_model
 from nlverify.sim.stepping import make_grid
@@ -65,10 +66,12 @@ def too_stiff(sim: Simulator) -> Stiffness | None:
     if not loop.states:
         return None
     with np.errstate(all="ignore"):
-        J = jacobian(loop, 0.0, loop.x0[None, :], np.zeros((1, len(loop.w))))[0]
-    if not np.isfinite(J).all():
+        modes = [J for J in piece_jacobians(loop, 0.0, np.asarray(loop.x0, dtype=float),
+                                            np.zeros(len(loop.w)))
+                 if np.isfinite(J).all()]
+    if not modes:
         return None
-    eig = np.linalg.eigvals(J)
+    eig = np.concatenate([np.linalg.eigvals(J) for J in modes])
     stable = eig[eig.real < 0]
     if stable.size == 0:
         return None

@@ -11,6 +11,7 @@ import dataclasses
 import sympy as sp
 
 from nlverify.errors import ModelError
+from nlverify.expr.functions import kinks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,12 +35,22 @@ def linearize(states: tuple[sp.Symbol, ...], u: sp.Symbol, dynamics: tuple[sp.Ex
     Raises
     ------
     ModelError
-        When the relative degree is below the number of states, the last derivative is not
-        affine in u, or Φ cannot be inverted symbolically.
+        When the relative degree is below the number of states, an output derivative to
+        be differentiated has a kink (abs, min, max, sat, sign of the states), the last
+        derivative is not affine in u, or Φ cannot be inverted symbolically.
     """
     n = len(states)
     phi = [sp.expand(output)]
     for k in range(1, n + 1):
+        kinked = sorted((str(c) for c in kinks(phi[-1]) if c.free_symbols & set(states)),
+                        key=str)
+        if kinked:
+            # sympy would differentiate through it (Heaviside(0) = 1/2): the coordinates
+            # ξ would not be differentiable there, and the cancellation would not hold
+            raise ModelError(
+                f"the output's derivative of order {k - 1} contains {kinked[0]}, which has "
+                "no derivative at its kink: the plant is not feedback linearizable from "
+                "this output; write the control law explicitly (controller.map or ode)")
         derivative = sp.expand(sum(sp.diff(phi[-1], x) * f for x, f in
                                    zip(states, dynamics, strict=True)))
         if k < n:

@@ -7,6 +7,14 @@ below the tolerance evaluates to NaN (read downstream as a failure, never as a n
 Each function carries its :class:`NumericInverse` (M, y and M's parameters), from which
 :mod:`nlverify.sim.inverse` compiles the same algorithm, point by point, for the numba
 kernel.
+
+Newton's Jacobian at a kink of M (abs, min, max, sat) is one piece's
+(:func:`nlverify.certify.pieces.selection_jacobian`), never sympy's average of the
+pieces (Heaviside(0) = 1/2), which need not be the Jacobian of any piece and can be
+singular where every piece's is not. Where M jumps (sign), Newton's method does not
+apply at all; the solve still runs, and :attr:`NumericInverse.caveat` says so: every
+value is kept only where its residual |M(y) − z| is below the tolerance, and the
+structure check tests M(M⁻¹(z)) = z on samples.
 """
 
 from __future__ import annotations
@@ -19,7 +27,9 @@ import sympy as sp
 from sympy.core.function import AppliedUndef, UndefinedFunction
 from sympy.utilities.lambdify import implemented_function
 
+from nlverify.certify.pieces import selection_jacobian
 from nlverify.expr.compile import compile_vector
+from nlverify.expr.functions import jumps
 
 MAX_ITERATIONS = 60
 TOLERANCE = 1e-12  # on |M(y) - z| / (1 + |z|)
@@ -36,6 +46,16 @@ class NumericInverse:
     M: tuple[sp.Expr, ...]
     y: tuple[sp.Symbol, ...]
     params: tuple[sp.Symbol, ...]
+    caveat: str = ""  # why Newton's method does not apply to M ("" when it does)
+
+
+def newton_caveat(M: tuple[sp.Expr, ...]) -> str:
+    """Why Newton's method does not apply to M (a jump of M), or ""."""
+    found = sorted((str(j) for e in M for j in jumps(e)), key=str)
+    if not found:
+        return ""
+    return (f"M jumps at {', '.join(found)}: Newton's method does not apply there, and "
+            "a value of M^-1 is kept only where M(M^-1(z)) = z to the tolerance")
 
 
 def inverse_of(expr: sp.Basic) -> tuple[NumericInverse, int] | None:
@@ -84,7 +104,7 @@ def newton_solver(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
     the root lies near log|z|, and Newton from y = z takes about |z| steps, or overflows.
     """
     forward_fn = compile_vector(M, (*y, *params))
-    jacobian_fn = compile_vector(list(sp.Matrix(M).jacobian(sp.Matrix(y))), (*y, *params))
+    jacobian_fn = compile_vector(list(selection_jacobian(M, y)), (*y, *params))
     p = len(y)
 
     def forward(guess: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -177,21 +197,22 @@ def numeric_inverse(M: tuple[sp.Expr, ...], y: tuple[sp.Symbol, ...],
                           key=lambda s: s.name))
     solve = _last_call_cached(newton_solver(M, y, params))
     p = len(y)
-    jacobian = sp.Matrix(M).jacobian(sp.Matrix(y))
+    # one piece's derivatives at a kink of M, as the solve's own Jacobian
+    jacobian = selection_jacobian(M, y)
     sensitivity: list[sp.Matrix] = []  # [J⁻¹, −J⁻¹ ∂M/∂a for each a], derived when asked
 
     def derivative(self: sp.Function, argindex: int) -> sp.Expr:
         if not sensitivity:
             inverse = jacobian.inv()
             sensitivity.append(inverse)
-            sensitivity.extend(-inverse * sp.Matrix(M).diff(a) for a in params)
+            sensitivity.extend(-inverse * selection_jacobian(M, [a]) for a in params)
         k, i = functions.index(type(self)), argindex - 1
         at = dict(zip(y, (f(*self.args) for f in functions), strict=True))
         at.update(zip(params, self.args[p:], strict=True))
         entry = sensitivity[0][k, i] if i < p else sensitivity[1 + i - p][k, 0]
         return entry.xreplace(at)
 
-    inverse = NumericInverse(tuple(M), tuple(y), params)
+    inverse = NumericInverse(tuple(M), tuple(y), params, newton_caveat(tuple(M)))
     functions = [implemented_function(
         UndefinedFunction(f"Minv_{k + 1}", fdiff=derivative, inverse=inverse, component=k),
         lambda *args, k=k: solve(*args)[k]) for k in range(p)]

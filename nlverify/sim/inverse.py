@@ -8,7 +8,8 @@ step does not move; a point left unsolved is solved again by continuation from y
 (when M(0) is finite), keeping the closer of the two; NaN where the final residual stays
 above the failure level. Linear systems are solved by Gaussian elimination with partial
 pivoting (NaN where a pivot is exactly zero, LAPACK's test), so the two differ only in
-round-off.
+round-off. At a kink of M the Jacobian is one piece's, as in the numpy solve
+(:func:`nlverify.certify.pieces.selection_jacobian`).
 
 :func:`with_inverses` wraps a group's scalar function: the solves run first, into a work
 vector ``Y`` that the group's expressions then read.
@@ -25,6 +26,7 @@ import numba
 import numpy as np
 import sympy as sp
 
+from nlverify.certify.pieces import selection_jacobian
 from nlverify.expr.compile import as_expr, numerically_stable_form
 from nlverify.model.newton import (
     FAILURE,
@@ -201,7 +203,7 @@ def _cfunc(exprs: Sequence[sp.Expr], inverse: NumericInverse) -> Any:
 def compiled_solver(inverse: NumericInverse) -> Callable[..., None]:
     """``solve(values, Y, offset)``: M⁻¹ at values = (z, parameters), a tuple, into Y."""
     forward = _cfunc(inverse.M, inverse)
-    jacobian = _cfunc(list(sp.Matrix(inverse.M).jacobian(sp.Matrix(inverse.y))), inverse)
+    jacobian = _cfunc(list(selection_jacobian(inverse.M, inverse.y)), inverse)
     p, n = len(inverse.y), len(inverse.y) + len(inverse.params)
 
     @numba.njit(error_model="numpy")

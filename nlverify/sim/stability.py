@@ -4,7 +4,9 @@ RK4 multiplies a mode e^(λt) by R(hλ) = 1 + z + z²/2 + z³/6 + z⁴/24 (z = h
 a mode the loop damps (Re λ < 0) that has |R(hλ)| > 1 grows numerically, and the
 simulation diverges where the loop does not. The modes are the eigenvalues of the
 Jacobian of the integrated part (the whole loop for a continuous controller, the plant
-with the input held for a sampled one), taken at the given states.
+with the input held for a sampled one), taken at the given states; at a kink, one
+piece's (:func:`nlverify.certify.pieces.selection_jacobian`), not the average of the
+pieces, which is the Jacobian of no mode at all.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import dataclasses
 import numpy as np
 import sympy as sp
 
+from nlverify.certify.pieces import selection_jacobian
 from nlverify.model.system import T
 from nlverify.sim.model import SimModel
 
@@ -80,7 +83,7 @@ def rk4_instability(model: SimModel, h: float, states: np.ndarray) -> StepWarnin
     group = model.rhs
     if not group.x:
         return None
-    jac = sp.Matrix(group.exprs).jacobian(sp.Matrix(group.x))
+    jac = selection_jacobian(group.exprs, group.x)
     args = [T, *group.x, *group.a, *model.w, *model.p]
     f = sp.lambdify(args, jac, modules="numpy")
     worst: StepWarning | None = None
