@@ -321,14 +321,16 @@ def map_cases(draw: st.DrawFn) -> Case:
 # --- class 4: slow LTI loops in montecarlo ---------------------------------------------------
 
 MONTECARLO = ("{structure: {}, montecarlo: {samples: 6, horizon: 20, families: [constant, "
-              "vertex], adversarial: false, optimizer_iterations: 0, candidates: 4, "
-              "keep_cases: 1}}")
+              "vertex], adversarial: true, optimizer_iterations: 0, candidates: 4, "
+              "keep_cases: 1STATE_BOUND}}")
 
 
 @st.composite
 def montecarlo_cases(draw: st.DrawFn) -> Case:
     """A stable LTI loop with a slow pole (−0.001 … −0.02) under a bounded u1: x1' =
-    −s x1 + x2 (+ u), x2' = −a x2 + u, u = −k y + u1."""
+    −s x1 + x2 (+ u), x2' = −a x2 + u, u = −k y + u1; for some draws a ``state_bound``
+    below the steady state b/s, so that the slow transient reaches it after T (still
+    bounded: the loop is stable)."""
     s = draw(st.sampled_from([0.001, 0.002, 0.005, 0.01, 0.02]))
     two = draw(st.booleans())
     k = draw(st.sampled_from([0.0, 0.0005, 0.001]))
@@ -343,8 +345,10 @@ def montecarlo_cases(draw: st.DrawFn) -> Case:
         dyn = {"x1": f"-{s}*x1 + u"}
         A = np.array([[-s - k]])
         states = ["x1"]
-    spec = _ode_spec(name, states, dyn, disturbances={"u1": b}, checks=MONTECARLO,
-                     controller=f'"-{k}*y"')
+    low = draw(st.booleans())
+    bound = f", state_bound: {_num(0.5 * b / s)}" if low else ""
+    spec = _ode_spec(name, states, dyn, disturbances={"u1": b},
+                     checks=MONTECARLO.replace("STATE_BOUND", bound), controller=f'"-{k}*y"')
     poles = oracles.lti_poles(A)
     return Case("montecarlo", name, spec,
                 {"A": A.tolist(), "poles": [[float(p.real), float(p.imag)] for p in poles]})
