@@ -135,7 +135,9 @@ def box_rate(J: sp.Matrix, box: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
         return _Enclosed(b, lo, hi)
 
     root = tuple(Interval.of(lo, hi) for lo, hi in box.values())
-    width = [hi - lo for lo, hi in box.values()]
+    # only the variables the non-constant entries read are split (0: never)
+    read = {s for k in compiled for s in J[k].free_symbols}
+    width = [hi - lo if s in read else Fraction(0) for s, (lo, hi) in box.items()]
     try:
         boxes = [enclosed(root)]
     except NoInterval as exc:
@@ -143,7 +145,7 @@ def box_rate(J: sp.Matrix, box: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
     slopes = {k: (float(boxes[0].lo[k]), float(boxes[0].hi[k])) for k in compiled}
     new = boxes
     while True:
-        unstable = _unstable_centre(new, compiled, constant, variables, names)
+        unstable = _unstable_centre(new, compiled, constant, variables)
         if unstable:
             return BoxRate(None, slopes, 0, len(boxes), unstable)
         varying = max(int(np.sum(b.lo < b.hi)) for b in boxes)
@@ -162,7 +164,8 @@ def box_rate(J: sp.Matrix, box: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
             return BoxRate(cert, slopes, len(matrices), len(boxes))
         if 2 * len(boxes) > max_boxes or not any(width):
             budget = (f"the budget of {max_boxes} sub-boxes (option max_boxes) is spent"
-                      if any(width) else "the box has no width to split")
+                      if any(width) else "splitting the box narrows no entry (the "
+                      "varying ones read no variable with a range)")
             return BoxRate(cert, slopes, len(matrices), len(boxes),
                            f"no common quadratic Lyapunov function for the {len(matrices)} "
                            f"vertex matrices of the Jacobian's enclosure over "
@@ -177,7 +180,8 @@ def box_rate(J: sp.Matrix, box: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
 
 
 def _halves(box: Box, width: Sequence[Fraction]) -> tuple[Box, Box]:
-    """The box bisected across its widest variable (relative to the whole box's width)."""
+    """The box bisected across its widest variable, relative to the whole box's width
+    (a variable of width 0 is never split)."""
     spans = [(b.fractions[1] - b.fractions[0]) / w if w else Fraction(-1)
              for b, w in zip(box, width, strict=True)]
     k = spans.index(max(spans))
@@ -189,8 +193,7 @@ def _halves(box: Box, width: Sequence[Fraction]) -> tuple[Box, Box]:
 
 
 def _unstable_centre(boxes: Sequence[_Enclosed], compiled: Mapping[tuple[int, int], Enclosure],
-                     constant: np.ndarray, variables: Sequence[sp.Symbol],
-                     names: Sequence[str]) -> str:
+                     constant: np.ndarray, variables: Sequence[sp.Symbol]) -> str:
     """Why no common V can exist, when the Jacobian at a sub-box's centre (where it is a
     point: no kink there) has an eigenvalue in the closed right half-plane; else ""."""
     for b in boxes:
@@ -214,7 +217,7 @@ def _unstable_centre(boxes: Sequence[_Enclosed], compiled: Mapping[tuple[int, in
                            if x.fractions[0] != x.fractions[1])
             return (f"the Jacobian at ({at}) has an eigenvalue with real part {real:.4g} "
                     "> 0 (floating point), so no common quadratic Lyapunov function exists "
-                    f"on the box (states {', '.join(names)})")
+                    "on the box")
     return ""
 
 

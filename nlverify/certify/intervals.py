@@ -35,7 +35,7 @@ import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from fractions import Fraction
-from typing import Any
+from typing import Any, TypeAlias
 
 import flint
 import sympy as sp
@@ -45,8 +45,8 @@ from nlverify.expr.compile import as_expr
 PREC = 128
 """Bits of the arb numbers: the endpoints are rounded outward at this precision."""
 
-Number = int | float | Fraction | sp.Rational
-Range = tuple[Number, Number]
+Number: TypeAlias = "int | float | Fraction | sp.Rational"
+Range: TypeAlias = "tuple[Number, Number]"
 
 
 class NoInterval(Exception):  # noqa: N818 - an outcome of the enclosure, named as before

@@ -119,8 +119,8 @@ def polytope(system: System, options: LyapunovOptions,
     if cert is None or not found.proved:
         return result("polytope", Verdict.INCONCLUSIVE,
                       f"no common quadratic Lyapunov function shown for the Jacobians on "
-                      f"the box ({region}), which are enclosed because {why_not}: "
-                      f"{found.reason}", metrics, evidence)
+                      f"the box ({region}); they were enclosed, not taken at the vertices, "
+                      f"since {why_not}: {found.reason}", metrics, evidence)
     return result("polytope", Verdict.PROVED,
                   f"common quadratic Lyapunov function V = x'Px for every Jacobian on the "
                   f"box ({region}), decay rate {cert.rate:.6g}: the Jacobian is not "
