@@ -189,6 +189,8 @@ def test_a_kink_with_an_unstable_piece_that_keeps_its_orbit_is_falsified(
     ("min(-y, -2*y)", 0.0, 1.0, "globally"),          # pieces −1 (x < 0), −2 (x > 0)
     ("1 - sat(y) - 2*(y - 1)", 1.0, 2.0, "locally"),  # sat's corner: pieces −3, −2
     ("-max(y, 4*y)", 0.0, 1.0, "globally"),           # max: pieces −4, −1
+    # 8y − 1 is not active at 0 but is the max beyond y = 1/4: the claim stays local
+    ("-max(y, 4*y, 8*y - 1)", 0.0, 1.0, "locally"),
 ])
 def test_a_kink_with_a_common_quadratic_v_is_proved(run_cli, tmp_path, law, x0, rate, scope):
     path = _scalar(tmp_path, "stable_kink", law, x0)

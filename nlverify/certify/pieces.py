@@ -60,7 +60,7 @@ class LocalPieces:
     pieces: tuple[LocalPiece, ...]
     reason: str = ""  # non-empty: the pieces are not known (a jump, undecided, too many)
     jump: bool = False  # the point lies on a jump (sign(g) with g = 0 there)
-    all_active: bool = True  # every kink met was active at the point (none resolved away)
+    all_active: bool = True  # every piece of every kink met is active at the point
 
     @property
     def known(self) -> bool:
@@ -112,7 +112,8 @@ def active_pieces(rhs: Sequence[sp.Expr], decide: Decide, *,
                 done.append(LocalPiece(exprs, conditions, ", ".join(labels)))
                 continue
             selections = _selections(node, decide)
-            all_active = all_active and all(more for _, more in selections)
+            # every piece of this kink meets at the point (all of max's arguments tie)
+            all_active = all_active and len(selections) == _piece_count(node)
             for replacement, more in selections:
                 pending.append((tuple(e.xreplace({node: replacement}) for e in exprs),
                                 conditions + more,
@@ -131,6 +132,14 @@ def _innermost(exprs: Sequence[sp.Expr]) -> sp.Basic | None:
         if not any(kinks(a) for a in node.args):
             return node
     return None
+
+
+def _piece_count(node: sp.Basic) -> int:
+    """How many pieces the kink has anywhere (0 for sign or Heaviside: a jump, whose
+    constant values are never all active)."""
+    if isinstance(node, sp.Max | sp.Min):
+        return len(node.args)
+    return 2 if isinstance(node, sp.Abs) else 0
 
 
 def _selections(node: sp.Basic, decide: Decide
