@@ -1,4 +1,5 @@
-"""The incremental-stability verdict of one algebraic map: sympy bounds plus sampling."""
+"""The incremental-stability verdict of one algebraic map: sympy proofs decide, sampling
+re-checks them and gives the evidence where there is no proof."""
 
 from __future__ import annotations
 
@@ -10,13 +11,14 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from nlverify.analysis.incremental import (
-    GrowthTable,
-    SamplingPlan,
-    estimate_growth,
-    growth_exponent,
+from nlverify.analysis.incremental import GrowthTable, SamplingPlan, estimate_growth
+from nlverify.analysis.symbolic_bounds import (
+    Bound,
+    SymbolicAnalysis,
+    Witness,
+    analyse_symbolic,
+    prove_unbounded,
 )
-from nlverify.analysis.symbolic_bounds import Bound, SymbolicAnalysis, analyse_symbolic
 from nlverify.evidence import GrowthEvidence, GrowthTableData
 from nlverify.progress import Progress, no_progress
 from nlverify.verdicts import Finding, Verdict
@@ -25,6 +27,7 @@ from nlverify.verdicts import Finding, Verdict
 # them the table cannot tell slow growth (e.g. logarithmic) from a flat tail.
 P_FLAT = 0.03
 P_GROWS = 0.15
+_RAY_ROWS = 2  # δ rows of the table whose witnesses are tried as rays of a proof
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,11 +122,15 @@ def analyse_map(name: str, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Exp
                 parameters: Sequence[tuple[sp.Symbol, float, float]] = ()) -> MapAnalysis:
     """Decide whether the algebraic map ``inputs ↦ outputs`` is incrementally stable.
 
-    ``proved`` needs a sympy certificate that the sampled ω never exceeds; ``falsified``
-    comes with the witness (u, v) at the largest radius; ``inconclusive`` names the reason.
-    ``parameters`` (symbol, lo, hi), e.g. the time t of a time-varying map, are sampled in
-    their range and never perturbed; such a map is ``proved`` only by a sympy bound that
-    holds whatever their values (sin(t·y): spread 2), never by the finite range sampled.
+    The sampled table ω(δ, R) reaches only its largest radius, so it decides nothing
+    alone: ``proved`` needs a sympy bound valid for every u (re-checked on the samples),
+    ``falsified`` a proof that ω is unbounded in R (an exact polynomial or rational growth
+    order, or a sympy limit along a ray through a sampled witness); a growing table
+    without such a proof is ``inconclusive`` and names the radius it reached, a flat one
+    ``no_counterexample``. ``parameters`` (symbol, lo, hi), e.g. the time t of a
+    time-varying map, are sampled in their range and never perturbed; such a map is
+    ``proved`` only by a sympy bound that holds whatever their values (sin(t·y): spread
+    2), never by the finite range sampled.
 
     Example
     -------
@@ -134,18 +141,22 @@ def analyse_map(name: str, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Exp
     inputs, outputs = tuple(inputs), tuple(outputs)
     symbolic = analyse_symbolic(inputs, outputs)
     table = estimate_growth(inputs, outputs, plan, progress, parameters)
-    finding = _judge(target or name, inputs, symbolic, table, tuple(parameters))
+    finding = _judge(target or name, inputs, outputs, symbolic, table, tuple(parameters))
     return MapAnalysis(name, inputs, outputs, symbolic, table, finding)
 
 
-def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysis,
-           table: GrowthTable, parameters: tuple[tuple[sp.Symbol, float, float], ...] = ()
-           ) -> Finding:
+def _judge(target: str, inputs: tuple[sp.Symbol, ...], outputs: tuple[sp.Expr, ...],
+           symbolic: SymbolicAnalysis, table: GrowthTable,
+           parameters: tuple[tuple[sp.Symbol, float, float], ...] = ()) -> Finding:
     names = _fmt_names(inputs)
     exponents = [table.exponent(i) for i in range(len(table.deltas))]
     p = max((q for q in exponents if np.isfinite(q)), default=math.nan)
     i = pick_delta(table.deltas, exponents)
-    delta, r_max, w_max = table.deltas[i], table.radii[-1], float(table.omega[i, -1])
+    # the largest radius where nothing overflowed: beyond it ω is only the largest finite
+    # value seen, and the witness there is not a witness
+    k = table.finite_radii()
+    j = max(k, 1) - 1
+    delta, r_max, w_max = table.deltas[i], table.radii[j], float(table.omega[i, j])
     metrics: dict[str, float] = {"p": p, "R_max": r_max, "delta": delta, "omega_R_max": w_max,
                                  "evaluations": float(table.evaluations),
                                  "non_finite": float(table.non_finite)}
@@ -153,17 +164,12 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
     for d, row, over in zip(table.deltas, table.omega, overflowed, strict=True):
         if not over:  # past an overflow ω(δ, R_max) is only the largest finite value seen
             metrics[f"phi_tilde({d:g})"] = float(row[-1])
-    witness = {"u": table.witness_u[i, -1].tolist(), "v": table.witness_v[i, -1].tolist(),
-               "delta": delta, "R": r_max, "omega": w_max}
+    witness = _witness(table, i, j, parameters)
     evidence: dict[str, Any] = {"inputs": [s.name for s in inputs],
                                 "table": GrowthTableData(**table.to_json()),
                                 "symbolic": symbolic.to_json(), "witness": witness}
     held = ""
     if parameters:
-        assert table.witness_p is not None
-        witness["parameters"] = {s.name: float(x)
-                                 for (s, _, _), x in zip(parameters, table.witness_p[i, -1],
-                                                         strict=True)}
         ranges = ", ".join(f"{s.name} in [{lo:g}, {hi:g}]" for s, lo, hi in parameters)
         evidence["sampled_parameters"] = ranges
         held = f" (time-varying: sampled over {ranges} only)"
@@ -171,11 +177,7 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
     def result(verdict: Verdict, summary: str) -> Finding:
         return Finding(verdict, summary, metrics, GrowthEvidence(**evidence))
 
-    if table.non_finite and not table.nan and not symbolic.singularities:
-        overflow = _overflow(target, names, table, metrics, evidence)
-        if overflow is not None:
-            return overflow
-    if symbolic.singularities or table.non_finite:
+    if symbolic.singularities or table.nan:
         if symbolic.singularities:
             reason = symbolic.singularities[0]
         else:
@@ -183,15 +185,17 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
                       f"({table.non_finite} of {table.evaluations} evaluations)")
         evidence["reason"] = reason
         return result(Verdict.INCONCLUSIVE, f"cannot tell: {reason}")
-    at_p = "".join(f", {k} = {x:.4g}" for k, x in witness.get("parameters", {}).items())
+    at_p = "".join(f", {s} = {x:.4g}" for s, x in witness.get("parameters", {}).items())
     at = (f"at R = {r_max:g}, {names} = {_fmt(witness['u'])}, v = {_fmt(witness['v'])}{at_p} "
           f"gives ‖Δ{target}‖ = {w_max:.4g} (δ = {delta:g})")
+    fitted = (growth_words(p, table.radii[:k], table.omega[i, :k], metrics)
+              if k >= 2 and p > P_GROWS else f"like R^{p:.2f}")
     if symbolic.growth_order is not None:
-        k = symbolic.growth_order
-        metrics["growth_order"] = float(k)
+        order = symbolic.growth_order
+        metrics["growth_order"] = float(order)
         return result(Verdict.FALSIFIED,
-                      f"not incrementally stable: ω(δ, R) grows like R^{k} (exact, polynomial "
-                      f"of degree {k + 1}; fitted p = {p:.2f}); {at}")
+                      f"not incrementally stable: ω(δ, R) grows like R^{order} (exact: "
+                      f"{symbolic.reason}; fitted p = {p:.2f}); {at}")
     phi = f"φ̃({delta:g}) ≈ {w_max:.4g}"
     cert = symbolic.certificate
     # A re-checked certificate is a proof for all R: it decides before the fitted slope,
@@ -210,10 +214,28 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
         evidence["reason"] = "the sympy bound is exceeded by a sample"
         return result(Verdict.INCONCLUSIVE,
                       "cannot tell: a sample exceeds the symbolic increment bound")
-    k = table.finite_radii()
-    words = growth_words(p, table.radii[:k], table.omega[i, :k], metrics) if p > P_GROWS \
-        else None
-    graded = grade_exponent(p, at + held, evidence, words)
+    overflows = (f" and {target} overflows beyond (at {names} = "
+                 f"{_fmt(table.non_finite_example or ())})" if k < len(table.radii) else "")
+    proof = prove_unbounded(inputs, outputs, _ray_witnesses(table, exponents, j, parameters))
+    if proof is not None:
+        evidence["symbolic"] = {**evidence["symbolic"], "unbounded": proof.to_json()}
+        return result(Verdict.FALSIFIED,
+                      f"not incrementally stable: ω(δ, R) is unbounded in R, "
+                      f"{proof.sentence(names, target)}; sampled, it grows {fitted} up to "
+                      f"R = {r_max:g}{overflows}; {at}{held}")
+    unproved = f"no proof that it is unbounded ({symbolic.reason})"
+    if overflows:
+        grown = f"ω(δ, R) grows {fitted} up to R = {r_max:g}" if k >= 2 else \
+            f"ω(δ, R) is sampled up to R = {r_max:g}"
+        reason = f"{grown}{overflows}; {unproved}"
+        evidence["reason"] = reason
+        return result(Verdict.INCONCLUSIVE, f"cannot tell: {reason}; {at}{held}")
+    if p > P_GROWS:
+        reason = f"ω(δ, R) grows {fitted} up to R = {r_max:g}; {unproved}"
+        evidence["reason"] = reason
+        return result(Verdict.INCONCLUSIVE,
+                      f"cannot tell: {reason}; {at}{held}; try larger radii")
+    graded = grade_exponent(p, at + held, evidence)
     if graded is not None:
         return result(*graded)
     metrics["rule_of_three"] = 3.0 / table.evaluations
@@ -221,6 +243,35 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], symbolic: SymbolicAnalysi
                   f"incrementally stable on the evidence: ω(δ, R) flat in R (p = {p:.2f}, "
                   f"{table.evaluations} samples){held}; {phi}"
                   + (f"; no sympy bound ({symbolic.reason})" if symbolic.reason else ""))
+
+
+def _witness(table: GrowthTable, i: int, j: int,
+             parameters: tuple[tuple[sp.Symbol, float, float], ...]) -> dict[str, Any]:
+    """The sampled pair (u, v) of row i (a δ) at radius j, with its parameter values."""
+    witness: dict[str, Any] = {"u": table.witness_u[i, j].tolist(),
+                               "v": table.witness_v[i, j].tolist(), "delta": table.deltas[i],
+                               "R": table.radii[j], "omega": float(table.omega[i, j])}
+    if parameters:
+        assert table.witness_p is not None
+        witness["parameters"] = {s.name: float(x) for (s, _, _), x
+                                 in zip(parameters, table.witness_p[i, j], strict=True)}
+    return witness
+
+
+def _ray_witnesses(table: GrowthTable, exponents: Sequence[float], j: int,
+                   parameters: tuple[tuple[sp.Symbol, float, float], ...]) -> list[Witness]:
+    """The witnesses at radius j of the two fastest-growing δ, for rays to prove along
+    (each ray costs sympy limits: a table's other rows rarely add one)."""
+    order = sorted(range(len(table.deltas)),
+                   key=lambda r: -exponents[r] if np.isfinite(exponents[r]) else np.inf)
+    found = []
+    for r in order[:_RAY_ROWS]:
+        fixed = {s: float(x) for (s, _, _), x in zip(
+            parameters, table.witness_p[r, j] if table.witness_p is not None else (),
+            strict=True)}
+        found.append(Witness(tuple(table.witness_u[r, j]), tuple(table.witness_v[r, j]),
+                             table.radii[j], fixed))
+    return found
 
 
 def _fmt_names(inputs: Sequence[sp.Symbol]) -> str:
@@ -237,31 +288,3 @@ def _phi_text(cert: Bound) -> str:
     if math.isfinite(cert.spread):
         terms.append(f"{cert.spread:.4g}")
     return terms[0] if len(terms) == 1 else f"min({', '.join(terms)})"
-
-
-def _overflow(target: str, names: str, table: GrowthTable, metrics: dict[str, float],
-              evidence: dict[str, Any]) -> Finding | None:
-    """``falsified`` when values overflow (no NaN, no singularity) at large R while ω
-    grows over the radii that stayed finite; None when that growth is not clear."""
-    k = table.finite_radii()
-    if k < 3:
-        return None
-    exponents = [growth_exponent(table.radii[:k], row[:k]) for row in table.omega]
-    p = max(exponents)
-    if p <= P_GROWS:
-        return None
-    i = int(np.argmax(exponents))
-    metrics.update({"p": p, "R_max": table.radii[k - 1], "delta": table.deltas[i],
-                    "omega_R_max": float(table.omega[i, k - 1])})
-    witness = {"u": table.witness_u[i, k - 1].tolist(), "v": table.witness_v[i, k - 1].tolist(),
-               "delta": table.deltas[i], "R": table.radii[k - 1],
-               "omega": float(table.omega[i, k - 1])}
-    evidence["witness"] = witness
-    where = _fmt(table.non_finite_example or ())
-    words = growth_words(p, table.radii[:k], table.omega[i, :k], metrics)
-    return Finding(Verdict.FALSIFIED,
-                       f"not incrementally stable: ω(δ, R) grows {words} up to R = "
-                       f"{table.radii[k - 1]:g} and {target} overflows beyond (at {names} = "
-                       f"{where}); at R = {witness['R']:g}, {names} = {_fmt(witness['u'])}, "
-                       f"v = {_fmt(witness['v'])} gives ‖Δ{target}‖ = {witness['omega']:.4g}",
-                       metrics, GrowthEvidence(**evidence))
