@@ -172,11 +172,12 @@ def _judge_kink(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str
     if target != "lyapunov:linearization":
         return None
     verdict, stable = data["verdict"], truth["stable"]
+    growth = float(truth["exponent"])  # 'inf' (an escape) is kept as text in YAML
     if verdict == "proved" and stable is False:
-        return (f"proved stable, but a solution grows (exponent {truth['exponent']:.3g}); "
+        return (f"proved stable, but a solution grows (exponent {growth:.3g}); "
                 f"piece abscissae {truth['piece_abscissae']}")
     if verdict == "falsified" and stable is True:
-        return (f"falsified, but every solution decays (exponent {truth['exponent']:.3g}); "
+        return (f"falsified, but every solution decays (exponent {growth:.3g}); "
                 f"piece abscissae {truth['piece_abscissae']}")
     ev = data.get("evidence", {})
     if verdict == "proved" and ev.get("P") is not None and ev.get("rate"):

@@ -258,7 +258,7 @@ Y = sp.Symbol("y", real=True)
 def map_cases(draw: st.DrawFn) -> Case:
     """Scalar maps F(y): rational maps with large constants (sup |F'| up to ~1e5),
     polynomials, piecewise-linear kinks, and kinks plus a polynomial."""
-    family = draw(st.sampled_from(["rational", "rational", "polynomial", "kinks",
+    family = draw(st.sampled_from(["rational", "rational", "slow", "polynomial", "kinks",
                                    "kinks+poly"]))
     ints = st.integers(-3, 3)
     if family == "rational":
@@ -271,6 +271,13 @@ def map_cases(draw: st.DrawFn) -> Case:
                                     f"({s} + y**2)*(1 + y**2)"]))
         poly = " + ".join(f"({c})*y**{k}" for k, c in enumerate(num) if c) or "1"
         text = f"{K}*({poly})/{den}"
+        truth = oracles.rational_map_truth(sp.sympify(text, locals={"y": Y}), Y)
+    elif family == "slow":  # grows like R^k up to |y| ~ s, then Lipschitz: s near 1e4
+        K = draw(st.sampled_from([1, 10, 1000]))
+        s = draw(st.sampled_from([100, 1000, 10000, 30000]))
+        text = draw(st.sampled_from([f"{K}*y**3/({s}**2 + y**2)",
+                                     f"{K}*y**5/({s}**2 + y**2)**2",
+                                     f"{K}*y**4/(({s}**2 + y**2)*(1 + y**2/{s}))"]))
         truth = oracles.rational_map_truth(sp.sympify(text, locals={"y": Y}), Y)
     elif family == "polynomial":
         coeffs = [draw(ints) for _ in range(draw(st.integers(2, 5)))]
