@@ -62,7 +62,7 @@ def _compiled(loop: ClosedLoop) -> tuple[VectorFunction, VectorFunction | None]:
 
 
 def jacobian(loop: ClosedLoop, t: float, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The Jacobian ∂f/∂x at (t, x, w), shape (N, n, n)."""
+    """The Jacobian ∂f/∂x at (t, x, w), shape (N, n, n); at a kink, one piece's."""
     n = len(loop.states)
     flat = _compiled(loop)[0](t, *np.atleast_2d(x).T, *np.atleast_2d(w).T)
     return np.moveaxis(flat.reshape(n, n, -1), -1, 0)
