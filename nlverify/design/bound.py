@@ -21,8 +21,9 @@ is an inequality that holds for real numbers, so the result is a bound by constr
   σa + Σ L(b_i) − Σ' |b_i| (σ = ±1, the first sum over the b_i that σb_i ≥ 0 is shown
   for, e.g. a square), accepted only where the result is shown positive.
 
-"Shown" is sympy's assumptions (1 + x² > 0 for real x) for an expression of the states,
-and the arb enclosure for a number. Anything else (exp or log of a disturbance, a power
+"Shown" is sympy's assumptions (1 + x² > 0 for real x), or an arb enclosure: of a
+number, or of an expression whose states enter only through bounded functions (sin,
+tanh, ...), each replaced by its range. Anything else (exp or log of a disturbance, a power
 with a non-integer exponent) is refused with the subexpression that stops the
 construction.
 """
@@ -191,13 +192,24 @@ def _nonnegative(bound: sp.Expr) -> sp.Expr:
 
 
 def _shown(value: sp.Expr, *, strict: bool) -> bool:
-    """value > 0 (strict) or ≥ 0, shown: by an arb enclosure for a number, by sympy's
-    assumptions for an expression of the states."""
-    if value.free_symbols:
-        return (value.is_positive if strict else value.is_nonnegative) is True
+    """value > 0 (strict) or ≥ 0, shown: by sympy's assumptions for an expression of the
+    states (1 + x²), else by an arb enclosure, of a number or of the expression with each
+    bounded function of the states (sin, tanh, ...) replaced by its range (9 − 6|tanh x|
+    lies in [3, 9])."""
+    if value.free_symbols and \
+            (value.is_positive if strict else value.is_nonnegative) is True:
+        return True
+    ranges: dict[sp.Symbol, Interval] = {}
+    replaced: dict[sp.Expr, sp.Symbol] = {}
+    for node in sp.preorder_traversal(value):
+        if node.func in _BOUNDED and node not in replaced:
+            replaced[node] = sp.Dummy("h", real=True)
     try:
-        enclosed = enclose(value, {})
-    except NoInterval:
+        for node, h in replaced.items():
+            size = enclose(_BOUNDED[node.func], {}).hi
+            ranges[h] = Interval(-size, size)
+        enclosed = enclose(value.xreplace(replaced), ranges)
+    except NoInterval:  # a state outside a bounded function: no range to enclose over
         return False
     return enclosed.positive() if strict else bool(enclosed.lo >= 0)
 

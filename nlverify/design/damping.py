@@ -74,8 +74,9 @@ def design_damping(plant: CanonicalPlant, linear: LinearDesign, delta: sp.Symbol
         denominator = plant.beta * plant.beta_d
     delta_expr = numerator / denominator
     try:
+        # no disturbance reaches Δ (numerator 0): nothing to bound, whatever β is
         phi0 = magnitude_bound(numerator, box) / lower_bound(denominator, box) \
-            if box else sp.Integer(0)
+            if box and numerator != 0 else sp.Integer(0)
         d4_bound = tuple(magnitude_bound(e, box) if box else sp.Integer(0)
                          for e in plant.d4)
     except NoBound as exc:
