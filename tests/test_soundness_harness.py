@@ -287,6 +287,13 @@ def test_lower_bound_oracle_refutes_the_square_of_an_interval() -> None:
                                        [[0.0]]) is None
 
 
+def test_design_lyapunov_oracle_refutes_a_wrong_gain_or_P() -> None:
+    # y' = u: A = 0, B = 1; K = 1 and P = 1/2 give Q = 1
+    assert oracles.lyapunov_design_refutes([[0]], [[1]], [[1.0]], [[0.5]]) is None
+    assert oracles.lyapunov_design_refutes([[0]], [[1]], [[1.0]], [[-0.5]]) is not None
+    assert oracles.lyapunov_design_refutes([[0]], [[1]], [[-1.0]], [[0.5]]) is not None
+
+
 def test_judge_reports_a_planted_false_verdict_of_each_kind() -> None:
     """The judges read the tool's result format: a planted wrong verdict is reported."""
     mc = Case("montecarlo", "planted", "", {"poles": [[-0.002, 0.0]]})

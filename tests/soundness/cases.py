@@ -259,11 +259,16 @@ def _judge_design(truth: dict[str, Any], target: str, data: dict[str, Any]) -> s
             out.append(f"a '(proved)' claim the harness cannot read: {sentence}")
             continue
         lower = sp.sympify(m.group(1).replace("^", "**"), locals=local)
-        points = [[float(v)] * len(states) for v in np.linspace(-3, 3, 25)]
+        points = [[float(v)] + [0.0] * (len(states) - 1) for v in np.linspace(-3, 3, 25)]
         why = oracles.lower_bound_refutes(beta, lower, states, d, tuple(truth["box"]),
                                           points)
         if why:
             out.append(f"'{sentence}' is false: {why}")
+    ev = data["evidence"]
+    if "A" in truth and ev.get("K") is not None and ev.get("P") is not None:
+        why = oracles.lyapunov_design_refutes(truth["A"], truth["B"], [ev["K"]], ev["P"])
+        if why:
+            out.append(why)
     return "; ".join(out) or None
 
 

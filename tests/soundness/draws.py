@@ -19,6 +19,7 @@ from tests.soundness import oracles
 from tests.soundness.cases import Case, _numeric, finite
 
 QUARTERS = st.integers(-12, 12).map(lambda k: k / 4)
+SMALL = st.integers(-4, 4).map(lambda k: k / 4)
 BOUNDS = st.sampled_from([0.1, 0.25, 0.5, 1.0, 2.0])
 
 _counter = itertools.count()
@@ -100,7 +101,7 @@ def kink_cases(draw: st.DrawFn) -> Case:
         c1, c2 = draw(vec), draw(vec)
         if all(v == 0 for v in c1):
             c1[0] = 1.0
-        b = draw(vec)
+        b = draw(st.lists(SMALL, min_size=n, max_size=n))
         text, sym, pieces = _kink_term(kind, c1, c2, names)
         grads.append((b, pieces))
         for i in range(n):
@@ -369,16 +370,28 @@ BETAS = ("(c + d1)**2", "c + d1**2", "(c + d1)**3", "c + d1", "(c + d1)*(c + 2 +
 
 @st.composite
 def design_cases(draw: st.DrawFn) -> Case:
-    """y' = α(y, d) + β(y, d₁)(u + u1), β from templates with a random c and box of d₁
-    (β vanishes inside the box for some draws)."""
+    """y' = α(y, d) + β(y, d₁)(u + u1) (one state), or x1' = x2, x2' = α + βu (two), with β
+    from templates with a random c and box of d₁ (β vanishes inside the box for some
+    draws)."""
     beta_t = draw(st.sampled_from(BETAS))
     c = draw(st.sampled_from([-3.0, -1.5, -0.5, 0.5, 1.0, 1.5, 2.5, 4.0]))
     b = draw(st.sampled_from([0.25, 0.5, 1.0, 2.0]))
-    beta = beta_t.replace("c", f"({_num(c)})")
-    alpha = draw(st.sampled_from(["y**2", "y*d1", "-y + d1", "y**3 + d1**2"]))
+    two = draw(st.booleans())
+    first = "x1" if two else "y"
+    beta = beta_t.replace("c", f"({_num(c)})").replace("y", first)
+    alpha = draw(st.sampled_from(["y**2", "y*d1", "-y + d1", "y**3 + d1**2"])).replace("y",
+                                                                                       first)
     name = _name("design")
-    spec = (f"nlverify: 1\nname: {name}\nplant:\n  states: {{y: 0}}\n  outputs: {{y: y}}\n"
-            f"  dynamics: {{y: \"{alpha} + ({beta})*u\"}}\ncontroller: {{map: \"0\"}}\n"
+    if two:
+        plant = ("  states: {x1: 0, x2: 0}\n  outputs: {x1: x1, x2: x2}\n"
+                 f"  dynamics: {{x1: \"x2\", x2: \"{alpha} + ({beta})*u\"}}\n")
+        states, A, B = ["x1", "x2"], [[0, 1], [0, 0]], [[0], [1]]
+    else:
+        plant = ("  states: {y: 0}\n  outputs: {y: y}\n"
+                 f"  dynamics: {{y: \"{alpha} + ({beta})*u\"}}\n")
+        states, A, B = ["y"], [[0]], [[1]]
+    spec = (f"nlverify: 1\nname: {name}\nplant:\n{plant}controller: {{map: \"0\"}}\n"
             f"disturbances: {{d1: {{bound: {_num(b)}}}}}\nreference: {{step: 1.0}}\n")
-    return Case("design", name, spec, {"states": ["y"], "beta": beta,
-                                       "beta_disturbance": "d1", "box": [-b, b]})
+    return Case("design", name, spec, {"states": states, "beta": beta,
+                                       "beta_disturbance": "d1", "box": [-b, b],
+                                       "A": A, "B": B})

@@ -577,3 +577,25 @@ def lower_bound_refutes(beta: sp.Expr, lower: sp.Expr, states: Sequence[sp.Symbo
             return (f"at x = {list(pt)} min over |d| box of |β| = {true:.6g} < the proved "
                     f"lower bound {low:.6g}")
     return None
+
+
+def leading_minors_positive(m: sp.Matrix) -> bool:
+    """Sylvester's criterion in exact rationals: m (symmetric) is positive definite."""
+    return all(m[:k, :k].det() > 0 for k in range(1, m.shape[0] + 1))
+
+
+def lyapunov_design_refutes(A: Sequence[Sequence[float]], B: Sequence[Sequence[float]],
+                            K: Sequence[Sequence[float]], P: Sequence[Sequence[float]]
+                            ) -> str | None:
+    """Refute the design header's "P positive definite" and "(A − BK)ᵀP + P(A − BK) + Q = 0
+    with Q positive definite (exact minors)": both checked by exact leading minors of the
+    printed (rounded) P and of Q = −((A − BK)ᵀP + P(A − BK)) computed in rationals from the
+    printed K and P (their rounding, ~1e-12, is far inside the margins of Q ≈ I)."""
+    a, b, k, p = (exact_matrix(m) for m in (A, B, K, P))
+    closed = a - b * k
+    if not leading_minors_positive((p + p.T) / 2):
+        return f"the design's P = {P} is not positive definite"
+    q = -(closed.T * p + p * closed)
+    if not leading_minors_positive((q + q.T) / 2):
+        return f"Q = -((A - BK)'P + P(A - BK)) = {q.evalf(6).tolist()} is not positive definite"
+    return None
