@@ -17,14 +17,16 @@ pole at −0.01 still rises at t = 100). The rules, with B the state bound, T th
 * **unbounded**: |x| reaches B without that acceleration (exponential growth, rate
   ln(B^(1/2))/(t(B) − t(B^(1/2)))), or, in runs extended to E/4, E/2 and E, |x| reaches B
   (then the same acceleration test tells a finite escape after a slow passage from
-  growth), or the sup norm grows by the growth ratio from [0, E/2] to [0, E] and the
-  growth is *sustained*: with ℓ₁ and ℓ₂ the growth of ln σ over [E/4, E/2] and
-  [E/2, E] (σ = sup|x| for a constant disturbance, which is scale-free: x' = εx + b
-  grows however small b is; 1 + sup|x| for a time-varying one, whose sup rises by chance
-  as signals line up), an exponential has ℓ₂/ℓ₁ = 2 and a power law t^p has ℓ₂/ℓ₁ = 1,
-  while a transient levelling off has ℓ₂ ≪ ℓ₁. Sustained means ℓ₂/ℓ₁ in [1.5, 2.5]
-  (the two stretches' rates agree within a quarter: the rate is at least four times the
-  fit's error) or in [0.75, 1.5) (the two exponents of t agree within a quarter).
+  growth), or the sup norm grows by the growth ratio from [0, E/2] to [0, E] (σ =
+  sup|x| for a constant disturbance, which is scale-free: x' = εx + b grows however
+  small b is; σ = 1 + sup|x| for a time-varying one, whose sup rises by chance as
+  signals line up: σ_E ≥ growth_ratio·σ_(E/2)) and the growth is *sustained*: with
+  ℓ₁, ℓ₂ the growth of ln sup|x| over [E/4, E/2] and [E/2, E] (of ln |x − x*| where
+  the trajectory keeps leaving an unstable equilibrium x*, exactly e^(a t) for a linear
+  loop), the exponential rates ℓ₁/(E/4), ℓ₂/(E/2) agree within AGREEMENT = 25 % of
+  the later one (the rate is at least four times the fit's error), or the exponents of
+  t, ℓ₁/ln 2 and ℓ₂/ln 2, do (growth like t^p: x' = 1/4 gives p = 1). A transient
+  levelling off has ℓ₂ ≪ ℓ₁, a chance rise ℓ₁ ≈ 0: neither is sustained.
   Unless, for constant disturbances and a constant reference, the trajectory settles on
   an equilibrium x* with a Hurwitz Jacobian: within equilibrium_tolerance·(1 + |x*|) of
   it at E, or its distance to x* shrinking from E/2 to E at no less than half the rate a
@@ -74,8 +76,7 @@ KINDS = ("escape", "domain", "unbounded", "tracking", "undecided", "bounded")
 FAILING = KINDS[:KINDS.index("undecided")]  # the kinds that are counterexamples
 SHRINKING = 0.9  # window sup ratio below which the tracking error counts as shrinking
 KINKED = 4.0  # a kinked loop's extended horizon, in units of extend·T
-EXPONENTIAL = (1.5, 2.5)  # ℓ₂/ℓ₁ of sustained exponential growth (2: exact)
-POWER = (0.75, 1.5)  # ℓ₂/ℓ₁ of sustained growth like a power of t (1: exact)
+AGREEMENT = 0.25  # sustained: the two stretches' rates (or exponents) agree this well
 
 
 @dataclasses.dataclass(frozen=True)
@@ -504,7 +505,9 @@ def _growth(sups: np.ndarray, s_t: float, horizon: float, steady: bool,
             ) -> tuple[str, float, str]:
     """(kind, rate, reason) of a trajectory below B from its sup|x| over [0, E/4],
     [0, E/2] and [0, E] (the module docstring's growth test); ``away``: its distances
-    to an unstable equilibrium at E/4, E/2, E, which give the rate when they grow."""
+    to an unstable equilibrium at E/4, E/2, E, which give the rate when they grow. The
+    rate of sustained growth is the exponential rate of its last stretch (for growth
+    like a power of t too: it orders the cases, fastest first)."""
     E = scale.horizon
     # The growth test: with a constant disturbance the loop is autonomous and any
     # growth of sup|x| that is not a settling is divergence, at any amplitude
@@ -516,34 +519,38 @@ def _growth(sups: np.ndarray, s_t: float, horizon: float, steady: bool,
              f"{sups[2]:.4g} on [0, {E:g}]")
     if not (sups[2] > sups[1] and sigma[2] >= ratio * sigma[1]):
         return "bounded", math.nan, f"bounded: sup|x| {s_t:.4g} on [0, {horizon:g}], {shown}"
-    leaving = away is not None and bool(np.all(np.diff(away) > 0))
-    series = away if leaving and away is not None else sigma
-    with np.errstate(all="ignore"):
-        first = float(np.log(series[1] / series[0]))
-        second = float(np.log(series[2] / series[1]))
-        pace = second / first if first > 0 else math.inf
     if not scale.covered:
         return "undecided", math.nan, (
             f"still growing at T = {E:g} ({shown}): {scale.reason}; a mode that slow "
             "looks like growth on a shorter horizon")
-    rate = second / (E / 2)  # the later stretch: the nearest to the asymptotic rate
-    if EXPONENTIAL[0] <= pace <= EXPONENTIAL[1]:
-        stretches = (f"{first / (E / 4):.3g}/s over [{E / 4:g}, {E / 2:g}], "
+    # Sustained is judged on sup|x| itself (the offset 1 of the growth test would flatten
+    # the first stretch of a small response), or on the distance to an unstable
+    # equilibrium that keeps growing (exactly e^(a t) for a linear loop).
+    leaving = away is not None and bool(np.all(np.diff(away) > 0))
+    series = away if leaving and away is not None else sups
+    with np.errstate(all="ignore"):
+        first = float(np.log(series[1] / series[0]))
+        second = float(np.log(series[2] / series[1]))
+    rate, early = second / (E / 2), first / (E / 4)  # exponential rates of the stretches
+    power, early_power = second / math.log(2.0), first / math.log(2.0)  # exponents of t
+    if rate > 0 and abs(rate - early) <= AGREEMENT * rate:
+        stretches = (f"{early:.3g}/s over [{E / 4:g}, {E / 2:g}], "
                      f"{rate:.3g}/s over [{E / 2:g}, {E:g}]")
         how = (f"moving away from the unstable equilibrium at {rate:.3g}/s ({stretches})"
                if leaving else f"exponential at about {rate:.3g}/s ({stretches})")
         return "unbounded", rate, f"unbounded: {shown}, sustained: {how}"
-    if POWER[0] <= pace < POWER[1]:
-        p1, p2 = first / math.log(2.0), second / math.log(2.0)
+    if power > 0 and abs(power - early_power) <= AGREEMENT * power:
         return "unbounded", rate, (f"unbounded: {shown}, sustained: growing like t^"
-                                   f"{p2:.2g} (exponents {p1:.2g} over [E/4, E/2], "
-                                   f"{p2:.2g} over [E/2, E])")
-    trend = "levelling off" if pace < POWER[0] else "only late"
+                                   f"{power:.2g} (exponents {early_power:.2g} over "
+                                   f"[{E / 4:g}, {E / 2:g}], {power:.2g} over "
+                                   f"[{E / 2:g}, {E:g}])")
+    pace = second / first if first > 0 else math.inf
+    trend = "levelling off" if pace < 1 else "speeding up"
     return "undecided", math.nan, (
-        f"still growing at T = {E:g} ({shown}) but not sustained ({trend}: the growth of "
-        f"ln sup|x| over [{E / 2:g}, {E:g}] is {pace:.3g} times that over "
-        f"[{E / 4:g}, {E / 2:g}], neither an exponential's 2 nor a power law's 1); "
-        f"{scale.reason}")
+        f"still growing at T = {E:g} ({shown}) but not sustained ({trend}: neither the "
+        f"exponential rates ({early:.3g}/s over [{E / 4:g}, {E / 2:g}], {rate:.3g}/s over "
+        f"[{E / 2:g}, {E:g}]) nor the exponents of t ({early_power:.2g}, {power:.2g}) agree "
+        f"within {AGREEMENT:.0%}); {scale.reason}")
 
 
 def _tracking_violation(sim: Simulator, base: Outcomes, k: int) -> str:
