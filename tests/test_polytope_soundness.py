@@ -137,6 +137,21 @@ def test_an_affine_parameter_still_uses_the_vertices(run_cli, tmp_path) -> None:
     assert "multi-affine" in result["summary"]
 
 
+def test_an_equilibrium_that_moves_with_the_parameter_needs_a_states_box(run_cli,
+                                                                         tmp_path) -> None:
+    # x1* = p: the Jacobian "at x*" for p = 1/2 is not the loop's at its equilibrium for
+    # the other p, unless the states have ranges that hold the moving x* (here J is
+    # constant, so the states box proves it)
+    result = _polytope(run_cli, _spec(tmp_path, "moving", "u + p", "-y - x2",
+                                      "{parameters: {p: [0, 1]}}"))
+    assert result["verdict"] == "inconclusive"
+    assert "moves with the parameters" in result["summary"]
+    result = _polytope(run_cli, _spec(tmp_path, "moving-box", "u + p", "-y - x2",
+                                      "{parameters: {p: [0, 1]}, "
+                                      "states: {x1: [-1, 2], x2: [-1, 1]}}"))
+    assert result["verdict"] == "proved"
+
+
 # --- states boxes over non-polynomial Jacobians ---------------------------------------------
 
 @pytest.mark.parametrize("name, dynamics, law, J", [
