@@ -267,15 +267,19 @@ def test_growth_on_a_horizon_cut_short_by_the_budget_is_inconclusive(
 
 def test_example11_divergence_stays_falsified() -> None:
     # y' = −(1 + 2 u2) y − u2 − u2² + u1: exponential growth below u2 = −0.5, linear at
-    # −0.5 (sustained like t¹ over ten time constants of the nominal mode −1), bounded above
+    # −0.5 (sustained like t¹ over ten time constants of the nominal mode −1), bounded
+    # above; at −0.4999 the equilibrium y* = 1250 is stable with the mode −0.0002, whose
+    # approach looks like linear growth on [0, 100]: undecided, not unbounded
     system = build_system(load_spec_file(SPECS / "example11.yaml"))
-    w = np.array([[0.0, -0.52], [0.0, -0.5], [0.3, -0.5], [0.0, -0.48], [1.0, -1.0]])
-    cases = CaseBatch("test", constant(w), initial_states(system.loop, np.zeros((5, 0))),
-                      np.arange(5))
+    w = np.array([[0.0, -0.52], [0.0, -0.5], [0.3, -0.5], [0.0, -0.48], [1.0, -1.0],
+                  [0.0, -0.4999]])
+    cases = CaseBatch("test", constant(w), initial_states(system.loop, np.zeros((6, 0))),
+                      np.arange(6))
     sim = Simulator(system, MonteCarloOptions())
     judged = classify(sim, cases, sim.run(cases))
     assert list(judged.kind) == ["unbounded", "unbounded", "unbounded", "bounded",
-                                 "unbounded"]
+                                 "unbounded", "undecided"]
+    assert "slowest mode at a = 0.0002/s" in judged.reason[5]
     assert judged.growth_rate[0] == pytest.approx(0.04, rel=1e-3)
     assert "t^1" in judged.reason[1] and "t^1" in judged.reason[2]
     assert judged.growth_rate[4] == pytest.approx(1.0, rel=0.05)

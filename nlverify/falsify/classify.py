@@ -36,8 +36,11 @@ pole at −0.01 still rises at t = 100). The rules, with B the state bound, T th
   loop's Jacobian at its nominal equilibrium and of the controller's own dynamics, at
   most horizon_budget·T. Where the budget stops it, growth that does not reach B is
   ``undecided`` ("still growing at T = E"), never ``unbounded``: a mode slower than the
-  horizon looks like growth. A loop with kinks (max, min, sat, abs, sign, ...) has no one
-  Jacobian at a kink (sympy's averages its pieces): E is then KINKED·extend·T, said so.
+  horizon looks like growth. Nor is E enough for a constant-disturbance case that
+  approaches a stable equilibrium (found by Newton) whose own slowest mode a_k asks for
+  more, time_constants/a_k > E (Example 11 at u2 = −0.4999: a_k = 0.0002). A loop with
+  kinks (max, min, sat, abs, sign, ...) has no one Jacobian at a kink (sympy's averages
+  its pieces): E is then KINKED·extend·T, said so.
 * **undecided**: growth by the growth ratio that is not sustained, or seen only on a
   horizon the budget cut short: still growing at T = E, neither bounded nor a
   counterexample (the check's verdict is then ``inconclusive``).
@@ -464,6 +467,7 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
     # for a linear loop, so its growth is the rate of an unstable equilibrium
     away = np.full((len(rows), 3), np.nan)
     unstable = np.zeros(len(rows), dtype=bool)
+    approach = np.full(len(rows), np.nan)  # slowest decay of a stable equilibrium found
     const = np.flatnonzero(steady[rows] & ~ext.diverged)
     if const.size:
         w = sub.evaluate(0.0)[const]
@@ -471,6 +475,7 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
         settle[const] = settles(eq, half.final_state[const], ext.final_state[const],
                                 o.equilibrium_tolerance, E / 2)
         unstable[const] = eq.converged & (eq.abscissa > 0)
+        approach[const] = np.where(eq.stable, -eq.abscissa, np.nan)
         with np.errstate(all="ignore"):  # NaN where Newton found no equilibrium
             for i, run in enumerate((quarter, half, ext)):
                 away[const, i] = np.abs(run.final_state[const] - eq.x).max(axis=1)
@@ -495,9 +500,17 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
             reason[k] = f"settles on a stable equilibrium by t = {E:g}"
             continue
         sups = np.array([quarter.sup_state[j], half.sup_state[j], ext.sup_state[j]])
+        own = scale
+        if np.isfinite(approach[j]) and o.time_constants / approach[j] > E:
+            # it approaches a stable equilibrium slower than the loop's nominal modes
+            # (Example 11 with u2 just above -0.5): its own time scale is not covered
+            a = float(approach[j])
+            own = dataclasses.replace(scale, needed=o.time_constants / a, slowest=a, reason=(
+                f"the stable equilibrium it approaches has its slowest mode at a = {a:.3g}/s:"
+                f" {o.time_constants:g}/a = {o.time_constants / a:.4g} > E = {E:g}"))
         kind[k], growth[k], reason[k] = _growth(
             sups, base.sup_state[k], base.horizon, bool(steady[k]),
-            away[j] if unstable[j] else None, scale, o.growth_ratio)
+            away[j] if unstable[j] else None, own, o.growth_ratio)
 
 
 def _growth(sups: np.ndarray, s_t: float, horizon: float, steady: bool,
