@@ -207,6 +207,33 @@ def test_a_kink_with_a_common_quadratic_v_is_proved(run_cli, tmp_path, law, x0, 
         assert d[-1] <= abs(side) * np.exp(-rate * 8.0) * (1 + 1e-3)
 
 
+def test_a_stable_loop_whose_sympy_jacobian_is_unstable_is_proved(run_cli, tmp_path):
+    # x1' = −1.25 x1 + max(x1, 1.1 x1, 1.2 x1), x2' = x1 − x2: the pieces are x1' = −0.05 x1
+    # (x1 > 0) and −0.25 x1 (x1 < 0), both stable; sympy's derivative of a max of three
+    # tied arguments weights each by 1/2, so its "Jacobian" has −1.25 + 3.3/2 = +0.4 and
+    # the loop was called unstable
+    path = _spec(tmp_path, "three_tied",
+                 "plant:\n  states: {x1: 0, x2: 0}\n  inputs: [u]\n  outputs: {y: x1, v: x2}\n"
+                 "  dynamics: {x1: \"-1.25*x1 + u\", x2: \"x1 - x2\"}\n"
+                 "controller: {map: \"max(y, 1.1*y, 1.2*y)\"}\n"
+                 "checks: {lyapunov: {certificates: [linearization]}}\n")
+    cl = certification_loop(_system(path))
+    x1 = cl.states[0]
+    assert sp.diff(cl.rhs[0], x1).subs(x1, 0) == sp.Rational(2, 5)
+    result = _linearization(_certify(run_cli, path))
+    assert result["verdict"] == "proved", result["summary"]
+    assert "globally" in result["summary"]
+    # the slowest piece decays at exactly 0.05 (x1' = −0.05 x1), the LMI's rate below it
+    assert 0.05 * (1 - 1e-3) <= result["metrics"]["rate"] <= 0.05
+
+    def f(x):
+        return [-1.25 * x[0] + max(x[0], 1.1 * x[0], 1.2 * x[0]), x[0] - x[1]]
+    for start in ([1.0, 0.0], [-1.0, 1.0], [0.5, -2.0]):
+        # x1(100) = x1(0) e^(−5) at the slowest; x2 follows within a factor 1/0.95
+        d = _distance(f, np.zeros(2), np.array(start), 100.0)
+        assert d[-1] <= 1e-2 * max(abs(v) for v in start)
+
+
 def test_two_hurwitz_pieces_with_a_common_v_are_proved_globally(run_cli, tmp_path):
     # the gain 12 lies inside the circle criterion's sector (k_c = 17.485): a common V
     result = _linearization(_certify(run_cli, _lure(tmp_path, 12.0)))
