@@ -195,7 +195,7 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], outputs: tuple[sp.Expr, .
         metrics["growth_order"] = float(order)
         return result(Verdict.FALSIFIED,
                       f"not incrementally stable: ω(δ, R) grows like R^{order} (exact: "
-                      f"{symbolic.reason}; fitted p = {p:.2f}); {at}")
+                      f"{symbolic.growth_form}; fitted p = {p:.2f}); {at}")
     phi = f"φ̃({delta:g}) ≈ {w_max:.4g}"
     cert = symbolic.certificate
     # A re-checked certificate is a proof for all R: it decides before the fitted slope,
@@ -216,7 +216,8 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], outputs: tuple[sp.Expr, .
                       "cannot tell: a sample exceeds the symbolic increment bound")
     overflows = (f" and {target} overflows beyond (at {names} = "
                  f"{_fmt(table.non_finite_example or ())})" if k < len(table.radii) else "")
-    proof = prove_unbounded(inputs, outputs, _ray_witnesses(table, exponents, j, parameters))
+    proof = prove_unbounded(inputs, outputs,
+                            _ray_witnesses(table, exponents, i, j, parameters))
     if proof is not None:
         evidence["symbolic"] = {**evidence["symbolic"], "unbounded": proof.to_json()}
         return result(Verdict.FALSIFIED,
@@ -258,12 +259,12 @@ def _witness(table: GrowthTable, i: int, j: int,
     return witness
 
 
-def _ray_witnesses(table: GrowthTable, exponents: Sequence[float], j: int,
+def _ray_witnesses(table: GrowthTable, exponents: Sequence[float], i: int, j: int,
                    parameters: tuple[tuple[sp.Symbol, float, float], ...]) -> list[Witness]:
-    """The witnesses at radius j of the two fastest-growing δ, for rays to prove along
-    (each ray costs sympy limits: a table's other rows rarely add one)."""
-    order = sorted(range(len(table.deltas)),
-                   key=lambda r: -exponents[r] if np.isfinite(exponents[r]) else np.inf)
+    """The witnesses at radius j to prove along: row i's (the one the summary shows), then
+    the fastest-growing other one (each costs sympy limits: more rows rarely add one)."""
+    order = [i] + sorted((r for r in range(len(table.deltas)) if r != i),
+                         key=lambda r: -exponents[r] if np.isfinite(exponents[r]) else np.inf)
     found = []
     for r in order[:_RAY_ROWS]:
         fixed = {s: float(x) for (s, _, _), x in zip(

@@ -70,10 +70,11 @@ class SymbolicAnalysis:
     """What sympy established about a vector map (sup norm over outputs)."""
 
     certificate: Bound | None  # set when every entry is certified
-    growth_order: int | None  # exact, from polynomial entries of degree >= 2
+    growth_order: int | None  # exact: polynomial or univariate rational entries
     polynomial_degrees: tuple[int | None, ...]
     reason: str  # why no certificate, or "" when there is one
     singularities: tuple[str, ...]
+    growth_form: str = ""  # the algebraic form the growth order is read from
 
     def to_json(self) -> dict[str, object]:
         cert = self.certificate
@@ -82,6 +83,7 @@ class SymbolicAnalysis:
                 "lipschitz": json_number(cert.lipschitz), "spread": json_number(cert.spread),
                 "phi": "min(L*delta, W)"},
             "growth_order": self.growth_order,
+            "growth_form": self.growth_form or None,
             "polynomial_degrees": list(self.polynomial_degrees),
             "reason": self.reason,
             "singularities": list(self.singularities),
@@ -261,7 +263,8 @@ def _defined_everywhere(expr: sp.Expr) -> bool:
 
 @dataclasses.dataclass(frozen=True)
 class UnivariateRational:
-    """h = P(y) / Q(y) in one input y, with exact rational coefficients and Q not constant."""
+    """h = P(y) / Q(y) in one input y, with exact rational coefficients, in lowest terms
+    (Q may be constant when h was not written as a polynomial: (y + y³)/(1 + y²) = y)."""
 
     y: sp.Symbol
     P: sp.Poly
@@ -313,8 +316,8 @@ def univariate_rational(expr: sp.Expr, inputs: Sequence[sp.Symbol] | frozenset[s
                         ) -> UnivariateRational | None:
     """``expr`` as P(y)/Q(y) when it is a rational function of exactly one input y, with
     rational coefficients (a float read as the exact rational of its shortest repr, as the
-    spec loader reads numbers) and a denominator that is not constant; None otherwise
-    (polynomials are left to the structural rules)."""
+    spec loader reads numbers), not written as a polynomial; None otherwise (polynomials
+    are left to the structural rules)."""
     free = expr.free_symbols
     if len(free) != 1 or not free <= set(inputs):
         return None
@@ -325,7 +328,7 @@ def univariate_rational(expr: sp.Expr, inputs: Sequence[sp.Symbol] | frozenset[s
     exact_expr = expr.xreplace({f: exact(f) for f in expr.atoms(sp.Float)})
     num, den = sp.fraction(sp.cancel(sp.together(exact_expr)))
     P, Q = sp.Poly(num, y), sp.Poly(den, y)
-    if (Q.degree() < 1 or max(P.degree(), Q.degree()) > _RATIONAL_DEGREE
+    if (max(P.degree(), Q.degree()) > _RATIONAL_DEGREE
             or not all(d.is_ZZ or d.is_QQ for d in (P.domain, Q.domain))):
         return None
     return UnivariateRational(y, P, Q)
@@ -488,7 +491,7 @@ def analyse_symbolic(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr]
         certificate = Bound(min(b.lo for b in bounds), max(b.hi for b in bounds),
                             max(b.lipschitz for b in bounds), max(b.spread for b in bounds))
     return SymbolicAnalysis(certificate, None if growth is None else growth[0], degrees,
-                            reason, sing)
+                            reason, sing, "" if growth is None else growth[1])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -499,8 +502,9 @@ class Unbounded:
     and cosines, a lattice u₀ + T·n of their common period T, n = 1, 2, ...), output
     ``entry`` moves by H(u(s) + v) − H(u(s)) → ±∞ as s → ∞ (sympy's limit), and arb balls
     show its magnitude growing strictly over three probes too (a cross-check of the
-    limit). Then ω(‖v‖∞, R) >= |ΔH(s)| for ‖u(s)‖∞ <= R is unbounded, and by
-    ω(δ₁ + δ₂, R) <= ω(δ₁, R + δ₂) + ω(δ₂, R) so is ω(δ, ·) for every δ > 0.
+    limit; a ray's at its start, the witness's radius R, and at 4R, 16R). Then
+    ω(‖v‖∞, R) >= |ΔH(s)| for ‖u(s)‖∞ <= R is unbounded, and by ω(δ₁ + δ₂, R) <=
+    ω(δ₁, R + δ₂) + ω(δ₂, R) so is ω(δ, ·) for every δ > 0.
     """
 
     entry: int  # 0-based
@@ -567,7 +571,7 @@ def prove_unbounded(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
     >>> y = sp.Symbol("y", real=True)
     >>> proof = prove_unbounded([y], [y * sp.Abs(y)], [Witness((100.0,), (1.0,), 100.0)])
     >>> proof.path, str(proof.limit), proof.probes[0]
-    (('s',), 'oo', (100.0, '201.0'))
+    (('100 + s',), 'oo', (0.0, '201.0'))
     """
     tried: set[tuple[tuple[sp.Expr, ...], tuple[sp.Rational, ...], frozenset[object]]] = set()
     for witness in witnesses:
@@ -593,14 +597,17 @@ def _paths(inputs: Sequence[sp.Symbol], entries: Sequence[sp.Expr], witness: Wit
     u, radius = witness.u, witness.radius
     signs = [-1 if x < 0 else 1 for x in u]
     edge = [abs(x) >= radius / 2 for x in u]
+    # rays start at the witness's radius: with s > 0 sympy then knows the sign of every
+    # kink's argument near the origin (Max(s + 1000, 0) is s + 1000), which its limits need
     scale = _rounded(max(radius, 1.0))
-    ray_probes = tuple(c * scale for c in (1, 4, 16))
+    ray = s + scale
+    ray_probes = tuple(c * scale for c in (0, 3, 15))
     paths = []
     if any(edge):
-        point = tuple(sg * s if out else _rounded(x)
+        point = tuple(sg * ray if out else _rounded(x)
                       for sg, out, x in zip(signs, edge, u, strict=True))
         paths.append(_Path(point, s, ray_probes, tuple(_text(x) for x in point)))
-    diagonal = tuple(sg * s for sg in signs)
+    diagonal = tuple(sg * ray for sg in signs)
     paths.append(_Path(diagonal, s, ray_probes, tuple(_text(x) for x in diagonal)))
     trig = [a for e in entries for a in e.atoms(sp.sin, sp.cos)]
     if trig and any(edge):
@@ -701,8 +708,11 @@ def _rounded(x: float) -> sp.Rational:
 
 
 def _text(x: sp.Expr) -> str:
-    """A coordinate of a ray: ±s, or its rational constant as a short decimal."""
-    return f"{float(x):.4g}" if x.is_number else str(x).replace("_s", "s")
+    """A coordinate of a ray, ±(R + s), or its rational constant, as short decimals."""
+    if x.is_number:
+        return f"{float(x):.4g}"
+    start = float(x.as_independent(*x.free_symbols)[0])
+    return f"{start:.4g} {'-' if start < 0 else '+'} s"
 
 
 def _vector(items: Sequence[str]) -> str:
