@@ -339,6 +339,24 @@ def test_newton_on_a_kinked_m_converges_across_the_kink_and_a_jump_is_named():
     assert hit is not None and "Newton's method does not apply" in hit[0].caveat
 
 
+def test_a_jumping_m_is_refuted_by_its_samples_and_newton_is_said_not_to_apply(
+        run_cli, tmp_path):
+    # M(y) = y + tanh(y) + sign(y)/2 skips (−1/2, 1/2): no preimage there, and Newton's
+    # method (run anyway, each value kept only at a small residual) has no theory at a jump
+    path = _spec(tmp_path, "jump_M",
+                 "plant:\n  class: L\n  output: [y]\n"
+                 "  M: {map: [\"y + tanh(y) + 0.5*sign(y)\"]}\n"
+                 "  P: {tf: {num: [1], den: [1, 0]}}\n  F: [\"0\"]\n"
+                 "controller:\n  undo: {C_P: {gain: 2}}\n"
+                 "disturbances:\n  u1: {bound: 0.5}\n  u2: {bound: 0.5}\n"
+                 "checks: [structure]\n")
+    code, out, err = run_cli("check", str(path), "--json", "--no-store")
+    assert code == 1, err
+    M = next(c for c in json.loads(out)["checks"] if c["target"] == "M")
+    assert M["verdict"] == "falsified" and "no real preimage" in M["summary"]
+    assert "Newton's method does not apply" in M["summary"]
+
+
 def test_feedback_linearization_refuses_to_differentiate_through_a_kink():
     x1, x2, u = sp.symbols("x1 x2 u", real=True)
     with pytest.raises(ModelError, match="no derivative at its kink"):
