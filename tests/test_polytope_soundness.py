@@ -221,3 +221,33 @@ def test_box_rate_never_proves_an_unstable_parameter_value(coefficients) -> None
     if poly.degree() > 1:
         candidates += [r for r in sp.real_roots(poly.diff(P_)) if -1 <= r <= 1]
     assert min(a.subs(P_, r) for r in candidates) > 0, a
+
+
+# --- the contraction certificate on the same enclosures --------------------------------------
+
+def _contraction(run_cli, tmp_path: Path, name: str, dynamics: str) -> dict:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(
+        f"nlverify: 1\nname: {name}\nplant: {{states: {{x: 0}}, inputs: [u], outputs: {{y: x}},"
+        f" dynamics: {{x: \"{dynamics}\"}}}}\ncontroller: {{map: \"0\"}}\n"
+        "checks: {lyapunov: {certificates: [contraction], region: {x: [-1, 1]}}}\n")
+    code, out, err = run_cli("certify", str(path), "--json", "--no-store")
+    assert code in (0, 3), err
+    return next(c for c in json.loads(out)["checks"] if c["target"] == "contraction")
+
+
+def test_contraction_across_a_kink_takes_both_pieces(run_cli, tmp_path) -> None:
+    # x' = −x + |x|/2: slopes −3/2 (x < 0) and −1/2 (x > 0), so the rate is 1/2 exactly
+    result = _contraction(run_cli, tmp_path, "kinked", "-x + 0.5*abs(x) + u")
+    assert result["verdict"] == "proved"
+    assert 0.5 * (1 - 1e-6) <= result["metrics"]["rate"] <= 0.5
+    # x' = −x + 1.5 max(x, 0): sympy's slope at 0 is −1/4, but for x > 0 it is +1/2 and
+    # two trajectories there separate like e^{t/2}
+    assert _contraction(run_cli, tmp_path, "averaged", "-x + 1.5*max(x, 0) + u")[
+        "verdict"] == "inconclusive"
+
+
+def test_contraction_across_a_jump_is_inconclusive(run_cli, tmp_path) -> None:
+    result = _contraction(run_cli, tmp_path, "jump", "-x - sign(x) + u")
+    assert result["verdict"] == "inconclusive"
+    assert "jumps" in result["summary"]
