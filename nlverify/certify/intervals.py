@@ -263,18 +263,16 @@ def _real_power(exponent: Fraction, what: object) -> Callable[[Interval], Interv
     return apply
 
 
-def _switch(values: tuple[int, int, int]) -> Callable[[Interval], Interval]:
-    """sign (−1, 0, 1) or Heaviside (0, ?, 1): the value where the argument's sign is
-    certain, else the hull of the values on both sides and at 0 (Clarke's generalized
-    derivative of a kink: the hull of the pieces')."""
-    below, _, above = values
-
+def _switch(below: int, above: int) -> Callable[[Interval], Interval]:
+    """sign (−1, 1) or Heaviside (0, 1): the value where the argument's sign is certain,
+    else the hull of both sides, which holds the value at 0 too (sign(0) = 0, sympy's
+    H(0) = 1/2) and is Clarke's generalized derivative of a kink: the pieces' hull."""
     def apply(x: Interval) -> Interval:
         if x.positive():
             return Interval.of(above)
         if x.negative():
             return Interval.of(below)
-        return Interval.of(min(values), max(values))
+        return Interval.of(min(below, above), max(below, above))
     return apply
 
 
@@ -299,8 +297,8 @@ _UNARY: dict[type, Callable[[object], Callable[[Interval], Interval]]] = {
     sp.cos: lambda w: _periodic(lambda a: a.cos(), flint.arb(0), w),
     sp.tan: lambda w: _ball_function(lambda a: a.tan(), w),
     sp.Abs: lambda w: Interval.magnitude,
-    sp.sign: lambda w: _switch((-1, 0, 1)),
-    sp.Heaviside: lambda w: _switch((0, 1, 1)),
+    sp.sign: lambda w: _switch(-1, 1),
+    sp.Heaviside: lambda w: _switch(0, 1),
     sp.DiracDelta: _delta,
 }
 

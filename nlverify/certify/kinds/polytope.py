@@ -151,18 +151,21 @@ def _vanishes(e: sp.Expr) -> bool:
 def _moving_equilibrium(rhs: Sequence[sp.Expr], cl: CertLoop, parameters: bool) -> str:
     """Why x* is not the equilibrium of every loop of the box (the states outside the
     box stay there), or ""."""
-    residual = [e.xreplace({s: sp.Integer(0) for s in cl.states}) for e in rhs]
     if not cl.equilibrium:
         return ("x* is an equilibrium only to the root finder's tolerance, not exactly, so "
                 "the Jacobian there is not shown to be the loop's at its equilibrium; give "
                 "every state a range in polytope.states")
-    for name, e in zip(cl.names, residual, strict=True):
-        if parameters and not _vanishes(e):
+    if not parameters:
+        return ""
+    at = {s: sp.Integer(0) for s in cl.states}
+    for name, e in zip(cl.names, rhs, strict=True):
+        residual = e.xreplace(at)
+        if not _vanishes(residual):
             point = ", ".join(f"{n} = {float(c):.6g}" for n, c in
                               zip(cl.names, cl.center, strict=True))
             return (f"the equilibrium moves with the parameters: at x* = ({point}), the "
-                    f"equilibrium at the box's centre, {name}' = {_short(e)}, not 0 for "
-                    "every parameter in the box; give the states that move a range in "
+                    f"equilibrium at the box's centre, {name}' = {_short(residual)}, not 0 "
+                    "for every parameter in the box; give the states that move a range in "
                     "polytope.states")
     return ""
 
