@@ -187,11 +187,19 @@ def test_the_proofs_increments_grow_when_recomputed_with_mpmath(F: sp.Expr,
         assert sizes == sorted(sizes) and sizes[-1] > 2 * sizes[0]
 
 
-def test_bounded_or_oscillating_increments_give_no_proof() -> None:
+def test_globally_lipschitz_maps_never_get_a_proof_of_growth() -> None:
+    # each has a bounded derivative, so no increment can diverge: a proof would be false
     witnesses = [Witness((1e3,), (1.0,), 1e3), Witness((-999.3,), (1.0,), 1e3)]
-    for F in (sp.tanh(Y), Y * sp.atan(Y), Y * sp.sin(Y * sp.sqrt(2) / 3),
-              Y**3 / sp.sqrt(1 + Y**4)):
+    for F in (sp.tanh(Y), Y * sp.atan(Y), Y + 3 * sp.sin(Y), Y**3 / sp.sqrt(1 + Y**4),
+              sp.sin(Y) * Y / (1 + sp.Abs(Y)), sp.Max(Y, 0) - 2 * SAT):
         assert prove_unbounded([Y], [F], witnesses) is None, F
+
+
+def test_oscillating_increments_without_a_period_give_no_proof() -> None:
+    # e^y·sin(y²) is not incrementally stable, but sympy's limit along a ray is an
+    # AccumBounds, and sin(y²) has no period for a lattice: no proof, so no 'falsified'
+    witnesses = [Witness((300.0,), (1.0,), 300.0)]
+    assert prove_unbounded([Y], [sp.exp(Y) * sp.sin(Y**2)], witnesses) is None
 
 
 def test_a_map_growing_in_x2_through_a_coefficient_of_x1_is_proved_unbounded(run_cli,

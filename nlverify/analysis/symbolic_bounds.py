@@ -557,14 +557,15 @@ def prove_unbounded(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
     """Try to prove ω(δ, R) unbounded along paths through sampled witnesses.
 
     Each witness gives up to three paths, its coordinates near the box's edge
-    (|u_i| >= R/2) going out: those coordinates as ±s with the others held at (rounded)
-    values; the diagonal of its orthant; and, for a map with sines and cosines of common
-    period T along it, the lattice u₀ ± T·n through the witness, on which the periodic
-    factors stay put while the others grow (y·sin y). v is the witness's, rounded, and so
-    are the values of the map's other symbols: ω is a sup over them, so any one value
-    proves. Nothing is differentiated, so kinks need no care. None when no increment
-    provably diverges (it oscillates or stays bounded, it is too large for sympy, or sympy
-    cannot take the limit): no proof, and no disproof either.
+    (|u_i| >= R/2) going out: those coordinates as ±(R + s) with the others held at
+    (rounded) values; the diagonal of its orthant; and, for a map with sines and cosines
+    of common period T along it, the lattice u₀ ± T·n through the witness, on which the
+    periodic factors stay put while the others grow (y·sin y). v is the witness's,
+    rounded; the map's other symbols (the time t) keep the witness's values exactly: ω is
+    a sup over them, so any one value proves. Increments are values, never derivatives,
+    so a kink is crossed as it is (those near the origin resolve on a ray that starts at
+    R). None when no increment provably diverges (it oscillates or stays bounded, it is
+    too large for sympy, or sympy cannot take the limit): no proof, and no disproof.
 
     Example
     -------
@@ -575,7 +576,8 @@ def prove_unbounded(inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Expr],
     """
     tried: set[tuple[tuple[sp.Expr, ...], tuple[sp.Rational, ...], frozenset[object]]] = set()
     for witness in witnesses:
-        values = {k: _rounded(x) for k, x in witness.fixed.items()}
+        # exact, not rounded: a rounded time could leave the range it was sampled in
+        values = {k: exact(x) for k, x in witness.fixed.items()}
         entries = [e.xreplace(values) for e in outputs]
         step = tuple(_rounded(x) for x in witness.v)
         if not any(step):
@@ -614,7 +616,10 @@ def _paths(inputs: Sequence[sp.Symbol], entries: Sequence[sp.Expr], witness: Wit
         # the common period along the witness's outgoing direction
         along = {y: _rounded(x) + sg * s if out else _rounded(x)
                  for y, sg, out, x in zip(inputs, signs, edge, u, strict=True)}
-        period = sp.periodicity(sp.Add(*trig).xreplace(along), s)
+        try:
+            period = sp.periodicity(sp.Add(*trig).xreplace(along), s)
+        except (NotImplementedError, TypeError, ValueError):
+            period = None
         if period is not None and period.is_positive:
             n = sp.Dummy("n", integer=True, positive=True)
             point = tuple(x.xreplace({s: period * n}) for x in along.values())

@@ -36,7 +36,10 @@ class IncrementalOptions(CheckOptions):
     ``maps``: names of maps to analyse (default: all of M, M_inverse, F, C_P, controller
     maps, user functions, and the controller when it has states). ``horizon``: how long the
     paired simulations of a dynamic controller run, and the range [0, horizon] of t over
-    which a time-varying algebraic map (one with t or r(t)) is sampled.
+    which a time-varying algebraic map (one with t or r(t)) is sampled. The radii bound
+    only the sampled table: an algebraic map's verdict rests on sympy proofs valid for
+    every radius, and a table growing up to its largest radius without one is
+    inconclusive (docs/mathematics.md §10.2).
     """
 
     radii: list[float] = Field(default_factory=lambda: list(DEFAULT_RADII), min_length=2)
