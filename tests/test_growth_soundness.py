@@ -39,7 +39,7 @@ from nlverify.analysis.symbolic_bounds import (
 )
 from nlverify.expr.functions import KNOWN_FUNCTIONS
 from nlverify.verdicts import Verdict
-from tests.test_audit_incremental import analyse, l_spec, ode_spec
+from tests.test_audit_incremental import analyse, l_spec, ode_spec, phi
 from tests.test_incremental_examples import EXAMPLE15
 
 Y = sp.Symbol("y", real=True)
@@ -222,6 +222,17 @@ def test_a_time_varying_map_is_proved_unbounded_at_one_time(run_cli, tmp_path) -
     c = r["controller"]
     assert code == 1 and c["verdict"] == "falsified"
     assert "is unbounded in R" in c["summary"]
+
+
+def test_a_degree_in_y_whose_coefficient_vanishes_over_the_horizon_is_not_growth(
+        run_cli, tmp_path) -> None:
+    # −max(0, t − 100)·y² is a polynomial of degree 2 in y, but 0 for t in [0, 20]: the
+    # map is −y on the horizon, and its exact order is read where the sampled worst is
+    code, r = analyse(run_cli, ode_spec(tmp_path, "tz", 'map: "-y - max(0, t - 100)*y**2"'))
+    c = r["controller"]
+    assert c["verdict"] == "no_counterexample", c["summary"]
+    assert "growing terms vanish at t = " in c["summary"]
+    assert phi(c, 1.0) == pytest.approx(1.0, rel=1e-9)
 
 
 # --- inconclusive: growth in the table, no proof either way ---------------------------

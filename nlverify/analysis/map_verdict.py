@@ -20,6 +20,7 @@ from nlverify.analysis.symbolic_bounds import (
     prove_unbounded,
 )
 from nlverify.evidence import GrowthEvidence, GrowthTableData
+from nlverify.expr.parse import exact
 from nlverify.progress import Progress, no_progress
 from nlverify.verdicts import Finding, Verdict
 
@@ -190,12 +191,25 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], outputs: tuple[sp.Expr, .
           f"gives ‖Δ{target}‖ = {w_max:.4g} (δ = {delta:g})")
     fitted = (growth_words(p, table.radii[:k], table.omega[i, :k], metrics)
               if k >= 2 and p > P_GROWS else f"like R^{p:.2f}")
-    if symbolic.growth_order is not None:
-        order = symbolic.growth_order
+    order, form, no_bound = symbolic.growth_order, symbolic.growth_form, symbolic.reason
+    if order is not None and parameters:
+        # the order holds where the growing terms' coefficients do not vanish: at the
+        # worst sampled parameter values, inside their range (−max(0, t − 100)·y² is 0 on
+        # t <= 20, whatever its degree in y)
+        assert table.witness_p is not None
+        values = {s: exact(float(x)) for (s, _, _), x in zip(parameters, table.witness_p[i, j],
+                                                              strict=True)}
+        frozen = analyse_symbolic(inputs, [o.xreplace(values) for o in outputs])
+        order = frozen.growth_order
+        form = f"{frozen.growth_form} at {at_p.removeprefix(', ')}"
+        if order is None:
+            no_bound = (f"{symbolic.growth_form} whose growing terms vanish at "
+                        f"{at_p.removeprefix(', ')}, the worst sampled")
+    if order is not None:
         metrics["growth_order"] = float(order)
         return result(Verdict.FALSIFIED,
                       f"not incrementally stable: ω(δ, R) grows like R^{order} (exact: "
-                      f"{symbolic.growth_form}; fitted p = {p:.2f}); {at}")
+                      f"{form}; fitted p = {p:.2f}); {at}")
     phi = f"φ̃({delta:g}) ≈ {w_max:.4g}"
     cert = symbolic.certificate
     # A re-checked certificate is a proof for all R: it decides before the fitted slope,
@@ -224,7 +238,7 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], outputs: tuple[sp.Expr, .
                       f"not incrementally stable: ω(δ, R) is unbounded in R, "
                       f"{proof.sentence(names, target)}; sampled, it grows {fitted} up to "
                       f"R = {r_max:g}{overflows}; {at}{held}")
-    unproved = f"no proof that it is unbounded ({symbolic.reason})"
+    unproved = f"no proof that it is unbounded ({no_bound})"
     if overflows:
         grown = f"ω(δ, R) grows {fitted} up to R = {r_max:g}" if k >= 2 else \
             f"ω(δ, R) is sampled up to R = {r_max:g}"
@@ -243,7 +257,7 @@ def _judge(target: str, inputs: tuple[sp.Symbol, ...], outputs: tuple[sp.Expr, .
     return result(Verdict.NO_COUNTEREXAMPLE,
                   f"incrementally stable on the evidence: ω(δ, R) flat in R (p = {p:.2f}, "
                   f"{table.evaluations} samples){held}; {phi}"
-                  + (f"; no sympy bound ({symbolic.reason})" if symbolic.reason else ""))
+                  + (f"; no sympy bound ({no_bound})" if no_bound else ""))
 
 
 def _witness(table: GrowthTable, i: int, j: int,
