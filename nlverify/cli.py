@@ -15,6 +15,7 @@ import click
 from rich.markup import escape
 
 from nlverify import __version__, render
+from nlverify.certify.registry import CERTIFICATE_NAMES
 from nlverify.errors import NlverifyError, UsageError
 from nlverify.sim.registry import ENGINE_NAMES, engine_help, family_help
 from nlverify.verdicts import Outcome
@@ -197,8 +198,7 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
 @cli.command()
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.option("--certificate", "certificates", multiple=True, metavar="NAME",
-              type=click.Choice(["linearization", "polytope", "ultimate_bound",
-                                 "region_of_attraction", "contraction"]),
+              type=click.Choice(CERTIFICATE_NAMES),
               help="Seek this certificate (repeatable; default: the spec's lyapunov "
                    "options, else the linearization and the ultimate bound).")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)

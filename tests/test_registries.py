@@ -17,7 +17,7 @@ from nlverify.expr.functions import KNOWN_FUNCTIONS
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.sim.registry import CAMPAIGN_FAMILIES, ENGINES, FAMILIES
 from nlverify.spec.models import CONTROLLER_FORMS, SAMPLING_METHODS
-from tests.conftest import SPECS
+from tests.conftest import ROOT, SPECS
 
 README = (SPECS / "README.md").read_text(encoding="utf-8")
 
@@ -177,3 +177,24 @@ def test_schema_and_option_models_agree_on_a_misspelled_option(run_cli: Any,
     code, _, err = run_cli("validate", str(path))
     assert code == 2
     assert "checks.montecarlo" in err and "sampels" in err
+
+
+def test_the_certificate_registry_is_the_one_list() -> None:
+    """The option type, the CLI choice, the check's order and the docs table all come from
+    nlverify.certify.registry.CERTIFICATES."""
+    import typing
+
+    import click
+
+    from nlverify.certify.options import LyapunovOptions
+    from nlverify.certify.registry import CERTIFICATES
+    from nlverify.cli import cli
+
+    names = list(CERTIFICATES)
+    item = LyapunovOptions.model_fields["certificates"].annotation
+    assert list(typing.get_args(typing.get_args(typing.get_args(item)[0])[0])) == names
+    option = next(p for p in cli.commands["certify"].params if p.name == "certificates")
+    assert isinstance(option.type, click.Choice) and list(option.type.choices) == names
+    page = (ROOT / "docs" / "certificates.md").read_text(encoding="utf-8")
+    for kind in CERTIFICATES.values():
+        assert f"| `{kind.name}` | {kind.proves} |" in page, kind.name

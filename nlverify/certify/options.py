@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, field_validator
 
+from nlverify.certify.registry import CERTIFICATE_NAMES
 from nlverify.spec.models import strict_value
 from nlverify.spec.options import CheckOptions
 
-Certificate = Literal["linearization", "polytope", "ultimate_bound", "region_of_attraction",
-                      "contraction"]
+if TYPE_CHECKING:
+    Certificate = str
+else:  # the names of the registry, as a Literal: validated and listed in the JSON Schema
+    Certificate = Literal[CERTIFICATE_NAMES]
 
 
 def _boxes(value: Any) -> Any:

@@ -1,0 +1,146 @@
+"""The certificate kinds of the ``lyapunov`` check, declared once.
+
+Each :class:`CertificateKind` says what it proves, when it is sought by default, why it
+does not apply to a loop, and how it is sought. Everything else is derived from
+:data:`CERTIFICATES`: the option type (``checks.lyapunov.certificates``), the CLI's
+``--certificate`` choice, the order results come in, the check's dispatch, and the table
+of docs/certificates.md (a test holds it to this registry). Declarations stay light: a
+kind's module, with cvxpy and sympy behind it, is imported only when it is sought.
+
+Adding a certificate: one module ``nlverify/certify/kinds/<name>.py`` whose function
+takes a :class:`Request` and returns a CheckResult, one entry below, one row in
+docs/certificates.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
+
+from nlverify.evidence import CertificateEvidence, Evidence
+
+if TYPE_CHECKING:
+    from nlverify.certify.loop import CertLoop
+    from nlverify.certify.options import LyapunovOptions
+    from nlverify.model.system import System
+    from nlverify.verdicts import CheckResult
+
+
+@dataclasses.dataclass(frozen=True)
+class Request:
+    """What every certificate is sought with: the system, its certification loop, the
+    check's options, and a rebuild of the system at other parameter values (or None)."""
+
+    system: System
+    loop: CertLoop
+    options: LyapunovOptions
+    rebuild: Callable[[Mapping[str, float]], System] | None
+
+
+@dataclasses.dataclass(frozen=True)
+class CertificateKind:
+    """One certificate: its name (the result's target), what a ``proved`` result means,
+    when it is sought without being asked for, why it does not apply, how it is sought,
+    and the type of the evidence it stores."""
+
+    name: str
+    proves: str
+    by_default: Callable[[LyapunovOptions], bool]
+    why_not: Callable[[CertLoop, LyapunovOptions], str | None]
+    seek: Callable[[Request], CheckResult]
+    evidence: type[Evidence] = CertificateEvidence
+
+
+def _linearization_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
+    if not cl.found:
+        return ("the root finder found no equilibrium of the nominal loop (w = 0) from the "
+                "spec's x(0)")
+    if cl.switching:
+        from nlverify.certify.kinds.linearization import not_applicable
+
+        return not_applicable(cl)  # at a kink it looks at every piece; at a jump, none
+    return None
+
+
+def _polynomial_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
+    if cl.pieces is None:
+        return f"the SOS certificates need a (piecewise) polynomial loop; {cl.why_not_polynomial}"
+    return None
+
+
+def _attraction_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
+    if (reason := _polynomial_why_not(cl, options)) is not None:
+        return reason
+    if not cl.equilibrium:
+        return "no exact equilibrium of the nominal loop was found near the spec's x(0)"
+    return None
+
+
+def _polytope_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
+    if options.polytope is None:
+        return "no polytope given (options: polytope: {states: ..., parameters: ...})"
+    return None
+
+
+def _linearization(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.linearization import linearization
+
+    return linearization(request.loop)
+
+
+def _polytope(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.polytope import polytope
+
+    return polytope(request.system, request.options, request.rebuild)
+
+
+def _ultimate_bound(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.ultimate_bound import ultimate_bound
+
+    return ultimate_bound(request.system, request.loop, request.options)
+
+
+def _region_of_attraction(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.region_of_attraction import region_of_attraction
+
+    return region_of_attraction(request.loop, request.options)
+
+
+def _contraction(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.contraction import contraction
+
+    return contraction(request.loop, request.options)
+
+
+CERTIFICATES: dict[str, CertificateKind] = {kind.name: kind for kind in (
+    CertificateKind(
+        "linearization",
+        "the nominal equilibrium x* is exponentially stable (w = 0): Lyapunov equation and "
+        "decay-rate LMI of the Jacobian, or one quadratic V for every piece at a kink",
+        by_default=lambda options: True, why_not=_linearization_why_not,
+        seek=_linearization),
+    CertificateKind(
+        "polytope",
+        "one quadratic V decreases for every Jacobian of a box of states and parameters",
+        by_default=lambda options: options.polytope is not None, why_not=_polytope_why_not,
+        seek=_polytope),
+    CertificateKind(
+        "ultimate_bound",
+        "every trajectory enters and stays in {V <= c} under every admissible disturbance "
+        "(SOS, quadratic or polynomial V)",
+        by_default=lambda options: True, why_not=_polynomial_why_not, seek=_ultimate_bound),
+    CertificateKind(
+        "region_of_attraction",
+        "every trajectory starting in {V <= c} converges to x* (w = 0; SOS)",
+        by_default=lambda options: False, why_not=_attraction_why_not,
+        seek=_region_of_attraction),
+    CertificateKind(
+        "contraction",
+        "trajectories in a box approach each other exponentially in a metric P",
+        by_default=lambda options: bool(options.region), why_not=lambda cl, options: None,
+        seek=_contraction),
+)}
+"""Every certificate kind, in the order the check reports them."""
+
+CERTIFICATE_NAMES: tuple[str, ...] = tuple(CERTIFICATES)
