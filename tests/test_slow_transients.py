@@ -162,6 +162,13 @@ def test_a_transient_that_outgrew_the_old_fixed_horizon_is_bounded(tmp_path: Pat
     assert list(judged.kind) == ["bounded"] * 4
     assert all("sup|y| <=" in r for r in judged.reason)
     assert np.all(judged.outcomes.sup_output <= bound.y)
+    # a state bound below what the loop reaches (sup|x| <= 181.8, the controller state):
+    # crossing it is no divergence of a loop proved bounded
+    low = Simulator(system, MonteCarloOptions(state_bound=5.0))
+    judged = classify(low, cases, low.run(cases))
+    assert judged.outcomes.diverged.any()
+    assert list(judged.kind) == ["bounded"] * 4
+    assert any("reaches the state bound 5" in r for r in judged.reason)
 
 
 def test_a_nonlinear_loop_with_a_slow_mode_is_judged_on_its_own_time_scale(

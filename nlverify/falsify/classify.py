@@ -353,17 +353,23 @@ def classify(sim: Simulator, cases: CaseBatch, base: Outcomes) -> Classified:
 def _linear(base: Outcomes, bound: LinearBound, kind: np.ndarray, reason: list[str]
             ) -> None:
     """Every case of a stable LTI loop is bounded by ``bound``; a simulation beyond it
-    (above the bound on x or y, or reaching B below the bound) contradicts the proof."""
+    (above the bound on x or y, or reaching a state bound B above it) contradicts the
+    proof. Reaching a B below the bound is no divergence: the loop may go there."""
     slack = 1e-6  # the fixed-step engine's error on a bound that is tight to 1e-9
     for k in range(len(kind)):
         beyond = base.sup_state[k] > bound.x * (1 + slack) or \
-            base.sup_output[k] > bound.y * (1 + slack)
-        if beyond or (base.diverged[k] and base.threshold <= bound.x):
+            base.sup_output[k] > bound.y * (1 + slack) or \
+            (base.diverged[k] and base.threshold > bound.x * (1 + slack))
+        if beyond:
             kind[k] = "undecided"
             reason[k] = (f"the simulation contradicts the proved bound: sup|x| = "
                          f"{base.sup_state[k]:.6g}, sup|y| = {base.sup_output[k]:.6g} on "
                          f"[0, {base.horizon:g}] against {bound.describe()}; the engine's "
                          "step is too coarse for this loop (give checks.montecarlo.dt)")
+        elif base.diverged[k]:
+            reason[k] = (f"bounded: |x| reaches the state bound {base.threshold:.6g} at "
+                         f"t = {base.escape_time[k]:.6g}, which the proved bound allows: "
+                         f"{bound.describe()}")
         else:
             reason[k] = f"bounded: {bound.describe()}"
 
