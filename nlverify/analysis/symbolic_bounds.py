@@ -363,8 +363,11 @@ def _arb_poly(poly: sp.Poly) -> flint.arb_poly:
 
 
 def _up(value: flint.arb) -> float:
-    """The least double not below any point of the ball (∞ past the largest double)."""
-    f = float(value.upper())
+    """The least double not below any point of the ball (∞ past the largest double, or
+    for a ball that is not finite)."""
+    if not value.is_finite():
+        return INF
+    f = float(value.upper())  # within an ulp of the ball's upper end: a step or two
     while math.isfinite(f) and not flint.arb(f) >= value:
         f = math.nextafter(f, INF)
     return f
