@@ -92,16 +92,30 @@ def inverse(a: RationalMatrix) -> RationalMatrix:
     """The exact inverse of a nonsingular rational matrix (Gauss-Jordan)."""
     n = len(a)
     m = [list(row) + identity(n)[i] for i, row in enumerate(a)]
-    for col in range(n):
-        pivot = next(r for r in range(col, n) if m[r][col] != 0)
-        m[col], m[pivot] = m[pivot], m[col]
-        p = m[col][col]
-        m[col] = [v / p for v in m[col]]
-        for r in range(n):
-            if r != col and m[r][col] != 0:
-                f = m[r][col]
-                m[r] = [v - f * w for v, w in zip(m[r], m[col], strict=True)]
+    if len(_reduce(m, n)) < n:
+        raise ZeroDivisionError("the matrix is singular")
     return [row[n:] for row in m]
+
+
+def _reduce(m: RationalMatrix, columns: int) -> list[tuple[int, int]]:
+    """Reduce the rows of ``m`` in place to reduced row echelon form over its first
+    ``columns`` columns (exact Gauss-Jordan); the (row, column) of every pivot."""
+    pivots: list[tuple[int, int]] = []
+    row = 0
+    for col in range(columns):
+        pivot = next((r for r in range(row, len(m)) if m[r][col] != 0), None)
+        if pivot is None:
+            continue
+        m[row], m[pivot] = m[pivot], m[row]
+        p = m[row][col]
+        m[row] = [v / p for v in m[row]]
+        for r in range(len(m)):
+            if r != row and m[r][col] != 0:
+                f = m[r][col]
+                m[r] = [v - f * w for v, w in zip(m[r], m[row], strict=True)]
+        pivots.append((row, col))
+        row += 1
+    return pivots
 
 
 def quadratic_form(a: RationalMatrix, v: Sequence[Fraction]) -> Fraction:
@@ -173,21 +187,8 @@ def _solve_consistent(m: RationalMatrix, b: list[Fraction]) -> list[Fraction] | 
     """Some solution of the (possibly singular) symmetric system m y = b, or None."""
     n = len(m)
     a = [list(row) + [b[i]] for i, row in enumerate(m)]
-    pivots: list[tuple[int, int]] = []
-    row = 0
-    for col in range(n):
-        pivot = next((r for r in range(row, n) if a[r][col] != 0), None)
-        if pivot is None:
-            continue
-        a[row], a[pivot] = a[pivot], a[row]
-        p = a[row][col]
-        a[row] = [v / p for v in a[row]]
-        for r in range(n):
-            if r != row and a[r][col] != 0:
-                f = a[r][col]
-                a[r] = [v - f * w for v, w in zip(a[r], a[row], strict=True)]
-        pivots.append((row, col))
-        row += 1
+    pivots = _reduce(a, n)
+    row = len(pivots)
     if any(a[r][n] != 0 for r in range(row, n)):
         return None
     y = [Fraction(0)] * n
