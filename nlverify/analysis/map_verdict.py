@@ -126,7 +126,7 @@ def analyse_map(name: str, inputs: Sequence[sp.Symbol], outputs: Sequence[sp.Exp
     The sampled table ω(δ, R) reaches only its largest radius, so it decides nothing
     alone: ``proved`` needs a sympy bound valid for every u (re-checked on the samples),
     ``falsified`` a proof that ω is unbounded in R (an exact polynomial or rational growth
-    order, or a sympy limit along a ray through a sampled witness); a growing table
+    order, or a sympy limit along a ray or lattice through a sampled witness); a growing table
     without such a proof is ``inconclusive`` and names the radius it reached, a flat one
     ``no_counterexample``. ``parameters`` (symbol, lo, hi), e.g. the time t of a
     time-varying map, are sampled in their range and never perturbed; such a map is
