@@ -15,9 +15,10 @@ claim of the run is collected and reported at the end (set ``SOUNDNESS_FINDINGS=
 have each written there as a corpus case). ``too_slow`` is suppressed because each draw
 computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
-Draws: kink 70, polynomial 45, polytope 45, states box 30, map 80, montecarlo 8, design
-25 (303), plus 2 per class through the CLI. The regression corpus (tests/soundness/corpus)
-keeps every false claim found, with its truth, and is re-judged on every run.
+Draws: kink 70, polynomial 30, piecewise polynomial 15, polytope 45, states box 30, map 80,
+montecarlo 8, design 25 (303), plus 2 per class through the CLI. The regression corpus
+(tests/soundness/corpus) keeps every false claim found, with its truth, and is re-judged on
+every run.
 """
 
 from __future__ import annotations
@@ -88,7 +89,12 @@ def test_kinks_no_false_claim() -> None:
 
 @pytest.mark.slow
 def test_polynomial_loops_no_false_claim() -> None:
-    _harness(draws.polynomial_cases(), 45)
+    _harness(draws.polynomial_cases(), 30)
+
+
+@pytest.mark.slow
+def test_piecewise_polynomial_loops_no_false_claim() -> None:
+    _harness(draws.polynomial_cases(piecewise=True), 15)
 
 
 @pytest.mark.slow
@@ -234,6 +240,16 @@ def test_region_of_attraction_oracle_refutes_a_region_too_large() -> None:
     loop = _scalar_loop("-x1 + x1**3 + 0*d1", 0.0)
     assert oracles.region_of_attraction_refutes(loop, np.eye(1), np.zeros(1), 0.8) is None
     assert oracles.region_of_attraction_refutes(loop, np.eye(1), np.zeros(1), 1.2) is not None
+
+
+def test_contraction_oracle_refutes_a_metric_that_does_not_contract() -> None:
+    x, d = sp.symbols("x1 d1", real=True)
+    jac = sp.Matrix([[-1 + 3 * x**2 * d]])  # x' = −x + x³d: J = −1 + 3x²d
+    box = [(-0.5, 0.5), (-0.2, 0.2)]  # |3x²d| <= 0.15: rate 0.85 holds, 0.9 does not
+    assert oracles.contraction_refutes(jac, [x, d], box, np.eye(1), 0.85) is None
+    assert oracles.contraction_refutes(jac, [x, d], box, np.eye(1), 0.9) is not None
+    assert oracles.contraction_refutes(jac, [x, d], [(-1.0, 1.0), (-1.0, 1.0)], np.eye(1),
+                                       0.0) is not None
 
 
 def test_polytope_oracle_refutes_a_non_affine_interior() -> None:

@@ -191,9 +191,20 @@ def _judge_polynomial(truth: dict[str, Any], target: str, data: dict[str, Any]
                       ) -> str | None:
     verdict, ev = data["verdict"], data.get("evidence", {})
     if target == "lyapunov:linearization":
+        if truth["abscissa"] is None:  # a kink at x*: the kink class judges these
+            return None
         rate = data.get("metrics", {}).get("rate")
         return oracles.linearization_refutes(verdict, truth["abscissa"],
                                              rate if verdict == "proved" else None)
+    if target == "lyapunov:contraction" and verdict == "proved" and ev.get("P") is not None:
+        rhs, states, dist = _rhs(truth)
+        region = ev.get("region") or {}
+        if not all(s.name in region for s in states):
+            return "proved contraction, but the evidence names no region for every state"
+        box = [tuple(region[s.name]) for s in states] + [(-b, b) for b in truth["bounds"]]
+        jac = sp.Matrix(rhs).jacobian(sp.Matrix(states))
+        return oracles.contraction_refutes(jac, [*states, *dist], box, np.array(ev["P"]),
+                                           float(ev["rate"]))
     if verdict != "proved" or target not in ("lyapunov:ultimate_bound",
                                              "lyapunov:region_of_attraction"):
         return None

@@ -129,9 +129,11 @@ def kink_cases(draw: st.DrawFn) -> Case:
 # --- polynomial loops with disturbance boxes -----------------------------------------------
 
 @st.composite
-def polynomial_cases(draw: st.DrawFn) -> Case:
-    """x' = A x − k∘x³ + (a cross term) + G d (+ x_i d_j), 1 to 3 states, 0 to 2
-    disturbances in random boxes; x* = 0 is an exact equilibrium for d = 0."""
+def polynomial_cases(draw: st.DrawFn, piecewise: bool = False) -> Case:
+    """x' = A x − k∘x³ + (a cross term) + (−x_i|x_i| or c|x_j|) + G d (+ x_i d_j), 1 to 3
+    states, 0 to 2 disturbances in random boxes; x* = 0 is an exact equilibrium for d = 0.
+    The |.| terms only with ``piecewise``. Certificates: linearization, ultimate bound,
+    region of attraction and contraction on a random box of states."""
     n = draw(st.integers(1, 3))
     names = [f"x{i + 1}" for i in range(n)]
     m = draw(st.integers(0 if n > 1 else 1, 2))
@@ -143,6 +145,7 @@ def polynomial_cases(draw: st.DrawFn) -> Case:
         row[i] = draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5, 0.25]))
         rows.append(row)
     rhs = []
+    kink = False
     for i, x in enumerate(names):
         terms = [_lin(rows[i], names)]
         k = draw(st.sampled_from([0.0, 0.5, 1.0, 2.0]))
@@ -151,6 +154,14 @@ def polynomial_cases(draw: st.DrawFn) -> Case:
         if n > 1 and draw(st.booleans()):
             j = draw(st.integers(0, n - 1))
             terms.append(f"({_num(draw(QUARTERS))})*{x}*{names[j]}")
+        # piecewise: |.| terms, smooth at x* or a kink there (the first equation always)
+        pwl = draw(st.integers(0, 1 if i == 0 else 2)) if piecewise else 2
+        if pwl == 0:
+            terms.append(f"({_num(-draw(st.sampled_from([0.5, 1.0])))})*{x}*abs({x})")
+        elif pwl == 1:
+            j = draw(st.integers(0, n - 1))
+            terms.append(f"({_num(draw(SMALL))})*abs({names[j]})")
+            kink = True
         for d in dist:
             g = draw(st.sampled_from([0.0, 1.0, -1.0, 0.5]))
             if g:
@@ -163,12 +174,15 @@ def polynomial_cases(draw: st.DrawFn) -> Case:
     jac = oracles.jacobian_at(exprs, states, {s: 0 for s in [*states, *ds]})
     tool = list(rhs)
     tool[0] += " + u"
+    r = draw(st.sampled_from([0.5, 1.0, 2.0]))
+    region = ", ".join(f"{x}: [{-r}, {r}]" for x in names)
     name = _name("poly")
     spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)), disturbances=bounds,
                      checks="{lyapunov: {certificates: [linearization, ultimate_bound, "
-                            "region_of_attraction]}}")
+                            f"region_of_attraction, contraction], region: {{{region}}}}}}}")
     truth = {"states": names, "disturbances": dist, "bounds": [bounds[d] for d in dist],
-             "rhs": rhs, "abscissa": float(oracles.abscissa(jac))}
+             "rhs": [e.replace("abs(", "Abs(") for e in rhs],
+             "abscissa": None if kink else float(oracles.abscissa(jac))}
     return Case("polynomial", name, spec, truth)
 
 

@@ -599,3 +599,33 @@ def lyapunov_design_refutes(A: Sequence[Sequence[float]], B: Sequence[Sequence[f
     if not leading_minors_positive((q + q.T) / 2):
         return f"Q = -((A - BK)'P + P(A - BK)) = {q.evalf(6).tolist()} is not positive definite"
     return None
+
+
+def contraction_refutes(jac: sp.Matrix, variables: Sequence[sp.Symbol],
+                        box: Sequence[tuple[float, float]], P: np.ndarray, rate: float, *,
+                        samples: int = 4000, seed: int = 0) -> str | None:
+    """Refute a contraction claim "JᵀP + PJ ⪯ −2cP for every (x, w) of the box" (the box:
+    the states' region and the disturbances' bounds, in the order of ``variables``).
+
+    At every vertex of the box, its centre and ``samples`` uniform random points, the
+    largest eigenvalue of JᵀP + PJ + 2cP (floating point; its error ~1e-15·‖P‖‖J‖) must not
+    exceed REL·‖P‖·max(1, ‖J‖). Proves: a returned point is one where the claimed metric
+    does not contract at the claimed rate.
+    """
+    f = sp.lambdify([list(variables)], jac.tolist(), "numpy")
+    lo = np.array([a for a, _ in box], dtype=float)
+    hi = np.array([b for _, b in box], dtype=float)
+    rng = np.random.default_rng(seed)
+    corners = np.array(list(itertools.product(*zip(lo, hi, strict=True)))) if len(box) <= 8 \
+        else np.empty((0, len(box)))
+    points = np.vstack([corners, (lo + hi)[None, :] / 2,
+                        lo + (hi - lo) * rng.random((samples, len(box)))])
+    scale = float(np.linalg.norm(P, 2))
+    for pt in points:
+        j = np.asarray(f(pt), dtype=float)
+        m = j.T @ P + P @ j + 2 * rate * P
+        top = float(np.linalg.eigvalsh((m + m.T) / 2).max())
+        if top > REL * scale * max(1.0, float(np.linalg.norm(j, 2))):
+            return (f"at {dict(zip([str(v) for v in variables], pt.tolist(), strict=True))} "
+                    f"J'P + PJ + 2·{rate:.4g}·P has the eigenvalue {top:.6g} > 0")
+    return None
