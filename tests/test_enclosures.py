@@ -1,4 +1,4 @@
-"""The arb enclosures (nlverify/certify/intervals.py) against mpmath at 50 digits: every
+"""The arb enclosures (nlverify/expr/enclosure.py) against mpmath at 50 digits: every
 true value of random expressions at points of random boxes lies inside the enclosure;
 the non-smooth functions' rules (a kink's derivative is its whole range, a jump's is
 refused where it may fire); and refusals where no bound exists."""
@@ -13,7 +13,7 @@ import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nlverify.certify.intervals import Interval, NoInterval, bound, enclose
+from nlverify.expr.enclosure import Interval, NoInterval, bound, enclose
 
 X, Y = sp.symbols("x y", real=True)
 

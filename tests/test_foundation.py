@@ -380,7 +380,8 @@ LAYERS: list[set[str]] = [
     {"model", "store"},  # the store knows results, not checks
     {"sim"},
     # the mathematics of the checks and of `nlverify design`
-    {"analysis", "falsify", "certify", "youla", "design"},
+    {"analysis", "certify", "youla", "design"},
+    {"falsify"},  # the counterexample search, which uses the linear analysis and pieces
     {"checks"},
     {"units", "catalog"},
     {"pipeline", "campaign"},

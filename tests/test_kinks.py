@@ -29,10 +29,10 @@ from nlverify.certify.pieces import (
     invariant_instability,
     jacobian_at,
     near_sign,
-    selection_jacobian,
     unstable_eigenvalues,
 )
 from nlverify.errors import ModelError
+from nlverify.expr.selection import selection_jacobian
 from nlverify.falsify.equilibria import newton_equilibria
 from nlverify.model.build import build_system
 from nlverify.model.linearize import linearize

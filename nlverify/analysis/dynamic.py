@@ -17,8 +17,8 @@ import numpy as np
 import sympy as sp
 
 from nlverify.analysis.incremental import growth_exponent
-from nlverify.certify.pieces import selection_jacobian
 from nlverify.expr.compile import compile_vector
+from nlverify.expr.selection import selection_jacobian
 from nlverify.model.system import T
 from nlverify.progress import Progress, no_progress
 

@@ -2,7 +2,7 @@
 certificate (incremental exponential stability by a metric LMI) that rests on it.
 
 :func:`box_rate`: each entry of a Jacobian J(v) is enclosed over the box of its
-variables v with arb ball arithmetic (:mod:`nlverify.certify.intervals`; a derivative
+variables v with arb ball arithmetic (:mod:`nlverify.expr.enclosure`; a derivative
 through a kink is enclosed as the hull of the pieces', Clarke's generalized Jacobian), so
 every J(v) there lies in an interval matrix, the convex hull of its vertex matrices. P ≻ 0
 with JᵀP + PJ ⪯ −2αP at every vertex (solved as one LMI, re-verified in exact rationals)
@@ -28,9 +28,9 @@ from fractions import Fraction
 import numpy as np
 import sympy as sp
 
-from nlverify.certify.intervals import Interval, NoInterval, compile_enclosure, enclose
 from nlverify.certify.linear import LinearCertificate, decay_rate
 from nlverify.certify.loop import CertLoop
+from nlverify.expr.enclosure import Interval, NoInterval, compile_enclosure, enclose
 from nlverify.expr.functions import jumps
 from nlverify.expr.parse import exact
 

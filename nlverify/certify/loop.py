@@ -22,10 +22,10 @@ import numpy as np
 import sympy as sp
 
 from nlverify.certify import exact
-from nlverify.certify.pieces import switching_arguments
 from nlverify.certify.polynomial import exact_expr, is_polynomial
 from nlverify.expr.compile import as_expr
 from nlverify.expr.functions import kinks
+from nlverify.expr.selection import switching_arguments
 from nlverify.model.system import System, T
 
 _MAX_SWITCHES = 4  # 2^4 polynomial pieces at most

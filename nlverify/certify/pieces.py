@@ -26,12 +26,12 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from fractions import Fraction
-from typing import Any
 
 import numpy as np
 import sympy as sp
 
 from nlverify.certify import exact
+from nlverify.expr.enclosure import Interval, NoInterval, enclose
 from nlverify.expr.functions import kinks
 from nlverify.model.stability import characteristic_polynomial, routh_unstable
 
@@ -189,9 +189,9 @@ def exact_sign(point: Mapping[sp.Symbol, sp.Expr]) -> Decide:
         if value.is_Rational:
             return int(sp.sign(value))
         ball = _ball(value)
-        if ball is None or ball.contains(0):
+        if ball is None or not (ball.positive() or ball.negative()):
             return None
-        return 1 if ball > 0 else -1
+        return 1 if ball.positive() else -1
 
     return decide
 
@@ -204,57 +204,20 @@ def near_sign(point: Mapping[sp.Symbol, sp.Expr], margin: float) -> Decide:
     def decide(expr: sp.Expr) -> int | None:
         value = sp.sympify(sp.sympify(expr).xreplace(dict(point)))
         ball = _ball(value)
-        if ball is not None and abs(ball) < margin:  # arb: certainly inside the margin
+        if ball is not None and -margin < ball.lo and ball.hi < margin:  # certainly inside
             return 0
         return sign(expr)
 
     return decide
 
 
-def _ball(value: sp.Expr) -> Any:
-    """An arb ball containing the real number ``value``, or None when an operation has no
-    rule here (then nothing is claimed about it)."""
-    import flint
-
-    old = flint.ctx.prec
-    flint.ctx.prec = _ARB_BITS
+def _ball(value: sp.Expr) -> Interval | None:
+    """An interval (arb endpoints) containing the real number ``value``, or None when it
+    has no enclosure (then nothing is claimed about it)."""
     try:
-        return _arb(value)
-    finally:
-        flint.ctx.prec = old
-
-
-_UNARY = {sp.sin: "sin", sp.cos: "cos", sp.tan: "tan", sp.exp: "exp", sp.log: "log",
-          sp.tanh: "tanh", sp.atan: "atan", sp.Abs: "__abs__"}
-
-
-def _arb(e: sp.Basic) -> Any:
-    import flint
-
-    if e.is_Rational:
-        return flint.arb(flint.fmpq(int(e.p), int(e.q)))
-    if e is sp.pi:
-        return flint.arb.pi()
-    if e is sp.E:
-        return flint.arb(1).exp()
-    parts = [_arb(a) for a in e.args]
-    if any(p is None for p in parts):
+        return enclose(value, {})
+    except NoInterval:
         return None
-    if isinstance(e, sp.Add):
-        return sum(parts[1:], parts[0])
-    if isinstance(e, sp.Mul):
-        out = parts[0]
-        for p in parts[1:]:
-            out = out * p
-        return out
-    if isinstance(e, sp.Pow) and e.exp.is_Integer:
-        return parts[0] ** int(e.exp)
-    if isinstance(e, sp.Pow):
-        return (parts[1] * parts[0].log()).exp()
-    for cls, name in _UNARY.items():
-        if isinstance(e, cls):
-            return getattr(parts[0], name)()
-    return None
 
 
 def jacobian_at(piece: LocalPiece, states: Sequence[sp.Symbol],
@@ -290,59 +253,6 @@ def holds_for(matrices: Sequence[exact.RationalMatrix], P: np.ndarray, rate: flo
         if not exact.is_psd(lhs):
             return False
     return True
-
-
-def switching_arguments(exprs: Sequence[sp.Expr]) -> list[sp.Expr]:
-    """The expressions whose zeros are the kinks of ``exprs``: the argument of |g|,
-    sign(g), Heaviside(g), and the pairwise differences of the arguments of max and min
-    (an unknown kink contributes its arguments)."""
-    out: list[sp.Expr] = []
-    for node in sorted(set().union(*(kinks(e) for e in exprs)), key=sp.default_sort_key):
-        if isinstance(node, sp.Max | sp.Min):
-            out += [a - b for i, a in enumerate(node.args) for b in node.args[i + 1:]]
-        elif not isinstance(node, sp.Piecewise):
-            out.append(node.args[0])
-    return out
-
-
-def selection_form(expr: sp.Expr) -> sp.Expr:
-    """``expr`` with every kink written as the choice of one of its pieces (the first
-    argument of max or min on a tie, g itself at |g| = 0), so that its derivative at a
-    kink is the Jacobian of one piece (an element of the generalized Jacobian), never
-    the average sympy's Heaviside(0) = 1/2 gives; sign and Heaviside become locally
-    constant choices, whose derivative is 0 wherever it exists.
-
-    The choices test the kinks' own arguments, not their rewritten forms: a relation
-    between piecewise expressions would become sympy's ITE, which numpy cannot select on.
-    """
-    if expr.is_Atom:
-        return expr
-    values = [selection_form(a) for a in expr.args]
-    tests = expr.args
-    if isinstance(expr, sp.Abs):
-        return sp.Piecewise((values[0], tests[0] >= 0), (-values[0], True))
-    if isinstance(expr, sp.sign):
-        return sp.Piecewise((1, tests[0] > 0), (-1, tests[0] < 0), (0, True))
-    if isinstance(expr, sp.Heaviside):
-        at_zero = tests[1] if len(tests) > 1 else sp.Rational(1, 2)
-        return sp.Piecewise((1, tests[0] > 0), (0, tests[0] < 0), (at_zero, True))
-    if isinstance(expr, sp.Max | sp.Min):
-        # the first argument if it is the max (min) of all, else the choice among the
-        # rest: one relation per branch (numpy cannot reduce an And of an array and a
-        # scalar)
-        better = sp.Ge if isinstance(expr, sp.Max) else sp.Le
-        rest = expr.func(*tests[1:], evaluate=False) if len(tests) > 2 else tests[1]
-        return sp.Piecewise((values[0], better(tests[0], rest)),
-                            (selection_form(rest) if len(tests) > 2 else values[1], True))
-    return expr.func(*values) if values != list(tests) else expr
-
-
-def selection_jacobian(exprs: Sequence[sp.Expr], variables: Sequence[sp.Symbol]
-                       ) -> sp.Matrix:
-    """∂exprs/∂variables with every kink resolved to one piece (:func:`selection_form`):
-    the Jacobian a Newton step or a local mode estimate may use at a kink."""
-    return sp.Matrix([selection_form(sp.sympify(e)) for e in exprs]).jacobian(
-        sp.Matrix(list(variables)))
 
 
 def piece_jacobians_near(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol],

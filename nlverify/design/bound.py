@@ -14,7 +14,7 @@ is an inequality that holds for real numbers, so the result is a bound by constr
 - |sin|, |cos|, |tanh|, |sign|, |sat| ≤ 1, |atan| ≤ π/2, |min(a, b)|, |max(a, b)| ≤
   max(|a|, |b|);
 - below: a function of the disturbances alone is enclosed over the box with arb ball
-  arithmetic (:mod:`nlverify.certify.intervals`): |e| ≥ the least |value| of the
+  arithmetic (:mod:`nlverify.expr.enclosure`): |e| ≥ the least |value| of the
   enclosure, nothing where the enclosure contains 0; |ab| ≥ L(a)L(b) and |aⁿ| ≥ L(a)ⁿ
   only for lower bounds shown ≥ 0 (a lower bound below 0 says nothing of |a|, and its
   square would be a false positive one); for a + Σ b_i with a free of d, |a + Σ b_i| ≥
@@ -36,7 +36,7 @@ from fractions import Fraction
 
 import sympy as sp
 
-from nlverify.certify.intervals import Interval, NoInterval, enclose
+from nlverify.expr.enclosure import Interval, NoInterval, enclose
 from nlverify.expr.functions import KNOWN_FUNCTIONS
 
 _LIPSCHITZ = {f.sympy_name: sp.Rational(repr(f.lipschitz)) for f in KNOWN_FUNCTIONS.values()

@@ -6,7 +6,7 @@ Hurwitz, and cannot settle when the only equilibria near it are unstable or ther
 Newton's method runs on all trajectories at once from their final states.
 
 At a kink (:func:`nlverify.expr.functions.kinks`) the Jacobian is a piece's: Newton steps
-with the Jacobian of one piece (:func:`nlverify.certify.pieces.selection_jacobian`), and
+with the Jacobian of one piece (:func:`nlverify.expr.selection.selection_jacobian`), and
 an equilibrium on a kink is judged by every piece active there (stable only when each
 piece's Jacobian is Hurwitz, unknown at a jump), never by sympy's average of the pieces.
 """
@@ -17,8 +17,9 @@ import dataclasses
 
 import numpy as np
 
-from nlverify.certify.pieces import piece_jacobians_near, selection_jacobian, switching_arguments
+from nlverify.certify.pieces import piece_jacobians_near
 from nlverify.expr.compile import VectorFunction, compile_vector
+from nlverify.expr.selection import selection_jacobian, switching_arguments
 from nlverify.model.system import ClosedLoop, T
 
 

@@ -9,7 +9,7 @@ Each function carries its :class:`NumericInverse` (M, y and M's parameters), fro
 kernel.
 
 Newton's Jacobian at a kink of M (abs, min, max, sat) is one piece's
-(:func:`nlverify.certify.pieces.selection_jacobian`), never sympy's average of the
+(:func:`nlverify.expr.selection.selection_jacobian`), never sympy's average of the
 pieces (Heaviside(0) = 1/2), which need not be the Jacobian of any piece and can be
 singular where every piece's is not. Where M jumps (sign), Newton's method does not
 apply at all; the solve still runs, and :attr:`NumericInverse.caveat` says so: every
@@ -27,9 +27,9 @@ import sympy as sp
 from sympy.core.function import AppliedUndef, UndefinedFunction
 from sympy.utilities.lambdify import implemented_function
 
-from nlverify.certify.pieces import selection_jacobian
 from nlverify.expr.compile import compile_vector
 from nlverify.expr.functions import jumps
+from nlverify.expr.selection import selection_jacobian
 
 MAX_ITERATIONS = 60
 TOLERANCE = 1e-12  # on |M(y) - z| / (1 + |z|)

@@ -9,7 +9,7 @@ step does not move; a point left unsolved is solved again by continuation from y
 above the failure level. Linear systems are solved by Gaussian elimination with partial
 pivoting (NaN where a pivot is exactly zero, LAPACK's test), so the two differ only in
 round-off. At a kink of M the Jacobian is one piece's, as in the numpy solve
-(:func:`nlverify.certify.pieces.selection_jacobian`).
+(:func:`nlverify.expr.selection.selection_jacobian`).
 
 :func:`with_inverses` wraps a group's scalar function: the solves run first, into a work
 vector ``Y`` that the group's expressions then read.
@@ -26,8 +26,8 @@ import numba
 import numpy as np
 import sympy as sp
 
-from nlverify.certify.pieces import selection_jacobian
 from nlverify.expr.compile import as_expr, numerically_stable_form
+from nlverify.expr.selection import selection_jacobian
 from nlverify.model.newton import (
     FAILURE,
     HALVINGS,

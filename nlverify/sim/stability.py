@@ -5,7 +5,7 @@ a mode the loop damps (Re λ < 0) that has |R(hλ)| > 1 grows numerically, and t
 simulation diverges where the loop does not. The modes are the eigenvalues of the
 Jacobian of the integrated part (the whole loop for a continuous controller, the plant
 with the input held for a sampled one), taken at the given states; at a kink, one
-piece's (:func:`nlverify.certify.pieces.selection_jacobian`), not the average of the
+piece's (:func:`nlverify.expr.selection.selection_jacobian`), not the average of the
 pieces, which is the Jacobian of no mode at all.
 """
 
@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 import sympy as sp
 
-from nlverify.certify.pieces import selection_jacobian
+from nlverify.expr.selection import selection_jacobian
 from nlverify.model.system import T
 from nlverify.sim.model import SimModel
 
