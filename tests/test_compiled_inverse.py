@@ -21,9 +21,9 @@ import sympy as sp
 
 from nlverify.model.newton import FAILURE, NumericInverse, newton_solver
 from nlverify.sim import kernel, vectorized
+from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.disturbances import draw
 from nlverify.sim.inverse import compiled_solver
-from nlverify.sim.model import sim_model
 from nlverify.sim.stepping import Metrics, make_grid
 from tests.conftest import ROOT, Cli, system_of
 

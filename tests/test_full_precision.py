@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from nlverify.sim.model import sim_model
+from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.scalar import scalar_functions
 from tests.conftest import system_of
 

@@ -27,7 +27,7 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nlverify.analysis.incremental import SamplingPlan
+from nlverify.analysis.growth_table import SamplingPlan
 from nlverify.analysis.map_verdict import analyse_map
 from nlverify.analysis.symbolic_bounds import (
     NoRule,

@@ -14,7 +14,7 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nlverify.analysis.incremental import SamplingPlan, estimate_growth, growth_exponent
+from nlverify.analysis.growth_table import SamplingPlan, estimate_growth, growth_exponent
 from nlverify.analysis.symbolic_bounds import (
     NoRule,
     analyse_symbolic,
@@ -116,7 +116,7 @@ def test_singular_inverse_is_inconclusive() -> None:
 
 
 @pytest.mark.parametrize("module", [
-    "nlverify.analysis.symbolic_bounds", "nlverify.analysis.incremental",
+    "nlverify.analysis.symbolic_bounds", "nlverify.analysis.growth_table",
     "nlverify.analysis.map_verdict", "nlverify.analysis.dynamic",
     "nlverify.analysis.dynamic_verdict", "nlverify.analysis.unimodular",
 ])

@@ -17,8 +17,8 @@ import pytest
 
 from nlverify.model.build import build_system
 from nlverify.sim import kernel, specialized, vectorized
+from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.disturbances import draw
-from nlverify.sim.model import sim_model
 from nlverify.sim.stepping import Metrics, make_grid
 from nlverify.spec.load import load_spec_file
 from tests.conftest import ROOT, Cli, system_of

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from nlverify.sim.stability import amplification, largest_stable_step
+from nlverify.sim.step_stability import amplification, largest_stable_step
 
 SPEC = """nlverify: 1
 name: fast-pole

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from nlverify.analysis.incremental import growth_exponent
+from nlverify.analysis.growth_table import growth_exponent
 from nlverify.expr.compile import compile_vector
 from nlverify.expr.selection import selection_jacobian
 from nlverify.model.system import T

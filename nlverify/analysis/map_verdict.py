@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from nlverify.analysis.incremental import GrowthTable, SamplingPlan, estimate_growth
+from nlverify.analysis.growth_table import GrowthTable, SamplingPlan, estimate_growth
 from nlverify.analysis.symbolic_bounds import (
     Bound,
     SymbolicAnalysis,

@@ -38,9 +38,9 @@ from nlverify.model.build import build_system
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 from nlverify.sim import kernel
+from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.disturbances import draw
 from nlverify.sim.engine import BatchResult, SimulationSettings, simulate_batch
-from nlverify.sim.model import sim_model
 from nlverify.spec.load import load_spec_file
 from nlverify.spec.package_data import BENCH_SPEC
 

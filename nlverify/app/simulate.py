@@ -10,14 +10,14 @@ import numpy as np
 
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
+from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.disturbances import DisturbanceBatch, draw
 from nlverify.sim.engine import (
     BatchResult,
     SimulationSettings,
     simulate_batch,
 )
-from nlverify.sim.model import sim_model
-from nlverify.sim.stability import rk4_instability
+from nlverify.sim.step_stability import rk4_instability
 from nlverify.spec.load import load_spec_file
 from nlverify.spec.overrides import Value
 from nlverify.units import built_system

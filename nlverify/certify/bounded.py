@@ -94,18 +94,18 @@ class _Piece:
     rhs: list[Poly]
 
 
-def pieces_of(cl: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
+def pieces_of(cert_loop: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
     """V' on every polynomial piece, with the S-procedure's constraints: the box of w
     (when ``with_box``; else w = 0), the piece's conditions and their pairwise products."""
-    assert cl.pieces is not None
-    variables = cl.variables if with_box else cl.states
+    assert cert_loop.pieces is not None
+    variables = cert_loop.variables if with_box else cert_loop.states
     n = len(variables)
-    nominal = {} if with_box else {s: 0 for s in cl.w}
+    nominal = {} if with_box else {s: 0 for s in cert_loop.w}
     box = [(f"|{s.name}| <= {float(b):g}",
             combine((b * b, constant(1, n)), (Fraction(-1), to_poly(s ** 2, variables))))
-           for s, b in zip(cl.w, cl.w_bound, strict=True)] if with_box else []
+           for s, b in zip(cert_loop.w, cert_loop.w_bound, strict=True)] if with_box else []
     out = []
-    for piece in cl.pieces:
+    for piece in cert_loop.pieces:
         rhs = [to_poly(as_expr(e).xreplace(nominal), variables) for e in piece.rhs]
         conditions = [(f"{g} >= 0", to_poly(as_expr(g).xreplace(nominal), variables))
                       for g in piece.conditions]
@@ -132,10 +132,10 @@ class _Program:
     variables: tuple[str, ...]
 
 
-def _concave_in_w(cl: CertLoop, target: Poly, conditions: list[tuple[str, Poly]]) -> bool:
+def _concave_in_w(cert_loop: CertLoop, target: Poly, conditions: list[tuple[str, Poly]]) -> bool:
     """Is the target concave in w on the piece? Affine in w, or quadratic with
     −vᵀ(∂²p/∂w²)v ≥ 0 there (an SOS program in (x, v), re-verified exactly)."""
-    ns, n = len(cl.states), len(cl.variables)
+    ns, n = len(cert_loop.states), len(cert_loop.variables)
     w = range(ns, n)
     order = degree_in(target, w)
     if order <= 1:
@@ -157,34 +157,34 @@ def _concave_in_w(cl: CertLoop, target: Poly, conditions: list[tuple[str, Poly]]
         return False
 
 
-def _programs(cl: CertLoop, piece: _Piece, target: Poly, level: Poly,
+def _programs(cert_loop: CertLoop, piece: _Piece, target: Poly, level: Poly,
               extra: tuple[tuple[str, Poly, Poly], ...]) -> list[_Program]:
     """The piece's program over (x, w) with the box, or, when the target is concave in w
     and no condition involves w, one program over x per vertex of the box: a concave
     function's minimum over the box is at a vertex. The vertex programs are smaller and,
     where the certificate is tight at a vertex (a damping term that exactly matches the
     disturbance's worst case), they keep an interior solution the box program lacks."""
-    ns, n = len(cl.states), len(cl.variables)
+    ns, n = len(cert_loop.states), len(cert_loop.variables)
     w = list(range(ns, n))
     constraints = (*extra, *((name, g, {}) for name, g in piece.conditions))
     whole = [_Program(n, target, level, constraints, piece.label,
-                      tuple(v.name for v in cl.variables))]
+                      tuple(v.name for v in cert_loop.variables))]
     own = [*((name, g) for name, g, _ in extra), *piece.own]
     if not w or len(w) > _MAX_VERTEX_DIMENSION or any(degree_in(g, w) for _, g in own) or any(
             degree_in(g, w) for _, _, g in extra):
         return whole
-    if not _concave_in_w(cl, target, piece.own):
+    if not _concave_in_w(cert_loop, target, piece.own):
         return whole
     out = []
     for signs in itertools.product((1, -1), repeat=len(w)):
-        values = {i: s * b for i, s, b in zip(w, signs, cl.w_bound, strict=True)}
-        at = ", ".join(f"{cl.w[i - ns].name} = {float(v):g}" for i, v in values.items())
+        values = {i: s * b for i, s, b in zip(w, signs, cert_loop.w_bound, strict=True)}
+        at = ", ".join(f"{cert_loop.w[i - ns].name} = {float(v):g}" for i, v in values.items())
         out.append(_Program(
             ns, substitute(target, values), substitute(level, values),
             tuple((name, substitute(g, values), substitute(lv, values))
                   for name, g, lv in (*extra, *((nm, g, {}) for nm, g in piece.own))),
             f"{piece.label}; {at}" if piece.label else at,
-            tuple(v.name for v in cl.states)))
+            tuple(v.name for v in cert_loop.states)))
     return out
 
 
@@ -275,18 +275,18 @@ def search_level(feasible: Feasible, max_level: Fraction, floor: Fraction, toler
     return None, [], search
 
 
-def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
+def ultimate_bound(cert_loop: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
                    max_level: float, tolerance: float) -> LevelCertificate:
     """The smallest certified level c of the ultimate bound (see the module docstring)."""
-    n, ns = len(cl.variables), len(cl.states)
+    n, ns = len(cert_loop.variables), len(cert_loop.states)
     V = quadratic(P, n, ns)
     eps = exact.rational(epsilon)
     one = constant(1, n)
     try:
         programs = []
-        for piece in pieces_of(cl, V, with_box=True):
+        for piece in pieces_of(cert_loop, V, with_box=True):
             target = combine((Fraction(-1), piece.vdot), (-eps, V))
-            programs += _programs(cl, piece, target, combine((eps, one)),
+            programs += _programs(cert_loop, piece, target, combine((eps, one)),
                                   (("V - c", V, combine((Fraction(-1), one))),))
         solvers = [SosSolver(SosFamily(
             p.n, p.target, p.level, p.constraints,
@@ -296,7 +296,7 @@ def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
         def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
             return _solve_level(solvers, c, check)
 
-        if cl.equilibrium:  # V' <= -eps V everywhere: x* attracts every trajectory
+        if cert_loop.equilibrium:  # V' <= -eps V everywhere: x* attracts every trajectory
             search = _Search()
             ok, results = search.run(feasible, Fraction(0), check=True)
             if ok:
@@ -308,22 +308,22 @@ def ultimate_bound(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
     return _certificate(P, level, results, search, programs)
 
 
-def region_of_attraction(cl: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
+def region_of_attraction(cert_loop: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
                          max_level: float, tolerance: float) -> LevelCertificate:
     """The largest certified level c with {V ≤ c} inside the region of attraction of x*
     for the nominal loop (w = 0)."""
-    ns = len(cl.states)
+    ns = len(cert_loop.states)
     V = quadratic(P, ns, ns)
     eps = exact.rational(epsilon)
     norm = quadratic(exact.identity(ns), ns, ns)
     try:
         programs = []
-        for piece in pieces_of(cl, V, with_box=False):
+        for piece in pieces_of(cert_loop, V, with_box=False):
             target = combine((Fraction(-1), piece.vdot), (-eps, norm))
             programs.append(_Program(
                 ns, target, {}, (("c - V", combine((Fraction(-1), V)), constant(1, ns)),
                                  *((name, g, {}) for name, g in piece.conditions)),
-                piece.label, tuple(cl.names)))
+                piece.label, tuple(cert_loop.names)))
         solvers = [SosSolver(SosFamily(
             p.n, p.target, p.level, p.constraints,
             total_degree(p.target, [(name, g) for name, g, _ in p.constraints]),

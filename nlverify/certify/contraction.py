@@ -253,22 +253,22 @@ class Contraction:
     reason: str = ""
 
 
-def contraction(cl: CertLoop, region: Mapping[str, tuple[float, float]],
+def contraction(cert_loop: CertLoop, region: Mapping[str, tuple[float, float]],
                 max_boxes: int = MAX_BOXES) -> Contraction:
     """The contraction certificate of the loop on ``region`` (absolute state boxes)."""
     box: dict[sp.Symbol, tuple[Fraction, Fraction]] = {}
-    for s, c in zip(cl.states, cl.center, strict=True):
+    for s, c in zip(cert_loop.states, cert_loop.center, strict=True):
         lo, hi = region[s.name]
         box[s] = (written(lo) - c, written(hi) - c)
-    for s, b in zip(cl.w, cl.w_bound, strict=True):
+    for s, b in zip(cert_loop.w, cert_loop.w_bound, strict=True):
         box[s] = (-b, b)
-    shown = {s.name: [float(v) for v in region[s.name]] for s in cl.states}
-    names = cl.names
+    shown = {s.name: [float(v) for v in region[s.name]] for s in cert_loop.states}
+    names = cert_loop.names
     nan = float("nan")
-    jump = jump_on(cl.rhs, box)
+    jump = jump_on(cert_loop.rhs, box)
     if jump:
         return Contraction(None, shown, {}, 0, 0, nan, nan, jump)
-    J = sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.states))
+    J = sp.Matrix(cert_loop.rhs).jacobian(sp.Matrix(cert_loop.states))
     found = box_rate(J, box, names, max_boxes)
     slopes = {entry_name(names, i, j): list(r) for (i, j), r in found.slopes.items()}
     cert = found.certificate
@@ -276,9 +276,10 @@ def contraction(cl: CertLoop, region: Mapping[str, tuple[float, float]],
     if found.proved and cert is not None and cert.P is not None:
         eig = np.linalg.eigvalsh(cert.P)
         overshoot = float(np.sqrt(eig[-1] / eig[0])) * (1 + 1e-9)
-        n = len(cl.states)
-        B = sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.w)) if cl.w else sp.zeros(n, 0)
-        if cl.w and not any(e.free_symbols for e in B):
+        n = len(cert_loop.states)
+        B = (sp.Matrix(cert_loop.rhs).jacobian(sp.Matrix(cert_loop.w)) if cert_loop.w
+             else sp.zeros(n, 0))
+        if cert_loop.w and not any(e.free_symbols for e in B):
             root = np.linalg.cholesky(cert.P).T  # P = RᵀR, |R v| = |v|_P
             spread = float(np.linalg.norm(root @ np.array(B.evalf(), dtype=float), 2))
             gain = spread / (cert.rate * float(np.sqrt(eig[0]))) * (1 + 1e-9)

@@ -220,11 +220,11 @@ def _offending(e: sp.Expr, variables: tuple[sp.Symbol, ...]) -> str:
     return str(e)
 
 
-def jacobian_at_center(cl: CertLoop) -> np.ndarray | None:
+def jacobian_at_center(cert_loop: CertLoop) -> np.ndarray | None:
     """∂f/∂x at x* with w = 0 (None without an equilibrium, or where the loop has a kink:
     then :mod:`nlverify.certify.pieces` gives the Jacobians of the pieces active at x*)."""
-    if cl.switching or not cl.found:
+    if cert_loop.switching or not cert_loop.found:
         return None
-    J = sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.states))
-    point = {s: 0 for s in cl.variables}
+    J = sp.Matrix(cert_loop.rhs).jacobian(sp.Matrix(cert_loop.states))
+    point = {s: 0 for s in cert_loop.variables}
     return np.array(J.xreplace(point).evalf(), dtype=float)

@@ -111,9 +111,9 @@ class _Identity:
         return SosProblem(self.n, target, self.constraints, self.degree)
 
 
-def _identities(cl: CertLoop, size: Poly, d: int) -> tuple[list[Monomial], list[_Identity]]:
+def _identities(cert_loop: CertLoop, size: Poly, d: int) -> tuple[list[Monomial], list[_Identity]]:
     """V's monomials (over the states) and the identities of the program."""
-    ns, n = len(cl.states), len(cl.variables)
+    ns, n = len(cert_loop.states), len(cert_loop.variables)
     basis = monomials(ns, d)
     zero_w = (0,) * (n - ns)
     lifted = [{m + zero_w: Fraction(1)} for m in basis]
@@ -122,16 +122,16 @@ def _identities(cl: CertLoop, size: Poly, d: int) -> tuple[list[Monomial], list[
     shape_s = combine((Fraction(-1), size), (-_ETA, norm))
     shape = _Identity(ns, {}, {}, [{m: Fraction(1)} for m in basis], [{} for _ in basis],
                       shape_s, (), max(d, total_degree(shape_s, [])), "V >= s h^2",
-                      tuple(cl.names))
+                      tuple(cert_loop.names))
     out = [shape]
-    for piece in pieces_of(cl, {}, with_box=True):
+    for piece in pieces_of(cert_loop, {}, with_box=True):
         L0 = [combine((Fraction(-1), derivative_along(m, piece.rhs))) for m in lifted]
         L1 = [combine((Fraction(-1), m)) for m in lifted]
         top = max(degree(p) for p in L0 + L1)
         constraints = tuple(piece.conditions)
         deg = total_degree({(top,) + (0,) * (n - 1): Fraction(1)}, list(constraints))
         out.append(_Identity(n, {}, constant(1, n), L0, L1, {}, constraints, deg,
-                             piece.label, tuple(v.name for v in cl.variables)))
+                             piece.label, tuple(v.name for v in cert_loop.variables)))
     return basis, out
 
 
@@ -214,11 +214,11 @@ class _Program:
         return status, float(self.t.value), values, np.asarray(self.v.value)  # type: ignore[arg-type]
 
 
-def polynomial_bound(cl: CertLoop, size: Poly, d: int, tolerance: float
+def polynomial_bound(cert_loop: CertLoop, size: Poly, d: int, tolerance: float
                      ) -> PolynomialCertificate:
     """The largest certified s (see the module docstring) for V of degree d."""
     started = time.perf_counter()
-    basis, identities = _identities(cl, size, d)
+    basis, identities = _identities(cert_loop, size, d)
     try:
         bases = [bases_of(SosProblem(i.n, {}, i.constraints, i.degree)) for i in identities]
     except TooLarge as exc:

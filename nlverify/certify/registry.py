@@ -52,32 +52,33 @@ class CertificateKind:
     evidence: type[Evidence] = CertificateEvidence
 
 
-def _linearization_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
-    if not cl.found:
+def _linearization_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
+    if not cert_loop.found:
         return ("the root finder found no equilibrium of the nominal loop (w = 0) from the "
                 "spec's x(0)")
-    if cl.switching:
+    if cert_loop.switching:
         from nlverify.certify.kinds.linearization import not_applicable
 
-        return not_applicable(cl)  # at a kink it looks at every piece; at a jump, none
+        return not_applicable(cert_loop)  # at a kink it looks at every piece; at a jump, none
     return None
 
 
-def _polynomial_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
-    if cl.pieces is None:
-        return f"the SOS certificates need a (piecewise) polynomial loop; {cl.why_not_polynomial}"
+def _polynomial_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
+    if cert_loop.pieces is None:
+        return ("the SOS certificates need a (piecewise) polynomial loop; "
+                f"{cert_loop.why_not_polynomial}")
     return None
 
 
-def _attraction_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
-    if (reason := _polynomial_why_not(cl, options)) is not None:
+def _attraction_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
+    if (reason := _polynomial_why_not(cert_loop, options)) is not None:
         return reason
-    if not cl.equilibrium:
+    if not cert_loop.equilibrium:
         return "no exact equilibrium of the nominal loop was found near the spec's x(0)"
     return None
 
 
-def _polytope_why_not(cl: CertLoop, options: LyapunovOptions) -> str | None:
+def _polytope_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
     if options.polytope is None:
         return "no polytope given (options: polytope: {states: ..., parameters: ...})"
     return None
@@ -138,7 +139,7 @@ CERTIFICATES: dict[str, CertificateKind] = {kind.name: kind for kind in (
     CertificateKind(
         "contraction",
         "trajectories in a box approach each other exponentially in a metric P",
-        by_default=lambda options: bool(options.region), why_not=lambda cl, options: None,
+        by_default=lambda options: bool(options.region), why_not=lambda cert_loop, options: None,
         seek=_contraction),
 )}
 """Every certificate kind, in the order the check reports them."""

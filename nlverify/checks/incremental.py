@@ -12,7 +12,7 @@ from pydantic import BaseModel, Field, ValidationInfo, field_validator
 
 from nlverify.analysis.dynamic import DynamicPlan, StiffError, paired_simulation
 from nlverify.analysis.dynamic_verdict import METHOD, judge_dynamic, linear_verdict
-from nlverify.analysis.incremental import DEFAULT_DELTAS, DEFAULT_RADII, SamplingPlan
+from nlverify.analysis.growth_table import DEFAULT_DELTAS, DEFAULT_RADII, SamplingPlan
 from nlverify.analysis.linear_gain import linear_block
 from nlverify.analysis.map_verdict import analyse_map
 from nlverify.analysis.theory import undo_theory

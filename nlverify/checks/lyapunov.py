@@ -19,7 +19,7 @@ from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
 
-def requested(cl: CertLoop, options: LyapunovOptions) -> tuple[list[str], list[str]]:
+def requested(cert_loop: CertLoop, options: LyapunovOptions) -> tuple[list[str], list[str]]:
     """The certificates to seek and the reasons of those that do not apply.
 
     By default: those the registry seeks by default (the linearization and the ultimate
@@ -30,9 +30,9 @@ def requested(cl: CertLoop, options: LyapunovOptions) -> tuple[list[str], list[s
     listed = options.certificates
     kinds = [k for k in CERTIFICATES.values()
              if (k.name in listed if listed is not None else k.by_default(options))]
-    reasons = [f"{k.name}: {r}" for k in kinds if (r := k.why_not(cl, options))]
+    reasons = [f"{k.name}: {r}" for k in kinds if (r := k.why_not(cert_loop, options))]
     if listed is None and len(reasons) < len(kinds):
-        kinds = [k for k in kinds if k.why_not(cl, options) is None]
+        kinds = [k for k in kinds if k.why_not(cert_loop, options) is None]
     return [k.name for k in kinds], reasons
 
 
@@ -47,9 +47,9 @@ class LyapunovCheck:
         reason = autonomy_reason(system)
         if reason is not None:
             return reason
-        cl = certification_loop(system)
-        names, reasons = requested(cl, options)
-        if any(CERTIFICATES[n].why_not(cl, options) is None for n in names):
+        cert_loop = certification_loop(system)
+        names, reasons = requested(cert_loop, options)
+        if any(CERTIFICATES[n].why_not(cert_loop, options) is None for n in names):
             return None
         return "; ".join(reasons) or "no certificate requested"
 
@@ -59,14 +59,14 @@ class LyapunovCheck:
         if reason is not None:
             return [CheckResult(self.name, "loop", Verdict.INCONCLUSIVE, reason,
                                 evidence=NoteEvidence(reason=reason))]
-        cl = certification_loop(system)
-        names, _ = requested(cl, options)
+        cert_loop = certification_loop(system)
+        names, _ = requested(cert_loop, options)
         out = []
-        request = Request(system, cl, options, context.rebuild)
+        request = Request(system, cert_loop, options, context.rebuild)
         for k, name in enumerate(names):
             context.progress(f"lyapunov: {name}", k / len(names))
             kind = CERTIFICATES[name]
-            why = kind.why_not(cl, options)
+            why = kind.why_not(cert_loop, options)
             if why is not None:
                 out.append(CheckResult(self.name, name, Verdict.INCONCLUSIVE,
                                        f"not applicable: {why}",

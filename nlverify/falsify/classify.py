@@ -73,7 +73,7 @@ from nlverify.falsify.equilibria import Equilibria, jacobian, newton_equilibria
 from nlverify.falsify.simulate import Outcomes, Simulator, margin
 from nlverify.model.stability import stability
 from nlverify.model.system import System, T
-from nlverify.sim.model import sim_model
+from nlverify.sim.compiled_model import sim_model
 
 KINDS = ("escape", "domain", "unbounded", "tracking", "undecided", "bounded")
 FAILING = KINDS[:KINDS.index("undecided")]  # the kinds that are counterexamples

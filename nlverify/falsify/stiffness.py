@@ -17,7 +17,7 @@ import numpy as np
 
 from nlverify.falsify.equilibria import piece_jacobians
 from nlverify.falsify.simulate import Simulator
-from nlverify.sim.model import sim_model
+from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.stepping import make_grid
 
 RK4_LIMIT = 2.78  # |hλ| below which RK4 is stable on the negative real axis (2.785)

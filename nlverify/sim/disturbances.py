@@ -162,44 +162,45 @@ def _sines(rng: np.random.Generator, bounds: np.ndarray, freqs: np.ndarray,
             "phase": rng.uniform(0.0, 2 * np.pi, size=freqs.shape)}
 
 
-def _constant(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+def _constant(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
               ) -> dict[str, np.ndarray]:
-    return {"offset": _uniform(rng, b)}
+    return {"offset": _uniform(rng, bounds)}
 
 
-def _sinusoid(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+def _sinusoid(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
               ) -> dict[str, np.ndarray]:
-    m = len(b)
+    channels = len(bounds)
     # Frequencies log-uniform between fmin and fmax (Hz): slow and fast both get drawn.
-    f = np.exp(rng.uniform(math.log(o["fmin"]), math.log(o["fmax"]), size=(1, m)))
-    return _sines(rng, b, f, rng.uniform(0.0, 1.0, size=(1, m)))
+    frequencies = np.exp(rng.uniform(math.log(options["fmin"]), math.log(options["fmax"]),
+                                     size=(1, channels)))
+    return _sines(rng, bounds, frequencies, rng.uniform(0.0, 1.0, size=(1, channels)))
 
 
-def _multisine(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+def _multisine(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
                ) -> dict[str, np.ndarray]:
-    k, m = int(o["components"]), len(b)
-    f = np.outer(np.arange(1, k + 1), np.ones(m)) * o["f0"]
-    return _sines(rng, b, f, _split(rng, k, m))
+    components, channels = int(options["components"]), len(bounds)
+    frequencies = np.outer(np.arange(1, components + 1), np.ones(channels)) * options["f0"]
+    return _sines(rng, bounds, frequencies, _split(rng, components, channels))
 
 
-def _noise(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+def _noise(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
            ) -> dict[str, np.ndarray]:
     # Band-limited noise: many sines at random frequencies below the bandwidth.
-    k, m = int(o["components"]), len(b)
-    f = rng.uniform(0.0, o["bandwidth"], size=(k, m))
-    return _sines(rng, b, f, _split(rng, k, m))
+    components, channels = int(options["components"]), len(bounds)
+    frequencies = rng.uniform(0.0, options["bandwidth"], size=(components, channels))
+    return _sines(rng, bounds, frequencies, _split(rng, components, channels))
 
 
-def _piecewise(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+def _piecewise(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
                ) -> dict[str, np.ndarray]:
-    count = int(math.ceil(o["horizon"] / o["hold"])) + 1
-    return {"levels": rng.uniform(-1.0, 1.0, size=(count, len(b))) * b,
-            "hold": np.asarray(o["hold"])}
+    count = int(math.ceil(options["horizon"] / options["hold"])) + 1
+    return {"levels": rng.uniform(-1.0, 1.0, size=(count, len(bounds))) * bounds,
+            "hold": np.asarray(options["hold"])}
 
 
-def _decaying(rng: np.random.Generator, b: np.ndarray, o: dict[str, float]
+def _decaying(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
               ) -> dict[str, np.ndarray]:
-    return {"decay": _uniform(rng, b), "rate": np.asarray(o["rate"])}
+    return {"decay": _uniform(rng, bounds), "rate": np.asarray(options["rate"])}
 
 
 Draw = Callable[[np.random.Generator, np.ndarray, dict[str, float]], dict[str, np.ndarray]]

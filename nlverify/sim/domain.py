@@ -32,8 +32,8 @@ import sympy as sp
 
 from nlverify.model.system import T
 from nlverify.sim import vectorized
+from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.disturbances import DisturbanceBatch
-from nlverify.sim.model import Group, SimModel
 from nlverify.sim.stepping import Grid, Metrics
 
 Runner = Callable[..., tuple[Metrics, Any]]

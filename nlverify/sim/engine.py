@@ -25,10 +25,10 @@ from nlverify.errors import UsageError
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 from nlverify.sim import vectorized
+from nlverify.sim.compiled_model import Sampling, SimModel, sim_model
 from nlverify.sim.disturbances import DisturbanceBatch
 from nlverify.sim.disturbances import draw as draw_disturbance
 from nlverify.sim.domain import DomainExit, domain_exits
-from nlverify.sim.model import Sampling, SimModel, sim_model
 from nlverify.sim.registry import ENGINES
 from nlverify.sim.stepping import Grid, Metrics, make_grid
 from nlverify.sim.vectorized import Trace

@@ -32,8 +32,8 @@ import numpy as np
 from numba.core.errors import NumbaError, NumbaExperimentalFeatureWarning
 
 from nlverify.sim import specialized as _specialized
+from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
-from nlverify.sim.model import Group, SimModel
 from nlverify.sim.scalar import scalar_function
 from nlverify.sim.stepping import Grid, Metrics
 from nlverify.sim.vectorized import Trace

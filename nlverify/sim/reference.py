@@ -21,8 +21,8 @@ import scipy.integrate
 
 from nlverify.errors import SolverError, UsageError
 from nlverify.sim import vectorized
+from nlverify.sim.compiled_model import SimModel
 from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
-from nlverify.sim.model import SimModel
 from nlverify.sim.scalar import scalar_functions
 from nlverify.sim.stepping import Grid, Metrics
 from nlverify.sim.vectorized import Trace

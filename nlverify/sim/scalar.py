@@ -17,8 +17,8 @@ from sympy.core.function import AppliedUndef
 
 from nlverify.model.newton import NumericInverse, inverse_of
 from nlverify.model.system import T
+from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.inverse import with_inverses
-from nlverify.sim.model import Group, SimModel
 
 ScalarFunction = Callable[..., tuple[float, ...]]
 

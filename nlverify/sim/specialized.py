@@ -36,7 +36,7 @@ from sympy.printing.codeprinter import PrintMethodNotImplementedError
 from sympy.printing.pycode import PythonCodePrinter
 
 from nlverify.model.system import T
-from nlverify.sim.model import Group, SimModel
+from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.scalar import _as_float
 
 GROUPS = ("rhs", "signals", "measure", "control_rhs", "control_out")

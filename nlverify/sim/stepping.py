@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from nlverify.errors import UsageError
-from nlverify.sim.model import SimModel
+from nlverify.sim.compiled_model import SimModel
 
 MAX_STEPS = 100_000_000  # plant steps per trajectory: beyond, minutes to hours of work
 

@@ -13,8 +13,8 @@ import numpy as np
 
 from nlverify.expr.compile import compile_vector
 from nlverify.model.system import T
+from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
-from nlverify.sim.model import Group, SimModel
 from nlverify.sim.stepping import Grid, Metrics, record
 
 GroupFunction = Callable[[float | np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],

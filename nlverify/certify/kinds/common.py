@@ -27,16 +27,16 @@ def certificate(**fields: Any) -> CertificateEvidence:
     return CertificateEvidence(solver="CLARABEL", **fields)
 
 
-def point_text(cl: CertLoop) -> str:
+def point_text(cert_loop: CertLoop) -> str:
     return "(" + ", ".join(f"{n} = {float(c):.6g}" for n, c in
-                           zip(cl.names, cl.center, strict=True)) + ")"
+                           zip(cert_loop.names, cert_loop.center, strict=True)) + ")"
 
 
-def quadratic_text(P: np.ndarray | exact.RationalMatrix, cl: CertLoop) -> str:
+def quadratic_text(P: np.ndarray | exact.RationalMatrix, cert_loop: CertLoop) -> str:
     """V as text, in the loop's own coordinates."""
     p = np.asarray(exact.to_float(P) if isinstance(P, list) else P)
     shifted = [sp.Symbol(n) - sp.Float(float(c), 8) if c else sp.Symbol(n)
-               for n, c in zip(cl.names, cl.center, strict=True)]
+               for n, c in zip(cert_loop.names, cert_loop.center, strict=True)]
     x = sp.Matrix(shifted)
     v = sp.expand((x.T * sp.Matrix(np.round(p, 8)) * x)[0]).evalf(6)
     # whole coefficients (to the 6 digits shown) without ".0": V = x**2, not 1.0*x**2

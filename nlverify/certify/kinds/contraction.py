@@ -16,15 +16,15 @@ from nlverify.certify.options import LyapunovOptions
 from nlverify.verdicts import CheckResult, Verdict
 
 
-def contraction(cl: CertLoop, options: LyapunovOptions) -> CheckResult:
+def contraction(cert_loop: CertLoop, options: LyapunovOptions) -> CheckResult:
     """The contraction certificate on the region (default: x* ± radius)."""
     region = {n: tuple(options.region.get(n, (float(c) - options.radius,
                                               float(c) + options.radius)))
-              for n, c in zip(cl.names, cl.center, strict=True)}
-    found = contraction_metric(cl, region, options.max_boxes)  # type: ignore[arg-type]
+              for n, c in zip(cert_loop.names, cert_loop.center, strict=True)}
+    found = contraction_metric(cert_loop, region, options.max_boxes)  # type: ignore[arg-type]
     cert = found.certificate
     evidence = certificate(
-        method="contraction", states=cl.names,
+        method="contraction", states=cert_loop.names,
         P=None if cert is None or cert.P is None else cert.P.tolist(),
         region=found.region, rate=None if cert is None else cert.rate,
         margins={"vertices": float(found.vertices), "boxes": float(found.boxes)},

@@ -22,17 +22,17 @@ from nlverify.evidence import CertificateEvidence
 from nlverify.expr.compile import as_expr
 
 
-def quadratic_P(cl: CertLoop) -> exact.RationalMatrix:
-    return normalized_lyapunov(jacobian_at_center(cl), len(cl.states))
+def quadratic_P(cert_loop: CertLoop) -> exact.RationalMatrix:
+    return normalized_lyapunov(jacobian_at_center(cert_loop), len(cert_loop.states))
 
 
-def level_evidence(method: str, cl: CertLoop, cert: LevelCertificate,
+def level_evidence(method: str, cert_loop: CertLoop, cert: LevelCertificate,
                     region: dict[str, list[float]], bounds: dict[str, float],
                     epsilon: float) -> CertificateEvidence:
     return certificate(
-        method=method, states=cl.names, V=quadratic_text(cert.P, cl),
+        method=method, states=cert_loop.names, V=quadratic_text(cert.P, cert_loop),
         P=exact.to_float(cert.P).tolist(),
-        center=[float(c) for c in cl.center],
+        center=[float(c) for c in cert_loop.center],
         # outward for a bound, inward for a set of initial states
         level=None if cert.level is None else (
             exact.down(cert.level) if method == "region_of_attraction" else exact.up(cert.level)),
@@ -42,22 +42,22 @@ def level_evidence(method: str, cl: CertLoop, cert: LevelCertificate,
         rechecked={"identity": "SOS identity of every piece in exact rationals",
                    "programs": cert.programs_count, "programs_solved": cert.steps,
                    "program_pieces": cert.programs,
-                   "variables": [v.name for v in cl.variables],
+                   "variables": [v.name for v in cert_loop.variables],
                    "multipliers": cert.multipliers},
-        samples=vdot_samples(cl, cert.P, cert.level))
+        samples=vdot_samples(cert_loop, cert.P, cert.level))
 
 
-def vdot_samples(cl: CertLoop, P: exact.RationalMatrix, level: Fraction | None
+def vdot_samples(cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction | None
              ) -> list[list[float]]:
     """V' of the nominal loop (w = 0) on a 9-point-per-axis grid of 1.5 times the box of
     V <= level, rows (x_1, ..., x_n, V'), for plots of loops with at most 3 states."""
-    n = len(cl.states)
+    n = len(cert_loop.states)
     if level is None or level <= 0 or n > 3:
         return []
     from nlverify.expr.compile import compile_vector
 
-    rhs = compile_vector([as_expr(e).xreplace({w: 0 for w in cl.w}) for e in cl.rhs],
-                         list(cl.states))
+    rhs = compile_vector([as_expr(e).xreplace({w: 0 for w in cert_loop.w}) for e in cert_loop.rhs],
+                         list(cert_loop.states))
     p = exact.to_float(P)
     half = 1.5 * np.sqrt(float(level) * np.diag(np.linalg.inv(p)))
     axes = [np.linspace(-h, h, 9) for h in half]
@@ -65,16 +65,16 @@ def vdot_samples(cl: CertLoop, P: exact.RationalMatrix, level: Fraction | None
     with np.errstate(all="ignore"):
         f = np.asarray(rhs(*xi.T), dtype=float).reshape(n, -1).T
     vdot = 2 * np.einsum("ki,ij,kj->k", xi, p, f)
-    centre = np.array([float(c) for c in cl.center])
+    centre = np.array([float(c) for c in cert_loop.center])
     return [[*(row + centre), v] for row, v in zip(xi, vdot, strict=True) if np.isfinite(v)]
 
 
-def bounding_box(cl: CertLoop, P: exact.RationalMatrix, level: Fraction
+def bounding_box(cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction
               ) -> dict[str, list[float]]:
     """The bounding box of {V ≤ c}: x*_i ± sqrt(c (P⁻¹)_ii), rounded outward."""
     inverse = exact.inverse(P)
     out = {}
-    for i, (name, c) in enumerate(zip(cl.names, cl.center, strict=True)):
+    for i, (name, c) in enumerate(zip(cert_loop.names, cert_loop.center, strict=True)):
         r = Fraction(exact.sqrt_up(level * inverse[i][i]))
         out[name] = [exact.down(c - r), exact.up(c + r)]
     return out

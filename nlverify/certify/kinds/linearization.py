@@ -38,64 +38,64 @@ from nlverify.verdicts import CheckResult, Verdict
 _NEAR_KINK = 1e-6  # a numerical x* this close (relative) to a kink is taken to be on it
 
 
-def linearization(cl: CertLoop) -> CheckResult:
+def linearization(cert_loop: CertLoop) -> CheckResult:
     """Lyapunov's indirect method at x* for w = 0: Lyapunov equation and decay-rate LMI,
     on the one Jacobian of a smooth loop or on every piece active at a kink."""
-    states = cl.names
+    states = cert_loop.names
     method = "lmi"
-    if not cl.found:
+    if not cert_loop.found:
         return result("linearization", Verdict.INCONCLUSIVE,
                       "no linearization: no equilibrium found", {},
                       certificate(method=method, states=states))
-    local = local_pieces(cl)
+    local = local_pieces(cert_loop)
     if not local.known:
         why = (" (at a jump no Jacobian, of any piece, describes the loop near x*)"
                if local.jump else "")
         return result("linearization", Verdict.INCONCLUSIVE,
-                      f"no linearization at x* = {point_text(cl)}: {local.reason}{why}",
+                      f"no linearization at x* = {point_text(cert_loop)}: {local.reason}{why}",
                       {}, certificate(method=method, states=states))
-    origin = {s: 0 for s in cl.states}
-    jacobians = [jacobian_at(p, cl.states, origin) for p in local.pieces]
+    origin = {s: 0 for s in cert_loop.states}
+    jacobians = [jacobian_at(p, cert_loop.states, origin) for p in local.pieces]
     matrices = [np.array(a.evalf(), dtype=float) for a in jacobians]
     if not all(np.isfinite(a).all() for a in matrices):
         return result("linearization", Verdict.INCONCLUSIVE,
                       "no linearization: the loop is not differentiable at x*", {},
                       certificate(method=method, states=states))
     if len(local.pieces) == 1:
-        return _smooth(cl, jacobians[0], matrices[0])
-    return _kink(cl, local, jacobians, matrices)
+        return _smooth(cert_loop, jacobians[0], matrices[0])
+    return _kink(cert_loop, local, jacobians, matrices)
 
 
-def not_applicable(cl: CertLoop) -> str | None:
+def not_applicable(cert_loop: CertLoop) -> str | None:
     """Why the linearization cannot apply at all: x* on a jump (sign(g), g(x*) = 0)."""
-    local = local_pieces(cl)
+    local = local_pieces(cert_loop)
     return f"{local.reason}: no linearization applies" if local.jump else None
 
 
-def local_pieces(cl: CertLoop) -> LocalPieces:
+def local_pieces(cert_loop: CertLoop) -> LocalPieces:
     """The pieces of the nominal loop (w = 0) active at x* (one for a smooth loop).
 
     Which pieces are active is decided exactly at an exact equilibrium; at a numerical
     one, a kink within 10⁻⁶·(1 + |x*|) of x* is taken as active.
     """
-    rhs = tuple(e.xreplace({w: 0 for w in cl.w}) for e in cl.rhs)
-    origin = {s: sp.Integer(0) for s in cl.states}
-    size = 1 + max((abs(float(c)) for c in cl.center), default=0.0)
-    decide = (exact_sign(origin) if cl.equilibrium
+    rhs = tuple(e.xreplace({w: 0 for w in cert_loop.w}) for e in cert_loop.rhs)
+    origin = {s: sp.Integer(0) for s in cert_loop.states}
+    size = 1 + max((abs(float(c)) for c in cert_loop.center), default=0.0)
+    decide = (exact_sign(origin) if cert_loop.equilibrium
               else near_sign(origin, _NEAR_KINK * size))
     back = {s: s - sp.Rational(c.numerator, c.denominator)
-            for s, c in zip(cl.states, cl.center, strict=True) if c != 0}
+            for s, c in zip(cert_loop.states, cert_loop.center, strict=True) if c != 0}
     return active_pieces(rhs, decide, words=lambda c: str(sp.expand(c.xreplace(back))))
 
 
-def _smooth(cl: CertLoop, jacobian: sp.Matrix, A: np.ndarray) -> CheckResult:
+def _smooth(cert_loop: CertLoop, jacobian: sp.Matrix, A: np.ndarray) -> CheckResult:
     """One piece active at x*: Lyapunov's indirect method on its Jacobian."""
-    states = cl.names
+    states = cert_loop.names
     method = "lmi"
     eig = np.linalg.eigvals(A)
     abscissa = float(np.max(eig.real))
-    where = point_text(cl)
-    exactness = "an exact equilibrium" if cl.equilibrium else "a numerical equilibrium"
+    where = point_text(cert_loop)
+    exactness = "an exact equilibrium" if cert_loop.equilibrium else "a numerical equilibrium"
     exact_jacobian = rational_matrix(jacobian) is not None
     # an eigenvalue in Re s > 0, by the exact Routh array where the Jacobian is rational
     unstable = (unstable_eigenvalues(jacobian) > 0 if exact_jacobian
@@ -108,20 +108,21 @@ def _smooth(cl: CertLoop, jacobian: sp.Matrix, A: np.ndarray) -> CheckResult:
                       + (" (exact Routh array)" if exact_jacobian else ""),
                       {"spectral_abscissa": abscissa},
                       certificate(method=method, states=states,
-                                  center=[float(c) for c in cl.center],
+                                  center=[float(c) for c in cert_loop.center],
                                   margins={"spectral_abscissa": abscissa}))
     equation = lyapunov_equation(A)
     lmi = decay_rate([A])
-    linear = not cl.switching and not any(
-        e.free_symbols & set(cl.variables)
-        for e in sp.Matrix(cl.rhs).jacobian(sp.Matrix(cl.variables)))
+    linear = not cert_loop.switching and not any(
+        e.free_symbols & set(cert_loop.variables)
+        for e in sp.Matrix(cert_loop.rhs).jacobian(sp.Matrix(cert_loop.variables)))
     scope = ("globally: the loop is linear" if linear else
              "locally (Lyapunov's indirect method)"
              + (": no kink is active at x*, so the loop is smooth near it"
-                if cl.switching else ""))
+                if cert_loop.switching else ""))
     evidence = certificate(
-        method=method, states=states, V=quadratic_text(lmi.P, cl) if lmi.P is not None else "",
-        P=None if lmi.P is None else lmi.P.tolist(), center=[float(c) for c in cl.center],
+        method=method, states=states,
+        V=quadratic_text(lmi.P, cert_loop) if lmi.P is not None else "",
+        P=None if lmi.P is None else lmi.P.tolist(), center=[float(c) for c in cert_loop.center],
         rate=lmi.rate, status=lmi.status, solve_time_s=lmi.solve_time_s + equation.solve_time_s,
         margins={"spectral_abscissa": abscissa, "lyapunov_equation_rate": equation.rate},
         rechecked={"P_positive_definite": "exact rational elimination",
@@ -143,12 +144,12 @@ def _smooth(cl: CertLoop, jacobian: sp.Matrix, A: np.ndarray) -> CheckResult:
                   f"{abscissa:.6g}), re-verified in exact arithmetic", metrics, evidence)
 
 
-def _kink(cl: CertLoop, local: LocalPieces, jacobians: list[sp.Matrix],
+def _kink(cert_loop: CertLoop, local: LocalPieces, jacobians: list[sp.Matrix],
           matrices: list[np.ndarray]) -> CheckResult:
     """Several pieces active at x*: a common quadratic V of all of them, an instability
     proof from one of them, or neither (inconclusive, naming the pieces)."""
-    states = cl.names
-    where = point_text(cl)
+    states = cert_loop.names
+    where = point_text(cert_loop)
     k = len(local.pieces)
     labels = "; ".join(f"[{p.label}]" for p in local.pieces)
     abscissae = [float(np.max(np.linalg.eigvals(a).real)) for a in matrices]
@@ -162,8 +163,8 @@ def _kink(cl: CertLoop, local: LocalPieces, jacobians: list[sp.Matrix],
                **{f"piece{i + 1}_spectral_abscissa": v for i, v in enumerate(abscissae)}}
     evidence = certificate(
         method="common_quadratic", states=states,
-        V=quadratic_text(lmi.P, cl) if lmi.P is not None else "",
-        P=None if lmi.P is None else lmi.P.tolist(), center=[float(c) for c in cl.center],
+        V=quadratic_text(lmi.P, cert_loop) if lmi.P is not None else "",
+        P=None if lmi.P is None else lmi.P.tolist(), center=[float(c) for c in cert_loop.center],
         rate=lmi.rate, status=lmi.status, solve_time_s=lmi.solve_time_s,
         margins={"pieces": float(k)},
         rechecked={"P_positive_definite": "exact rational elimination",
@@ -172,15 +173,16 @@ def _kink(cl: CertLoop, local: LocalPieces, jacobians: list[sp.Matrix],
                    "pieces": labels})
     if exact_ok:
         return result("linearization", Verdict.PROVED,
-                      f"x* = {where} is exponentially stable for w = 0, {_scope(cl, local)}: "
+                      f"x* = {where} is exponentially stable for w = 0, "
+                      f"{_scope(cert_loop, local)}: "
                       f"x* lies on a kink where {k} pieces are active ({labels}), and "
                       f"V = x'Px is a common quadratic Lyapunov function of the {k} pieces: "
                       f"A_i'P + PA_i <= -2 rate P for every piece Jacobian A_i, decay rate "
                       f"{lmi.rate:.6g}, re-verified in exact arithmetic at every piece",
                       metrics, evidence)
-    if cl.equilibrium:  # the cone argument needs x* exactly on the kink
+    if cert_loop.equilibrium:  # the cone argument needs x* exactly on the kink
         for piece, a in zip(local.pieces, jacobians, strict=True):
-            found = invariant_instability(piece, a, cl.states)
+            found = invariant_instability(piece, a, cert_loop.states)
             if found is not None:
                 direction = ", ".join(f"{v:.4g}" for v in found.direction)
                 return result(
@@ -221,17 +223,18 @@ def _why_undecided(pieces: tuple[LocalPiece, ...], jacobians: list[sp.Matrix],
             f"piece is decided Hurwitz")
 
 
-def _scope(cl: CertLoop, local: LocalPieces) -> str:
+def _scope(cert_loop: CertLoop, local: LocalPieces) -> str:
     """Globally when the loop is piecewise linear with every kink at x*: every piece and
     every condition linear and homogeneous in ξ = x − x*, every kink active at x*; then
     each piece is the loop on a whole cone, and V decreases on all of them."""
-    origin = {s: 0 for s in cl.states}
+    origin = {s: 0 for s in cert_loop.states}
 
     def homogeneous_linear(e: sp.Expr) -> bool:
-        return (is_polynomial(e, cl.states) and sp.Poly(e, *cl.states).total_degree() <= 1
+        return (is_polynomial(e, cert_loop.states)
+                and sp.Poly(e, *cert_loop.states).total_degree() <= 1
                 and sp.sympify(e).xreplace(origin) == 0)
 
-    if (cl.equilibrium and local.all_active
+    if (cert_loop.equilibrium and local.all_active
             and all(homogeneous_linear(e) for p in local.pieces for e in (*p.rhs,
                                                                         *p.conditions))):
         return "globally: the loop is piecewise linear, with every kink at x*"

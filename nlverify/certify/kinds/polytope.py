@@ -72,33 +72,33 @@ def polytope(system: System, options: LyapunovOptions,
         return inconclusive("a parameter polytope needs the spec to rebuild the loop with "
                             "the parameters as symbols")
     middle = {n: (lo + hi) / 2 for n, (lo, hi) in box.parameters.items()}
-    cl = certification_loop(rebuild(middle) if names and rebuild is not None else system)
+    cert_loop = certification_loop(rebuild(middle) if names and rebuild is not None else system)
     loop = symbolic(names) if names and symbolic is not None else system
-    rhs = _centred_rhs(loop, cl)
+    rhs = _centred_rhs(loop, cert_loop)
     symbols = {s.name: s for e in rhs for s in e.free_symbols}
     variables: dict[sp.Symbol, tuple[Fraction, Fraction]] = {}
-    for s, c in zip(cl.states, cl.center, strict=True):
+    for s, c in zip(cert_loop.states, cert_loop.center, strict=True):
         if s.name in box.states:
             lo, hi = box.states[s.name]
             variables[s] = (written(lo) - c, written(hi) - c)
     for n, (lo, hi) in box.parameters.items():
         if n in symbols:  # a parameter the loop does not read leaves J as it is
             variables[symbols[n]] = (written(lo), written(hi))
-    fixed = [s for s in cl.states if s.name not in box.states]
+    fixed = [s for s in cert_loop.states if s.name not in box.states]
     if fixed:
-        moving = _moving_equilibrium(rhs, cl, bool(names))
+        moving = _moving_equilibrium(rhs, cert_loop, bool(names))
         if moving:
             return inconclusive(moving)
     whole = {**variables, **{s: (Fraction(0), Fraction(0)) for s in fixed}}
     jump = jump_on(rhs, whole)
     if jump:
         return inconclusive(f"no certificate on the box ({region}): {jump}")
-    J = sp.Matrix(rhs).jacobian(sp.Matrix(cl.states))
-    why_not = _not_multi_affine(J, fixed, list(variables), cl.names)
+    J = sp.Matrix(rhs).jacobian(sp.Matrix(cert_loop.states))
+    why_not = _not_multi_affine(J, fixed, list(variables), cert_loop.names)
     if not why_not:
-        return _at_vertices(J.xreplace({s: 0 for s in fixed}), variables, cl, states,
+        return _at_vertices(J.xreplace({s: 0 for s in fixed}), variables, cert_loop, states,
                             region, shown)
-    found = box_rate(J, whole, cl.names, options.max_boxes)
+    found = box_rate(J, whole, cert_loop.names, options.max_boxes)
     cert = found.certificate
     evidence = certificate(
         method="common_quadratic", states=states,
@@ -108,7 +108,7 @@ def polytope(system: System, options: LyapunovOptions,
         status="" if cert is None else cert.status,
         solve_time_s=0.0 if cert is None else cert.solve_time_s,
         margins={"vertices": float(found.vertices), "boxes": float(found.boxes)},
-        rechecked={"slopes": {entry_name(cl.names, i, j): list(r)
+        rechecked={"slopes": {entry_name(cert_loop.names, i, j): list(r)
                               for (i, j), r in found.slopes.items()},
                    "enclosure": "each Jacobian entry over every sub-box, arb ball "
                                 "arithmetic (derivatives through kinks as the hull of the "
@@ -132,12 +132,12 @@ def polytope(system: System, options: LyapunovOptions,
                   evidence)
 
 
-def _centred_rhs(loop: System, cl: CertLoop) -> list[sp.Expr]:
+def _centred_rhs(loop: System, cert_loop: CertLoop) -> list[sp.Expr]:
     """The loop's right-hand side with the disturbances at 0, in ξ = x − x* (x* of the
     loop at the box's centre), exact rationals for its floats."""
     zero = {w: sp.Integer(0) for w in loop.loop.w}
     shift = {s: s + sp.Rational(c.numerator, c.denominator)
-             for s, c in zip(cl.states, cl.center, strict=True) if c != 0}
+             for s, c in zip(cert_loop.states, cert_loop.center, strict=True) if c != 0}
     return [exact_expr(as_expr(e).xreplace(zero)).xreplace(shift) for e in loop.loop.rhs]
 
 
@@ -148,21 +148,21 @@ def _vanishes(e: sp.Expr) -> bool:
     return sp.count_ops(e) <= _SIMPLIFY_OPS and sp.simplify(e) == 0
 
 
-def _moving_equilibrium(rhs: Sequence[sp.Expr], cl: CertLoop, parameters: bool) -> str:
+def _moving_equilibrium(rhs: Sequence[sp.Expr], cert_loop: CertLoop, parameters: bool) -> str:
     """Why x* is not the equilibrium of every loop of the box (the states outside the
     box stay there), or ""."""
-    if not cl.equilibrium:
+    if not cert_loop.equilibrium:
         return ("x* is an equilibrium only to the root finder's tolerance, not exactly, so "
                 "the Jacobian there is not shown to be the loop's at its equilibrium; give "
                 "every state a range in polytope.states")
     if not parameters:
         return ""
-    at = {s: sp.Integer(0) for s in cl.states}
-    for name, e in zip(cl.names, rhs, strict=True):
+    at = {s: sp.Integer(0) for s in cert_loop.states}
+    for name, e in zip(cert_loop.names, rhs, strict=True):
         residual = e.xreplace(at)
         if not _vanishes(residual):
             point = ", ".join(f"{n} = {float(c):.6g}" for n, c in
-                              zip(cl.names, cl.center, strict=True))
+                              zip(cert_loop.names, cert_loop.center, strict=True))
             return (f"the equilibrium moves with the parameters: at x* = ({point}), the "
                     f"equilibrium at the box's centre, {name}' = {_short(residual)}, not 0 "
                     "for every parameter in the box; give the states that move a range in "
@@ -195,7 +195,7 @@ def _short(e: object, limit: int = 80) -> str:
 
 
 def _at_vertices(J: sp.Matrix, variables: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
-                 cl: CertLoop, states: list[str], region: str,
+                 cert_loop: CertLoop, states: list[str], region: str,
                  shown: Mapping[str, Sequence[float]]) -> CheckResult:
     """The LMI at the Jacobians of the box's vertices (J multi-affine in the variables)."""
     evidence_region = {k: list(v) for k, v in shown.items()}

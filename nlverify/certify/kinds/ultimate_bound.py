@@ -32,18 +32,17 @@ from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
 
-def ultimate_bound(system: System, cl: CertLoop, options: LyapunovOptions) -> CheckResult:
+def ultimate_bound(system: System, cert_loop: CertLoop, options: LyapunovOptions) -> CheckResult:
     """The ultimate bound of the loop under every admissible disturbance."""
     if options.degree > 2:
-        return _polynomial_ultimate(system, cl, options)
-    P = quadratic_P(cl)
-    cert = bounded.ultimate_bound(cl, P, epsilon=options.epsilon, max_level=options.max_level,
-                          tolerance=options.tolerance)
-    box = ", ".join(f"|{w.name}| <= {float(b):g}" for w, b in zip(cl.w, cl.w_bound, strict=True))
-    box = box or "initial state (no free disturbance)"
+        return _polynomial_ultimate(system, cert_loop, options)
+    P = quadratic_P(cert_loop)
+    cert = bounded.ultimate_bound(cert_loop, P, epsilon=options.epsilon,
+                                  max_level=options.max_level, tolerance=options.tolerance)
+    box = _box_text(cert_loop)
     metrics: dict[str, float] = {"solve_time_s": cert.solve_time_s, "programs": cert.steps}
     if cert.level is None:
-        evidence = level_evidence("ultimate_bound", cl, cert, {}, {}, options.epsilon)
+        evidence = level_evidence("ultimate_bound", cert_loop, cert, {}, {}, options.epsilon)
         return result("ultimate_bound", Verdict.INCONCLUSIVE,
                        f"no certificate of ultimate boundedness with V = {evidence.V} for "
                        f"{box}: no level c <= {options.max_level:g} passes "
@@ -51,23 +50,24 @@ def ultimate_bound(system: System, cl: CertLoop, options: LyapunovOptions) -> Ch
                        "This is no proof of instability: the montecarlo check searches for "
                        "the counterexample (constant disturbances at the box's vertices)",
                        metrics, evidence)
-    region = bounding_box(cl, P, cert.level)
+    region = bounding_box(cert_loop, P, cert.level)
     bounds: dict[str, float] = {}
-    output = _output_bound(system, cl, P, cert.level)
+    output = _output_bound(system, cert_loop, P, cert.level)
     if output is not None:
         bounds = {"y_min": output[0], "y_max": output[1],
                   "sup_abs_y": max(abs(output[0]), abs(output[1]))}
-    x0 = [c0 - c for c0, c in zip(cl.x0, cl.center, strict=True)]
+    x0 = [c0 - c for c0, c in zip(cert_loop.x0, cert_loop.center, strict=True)]
     inside = exact.quadratic_form(P, x0) <= cert.level
     metrics.update({"level": exact.up(cert.level), **bounds})
-    evidence = level_evidence("ultimate_bound", cl, cert, region, bounds, options.epsilon)
+    evidence = level_evidence("ultimate_bound", cert_loop, cert, region, bounds, options.epsilon)
     if cert.level == 0:
         summary = (f"V = {evidence.V}: V' <= -{options.epsilon:g} V for every {box}, so "
-                   f"x* = {point_text(cl)} attracts every trajectory exponentially whatever the "
+                   f"x* = {point_text(cert_loop)} attracts every trajectory exponentially "
+                   "whatever the "
                    f"disturbance, V(t) <= V(0) e^(-{options.epsilon:g} t) "
                    "(SOS identity re-verified exactly"
                    + (", on each vertex of the box where V' is concave in the disturbance)"
-                      if any(p["variables"] != [v.name for v in cl.variables]
+                      if any(p["variables"] != [v.name for v in cert_loop.variables]
                              for p in cert.programs) else ")"))
     else:
         y_text = (f"; y in [{output[0]:.6g}, {output[1]:.6g}]" if output is not None else "")
@@ -80,16 +80,16 @@ def ultimate_bound(system: System, cl: CertLoop, options: LyapunovOptions) -> Ch
     return result("ultimate_bound", Verdict.PROVED, summary, metrics, evidence)
 
 
-def _output_bound(system: System, cl: CertLoop, P: exact.RationalMatrix, level: Fraction
+def _output_bound(system: System, cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction
                   ) -> tuple[float, float] | None:
     """y's range over {V ≤ c} when y is linear in the states (exact, rounded outward)."""
     y = system.loop.signals.get("y")
     if not y:
         return None
     expr = exact_expr(as_expr(y[0]).xreplace({w: 0 for w in system.loop.w}))
-    h = [sp.diff(expr, s) for s in cl.states]
+    h = [sp.diff(expr, s) for s in cert_loop.states]
     centre = {s: sp.Rational(c.numerator, c.denominator)
-              for s, c in zip(cl.states, cl.center, strict=True)}
+              for s, c in zip(cert_loop.states, cert_loop.center, strict=True)}
     y_star = expr.xreplace(centre)
     if any(not c.is_Rational for c in h) or not y_star.is_Rational:
         return None
@@ -100,39 +100,39 @@ def _output_bound(system: System, cl: CertLoop, P: exact.RationalMatrix, level: 
     return exact.down(ys - r), exact.up(ys + r)
 
 
-def _centred_output(system: System, cl: CertLoop) -> tuple[Poly, Fraction] | None:
+def _centred_output(system: System, cert_loop: CertLoop) -> tuple[Poly, Fraction] | None:
     """h = y − y* over ξ and y* = y(x*), when y is polynomial in the states."""
     y = system.loop.signals.get("y")
     if not y:
         return None
     expr = exact_expr(as_expr(y[0]).xreplace({w: 0 for w in system.loop.w}))
-    if not is_polynomial(expr, cl.states):
+    if not is_polynomial(expr, cert_loop.states):
         return None
     shift = {s: s + sp.Rational(c.numerator, c.denominator)
-             for s, c in zip(cl.states, cl.center, strict=True)}
-    h = to_poly(expr.xreplace(shift), cl.states)
-    y_star = h.pop((0,) * len(cl.states), Fraction(0))
+             for s, c in zip(cert_loop.states, cert_loop.center, strict=True)}
+    h = to_poly(expr.xreplace(shift), cert_loop.states)
+    y_star = h.pop((0,) * len(cert_loop.states), Fraction(0))
     return h, y_star
 
 
-def _polynomial_ultimate(system: System, cl: CertLoop, options: LyapunovOptions
+def _polynomial_ultimate(system: System, cert_loop: CertLoop, options: LyapunovOptions
                          ) -> CheckResult:
     """The ultimate bound with a polynomial V of the chosen degree, searched by SOS."""
-    output = _centred_output(system, cl)
-    ns = len(cl.states)
+    output = _centred_output(system, cert_loop)
+    ns = len(cert_loop.states)
     if output is not None:
         size, measured = multiply(output[0], output[0]), "|y - y*|"
     else:
         size = combine(*[(Fraction(1), multiply(variable(i, ns), variable(i, ns)))
                          for i in range(ns)])
         measured = "|x - x*|"
-    cert = polynomial_bound(cl, size, options.degree, options.tolerance)
-    box = ", ".join(f"|{w.name}| <= {float(b):g}" for w, b in zip(cl.w, cl.w_bound, strict=True))
-    box = box or "initial state (no free disturbance)"
+    cert = polynomial_bound(cert_loop, size, options.degree, options.tolerance)
+    box = _box_text(cert_loop)
     metrics: dict[str, float] = {"solve_time_s": cert.solve_time_s, "programs": cert.steps}
-    V_text = "" if cert.V is None else _polynomial_text(cert.V, cl)
+    V_text = "" if cert.V is None else _polynomial_text(cert.V, cert_loop)
     evidence = certificate(
-        method="ultimate_bound", states=cl.names, V=V_text, center=[float(c) for c in cl.center],
+        method="ultimate_bound", states=cert_loop.names, V=V_text,
+        center=[float(c) for c in cert_loop.center],
         level=None if cert.V is None else 1.0, status=cert.status,
         solve_time_s=cert.solve_time_s,
         margins={"sos_margin": cert.margin, "degree": float(options.degree),
@@ -141,7 +141,7 @@ def _polynomial_ultimate(system: System, cl: CertLoop, options: LyapunovOptions
         rechecked={"identity": "V >= s h^2 and the SOS identity of every piece in exact "
                                "rationals (V rounded, Gram matrices projected)",
                    "programs_solved": cert.steps, "program_pieces": cert.programs,
-                   "variables": [v.name for v in cl.variables],
+                   "variables": [v.name for v in cert_loop.variables],
                    "V_coefficients": {",".join(map(str, m)): float(c)
                                       for m, c in (cert.V or {}).items()},
                    "multipliers": cert.multipliers})
@@ -173,7 +173,7 @@ def _polynomial_ultimate(system: System, cl: CertLoop, options: LyapunovOptions
         claim = f"|x - x*| <= {bounds['norm_x']:.6g}"
     evidence = evidence.model_copy(update={"bounds": bounds})
     metrics.update({"level": 1.0, **bounds})
-    start = [c0 - c for c0, c in zip(cl.x0, cl.center, strict=True)]
+    start = [c0 - c for c0, c in zip(cert_loop.x0, cert_loop.center, strict=True)]
     inside = sum((c * _monomial_at(m, start) for m, c in cert.V.items()), Fraction(0)) <= 1
     return result("ultimate_bound", Verdict.PROVED,
                    f"V = {V_text} (degree {options.degree}, searched by SOS): V' <= "
@@ -192,10 +192,17 @@ def _monomial_at(m: tuple[int, ...], point: Sequence[Fraction]) -> Fraction:
     return out
 
 
-def _polynomial_text(V: Poly, cl: CertLoop) -> str:
+def _polynomial_text(V: Poly, cert_loop: CertLoop) -> str:
     """V as text in the loop's own coordinates, 6 digits."""
     shifted = [sp.Symbol(n) - sp.Float(float(c), 8) if c else sp.Symbol(n)
-               for n, c in zip(cl.names, cl.center, strict=True)]
+               for n, c in zip(cert_loop.names, cert_loop.center, strict=True)]
     expr = sum((sp.Float(float(c), 8) * sp.Mul(*[x ** k for x, k in zip(shifted, m, strict=True)])
                 for m, c in V.items()), sp.Integer(0))
     return str(sp.expand(expr).evalf(6))
+
+
+def _box_text(cert_loop: CertLoop) -> str:
+    """The disturbance box in words (|u1| <= 1, ...)."""
+    box = ", ".join(f"|{w.name}| <= {float(b):g}"
+                    for w, b in zip(cert_loop.w, cert_loop.w_bound, strict=True))
+    return box or "initial state (no free disturbance)"

@@ -18,7 +18,7 @@ import sympy as sp
 
 from nlverify.expr.selection import selection_jacobian
 from nlverify.model.system import T
-from nlverify.sim.model import SimModel
+from nlverify.sim.compiled_model import SimModel
 
 SAFETY = 0.9  # the suggested step is this fraction of the largest stable one
 
