@@ -1,50 +1,46 @@
-"""Command-line interface: parses arguments, calls one library function, renders."""
+"""Command-line interface: each command parses its arguments, calls one library function
+(nlverify.app) and hands the result to one view (nlverify.render)."""
 
 from __future__ import annotations
 
-import json
 import os
 import shlex
 import sys
-import traceback
 from collections.abc import Sequence
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import click
-from rich.markup import escape
 
 from nlverify import __version__, render
 from nlverify.certify.registry import CERTIFICATE_NAMES
-from nlverify.errors import NlverifyError, UsageError
 from nlverify.sim.registry import ENGINE_NAMES, engine_help, family_help
-from nlverify.verdicts import Outcome
-
-if TYPE_CHECKING:
-    from rich.console import Console
-
-    from nlverify.pipeline import CheckRun
-
-
-def _sets(values: Sequence[str]) -> tuple[tuple[str, float | str], ...]:
-    from nlverify.spec.overrides import parse_sets
-
-    return parse_sets(values)
+from nlverify.spec.overrides import parse_sets
+from nlverify.store.db import default_db_path
 
 
 def _command() -> str:
     return "nlverify " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
+def _help_when_alone(ctx: click.Context) -> None:
+    if ctx.invoked_subcommand is None:  # the group alone: its help, not an error
+        click.echo(ctx.get_help())
+
+
+def _db(ctx: click.Context, param: click.Parameter, value: str | None) -> str:
+    return value or default_db_path()
+
+
 SET_HELP = ("Override the spec (repeatable): a parameter (theta_hat=1.5), rate_hz=50, "
             "method=zoh, r=0.5 (the reference step), u2.bound=0.4, or a dotted path.")
-
-
-db_option = click.option(
-    "--db", "db_path", metavar="PATH", default=None,
-    help="Results database (default: $NLVERIFY_DB or ./nlverify.db).")
+DB_HELP = "Results database (default: $NLVERIFY_DB or ./nlverify.db)."
+db_option = click.option("--db", "db_path", metavar="PATH", callback=_db, help=DB_HELP)
 json_option = click.option("--json", "as_json", is_flag=True,
                            help="Print one JSON object instead of tables.")
+set_option = click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+no_store_option = click.option("--no-store", is_flag=True,
+                               help="Do not write the run to the database.")
+spec_argument = click.argument("spec", type=click.Path(dir_okay=False))
+POSITIVE = click.FloatRange(min=0, min_open=True)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -77,33 +73,21 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
     from nlverify.app.validate import validate_specs
 
     checked = validate_specs(specs)
-    if len(checked) == 1 and checked[0].error is not None:
-        raise checked[0].error  # one file: its error, as every command reports one
-    if as_json:
-        render.print_json({"valid": [v.to_json() for v in checked if v.valid],
-                           "invalid": [v.to_json() for v in checked if not v.valid]})
-    else:
-        for v in checked:
-            if v.valid:
-                render.console().print(f"[green]ok[/] {escape(v.file)} ({v.name})")
-            else:
-                assert v.error is not None
-                render.print_error(" ".join(str(v.error).split()))
-    if not all(v.valid for v in checked):
-        raise SystemExit(int(Outcome.USER_ERROR))
+    render.specs.show_validation(checked, as_json)
+    raise SystemExit(checked.exit_code)
 
 
 @cli.command()
-@click.argument("spec", type=click.Path(dir_okay=False))
+@spec_argument
 @db_option
 @json_option
 @click.option("--only", metavar="CHECK", help="Run only this check.")
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
-@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
-@click.option("--bisect", "bisect", metavar="CHANNEL", default=None,
+@set_option
+@no_store_option
+@click.option("--bisect", "bisect", metavar="CHANNEL",
               help="Run only the montecarlo check, adding the smallest falsifying constant "
                    "bias (or initial value) of CHANNEL, e.g. u2.")
-def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
+def check(spec: str, db_path: str, as_json: bool, only: str | None,
           sets: tuple[str, ...], no_store: bool, bisect: str | None) -> None:
     """Run a spec's checks, print the verdict table and store the run.
 
@@ -116,48 +100,30 @@ def check(spec: str, db_path: str | None, as_json: bool, only: str | None,
       nlverify check specs/appendixA-model-follower.yaml --set theta_hat=2 --json
       nlverify check specs/example11.yaml --bisect u2
     """
-    from nlverify.app.check import check_spec
-    from nlverify.store.db import default_db_path
+    from nlverify.app.check import bisect_only, check_spec
 
-    only_options = None
-    if bisect is not None:
-        if only not in (None, "montecarlo"):
-            raise UsageError(f"--bisect runs the montecarlo check; it cannot go with --only "
-                             f"{only}")
-        only, only_options = "montecarlo", {"bisect": {"channel": bisect}}
-    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        run = check_spec(spec, db_path=db_path or default_db_path(), command=_command(),
-                         only=only, overrides=_sets(sets), store_results=not no_store,
-                         only_options=only_options, progress=progress)
-    if as_json:
-        render.print_json(run.to_json())
-    else:
-        loaded = run.prepared.loaded
-        title = f"{loaded.spec.name}: {loaded.spec.title}" if loaded.spec.title else \
-            loaded.spec.name
-        con = render.console()
-        con.print(render.verdict_table(title, run.results, run.expectations))
-        _print_run_end(con, run)
-    raise SystemExit(run.exit_code)
+    only, only_options = bisect_only(only, bisect)
+    render.runs.run_command(as_json, lambda progress: check_spec(
+        spec, db_path=db_path, command=_command(), only=only, overrides=parse_sets(sets),
+        store_results=not no_store, only_options=only_options, progress=progress),
+        render.runs.show_check)
 
 
 @cli.command()
-@click.argument("spec", type=click.Path(dir_okay=False))
+@spec_argument
 @click.option("--map", "maps", multiple=True, metavar="NAME",
               help="Analyse only this map (M, M_inverse, F, C_P, controller, a spec "
                    "function; repeatable).")
-@click.option("--radius", "radii", multiple=True, metavar="R",
-              type=click.FloatRange(min=0, min_open=True),
+@click.option("--radius", "radii", multiple=True, metavar="R", type=POSITIVE,
               help="Radius ‖u‖ <= R of the growth table (repeatable; default 1 ... 1e4).")
-@click.option("--delta", "deltas", multiple=True, metavar="D",
-              type=click.FloatRange(min=0, min_open=True),
+@click.option("--delta", "deltas", multiple=True, metavar="D", type=POSITIVE,
               help="Deviation ‖v‖ <= δ (repeatable; default 0.1, 1, 10).")
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@set_option
 @db_option
 @json_option
-@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+@no_store_option
 def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
-                deltas: tuple[float, ...], sets: tuple[str, ...], db_path: str | None,
+                deltas: tuple[float, ...], sets: tuple[str, ...], db_path: str,
                 as_json: bool, no_store: bool) -> None:
     """Incremental stability of the design's maps: growth table ω(δ, R) and verdicts.
 
@@ -168,45 +134,25 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
       nlverify incremental specs/example11.yaml --map F --radius 1 --radius 10 --radius 100
     """
     from nlverify.app.incremental import incremental_spec
-    from nlverify.store.db import default_db_path
 
-    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        run = incremental_spec(spec, maps=maps, radii=radii, deltas=deltas,
-                               overrides=_sets(sets), db_path=db_path or default_db_path(),
-                               command=_command(), store_results=not no_store,
-                               progress=progress)
-    if as_json:
-        data = run.to_json()
-        data["analysis"] = [{"target": r.target, "evidence": r.evidence.to_json()}
-                            for r in run.results]
-        render.print_json(data)
-    else:
-        con = render.console()
-        if not run.results:
-            con.print("nothing to analyse: this design has no algebraic map and no "
-                      "controller states")
-        for result in run.results:
-            growth = render.growth_table(result)
-            if growth is not None:
-                con.print(growth)
-        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
-                                       run.expectations))
-        _print_run_end(con, run)
-    raise SystemExit(run.exit_code)
+    render.runs.run_command(as_json, lambda progress: incremental_spec(
+        spec, maps=maps, radii=radii, deltas=deltas, overrides=parse_sets(sets), db_path=db_path,
+        command=_command(), store_results=not no_store, progress=progress),
+        render.runs.show_incremental)
 
 
 @cli.command()
-@click.argument("spec", type=click.Path(dir_okay=False))
+@spec_argument
 @click.option("--certificate", "certificates", multiple=True, metavar="NAME",
               type=click.Choice(CERTIFICATE_NAMES),
               help="Seek this certificate (repeatable; default: the spec's lyapunov "
                    "options, else the linearization and the ultimate bound).")
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@set_option
 @db_option
 @json_option
-@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
+@no_store_option
 def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
-            db_path: str | None, as_json: bool, no_store: bool) -> None:
+            db_path: str, as_json: bool, no_store: bool) -> None:
     """Prove stability with Lyapunov, LMI and SOS certificates (the `lyapunov` check).
 
     Each certificate is re-verified in exact arithmetic before it is called proved;
@@ -218,27 +164,11 @@ def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
       nlverify certify specs/example2-observer-cubic.yaml --certificate region_of_attraction
     """
     from nlverify.app.certify import certify_spec
-    from nlverify.store.db import default_db_path
 
-    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        run = certify_spec(spec, certificates=certificates, overrides=_sets(sets),
-                           db_path=db_path or default_db_path(), command=_command(),
-                           store_results=not no_store, progress=progress)
-    if as_json:
-        data = run.to_json()
-        data["certificates"] = [{"target": r.target, "evidence": r.evidence.to_json()}
-                                for r in run.results]
-        render.print_json(data)
-    else:
-        con = render.console()
-        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
-                                       run.expectations))
-        for result in run.results:
-            table = render.certificate_table(result)
-            if table is not None:
-                con.print(table)
-        _print_run_end(con, run)
-    raise SystemExit(run.exit_code)
+    render.runs.run_command(as_json, lambda progress: certify_spec(
+        spec, certificates=certificates, overrides=parse_sets(sets), db_path=db_path,
+        command=_command(), store_results=not no_store, progress=progress),
+        render.runs.show_certify)
 
 
 @cli.command()
@@ -255,25 +185,14 @@ def specs(as_json: bool) -> None:
     from nlverify.catalog import catalog
     from nlverify.spec.package_data import SPECS_DIR
 
-    entries = catalog()
-    if as_json:
-        render.print_json(entries)
-        return
-    from rich.table import Table
-
-    table = Table(title="nlverify catalog", caption=f"specs/ is {escape(str(SPECS_DIR))}")
-    for col in ("file", "title", "source"):
-        table.add_column(col, overflow="fold")
-    for e in entries:
-        table.add_row(escape(e["file"]), escape(e["title"]), escape(e["source"]))
-    render.console().print(table)
+    render.specs.show_catalog(catalog(), SPECS_DIR, as_json)
 
 
 @cli.command()
 @click.argument("specs", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @db_option
 @json_option
-def rank(specs: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
+def rank(specs: tuple[str, ...], db_path: str, as_json: bool) -> None:
     """Rank designs by their montecarlo sweeps: the most robust first.
 
     Each spec's montecarlo check must sweep the same parameter (e.g. theta_hat); every
@@ -284,28 +203,18 @@ def rank(specs: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
       nlverify rank specs/appendixA-*.yaml
     """
     from nlverify.app.rank import rank_specs
-    from nlverify.store.db import default_db_path
 
-    entries = rank_specs(list(specs), db_path=db_path or default_db_path(), command=_command())
-    if as_json:
-        render.print_json({"ranking": [e.to_json() for e in entries]})
-        return
-    parameter = entries[0].parameter
-    rows = [{"#": str(i + 1), "spec": e.spec,
-             f"passing run of {parameter}": "-" if e.passing is None else
-             f"{e.start:g} to {e.passing:g}",
-             "first failure": "-" if e.first_failing is None else f"{e.first_failing:g}",
-             "run": e.run_id or ""} for i, e in enumerate(entries)]
-    render.console().print(render.rows_table(f"ranking by {parameter}", rows))
+    render.runs.show_ranking(rank_specs(list(specs), db_path=db_path, command=_command()),
+                             as_json)
 
 
 @cli.command()
 @click.argument("run_id", metavar="RUN")
-@click.option("--case", "case", type=int, default=None, metavar="K",
+@click.option("--case", "case", type=int, metavar="K",
               help="Replay only stored case K (default: every stored case).")
 @db_option
 @json_option
-def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) -> None:
+def replay(run_id: str, case: int | None, db_path: str, as_json: bool) -> None:
     """Re-run a run's stored counterexamples and check they reproduce their metrics.
 
     Exit code 0 when every replayed case reproduces its stored metrics exactly, 1 when
@@ -316,51 +225,30 @@ def replay(run_id: str, case: int | None, db_path: str | None, as_json: bool) ->
       nlverify replay 3f2a9c01d4e7 --case 0
     """
     from nlverify.app.replay import replay_run
-    from nlverify.store.db import default_db_path
 
-    result = replay_run(db_path or default_db_path(), run_id, case)
-    if as_json:
-        render.print_json(result.to_json())
-    else:
-        from rich.table import Table
-
-        table = Table(title=f"replay of run {result.run_id} ({result.spec_name})")
-        for col in ("case", "target", "drawn as", "kind", "escape time", "sup |x|", "r(T)-y(T)",
-                    "reproduced"):
-            table.add_column(col, overflow="fold")
-        for c in result.cases:
-            m = c.replayed
-            table.add_row(str(c.number), c.target, f"{c.case['stage']} draw #{c.case['index']}",
-                          render.cell_text(c.case.get("kind")),
-                          render.cell_text(m["escape_time"]), render.cell_text(m["sup_state"]),
-                          render.cell_text(m["final_error"]),
-                          "[green]exactly[/]" if c.exact else "[red]NO[/]")
-        con = render.console()
-        con.print(table)
-        con.print("every stored metric reproduced exactly" if result.exact else
-                  "[red]some stored metrics were not reproduced[/]")
-    raise SystemExit(0 if result.exact else 1)
+    result = replay_run(db_path, run_id, case)
+    render.store.show_replay(result, as_json)
+    raise SystemExit(result.exit_code)
 
 
 @cli.command()
-@click.argument("spec", type=click.Path(dir_okay=False))
+@spec_argument
 @click.option("--disturbance", "disturbance", default="zero", show_default=True,
               metavar="FAMILY[:k=v,...]",
               help="Disturbance family inside the spec's bounds, with its options and "
                    f"their defaults: {family_help()}; every family takes scale=1 (e.g. "
                    "piecewise:hold=0.5,scale=0.8).")
-@click.option("-n", "--trajectories", "n", type=click.IntRange(1, 50), default=None,
+@click.option("-n", "--trajectories", "n", type=click.IntRange(1, 50),
               help="Number of trajectories (default 1 for zero, else 3).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draws.")
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@set_option
 @click.option("--engine", type=click.Choice(ENGINE_NAMES), default="fast",
               show_default=True, help=engine_help())
-@click.option("--horizon", type=click.FloatRange(min=0, min_open=True), default=20.0,
-              show_default=True, help="Final time.")
-@click.option("--dt", "dt", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--horizon", type=POSITIVE, default=20.0, show_default=True, help="Final time.")
+@click.option("--dt", "dt", type=POSITIVE,
               help="Plant step of the fixed-step engines (default 1e-3, or the sample "
                    "period / 10 for a sampled controller).")
-@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
+@click.option("--plot", "plot", type=click.Path(dir_okay=False),
               metavar="OUT.svg", help="Write an SVG plot of y, u and the states.")
 @json_option
 def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[str, ...],
@@ -373,38 +261,14 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
       nlverify simulate specs/example11.yaml --disturbance constant -n 5 --plot ex11.svg
       nlverify simulate specs/appendixC-discrete-model-follower.yaml --set theta_hat=3
     """
-    from nlverify.app.simulate import metrics_rows, plot_run, simulate_spec
+    from nlverify.app.simulate import check_plot, simulate_spec
     from nlverify.sim.disturbances import parse_family
 
     family, options = parse_family(disturbance)
-    if plot is not None and not plot.endswith(".svg"):
-        raise UsageError(f"--plot {plot}: the plot is an SVG file; name it *.svg")
-    if plot is not None and not os.access(Path(plot).resolve().parent, os.W_OK):
-        raise UsageError(f"--plot {plot}: the folder {Path(plot).resolve().parent} does not "
-                         "exist or is not writable")
-    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        run = simulate_spec(spec, family, options, n=n, seed=seed, overrides=_sets(sets),
-                            engine=engine, horizon=horizon, dt=dt, progress=progress)
-    if plot is not None:
-        plot_run(run, plot)
-    if as_json:
-        data = run.to_json()
-        data["plot"] = plot
-        render.print_json(data)
-        return
-    for warning in run.warnings:
-        click.echo(f"warning: {warning}", err=True)
-    r = run.result
-    title = (f"{run.system.name}: {family} disturbance, {r.engine} engine, T = "
-             f"{r.grid.horizon if r.grid else horizon:g}")
-    con = render.console()
-    con.print(render.rows_table(title, metrics_rows(run)))
-    note = f"{r.elapsed_s:.2f} s simulating"
-    if r.compile_s > 0.05:
-        note += f", {r.compile_s:.2f} s compiling"
-    if r.step_halving_error is not None:
-        note += f"; step-halving error estimate {r.step_halving_error:.2g}"
-    con.print(note + (f"; plot written to {plot}" if plot else ""))
+    check_plot(plot)
+    render.progress.shown(as_json, lambda progress: simulate_spec(
+        spec, family, options, n=n, seed=seed, overrides=parse_sets(sets), engine=engine,
+        horizon=horizon, dt=dt, plot=plot, progress=progress), render.simulate.show_simulation)
 
 
 @cli.command()
@@ -431,38 +295,11 @@ def bench(n: int, reference_n: int, plain_n: int, rounds: int, scaling: bool, ho
     Example:
       nlverify bench --n 2000 --scaling --horizons
     """
-    from nlverify.app.bench import CAMPAIGN, run_bench
+    from nlverify.app.bench import run_bench
 
-    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        result = run_bench(n, reference_n, seed, progress, plain_n, rounds, scaling,
-                           horizons)
-    if as_json:
-        render.print_json(result.to_json())
-        return
-    con = render.console()
-    labels = {"fast": "fast engine (generated kernel)",
-              "handwritten": "hand-written numba kernel (benchmarks/)",
-              "plain_solve_ivp": "plain solve_ivp per trajectory (benchmarks/)",
-              "reference": "reference engine (solve_ivp)"}
-    rows = [{"": labels[key], "trajectories": str(row.n), "horizon": f"{row.horizon:g}",
-             "seconds": f"{row.seconds:.3g}", "trajectories/s": f"{row.per_second:.4g}",
-             "fast engine ratio": f"{result.ratio(key):.3g}x"}
-            for key, row in result.rows.items()]
-    con.print(render.rows_table(CAMPAIGN, rows))
-    con.print(f"fast engine: {result.ratio('plain_solve_ivp'):.4g}x plain solve_ivp, "
-              f"{result.ratio('handwritten'):.3g}x the hand-written kernel; compile "
-              f"{result.compile_seconds:.2f} s")
-    extra = [{"": "fast engine", "trajectories": str(r.n), "horizon": f"{r.horizon:g}",
-              "seconds": f"{r.seconds:.3g}", "trajectories/s": f"{r.per_second:.4g}",
-              "peak traced MiB": f"{r.peak_traced_mib or 0:.1f}",
-              "peak RSS MiB": f"{r.peak_rss_mib or 0:.0f}"}
-             for r in (*result.scaling, *result.horizons)]
-    if extra:
-        con.print(render.rows_table("scaling in N and in the horizon", extra))
-    agreement = ", ".join(f"{k} {v:.3g}" for k, v in result.agreement.items())
-    con.print(f"agreement: {agreement}")
-    con.print(f"{result.tracking} of {n} track (|y(20) - 1| < 0.05), {result.diverged} "
-              "diverged")
+    render.progress.shown(as_json, lambda progress: run_bench(
+        n, reference_n, seed, progress, plain_n, rounds, scaling, horizons),
+        render.simulate.show_bench)
 
 
 @cli.group(invoke_without_command=True, no_args_is_help=False)
@@ -479,8 +316,7 @@ def results(ctx: click.Context) -> None:
       nlverify results show 3f2a
       nlverify results compare 3f2a 9c01
     """
-    if ctx.invoked_subcommand is None:  # `nlverify results` alone: its help, not an error
-        click.echo(ctx.get_help())
+    _help_when_alone(ctx)
 
 
 @results.command("list")
@@ -495,7 +331,7 @@ def results(ctx: click.Context) -> None:
 @db_option
 @json_option
 def results_list(spec: str | None, verdict: str | None, since: str | None,
-                 campaign: str | None, limit: int | None, db_path: str | None,
+                 campaign: str | None, limit: int | None, db_path: str,
                  as_json: bool) -> None:
     """List stored runs, oldest first.
 
@@ -504,16 +340,9 @@ def results_list(spec: str | None, verdict: str | None, since: str | None,
       nlverify results list --verdict falsified --since 7d
     """
     from nlverify.app.results import list_runs
-    from nlverify.store.db import default_db_path
 
-    runs = list_runs(db_path or default_db_path(), spec=spec, verdict=verdict, since=since,
-                     campaign=campaign, limit=limit)
-    if as_json:
-        render.print_json({"runs": [r.to_json() for r in runs]})
-        return
-    con = render.console()
-    con.print(render.runs_table(runs, f"{len(runs)} run{'s' if len(runs) != 1 else ''}") if runs
-              else "no runs match")
+    render.store.show_runs(list_runs(db_path, spec=spec, verdict=verdict, since=since,
+                                     campaign=campaign, limit=limit), as_json)
 
 
 @results.command("show")
@@ -521,7 +350,7 @@ def results_list(spec: str | None, verdict: str | None, since: str | None,
 @click.option("--evidence", is_flag=True, help="Also print every result's evidence (JSON).")
 @db_option
 @json_option
-def results_show(run_id: str, evidence: bool, db_path: str | None, as_json: bool) -> None:
+def results_show(run_id: str, evidence: bool, db_path: str, as_json: bool) -> None:
     """Show a run: checks, verdicts, options, certificates and counterexamples.
 
     \b
@@ -529,13 +358,8 @@ def results_show(run_id: str, evidence: bool, db_path: str | None, as_json: bool
       nlverify results show 3f2a --evidence
     """
     from nlverify.app.results import show_run
-    from nlverify.store.db import default_db_path
 
-    detail = show_run(db_path or default_db_path(), run_id)
-    if as_json:
-        render.print_json(detail.to_json())
-        return
-    render.print_run(render.console(), detail, evidence)
+    render.store.show_stored_run(show_run(db_path, run_id), evidence, as_json)
 
 
 @results.command("compare")
@@ -543,7 +367,7 @@ def results_show(run_id: str, evidence: bool, db_path: str | None, as_json: bool
 @click.argument("run_b", metavar="RUN_B")
 @db_option
 @json_option
-def results_compare(run_a: str, run_b: str, db_path: str | None, as_json: bool) -> None:
+def results_compare(run_a: str, run_b: str, db_path: str, as_json: bool) -> None:
     """Compare two runs: verdict changes, metric deltas, options, the spec diff.
 
     \b
@@ -551,13 +375,8 @@ def results_compare(run_a: str, run_b: str, db_path: str | None, as_json: bool) 
       nlverify results compare 3f2a 9c01
     """
     from nlverify.app.results import compare_runs
-    from nlverify.store.db import default_db_path
 
-    comparison = compare_runs(db_path or default_db_path(), run_a, run_b)
-    if as_json:
-        render.print_json(comparison.to_json())
-        return
-    render.print_comparison(render.console(), comparison)
+    render.store.show_comparison(compare_runs(db_path, run_a, run_b), as_json)
 
 
 @results.command("schema")
@@ -571,11 +390,7 @@ def results_schema(as_json: bool) -> None:
     """
     from nlverify.app.results import schema as store_schema
 
-    described = store_schema()
-    if as_json:
-        render.print_json(described.to_json())
-        return
-    render.print_schema(render.console(), described)
+    render.store.show_schema(store_schema(), as_json)
 
 
 @cli.command()
@@ -589,7 +404,7 @@ def results_schema(as_json: bool) -> None:
 @db_option
 @json_option
 def report(run_id: str | None, campaign: str | None, index: bool, output: str | None,
-           db_path: str | None, as_json: bool) -> None:
+           db_path: str, as_json: bool) -> None:
     """Write a self-contained HTML report (no network needed to view it).
 
     A run's report holds its verdicts, the Monte Carlo envelope of y(t) re-simulated from
@@ -602,23 +417,9 @@ def report(run_id: str | None, campaign: str | None, index: bool, output: str | 
       nlverify report --campaign nightly -o reports/nightly.html
       nlverify report --index
     """
-    from nlverify.app.report import report_campaign, report_index, report_run
-    from nlverify.store.db import default_db_path
+    from nlverify.app.report import write_report
 
-    if sum((run_id is not None, campaign is not None, index)) != 1:
-        raise UsageError("give one of RUN, --campaign ID or --index")
-    db = db_path or default_db_path()
-    if run_id is not None:
-        written = report_run(db, run_id, output)
-    elif campaign is not None:
-        written = report_campaign(db, campaign, output)
-    else:
-        written = report_index(db, output)
-    if as_json:
-        render.print_json(written.to_json())
-    else:
-        render.console().print(f"report written to {escape(str(written.path))} "
-                               f"({written.plots} plot{'s' if written.plots != 1 else ''})")
+    render.store.show_report(write_report(db_path, run_id, campaign, index, output), as_json)
 
 
 @cli.command()
@@ -627,7 +428,7 @@ def report(run_id: str | None, campaign: str | None, index: bool, output: str | 
               help="A value for the next ? placeholder of SQL (repeatable).")
 @db_option
 @json_option
-def query(sql: str, params: tuple[str, ...], db_path: str | None, as_json: bool) -> None:
+def query(sql: str, params: tuple[str, ...], db_path: str, as_json: bool) -> None:
     """Run one read-only SQL statement on the results database and print its rows.
 
     The database is opened read-only: a statement that would write is refused (exit 2).
@@ -638,27 +439,18 @@ def query(sql: str, params: tuple[str, ...], db_path: str | None, as_json: bool)
       nlverify query "select spec_name, count(*) from runs group by spec_name"
       nlverify query "select * from runs where id like ?" -p 3f2a%
     """
-    from nlverify.store.db import default_db_path
     from nlverify.store.queries import run_query
 
-    result = run_query(db_path or default_db_path(), sql, params)
-    if as_json:
-        render.print_json(result.to_json())
-        return
-    rows = [{c: render.cell_text(v) for c, v in zip(result.columns, row, strict=True)}
-            for row in result.rows]
-    con = render.console()
-    con.print(render.rows_table(f"{len(rows)} row{'s' if len(rows) != 1 else ''}", rows)
-              if rows else f"no rows ({', '.join(result.columns) or 'no columns'})")
+    render.store.show_query(run_query(db_path, sql, params), as_json)
 
 
 @cli.command("lambda")
-@click.argument("spec", type=click.Path(dir_okay=False))
-@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
+@spec_argument
+@set_option
 @db_option
 @json_option
-@click.option("--no-store", is_flag=True, help="Do not write the run to the database.")
-def lambda_(spec: str, sets: tuple[str, ...], db_path: str | None, as_json: bool,
+@no_store_option
+def lambda_(spec: str, sets: tuple[str, ...], db_path: str, as_json: bool,
             no_store: bool) -> None:
     """Solve a spec's λ program (lambda_program block) and re-simulate C(λ*).
 
@@ -670,24 +462,10 @@ def lambda_(spec: str, sets: tuple[str, ...], db_path: str | None, as_json: bool
       nlverify lambda specs/sec241-lambda.yaml
     """
     from nlverify.app.lambda_program import lambda_spec
-    from nlverify.store.db import default_db_path
 
-    with render.progress_bar(not as_json and sys.stderr.isatty()) as progress:
-        result = lambda_spec(spec, db_path=db_path or default_db_path(), command=_command(),
-                             overrides=_sets(sets), store_results=not no_store,
-                             progress=progress)
-    run = result.run
-    if as_json:
-        render.print_json(result.to_json())
-    else:
-        con = render.console()
-        if result.evidence.iterations:
-            con.print(render.rows_table("convex-concave iterations", result.iteration_rows()))
-        con.print(render.rows_table("consistency checkpoints", result.checkpoint_rows()))
-        con.print(render.verdict_table(run.prepared.loaded.spec.name, run.results,
-                                       run.expectations))
-        _print_run_end(con, run)
-    raise SystemExit(run.exit_code)
+    render.runs.run_command(as_json, lambda progress: lambda_spec(
+        spec, db_path=db_path, command=_command(), overrides=parse_sets(sets),
+        store_results=not no_store, progress=progress), render.runs.show_lambda)
 
 
 @cli.command()
@@ -701,15 +479,9 @@ def schema(what: str) -> None:
       nlverify schema > nlverify.schema.json
       nlverify schema campaign > campaign.schema.json
     """
-    if what == "campaign":
-        from nlverify.campaign.model import campaign_schema
+    from nlverify.app.schema import schema_of
 
-        data = campaign_schema()
-    else:
-        from nlverify.app.schema import spec_schema
-
-        data = spec_schema()
-    sys.stdout.write(json.dumps(data, indent=2) + "\n")
+    render.base.print_json(schema_of(what))
 
 
 @cli.group(invoke_without_command=True)
@@ -721,22 +493,20 @@ def design(ctx: click.Context) -> None:
     Example:
       nlverify design damping specs/sec233-nonlinear-damping.yaml -o damped.yaml
     """
-    if ctx.invoked_subcommand is None:
-        click.echo(ctx.get_help())
+    _help_when_alone(ctx)
 
 
 @design.command("damping")
-@click.argument("spec", type=click.Path(dir_okay=False))
+@spec_argument
 @click.option("-o", "--output", "output", required=True, metavar="NEW.yaml",
               type=click.Path(dir_okay=False), help="The spec to write (never the input).")
-@click.option("--poles", metavar="P1,P2,...", default=None,
+@click.option("--poles", metavar="P1,P2,...",
               help="Place the poles of A - BK here (n values, conjugate pairs as "
                    "-1+2j,-1-2j); write --poles=-1,-2.")
-@click.option("--lqr-q", "lqr_q", metavar="Q1[,Q2,...]", default=None,
+@click.option("--lqr-q", "lqr_q", metavar="Q1[,Q2,...]",
               help="LQR state weight: the diagonal of Q, or one value for that times I "
                    "(the default is LQR with Q = I, R = 1).")
-@click.option("--lqr-r", "lqr_r", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="LQR input weight R > 0 (default 1).")
+@click.option("--lqr-r", "lqr_r", type=POSITIVE, help="LQR input weight R > 0 (default 1).")
 @click.option("--gain-parameter", "gain_name", default="delta", show_default=True,
               metavar="NAME", help="Spec parameter scaling the damping term (1 as designed; "
                                    "--set NAME=0 gives the undamped law).")
@@ -772,56 +542,26 @@ def design_damping(spec: str, output: str, poles: str | None, lqr_q: str | None,
       nlverify design damping plant.yaml -o damped.yaml --poles=-2,-3
       nlverify check damped.yaml --only montecarlo --set delta=0
     """
-    from nlverify.app.design import design_damping_file
-    from nlverify.design.gain import GainChoice, parse_poles, parse_weights
+    from nlverify.app.design import design_damping_file, gain_choice
 
-    if poles is not None and (lqr_q is not None or lqr_r is not None):
-        raise UsageError("give --poles or the LQR weights (--lqr-q, --lqr-r), not both")
-    choice = GainChoice(poles=parse_poles(poles)) if poles is not None else GainChoice(
-        lqr_q=parse_weights(lqr_q) if lqr_q is not None else None,
-        lqr_r=1.0 if lqr_r is None else lqr_r)
-    written = design_damping_file(spec, output, choice, gain_name=gain_name, force=force)
-    if as_json:
-        render.print_json(written.to_json())
-        return
-    con = render.console()
-    for line in written.header:
-        con.print(escape(line), soft_wrap=True)
-    con.print(f"written to {escape(written.output)}")
-
-
-def _print_store_error(run: CheckRun) -> None:
-    """After the verdicts: the store's failure (the run's verdicts were not stored)."""
-    if run.store_error is not None:
-        render.print_error(" ".join(f"{run.store_error} (the verdicts above were not "
-                                    "stored)".split()))
-
-
-def _print_run_end(con: Console, run: CheckRun) -> None:
-    """What follows a run's tables: skipped checks, the override note, the verdict and
-    where it was stored (or why it could not be)."""
-    for name, reason in run.skipped:
-        con.print(f"skipped {escape(name)}: {escape(reason)}")
-    if run.note:
-        con.print(f"note: {escape(run.note)}")
-    stored = f"run {run.run_id} stored" if run.run_id else "not stored"
-    con.print(f"verdict: {run.outcome.word} ({stored})")
-    _print_store_error(run)
+    render.specs.show_design(design_damping_file(
+        spec, output, gain_choice(poles, lqr_q, lqr_r), gain_name=gain_name, force=force),
+        as_json)
 
 
 @cli.command()
 @click.argument("campaign_file", metavar="FILE", type=click.Path(dir_okay=False))
-@click.option("--workers", type=click.IntRange(1), default=None,
+@click.option("--workers", type=click.IntRange(1),
               help="Worker processes (default: the campaign's, else the CPU count).")
-@click.option("--executor", type=click.Choice(["local", "dask", "serial"]), default=None,
+@click.option("--executor", type=click.Choice(["local", "dask", "serial"]),
               help="local: a process pool (default); dask: a Dask cluster (--scheduler, "
                    "else a LocalCluster of --workers processes); serial: this process.")
-@click.option("--scheduler", metavar="ADDR", default=None,
+@click.option("--scheduler", metavar="ADDR",
               help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor dask).")
-@click.option("--resume", metavar="RUN", default=None,
+@click.option("--resume", metavar="RUN",
               help="Finish an interrupted campaign: run only its units not yet stored.")
-@click.option("--junit", metavar="PATH", default=None, help="Write a JUnit XML report.")
-@db_option
+@click.option("--junit", metavar="PATH", help="Write a JUnit XML report.")
+@click.option("--db", "db_path", metavar="PATH", help=DB_HELP)
 @json_option
 def campaign(campaign_file: str, workers: int | None, executor: str | None,
              scheduler: str | None, resume: str | None, junit: str | None,
@@ -838,70 +578,23 @@ def campaign(campaign_file: str, workers: int | None, executor: str | None,
     """
     from nlverify.app.campaign import run_campaign_file
 
-    with render.campaign_progress(sys.stderr.isatty()) as progress:
+    with render.progress.campaign_progress(sys.stderr.isatty()) as progress:
         run = run_campaign_file(campaign_file, command=_command(), executor=executor,
                                 workers=workers, scheduler=scheduler, resume=resume,
                                 junit=junit, db=db_path, progress=progress)
-    if as_json:
-        render.print_json(run.to_json())
-    else:
-        con = render.console()
-        con.print(render.campaign_table(run))
-        limits = render.limits_table(run)
-        if limits is not None:
-            con.print(limits)
-        counts = run.to_json()["summary"]
-        con.print(f"{counts['passed']} of {counts['cases']} cases as expected, "
-                  f"{counts['failed']} failed, {counts['error']} errors; {run.units_run} of "
-                  f"{run.units} units run in {run.seconds:.1f} s (campaign {run.id}, "
-                  f"{run.settings.executor} executor, {run.settings.workers} workers)")
+    render.campaign.show_campaign(run, as_json)
     raise SystemExit(run.exit_code)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """Entry point: maps every error to its exit code in one place."""
+    """Entry point: every error ends here, reported as one line (or one JSON object) with
+    its exit code by :func:`nlverify.render.base.report_failure`."""
     args = list(sys.argv[1:] if argv is None else argv)
-    debug = "--debug" in args or bool(os.environ.get("NLVERIFY_DEBUG"))
-    as_json = "--json" in args
     try:
         cli.main(args=args, prog_name="nlverify", standalone_mode=False)
     except SystemExit as exc:
         raise SystemExit(exc.code) from None
-    except click.exceptions.Abort:
-        _report(NlverifyError("interrupted; nothing of this run was stored"), as_json,
-                "Interrupted")
-        raise SystemExit(int(Outcome.INTERRUPTED)) from None
-    except click.ClickException as exc:
-        # One line like every other error (click's own display is a usage block).
-        message = exc.format_message()
-        command = exc.ctx.command_path if isinstance(exc, click.UsageError) and exc.ctx else ""
-        hint = f" (see '{command} --help')" if command else ""
-        _report(UsageError(message + hint), as_json)
-        raise SystemExit(int(Outcome.USER_ERROR)) from None
-    except NlverifyError as exc:
-        if debug:
-            traceback.print_exc()
-        _report(exc, as_json)
-        raise SystemExit(exc.exit_code) from None
-    except KeyboardInterrupt:
-        _report(NlverifyError("interrupted; nothing of this run was stored"), as_json,
-                "Interrupted")
-        raise SystemExit(int(Outcome.INTERRUPTED)) from None
-    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, exit 4
-        if debug:
-            traceback.print_exc()
-        text = " ".join(f"internal error: {type(exc).__name__}: {exc}".split())
-        _report(NlverifyError(f"{text} (rerun with --debug for the traceback)"), as_json,
-                "InternalError")
-        raise SystemExit(int(Outcome.RUNTIME_ERROR)) from None
-
-
-def _report(exc: NlverifyError, as_json: bool, kind: str = "") -> None:
-    """Print an error as one line on stderr, or as one JSON object under ``--json``."""
-    if as_json:
-        data = exc.to_json()
-        if kind:
-            data["error"] = kind
-        render.print_json(data)
-    else:
-        render.print_error(" ".join(str(exc).split()))  # one line, whatever the message holds
+    except (Exception, KeyboardInterrupt) as exc:  # noqa: BLE001 - each as one line, its code
+        debug = "--debug" in args or bool(os.environ.get("NLVERIFY_DEBUG"))
+        raise SystemExit(render.base.report_failure(exc, as_json="--json" in args,
+                                                    debug=debug)) from None

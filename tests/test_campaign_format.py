@@ -217,7 +217,7 @@ def test_chunks_split_the_random_cases_and_share_the_seed(tmp_path: Path) -> Non
 
 def test_plain_progress_line_has_units_failures_and_eta() -> None:
     from nlverify.campaign.run import ProgressState
-    from nlverify.render import progress_line
+    from nlverify.render.progress import progress_line
 
     # 4 units in this session in 8 s (one was stored before): 2 s each, 5 left
     state = ProgressState(done=5, total=10, failures=1, elapsed=8.0, done_before=1)

@@ -423,3 +423,33 @@ def test_imports_point_one_way_between_the_parts_of_the_package() -> None:
                     _layer(imported) == _layer(part) and _layer(part) != 0):
                 wrong.append(f"{path.relative_to(ROOT)} imports nlverify.{imported}")
     assert wrong == []
+
+
+def test_only_the_cli_and_render_know_click_and_rich() -> None:
+    wrong = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path.relative_to(PACKAGE).with_suffix("").parts[0] in ("cli", "render"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            wrong += [f"{path.relative_to(ROOT)} imports {name}" for name in names
+                      if name.split(".")[0] in ("click", "rich")]
+    assert wrong == []
+
+
+# The options and the docstrings (--help, examples included) are most of cli.py; what
+# each command does beyond them is a parse and a call (the tables are in render/).
+CLI_LINES = 620
+
+
+def test_cli_commands_are_a_parse_and_a_call() -> None:
+    source = (PACKAGE / "cli.py").read_text()
+    assert len(source.splitlines()) < CLI_LINES
+    long = []
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.FunctionDef) and node.decorator_list:
+            body = [s for s in node.body[1:] if not isinstance(s, ast.ImportFrom)]
+            if len(body) > 4:
+                long.append(node.name)
+    assert long == []

@@ -5,11 +5,29 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from nlverify.errors import StoreError
+from nlverify.errors import StoreError, UsageError
 from nlverify.pipeline import CheckRun, prepare, run_prepared, store_run
 from nlverify.progress import Progress, no_progress
 from nlverify.spec.overrides import Value
 from nlverify.verdicts import judge
+
+
+def bisect_only(only: str | None, bisect: str | None
+                ) -> tuple[str | None, dict[str, Any] | None]:
+    """The check to run and its options for ``--only`` and ``--bisect CHANNEL``: bisecting
+    runs the montecarlo check alone.
+
+    Raises
+    ------
+    UsageError
+        When ``--bisect`` goes with ``--only`` another check.
+    """
+    if bisect is None:
+        return only, None
+    if only not in (None, "montecarlo"):
+        raise UsageError(f"--bisect runs the montecarlo check; it cannot go with --only "
+                         f"{only}")
+    return "montecarlo", {"bisect": {"channel": bisect}}
 
 
 def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,

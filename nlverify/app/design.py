@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from nlverify.design.gain import GainChoice
+from nlverify.design.gain import GainChoice, parse_poles, parse_weights
 from nlverify.errors import ModelError, NlverifyError, UsageError
 from nlverify.expr.functions import RESERVED_NAMES
 
@@ -39,6 +39,23 @@ class WrittenDesign:
                 "poles": [[p.real, p.imag] for p in self.poles], "P": self.P,
                 "phi": self.phi, "controller": self.controller,
                 "gain_parameter": self.gain_parameter, "checks": self.checks}
+
+
+def gain_choice(poles: str | None, lqr_q: str | None, lqr_r: float | None) -> GainChoice:
+    """How K is chosen from ``--poles``, ``--lqr-q`` and ``--lqr-r`` (default LQR with
+    Q = I, R = 1).
+
+    Raises
+    ------
+    UsageError
+        When the poles and an LQR weight are both given, or one does not parse.
+    """
+    if poles is not None and (lqr_q is not None or lqr_r is not None):
+        raise UsageError("give --poles or the LQR weights (--lqr-q, --lqr-r), not both")
+    if poles is not None:
+        return GainChoice(poles=parse_poles(poles))
+    return GainChoice(lqr_q=parse_weights(lqr_q) if lqr_q is not None else None,
+                      lqr_r=1.0 if lqr_r is None else lqr_r)
 
 
 def design_damping_file(spec: str, output: str, choice: GainChoice, *,

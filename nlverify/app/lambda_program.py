@@ -25,19 +25,9 @@ class LambdaRun:
     def to_json(self) -> dict[str, Any]:
         return {**self.run.to_json(), "lambda_program": self.evidence.to_json()}
 
-    def iteration_rows(self) -> list[dict[str, str]]:
-        """One row per iterate of the convex–concave procedure (the first is the start)."""
-        return [{"#": str(k), "objective": f"{it.objective:.8g}", "solver status": it.status,
-                 "kept": "yes" if it.accepted else "no",
-                 "solve time (s)": f"{it.solve_time_s:.3f}",
-                 "λ": ", ".join(f"{v:.5g}" for v in it.lam)}
-                for k, it in enumerate(self.evidence.iterations)]
-
-    def checkpoint_rows(self) -> list[dict[str, str]]:
-        return [{"t": f"{c.t:g}", "‖η₁‖": f"{c.eta1_norm:.6g}",
-                 "γ‖η₂(λ*)‖": f"{c.gamma_eta2_norm:.6g}",
-                 "max over admissible λ": f"{c.reachable:.6g}",
-                 "holds": "yes" if c.satisfied else "no"} for c in self.evidence.checkpoints]
+    @property
+    def exit_code(self) -> int:
+        return self.run.exit_code
 
 
 def lambda_spec(path: str, *, db_path: str, command: str,

@@ -56,6 +56,11 @@ class Replay:
     def exact(self) -> bool:
         return all(c.exact for c in self.cases)
 
+    @property
+    def exit_code(self) -> int:
+        """0 when every case reproduced its stored metrics exactly, else 1."""
+        return 0 if self.exact else 1
+
     def to_json(self) -> dict[str, Any]:
         return {"run_id": self.run_id, "spec": self.spec_name, "exact": self.exact,
                 "cases": [c.to_json() for c in self.cases]}

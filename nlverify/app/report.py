@@ -158,3 +158,21 @@ def report_index(db_path: str, out: str | None = None) -> Written:
                 "report in this folder (`nlverify report RUN` writes one)",
                 [sections.runs_index(runs, href)], now())
     return _write(page, path)
+
+
+def write_report(db_path: str, run_id: str | None = None, campaign_id: str | None = None,
+                 index: bool = False, out: str | None = None) -> Written:
+    """Write the report of a run, of a campaign or the index: exactly one of them.
+
+    Raises
+    ------
+    UsageError
+        When not exactly one of ``run_id``, ``campaign_id`` and ``index`` is given.
+    """
+    if sum((run_id is not None, campaign_id is not None, index)) != 1:
+        raise UsageError("give one of RUN, --campaign ID or --index")
+    if run_id is not None:
+        return report_run(db_path, run_id, out)
+    if campaign_id is not None:
+        return report_campaign(db_path, campaign_id, out)
+    return report_index(db_path, out)

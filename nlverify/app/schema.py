@@ -55,3 +55,12 @@ def spec_schema() -> dict[str, Any]:
         "pattern": f"^({alternatives})(:\\S.*)?$"}
     return {"$schema": SCHEMA_DIALECT, **root, "title": "nlverify spec, format 1",
             "$defs": defs}
+
+
+def schema_of(what: str) -> dict[str, Any]:
+    """The JSON Schema of ``"spec"`` (every check's options included) or ``"campaign"``."""
+    if what == "campaign":
+        from nlverify.campaign.model import campaign_schema
+
+        return campaign_schema()
+    return spec_schema()

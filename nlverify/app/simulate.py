@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from nlverify.errors import UsageError
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 from nlverify.sim.compiled_model import sim_model
@@ -34,6 +37,7 @@ class SimulationRun:
     result: BatchResult
     engine: str
     warnings: tuple[str, ...] = ()
+    plot: str | None = None  # the SVG written
 
     def to_json(self) -> dict[str, Any]:
         r = self.result
@@ -57,14 +61,30 @@ class SimulationRun:
             "warnings": list(self.warnings),
             "trajectories": [{"index": k, "disturbance": self.disturbance.case(k),
                               **r.summary(k)} for k in range(len(r))],
+            "plot": self.plot,
         }
+
+
+def check_plot(plot: str | None) -> None:
+    """Refuse a ``--plot`` path that is not ``*.svg`` or whose folder is not writable.
+
+    Raises
+    ------
+    UsageError
+        For such a path (None, no plot, passes).
+    """
+    if plot is not None and not plot.endswith(".svg"):
+        raise UsageError(f"--plot {plot}: the plot is an SVG file; name it *.svg")
+    if plot is not None and not os.access(Path(plot).resolve().parent, os.W_OK):
+        raise UsageError(f"--plot {plot}: the folder {Path(plot).resolve().parent} does not "
+                         "exist or is not writable")
 
 
 def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] | None = None,
                   *, n: int | None = None, seed: int = 0,
                   overrides: Sequence[tuple[str, Value]] = (), engine: str = "fast",
                   horizon: float = 20.0, dt: float | None = None,
-                  error_estimate: bool = True,
+                  error_estimate: bool = True, plot: str | None = None,
                   progress: Progress = no_progress) -> SimulationRun:
     """Simulate a few trajectories of a spec under a disturbance family.
 
@@ -88,6 +108,8 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
         Plant step of the fixed-step engines (default: the engine's).
     error_estimate
         Also report the fast engine's step-halving error estimate.
+    plot
+        Write an SVG of the trajectories here (see :func:`plot_run`).
     """
     loaded = load_spec_file(path)
     _, system = built_system(loaded.text, loaded.file, tuple(overrides))
@@ -101,8 +123,11 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
                                   keep=tuple(str(k) for k in range(count)),
                                   error_estimate=error_estimate and engine != "reference")
     result = simulate_batch(system, batch, settings, engine=engine, progress=progress)
-    return SimulationRun(path, system, batch, settings, result, engine,
-                         step_warnings(system, settings, result, engine))
+    run = SimulationRun(path, system, batch, settings, result, engine,
+                        step_warnings(system, settings, result, engine), plot)
+    if plot is not None:
+        plot_run(run, plot)
+    return run
 
 
 def step_warnings(system: System, settings: SimulationSettings, result: BatchResult,
@@ -160,20 +185,3 @@ def plot_run(run: SimulationRun, out: str) -> None:
     fig.savefig(out, format="svg")
     plt.close(fig)
 
-
-def metrics_rows(run: SimulationRun) -> list[dict[str, Any]]:
-    """One row per trajectory for the terminal table."""
-    r = run.result
-    rows = []
-    for k in range(len(r)):
-        rows.append({
-            "#": str(k),
-            "escape": "-" if np.isnan(r.escape_time[k]) else f"{r.escape_time[k]:.6g}" + (
-                " (left the domain)" if k in r.domain else ""),
-            "sup |y|": ", ".join(f"{v:.4g}" for v in r.sup_y[k]),
-            "sup |u|": ", ".join(f"{v:.4g}" for v in r.sup_u[k]),
-            "sup |e| (t >= T/2)": f"{r.sup_error[k]:.4g}",
-            "e(T)": f"{r.final_error[k]:.4g}",
-            "max sup |x_i|": f"{np.max(r.sup_state[k]) if r.sup_state.shape[1] else 0:.4g}",
-        })
-    return rows

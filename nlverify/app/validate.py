@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from nlverify.errors import NlverifyError
+from nlverify.verdicts import Outcome
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,8 +28,31 @@ class Validation:
                 "error": None if self.error is None else self.error.to_json()}
 
 
-def validate_specs(paths: Sequence[str]) -> list[Validation]:
-    """Validate every file given (one bad file does not stop the others)."""
+@dataclasses.dataclass(frozen=True)
+class Validated:
+    """The files validated, in the order given."""
+
+    files: list[Validation]
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every file is valid, else 2 (a bad spec)."""
+        return 0 if all(v.valid for v in self.files) else int(Outcome.USER_ERROR)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"valid": [v.to_json() for v in self.files if v.valid],
+                "invalid": [v.to_json() for v in self.files if not v.valid]}
+
+
+def validate_specs(paths: Sequence[str]) -> Validated:
+    """Validate every file given (one bad file does not stop the others).
+
+    Raises
+    ------
+    NlverifyError
+        The error of the one file given when it is invalid (as every command reports
+        one), and any error other than a bad spec.
+    """
     from nlverify.pipeline import prepare
 
     out = []
@@ -41,4 +65,6 @@ def validate_specs(paths: Sequence[str]) -> list[Validation]:
             out.append(Validation(path, error=exc))
             continue
         out.append(Validation(path, prepared.loaded.spec.name, prepared.loaded.hash))
-    return out
+    if len(out) == 1 and out[0].error is not None:
+        raise out[0].error
+    return Validated(out)
