@@ -14,7 +14,6 @@ from nlverify import __version__, render
 from nlverify.certify.registry import CERTIFICATE_NAMES
 from nlverify.sim.registry import ENGINE_NAMES, engine_help, family_help
 from nlverify.spec.overrides import parse_sets
-from nlverify.store.db import default_db_path
 
 
 def _command() -> str:
@@ -27,6 +26,8 @@ def _help_when_alone(ctx: click.Context) -> None:
 
 
 def _db(ctx: click.Context, param: click.Parameter, value: str | None) -> str:
+    from nlverify.store.db import default_db_path
+
     return value or default_db_path()
 
 

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import TYPE_CHECKING
-
-import numpy as np
 
 from nlverify.render.base import console, print_json, rows_table
 
@@ -19,13 +18,13 @@ def metrics_rows(run: SimulationRun) -> list[dict[str, str]]:
     r = run.result
     return [{
         "#": str(k),
-        "escape": "-" if np.isnan(r.escape_time[k]) else f"{r.escape_time[k]:.6g}" + (
+        "escape": "-" if math.isnan(r.escape_time[k]) else f"{r.escape_time[k]:.6g}" + (
             " (left the domain)" if k in r.domain else ""),
         "sup |y|": ", ".join(f"{v:.4g}" for v in r.sup_y[k]),
         "sup |u|": ", ".join(f"{v:.4g}" for v in r.sup_u[k]),
         "sup |e| (t >= T/2)": f"{r.sup_error[k]:.4g}",
         "e(T)": f"{r.final_error[k]:.4g}",
-        "max sup |x_i|": f"{np.max(r.sup_state[k]) if r.sup_state.shape[1] else 0:.4g}",
+        "max sup |x_i|": f"{r.sup_state[k].max() if r.sup_state.shape[1] else 0:.4g}",
     } for k in range(len(r))]
 
 
