@@ -438,18 +438,19 @@ def test_only_the_cli_and_render_know_click_and_rich() -> None:
     assert wrong == []
 
 
-# The options and the docstrings (--help, examples included) are most of cli.py; what
+# The options and the docstrings (--help, examples included) are most of the CLI; what
 # each command does beyond them is a parse and a call (the tables are in render/).
-CLI_LINES = 620
+CLI_LINES = 450
 
 
 def test_cli_commands_are_a_parse_and_a_call() -> None:
-    source = (PACKAGE / "cli.py").read_text()
-    assert len(source.splitlines()) < CLI_LINES
     long = []
-    for node in ast.parse(source).body:
-        if isinstance(node, ast.FunctionDef) and node.decorator_list:
-            body = [s for s in node.body[1:] if not isinstance(s, ast.ImportFrom)]
-            if len(body) > 4:
-                long.append(node.name)
+    for path in sorted((PACKAGE / "cli").glob("*.py")):
+        source = path.read_text()
+        assert len(source.splitlines()) < CLI_LINES, path.name
+        for node in ast.parse(source).body:
+            if isinstance(node, ast.FunctionDef) and node.decorator_list:
+                body = [s for s in node.body[1:] if not isinstance(s, ast.ImportFrom)]
+                if len(body) > 4:
+                    long.append(f"{path.name}:{node.name}")
     assert long == []

@@ -1,1 +1,1 @@
-"""The application layer: one module per command, each called once from cli.py."""
+"""The application layer: one module per command, each called once from the CLI (nlverify/cli/)."""

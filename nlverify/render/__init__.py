@@ -1,4 +1,5 @@
-"""Rendering for the terminal (rich): with cli.py the only part that knows rich and click.
+"""Rendering for the terminal (rich): with the CLI (nlverify/cli/) the only part that
+knows rich and click.
 
 One module per job, each importable as ``render.<module>``: :mod:`~nlverify.render.base`
 (consoles, JSON, errors, cells, plain tables), :mod:`~nlverify.render.runs` (verdict tables
