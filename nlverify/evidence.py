@@ -18,7 +18,7 @@ import math
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal, TypeVar
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, PlainSerializer
+from pydantic import BaseModel, BeforeValidator, ConfigDict, PlainSerializer, field_serializer
 
 
 def json_number(value: Any) -> Any:
@@ -98,7 +98,7 @@ class Evidence(BaseModel):
                              f"{', '.join(sorted(EVIDENCE_KINDS))})")
         return EVIDENCE_KINDS[kind].model_validate(dict(data))
 
-    def stored_cases(self) -> list[dict[str, Any]]:
+    def stored_cases(self) -> list[KeptCase]:
         """The replayable cases this evidence stores (none for most kinds)."""
         return []
 
@@ -214,16 +214,74 @@ class InverseEvidence(Evidence):
     z: list[float] | None = None
 
 
+class KeptSignal(BaseModel):
+    """The disturbance of a kept case: its family's parameters (as ``replay`` reads them;
+    a replayed batch also records its channel count)."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+    params: JSONDict
+
+
+class KeptMetrics(BaseModel):
+    """The re-simulated metrics of a kept case, what ``replay`` must reproduce bit for bit
+    (NaN where a metric does not apply: no escape, no tracking window); a case stored by
+    an earlier version has fewer of them."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+    sup_state: Number = math.nan
+    final_error: Number = math.nan
+    sup_error: Number = math.nan
+    escape_time: Number = math.nan
+    window_error: Number = math.nan
+    left_domain: Number = math.nan
+
+    def stored(self) -> dict[str, Any]:
+        """The metrics as stored (JSON numbers), only those the case was stored with."""
+        return dict(self.model_dump(mode="json", exclude_unset=True))
+
+
+class KeptCase(BaseModel):
+    """A case a search kept, as stored: how it was drawn (``stage``, ``family``, ``seed``,
+    ``index``), its signal and initial state, how it was judged (``kind``, ``reason``,
+    ``margin``, ``growth_rate``; ``horizon``: the extended run its metrics are
+    re-simulated to, when it was judged on one) and the metrics ``replay`` reproduces.
+
+    Stored with exactly the fields it was made with (:meth:`record`), so that a case of an
+    earlier version reads and writes back unchanged."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+    stage: str
+    family: str
+    index: int
+    x0: list[float]
+    disturbance: KeptSignal
+    kind: str = ""
+    reason: str = ""
+    seed: int | None = None
+    margin: Number = math.nan
+    growth_rate: Number = math.nan
+    horizon: float | None = None
+    metrics: KeptMetrics = KeptMetrics()
+
+    def record(self) -> dict[str, Any]:
+        """The case as stored JSON (the fields it was made with)."""
+        return dict(self.model_dump(mode="json", exclude_unset=True))
+
+
 class CaseEvidence(Evidence):
     """Evidence that stores replayable cases with the options and overrides they ran with."""
 
-    cases: list[JSONDict] = []
+    cases: list[KeptCase] = []
     options: JSONDict = {}
     overrides: JSONDict = {}
     settings: JSONDict = {}
 
-    def stored_cases(self) -> list[dict[str, Any]]:
-        return [dict(c) for c in self.cases]
+    @field_serializer("cases")
+    def _cases_as_made(self, cases: list[KeptCase]) -> list[dict[str, Any]]:
+        return [c.record() for c in cases]
+
+    def stored_cases(self) -> list[KeptCase]:
+        return list(self.cases)
 
 
 @evidence_kind

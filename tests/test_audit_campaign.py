@@ -161,7 +161,9 @@ def test_slow_exponential_divergence_is_unbounded_at_any_amplitude(run_cli, db_p
     tol = bis["metrics"]["tolerance"]
     assert 0 < bis["metrics"]["threshold"] <= tol and bis["metrics"]["passing"] == 0
     assert "0.01/s" in bis["summary"]  # the rate e^(eps t), from the unstable equilibrium
-    assert "criterion" in loop["evidence"] and "not resolved" in loop["evidence"]["criterion"]
+    # the criterion says what stays undecided: growth that is not sustained, or seen on a
+    # horizon the budget cut short
+    assert "criterion" in loop["evidence"] and "undecided" in loop["evidence"]["criterion"]
 
 
 def test_slow_but_stable_constant_bias_is_bounded(run_cli, db_path: Path) -> None:
@@ -192,16 +194,19 @@ def test_slow_stable_loop_under_time_varying_disturbances_is_bounded(run_cli, db
 def test_sensor_bias_just_inside_the_threshold_is_not_flagged(run_cli, db_path: Path,
                                                               tmp_path: Path) -> None:
     # b = -0.997: y' = -0.006 y + 0.997 * 1.003 settles on 166.7 at the rate 0.006/s, so
-    # slowly that in the extended run (E = 100 s) its distance to y* shrinks only by
-    # e^(-0.3) = 0.74 from E/2 to E: bounded, and no bias in [-0.997, 0] may be flagged
+    # slowly that the extended run (E = 100 s) covers less than one of its time constants
+    # (10/0.006 s would be needed): no bias in [-0.997, 0] may be flagged; the constant
+    # cases that approach y* so slowly are undecided, so the loop is inconclusive at most
     b = -0.997
     assert -(2 + 2 * b) < 0 and -b * (2 + b) / (2 + 2 * b) == pytest.approx(166.7, abs=0.1)
     spec = tmp_path / "inside.yaml"
     spec.write_text((AUDIT / "sensor_bias_gain2.yaml").read_text()
                     .replace("u1: {bound: 0.2}, u2: {bound: 1.5}", f"u2: {{bound: {-b}}}")
                     .replace("sign: both", "sign: negative"))
-    _, by = montecarlo(run_cli, db_path, spec)
+    code, by, err = results(run_cli, db_path, spec, "--only", "montecarlo")
+    assert code in (0, 3), err
     assert by["bisect:u2-"]["verdict"] == "no_counterexample"
+    assert by["loop"]["verdict"] in ("no_counterexample", "inconclusive")
 
 
 @pytest.fixture

@@ -245,7 +245,7 @@ def test_a_schema_1_database_is_brought_forward_with_typed_evidence(tmp_path: Pa
         assert {"loop", "poles", "growth", "theory", "search", "sweep", "bisection",
                 "unimodular", "inverse"} <= set(kinds)
         cases = store.stored_cases(ex11.id, "montecarlo")
-        assert cases and all(c.case["stage"] for c in cases)
+        assert cases and all(c.case.stage for c in cases)
     finally:
         store.close()
 

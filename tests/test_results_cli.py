@@ -230,13 +230,13 @@ def test_envelope_worst_trace_ends_at_the_stored_escape_time() -> None:
     worst = run_search(system, options, 0).kept[0]
     drawn = envelope(system, options, 0, worst, trajectories=7)
     assert drawn.worst is not None and drawn.disturbance is not None
-    escape = worst["metrics"]["escape_time"]
-    assert escape is not None
+    escape = worst.metrics.escape_time
+    assert np.isfinite(escape)
     times = drawn.worst[0]
     assert times[-1] <= escape + 1e-9 and escape - times[-1] <= 2 * (times[1] - times[0])
-    if set(worst["disturbance"]["params"]) == {"offset"}:
+    if set(worst.disturbance.params) == {"offset"}:
         np.testing.assert_array_equal(drawn.disturbance[1],
-                                      np.tile(worst["disturbance"]["params"]["offset"],
+                                      np.tile(worst.disturbance.params["offset"],
                                               (len(times), 1)))
 
 

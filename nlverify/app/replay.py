@@ -11,12 +11,11 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from nlverify.app.stored import stored_system
 from nlverify.errors import UsageError
-from nlverify.evidence import CaseEvidence
-from nlverify.falsify.options import MonteCarloOptions
+from nlverify.evidence import CaseEvidence, KeptCase
 from nlverify.falsify.search import replay_cases
 from nlverify.store.db import Store
-from nlverify.units import built_system
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,7 +24,7 @@ class ReplayedCase:
 
     number: int
     target: str
-    case: dict[str, Any]
+    case: KeptCase
     stored: dict[str, Any]
     replayed: dict[str, Any]
 
@@ -38,9 +37,9 @@ class ReplayedCase:
             for key, value in self.stored.items())
 
     def to_json(self) -> dict[str, Any]:
-        return {"case": self.number, "target": self.target, "stage": self.case["stage"],
-                "family": self.case["family"], "index": self.case["index"],
-                "kind": self.case.get("kind"), "stored": self.stored,
+        return {"case": self.number, "target": self.target, "stage": self.case.stage,
+                "family": self.case.family, "index": self.case.index,
+                "kind": self.case.kind or None, "stored": self.stored,
                 "replayed": self.replayed, "exact": self.exact}
 
 
@@ -96,12 +95,10 @@ def replay_run(db_path: str, run_id: str, case: int | None = None) -> Replay:
         group = [s for s in stored if s.position == position]
         evidence = group[0].result.evidence
         assert isinstance(evidence, CaseEvidence)
-        options = MonteCarloOptions.model_validate(evidence.options)
-        _, system = built_system(text, f"<spec of run {run.id}>",
-                                 tuple(evidence.overrides.items()))
+        options, system = stored_system(run, text, evidence)
         metrics = replay_cases(system, options, [s.case for s in group])
         for item, again in zip(group, metrics, strict=True):
             if case is None or item.number == case:
                 replayed.append(ReplayedCase(item.number, item.target, item.case,
-                                             item.case.get("metrics", {}), again))
+                                             item.case.metrics.stored(), again))
     return Replay(run.id, run.spec_name, replayed)

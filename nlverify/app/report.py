@@ -63,9 +63,8 @@ def _envelope_targets(results: list[CheckResult]) -> list[CheckResult]:
 
 def _search_sections(run: StoredRun, results: list[CheckResult], text: str | None
                      ) -> list[Section]:
-    from nlverify.falsify.options import MonteCarloOptions
+    from nlverify.app.stored import stored_system
     from nlverify.report.envelope import envelope
-    from nlverify.units import built_system
 
     chosen = {id(r) for r in _envelope_targets(results)}
     out = []
@@ -76,9 +75,7 @@ def _search_sections(run: StoredRun, results: list[CheckResult], text: str | Non
         drawn, why = None, "the run's spec text is not stored"
         if text is not None:
             try:
-                options = MonteCarloOptions.model_validate(ev.options)
-                _, system = built_system(text, f"<spec of run {run.id}>",
-                                         tuple(ev.overrides.items()))
+                options, system = stored_system(run, text, ev)
                 cases = ev.stored_cases()
                 seed = run.seed if options.seed is None else options.seed
                 drawn = envelope(system, options, seed, cases[0] if cases else None)

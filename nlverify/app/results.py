@@ -156,23 +156,19 @@ def describe_case(stored: StoredCase, system: System, horizon: float, run_id: st
 
     case = stored.case
     loop = system.loop
-    batch = from_records([case], len(loop.w))
+    batch = from_records([case.record()], len(loop.w))
     times = np.linspace(0.0, horizon, 401)
     w = np.array([batch.evaluate(float(t))[0] for t in times]).reshape(len(times), -1)
-    channels = {name: _signal(w[:, i], str(case.get("family", "")))
-                for i, name in enumerate(loop.w_names)}
-    initial = {loop.states[i].name: float(case["x0"][i]) for i in loop.generated_states}
-    return Counterexample(stored.number, stored.target, str(case.get("stage", "")),
-                          str(case.get("family", "")), int(case.get("index", 0)),
-                          str(case.get("kind", "")), str(case.get("reason", "")), channels,
-                          initial, dict(case.get("metrics", {})),
+    channels = {name: _signal(w[:, i], case.family) for i, name in enumerate(loop.w_names)}
+    initial = {loop.states[i].name: float(case.x0[i]) for i in loop.generated_states}
+    return Counterexample(stored.number, stored.target, case.stage, case.family, case.index,
+                          case.kind, case.reason, channels, initial, case.metrics.stored(),
                           f"nlverify replay {run_id} --case {stored.number}")
 
 
 def show_run(db_path: str, run_id: str) -> RunDetail:
     """A run with its results, its spec text and its counterexamples described."""
-    from nlverify.falsify.options import MonteCarloOptions
-    from nlverify.units import built_system
+    from nlverify.app.stored import stored_system
 
     with open_store(db_path) as store:
         run = find_run(store, run_id, db_path)
@@ -184,10 +180,8 @@ def show_run(db_path: str, run_id: str) -> RunDetail:
         evidence = item.result.evidence
         if text is None or not isinstance(evidence, CaseEvidence):
             continue
-        options = MonteCarloOptions.model_validate(evidence.options)
-        _, system = built_system(text, f"<spec of run {run.id}>",
-                                 tuple(evidence.overrides.items()))
-        horizon = float(item.case.get("horizon") or options.horizon)
+        options, system = stored_system(run, text, evidence)
+        horizon = item.case.horizon or options.horizon
         described.append(describe_case(item, system, horizon, run.id))
     return RunDetail(run, results, text, described)
 

@@ -20,14 +20,14 @@ from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
 from nlverify.evidence import (
     BisectionEvidence,
+    KeptCase,
     StiffnessEvidence,
     SweepEvidence,
     SweepPoint,
-    jsonable,
 )
 from nlverify.falsify.bisect import bisect
 from nlverify.falsify.options import MonteCarloOptions
-from nlverify.falsify.search import KeptCase, Search, confirm, run_search
+from nlverify.falsify.search import Search, confirm, run_search
 from nlverify.falsify.simulate import Simulator
 from nlverify.falsify.stiffness import Stiffness, too_stiff
 from nlverify.falsify.sweep import sweep_outcome
@@ -125,7 +125,7 @@ def search_result(target: str, search: Search, system: System | None = None
     """The CheckResult of a search (the worst kept case first in the evidence)."""
     n = search.samples
     failures = sum(search.failures.values())
-    kept = search.kept_cases()
+    kept = search.kept
     worst = kept[0] if kept else None
     metrics: dict[str, float] = {"samples": n, "failures": failures}
     if worst is not None:
@@ -260,8 +260,8 @@ def bisect_results(system: System, options: MonteCarloOptions,
                 "falsifies", {"max_amplitude": answer["max_amplitude"], "tolerance": tol},
                 evidence))
             continue
-        evidence = evidence.model_copy(update={"cases": [
-            jsonable(c) for c in confirm(sim, [answer["case"] | {"reason": answer["reason"]}])]})
+        evidence = evidence.model_copy(update={"cases": confirm(
+            sim, [answer["case"] | {"reason": answer["reason"]}])})
         results.append(CheckResult(
             "montecarlo", target, Verdict.FALSIFIED,
             f"smallest falsifying {what} {answer['channel']} = {answer['threshold']:.4g} "

@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
 
-from nlverify.evidence import Number, SearchEvidence, json_number
+from nlverify.evidence import KeptCase, SearchEvidence, json_number
 from nlverify.falsify import adversarial
 from nlverify.falsify.cases import (
     CaseBatch,
@@ -56,39 +54,6 @@ CRITERION = (
     "final window (settings.tracking_window) or after the transient over its bound")
 
 
-class KeptSignal(BaseModel):
-    """The disturbance of a kept case: its family's parameters (as ``replay`` reads them)."""
-
-    model_config = ConfigDict(frozen=True, extra="allow")
-    params: dict[str, Any]
-
-
-class KeptMetrics(BaseModel):
-    """The re-simulated metrics of a kept case that a verdict's summary cites (NaN where
-    the metric does not apply: no escape, no tracking window)."""
-
-    model_config = ConfigDict(frozen=True, extra="allow")
-    escape_time: Number = math.nan
-    final_error: Number = math.nan
-    window_error: Number = math.nan
-
-
-class KeptCase(BaseModel):
-    """A kept case, typed: the view of one record of ``SearchEvidence.cases``, which stays
-    free-form JSON so that ``replay`` rebuilds the case from every key the search wrote."""
-
-    model_config = ConfigDict(frozen=True, extra="allow")
-    stage: str
-    family: str
-    index: int
-    kind: str
-    reason: str
-    margin: Number = math.nan
-    x0: list[float]
-    disturbance: KeptSignal
-    metrics: KeptMetrics = KeptMetrics()
-
-
 @dataclasses.dataclass(frozen=True)
 class Search:
     """What a search tried and the cases it keeps (records with their metrics)."""
@@ -96,7 +61,7 @@ class Search:
     tried: dict[str, int]  # cases per stage
     failures: dict[str, int]  # failing cases per stage
     families: dict[str, int]  # random cases per family
-    kept: list[dict[str, Any]]  # worst first
+    kept: list[KeptCase]  # worst first
     settings: dict[str, Any]
     optimizer: dict[str, float]
     options: dict[str, Any]
@@ -118,10 +83,6 @@ class Search:
     @property
     def falsified(self) -> bool:
         return any(self.failures.values())
-
-    def kept_cases(self) -> list[KeptCase]:
-        """The kept cases, typed, worst first."""
-        return [KeptCase.model_validate(record) for record in self.kept]
 
     def evidence(self) -> SearchEvidence:
         return SearchEvidence(tried=self.tried, failures=self.failures, families=self.families,
@@ -198,7 +159,7 @@ def _random_families(options: MonteCarloOptions) -> dict[str, int]:
     return {f: int(c) for f, c in zip(options.families, counts, strict=True) if c}
 
 
-def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str, Any]]:
+def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[KeptCase]:
     """The worst cases over all stages (failing first), re-simulated as one batch."""
     scored = []
     for judged in stages:
@@ -233,29 +194,31 @@ def _keep(sim: Simulator, stages: list[Classified], limit: int) -> list[dict[str
     return confirm(sim, records)
 
 
-def confirm(sim: Simulator, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Re-simulate the records as one batch and store those metrics in them."""
-    if records:
-        for record, metrics in zip(records, replay_cases(sim.system, sim.options, records),
-                                   strict=True):
-            record["metrics"] = metrics
-    return records
+def confirm(sim: Simulator, records: list[dict[str, Any]]) -> list[KeptCase]:
+    """The cases of the records (as the search wrote them), re-simulated as one batch,
+    with those metrics: what is stored, and what ``replay`` reproduces."""
+    cases = [KeptCase.model_validate(r) for r in records]
+    if not cases:
+        return []
+    metrics = replay_cases(sim.system, sim.options, cases)
+    return [KeptCase.model_validate(c.record() | {"metrics": m})
+            for c, m in zip(cases, metrics, strict=True)]
 
 
-def replay_cases(system: System, options: MonteCarloOptions, records: list[dict[str, Any]]
+def replay_cases(system: System, options: MonteCarloOptions, cases: list[KeptCase]
                  ) -> list[dict[str, float | str | None]]:
     """Re-run the stored batch of kept cases; the metrics of each, as stored.
 
     Cases judged on an extended run carry its ``horizon`` and are re-run to it, as one
-    batch per horizon (in the order of the records), so that their metrics show the
+    batch per horizon (in the order of the cases), so that their metrics show the
     escape time the verdict rests on.
     """
     sim = Simulator(system, options)
-    metrics: list[dict[str, float | str | None]] = [{} for _ in records]
-    horizons = [r.get("horizon") for r in records]
+    metrics: list[dict[str, float | str | None]] = [{} for _ in cases]
+    horizons = [c.horizon for c in cases]
     for horizon in dict.fromkeys(horizons):
         rows = [k for k, h in enumerate(horizons) if h == horizon]
-        out = sim.run(from_records([records[k] for k in rows], len(system.loop.w)),
+        out = sim.run(from_records([cases[k].record() for k in rows], len(system.loop.w)),
                       None if horizon is None else float(horizon))
         for j, k in enumerate(rows):
             metrics[k] = {key: _num(v) for key, v in out.row(j).items()}
@@ -267,5 +230,5 @@ def _num(value: float) -> float | str | None:
     return json_number(float(value))
 
 
-__all__ = ["Search", "KeptCase", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
+__all__ = ["Search", "CRITERION", "CaseBatch", "driven_channels", "replay_cases",
            "run_search"]

@@ -244,8 +244,8 @@ def show_replay(result: Replay, as_json: bool) -> None:
         table.add_column(col, overflow="fold")
     for c in result.cases:
         m = c.replayed
-        table.add_row(str(c.number), c.target, f"{c.case['stage']} draw #{c.case['index']}",
-                      cell_text(c.case.get("kind")), cell_text(m["escape_time"]),
+        table.add_row(str(c.number), c.target, f"{c.case.stage} draw #{c.case.index}",
+                      cell_text(c.case.kind or None), cell_text(m["escape_time"]),
                       cell_text(m["sup_state"]), cell_text(m["final_error"]),
                       "[green]exactly[/]" if c.exact else "[red]NO[/]")
     con = console()

@@ -6,11 +6,11 @@ stored case, each through the project's engine with the run's settings.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from nlverify.evidence import KeptCase
 from nlverify.falsify.cases import CaseBatch, from_records, random_cases
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.simulate import Simulator
@@ -65,7 +65,7 @@ def _traces(system: System, sim: Simulator, cases: CaseBatch, keep_nominal: bool
 
 
 def envelope(system: System, options: MonteCarloOptions, seed: int,
-             worst: Mapping[str, Any] | None, trajectories: int = TRAJECTORIES) -> Envelope:
+             worst: KeptCase | None, trajectories: int = TRAJECTORIES) -> Envelope:
     """Re-simulate ``trajectories`` of the run's random draws (spread evenly over its
     random stage), the nominal loop and the stored ``worst`` case."""
     sim = Simulator(system, options)
@@ -91,10 +91,10 @@ def envelope(system: System, options: MonteCarloOptions, seed: int,
     assert t is not None
     worst_trace = disturbance = None
     if worst is not None:
-        case = from_records([dict(worst)], len(loop.w))
+        case = from_records([worst.record()], len(loop.w))
         # a case judged on an extended run is re-run to that horizon, as replay does
         worst_sim = Simulator(system, options.model_copy(
-            update={"horizon": float(worst.get("horizon") or options.horizon)}))
+            update={"horizon": worst.horizon or options.horizon}))
         (trace,), _, times = _traces(system, worst_sim, case, keep_nominal=False)
         kept = _rows(len(times))
         kept = kept[kept < len(trace.t)]

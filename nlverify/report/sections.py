@@ -188,9 +188,8 @@ def sweep_points(results: Sequence[CheckResult]) -> dict[str, Curve]:
         for point in ev.points:
             found = by_target.get(f"{ev.parameter}={point.value:g}")
             worst = found.evidence.stored_cases()[:1] if found is not None else []
-            margin = worst[0].get("margin") if worst else None
             values.append(point.value)
-            margins.append(float(margin) if isinstance(margin, int | float) else math.nan)
+            margins.append(worst[0].margin if worst else math.nan)
             passed.append(point.verdict in ("proved", "no_counterexample"))
         out[ev.parameter] = (values, margins, passed)
     return out
@@ -229,13 +228,12 @@ def search(result: CheckResult, drawn: Envelope | None, why: str | None = None
     if cases:
         tables.append(Table.of(
             ["stored case", "drawn as", "kind", "escape time", "sup |x|", "margin"],
-            [[k, f"{c.get('stage')} {c.get('family')} draw #{c.get('index')}",
-              c.get("kind", "–"), number(c.get("metrics", {}).get("escape_time")),
-              number(c.get("metrics", {}).get("sup_state")), number(c.get("margin"))]
+            [[k, f"{c.stage} {c.family} draw #{c.index}", c.kind or "–",
+              number(c.metrics.escape_time), number(c.metrics.sup_state), number(c.margin)]
              for k, c in enumerate(cases)], "the stored cases, worst first"))
     plots = []
     if drawn is not None:
-        worst = f"worst stored case ({cases[0].get('kind')})" if cases else "worst"
+        worst = f"worst stored case ({cases[0].kind})" if cases else "worst"
         plots.append(Plot(figures.envelope(
             drawn.t, drawn.samples, drawn.output, nominal=drawn.nominal, worst=drawn.worst,
             worst_label=worst, disturbance=drawn.disturbance, channels=drawn.channels),

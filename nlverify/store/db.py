@@ -19,6 +19,7 @@ import sqlite_utils
 
 from nlverify import __version__
 from nlverify.errors import StoreError, UsageError
+from nlverify.evidence import KeptCase
 from nlverify.store.migrations import SCHEMA_VERSION, migrate, schema_version
 from nlverify.verdicts import CheckResult, Expectation, Outcome, combined_verdict
 
@@ -118,7 +119,7 @@ class StoredCase:
     number: int
     position: int  # of the result in the run
     target: str
-    case: dict[str, Any]
+    case: KeptCase
     result: CheckResult
 
 # Free space below which a failed write is put down to a full disk.
