@@ -137,6 +137,13 @@ class Expectation:
         return {"key": self.key, "expected": str(self.expected),
                 "actual": None if self.actual is None else str(self.actual), "met": self.met}
 
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Expectation:
+        """The expectation :meth:`to_json` stored (``met`` follows from the verdicts)."""
+        actual = data.get("actual")
+        return cls(str(data["key"]), Verdict(data["expected"]),
+                   None if actual is None else Verdict(actual))
+
 
 def judge(results: list[CheckResult], expect: dict[str, Verdict]
           ) -> tuple[Outcome, list[Expectation]]:

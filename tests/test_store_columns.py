@@ -53,6 +53,7 @@ def test_a_run_reads_back_as_written() -> None:
     stored = store.run(record.id)
     store.close()
     assert stored is not None
-    written = {f.name: getattr(record, f.name) for f in dataclasses.fields(StoredRun)}
-    assert stored.to_json() == written
+    written = StoredRun(**{f.name: getattr(record, f.name) for f in dataclasses.fields(StoredRun)})
+    assert stored == written and stored.to_json() == written.to_json()
+    assert stored.expectations == [expectation]
     assert stored.expectations_met is True and stored.design_verdict == "proved"

@@ -117,9 +117,9 @@ def show_stored_run(detail: RunDetail, evidence: bool, as_json: bool) -> None:
         if isinstance(r.evidence, CertificateEvidence):
             con.print(f"certificate {escape(r.target)}: {escape(_certificate(r.evidence))}")
     for e in run.expectations:
-        mark = "[green]as expected[/]" if e.get("met") else "[red]NOT as expected[/]"
-        con.print(f"expect {escape(str(e.get('key')))}: {escape(str(e.get('expected')))}, "
-                  f"got {escape(str(e.get('actual') or 'no result'))} ({mark})")
+        mark = "[green]as expected[/]" if e.met else "[red]NOT as expected[/]"
+        con.print(f"expect {escape(e.key)}: {escape(str(e.expected))}, "
+                  f"got {escape(str(e.actual or 'no result'))} ({mark})")
     if run.resolved:
         con.print("options as resolved:", escape(json.dumps(
             {"overrides": run.overrides, **run.resolved}, sort_keys=True)))

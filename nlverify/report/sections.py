@@ -69,8 +69,8 @@ def verdicts(run: StoredRun, results: Sequence[CheckResult]) -> Section:
     tables = [Table(["check", "target", "verdict", "evidence"], rows, "verdicts")]
     if run.expectations:
         tables.append(Table.of(["expect", "expected", "got", "held"],
-                               [[e.get("key"), e.get("expected"), e.get("actual") or "–",
-                                 "yes" if e.get("met") else "NO"]
+                               [[e.key, str(e.expected), str(e.actual or "–"),
+                                 "yes" if e.met else "NO"]
                                 for e in run.expectations], "expectations"))
     return Section("Verdicts", tables=tables)
 

@@ -59,7 +59,7 @@ class StoredRun:
     seed: int
     overrides: dict[str, Any]
     resolved: dict[str, Any]
-    expectations: list[dict[str, Any]]
+    expectations: list[Expectation]
     campaign_id: str | None
 
     @classmethod
@@ -69,13 +69,15 @@ class StoredRun:
         for name, empty in _JSON_COLUMNS.items():
             values[name] = json.loads(values[name] or empty)
         met = values["expectations_met"]
-        values.update(spec_path=values["spec_path"] or "",
+        values.update(expectations=[Expectation.from_json(e) for e in values["expectations"]],
+                      spec_path=values["spec_path"] or "",
                       expectations_met=None if met is None else bool(met),
                       exit_code=int(values["exit_code"]), seed=int(values["seed"]))
         return cls(**values)
 
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return dataclasses.asdict(self) | {"expectations": [e.to_json()
+                                                            for e in self.expectations]}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -93,18 +95,19 @@ class RunRecord(StoredRun):
            campaign_id: str | None = None) -> RunRecord:
         """The record of a run that ended with ``outcome`` after computing ``results``:
         the one constructor of ``check`` and of a campaign's units."""
-        listed = [e.to_json() for e in expectations]
+        listed = list(expectations)
         return cls(spec_hash=spec_hash, spec_name=spec_name, spec_text=spec_text,
                    spec_path=spec_path, command=command, tool_version=__version__,
                    started=started, finished=finished, status=outcome.word,
                    design_verdict=str(combined_verdict([r.verdict for r in results])),
-                   expectations_met=all(e["met"] for e in listed) if listed else None,
+                   expectations_met=all(e.met for e in listed) if listed else None,
                    exit_code=int(outcome), seed=seed, overrides=dict(overrides),
                    resolved=dict(resolved), expectations=listed, campaign_id=campaign_id)
 
     def row(self) -> dict[str, Any]:
         """The ``runs`` row: every column of :class:`StoredRun`, JSON columns encoded."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(StoredRun)}
+        out["expectations"] = [e.to_json() for e in self.expectations]
         for name in _JSON_COLUMNS:
             out[name] = json.dumps(out[name], default=_json_default)
         met = self.expectations_met
