@@ -90,58 +90,59 @@ def undo_theory(system: System, M: Finding, F: Finding,
     warning = sensor_warning(system)
     evidence: dict[str, Any] = {"M": str(M.verdict), "F": str(F.verdict), "loop": loop,
                                 "warnings": [warning] if warning else []}
-    if stable is False:
-        verdict, sentence = Verdict.FALSIFIED, (
-            "S(P, C_P) is not stable, so by Fact 12 the undo design is unstable even without "
-            "disturbances")
-        evidence["reasoning"] = "Fact 12 with u2 = 0"
-    elif M.verdict == Verdict.FALSIFIED:
-        verdict, sentence = Verdict.INCONCLUSIVE, (
-            f"M is not incrementally stable ({_growth(M)}): neither Lemma 10 nor Theorem 13 "
-            f"applies; {_CHECK_DIRECTLY}")
-        evidence["reasoning"] = "Lemma 10 and Theorem 13 both assume M incrementally stable"
-    elif F.verdict == Verdict.FALSIFIED and M.verdict.passed:
-        verdict, sentence = Verdict.INCONCLUSIVE, (
-            f"F is not incrementally stable ({_growth(F)}): Lemma 10 does not apply, and by "
-            f"Theorem 13 some C_P that stabilizes P makes the undo design unstable; "
-            f"{_CHECK_DIRECTLY}")
-        evidence["reasoning"] = ("Theorem 13: with M incrementally stable, stability for all "
-                                 "stabilizing C_P holds iff F is incrementally stable")
-    elif unimodular is not None and not unimodular.verdict.passed:
-        verdict, sentence = Verdict.INCONCLUSIVE, (
-            f"M is not shown unimodular ({unimodular.verdict}), so the plant is not shown to "
-            f"be in the class 𝓛(M, P, F) that Lemma 10 and Theorem 13 are about; "
-            f"{_CHECK_DIRECTLY}")
-        evidence["reasoning"] = "the lemmas assume M unimodular"
-    elif M.verdict.passed and F.verdict.passed and stable:
-        identity = system.structure is not None and system.structure.M_is_identity
-        unimodular_proved = identity or (unimodular is not None
-                                         and unimodular.verdict == Verdict.PROVED)
-        proved = M.verdict == F.verdict == Verdict.PROVED and unimodular_proved
-        verdict = Verdict.PROVED if proved else Verdict.NO_COUNTEREXAMPLE
-        sentence = ("Lemma 10 applies: M and F are incrementally stable"
-                    + ("" if proved else " (on numerical evidence)")
-                    + " and S(P, C_P) is stable, so the undo design is stable")
-        evidence["reasoning"] = "Lemma 10"
-        evidence["unimodular"] = "identity" if identity else (
-            str(unimodular.verdict) if unimodular is not None else "not checked")
-    elif M.verdict.passed and F.verdict.passed:
-        verdict, sentence = Verdict.INCONCLUSIVE, (
-            "M and F are incrementally stable, but the stability of S(P, C_P) with this "
-            "nonlinear C_P is not established here, and Lemma 10 needs it")
-        evidence["reasoning"] = "Lemma 10 needs S(P, C_P) stable"
-    elif F.verdict == Verdict.FALSIFIED:
-        verdict, sentence = Verdict.INCONCLUSIVE, (
-            f"F is not incrementally stable ({_growth(F)}): Lemma 10 does not apply, and "
-            f"Theorem 13 needs M incrementally stable, which is undecided; {_CHECK_DIRECTLY}")
-        evidence["reasoning"] = "Lemma 10 fails on F; Theorem 13's premise on M is undecided"
-    else:
-        undecided = [n for n, r in (("M", M), ("F", F)) if r.verdict == Verdict.INCONCLUSIVE]
-        verdict, sentence = Verdict.INCONCLUSIVE, (
-            f"the incremental stability of {' and '.join(undecided)} is undecided, so Lemma 10 "
-            f"cannot be applied; {_CHECK_DIRECTLY}")
-        evidence["reasoning"] = "undecided premises"
+    identity = s.M_is_identity
+    verdict, sentence, reasoning, extra = _premises(M, F, unimodular, stable, identity)
+    evidence["reasoning"] = reasoning
+    evidence.update(extra)
     summary = sentence + (f". Warning (Fact 12): {warning}" if warning else "")
     metrics = {} if "spectral_abscissa" not in loop else {
         "spectral_abscissa": loop["spectral_abscissa"]}
     return Finding(verdict, summary, metrics, TheoryEvidence(**evidence))
+
+
+def _premises(M: Finding, F: Finding, unimodular: Finding | None, stable: bool | None,
+              identity: bool) -> tuple[Verdict, str, str, dict[str, str]]:
+    """The verdict, its sentence and the reasoning from the premises of Fact 12, Lemma 10
+    and Theorem 13 (and what the evidence adds about M's unimodularity)."""
+    if stable is False:
+        return (Verdict.FALSIFIED, "S(P, C_P) is not stable, so by Fact 12 the undo design "
+                "is unstable even without disturbances", "Fact 12 with u2 = 0", {})
+    if M.verdict == Verdict.FALSIFIED:
+        return (Verdict.INCONCLUSIVE, f"M is not incrementally stable ({_growth(M)}): "
+                f"neither Lemma 10 nor Theorem 13 applies; {_CHECK_DIRECTLY}",
+                "Lemma 10 and Theorem 13 both assume M incrementally stable", {})
+    if F.verdict == Verdict.FALSIFIED and M.verdict.passed:
+        return (Verdict.INCONCLUSIVE, f"F is not incrementally stable ({_growth(F)}): Lemma 10 "
+                "does not apply, and by Theorem 13 some C_P that stabilizes P makes the undo "
+                f"design unstable; {_CHECK_DIRECTLY}",
+                "Theorem 13: with M incrementally stable, stability for all stabilizing C_P "
+                "holds iff F is incrementally stable", {})
+    if unimodular is not None and not unimodular.verdict.passed:
+        return (Verdict.INCONCLUSIVE, f"M is not shown unimodular ({unimodular.verdict}), so "
+                "the plant is not shown to be in the class 𝓛(M, P, F) that Lemma 10 and "
+                f"Theorem 13 are about; {_CHECK_DIRECTLY}", "the lemmas assume M unimodular",
+                {})
+    if M.verdict.passed and F.verdict.passed and stable:
+        unimodular_proved = identity or (unimodular is not None
+                                         and unimodular.verdict == Verdict.PROVED)
+        proved = M.verdict == F.verdict == Verdict.PROVED and unimodular_proved
+        shown = "identity" if identity else (
+            str(unimodular.verdict) if unimodular is not None else "not checked")
+        return (Verdict.PROVED if proved else Verdict.NO_COUNTEREXAMPLE,
+                "Lemma 10 applies: M and F are incrementally stable"
+                + ("" if proved else " (on numerical evidence)")
+                + " and S(P, C_P) is stable, so the undo design is stable", "Lemma 10",
+                {"unimodular": shown})
+    if M.verdict.passed and F.verdict.passed:
+        return (Verdict.INCONCLUSIVE, "M and F are incrementally stable, but the stability of "
+                "S(P, C_P) with this nonlinear C_P is not established here, and Lemma 10 "
+                "needs it", "Lemma 10 needs S(P, C_P) stable", {})
+    if F.verdict == Verdict.FALSIFIED:
+        return (Verdict.INCONCLUSIVE, f"F is not incrementally stable ({_growth(F)}): Lemma 10 "
+                "does not apply, and Theorem 13 needs M incrementally stable, which is "
+                f"undecided; {_CHECK_DIRECTLY}",
+                "Lemma 10 fails on F; Theorem 13's premise on M is undecided", {})
+    undecided = [n for n, r in (("M", M), ("F", F)) if r.verdict == Verdict.INCONCLUSIVE]
+    return (Verdict.INCONCLUSIVE, f"the incremental stability of {' and '.join(undecided)} is "
+            f"undecided, so Lemma 10 cannot be applied; {_CHECK_DIRECTLY}",
+            "undecided premises", {})

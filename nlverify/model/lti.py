@@ -71,18 +71,27 @@ def _from_polynomials(num: np.ndarray, den: np.ndarray, field: str) -> StateSpac
         raise ModelError("the numerator is zero, so the operator is identically zero and its "
                          "denominator means nothing; write {gain: 0} for a zero operator",
                          field=field + ".num")
-    if num.size > den.size:
-        raise ModelError(
-            f"improper transfer function (numerator degree {num.size - 1} > denominator "
-            f"degree {den.size - 1}); it cannot be realized", field=field)
+    _refuse_improper(num.size > den.size, f"numerator degree {num.size - 1} > denominator "
+                     f"degree {den.size - 1}", field)
     if den.size == 1:
-        return StateSpaceMatrices(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
-                                  np.array([[num[-1] / den[0]]]))
+        return _static_gain(num[-1] / den[0])
     import scipy.signal  # here, not at the top: it takes over a second to import
 
     A, B, C, D = scipy.signal.tf2ss(num, den)
     return StateSpaceMatrices(np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C),
                               np.atleast_2d(D))
+
+
+def _refuse_improper(improper: bool, why: str, field: str) -> None:
+    if improper:
+        raise ModelError(f"improper transfer function ({why}); it cannot be realized",
+                         field=field)
+
+
+def _static_gain(gain: float) -> StateSpaceMatrices:
+    """The realization of a constant gain: no states."""
+    return StateSpaceMatrices(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
+                              np.array([[gain]]))
 
 
 def _roots(items: list[float | list[float]], field: str) -> np.ndarray:
@@ -104,13 +113,9 @@ def _from_zpk(zpk: ZerosPolesGain, field: str) -> StateSpaceMatrices:
         raise ModelError("gain 0 makes the operator identically zero, so its zeros and poles "
                          "mean nothing; write {gain: 0} for a zero operator",
                          field=field + ".gain")
-    if zeros.size > poles.size:
-        raise ModelError(
-            f"improper transfer function ({zeros.size} zeros > {poles.size} poles); it "
-            "cannot be realized", field=field)
+    _refuse_improper(zeros.size > poles.size, f"{zeros.size} zeros > {poles.size} poles", field)
     if poles.size == 0:
-        return StateSpaceMatrices(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
-                                  np.array([[float(zpk.gain)]]))
+        return _static_gain(float(zpk.gain))
     import scipy.signal  # here, not at the top: it takes over a second to import
 
     A, B, C, D = scipy.signal.zpk2ss(zeros, poles, float(zpk.gain))
