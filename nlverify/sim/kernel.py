@@ -203,171 +203,6 @@ def _compile(model: SimModel, specialized: bool) -> _Compiled:
                      model.control_index.astype(np.int64))
 
 
-@numba.njit(cache=True)
-def trajectory(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np.ndarray,
-            period: float, fast_index: np.ndarray, ctrl_index: np.ndarray, k: int,
-            x0: np.ndarray, P: np.ndarray, offset: np.ndarray, decay: np.ndarray,
-            rate: np.ndarray, amplitude: np.ndarray, frequency: np.ndarray,
-            phase: np.ndarray, levels: np.ndarray, hold: np.ndarray, h: float, samples: int,
-            substeps: int, transient: float, threshold: float, sup_state: np.ndarray,
-            sup_y: np.ndarray, sup_u: np.ndarray, sup_error: np.ndarray,
-            final_error: np.ndarray, final_state: np.ndarray, escape: np.ndarray,
-            trace: np.ndarray, stride: int) -> None:  # pragma: no cover - compiled
-    """Integrate trajectory k, folding it into its metrics (and trace)."""
-    sampled = layout[0] == 1
-    step_code, n_y, n_u, n_sig = layout[1], layout[2], layout[3], layout[4]
-    n_held, n_meas = layout[5], layout[6]
-    n_fast, n_ctrl, n_w = fast_index.shape[0], ctrl_index.shape[0], offset.shape[1]
-    recording = trace.shape[0] > 0
-    p = np.ascontiguousarray(P[k])
-    xs = np.empty(n_fast)
-    for i in range(n_fast):
-        xs[i] = x0[k, fast_index[i]]
-    xc = np.empty(n_ctrl)
-    for i in range(n_ctrl):
-        xc[i] = x0[k, ctrl_index[i]]
-    xc_next = xc.copy()
-    held = np.zeros(n_held)
-    yh = np.zeros(n_meas)
-    w0 = np.zeros(n_w)  # w at t, t + h/2 and t + h
-    wm = np.zeros(n_w)
-    w1 = np.zeros(n_w)
-    wa = np.zeros(n_w)  # the same within one segment of a step split at a jump
-    wb = np.zeros(n_w)
-    wc = np.zeros(n_w)
-    acc = np.empty(n_fast)
-    xt = np.empty(n_fast)
-    dx = np.empty(max(n_fast, 1))
-    c_acc = np.empty(n_ctrl)
-    ct = np.empty(n_ctrl)
-    dc = np.empty(max(n_ctrl, 1))
-    s = np.empty(n_sig)
-    sx = np.zeros(n_fast)
-    sc = np.zeros(n_ctrl)
-    sy = np.zeros(n_y)
-    su = np.zeros(n_u)
-    serr = 0.0
-    ferr = np.nan
-    alive = True
-    # A signal without time dependence is evaluated once, not twice a step.
-    varying = amplitude.shape[1] > 0 or levels.shape[1] > 0
-    for i in range(n_w):
-        varying = varying or decay[k, i] != 0.0
-    _disturbance(k, 0.0, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
-                 hold, w1)
-    # Piecewise-constant levels: each step uses the level it lies in, split at jumps.
-    jumps = levels.shape[1] > 1
-    tol = LEVEL_EPS * hold[k]
-    xa = np.empty(n_fast)
-    n_sines = amplitude.shape[1]
-    sn = np.empty((n_sines, n_w))
-    cs = np.empty((n_sines, n_w))
-    rc = np.empty((n_sines, n_w))
-    rs = np.empty((n_sines, n_w))
-    for i in range(n_sines):
-        for j in range(n_w):
-            rc[i, j] = math.cos(math.pi * frequency[k, i, j] * h)  # half a step
-            rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)
-    w0[:] = w1
-    wm[:] = w1
-    for sample in range(samples):
-        t_k = sample * substeps * h
-        if sampled:
-            measure(t_k, xs, held, w1, p, yh)
-            c_out(t_k, xc, yh, w1, p, held)
-            # The controller advances one period with ŷ held.
-            if step_code == 2:
-                c_rhs(t_k, xc, yh, w1, p, xc_next)
-            elif step_code == 1:
-                c_rhs(t_k, xc, yh, w1, p, dc)
-                for i in range(n_ctrl):
-                    xc_next[i] = xc[i] + period * dc[i]
-            else:
-                _rk4(c_rhs, t_k, period, xc, yh, w1, w1, w1, p, ct, c_acc, dc, xc_next)
-            for i in range(n_ctrl):
-                if not abs(xc_next[i]) <= threshold:
-                    alive = False
-            if not alive:
-                escape[k] = t_k + substeps * h
-                break
-        for i in range(n_ctrl):
-            sc[i] = max(sc[i], abs(xc[i]))
-        if sample == 0:
-            sig(0.0, xs, held, w1, p, s)
-            serr, ferr = _fold(0.0, xs, s, sx, sy, su, serr, transient)
-            if recording:
-                _record(trace, k, 0, xs, xc, s, fast_index, ctrl_index)
-        for j in range(substeps):
-            step = sample * substeps + j
-            t = step * h
-            if varying:
-                w0[:] = w1
-                if n_sines and step % RESYNC == 0:
-                    # Exact angles now and then: rounding in the rotations stays
-                    # below 1e-13 whatever the horizon.
-                    _sines(k, t, frequency, phase, sn, cs)
-                _advance(k, t + h / 2, offset, decay, rate, amplitude, levels, hold, sn,
-                         cs, rc, rs, wm)
-                _advance(k, t + h, offset, decay, rate, amplitude, levels, hold, sn, cs,
-                         rc, rs, w1)
-            if jumps:
-                lo_t, end = t, t + h
-                for i in range(n_fast):
-                    xa[i] = xs[i]
-                while True:
-                    hi_t = end
-                    j_next = _level(k, lo_t, levels, hold) + 1
-                    if j_next < levels.shape[1] and j_next * hold[k] < end - tol:
-                        hi_t = j_next * hold[k]
-                    if not hi_t > lo_t:
-                        break
-                    mid = (lo_t + hi_t) / 2
-                    _disturbance(k, lo_t, mid, offset, decay, rate, amplitude,
-                                 frequency, phase, levels, hold, wa)
-                    _disturbance(k, mid, mid, offset, decay, rate, amplitude,
-                                 frequency, phase, levels, hold, wb)
-                    _disturbance(k, hi_t, mid, offset, decay, rate, amplitude,
-                                 frequency, phase, levels, hold, wc)
-                    _rk4(rhs, lo_t, hi_t - lo_t, xa, held, wa, wb, wc, p, xt, acc, dx,
-                         xa)
-                    lo_t = hi_t
-                for i in range(n_fast):
-                    xt[i] = xa[i]
-            else:
-                _rk4(rhs, t, h, xs, held, w0, wm, w1, p, xt, acc, dx, xt)
-            for i in range(n_fast):
-                if not abs(xt[i]) <= threshold:
-                    alive = False
-            if not alive:
-                escape[k] = t + h
-                break
-            for i in range(n_fast):
-                xs[i] = xt[i]
-            if sampled and j == substeps - 1:
-                for i in range(n_ctrl):
-                    xc[i] = xc_next[i]
-                    sc[i] = max(sc[i], abs(xc[i]))
-            sig(t + h, xs, held, w1, p, s)
-            serr, ferr = _fold(t + h, xs, s, sx, sy, su, serr, transient)
-            if recording and (step + 1) % stride == 0:
-                _record(trace, k, (step + 1) // stride, xs, xc, s, fast_index,
-                        ctrl_index)
-        if not alive:
-            break
-    for i in range(n_fast):
-        sup_state[k, fast_index[i]] = sx[i]
-        final_state[k, fast_index[i]] = xs[i]
-    for i in range(n_ctrl):
-        sup_state[k, ctrl_index[i]] = sc[i]
-        final_state[k, ctrl_index[i]] = xc[i]
-    for i in range(n_y):
-        sup_y[k, i] = sy[i]
-    for i in range(n_u):
-        sup_u[k, i] = su[i]
-    sup_error[k] = serr
-    final_error[k] = ferr
-
-
 @numba.njit(cache=True, nogil=True)
 def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np.ndarray,
             period: float, fast_index: np.ndarray, ctrl_index: np.ndarray, lo: int, hi: int,
@@ -378,12 +213,161 @@ def _kernel(rhs: Any, sig: Any, measure: Any, c_rhs: Any, c_out: Any, layout: np
             sup_y: np.ndarray, sup_u: np.ndarray, sup_error: np.ndarray,
             final_error: np.ndarray, final_state: np.ndarray, escape: np.ndarray,
             trace: np.ndarray, stride: int) -> None:  # pragma: no cover - compiled
-    """Integrate trajectories lo..hi-1 with the model's functions given as pointers."""
+    """Integrate trajectories lo..hi-1 with the model's functions given as pointers,
+    folding each into its metrics (and trace)."""
+    sampled = layout[0] == 1
+    step_code, n_y, n_u, n_sig = layout[1], layout[2], layout[3], layout[4]
+    n_held, n_meas = layout[5], layout[6]
+    n_fast, n_ctrl, n_w = fast_index.shape[0], ctrl_index.shape[0], offset.shape[1]
+    recording = trace.shape[0] > 0
     for k in range(lo, hi):
-        trajectory(rhs, sig, measure, c_rhs, c_out, layout, period, fast_index, ctrl_index,
-                   k, x0, P, offset, decay, rate, amplitude, frequency, phase, levels, hold,
-                   h, samples, substeps, transient, threshold, sup_state, sup_y, sup_u,
-                   sup_error, final_error, final_state, escape, trace, stride)
+        p = np.ascontiguousarray(P[k])
+        xs = np.empty(n_fast)
+        for i in range(n_fast):
+            xs[i] = x0[k, fast_index[i]]
+        xc = np.empty(n_ctrl)
+        for i in range(n_ctrl):
+            xc[i] = x0[k, ctrl_index[i]]
+        xc_next = xc.copy()
+        held = np.zeros(n_held)
+        yh = np.zeros(n_meas)
+        w0 = np.zeros(n_w)  # w at t, t + h/2 and t + h
+        wm = np.zeros(n_w)
+        w1 = np.zeros(n_w)
+        wa = np.zeros(n_w)  # the same within one segment of a step split at a jump
+        wb = np.zeros(n_w)
+        wc = np.zeros(n_w)
+        acc = np.empty(n_fast)
+        xt = np.empty(n_fast)
+        dx = np.empty(max(n_fast, 1))
+        c_acc = np.empty(n_ctrl)
+        ct = np.empty(n_ctrl)
+        dc = np.empty(max(n_ctrl, 1))
+        s = np.empty(n_sig)
+        sx = np.zeros(n_fast)
+        sc = np.zeros(n_ctrl)
+        sy = np.zeros(n_y)
+        su = np.zeros(n_u)
+        serr = 0.0
+        ferr = np.nan
+        alive = True
+        # A signal without time dependence is evaluated once, not twice a step.
+        varying = amplitude.shape[1] > 0 or levels.shape[1] > 0
+        for i in range(n_w):
+            varying = varying or decay[k, i] != 0.0
+        _disturbance(k, 0.0, 0.0, offset, decay, rate, amplitude, frequency, phase, levels,
+                     hold, w1)
+        # Piecewise-constant levels: each step uses the level it lies in, split at jumps.
+        jumps = levels.shape[1] > 1
+        tol = LEVEL_EPS * hold[k]
+        xa = np.empty(n_fast)
+        n_sines = amplitude.shape[1]
+        sn = np.empty((n_sines, n_w))
+        cs = np.empty((n_sines, n_w))
+        rc = np.empty((n_sines, n_w))
+        rs = np.empty((n_sines, n_w))
+        for i in range(n_sines):
+            for j in range(n_w):
+                rc[i, j] = math.cos(math.pi * frequency[k, i, j] * h)  # half a step
+                rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)
+        w0[:] = w1
+        wm[:] = w1
+        for sample in range(samples):
+            t_k = sample * substeps * h
+            if sampled:
+                measure(t_k, xs, held, w1, p, yh)
+                c_out(t_k, xc, yh, w1, p, held)
+                # The controller advances one period with ŷ held.
+                if step_code == 2:
+                    c_rhs(t_k, xc, yh, w1, p, xc_next)
+                elif step_code == 1:
+                    c_rhs(t_k, xc, yh, w1, p, dc)
+                    for i in range(n_ctrl):
+                        xc_next[i] = xc[i] + period * dc[i]
+                else:
+                    _rk4(c_rhs, t_k, period, xc, yh, w1, w1, w1, p, ct, c_acc, dc, xc_next)
+                for i in range(n_ctrl):
+                    if not abs(xc_next[i]) <= threshold:
+                        alive = False
+                if not alive:
+                    escape[k] = t_k + substeps * h
+                    break
+            for i in range(n_ctrl):
+                sc[i] = max(sc[i], abs(xc[i]))
+            if sample == 0:
+                sig(0.0, xs, held, w1, p, s)
+                serr, ferr = _fold(0.0, xs, s, sx, sy, su, serr, transient)
+                if recording:
+                    _record(trace, k, 0, xs, xc, s, fast_index, ctrl_index)
+            for j in range(substeps):
+                step = sample * substeps + j
+                t = step * h
+                if varying:
+                    w0[:] = w1
+                    if n_sines and step % RESYNC == 0:
+                        # Exact angles now and then: rounding in the rotations stays
+                        # below 1e-13 whatever the horizon.
+                        _sines(k, t, frequency, phase, sn, cs)
+                    _advance(k, t + h / 2, offset, decay, rate, amplitude, levels, hold, sn,
+                             cs, rc, rs, wm)
+                    _advance(k, t + h, offset, decay, rate, amplitude, levels, hold, sn, cs,
+                             rc, rs, w1)
+                if jumps:
+                    lo_t, end = t, t + h
+                    for i in range(n_fast):
+                        xa[i] = xs[i]
+                    while True:
+                        hi_t = end
+                        j_next = _level(k, lo_t, levels, hold) + 1
+                        if j_next < levels.shape[1] and j_next * hold[k] < end - tol:
+                            hi_t = j_next * hold[k]
+                        if not hi_t > lo_t:
+                            break
+                        mid = (lo_t + hi_t) / 2
+                        _disturbance(k, lo_t, mid, offset, decay, rate, amplitude,
+                                     frequency, phase, levels, hold, wa)
+                        _disturbance(k, mid, mid, offset, decay, rate, amplitude,
+                                     frequency, phase, levels, hold, wb)
+                        _disturbance(k, hi_t, mid, offset, decay, rate, amplitude,
+                                     frequency, phase, levels, hold, wc)
+                        _rk4(rhs, lo_t, hi_t - lo_t, xa, held, wa, wb, wc, p, xt, acc, dx,
+                             xa)
+                        lo_t = hi_t
+                    for i in range(n_fast):
+                        xt[i] = xa[i]
+                else:
+                    _rk4(rhs, t, h, xs, held, w0, wm, w1, p, xt, acc, dx, xt)
+                for i in range(n_fast):
+                    if not abs(xt[i]) <= threshold:
+                        alive = False
+                if not alive:
+                    escape[k] = t + h
+                    break
+                for i in range(n_fast):
+                    xs[i] = xt[i]
+                if sampled and j == substeps - 1:
+                    for i in range(n_ctrl):
+                        xc[i] = xc_next[i]
+                        sc[i] = max(sc[i], abs(xc[i]))
+                sig(t + h, xs, held, w1, p, s)
+                serr, ferr = _fold(t + h, xs, s, sx, sy, su, serr, transient)
+                if recording and (step + 1) % stride == 0:
+                    _record(trace, k, (step + 1) // stride, xs, xc, s, fast_index,
+                            ctrl_index)
+            if not alive:
+                break
+        for i in range(n_fast):
+            sup_state[k, fast_index[i]] = sx[i]
+            final_state[k, fast_index[i]] = xs[i]
+        for i in range(n_ctrl):
+            sup_state[k, ctrl_index[i]] = sc[i]
+            final_state[k, ctrl_index[i]] = xc[i]
+        for i in range(n_y):
+            sup_y[k, i] = sy[i]
+        for i in range(n_u):
+            sup_u[k, i] = su[i]
+        sup_error[k] = serr
+        final_error[k] = ferr
 
 
 @numba.njit(cache=True, inline="always")

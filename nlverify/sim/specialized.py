@@ -4,8 +4,8 @@ The generic kernel (:mod:`nlverify.sim.kernel`) calls the model's functions thro
 pointers, which numba cannot inline, and keeps the states, signals and sups in arrays,
 which every store may alias. Here the whole trajectory loop is written out for one
 model: its expression groups are printed by sympy's Python code printer (after CSE) as
-functions of tuples returning tuples, and the loop of
-:func:`nlverify.sim.kernel.trajectory` with the model's sizes, mode and controller step
+functions of tuples returning tuples, and the loop of the generic kernel
+(:func:`nlverify.sim.kernel._kernel`) with the model's sizes, mode and controller step
 filled in, the states, held values, signals and running sups as tuples of scalars (LLVM
 keeps them in registers and inlines the small functions). The operations and their order
 are the generic kernel's, so both give the same metrics.
@@ -141,8 +141,8 @@ def _function(head: str, body: list[str]) -> str:
 
 
 def helpers_source(model: SimModel) -> str:
-    """The per-step bookkeeping of :func:`nlverify.sim.kernel.trajectory` (the escape
-    test, the folds into the sups, a trace row) as small functions of tuples: each is
+    """The per-step bookkeeping of the generic kernel (:func:`nlverify.sim.kernel._kernel`:
+    the escape test, the folds into the sups, a trace row) as small functions of tuples: each is
     typed once by numba, wherever the loop calls it."""
     n_f, n_c = len(model.fast_index), len(model.control_index)
     n_sig, n_y, n_u = len(model.signals.exprs), model.n_y, model.n_u
@@ -166,8 +166,8 @@ def helpers_source(model: SimModel) -> str:
 
 
 def loop_source(model: SimModel) -> str:
-    """``trajectory(...)``: the generic kernel's loop (:func:`nlverify.sim.kernel.
-    trajectory`) written out for this model.
+    """``trajectory(...)``: one trajectory of the generic kernel's loop
+    (:func:`nlverify.sim.kernel._kernel`) written out for this model.
 
     The sizes, the mode and the controller's step are known here, so the states, the
     held values, the signals and the running sups are tuples of scalars, and the branches
