@@ -150,3 +150,16 @@ def test_set_selects_the_example1_design_and_refuses_unknown_parameters(run_cli)
     code, _, err = run_cli("check", spec, "--only", "structure", "--no-store",
                            "--set", "augmentd=1")
     assert code == 2 and "augmentd" in err and err.count("\n") == 1
+
+
+def test_the_readme_example_is_a_valid_spec(run_cli, tmp_path: Path) -> None:
+    import re
+
+    from tests.conftest import ROOT
+
+    block = re.search(r"```yaml\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert block is not None
+    spec = tmp_path / "readme.yaml"
+    spec.write_text(block.group(1))
+    code, out, err = run_cli("validate", str(spec))
+    assert code == 0 and "ok" in out, err
