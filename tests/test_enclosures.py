@@ -5,6 +5,8 @@ refused where it may fire); and refusals where no bound exists."""
 
 from __future__ import annotations
 
+import math
+import sys
 from fractions import Fraction
 
 import mpmath
@@ -121,3 +123,16 @@ def test_the_endpoints_are_exact_and_rounded_outward() -> None:
     assert enclose(X * X - X ** 2, {X: (-1, 1)}).fractions == (0, 0)  # sympy folds x*x
     with pytest.raises(NoInterval):
         bound(Y, {X: (0, 1)})  # a symbol without a range
+
+
+def test_an_enclosure_beyond_the_doubles_rounds_to_infinity_at_once() -> None:
+    # cosh(exp(cosh(-3.82))) ~ cosh(e^22.8) has some 10^10 binary digits: never written out
+    x = sp.Symbol("x", real=True)
+    lo, hi = bound(sp.cosh(sp.exp(sp.cosh(x))), {x: (-3.8247926555142975, -0.875)})
+    with mpmath.workdps(50):
+        least = mpmath.cosh(mpmath.exp(mpmath.cosh(mpmath.mpf(-0.875))))  # the minimum
+    assert least >= lo > 0 and hi == math.inf
+    lo, hi = bound(-sp.exp(sp.exp(x)), {x: (700, 710)})
+    assert lo == -math.inf and hi == -sys.float_info.max
+    lo, hi = bound(sp.Rational(1, 3) + x, {x: (0, 0)})
+    assert Fraction(lo) < Fraction(1, 3) < Fraction(hi)

@@ -132,6 +132,9 @@ def box_rate(J: sp.Matrix, box: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
                 lo[i, j], hi[i, j] = f(b).floats()
             except NoInterval as exc:
                 raise NoInterval(f"{entry_name(names, i, j)}: {exc}") from None
+            if not (np.isfinite(lo[i, j]) and np.isfinite(hi[i, j])):
+                raise NoInterval(f"{entry_name(names, i, j)}: its enclosure exceeds the "
+                                 "doubles' range")
         return _Enclosed(b, lo, hi)
 
     root = tuple(Interval.of(lo, hi) for lo, hi in box.values())

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from fractions import Fraction
@@ -106,9 +107,9 @@ class Interval:
         return _fraction(self.lo), _fraction(self.hi)
 
     def floats(self) -> tuple[float, float]:
-        """[lo, hi] rounded outward to doubles."""
-        lo, hi = self.fractions
-        return _float_down(lo), _float_up(hi)
+        """[lo, hi] rounded outward to doubles (±inf, or ±the largest double, beyond the
+        doubles' range: an endpoint such as cosh(exp(22)) is never written out exactly)."""
+        return _float_down(self.lo), _float_up(self.hi)
 
     def positive(self) -> bool:
         return bool(self.lo > 0)
@@ -171,12 +172,27 @@ def _fraction(x: flint.arb) -> Fraction:
     return Fraction(m * 2 ** e) if e >= 0 else Fraction(m, 2 ** -e)
 
 
-def _float_down(q: Fraction) -> float:
+_DOUBLE_LIMIT = flint.arb(2) ** 1024  # every finite double is below it in magnitude
+
+
+def _float_down(x: flint.arb) -> float:
+    """The largest double ≤ the exact number x."""
+    if x >= _DOUBLE_LIMIT:
+        return sys.float_info.max
+    if x <= -_DOUBLE_LIMIT:
+        return -math.inf
+    q = _fraction(x)
     f = float(q)
     return math.nextafter(f, -math.inf) if Fraction(f) > q else f
 
 
-def _float_up(q: Fraction) -> float:
+def _float_up(x: flint.arb) -> float:
+    """The smallest double ≥ the exact number x."""
+    if x <= -_DOUBLE_LIMIT:
+        return -sys.float_info.max
+    if x >= _DOUBLE_LIMIT:
+        return math.inf
+    q = _fraction(x)
     f = float(q)
     return math.nextafter(f, math.inf) if Fraction(f) < q else f
 
