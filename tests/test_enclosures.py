@@ -132,7 +132,7 @@ def test_an_enclosure_beyond_the_doubles_rounds_to_infinity_at_once() -> None:
     with mpmath.workdps(50):
         least = mpmath.cosh(mpmath.exp(mpmath.cosh(mpmath.mpf(-0.875))))  # the minimum
     assert least >= lo > 0 and hi == math.inf
-    lo, hi = bound(-sp.exp(sp.exp(x)), {x: (700, 710)})
+    lo, hi = bound(-sp.exp(x), {x: (800, 900)})  # below -2^1024 everywhere
     assert lo == -math.inf and hi == -sys.float_info.max
     lo, hi = bound(sp.Rational(1, 3) + x, {x: (0, 0)})
     assert Fraction(lo) < Fraction(1, 3) < Fraction(hi)
