@@ -124,3 +124,10 @@ class Interrupted(NlverifyError):
     """Interrupted (Ctrl-C); what was finished is kept, as the message says."""
 
     exit_code = 130
+
+
+def is_solver_panic(exc: BaseException) -> bool:
+    """Whether ``exc`` is a compiled solver's internal failure: Clarabel (Rust, through
+    pyo3) raises pyo3's ``PanicException``, a BaseException that ``except Exception``
+    does not catch, for instance on an eigenvalue failure inside its PSD cone."""
+    return type(exc).__name__ == "PanicException"

@@ -506,3 +506,42 @@ def test_odd_degree_is_one_located_line(run_cli, tmp_path):
     code, out, err = run_cli("certify", str(path), "--no-store")
     assert code == 2 and "checks.lyapunov.degree" in err and "even" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_solver_panic_is_a_solver_error_not_a_crash() -> None:
+    """Clarabel reports an internal failure as pyo3's PanicException, a BaseException."""
+    from nlverify.certify.solver import solve
+
+    class PanicException(BaseException):  # the name pyo3 gives it
+        pass
+
+    class Panicking:
+        status = "never set"
+
+        def solve(self, **options: object) -> None:
+            raise PanicException("Eigval error: Eigen(1)")
+
+    class Interrupted:
+        def solve(self, **options: object) -> None:
+            raise KeyboardInterrupt
+
+    assert solve(Panicking()) == "solver_error"
+    with pytest.raises(KeyboardInterrupt):
+        solve(Interrupted())
+
+
+def test_a_loop_on_which_clarabel_panics_is_inconclusive(run_cli, tmp_path: Path) -> None:
+    # x1' = -2 x1 + 2.75 x2 - x1^3/2, x2' = 1.75 x1 - x2: Clarabel 0.11 panicked in its PSD
+    # cone near the level 50 of the ultimate-bound bisection (the CLI printed a traceback
+    # and exited 1); the saddle (eigenvalues 3/4, -15/4) has no ultimate bound to prove
+    spec = tmp_path / "panic.yaml"
+    spec.write_text('nlverify: 1\nname: panic\nplant:\n  states: {x1: 0, x2: 0}\n'
+                    '  inputs: [u]\n  outputs: {y: x1}\n'
+                    '  dynamics: {x1: "(-2.0)*x1 + (2.75)*x2 + (-0.5)*x1**3 + u", '
+                    'x2: "(1.75)*x1 + (-1.0)*x2"}\ncontroller: {map: "0"}\n'
+                    'checks: {lyapunov: {certificates: [ultimate_bound]}}\n')
+    code, out, err = run_cli("check", str(spec), "--no-store", "--json")
+    assert code == 3, err
+    assert "Traceback" not in err
+    (result,) = json.loads(out)["checks"]
+    assert result["target"] == "ultimate_bound" and result["verdict"] == "inconclusive"

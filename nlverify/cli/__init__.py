@@ -43,7 +43,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         cli.main(args=args, prog_name="nlverify", standalone_mode=False)
     except SystemExit as exc:
         raise SystemExit(exc.code) from None
-    except (Exception, KeyboardInterrupt) as exc:  # noqa: BLE001 - each as one line, its code
+    except BaseException as exc:  # noqa: BLE001 - each as one line with its code (a solver's
+        # panic is a BaseException too)
         debug = "--debug" in args or bool(os.environ.get("NLVERIFY_DEBUG"))
         raise SystemExit(render.base.report_failure(exc, as_json="--json" in args,
                                                     debug=debug)) from None

@@ -93,7 +93,7 @@ def report(exc: NlverifyError, as_json: bool, kind: str = "") -> None:
         print_error(" ".join(str(exc).split()))  # one line, whatever the message holds
 
 
-def report_failure(exc: Exception | KeyboardInterrupt, *, as_json: bool, debug: bool) -> int:
+def report_failure(exc: BaseException, *, as_json: bool, debug: bool) -> int:
     """Report what stopped a command (one line, or one JSON object) and give its exit code.
 
     Parameters

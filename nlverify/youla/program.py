@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from nlverify.errors import is_solver_panic
 from nlverify.youla.signals import ProgramSignals, trapezoid_weights, truncated_norm
 
 MARGIN = 1e-7  # the linearized constraints are tightened by this relative amount
@@ -124,6 +125,10 @@ def _solve_step(p: _Problem, lam_k: np.ndarray, budget: float
         problem.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:
         return None, f"solver_error: {exc}", time.perf_counter() - started
+    except BaseException as exc:
+        if not is_solver_panic(exc):
+            raise
+        return None, f"solver_error: Clarabel failed ({exc})", time.perf_counter() - started
     elapsed = time.perf_counter() - started
     value = lam.value
     return (None if value is None else np.asarray(value, dtype=float)), str(problem.status), \

@@ -73,7 +73,10 @@ def run_check(case: Case, folder: Path) -> Outcome:
         if exc.exit_code == 2:
             return Outcome({}, refused=str(exc))
         return Outcome({}, error=f"{type(exc).__name__} (exit {exc.exit_code}): {exc}")
-    except Exception as exc:  # an internal error is a finding too (exit 4 in the CLI)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # an internal error is a finding too (exit 4 in the CLI),
+        # and so is a solver's panic (a BaseException)
         return Outcome({}, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
     results = {}
     for r in run.results:
@@ -97,7 +100,9 @@ def run_design(case: Case, folder: Path) -> Outcome:
         if exc.exit_code == 2:
             return Outcome({}, refused=str(exc))
         return Outcome({}, error=f"{type(exc).__name__} (exit {exc.exit_code}): {exc}")
-    except Exception as exc:
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # as in run_check
         return Outcome({}, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
     return Outcome({"design:checks": {"verdict": "", "metrics": {},
                                        "evidence": written.to_json()}})
