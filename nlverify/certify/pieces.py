@@ -31,6 +31,7 @@ import numpy as np
 import sympy as sp
 
 from nlverify.certify import exact
+from nlverify.expr.compile import as_expr
 from nlverify.expr.enclosure import Interval, NoInterval, enclose
 from nlverify.expr.functions import kinks
 from nlverify.model.stability import characteristic_polynomial, routh_unstable
@@ -101,7 +102,7 @@ def active_pieces(rhs: Sequence[sp.Expr], decide: Decide, *,
     [-3*x, x]
     """
     pending: list[tuple[tuple[sp.Expr, ...], tuple[sp.Expr, ...], tuple[str, ...]]] = [
-        (tuple(sp.sympify(e) for e in rhs), (), ())]
+        (tuple(as_expr(e) for e in rhs), (), ())]
     done: list[LocalPiece] = []
     all_active = True
     try:
@@ -185,7 +186,7 @@ def exact_sign(point: Mapping[sp.Symbol, sp.Expr]) -> Decide:
     """Signs at an exact point: a rational value exactly, any other number by an arb ball
     (undecided when the ball contains 0 and the value is not exactly 0)."""
     def decide(expr: sp.Expr) -> int | None:
-        value = sp.sympify(sp.sympify(expr).xreplace(dict(point)))
+        value = as_expr(as_expr(expr).xreplace(dict(point)))
         if value.is_Rational:
             return int(sp.sign(value))
         ball = _ball(value)
@@ -202,7 +203,7 @@ def near_sign(point: Mapping[sp.Symbol, sp.Expr], margin: float) -> Decide:
     sign = exact_sign(point)
 
     def decide(expr: sp.Expr) -> int | None:
-        value = sp.sympify(sp.sympify(expr).xreplace(dict(point)))
+        value = as_expr(as_expr(expr).xreplace(dict(point)))
         ball = _ball(value)
         if ball is not None and -margin < ball.lo and ball.hi < margin:  # certainly inside
             return 0

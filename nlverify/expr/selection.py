@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import sympy as sp
 
+from nlverify.expr.compile import as_expr
 from nlverify.expr.functions import kinks
 
 
@@ -65,5 +66,5 @@ def selection_jacobian(exprs: Sequence[sp.Expr], variables: Sequence[sp.Symbol]
                        ) -> sp.Matrix:
     """∂exprs/∂variables with every kink resolved to one piece (:func:`selection_form`):
     the Jacobian a Newton step or a local mode estimate may use at a kink."""
-    return sp.Matrix([selection_form(sp.sympify(e)) for e in exprs]).jacobian(
+    return sp.Matrix([selection_form(as_expr(e)) for e in exprs]).jacobian(
         sp.Matrix(list(variables)))

@@ -67,6 +67,7 @@ import sympy as sp
 
 from nlverify.analysis.l1_norm import coordinates, l1_norm, peak_bound
 from nlverify.analysis.linear_gain import linear_block
+from nlverify.expr.compile import as_expr
 from nlverify.expr.functions import kinks
 from nlverify.falsify.cases import CaseBatch
 from nlverify.falsify.equilibria import Equilibria, jacobian, newton_equilibria
@@ -192,7 +193,7 @@ def _linear_bound(sim: Simulator) -> LinearBound | None:
     if not stability(sp.Matrix(loop.rhs).jacobian(sp.Matrix(loop.states))).stable:
         return None
     zero = {s: sp.Integer(0) for s in (*loop.states, *loop.w)}
-    offsets = [_sup_in_time(sp.sympify(e).xreplace(zero)) for e in (*loop.rhs, *outputs)]
+    offsets = [_sup_in_time(as_expr(e).xreplace(zero)) for e in (*loop.rhs, *outputs)]
     if any(v is None for v in offsets):
         return None
     sups = np.array(offsets, dtype=float)

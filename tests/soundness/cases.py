@@ -59,30 +59,33 @@ class Outcome:
 
 # --- running the tool ------------------------------------------------------------------------
 
+def _failed(exc: BaseException) -> Outcome:
+    """The outcome of a run that raised: a refusal (exit 2) is no finding; any other error
+    of nlverify, an internal error (exit 4 in the CLI) or a solver's panic (a
+    BaseException) is one."""
+    from nlverify.errors import NlverifyError
+
+    if isinstance(exc, NlverifyError):
+        if exc.exit_code == 2:
+            return Outcome({}, refused=str(exc))
+        return Outcome({}, error=f"{type(exc).__name__} (exit {exc.exit_code}): {exc}")
+    return Outcome({}, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+
+
 def run_check(case: Case, folder: Path) -> Outcome:
     """``nlverify check`` through the library (nothing stored)."""
     from nlverify.app.check import check_spec
-    from nlverify.errors import NlverifyError
 
     path = folder / f"{case.name}.yaml"
     path.write_text(case.spec)
     try:
         run = check_spec(str(path), db_path=str(folder / "unused.db"), command="check",
                          store_results=False)
-    except NlverifyError as exc:
-        if exc.exit_code == 2:
-            return Outcome({}, refused=str(exc))
-        return Outcome({}, error=f"{type(exc).__name__} (exit {exc.exit_code}): {exc}")
     except (KeyboardInterrupt, SystemExit):
         raise
-    except BaseException as exc:  # an internal error is a finding too (exit 4 in the CLI),
-        # and so is a solver's panic (a BaseException)
-        return Outcome({}, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-    results = {}
-    for r in run.results:
-        data = r.to_json(evidence=True)
-        results[f"{r.check}:{r.target}"] = data
-    return Outcome(results)
+    except BaseException as exc:
+        return _failed(exc)
+    return Outcome({f"{r.check}:{r.target}": r.to_json(evidence=True) for r in run.results})
 
 
 def run_design(case: Case, folder: Path) -> Outcome:
@@ -90,20 +93,15 @@ def run_design(case: Case, folder: Path) -> Outcome:
     result, target ``design:checks``."""
     from nlverify.app.design import design_damping_file
     from nlverify.design.gain import GainChoice
-    from nlverify.errors import NlverifyError
 
     src, out = folder / f"{case.name}.yaml", folder / f"{case.name}-damped.yaml"
     src.write_text(case.spec)
     try:
         written = design_damping_file(str(src), str(out), GainChoice())
-    except NlverifyError as exc:
-        if exc.exit_code == 2:
-            return Outcome({}, refused=str(exc))
-        return Outcome({}, error=f"{type(exc).__name__} (exit {exc.exit_code}): {exc}")
     except (KeyboardInterrupt, SystemExit):
         raise
-    except BaseException as exc:  # as in run_check
-        return Outcome({}, error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+    except BaseException as exc:
+        return _failed(exc)
     return Outcome({"design:checks": {"verdict": "", "metrics": {},
                                        "evidence": written.to_json()}})
 

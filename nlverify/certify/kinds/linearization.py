@@ -32,6 +32,7 @@ from nlverify.certify.pieces import (
     unstable_eigenvalues,
 )
 from nlverify.certify.polynomial import is_polynomial
+from nlverify.expr.compile import as_expr
 from nlverify.model.stability import stability
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -232,7 +233,7 @@ def _scope(cert_loop: CertLoop, local: LocalPieces) -> str:
     def homogeneous_linear(e: sp.Expr) -> bool:
         return (is_polynomial(e, cert_loop.states)
                 and sp.Poly(e, *cert_loop.states).total_degree() <= 1
-                and sp.sympify(e).xreplace(origin) == 0)
+                and as_expr(e).xreplace(origin) == 0)
 
     if (cert_loop.equilibrium and local.all_active
             and all(homogeneous_linear(e) for p in local.pieces for e in (*p.rhs,
