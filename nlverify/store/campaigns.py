@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sqlite3
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from nlverify.errors import UsageError
@@ -75,7 +74,7 @@ def commit_unit(store: Store, campaign_id: str, key: str, run: RunRecord | None,
     and its row, in one transaction."""
 
     def write() -> None:
-        run_id = store.write_run(run, results) if run is not None else None
+        run_id = store.insert_run(run, results) if run is not None else None
         store.db.execute("update campaign_units set run_id = ?, error = ?, skipped = ?, "
                          "finished = ?, seconds = ? where campaign_id = ? and key = ?",
                          [run_id, error, skipped, now(), seconds, campaign_id, key])
@@ -116,9 +115,6 @@ def unit_rows(store: Store, campaign_id: str) -> list[UnitRow]:
                     r["run_id"], r["error"], r["skipped"], r["seconds"]) for r in rows]
 
 
-def _write(store: Store, step: Any) -> None:
-    try:
-        with store.db.atomic():  # one transaction; write_run inside it is a savepoint
-            step()
-    except sqlite3.Error as exc:
-        raise store.write_error("the campaign", exc) from None
+def _write(store: Store, step: Callable[[], object]) -> None:
+    # one transaction, run again while another writer holds the lock
+    store.write(step, "the campaign")

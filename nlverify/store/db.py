@@ -11,19 +11,21 @@ import os
 import shutil
 import sqlite3
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import sqlite_utils
 
 from nlverify import __version__
 from nlverify.errors import StoreError, UsageError
 from nlverify.evidence import KeptCase
+from nlverify.store.locking import BUSY_TIMEOUT_S, immediate, retrying
 from nlverify.store.migrations import SCHEMA_VERSION, migrate, schema_version
 from nlverify.verdicts import CheckResult, Expectation, Outcome, combined_verdict
 
 DEFAULT_DB = "nlverify.db"
+T = TypeVar("T")
 
 
 def default_db_path() -> str:
@@ -160,11 +162,11 @@ class Store:
             return cls._open_readonly(text)
         check_db_path(text)
         try:
-            conn = sqlite3.connect(text, timeout=10.0)
+            conn = sqlite3.connect(text, timeout=BUSY_TIMEOUT_S)
             db = sqlite_utils.Database(conn)
-            if text != ":memory:":
-                db.enable_wal()
-            migrate(db)
+            if text != ":memory:":  # switching to WAL needs the lock another writer holds
+                retrying(db.enable_wal)
+            retrying(lambda: migrate(db))
         except sqlite3.Error as exc:
             raise StoreError(f"cannot open the results database {text}: {exc}") from None
         return cls(db)
@@ -191,6 +193,25 @@ class Store:
     def schema_version(self) -> int:
         return schema_version(self.db)
 
+    def write(self, step: Callable[[], T], what: str) -> T:
+        """``step()`` in one transaction that holds the write lock from its start, run
+        again while another writer holds the lock (at most ``locking.WRITE_WAIT_S``
+        seconds): all of it is written, or nothing.
+
+        Raises
+        ------
+        StoreError
+            When the database cannot be written (nothing of ``step`` is kept).
+        """
+        def attempt() -> T:
+            with immediate(self.db.conn):
+                return step()
+
+        try:
+            return retrying(attempt)
+        except sqlite3.Error as exc:
+            raise self.write_error(what, exc) from None
+
     def write_run(self, run: RunRecord, results: Iterable[CheckResult]) -> str:
         """Write the run, its spec and every check result in one transaction.
 
@@ -199,20 +220,20 @@ class Store:
         StoreError
             When the database cannot be written (nothing of the run is kept).
         """
+        return self.write(lambda: self.insert_run(run, results), "the run")
+
+    def insert_run(self, run: RunRecord, results: Iterable[CheckResult]) -> str:
+        """Insert the run, its spec and its results within the caller's transaction
+        (:meth:`write`)."""
+        # sqlite-utils commits each insert on its own unless a transaction is open;
+        # within write()'s it only adds rows
+        self.db.table("specs").insert(
+            {"hash": run.spec_hash, "name": run.spec_name, "text": run.spec_text,
+             "first_path": run.spec_path, "first_seen": run.started}, pk="hash", ignore=True)
+        self.db.table("runs").insert(run.row(), pk="id")
         rows = [_result_row(run.id, i, r) for i, r in enumerate(results)]
-        try:
-            # db.atomic(), not `with conn:` — sqlite-utils commits each insert on its own
-            # unless a transaction is already open, which `with conn:` does not do.
-            with self.db.atomic():  # one transaction: all of the run or nothing
-                self.db.table("specs").insert(
-                    {"hash": run.spec_hash, "name": run.spec_name, "text": run.spec_text,
-                     "first_path": run.spec_path, "first_seen": run.started},
-                    pk="hash", ignore=True)
-                self.db.table("runs").insert(run.row(), pk="id")
-                if rows:
-                    self.db.table("check_results").insert_all(rows)
-        except sqlite3.Error as exc:
-            raise self.write_error("the run", exc) from None
+        if rows:
+            self.db.table("check_results").insert_all(rows)
         return run.id
 
     def write_error(self, what: str, exc: sqlite3.Error) -> StoreError:

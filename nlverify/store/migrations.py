@@ -16,6 +16,7 @@ from typing import Any
 import sqlite_utils
 
 from nlverify.evidence import Evidence, NoteEvidence
+from nlverify.store.locking import immediate
 from nlverify.verdicts import Verdict, combined_verdict
 
 SCHEMA_VERSION = 3
@@ -138,14 +139,21 @@ def schema_version(db: sqlite_utils.Database) -> int:
 
 
 def migrate(db: sqlite_utils.Database) -> None:
-    """Bring the database to SCHEMA_VERSION, each migration in its own transaction."""
-    # db.atomic() opens an explicit transaction: `with db.conn:` would let each CREATE
-    # commit on its own, so an interrupted migration could leave half a schema.
-    with db.atomic():
-        db.execute("create table if not exists meta (key text primary key, value text)")
-    version = schema_version(db)
-    for number, step in enumerate(MIGRATIONS[version:], start=version + 1):
-        with db.atomic():
-            step(db)
+    """Bring the database to SCHEMA_VERSION, each migration in its own transaction.
+
+    Each holds the write lock from its start (``BEGIN IMMEDIATE``) and reads the version
+    under it, so processes opening a new or older database at once apply each step once.
+    """
+    if schema_version(db) >= SCHEMA_VERSION:  # the usual case: reading only, no lock
+        return
+    # an explicit transaction: `with db.conn:` would let each CREATE commit on its own,
+    # so an interrupted migration could leave half a schema
+    while True:
+        with immediate(db.conn):
+            db.execute("create table if not exists meta (key text primary key, value text)")
+            version = schema_version(db)
+            if version >= SCHEMA_VERSION:
+                return
+            MIGRATIONS[version](db)
             db.execute("insert or replace into meta (key, value) values ('schema_version', ?)",
-                       [str(number)])
+                       [str(version + 1)])
