@@ -7,7 +7,7 @@ With V = ξᵀPξ (ξ = x − x*) and the box |w_i| ≤ b_i:
   so V' ≤ −ε(V − c) wherever V ≥ c for every admissible w: {V ≤ c} is invariant and
   attracts every trajectory. The smallest such c is found by bisection on the level.
   Where the target is concave in w on a piece whose conditions do not involve w, the
-  piece's program is replaced by one over x per vertex of the box (see ``_programs``).
+  piece's program is replaced by one over x per vertex of the box (see ``programs_of``).
 * region of attraction (w = 0, x* an exact equilibrium): −V' − ε|ξ|² = σ₀ + λ(c − V) + ...,
   so V' < 0 on {V ≤ c} minus x*: the sublevel set lies in the region of attraction. The
   largest such c is found by bisection.
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from fractions import Fraction
 
 import numpy as np
@@ -120,7 +120,7 @@ def pieces_of(cert_loop: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Program:
+class Program:
     """One SOS program of the bisection: p(c) = target + c·level on a piece (or on one
     vertex of the box of w), with the constraints (name, g, level) and the variables."""
 
@@ -157,8 +157,8 @@ def _concave_in_w(cert_loop: CertLoop, target: Poly, conditions: list[tuple[str,
         return False
 
 
-def _programs(cert_loop: CertLoop, piece: _Piece, target: Poly, level: Poly,
-              extra: tuple[tuple[str, Poly, Poly], ...]) -> list[_Program]:
+def programs_of(cert_loop: CertLoop, piece: _Piece, target: Poly, level: Poly,
+                extra: tuple[tuple[str, Poly, Poly], ...]) -> list[Program]:
     """The piece's program over (x, w) with the box, or, when the target is concave in w
     and no condition involves w, one program over x per vertex of the box: a concave
     function's minimum over the box is at a vertex. The vertex programs are smaller and,
@@ -167,7 +167,7 @@ def _programs(cert_loop: CertLoop, piece: _Piece, target: Poly, level: Poly,
     ns, n = len(cert_loop.states), len(cert_loop.variables)
     w = list(range(ns, n))
     constraints = (*extra, *((name, g, {}) for name, g in piece.conditions))
-    whole = [_Program(n, target, level, constraints, piece.label,
+    whole = [Program(n, target, level, constraints, piece.label,
                       tuple(v.name for v in cert_loop.variables))]
     own = [*((name, g) for name, g, _ in extra), *piece.own]
     if not w or len(w) > _MAX_VERTEX_DIMENSION or any(degree_in(g, w) for _, g in own) or any(
@@ -179,7 +179,7 @@ def _programs(cert_loop: CertLoop, piece: _Piece, target: Poly, level: Poly,
     for signs in itertools.product((1, -1), repeat=len(w)):
         values = {i: s * b for i, s, b in zip(w, signs, cert_loop.w_bound, strict=True)}
         at = ", ".join(f"{cert_loop.w[i - ns].name} = {float(v):g}" for i, v in values.items())
-        out.append(_Program(
+        out.append(Program(
             ns, substitute(target, values), substitute(level, values),
             tuple((name, substitute(g, values), substitute(lv, values))
                   for name, g, lv in (*extra, *((nm, g, {}) for nm, g in piece.own))),
@@ -188,8 +188,8 @@ def _programs(cert_loop: CertLoop, piece: _Piece, target: Poly, level: Poly,
     return out
 
 
-def _solve_level(solvers: list[SosSolver], c: Fraction, check: bool
-                 ) -> tuple[bool, list[SosResult]]:
+def solve_level(solvers: list[SosSolver], c: Fraction, check: bool
+                ) -> tuple[bool, list[SosResult]]:
     """Every piece's program at level c; stops at the first piece that fails."""
     results = []
     for solver in solvers:
@@ -203,8 +203,21 @@ def _solve_level(solvers: list[SosSolver], c: Fraction, check: bool
 Feasible = Callable[[Fraction, bool], tuple[bool, list[SosResult]]]
 
 
+def level_feasibility(programs: Sequence[Program], min_half_degree: int = 0) -> Feasible:
+    """The test of one bisection step: every program's SOS family (compiled once) at c."""
+    solvers = [SosSolver(SosFamily(
+        p.n, p.target, p.level, p.constraints,
+        total_degree(p.target, [(name, g) for name, g, _ in p.constraints]),
+        min_half_degree)) for p in programs]
+
+    def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
+        return solve_level(solvers, c, check)
+
+    return feasible
+
+
 @dataclasses.dataclass
-class _Search:
+class Search:
     """The levels tried, in order, with the solver's statuses."""
 
     tried: list[tuple[Fraction, bool, str]] = dataclasses.field(default_factory=list)
@@ -233,12 +246,12 @@ class _Search:
 
 
 def search_level(feasible: Feasible, max_level: Fraction, floor: Fraction, tolerance: float,
-                 smallest: bool) -> tuple[Fraction | None, list[SosResult], _Search]:
+                 smallest: bool) -> tuple[Fraction | None, list[SosResult], Search]:
     """The smallest (or largest) level the solver finds feasible, by bracketing (levels
     ×4 from 1 up to ``max_level``, or ÷4 down to ``floor``) and bisection to the relative
     ``tolerance``; then the exact check there, and at the next levels found feasible
     should it fail."""
-    search = _Search()
+    search = Search()
     good: list[Fraction] = []
 
     def attempt(c: Fraction) -> bool:
@@ -286,26 +299,19 @@ def ultimate_bound(cert_loop: CertLoop, P: exact.RationalMatrix, *, epsilon: flo
         programs = []
         for piece in pieces_of(cert_loop, V, with_box=True):
             target = combine((Fraction(-1), piece.vdot), (-eps, V))
-            programs += _programs(cert_loop, piece, target, combine((eps, one)),
-                                  (("V - c", V, combine((Fraction(-1), one))),))
-        solvers = [SosSolver(SosFamily(
-            p.n, p.target, p.level, p.constraints,
-            total_degree(p.target, [(name, g) for name, g, _ in p.constraints])))
-            for p in programs]
-
-        def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
-            return _solve_level(solvers, c, check)
-
+            programs += programs_of(cert_loop, piece, target, combine((eps, one)),
+                                    (("V - c", V, combine((Fraction(-1), one))),))
+        feasible = level_feasibility(programs)
         if cert_loop.equilibrium:  # V' <= -eps V everywhere: x* attracts every trajectory
-            search = _Search()
+            search = Search()
             ok, results = search.run(feasible, Fraction(0), check=True)
             if ok:
-                return _certificate(P, Fraction(0), results, search, programs)
+                return level_certificate(P, Fraction(0), results, search, programs)
         level, results, search = search_level(feasible, exact.rational(max_level),
                                          exact.rational(1e-6), tolerance, smallest=True)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
-    return _certificate(P, level, results, search, programs)
+    return level_certificate(P, level, results, search, programs)
 
 
 def region_of_attraction(cert_loop: CertLoop, P: exact.RationalMatrix, *, epsilon: float,
@@ -320,27 +326,21 @@ def region_of_attraction(cert_loop: CertLoop, P: exact.RationalMatrix, *, epsilo
         programs = []
         for piece in pieces_of(cert_loop, V, with_box=False):
             target = combine((Fraction(-1), piece.vdot), (-eps, norm))
-            programs.append(_Program(
+            programs.append(Program(
                 ns, target, {}, (("c - V", combine((Fraction(-1), V)), constant(1, ns)),
                                  *((name, g, {}) for name, g in piece.conditions)),
                 piece.label, tuple(cert_loop.names)))
-        solvers = [SosSolver(SosFamily(
-            p.n, p.target, p.level, p.constraints,
-            total_degree(p.target, [(name, g) for name, g, _ in p.constraints]),
-            min_half_degree=1)) for p in programs]
-
-        def feasible(c: Fraction, check: bool) -> tuple[bool, list[SosResult]]:
-            return _solve_level(solvers, c, check)
-
+        feasible = level_feasibility(programs, min_half_degree=1)
         level, results, search = search_level(feasible, exact.rational(max_level),
                                          exact.rational(1e-9), tolerance, smallest=False)
     except TooLarge as exc:
         return LevelCertificate(P, None, "not_solved", f"too large: {exc}", 0, 0.0, {}, 0)
-    return _certificate(P, level, results, search, programs)
+    return level_certificate(P, level, results, search, programs)
 
 
-def _certificate(P: exact.RationalMatrix, level: Fraction | None, results: list[SosResult],
-                 search: _Search, programs: list[_Program]) -> LevelCertificate:
+def level_certificate(P: exact.RationalMatrix, level: Fraction | None,
+                      results: list[SosResult], search: Search, programs: list[Program]
+                      ) -> LevelCertificate:
     if level is not None:
         status, reason = results[-1].status, ""
     else:

@@ -50,6 +50,8 @@ class CertificateKind:
     why_not: Callable[[CertLoop, LyapunovOptions], str | None]
     seek: Callable[[Request], CheckResult]
     evidence: type[Evidence] = CertificateEvidence
+    # by default, not sought once this certificate (reported before it) is proved
+    unless_proved: str | None = None
 
 
 def _linearization_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
@@ -75,6 +77,15 @@ def _attraction_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | 
         return reason
     if not cert_loop.equilibrium:
         return "no exact equilibrium of the nominal loop was found near the spec's x(0)"
+    return None
+
+
+def _robust_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
+    if (reason := _polynomial_why_not(cert_loop, options)) is not None:
+        return reason
+    if not cert_loop.w:
+        return ("no free disturbance (every bound is 0): the region_of_attraction "
+                "certificate covers the nominal loop")
     return None
 
 
@@ -108,6 +119,12 @@ def _region_of_attraction(request: Request) -> CheckResult:
     return region_of_attraction(request.loop, request.options)
 
 
+def _robust_region(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.robust_region import robust_region
+
+    return robust_region(request.system, request.loop, request.options)
+
+
 def _contraction(request: Request) -> CheckResult:
     from nlverify.certify.kinds.contraction import contraction
 
@@ -136,6 +153,13 @@ CERTIFICATES: dict[str, CertificateKind] = {kind.name: kind for kind in (
         "every trajectory starting in {V <= c} converges to x* (w = 0; SOS)",
         by_default=lambda options: False, why_not=_attraction_why_not,
         seek=_region_of_attraction),
+    CertificateKind(
+        "robust_region",
+        "{V <= c_out} is invariant under every admissible disturbance and every trajectory "
+        "starting in it enters {V <= c_in} and stays (SOS on the shell c_in <= V <= c_out; "
+        "for locally stable loops)",
+        by_default=lambda options: True, why_not=_robust_why_not, seek=_robust_region,
+        unless_proved="ultimate_bound"),
     CertificateKind(
         "contraction",
         "trajectories in a box approach each other exponentially in a metric P",

@@ -22,10 +22,11 @@ from nlverify.verdicts import CheckResult, Verdict
 def requested(cert_loop: CertLoop, options: LyapunovOptions) -> tuple[list[str], list[str]]:
     """The certificates to seek and the reasons of those that do not apply.
 
-    By default: those the registry seeks by default (the linearization and the ultimate
-    bound, plus the polytope and the contraction when their boxes are given), keeping
-    those that apply; certificates listed explicitly are all sought (one that does not
-    apply is inconclusive, with the reason).
+    By default: those the registry seeks by default (the linearization, the ultimate
+    bound and the robust region, plus the polytope and the contraction when their boxes
+    are given), keeping those that apply; certificates listed explicitly are all sought
+    (one that does not apply is inconclusive, with the reason). A default one with
+    ``unless_proved`` is dropped at run time once that certificate is proved.
     """
     listed = options.certificates
     kinds = [k for k in CERTIFICATES.values()
@@ -61,11 +62,14 @@ class LyapunovCheck:
                                 evidence=NoteEvidence(reason=reason))]
         cert_loop = certification_loop(system)
         names, _ = requested(cert_loop, options)
-        out = []
+        out: list[CheckResult] = []
         request = Request(system, cert_loop, options, context.rebuild)
         for k, name in enumerate(names):
             context.progress(f"lyapunov: {name}", k / len(names))
             kind = CERTIFICATES[name]
+            if options.certificates is None and any(
+                    r.target == kind.unless_proved and r.verdict is Verdict.PROVED for r in out):
+                continue  # by default a global result makes this one moot
             why = kind.why_not(cert_loop, options)
             if why is not None:
                 out.append(CheckResult(self.name, name, Verdict.INCONCLUSIVE,

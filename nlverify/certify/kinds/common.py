@@ -1,4 +1,5 @@
-"""Shared pieces of the certificate kinds: the check result, its evidence, V and x* as text."""
+"""Shared pieces of the certificate kinds: the check result, its evidence, V, x* and the
+disturbance box as text."""
 
 from __future__ import annotations
 
@@ -25,6 +26,13 @@ def result(target: str, verdict: Verdict, summary: str, metrics: Mapping[str, fl
 def certificate(**fields: Any) -> CertificateEvidence:
     """Certificate evidence; every program here is solved by Clarabel through cvxpy."""
     return CertificateEvidence(solver="CLARABEL", **fields)
+
+
+def box_text(cert_loop: CertLoop) -> str:
+    """The disturbance box in words (|u1| <= 1, ...)."""
+    box = ", ".join(f"|{w.name}| <= {float(b):g}"
+                    for w, b in zip(cert_loop.w, cert_loop.w_bound, strict=True))
+    return box or "initial state (no free disturbance)"
 
 
 def point_text(cert_loop: CertLoop) -> str:

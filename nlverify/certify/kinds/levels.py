@@ -1,5 +1,6 @@
 """The level-set certificates' shared parts: the quadratic V from the linearization, the
-evidence of a level, V' samples for plots and the bounding box of {V <= c}.
+evidence of a level, V' samples for plots, the bounding box of {V <= c} and the
+range of a linear output y over it.
 
 ``proved`` only when the certificate passed the exact re-verification, ``falsified``
 only with an instability proof, otherwise ``inconclusive`` with the reason.
@@ -10,6 +11,7 @@ from __future__ import annotations
 from fractions import Fraction
 
 import numpy as np
+import sympy as sp
 
 from nlverify.certify import exact
 from nlverify.certify.bounded import (
@@ -18,8 +20,10 @@ from nlverify.certify.bounded import (
 )
 from nlverify.certify.kinds.common import certificate, quadratic_text
 from nlverify.certify.loop import CertLoop, jacobian_at_center
+from nlverify.certify.polynomial import exact_expr
 from nlverify.evidence import CertificateEvidence
 from nlverify.expr.compile import as_expr
+from nlverify.model.system import System
 
 
 def quadratic_P(cert_loop: CertLoop) -> exact.RationalMatrix:
@@ -33,9 +37,11 @@ def level_evidence(method: str, cert_loop: CertLoop, cert: LevelCertificate,
         method=method, states=cert_loop.names, V=quadratic_text(cert.P, cert_loop),
         P=exact.to_float(cert.P).tolist(),
         center=[float(c) for c in cert_loop.center],
-        # outward for a bound, inward for a set of initial states
+        # outward for a bound, inward for a set of initial states (every {V <= c} with
+        # c_in <= c <= c_out is a robust region too)
         level=None if cert.level is None else (
-            exact.down(cert.level) if method == "region_of_attraction" else exact.up(cert.level)),
+            exact.down(cert.level) if method in ("region_of_attraction", "robust_region")
+            else exact.up(cert.level)),
         region=region,
         margins={"epsilon": epsilon, **cert.margins}, bounds=bounds, status=cert.status,
         solve_time_s=cert.solve_time_s,
@@ -78,3 +84,23 @@ def bounding_box(cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction
         r = Fraction(exact.sqrt_up(level * inverse[i][i]))
         out[name] = [exact.down(c - r), exact.up(c + r)]
     return out
+
+
+def output_bound(system: System, cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction
+                 ) -> tuple[float, float] | None:
+    """y's range over {V ≤ c} when y is linear in the states (exact, rounded outward)."""
+    y = system.loop.signals.get("y")
+    if not y:
+        return None
+    expr = exact_expr(as_expr(y[0]).xreplace({w: 0 for w in system.loop.w}))
+    h = [sp.diff(expr, s) for s in cert_loop.states]
+    centre = {s: sp.Rational(c.numerator, c.denominator)
+              for s, c in zip(cert_loop.states, cert_loop.center, strict=True)}
+    y_star = expr.xreplace(centre)
+    if any(not c.is_Rational for c in h) or not y_star.is_Rational:
+        return None
+    hq = [Fraction(int(c.p), int(c.q)) for c in h]
+    ys = Fraction(int(y_star.p), int(y_star.q))
+    inverse = exact.inverse(P)
+    r = Fraction(exact.sqrt_up(level * exact.quadratic_form(inverse, hq)))
+    return exact.down(ys - r), exact.up(ys + r)

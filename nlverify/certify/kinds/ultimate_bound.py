@@ -13,8 +13,13 @@ from fractions import Fraction
 import sympy as sp
 
 from nlverify.certify import bounded, exact
-from nlverify.certify.kinds.common import certificate, point_text, result
-from nlverify.certify.kinds.levels import bounding_box, level_evidence, quadratic_P
+from nlverify.certify.kinds.common import box_text, certificate, point_text, result
+from nlverify.certify.kinds.levels import (
+    bounding_box,
+    level_evidence,
+    output_bound,
+    quadratic_P,
+)
 from nlverify.certify.loop import CertLoop
 from nlverify.certify.options import LyapunovOptions
 from nlverify.certify.polylyap import output_range, polynomial_bound
@@ -39,7 +44,7 @@ def ultimate_bound(system: System, cert_loop: CertLoop, options: LyapunovOptions
     P = quadratic_P(cert_loop)
     cert = bounded.ultimate_bound(cert_loop, P, epsilon=options.epsilon,
                                   max_level=options.max_level, tolerance=options.tolerance)
-    box = _box_text(cert_loop)
+    box = box_text(cert_loop)
     metrics: dict[str, float] = {"solve_time_s": cert.solve_time_s, "programs": cert.steps}
     if cert.level is None:
         evidence = level_evidence("ultimate_bound", cert_loop, cert, {}, {}, options.epsilon)
@@ -52,7 +57,7 @@ def ultimate_bound(system: System, cert_loop: CertLoop, options: LyapunovOptions
                        metrics, evidence)
     region = bounding_box(cert_loop, P, cert.level)
     bounds: dict[str, float] = {}
-    output = _output_bound(system, cert_loop, P, cert.level)
+    output = output_bound(system, cert_loop, P, cert.level)
     if output is not None:
         bounds = {"y_min": output[0], "y_max": output[1],
                   "sup_abs_y": max(abs(output[0]), abs(output[1]))}
@@ -78,26 +83,6 @@ def ultimate_bound(system: System, cert_loop: CertLoop, options: LyapunovOptions
                       if inside else "")
                    + " (SOS identity re-verified exactly)")
     return result("ultimate_bound", Verdict.PROVED, summary, metrics, evidence)
-
-
-def _output_bound(system: System, cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction
-                  ) -> tuple[float, float] | None:
-    """y's range over {V ≤ c} when y is linear in the states (exact, rounded outward)."""
-    y = system.loop.signals.get("y")
-    if not y:
-        return None
-    expr = exact_expr(as_expr(y[0]).xreplace({w: 0 for w in system.loop.w}))
-    h = [sp.diff(expr, s) for s in cert_loop.states]
-    centre = {s: sp.Rational(c.numerator, c.denominator)
-              for s, c in zip(cert_loop.states, cert_loop.center, strict=True)}
-    y_star = expr.xreplace(centre)
-    if any(not c.is_Rational for c in h) or not y_star.is_Rational:
-        return None
-    hq = [Fraction(int(c.p), int(c.q)) for c in h]
-    ys = Fraction(int(y_star.p), int(y_star.q))
-    inverse = exact.inverse(P)
-    r = Fraction(exact.sqrt_up(level * exact.quadratic_form(inverse, hq)))
-    return exact.down(ys - r), exact.up(ys + r)
 
 
 def _centred_output(system: System, cert_loop: CertLoop) -> tuple[Poly, Fraction] | None:
@@ -127,7 +112,7 @@ def _polynomial_ultimate(system: System, cert_loop: CertLoop, options: LyapunovO
                          for i in range(ns)])
         measured = "|x - x*|"
     cert = polynomial_bound(cert_loop, size, options.degree, options.tolerance)
-    box = _box_text(cert_loop)
+    box = box_text(cert_loop)
     metrics: dict[str, float] = {"solve_time_s": cert.solve_time_s, "programs": cert.steps}
     V_text = "" if cert.V is None else _polynomial_text(cert.V, cert_loop)
     evidence = certificate(
@@ -199,10 +184,3 @@ def _polynomial_text(V: Poly, cert_loop: CertLoop) -> str:
     expr = sum((sp.Float(float(c), 8) * sp.Mul(*[x ** k for x, k in zip(shifted, m, strict=True)])
                 for m, c in V.items()), sp.Integer(0))
     return str(sp.expand(expr).evalf(6))
-
-
-def _box_text(cert_loop: CertLoop) -> str:
-    """The disturbance box in words (|u1| <= 1, ...)."""
-    box = ", ".join(f"|{w.name}| <= {float(b):g}"
-                    for w, b in zip(cert_loop.w, cert_loop.w_bound, strict=True))
-    return box or "initial state (no free disturbance)"
