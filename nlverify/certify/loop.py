@@ -41,6 +41,17 @@ class Piece:
 
 
 @dataclasses.dataclass(frozen=True)
+class PlantMap:
+    """An 𝓛(M, P, F) plant's change of coordinates: its outputs x = ψ(xp) (ψ = M⁻¹ in the
+    plant's states xp) and xp = M(x); the absolute-stability certificates may work in x."""
+
+    states: tuple[sp.Symbol, ...]  # xp
+    outputs: tuple[sp.Expr, ...]  # ψ(xp)
+    inputs: tuple[sp.Symbol, ...]  # x
+    M: tuple[sp.Expr, ...]  # M(x)
+
+
+@dataclasses.dataclass(frozen=True)
 class CertLoop:
     """x' = f(x, w), |w_i| ≤ bound_i, in coordinates ξ = x − x* (named as the states)."""
 
@@ -57,6 +68,7 @@ class CertLoop:
     generated: tuple[int, ...]
     generated_bound: tuple[float, ...]
     switching: bool  # a kink (max, min, sat, abs, sign, ...) in the loop
+    plant_map: PlantMap | None = None  # an 𝓛 plant whose outputs are a change of coordinates
 
     @property
     def variables(self) -> tuple[sp.Symbol, ...]:
@@ -103,7 +115,20 @@ def certification_loop(system: System) -> CertLoop:
         why_not_polynomial=reason,
         x0=tuple(exact.exact(v) for v in loop.x0), generated=tuple(loop.generated_states),
         generated_bound=tuple(float(b) for b in loop.generated_initial_bound),
-        switching=switching)
+        switching=switching, plant_map=_plant_map(system))
+
+
+def _plant_map(system: System) -> PlantMap | None:
+    """The 𝓛 plant's M and its outputs ψ(xp), when there are as many outputs as states
+    (whether ψ = M⁻¹ globally is for the certificate that uses it to show)."""
+    structure, plant = system.structure, system.plant
+    if structure is None or structure.M_is_identity:
+        return None
+    if not (len(plant.outputs) == len(plant.states) == len(structure.M.inputs)
+            == len(structure.M.outputs)):
+        return None
+    return PlantMap(tuple(plant.states), tuple(as_expr(e) for e in plant.outputs),
+                    tuple(structure.M.inputs), tuple(as_expr(e) for e in structure.M.outputs))
 
 
 def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, ...]

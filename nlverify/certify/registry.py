@@ -125,6 +125,25 @@ def _robust_region(request: Request) -> CheckResult:
     return robust_region(request.system, request.loop, request.options)
 
 
+def _lure_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
+    from nlverify.certify.lure import lure_form
+
+    form = lure_form(cert_loop)
+    return f"no Lur'e form x' = Ax + B phi(Cx + Dw) + Ew: {form}" if isinstance(form, str) else None
+
+
+def _circle(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.circle import circle
+
+    return circle(request.loop)
+
+
+def _popov(request: Request) -> CheckResult:
+    from nlverify.certify.kinds.popov import popov
+
+    return popov(request.loop)
+
+
 def _contraction(request: Request) -> CheckResult:
     from nlverify.certify.kinds.contraction import contraction
 
@@ -165,6 +184,17 @@ CERTIFICATES: dict[str, CertificateKind] = {kind.name: kind for kind in (
         "trajectories in a box approach each other exponentially in a metric P",
         by_default=lambda options: bool(options.region), why_not=lambda cert_loop, options: None,
         seek=_contraction),
+    CertificateKind(
+        "circle",
+        "x* is globally asymptotically stable (w = 0) for every nonlinearity in the sectors "
+        "of the loop's Lur'e form, and every trajectory enters and stays in {V <= c} under "
+        "every admissible disturbance, with an L2 gain from w (V = x'Px, S-procedure LMI)",
+        by_default=lambda options: True, why_not=_lure_why_not, seek=_circle),
+    CertificateKind(
+        "popov",
+        "as circle, for the loop's own time-invariant nonlinearities, with the Lur'e-Postnikov "
+        "function V = x'Px + 2 sum q_i int_0^(c_i'x) phi_i (Popov LMI, q >= 0)",
+        by_default=lambda options: True, why_not=_lure_why_not, seek=_popov),
 )}
 """Every certificate kind, in the order the check reports them."""
 
