@@ -373,6 +373,15 @@ class NoteEvidence(Evidence):
     details: JSONDict = {}
 
 
+@evidence_kind
+class NotSoughtEvidence(Evidence):
+    """A certificate sought by default that does not apply to the loop, listed with the
+    reason; its result does not count toward any verdict (docs/verdicts.md §2)."""
+
+    kind: Literal["not_sought"] = "not_sought"
+    reason: str = ""
+
+
 NO_EVIDENCE = NoteEvidence()
 
 

@@ -17,7 +17,7 @@ from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
 from nlverify.spec.options import merge_options
 from nlverify.spec.overrides import Value
-from nlverify.verdicts import CheckResult, Expectation, Outcome, combined_verdict
+from nlverify.verdicts import CheckResult, Expectation, Outcome, design_verdict
 
 if TYPE_CHECKING:  # the model and check modules import scipy and sympy (seconds): see prepare
     from nlverify.checks.registry import Check
@@ -75,7 +75,7 @@ class CheckRun:
 
     @property
     def design_verdict(self) -> str:
-        return str(combined_verdict([r.verdict for r in self.results]))
+        return str(design_verdict(self.results))
 
     @property
     def note(self) -> str | None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from nlverify.evidence import NO_EVIDENCE, Evidence, decode_number, json_number
@@ -42,6 +42,13 @@ class CheckResult:
         # a private copy: a caller's dict changed later must not change the result
         object.__setattr__(self, "metrics", _numbers(self.metrics))
 
+    @property
+    def counts(self) -> bool:
+        """Whether the result enters the verdicts (of its check, the design, the run): not
+        a certificate that was not sought, listed with the reason only (docs/verdicts.md
+        §2)."""
+        return self.evidence.kind != "not_sought"
+
     def replace(self, **changes: Any) -> CheckResult:
         """This result with some fields changed (results are immutable)."""
         return dataclasses.replace(self, **changes)
@@ -60,6 +67,8 @@ class CheckResult:
             "summary": self.summary,
             "metrics": {k: json_number(v) for k, v in self.metrics.items()},
         }
+        if not self.counts:
+            out["counts"] = False
         if evidence:
             out["evidence"] = self.evidence.to_json()
         return out
@@ -121,6 +130,11 @@ def combined_verdict(verdicts: list[Verdict]) -> Verdict:
     return max(verdicts, key=_SEVERITY.index) if verdicts else Verdict.INCONCLUSIVE
 
 
+def design_verdict(results: Sequence[CheckResult]) -> Verdict:
+    """The design's verdict over a run's results that count (:attr:`CheckResult.counts`)."""
+    return combined_verdict([r.verdict for r in results if r.counts])
+
+
 @dataclasses.dataclass(frozen=True)
 class Expectation:
     """An ``expect:`` entry of a spec (``check`` or ``check:target``) and how it came out."""
@@ -153,6 +167,7 @@ def judge(results: list[CheckResult], expect: dict[str, Verdict]
     any other result passes on proved / no_counterexample, fails on falsified and leaves
     the run inconclusive otherwise.
     """
+    results = [r for r in results if r.counts]
     expectations = []
     covered: set[int] = set()
     for key, expected in expect.items():

@@ -304,15 +304,6 @@ def test_non_polynomial_loop_is_skipped_with_the_reason(run_cli, tmp_path):
     assert "skipped lyapunov" in out and "tanh" in out
 
 
-def test_sampled_controller_is_skipped(run_cli, tmp_path):
-    path = _spec(tmp_path, "sampled", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
-                 " dynamics: {x: \"x + u\"}}\n"
-                 "controller: {map: \"-2*y\", sampling: {rate_hz: 100, method: euler}}\n"
-                 "checks: [lyapunov]\n")
-    code, out, err = run_cli("check", str(path), "--no-store")
-    assert "skipped lyapunov" in out and "sampled" in out
-
-
 def test_bad_option_is_one_located_line(run_cli, tmp_path):
     path = _spec(tmp_path, "bad", "plant: {states: {x: 0}, inputs: [u], outputs: {y: x},"
                  " dynamics: {x: \"-x + u\"}}\ncontroller: {map: \"0\"}\n"

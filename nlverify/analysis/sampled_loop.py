@@ -16,7 +16,7 @@ import numpy as np
 
 from nlverify.analysis.linear_gain import LinearBlock, linear_block
 from nlverify.errors import ModelError
-from nlverify.model.discretize import discretize, zoh_plant
+from nlverify.model.discretize import discretize, loop_map, zoh_plant
 from nlverify.model.lti import StateSpaceMatrices
 from nlverify.model.system import R, System
 
@@ -75,10 +75,7 @@ def sampled_loop(system: System, rate_hz: float, method: str) -> SampledLoop:
                                                        controller.C, controller.D),
                                     period, method)
     Phi, Gamma = zoh_plant(plant.A, plant.B, period)
-    Cp = plant.C
-    top = np.hstack([Phi + Gamma @ Dd @ Cp, Gamma @ Cd])
-    bottom = np.hstack([Bd @ Cp, Ad])
-    return SampledLoop(np.vstack([top, bottom]))
+    return SampledLoop(loop_map(Phi, Gamma, plant.C, Ad, Bd, Cd, Dd))
 
 
 def sampled_loop_or_error(system: System, rate_hz: float, method: str) -> SampledLoop:

@@ -73,7 +73,8 @@ class CaseOutcome:
         out += [t.describe() for t in self.thresholds if not t.held]
         if self.outcome is not Outcome.PASSED and not out:
             out += [f"{r.check}:{r.target}: {r.verdict} with no expectation stated"
-                    for r in self.results if not r.verdict.passed and not _covered(self, r)]
+                    for r in self.results
+                    if r.counts and not r.verdict.passed and not _covered(self, r)]
         return out + [f"error: {e}" for e in self.errors]
 
     def to_json(self) -> dict[str, Any]:
@@ -150,7 +151,7 @@ def limits(outcomes: Sequence[CaseOutcome], min_points: int = 3) -> list[Limit]:
                 or isinstance(scenario[0][1], bool):
             continue
         axis, value = scenario[0]
-        passed = not o.errors and all(r.verdict.passed for r in o.results)
+        passed = not o.errors and all(r.verdict.passed for r in o.results if r.counts)
         groups.setdefault((o.case.entry, o.case.spec_name, axis), []).append(
             (float(value), passed))
     out = []

@@ -69,6 +69,7 @@ class CertLoop:
     generated_bound: tuple[float, ...]
     switching: bool  # a kink (max, min, sat, abs, sign, ...) in the loop
     plant_map: PlantMap | None = None  # an 𝓛 plant whose outputs are a change of coordinates
+    sampling: tuple[float, str] | None = None  # the controller's (rate_hz, method)
 
     @property
     def variables(self) -> tuple[sp.Symbol, ...]:
@@ -80,14 +81,23 @@ class CertLoop:
 
 
 def autonomy_reason(system: System) -> str | None:
-    """Why no certificate applies to this loop at all, or None."""
-    if system.sampling is not None:
-        return ("the controller is sampled (rate_hz): the certificates are for continuous "
-                "loops; remove controller.sampling to certify the continuous design")
+    """Why no certificate applies to this loop at all, or None (a sampled controller is
+    no reason: :func:`sampled_reason` says which certificates it rules out)."""
     if any(expr.has(T) for expr in system.loop.rhs):
         return ("the loop is time-varying (the reference or a signal depends on t): the "
                 "certificates need an autonomous loop")
     return None
+
+
+def sampled_reason(cert_loop: CertLoop) -> str | None:
+    """Why a certificate of continuous loops does not apply to this one (its controller
+    is sampled), or None."""
+    if cert_loop.sampling is None:
+        return None
+    rate, method = cert_loop.sampling
+    return (f"the controller is sampled ({rate:g} Hz, {method}): this certificate is for "
+            "continuous loops (the sampled loop has the linearization of its one-step "
+            "map); remove controller.sampling to certify the continuous design")
 
 
 def certification_loop(system: System) -> CertLoop:
@@ -115,7 +125,9 @@ def certification_loop(system: System) -> CertLoop:
         why_not_polynomial=reason,
         x0=tuple(exact.exact(v) for v in loop.x0), generated=tuple(loop.generated_states),
         generated_bound=tuple(float(b) for b in loop.generated_initial_bound),
-        switching=switching, plant_map=_plant_map(system))
+        switching=switching, plant_map=_plant_map(system),
+        sampling=None if system.sampling is None else (float(system.sampling.rate_hz),
+                                                       str(system.sampling.method)))
 
 
 def _plant_map(system: System) -> PlantMap | None:

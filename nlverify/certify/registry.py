@@ -52,6 +52,7 @@ class CertificateKind:
     evidence: type[Evidence] = CertificateEvidence
     # by default, not sought once this certificate (reported before it) is proved
     unless_proved: str | None = None
+    sampled: bool = False  # sought on a loop with a sampled controller too
 
 
 def _linearization_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
@@ -97,6 +98,10 @@ def _polytope_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | No
 
 def _linearization(request: Request) -> CheckResult:
     from nlverify.certify.kinds.linearization import linearization
+    if request.loop.sampling is not None:
+        from nlverify.certify.kinds.sampled_linearization import sampled_linearization
+
+        return sampled_linearization(request.system, request.loop)
 
     return linearization(request.loop)
 
@@ -154,9 +159,12 @@ CERTIFICATES: dict[str, CertificateKind] = {kind.name: kind for kind in (
     CertificateKind(
         "linearization",
         "the nominal equilibrium x* is exponentially stable (w = 0): Lyapunov equation and "
-        "decay-rate LMI of the Jacobian, or one quadratic V for every piece at a kink",
+        "decay-rate LMI of the Jacobian, or one quadratic V for every piece at a kink; "
+        "for a sampled controller, x* is an exponentially stable fixed point of the "
+        "one-step map (discrete Lyapunov equation and decay-rate LMI over an arb "
+        "enclosure of its Jacobian)",
         by_default=lambda options: True, why_not=_linearization_why_not,
-        seek=_linearization),
+        seek=_linearization, sampled=True),
     CertificateKind(
         "polytope",
         "one quadratic V decreases for every Jacobian of a box of states and parameters",

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from pydantic import BaseModel
 
-from nlverify.certify.loop import CertLoop, autonomy_reason, certification_loop
+from nlverify.certify.loop import CertLoop, autonomy_reason, certification_loop, sampled_reason
 from nlverify.certify.options import LyapunovOptions
-from nlverify.certify.registry import CERTIFICATES, Request
+from nlverify.certify.registry import CERTIFICATES, CertificateKind, Request
 from nlverify.checks.registry import RunContext, register
-from nlverify.evidence import NoteEvidence
+from nlverify.evidence import NoteEvidence, NotSoughtEvidence
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -26,15 +26,24 @@ def requested(cert_loop: CertLoop, options: LyapunovOptions) -> tuple[list[str],
     bound and the robust region, plus the polytope and the contraction when their boxes
     are given), keeping those that apply; certificates listed explicitly are all sought
     (one that does not apply is inconclusive, with the reason). A default one with
-    ``unless_proved`` is dropped at run time once that certificate is proved.
+    ``unless_proved`` is dropped at run time once that certificate is proved. A default
+    one that does not apply stays in the list: the check reports it as not sought, with
+    the reason, a result that does not count toward any verdict (docs/verdicts.md §2).
     """
     listed = options.certificates
     kinds = [k for k in CERTIFICATES.values()
              if (k.name in listed if listed is not None else k.by_default(options))]
-    reasons = [f"{k.name}: {r}" for k in kinds if (r := k.why_not(cert_loop, options))]
-    if listed is None and len(reasons) < len(kinds):
-        kinds = [k for k in kinds if k.why_not(cert_loop, options) is None]
+    reasons = [f"{k.name}: {r}" for k in kinds if (r := why_not(k, cert_loop, options))]
     return [k.name for k in kinds], reasons
+
+
+def why_not(kind: CertificateKind, cert_loop: CertLoop, options: LyapunovOptions
+            ) -> str | None:
+    """Why the certificate does not apply to the loop: a sampled controller for a
+    certificate of continuous loops, or the certificate's own reason; None if it does."""
+    if not kind.sampled and (reason := sampled_reason(cert_loop)) is not None:
+        return reason
+    return kind.why_not(cert_loop, options)
 
 
 class LyapunovCheck:
@@ -50,7 +59,7 @@ class LyapunovCheck:
             return reason
         cert_loop = certification_loop(system)
         names, reasons = requested(cert_loop, options)
-        if any(CERTIFICATES[n].why_not(cert_loop, options) is None for n in names):
+        if any(why_not(CERTIFICATES[n], cert_loop, options) is None for n in names):
             return None
         return "; ".join(reasons) or "no certificate requested"
 
@@ -70,8 +79,12 @@ class LyapunovCheck:
             if options.certificates is None and any(
                     r.target == kind.unless_proved and r.verdict is Verdict.PROVED for r in out):
                 continue  # by default a global result makes this one moot
-            why = kind.why_not(cert_loop, options)
-            if why is not None:
+            why = why_not(kind, cert_loop, options)
+            if why is not None and options.certificates is None:
+                out.append(CheckResult(self.name, name, Verdict.INCONCLUSIVE,
+                                       f"not sought (sought by default where it applies): "
+                                       f"{why}", evidence=NotSoughtEvidence(reason=why)))
+            elif why is not None:
                 out.append(CheckResult(self.name, name, Verdict.INCONCLUSIVE,
                                        f"not applicable: {why}",
                                        evidence=NoteEvidence(reason=why)))

@@ -4,6 +4,8 @@ tustin, or one euler / rk4 step of its ODE) and the plant exactly under a zero-o
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from nlverify.errors import ModelError
@@ -37,16 +39,7 @@ def discretize(m: StateSpaceMatrices, period: float, method: str) -> Discrete:
     if n == 0:
         return A, B, C, D
     if method in ("euler", "rk4"):
-        M = period * A
-        eye = np.eye(n)
-        if method == "euler":
-            return eye + M, period * B, C, D
-        M2 = M @ M
-        M3 = M2 @ M
-        # one RK4 step of x' = A x + B e, e constant: the degree-4 Taylor polynomial
-        Ad = eye + M + M2 / 2 + M3 / 6 + M3 @ M / 24
-        Bd = period * (eye + M / 2 + M2 / 6 + M3 / 24) @ B
-        return Ad, Bd, C, D
+        return (*ode_step(A, B, period, method), C, D)
     if method == "tustin":
         _check_bilinear(A, period)
     import scipy.signal  # deferred: importing it costs 0.4 s, most runs never discretize
@@ -54,6 +47,35 @@ def discretize(m: StateSpaceMatrices, period: float, method: str) -> Discrete:
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete(
         (A, B, C, D), period, method="bilinear" if method == "tustin" else "zoh")
     return tuple(np.atleast_2d(np.asarray(a, dtype=float)) for a in (Ad, Bd, Cd, Dd))  # type: ignore[return-value]
+
+
+def ode_step(A: np.ndarray, B: np.ndarray, period: Any, method: str
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of one ``euler`` or ``rk4`` step of x' = A x + B e with e held.
+
+    Generic in the entries: float arrays, or object arrays of exact or ball numbers (the
+    certificates enclose the step with arb balls, ``period`` a ball of 1/rate).
+    """
+    M = period * A
+    eye = np.eye(len(A))
+    if method == "euler":
+        return eye + M, period * B
+    M2 = M @ M
+    M3 = M2 @ M
+    # one RK4 step of x' = A x + B e, e constant: the degree-4 Taylor polynomial
+    Ad = eye + M + M2 / 2 + M3 / 6 + M3 @ M / 24
+    Bd = period * (eye + M / 2 + M2 / 6 + M3 / 24) @ B
+    return Ad, Bd
+
+
+def loop_map(Phi: np.ndarray, Gamma: np.ndarray, Cp: np.ndarray, Ad: np.ndarray,
+             Bd: np.ndarray, Cd: np.ndarray, Dd: np.ndarray) -> np.ndarray:
+    """Φ_cl of z = (x_p, x_c): the plant under the hold (Φ, Γ), measured by ŷ = C_p x_p at
+    t_k, the controller x_c[k+1] = A_d x_c[k] + B_d ŷ_k, u_k = C_d x_c[k] + D_d ŷ_k put out
+    at once (the simulator's convention). Generic in the entries, as :func:`ode_step`."""
+    top = np.hstack([Phi + Gamma @ Dd @ Cp, Gamma @ Cd])
+    bottom = np.hstack([Bd @ Cp, Ad])
+    return np.vstack([top, bottom])
 
 
 def _check_bilinear(A: np.ndarray, period: float) -> None:

@@ -47,8 +47,9 @@ def verdict_table(title: str, results: list[CheckResult], expectations: list[Exp
     table.add_column("verdict")
     table.add_column("evidence", overflow="fold")
     for r in results:
-        table.add_row(escape(r.check), escape(r.target),
-                      f"[{STYLE[r.verdict]}]{r.verdict}[/]", escape(r.summary))
+        # a certificate not sought is listed, without a verdict that counts
+        verdict = f"[{STYLE[r.verdict]}]{r.verdict}[/]" if r.counts else "[dim]not sought[/]"
+        table.add_row(escape(r.check), escape(r.target), verdict, escape(r.summary))
     if expectations:
         for e in expectations:
             mark = "[green]as expected[/]" if e.met else "[red]NOT as expected[/]"

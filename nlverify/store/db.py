@@ -22,7 +22,7 @@ from nlverify.errors import StoreError, UsageError
 from nlverify.evidence import KeptCase
 from nlverify.store.locking import BUSY_TIMEOUT_S, immediate, retrying
 from nlverify.store.migrations import SCHEMA_VERSION, migrate, schema_version
-from nlverify.verdicts import CheckResult, Expectation, Outcome, combined_verdict
+from nlverify.verdicts import CheckResult, Expectation, Outcome, design_verdict
 
 DEFAULT_DB = "nlverify.db"
 T = TypeVar("T")
@@ -101,7 +101,7 @@ class RunRecord(StoredRun):
         return cls(spec_hash=spec_hash, spec_name=spec_name, spec_text=spec_text,
                    spec_path=spec_path, command=command, tool_version=__version__,
                    started=started, finished=finished, status=outcome.word,
-                   design_verdict=str(combined_verdict([r.verdict for r in results])),
+                   design_verdict=str(design_verdict(results)),
                    expectations_met=all(e.met for e in listed) if listed else None,
                    exit_code=int(outcome), seed=seed, overrides=dict(overrides),
                    resolved=dict(resolved), expectations=listed, campaign_id=campaign_id)
