@@ -49,7 +49,9 @@ class LyapunovOptions(CheckOptions):
     state) or ``radius`` (around x*): the box of the contraction certificate; ``degree``: of
     V in the ultimate bound (2: ξᵀPξ with P from the Lyapunov equation; 4, 6, 8: a
     polynomial V searched by SOS together with its multipliers, ε then searched on a grid
-    instead of ``epsilon``)."""
+    instead of ``epsilon``); ``taylor_degree``: the degree of the Taylor model (Taylor
+    polynomial plus Lagrange remainder terms) that stands for a smooth non-polynomial
+    loop in the region of attraction, on ``region`` (or x* ± ``radius``)."""
 
     certificates: list[Certificate] | None = None
     epsilon: float = Field(1e-3, gt=0)
@@ -60,6 +62,7 @@ class LyapunovOptions(CheckOptions):
     region: dict[str, list[float]] = {}
     radius: float = Field(10.0, gt=0)
     degree: int = Field(2, ge=2, le=8)
+    taylor_degree: int = Field(3, ge=1, le=6)
 
     _check = field_validator("region", mode="before")(lambda cls, value: _boxes(value))
 

@@ -74,8 +74,9 @@ def _polynomial_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | 
 
 
 def _attraction_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
-    if (reason := _polynomial_why_not(cert_loop, options)) is not None:
-        return reason
+    if cert_loop.pieces is None and cert_loop.switching:  # a smooth loop: a Taylor model
+        return ("the SOS certificates need a piecewise polynomial loop, or a smooth one for "
+                f"its Taylor model on the region; {cert_loop.why_not_polynomial}")
     if not cert_loop.equilibrium:
         return "no exact equilibrium of the nominal loop was found near the spec's x(0)"
     return None
@@ -97,11 +98,11 @@ def _polytope_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | No
 
 
 def _linearization(request: Request) -> CheckResult:
-    from nlverify.certify.kinds.linearization import linearization
     if request.loop.sampling is not None:
         from nlverify.certify.kinds.sampled_linearization import sampled_linearization
 
         return sampled_linearization(request.system, request.loop)
+    from nlverify.certify.kinds.linearization import linearization
 
     return linearization(request.loop)
 
@@ -177,7 +178,8 @@ CERTIFICATES: dict[str, CertificateKind] = {kind.name: kind for kind in (
         by_default=lambda options: True, why_not=_polynomial_why_not, seek=_ultimate_bound),
     CertificateKind(
         "region_of_attraction",
-        "every trajectory starting in {V <= c} converges to x* (w = 0; SOS)",
+        "every trajectory starting in {V <= c} converges to x* (w = 0; SOS; a smooth "
+        "non-polynomial loop through its Taylor model on the region, which holds the set)",
         by_default=lambda options: False, why_not=_attraction_why_not,
         seek=_region_of_attraction),
     CertificateKind(
