@@ -15,10 +15,10 @@ claim of the run is collected and reported at the end (set ``SOUNDNESS_FINDINGS=
 have each written there as a corpus case). ``too_slow`` is suppressed because each draw
 computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
-Draws: kink 70, polynomial 30, piecewise polynomial 15, polytope 45, states box 30, map 80,
-montecarlo 8, design 25 (303), plus 2 per class through the CLI. The regression corpus
-(tests/soundness/corpus) keeps every false claim found, with its truth, and is re-judged on
-every run.
+Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
+states box 30, map 80, montecarlo 8, design 25 (315), plus 2 per class through the CLI.
+The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
+truth, and is re-judged on every run.
 """
 
 from __future__ import annotations
@@ -98,6 +98,11 @@ def test_piecewise_polynomial_loops_no_false_claim() -> None:
 
 
 @pytest.mark.slow
+def test_robust_regions_no_false_claim() -> None:
+    _harness(draws.robust_cases(), 12)
+
+
+@pytest.mark.slow
 def test_polytopes_no_false_claim() -> None:
     _harness(draws.polytope_cases(), 45)
 
@@ -125,7 +130,7 @@ def test_design_bounds_no_false_claim() -> None:
 STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
               "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
               "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
-              "design": draws.design_cases}
+              "design": draws.design_cases, "robust": draws.robust_cases}
 
 
 @pytest.mark.slow

@@ -24,7 +24,8 @@ import yaml
 
 from tests.soundness import oracles
 
-KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial")
+KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial",
+         "robust")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,6 +225,32 @@ def _judge_polynomial(truth: dict[str, Any], target: str, data: dict[str, Any]
     return oracles.level_set_refutes(loop, P, center, level, box=box)
 
 
+def _judge_robust(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str | None:
+    """A proved robust region: simulated from both its levels (robust_region_refutes), and
+    its boxes must hold {V <= c}: |x_i - x*_i| <= sqrt(c (P^-1)_ii)."""
+    ev = data.get("evidence", {})
+    if (target != "lyapunov:robust_region" or data["verdict"] != "proved"
+            or ev.get("P") is None or ev.get("level") is None):
+        return None
+    rhs, states, dist = _rhs(truth)
+    loop = oracles.Loop.from_sympy(rhs, states, dist, truth["bounds"])
+    P, center = np.array(ev["P"]), np.array(ev["center"])
+    outer, inner = float(ev["level"]), float(ev["bounds"]["level_in"])
+    if not 0 < inner <= outer:
+        return f"the levels are not 0 < c_in <= c_out: {inner}, {outer}"
+    inverse = np.linalg.inv(P)
+    for i, name in enumerate(truth["states"]):
+        for which, c in (("out", outer), ("in", inner)):
+            half = math.sqrt(c * inverse[i, i])
+            lo, hi = ev["bounds"][f"{name}_{which}_min"], ev["bounds"][f"{name}_{which}_max"]
+            inside = half * (1 - oracles.REL)
+            if lo > center[i] - inside or hi < center[i] + inside:
+                return (f"the box [{lo:.6g}, {hi:.6g}] of {name} does not hold V <= {c:.6g} "
+                        f"(half-width {half:.6g})")
+    return oracles.robust_region_refutes(loop, P, center, outer, inner,
+                                         float(ev["margins"]["epsilon"]))
+
+
 def _judge_polytope(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str | None:
     if target != "lyapunov:polytope" or data["verdict"] != "proved":
         return None
@@ -289,7 +316,7 @@ def _judge_design(truth: dict[str, Any], target: str, data: dict[str, Any]) -> s
 JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] = {
     "kink": _judge_kink, "polynomial": _judge_polynomial, "polytope": _judge_polytope,
     "states_box": _judge_polytope, "map": _judge_map, "montecarlo": _judge_montecarlo,
-    "design": _judge_design,
+    "design": _judge_design, "robust": _judge_robust,
 }
 
 

@@ -190,6 +190,38 @@ def oracles_symbols(names: list[str]) -> list[sp.Symbol]:
     return [sp.Symbol(n, real=True) for n in names]
 
 
+@st.composite
+def robust_cases(draw: st.DrawFn) -> Case:
+    """x' = A x + k∘x³ (k ≥ 0: growing far out) + (a cross term) + g d1, 1 or 2 states, one
+    disturbance in a small box: x* = 0 for d1 = 0, at most locally stable as soon as some
+    k > 0, so no global ultimate bound. Certificate: robust_region."""
+    n = draw(st.integers(1, 2))
+    names = [f"x{i + 1}" for i in range(n)]
+    rhs = []
+    for i, x in enumerate(names):
+        row = draw(st.lists(QUARTERS, min_size=n, max_size=n))
+        row[i] = draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5]))
+        terms = [_lin(row, names)]
+        k = draw(st.sampled_from([0.0, 0.5, 1.0, 2.0]))
+        if k:
+            terms.append(f"({_num(k)})*{x}**3")
+        if n > 1 and draw(st.booleans()):
+            terms.append(f"({_num(draw(QUARTERS))})*{x}*{names[draw(st.integers(0, n - 1))]}")
+        g = draw(st.sampled_from([1.0, -1.0, 0.5, 0.0]))
+        if g:
+            terms.append(f"({_num(g)})*d1")
+        rhs.append(" + ".join(terms))
+    bound = draw(st.sampled_from([0.05, 0.1, 0.25, 0.5]))
+    tool = list(rhs)
+    tool[0] += " + u"
+    name = _name("robust")
+    spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)),
+                     disturbances={"d1": bound},
+                     checks="{lyapunov: {certificates: [robust_region]}}")
+    return Case("robust", name, spec, {"states": names, "disturbances": ["d1"],
+                                       "bounds": [bound], "rhs": rhs})
+
+
 # --- class 2: polytopes ----------------------------------------------------------------------
 
 NON_AFFINE = ("(p**3 - p)", "p*q", "p**2", "q**2", "p")

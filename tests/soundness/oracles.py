@@ -370,6 +370,53 @@ def region_of_attraction_refutes(loop: Loop, P: np.ndarray, center: np.ndarray,
     return None
 
 
+def robust_region_refutes(loop: Loop, P: np.ndarray, center: np.ndarray, outer: float,
+                          inner: float, epsilon: float, *, horizon: float = 6.0,
+                          hold: float = 0.05, seed: int = 0, directions: int = 4,
+                          enter_by: float | None = None) -> str | None:
+    """Refute a robust-region claim "V' ≤ −εV wherever c_in ≤ V ≤ c_out, for every
+    admissible w" (V = ξᵀPξ): then along every solution from {V ≤ c_out},
+    V(t) ≤ max(c_in, V(0)e^{−εt}).
+
+    From points on {V = c_out} and on {V = c_in} (the axes, P's eigenvectors, random
+    directions) under the bang-bang disturbance (:func:`bang_bang`) and every constant
+    vertex of the box, that bound must hold within REL (plus ABS·max(1, c_out)). With
+    ``enter_by``, every solution must also be in {V ≤ c_in} by that time: a claim of the
+    certificate only when enter_by ≥ ln(c_out/c_in)/ε, otherwise the truth of a loop known
+    to enter sooner. Proves: a returned violation is a solution under an admissible
+    (piecewise constant) disturbance that breaks the claim.
+    """
+    n, m = len(center), len(loop.bound)
+    rng = np.random.default_rng(seed)
+    eig = np.linalg.eigh(P)[1].T
+    dirs = np.vstack([np.eye(n), -np.eye(n), eig, -eig, rng.standard_normal((directions, n))])
+    X0 = np.array([*_level_starts(P, center, outer, dirs),
+                   *_level_starts(P, center, inner, dirs)])
+    runs = [bang_bang(loop, P, center)]
+    if m <= 2:
+        runs += [_constant(loop.bound * np.array(v))
+                 for v in itertools.product((-1.0, 1.0), repeat=m)]
+    for choose in runs:
+        ts, xs, escaped = _segments(loop, X0, choose, horizon, hold)
+        if escaped:
+            return "from the claimed set a solution escapes (|x| > 1e6)"
+        v = _values(P, center, xs)  # (T, S)
+        cap = np.maximum(inner, v[0][None, :] * np.exp(-epsilon * ts)[:, None])
+        bad = np.argwhere(v > cap * (1 + REL) + ABS * max(1.0, outer))
+        if len(bad):
+            k, s = (int(i) for i in bad[0])
+            return (f"from x0 = {X0[s].tolist()} (V(0) = {v[0, s]:.6g}, c_in = {inner:.6g}, "
+                    f"c_out = {outer:.6g}) V(t = {ts[k]:.3g}) = {v[k, s]:.6g} > "
+                    f"max(c_in, V(0) e^(-{epsilon:g} t)) = {cap[k, s]:.6g}")
+        if enter_by is not None:
+            late = ts >= enter_by
+            out = np.nonzero(v[late].min(axis=0, initial=np.inf) > inner * (1 + REL))[0]
+            if late.any() and len(out):
+                return (f"from x0 = {X0[int(out[0])].tolist()} V has not entered "
+                        f"V <= c_in = {inner:.6g} by t = {enter_by:g}")
+    return None
+
+
 # --- polytopes of Jacobians ----------------------------------------------------------------
 
 def _rational(value: sp.Expr) -> sp.Rational:
