@@ -60,6 +60,7 @@ class _Forms:
     constant: Matrix
     variables: dict[str, Matrix]  # "P:i:j", "q:i", "lam:i", "mu:j", "gamma2"
     epsilon: dict[str, Matrix]  # the part multiplied by ε (P and q only)
+    P: dict[str, Matrix]  # P itself (n × n) of its entries "P:i:j"
 
 
 def _zeros(rows: int, cols: int) -> Matrix:
@@ -86,6 +87,7 @@ def _forms(form: LureForm, popov: bool, kind: str) -> _Forms:
     S = [list(ch.c) + [Fraction(0)] * m + list(ch.d) for ch in form.channels]
     variables: dict[str, Matrix] = {}
     epsilon: dict[str, Matrix] = {}
+    P: dict[str, Matrix] = {}
     for i in range(n):
         for j in range(i, n):
             # P = Σ P_ij (e_i e_jᵀ + e_j e_iᵀ)/(1 + [i = j]): 2ξᵀP F z and ξᵀPξ
@@ -94,6 +96,7 @@ def _forms(form: LureForm, popov: bool, kind: str) -> _Forms:
             variables[f"P:{i}:{j}"] = exact.add((scale, _sym(ei, F[j])),
                                                 (scale, _sym(ej, F[i])))
             epsilon[f"P:{i}:{j}"] = exact.add((scale, _sym(ei, ej)))
+            P[f"P:{i}:{j}"] = exact.add((scale, _sym(_unit(i, n), _unit(j, n))))
     for i, ch in enumerate(form.channels):
         alpha, beta = ch.sector
         g = exact.add((Fraction(1), [_unit(n + i, size)]), (-alpha, [S[i]]))[0]
@@ -120,7 +123,7 @@ def _forms(form: LureForm, popov: bool, kind: str) -> _Forms:
             constant[i][i] = Fraction(1)
     if kind != "bound":
         epsilon = {}
-    return _Forms(size, constant, variables, epsilon)
+    return _Forms(size, constant, variables, epsilon, P)
 
 
 def _value(forms: _Forms, values: dict[str, Fraction], eps: Fraction) -> Matrix:
@@ -131,55 +134,57 @@ def _value(forms: _Forms, values: dict[str, Fraction], eps: Fraction) -> Matrix:
 
 
 class _Program:
-    """The cvxpy program of one LMI kind, ε a Parameter so a sweep does not recompile."""
+    """The cvxpy program of one LMI kind: the decision variables one vector v, L and P
+    linear maps of it; ε and the margin δ Parameters, so a sweep does not recompile."""
 
-    def __init__(self, form: LureForm, forms: _Forms, kind: str, margin: float) -> None:
+    def __init__(self, form: LureForm, forms: _Forms, kind: str) -> None:
         import cvxpy as cp
 
-        n = len(form.names)
-        self.forms, self.kind = forms, kind
+        n, size = len(form.names), forms.size
+        self.keys = list(forms.variables)
+        self.v = cp.Variable(len(self.keys))
         self.eps = cp.Parameter(nonneg=True)
-        self.P = cp.Variable((n, n), symmetric=True)
-        self.scalars = {k: cp.Variable(nonneg=True) for k in forms.variables
-                        if not k.startswith("P:")}
-        L = _float(forms.constant) + sum(self._var(k) * _float(a)
-                                         for k, a in forms.variables.items())
+        self.margin = cp.Parameter(nonneg=True)
+
+        def linear(matrices: dict[str, Matrix], rows: int) -> Any:
+            stacked = np.zeros((rows * rows, len(self.keys)))
+            for k, key in enumerate(self.keys):
+                if key in matrices:
+                    stacked[:, k] = _float(matrices[key]).ravel()
+            return cp.reshape(stacked @ self.v, (rows, rows), order="C")
+
+        L = _float(forms.constant) + linear(forms.variables, size)
         if forms.epsilon:
-            L = L + self.eps * sum(self._var(k) * _float(a) for k, a in forms.epsilon.items())
-        size = forms.size
-        constraints = [(L + L.T) / 2 << -margin * np.eye(size), self.P >> 0]
-        objective: object = cp.Minimize(0)
+            L = L + self.eps * linear(forms.epsilon, size)
+        P = linear(forms.P, n)
+        scalars = [k for k, key in enumerate(self.keys) if not key.startswith("P:")]
+        constraints = [(L + L.T) / 2 << -self.margin * np.eye(size), (P + P.T) / 2 >> 0,
+                       self.v[scalars] >= 0]
+        objective: Any = cp.Minimize(0)
         if kind == "bound":
             # c = Σ μⱼbⱼ²/ε = 1, and sᵢ ≥ (P⁻¹)ᵢᵢ, the squared half-widths of {V̄ ≤ 1}
-            b2 = [float(b) ** 2 for b in form.w_bound]
-            constraints.append(sum(self.scalars[f"mu:{j}"] * b2[j] for j in range(len(b2)))
-                               == self.eps)
+            b2 = np.array([float(b) ** 2 for b in form.w_bound])
+            mu = [self.keys.index(f"mu:{j}") for j in range(len(b2))]
+            constraints.append(b2 @ self.v[mu] == self.eps)
             s = cp.Variable(n)
             for i in range(n):
                 e = np.zeros((n, 1))
                 e[i] = 1.0
                 corner = cp.reshape(s[i], (1, 1), order="C")
-                constraints.append(cp.bmat([[self.P, e], [e.T, corner]]) >> 0)
+                constraints.append(cp.bmat([[(P + P.T) / 2, e], [e.T, corner]]) >> 0)
             objective = cp.Minimize(cp.sum(s))
         elif kind == "gain":
-            objective = cp.Minimize(self.scalars["gamma2"])
+            objective = cp.Minimize(self.v[self.keys.index("gamma2")])
         else:
-            constraints.append(self.P >> np.eye(n))
-        self.problem = cp.Problem(objective, constraints)  # type: ignore[arg-type]
+            constraints.append((P + P.T) / 2 >> np.eye(n))
+        self.problem = cp.Problem(objective, constraints)
 
-    def _var(self, key: str) -> Any:
-        if key.startswith("P:"):
-            _, i, j = key.split(":")
-            return self.P[int(i), int(j)]
-        return self.scalars[key]
-
-    def __call__(self, eps: float) -> tuple[str, dict[str, float], float]:
-        self.eps.value = eps
+    def __call__(self, eps: float, margin: float) -> tuple[str, dict[str, float], float]:
+        self.eps.value, self.margin.value = eps, margin
         status = solve(self.problem)
         if status != OPTIMAL:
             return status, {}, float("inf")
-        values = {k: float(np.asarray(self._var(k).value)) for k in self.forms.variables}
-        values.update({k: float(np.asarray(self._var(k).value)) for k in self.forms.epsilon})
+        values = dict(zip(self.keys, (float(x) for x in np.asarray(self.v.value)), strict=True))
         return status, values, float(self.problem.value)
 
 
@@ -227,8 +232,7 @@ def certify(form: LureForm, popov: bool) -> AbsoluteCertificate:
 
 def _stable(form: LureForm, popov: bool, started: float) -> AbsoluteCertificate:
     forms = _forms(form, popov, "stable")
-    program = _Program(form, forms, "stable", 1.0)
-    status, values, _ = program(0.0)
+    status, values, _ = _Program(form, forms, "stable")(0.0, 1.0)
     if not values:
         return AbsoluteCertificate(False, f"the LMI is {status}", programs=1,
                                    solve_time_s=time.perf_counter() - started)
@@ -256,10 +260,10 @@ def _bound(form: LureForm, popov: bool) -> AbsoluteCertificate:
     the smallest box, then re-checked exactly, the margin δ grown as needed."""
     started = time.perf_counter()
     forms = _forms(form, popov, "bound")
-    program = _Program(form, forms, "bound", _MARGINS[0])
+    program = _Program(form, forms, "bound")
     tried: dict[float, tuple[str, float]] = {}
     for eps in _EPSILONS:
-        status, _, objective = program(eps)
+        status, _, objective = program(eps, _MARGINS[0])
         tried[eps] = (status, objective)
     best = min(tried, key=lambda e: tried[e][1])
     if not np.isfinite(tried[best][1]):
@@ -269,12 +273,12 @@ def _bound(form: LureForm, popov: bool) -> AbsoluteCertificate:
                                    f"{', '.join(statuses)})", programs=len(tried),
                                    solve_time_s=time.perf_counter() - started)
     for eps in best * np.geomspace(10 ** -0.5, 10 ** 0.5, 7):
-        status, _, objective = program(float(eps))
+        status, _, objective = program(float(eps), _MARGINS[0])
         tried[float(eps)] = (status, objective)
     best = min(tried, key=lambda e: tried[e][1])
     programs = len(tried)
     for margin in _MARGINS:
-        status, values, _ = _Program(form, forms, "bound", margin)(best)
+        status, values, _ = program(best, margin)
         programs += 1
         if not values:
             return AbsoluteCertificate(
@@ -296,9 +300,9 @@ def _bound(form: LureForm, popov: bool) -> AbsoluteCertificate:
 def _gain(form: LureForm, popov: bool) -> tuple[float | None, int]:
     """The L2 gain from w to ξ, exactly re-checked (None: none found)."""
     forms = _forms(form, popov, "gain")
+    program = _Program(form, forms, "gain")
     for k, margin in enumerate(_MARGINS):
-        program = _Program(form, forms, "gain", margin)
-        status, values, _ = program(0.0)
+        status, values, _ = program(0.0, margin)
         if not values:
             return None, k + 1
         checked = _rechecked(form, forms, values, 0.0, strict=False)
