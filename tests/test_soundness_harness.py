@@ -16,7 +16,8 @@ have each written there as a corpus case). ``too_slow`` is suppressed because ea
 computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
 Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
-states box 30, map 80, montecarlo 8, design 25 (315), plus 2 per class through the CLI.
+states box 30, map 80, montecarlo 8, design 25, sampled loops 16 (331), plus 2 per
+class through the CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
 """
@@ -127,10 +128,16 @@ def test_design_bounds_no_false_claim() -> None:
     _harness(draws.design_cases(), 25)
 
 
+@pytest.mark.slow
+def test_sampled_loops_no_false_claim() -> None:
+    _harness(draws.sampled_cases(), 16)
+
+
 STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
               "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
               "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
-              "design": draws.design_cases, "robust": draws.robust_cases}
+              "design": draws.design_cases, "robust": draws.robust_cases,
+              "sampled": draws.sampled_cases}
 
 
 @pytest.mark.slow
@@ -186,6 +193,18 @@ def test_linearization_oracle_refutes_wrong_verdicts() -> None:
     assert oracles.linearization_refutes("falsified", -1.0, None)
     assert oracles.linearization_refutes("proved", -1.0, 0.999) is None
     assert oracles.linearization_refutes("falsified", 1e-3, None) is None
+
+
+def test_sampled_oracle_refutes_wrong_verdicts() -> None:
+    # x' = x + u under u = -3 e (a gain as 3(s + 1)/(s + 1)) at 1 Hz: pole 3 - 2e, unstable
+    radius = oracles.sampled_loop_radius(np.array([[1.0]]), np.array([[1.0]]), [3.0, 3.0],
+                                         [1.0, 1.0], 1.0, "zoh")
+    assert radius == pytest.approx(2 * np.e - 3, rel=1e-9)
+    assert oracles.sampled_refutes("proved", radius, None)
+    assert oracles.sampled_refutes("falsified", radius, None) is None
+    assert oracles.sampled_refutes("falsified", 0.9, None)
+    assert oracles.sampled_refutes("proved", 0.9, 0.8)  # ρ below the radius
+    assert oracles.sampled_refutes("proved", 0.9, 0.91) is None
 
 
 def test_exact_eigenvalues() -> None:

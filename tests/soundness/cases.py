@@ -25,7 +25,7 @@ import yaml
 from tests.soundness import oracles
 
 KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial",
-         "robust")
+         "robust", "sampled")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -313,10 +313,18 @@ def _judge_design(truth: dict[str, Any], target: str, data: dict[str, Any]) -> s
     return "; ".join(out) or None
 
 
+def _judge_sampled(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str | None:
+    if target != "lyapunov:linearization":
+        return None
+    rho = data.get("metrics", {}).get("rho")
+    return oracles.sampled_refutes(data["verdict"], float(truth["radius"]),
+                                   rho if data["verdict"] == "proved" else None)
+
+
 JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] = {
     "kink": _judge_kink, "polynomial": _judge_polynomial, "polytope": _judge_polytope,
     "states_box": _judge_polytope, "map": _judge_map, "montecarlo": _judge_montecarlo,
-    "design": _judge_design, "robust": _judge_robust,
+    "design": _judge_design, "robust": _judge_robust, "sampled": _judge_sampled,
 }
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
+from hypothesis import assume
 from hypothesis import strategies as st
 
 from tests.soundness import oracles
@@ -406,6 +407,45 @@ def montecarlo_cases(draw: st.DrawFn) -> Case:
     poles = oracles.lti_poles(A)
     return Case("montecarlo", name, spec,
                 {"A": A.tolist(), "poles": [[float(p.real), float(p.imag)] for p in poles]})
+
+
+# --- sampled controllers ----------------------------------------------------------------------
+
+@st.composite
+def sampled_cases(draw: st.DrawFn) -> Case:
+    """A 1- or 2-state plant x' = A x + B u (+ q x1², which leaves the Jacobian at the
+    origin unchanged) under a sampled first-order controller (b1 s + b0)/(s + a0) on
+    r − y, r = 0, by zoh, tustin, euler or rk4 at 1 to 50 Hz; the truth is the sampled
+    loop's spectral radius by python-control (oracles.sampled_loop_radius)."""
+    two = draw(st.booleans())
+    q = draw(st.sampled_from([0.0, 0.25, -0.5]))
+    if two:
+        A = np.array([[0.0, 1.0], [draw(SMALL), draw(SMALL)]])
+        B = np.array([[0.0], [1.0]])
+        dyn = {"x1": "x2" + (f" + ({_num(q)})*x1**2" if q else ""),
+               "x2": f"({_num(A[1, 0])})*x1 + ({_num(A[1, 1])})*x2 + u"}
+    else:
+        A = np.array([[draw(SMALL)]])
+        B = np.array([[1.0]])
+        dyn = {"x1": f"({_num(A[0, 0])})*x1 + u" + (f" + ({_num(q)})*x1**2" if q else "")}
+    states = list(dyn)
+    num = [draw(st.integers(0, 8).map(lambda k: k / 4)), draw(st.integers(1, 12).map(
+        lambda k: k / 4))]
+    den = [1.0, draw(st.integers(1, 16).map(lambda k: k / 4))]
+    rate = draw(st.sampled_from([1.0, 2.0, 5.0, 10.0, 50.0]))
+    method = draw(st.sampled_from(["zoh", "tustin", "euler", "rk4"]))
+    radius = oracles.sampled_loop_radius(A, B, num, den, rate, method)
+    assume(abs(radius - 1) > 1e-6)  # the verdict on the unit circle itself is not judged
+    name = _name("sampled")
+    spec = "\n".join([
+        "nlverify: 1", f"name: {name}", "plant:",
+        "  states: {" + ", ".join(f"{s}: 0" for s in states) + "}",
+        "  inputs: [u]", "  outputs: {y: x1}", f"  dynamics: {_yaml_map(dyn)}",
+        f"controller: {{tf: {{num: {num}, den: {den}}}, "
+        f"sampling: {{rate_hz: {_num(rate)}, method: {method}}}}}",
+        "reference: {step: 0}",
+        "checks: {lyapunov: {certificates: [linearization]}}"]) + "\n"
+    return Case("sampled", name, spec, {"radius": radius, "method": method, "rate": rate})
 
 
 # --- class 5: the design's "(proved)" bounds -------------------------------------------------

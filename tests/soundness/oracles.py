@@ -594,6 +594,57 @@ def poles_refutes(verdict: str, poles: np.ndarray) -> str | None:
     return None
 
 
+def sampled_loop_radius(A: np.ndarray, B: np.ndarray, num: Sequence[float],
+                        den: Sequence[float], rate: float, method: str) -> float:
+    """The spectral radius of an LTI plant (y = x1) under the sampled controller num/den on
+    e = r − y, by python-control: the plant by c2d zoh, the controller by c2d (zoh, tustin)
+    or, for euler / rk4, by the classic stages applied to its state-space ODE with e
+    held; negative feedback of the discrete series."""
+    import control
+
+    T = 1.0 / rate
+    C = np.zeros((1, len(A)))
+    C[0, 0] = 1.0
+    plant = control.c2d(control.ss(A, B, C, [[0.0]]), T, "zoh")
+    ctrl = control.ss(control.tf(list(num), list(den)))
+    if method in ("zoh", "tustin"):
+        discrete = control.c2d(ctrl, T, method)
+    else:
+        Ac, Bc = np.asarray(ctrl.A), np.asarray(ctrl.B)
+        n = len(Ac)
+
+        def step(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+            f = lambda z: Ac @ z + Bc @ e  # noqa: E731
+            if method == "euler":
+                return x + T * f(x)
+            k1 = f(x)
+            k2 = f(x + T / 2 * k1)
+            k3 = f(x + T / 2 * k2)
+            k4 = f(x + T * k3)
+            return x + T / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+        # the step is linear in (x, e): its columns are the images of the unit vectors
+        Ad = np.column_stack([step(np.eye(n)[:, j], np.zeros(1)) for j in range(n)])
+        Bd = step(np.zeros(n), np.ones(1)).reshape(n, 1)
+        discrete = control.ss(Ad, Bd, ctrl.C, ctrl.D, T)
+    loop = control.feedback(plant * discrete, 1)
+    return float(np.max(np.abs(control.poles(loop))))
+
+
+def sampled_refutes(verdict: str, radius: float, rho: float | None) -> str | None:
+    """A sampled loop's linearization: ``proved`` needs the true spectral radius < 1 and a
+    claimed contraction ρ per period at least it (AᵀPA ⪯ ρ²P forces |λ| ≤ ρ), beyond
+    ``REL``; ``falsified`` needs it > 1."""
+    if verdict == "proved":
+        if radius >= 1:
+            return f"proved stable, but the sampled loop's spectral radius is {radius:.9g}"
+        if rho is not None and rho < radius * (1 - REL):
+            return f"claimed contraction {rho:.9g} per period below the radius {radius:.9g}"
+    if verdict == "falsified" and radius <= 1:
+        return f"falsified, but the sampled loop's spectral radius is {radius:.9g} <= 1"
+    return None
+
+
 # --- design bounds -------------------------------------------------------------------------
 
 def min_abs_over_interval(expr: sp.Expr, d: sp.Symbol, lo: float, hi: float) -> float:
