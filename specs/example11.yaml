@@ -25,8 +25,9 @@ disturbances:
   u1: {bound: 1.0}
   u2: {bound: 1.0}
 #   lyapunov: the nominal equilibrium is locally stable (linearization proved), but no
-#     certificate of ultimate boundedness exists (the SOS programs are infeasible): not
-#     proved, and the montecarlo counterexample shows why.
+#     certificate of ultimate boundedness exists (the SOS programs are infeasible), nor a
+#     robust region (u2 = -0.5 drifts y at 1/4 from everywhere): not proved, and the
+#     montecarlo counterexample shows why.
 checks: [structure, incremental, lyapunov, montecarlo]
 expect: {incremental: falsified, montecarlo: falsified, "lyapunov:linearization": proved,
-         "lyapunov:ultimate_bound": inconclusive}
+         "lyapunov:ultimate_bound": inconclusive, "lyapunov:robust_region": inconclusive}
