@@ -16,8 +16,8 @@ have each written there as a corpus case). ``too_slow`` is suppressed because ea
 computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
 Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
-states box 30, map 80, montecarlo 8, design 25, sampled loops 16 (331), plus 2 per
-class through the CLI.
+states box 30, map 80, montecarlo 8, design 25, sampled loops 16, Lur'e loops 24 (355), plus
+2 per class through the CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
 """
@@ -104,6 +104,11 @@ def test_robust_regions_no_false_claim() -> None:
 
 
 @pytest.mark.slow
+def test_lure_loops_no_false_claim() -> None:
+    _harness(draws.lure_cases(), 24)
+
+
+@pytest.mark.slow
 def test_polytopes_no_false_claim() -> None:
     _harness(draws.polytope_cases(), 45)
 
@@ -137,7 +142,8 @@ STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
               "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
               "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
               "design": draws.design_cases, "robust": draws.robust_cases,
-              "sampled": draws.sampled_cases}
+              "sampled": draws.sampled_cases,
+              "lure": draws.lure_cases}
 
 
 @pytest.mark.slow
@@ -350,3 +356,33 @@ def test_judge_reports_a_planted_false_verdict_of_each_kind() -> None:
     claim = {"checks": ["β is positive for every admissible d: |β| ≥ 1/10000 > 0 (proved)"]}
     assert judge(design, Outcome({"design:checks": {"verdict": "", "evidence": claim}}))
     assert judge(mc, Outcome({}, error="PolynomialError: boom"))
+
+
+def test_lure_judge_refutes_planted_false_claims() -> None:
+    from tests.soundness.cases import _judge_lure
+
+    # x1' = x2, x2' = -x1 - x2 - 10 sat(x1) + d1 (|d1| <= 0.5), stable for every slope in
+    # [0, 1]; and the same with +10 sat(x1): A + kBC unstable for k > 0.1
+    def truth(g: float) -> dict:
+        return {"states": ["x1", "x2"], "disturbances": ["d1"], "bounds": [0.5],
+                "function": "sat", "A": [[0, 1], [-1, -1]], "B": [[0], [g]], "C": [[1, 0]],
+                "E": [[0], [1]], "sector": [0.0, 1.0],
+                "rhs": ["x2", f"-x1 - x2 + ({g})*Min(Max(x1, -1), 1) + d1"]}
+
+    def claim(level: float, box: float, gain: float, target: str = "circle") -> dict:
+        return {"verdict": "proved", "metrics": {"l2_gain": gain}, "evidence": {
+            "P": [[1.5, 0.5], [0.5, 1.0]], "center": [0.0, 0.0], "level": level,
+            "region": {"x1": [-box, box], "x2": [-box, box]},
+            "rechecked": {"channels": [{"c": [1.0, 0.0]}],
+                          "multipliers": {"q": [0.0]}}}}
+
+    unstable = _judge_lure(truth(10.0), "lyapunov:popov", claim(1.0, 2.0, 10.0))
+    assert "eigenvalue" in (unstable or "")
+    # verdict only (the CLI's JSON): the slopes are still checked
+    assert "eigenvalue" in (_judge_lure(truth(10.0), "lyapunov:circle",
+                                        {"verdict": "proved", "metrics": {}}) or "")
+    # the L2 gain of x2' = -x1 - x2 + d1 alone (k = 0) is 1: a claimed 0.5 is refuted
+    assert "L2 gain" in (_judge_lure(truth(-10.0), "lyapunov:popov", claim(1e3, 1e2, 0.5))
+                         or "")
+    # a level far too small for |d1| <= 0.5: V' > 0 on its boundary
+    assert "V'" in (_judge_lure(truth(-10.0), "lyapunov:popov", claim(1e-4, 1.0, 10.0)) or "")

@@ -25,7 +25,7 @@ import yaml
 from tests.soundness import oracles
 
 KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial",
-         "robust", "sampled")
+         "robust", "sampled", "lure")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -321,10 +321,48 @@ def _judge_sampled(truth: dict[str, Any], target: str, data: dict[str, Any]) -> 
                                    rho if data["verdict"] == "proved" else None)
 
 
+_LURE = {  # the channel functions and their integrals ∫₀^σ φ, for the Popov function
+    "tanh": (np.tanh, lambda s: np.log(np.cosh(s))),
+    "atan": (np.arctan, lambda s: s * np.arctan(s) - np.log1p(s ** 2) / 2),
+    "sat": (lambda s: np.clip(s, -1.0, 1.0),
+            lambda s: np.where(np.abs(s) <= 1, s ** 2 / 2, np.abs(s) - 0.5)),
+}
+
+
+def _judge_lure(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str | None:
+    if target not in ("lyapunov:circle", "lyapunov:popov") or data["verdict"] != "proved":
+        return None
+    ev = data.get("evidence")
+    if not ev:  # the CLI's check --json: the verdict alone; A + kBC Hurwitz is still owed
+        ev = {"P": None, "level": 0.0}
+        channel_claim = {"q": 0.0, "c": truth["C"][0]}
+    else:
+        (channel,) = ev["rechecked"]["channels"]
+        channel_claim = {"q": ev["rechecked"]["multipliers"]["q"][0], "c": channel["c"]}
+        if ev.get("center") != [0.0] * len(truth["states"]):
+            return f"x* = {ev.get('center')}, but the loop's equilibrium is 0"
+    phi, integral = _LURE[truth["function"]]
+    names = truth["states"]
+    region = ev.get("region") or {}
+    if ev.get("level") and not all(x in region for x in names):
+        return "proved an ultimate bound, but the evidence names no box for every state"
+    claim = {"P": ev["P"], "level": ev.get("level") or 0.0, **channel_claim,
+             "gain": data.get("metrics", {}).get("l2_gain"), "integral": integral,
+             "box": [tuple(region[x]) for x in names] if ev.get("level") else []}
+    E = np.array(truth["E"], dtype=float).reshape(len(names), len(truth["bounds"]))
+    return oracles.lure_refutes(np.array(truth["A"], dtype=float),
+                                np.array(truth["B"], dtype=float),
+                                np.array(truth["C"], dtype=float), E,
+                                (truth["sector"][0], truth["sector"][1]),
+                                np.array(truth["bounds"], dtype=float), phi, claim,
+                                circle=target == "lyapunov:circle")
+
+
 JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] = {
     "kink": _judge_kink, "polynomial": _judge_polynomial, "polytope": _judge_polytope,
     "states_box": _judge_polytope, "map": _judge_map, "montecarlo": _judge_montecarlo,
     "design": _judge_design, "robust": _judge_robust, "sampled": _judge_sampled,
+    "lure": _judge_lure,
 }
 
 

@@ -481,3 +481,53 @@ def design_cases(draw: st.DrawFn) -> Case:
     return Case("design", name, spec, {"states": states, "beta": beta,
                                        "beta_disturbance": "d1", "box": [-b, b],
                                        "A": A, "B": B})
+
+
+# --- class: Lur'e loops (circle, popov) --------------------------------------------------------
+
+LURE_FUNCTIONS = {"tanh": ("tanh({})", "tanh({})"), "atan": ("atan({})", "atan({})"),
+                  "sat": ("sat({})", "Min(Max({}, -1), 1)")}
+
+
+@st.composite
+def lure_cases(draw: st.DrawFn) -> Case:
+    """x' = A x + b·g·φ(cᵀx) + e·d1, φ one of tanh, atan, sat (sector and slope [0, 1]), 2 or
+    3 states, A with a stable-leaning diagonal, a gain g of either sign (sometimes beyond
+    what any certificate proves), 0 or 1 disturbance in a random box. Certificates: circle
+    and popov; truth: the matrices, the sector and the loop's rhs."""
+    n = draw(st.integers(2, 3))
+    names = [f"x{i + 1}" for i in range(n)]
+    rows = []
+    for i in range(n):
+        row = draw(st.lists(SMALL, min_size=n, max_size=n))
+        row[i] = draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5]))
+        rows.append(row)
+    b = draw(st.lists(SMALL, min_size=n, max_size=n).filter(any))
+    c = draw(st.lists(SMALL, min_size=n, max_size=n).filter(any))
+    g = draw(st.sampled_from([-4.0, -2.0, -1.0, -0.5, 0.5, 1.0, 2.0, 4.0]))
+    function = draw(st.sampled_from(sorted(LURE_FUNCTIONS)))
+    tool_f, true_f = LURE_FUNCTIONS[function]
+    disturbed = draw(st.integers(0, 4)) > 0
+    e = draw(st.lists(st.sampled_from([0.0, 1.0, -1.0, 0.5]), min_size=n, max_size=n)
+             .filter(any)) if disturbed else [0.0] * n
+    bound = draw(BOUNDS)
+    sigma = _lin(c, names)
+    tool, truth = [], []
+    for i in range(n):
+        terms = [_lin(rows[i], names)]
+        if b[i]:
+            terms.append(f"({_num(b[i] * g)})*{{}}")
+        if e[i]:
+            terms.append(f"({_num(e[i])})*d1")
+        tool.append(" + ".join(terms).replace("{}", tool_f.format(sigma)))
+        truth.append(" + ".join(terms).replace("{}", true_f.format(sigma)))
+    tool[0] += " + u"
+    name = _name("lure")
+    spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)),
+                     disturbances={"d1": bound} if disturbed else None,
+                     checks="{lyapunov: {certificates: [circle, popov]}}")
+    return Case("lure", name, spec, {
+        "states": names, "disturbances": ["d1"] if disturbed else [],
+        "bounds": [bound] if disturbed else [], "rhs": truth, "function": function,
+        "A": rows, "B": [[v * g] for v in b], "C": [c],
+        "E": [[v] for v in e] if disturbed else [[] for _ in e], "sector": [0.0, 1.0]})

@@ -22,6 +22,7 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -726,4 +727,136 @@ def contraction_refutes(jac: sp.Matrix, variables: Sequence[sp.Symbol],
         if top > REL * scale * max(1.0, float(np.linalg.norm(j, 2))):
             return (f"at {dict(zip([str(v) for v in variables], pt.tolist(), strict=True))} "
                     f"J'P + PJ + 2·{rate:.4g}·P has the eigenvalue {top:.6g} > 0")
+    return None
+
+
+# --- absolute stability: Lur'e loops ----------------------------------------------------------
+
+def _on_level(V: Callable[[np.ndarray], float], level: float, dirs: np.ndarray
+              ) -> list[np.ndarray]:
+    """Points t·d with V(t·d) = level (bisection; V grows along rays from 0)."""
+    out = []
+    for d in dirs:
+        hi = 1.0
+        while V(hi * d) < level and hi < 1e8:
+            hi *= 2
+        lo = 0.0
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if V(mid * d) < level else (lo, mid)
+        out.append(lo * d)
+    return out
+
+
+def hinf_lower(A: np.ndarray, E: np.ndarray) -> float:
+    """max over a frequency grid of σ_max((jωI − A)⁻¹E): the H∞ norm from below (inf when
+    A is not Hurwitz)."""
+    if np.linalg.eigvals(A).real.max() >= 0:
+        return math.inf
+    n = len(A)
+    return max(float(np.linalg.svd(np.linalg.solve(1j * w * np.eye(n) - A, E),
+                                   compute_uv=False)[0])
+               for w in np.concatenate([[0.0], np.logspace(-3, 3, 400)]))
+
+
+def lure_refutes(A: np.ndarray, B: np.ndarray, C: np.ndarray, E: np.ndarray,
+                 sector: tuple[float, float], bound: np.ndarray, phi: Callable[[np.ndarray],
+                                                                               np.ndarray],
+                 claim: dict[str, Any], *, circle: bool, seed: int = 0) -> str | None:
+    """Refute a circle or Popov claim on x' = Ax + Bφ(Cx) + Ew (one channel, x* = 0, |w_j|
+    ≤ b_j): ``claim`` holds P, the level c, q (Popov), the channel's c (the tool's σ, ±
+    the truth's, φ odd), the gain and the box.
+
+    * Every linear φ = kσ, k in the sector, is in the claim: A + kBC must be Hurwitz
+      (an Aizerman-type counterexample otherwise), and its H∞ norm from w to x (frequency
+      sweep, a lower bound of the true gain) at most the claimed L2 gain.
+    * On {V = c} (c > 0), V' ≤ 0 for the worst admissible w (Σ b_j |∇V·E_j|) and, for the
+      circle, the worst p in the sector (k = α or β), for the Popov claim the loop's φ;
+      with c = 0 (no disturbance), V' < 0 at the sampled points.
+    * From {V = c} and far outside it, under the bang-bang and the constant vertex
+      disturbances (true φ), V(t) ≤ max(V(0), c) and starts inside stay in the box.
+    """
+    alpha, beta = sector
+    b, c = B[:, 0], C[0]
+    for k in np.linspace(alpha, beta, 41):
+        top = float(np.linalg.eigvals(A + k * np.outer(b, c)).real.max())
+        if top > 1e-9:
+            return f"with phi = {k:.4g}*sigma (in the sector) A + kBC has an eigenvalue {top:.4g}"
+    gain = claim.get("gain")
+    if gain is not None and len(bound):
+        lower = max(hinf_lower(A + k * np.outer(b, c), E) for k in np.linspace(alpha, beta, 11))
+        if gain < lower * (1 - 1e-6):
+            return f"claimed L2 gain {gain:.6g} < the H-infinity norm {lower:.6g} of a linear loop"
+    if claim["P"] is None:  # the verdict without its evidence
+        return None
+    P, level, q = np.array(claim["P"]), float(claim["level"]), float(claim["q"])
+    ctool = np.array(claim["c"])
+    integral = claim["integral"]
+
+    def V(x: np.ndarray) -> float:
+        return float(x @ P @ x + 2 * q * integral(np.array([ctool @ x]))[0])
+
+    def grad(x: np.ndarray) -> np.ndarray:
+        return 2 * P @ x + 2 * q * phi(np.array([ctool @ x]))[0] * ctool
+
+    n = len(A)
+    rng = np.random.default_rng(seed)
+    dirs = rng.standard_normal((200, n))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    points = _on_level(V, level, dirs) if level > 0 else list(dirs)
+    for x in points:
+        g, sigma = grad(x), float(c @ x)
+        pushes = float(np.abs(g @ E) @ bound) if len(bound) else 0.0
+        if circle:
+            drift = max(float(g @ (A @ x + b * k * sigma)) for k in (alpha, beta))
+        else:
+            drift = float(g @ (A @ x + b * phi(np.array([sigma]))[0]))
+        vdot = drift + pushes
+        scale = float(np.abs(g).sum() * (np.abs(A @ x).sum() + np.abs(b).sum() * abs(sigma)
+                                         + float(np.abs(E).sum() * bound.sum()) + 1e-300))
+        if (vdot > REL * scale) if level > 0 else (vdot >= 0):
+            return (f"at x = {x.tolist()} on V = {level:.6g} V' = {vdot:.6g} > 0 for "
+                    "an admissible disturbance" + (" and slope" if circle else ""))
+    if level <= 0:
+        return None
+    return _lure_simulation_refutes(A, b, c, E, bound, phi, V, P, level, claim["box"],
+                                    points[:12])
+
+
+def _lure_simulation_refutes(A: np.ndarray, b: np.ndarray, c: np.ndarray, E: np.ndarray,
+                             bound: np.ndarray, phi: Callable[[np.ndarray], np.ndarray],
+                             V: Callable[[np.ndarray], float], P: np.ndarray, level: float,
+                             box: list[tuple[float, float]], starts: list[np.ndarray]
+                             ) -> str | None:
+    n = len(A)
+
+    def f(X: np.ndarray, W: np.ndarray) -> np.ndarray:
+        return X @ A.T + np.outer(phi(X @ c), b) + W @ E.T
+
+    def dfdw(X: np.ndarray, W: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(E, (len(X), *E.shape))
+
+    loop = Loop(f, dfdw, bound)
+    X0 = np.array(starts + [4 * x for x in starts[:4]])
+    inside = np.arange(len(X0)) < len(starts)
+    choices = [bang_bang(loop, P, np.zeros(n))]
+    choices += [_constant(bound * np.array(v)) for v in
+                itertools.product((-1.0, 1.0), repeat=len(bound))][:4]
+    for choose in choices:
+        ts, xs, escaped = _segments(loop, X0, choose, 4.0, 0.1)
+        if escaped:
+            return "a solution escapes (|x| > 1e6)"
+        v = np.array([[V(x) for x in row] for row in xs])
+        cap = np.maximum(v[0], level) * (1 + REL) + ABS * max(1.0, level)
+        bad = np.argwhere(v > cap[None, :])
+        if len(bad):
+            k, s = (int(i) for i in bad[0])
+            return (f"from x0 = {X0[s].tolist()} V(t = {ts[k]:.3g}) = {v[k, s]:.6g} > "
+                    f"max(V(0), c = {level:.6g})")
+        for i, (lo, hi) in enumerate(box):
+            xi = xs[:, inside, i]
+            slack = REL * (hi - lo) + ABS
+            if xi.min() < lo - slack or xi.max() > hi + slack:
+                return (f"a solution from V <= c reaches x{i + 1} in [{xi.min():.6g}, "
+                        f"{xi.max():.6g}], outside the claimed [{lo:.6g}, {hi:.6g}]")
     return None
