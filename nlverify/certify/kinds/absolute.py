@@ -91,7 +91,8 @@ def absolute(cert_loop: CertLoop, popov: bool) -> CheckResult:
 
 def _channels(form: LureForm) -> list[dict[str, object]]:
     return [{"phi": ch.text, "sector": [float(ch.sector[0]), float(ch.sector[1])],
-             "shifted": ch.shifted} for ch in form.channels]
+             "shifted": ch.shifted, "c": [float(v) for v in ch.c],
+             "d": [float(v) for v in ch.d]} for ch in form.channels]
 
 
 def _integral_text(form: LureForm, cert: AbsoluteCertificate) -> str:
