@@ -16,8 +16,8 @@ have each written there as a corpus case). ``too_slow`` is suppressed because ea
 computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
 Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
-states box 30, map 80, montecarlo 8, design 25, sampled loops 16, Lur'e loops 24 (355), plus
-2 per class through the CLI.
+states box 30, map 80, montecarlo 8, design 25, Taylor models 12, sampled loops 16,
+Lur'e loops 24 (367), plus 2 per class through the CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
 """
@@ -109,6 +109,11 @@ def test_lure_loops_no_false_claim() -> None:
 
 
 @pytest.mark.slow
+def test_taylor_models_no_false_claim() -> None:
+    _harness(draws.taylor_cases(), 12)
+
+
+@pytest.mark.slow
 def test_polytopes_no_false_claim() -> None:
     _harness(draws.polytope_cases(), 45)
 
@@ -142,7 +147,7 @@ STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
               "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
               "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
               "design": draws.design_cases, "robust": draws.robust_cases,
-              "sampled": draws.sampled_cases,
+              "taylor": draws.taylor_cases, "sampled": draws.sampled_cases,
               "lure": draws.lure_cases}
 
 
@@ -386,3 +391,22 @@ def test_lure_judge_refutes_planted_false_claims() -> None:
                          or "")
     # a level far too small for |d1| <= 0.5: V' > 0 on its boundary
     assert "V'" in (_judge_lure(truth(-10.0), "lyapunov:popov", claim(1e-4, 1.0, 10.0)) or "")
+
+
+def test_taylor_judge_refutes_planted_false_regions() -> None:
+    from tests.soundness.cases import _judge_taylor
+
+    # x' = -x + sin(x)*x**2: V' = 2x(-x + x^2 sin x) > 0 where x sin x > 1 (|x| > 1.12)
+    truth = {"states": ["x1"], "disturbances": [], "bounds": [],
+             "rhs": ["-x1 + sin(x1)*x1**2"]}
+
+    def claim(level: float, region: list[float]) -> dict:
+        return {"verdict": "proved", "evidence": {
+            "P": [[1.0]], "center": [0.0], "level": level,
+            "rechecked": {"taylor_region": {"x1": region}}}}
+
+    target = "lyapunov:region_of_attraction"
+    assert "V'" in (_judge_taylor(truth, target, claim(4.0, [-3, 3])) or "")
+    assert "leaves the Taylor region" in (_judge_taylor(truth, target, claim(1.0, [-0.5, 0.5]))
+                                          or "")
+    assert _judge_taylor(truth, target, claim(1.0, [-1, 1])) is None

@@ -25,7 +25,7 @@ import yaml
 from tests.soundness import oracles
 
 KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial",
-         "robust", "sampled", "lure")
+         "robust", "taylor", "sampled", "lure")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -251,6 +251,30 @@ def _judge_robust(truth: dict[str, Any], target: str, data: dict[str, Any]) -> s
                                          float(ev["margins"]["epsilon"]))
 
 
+def _judge_taylor(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str | None:
+    """A proved region of attraction of a non-polynomial loop: inside the box of its
+    Taylor model, V' of the true loop negative on it (sampled), and simulated from its
+    boundary (region_of_attraction_refutes)."""
+    ev = data.get("evidence", {})
+    if (target != "lyapunov:region_of_attraction" or data["verdict"] != "proved"
+            or ev.get("P") is None or ev.get("level") is None):
+        return None
+    rhs, states, dist = _rhs(truth)
+    P, center, level = np.array(ev["P"]), np.array(ev["center"]), float(ev["level"])
+    region = (ev.get("rechecked") or {}).get("taylor_region") or {}
+    if not region and not all(e.is_polynomial(*states) for e in rhs):
+        return "proved for a non-polynomial loop, but the evidence names no Taylor region"
+    inverse = np.linalg.inv(P)
+    for i, name in enumerate(truth["states"] if region else []):
+        half = math.sqrt(level * inverse[i, i])
+        lo, hi = region.get(name, (math.inf, -math.inf))
+        if lo > center[i] - half * (1 - oracles.REL) or hi < center[i] + half * (1 - oracles.REL):
+            return f"V <= c leaves the Taylor region [{lo}, {hi}] of {name}"
+    loop = oracles.Loop.from_sympy(rhs, states, dist, [])
+    return (oracles.vdot_refutes(loop, P, center, level)
+            or oracles.region_of_attraction_refutes(loop, P, center, level))
+
+
 def _judge_polytope(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str | None:
     if target != "lyapunov:polytope" or data["verdict"] != "proved":
         return None
@@ -361,8 +385,8 @@ def _judge_lure(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str
 JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] = {
     "kink": _judge_kink, "polynomial": _judge_polynomial, "polytope": _judge_polytope,
     "states_box": _judge_polytope, "map": _judge_map, "montecarlo": _judge_montecarlo,
-    "design": _judge_design, "robust": _judge_robust, "sampled": _judge_sampled,
-    "lure": _judge_lure,
+    "design": _judge_design, "robust": _judge_robust, "taylor": _judge_taylor,
+    "sampled": _judge_sampled, "lure": _judge_lure,
 }
 
 

@@ -191,6 +191,13 @@ def oracles_symbols(names: list[str]) -> list[sp.Symbol]:
     return [sp.Symbol(n, real=True) for n in names]
 
 
+def _damped_row(draw: st.DrawFn, i: int, names: list[str]) -> str:
+    """Row i of A x: quarter couplings and a negative diagonal entry."""
+    row = draw(st.lists(QUARTERS, min_size=len(names), max_size=len(names)))
+    row[i] = draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5]))
+    return _lin(row, names)
+
+
 @st.composite
 def robust_cases(draw: st.DrawFn) -> Case:
     """x' = A x + k∘x³ (k ≥ 0: growing far out) + (a cross term) + g d1, 1 or 2 states, one
@@ -200,9 +207,7 @@ def robust_cases(draw: st.DrawFn) -> Case:
     names = [f"x{i + 1}" for i in range(n)]
     rhs = []
     for i, x in enumerate(names):
-        row = draw(st.lists(QUARTERS, min_size=n, max_size=n))
-        row[i] = draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5]))
-        terms = [_lin(row, names)]
+        terms = [_damped_row(draw, i, names)]
         k = draw(st.sampled_from([0.0, 0.5, 1.0, 2.0]))
         if k:
             terms.append(f"({_num(k)})*{x}**3")
@@ -221,6 +226,42 @@ def robust_cases(draw: st.DrawFn) -> Case:
                      checks="{lyapunov: {certificates: [robust_region]}}")
     return Case("robust", name, spec, {"states": names, "disturbances": ["d1"],
                                        "bounds": [bound], "rhs": rhs})
+
+
+SMOOTH_TERMS = ("sin({x})", "tanh({x})", "atan({x})", "(exp({x}) - 1)", "{x}*cos({y})",
+                "sin({x})*{y}")
+
+
+@st.composite
+def taylor_cases(draw: st.DrawFn) -> Case:
+    """x' = A x − k∘x³ + a·sin(x_i) + b·tanh(x_j) ... (1 or 2 smooth non-polynomial terms
+    per equation, each vanishing at 0), 1 or 2 states, no disturbance: x* = 0 is an exact
+    equilibrium with rational Taylor coefficients. Certificate: region_of_attraction on a
+    random box, through the loop's Taylor model there."""
+    n = draw(st.integers(1, 2))
+    names = [f"x{i + 1}" for i in range(n)]
+    rhs = []
+    for i, x in enumerate(names):
+        terms = [_damped_row(draw, i, names)]
+        k = draw(st.sampled_from([0.0, 0.5, 1.0]))
+        if k:
+            terms.append(f"({_num(-k)})*{x}**3")
+        for _ in range(draw(st.integers(1, 2))):
+            term = draw(st.sampled_from(SMOOTH_TERMS))
+            a, b = (names[draw(st.integers(0, n - 1))] for _ in range(2))
+            c = draw(QUARTERS.filter(lambda v: v != 0))
+            terms.append(f"({_num(c)})*{term.format(x=a, y=b)}")
+        rhs.append(" + ".join(terms))
+    tool = list(rhs)
+    tool[0] += " + u"
+    r = draw(st.sampled_from([0.5, 1.0, 2.0, 4.0]))
+    region = ", ".join(f"{x}: [{-r}, {r}]" for x in names)
+    name = _name("taylor")
+    spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)),
+                     checks="{lyapunov: {certificates: [region_of_attraction], "
+                            f"region: {{{region}}}}}}}")
+    return Case("taylor", name, spec, {"states": names, "disturbances": [], "bounds": [],
+                                       "rhs": rhs})
 
 
 # --- class 2: polytopes ----------------------------------------------------------------------

@@ -418,6 +418,26 @@ def robust_region_refutes(loop: Loop, P: np.ndarray, center: np.ndarray, outer: 
     return None
 
 
+def vdot_refutes(loop: Loop, P: np.ndarray, center: np.ndarray, level: float, *,
+                 samples: int = 2000, seed: int = 0) -> str | None:
+    """Refute "V' < 0 on {V ≤ c} except x*" (w = 0) by V' = 2ξᵀP f at random points of
+    the set (radii 0.01 to 1 of its boundary). Proves: a returned point is one of the
+    claimed set where V does not decrease."""
+    n, m = len(center), len(loop.bound)
+    rng = np.random.default_rng(seed)
+    d = rng.standard_normal((samples, n))
+    scale = np.sqrt(level / np.einsum("ki,ij,kj->k", d, P, d)) * rng.uniform(0.01, 1, samples)
+    xi = d * scale[:, None]
+    with np.errstate(all="ignore"):
+        f = loop.f(xi + center, np.zeros((samples, m)))
+    vdot = 2 * np.einsum("ki,ij,kj->k", xi, P, f)
+    bad = np.nonzero(~(vdot < ABS))[0]
+    if len(bad):
+        k = int(bad[0])
+        return f"V' = {vdot[k]:.6g} >= 0 at x = {(xi[k] + center).tolist()} inside V <= c"
+    return None
+
+
 # --- polytopes of Jacobians ----------------------------------------------------------------
 
 def _rational(value: sp.Expr) -> sp.Rational:
