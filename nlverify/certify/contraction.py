@@ -36,7 +36,13 @@ import numpy as np
 import sympy as sp
 
 from nlverify.certify import exact as rational
-from nlverify.certify.jacobian_box import AffineJacobian, Range, affine_jacobian, exact_value
+from nlverify.certify.jacobian_box import (
+    AffineJacobian,
+    BoxForm,
+    Range,
+    affine_jacobian,
+    exact_value,
+)
 from nlverify.certify.linear import LinearCertificate
 from nlverify.certify.loop import CertLoop
 from nlverify.certify.vertex_lmi import common_rate, vertex_rates
@@ -84,14 +90,16 @@ class BoxRate:
 
 @dataclasses.dataclass(frozen=True)
 class _Enclosed:
-    """One sub-box with the range of every parameter θ over it (outward doubles)."""
+    """One sub-box with the range of every parameter θ over it (outward doubles) and the
+    polytope of the Jacobian there."""
 
     box: Box
     theta: tuple[Range, ...]
+    form: BoxForm
 
     @property
     def varying(self) -> int:
-        return sum(lo < hi for lo, hi in self.theta)
+        return self.form.varying
 
 
 def written(value: float) -> Fraction:
@@ -152,7 +160,7 @@ def box_rate(J: sp.Matrix, box: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
             if parent is not None:  # the sub-box's range lies in its parent's, too
                 r = (max(r[0], parent[k][0]), min(r[1], parent[k][1]))
             theta.append(r)
-        return _Enclosed(b, tuple(theta))
+        return _Enclosed(b, tuple(theta), jac.form(b, theta, MAX_UNCERTAIN))
 
     try:
         _defined(J, variables, root, names)
@@ -179,7 +187,7 @@ def box_rate(J: sp.Matrix, box: Mapping[sp.Symbol, tuple[Fraction, Fraction]],
             if best is None:
                 return failed(limit, len(boxes), slopes)
             break
-        per_box = [jac.vertices(b.theta) for b in boxes]
+        per_box = [b.form.vertices() for b in boxes]
         matrices = [v for vertices in per_box for v in vertices]
         cert = common_rate(matrices, TOLERANCE, best.P if best is not None else None)
         if cert.proved and (best is None or cert.rate > best.rate):

@@ -128,10 +128,7 @@ class Parameter:
         natural = self._natural(box)
         if not self.gradient:
             return natural
-        centre = list(box)
-        for i in self.reads:
-            lo, hi = box[i].fractions
-            centre[i] = Interval.of((lo + hi) / 2)
+        centre = _centre(box, self.reads)
         try:
             value = self._natural(centre)
             for i, slope in self.gradient:
@@ -139,6 +136,81 @@ class Parameter:
         except NoInterval:  # a slope unbounded on the box: the natural form alone
             return natural
         return _meet(natural, value)
+
+    def taylor(self, box: Sequence[Interval], theta: Range
+               ) -> tuple[Fraction, dict[int, Fraction], Range] | None:
+        """g(v) = g₀ + Σᵢ dᵢ(vᵢ − cᵢ) + r(v) on the box (c its centre), with r(v) in the
+        range returned: g₀ and dᵢ are g and ∂g/∂vᵢ at c rounded to doubles (any numbers
+        would do: r takes up the difference), r enclosed by the mean value theorem,
+        r(v) ∈ g(c) − g₀ + Σᵢ (∂g/∂vᵢ(B) − dᵢ)(Bᵢ − cᵢ), and by θ's range ``theta``
+        less the affine part (only the variables of nonzero width have a dᵢ). None where
+        g is not smooth or a slope has no enclosure."""
+        if not self.gradient:
+            return None
+        centre = _centre(box, self.reads)
+        moving = [(i, slope) for i, slope in self.gradient if box[i].lo < box[i].hi]
+        try:
+            at_centre = self._natural(centre)
+            g0 = _mid(at_centre)
+            d = {i: _mid(slope(centre)) for i, slope in moving}
+            spread = {i: box[i] + -centre[i] for i in d}
+            rest = at_centre + -Interval.of(g0)
+            for i, slope in moving:
+                rest = rest + (slope(box) + -Interval.of(d[i])) * spread[i]
+        except NoInterval:
+            return None
+        other = Interval.of(*theta) + -Interval.of(g0)
+        for i, di in d.items():
+            other = other + -(Interval.of(di) * spread[i])
+        lo, hi = _meet(rest, other).floats()
+        return g0, d, (Fraction(lo), Fraction(hi))
+
+
+def _centre(box: Sequence[Interval], reads: Sequence[int]) -> list[Interval]:
+    """The box with the variables read at its centre (a double where that lies in the
+    box: short numbers for the exact vertex matrices)."""
+    out = list(box)
+    for i in reads:
+        out[i] = Interval.of(centre_point(box[i]))
+    return out
+
+
+def centre_point(x: Interval) -> Fraction:
+    lo, hi = x.fractions
+    mid = Fraction(float((lo + hi) / 2))
+    return mid if lo <= mid <= hi else (lo + hi) / 2
+
+
+def _mid(x: Interval) -> Fraction:
+    lo, hi = x.floats()
+    return Fraction((lo + hi) / 2)
+
+
+Generator = tuple[Range, dict[tuple[int, int], Fraction]]
+
+
+@dataclasses.dataclass(frozen=True)
+class BoxForm:
+    """J(v) = C + Σ uₗ Nₗ for every v of one box, each uₗ in its range: the polytope of
+    the Jacobian over the box, spanned by its vertices."""
+
+    constant: exact.RationalMatrix
+    generators: tuple[Generator, ...]
+
+    @property
+    def varying(self) -> int:
+        return sum(lo < hi for (lo, hi), _ in self.generators)
+
+    def vertices(self) -> list[exact.RationalMatrix]:
+        ranges = [r if r[0] < r[1] else (r[0],) for r, _ in self.generators]
+        out = []
+        for ends in itertools.product(*ranges):
+            m = [list(row) for row in self.constant]
+            for u, (_, n) in zip(ends, self.generators, strict=True):
+                for (i, j), c in n.items():
+                    m[i][j] += c * u
+            out.append(m)
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,10 +232,44 @@ class AffineJacobian:
             out[i][j] = a + b * theta[k]
         return out
 
-    def vertices(self, theta: Sequence[Range]) -> list[exact.RationalMatrix]:
-        """The matrices at every vertex of the box of θ (a point range: one value)."""
-        choices = [(lo,) if lo == hi else (lo, hi) for lo, hi in theta]
-        return [self.matrix(t) for t in itertools.product(*choices)]
+    def form(self, box: Sequence[Interval], theta: Sequence[Range], most: int) -> BoxForm:
+        """The polytope of J over the box, θₖ in its range ``theta[k]`` there: each θₖ a
+        generator of its own, or, where its first-order Taylor model's remainder is less
+        than half θₖ's width, that model, whose affine part in v is shared by every
+        entry (entries that move with v together stay together, to first order). The
+        θₖ alone where the models would need more than ``most`` generators."""
+        plain = self._form(box, theta, taylor=False)
+        if plain.varying >= most:
+            return plain
+        models = self._form(box, theta, taylor=True)
+        return models if models.varying <= most else plain
+
+    def _form(self, box: Sequence[Interval], theta: Sequence[Range], taylor: bool) -> BoxForm:
+        constant = self.matrix([lo if lo == hi else Fraction(0) for lo, hi in theta])
+        generators: list[Generator] = []
+        shared: dict[int, dict[tuple[int, int], Fraction]] = {}
+        for k, parameter in enumerate(self.parameters):
+            lo, hi = theta[k]
+            if lo == hi:
+                continue
+            keys = [(key, b) for key, (_, b, m) in self.entries.items() if m == k]
+            model = parameter.taylor(box, theta[k]) if taylor else None
+            if model is None or 2 * (model[2][1] - model[2][0]) > hi - lo:
+                generators.append(((lo, hi), dict(keys)))
+                continue
+            g0, d, rest = model
+            c = {i: centre_point(box[i]) for i in d}
+            for key, b in keys:
+                constant[key[0]][key[1]] += b * (g0 - sum(d[i] * c[i] for i in d))
+                for i, di in d.items():
+                    if di:
+                        row = shared.setdefault(i, {})
+                        row[key] = row.get(key, Fraction(0)) + b * di
+            generators.append((rest, dict(keys)))
+        for i, n in shared.items():
+            lo_i, hi_i = box[i].floats()
+            generators.append(((Fraction(lo_i), Fraction(hi_i)), n))
+        return BoxForm(constant, tuple(generators))
 
     def entry_range(self, key: tuple[int, int], theta: Sequence[Range]) -> tuple[float, float]:
         """The range of one varying entry for θ in the box, rounded outward."""
