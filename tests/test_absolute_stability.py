@@ -87,14 +87,6 @@ E15 = np.column_stack([[0, 0, 1.0], *(-np.outer([0, 0, 1.0], K15).T)])  # u1, u2
 BOUNDS15 = [0.5, 0.1, 0.1, 0.1]
 
 
-def _hinf_lower(A: np.ndarray, E: np.ndarray) -> float:
-    """max over a frequency grid of σ_max((jωI − A)⁻¹E): the H∞ norm from below."""
-    n = len(A)
-    return max(float(np.linalg.svd(np.linalg.solve(1j * w * np.eye(n) - A, E),
-                                   compute_uv=False)[0])
-               for w in np.concatenate([[0.0], np.logspace(-3, 3, 1500)]))
-
-
 def _example15_loop() -> oracles.Loop:
     x = sp.symbols("x1:4", real=True)
     w = sp.symbols("u1 u2_1 u2_2 u2_3", real=True)
@@ -137,7 +129,7 @@ def test_example15_circle_bound_and_gain_against_simulation_and_sweep(run_cli) -
         assert lo <= values.min() and values.max() <= hi
     # L2 gain from w to x: at least the H∞ norm of every linear loop in the sector
     gain = circle["metrics"]["l2_gain"]
-    lower = max(_hinf_lower(A15 + k * np.outer([1.0, 0, 0], [1.0, 0, 0]), E15)
+    lower = max(oracles.hinf_lower(A15 + k * np.outer([1.0, 0, 0], [1.0, 0, 0]), E15)
                 for k in np.linspace(0, 1, 11))
     assert lower <= gain <= 3 * lower, (lower, gain)
 

@@ -321,23 +321,31 @@ def level_set_refutes(loop: Loop, P: np.ndarray, center: np.ndarray, level: floa
         ts, xs, escaped = _segments(loop, X, choose, horizon, hold)
         if escaped:
             return "from the claimed set a solution escapes (|x| > 1e6)"
-        v = _values(P, center, xs)  # (T, S)
-        v0 = v[0]
-        cap = np.maximum(v0, level) * (1 + REL) + ABS * max(1.0, level)
-        bad = np.argwhere(v > cap[None, :])
-        if len(bad):
-            k, s = (int(i) for i in bad[0])
-            return (f"from x0 = {X[s].tolist()} (V(0) = {v0[s]:.6g}, c = {level:.6g}) "
-                    f"V(t = {ts[k]:.3g}) = {v[k, s]:.6g} > max(V(0), c)")
-        if box:
-            inside = v0 <= level
-            for i, (lo, hi) in box.items():
-                slack = REL * (hi - lo) + ABS
-                xi = xs[:, inside, i]
-                if xi.size and (xi.min() < lo - slack or xi.max() > hi + slack):
-                    return (f"a solution from inside V <= c reaches x{i + 1} in "
-                            f"[{xi.min():.6g}, {xi.max():.6g}], outside the claimed "
-                            f"[{lo:.6g}, {hi:.6g}]")
+        found = _level_violation(X, ts, xs, _values(P, center, xs), level, box or {})
+        if found:
+            return found
+    return None
+
+
+def _level_violation(X: np.ndarray, ts: np.ndarray, xs: np.ndarray, v: np.ndarray,
+                     level: float, box: dict[int, tuple[float, float]]) -> str | None:
+    """Along solutions xs (T, S, n) from X with V values v (T, S): V − c must never grow
+    while V ≥ c, and starts inside V <= c must stay in ``box`` (index → [lo, hi])."""
+    v0 = v[0]
+    cap = np.maximum(v0, level) * (1 + REL) + ABS * max(1.0, level)
+    bad = np.argwhere(v > cap[None, :])
+    if len(bad):
+        k, s = (int(i) for i in bad[0])
+        return (f"from x0 = {X[s].tolist()} (V(0) = {v0[s]:.6g}, c = {level:.6g}) "
+                f"V(t = {ts[k]:.3g}) = {v[k, s]:.6g} > max(V(0), c)")
+    inside = v0 <= level
+    for i, (lo, hi) in box.items():
+        slack = REL * (hi - lo) + ABS
+        xi = xs[:, inside, i]
+        if xi.size and (xi.min() < lo - slack or xi.max() > hi + slack):
+            return (f"a solution from inside V <= c reaches x{i + 1} in "
+                    f"[{xi.min():.6g}, {xi.max():.6g}], outside the claimed "
+                    f"[{lo:.6g}, {hi:.6g}]")
     return None
 
 
@@ -858,7 +866,6 @@ def _lure_simulation_refutes(A: np.ndarray, b: np.ndarray, c: np.ndarray, E: np.
 
     loop = Loop(f, dfdw, bound)
     X0 = np.array(starts + [4 * x for x in starts[:4]])
-    inside = np.arange(len(X0)) < len(starts)
     choices = [bang_bang(loop, P, np.zeros(n))]
     choices += [_constant(bound * np.array(v)) for v in
                 itertools.product((-1.0, 1.0), repeat=len(bound))][:4]
@@ -867,16 +874,7 @@ def _lure_simulation_refutes(A: np.ndarray, b: np.ndarray, c: np.ndarray, E: np.
         if escaped:
             return "a solution escapes (|x| > 1e6)"
         v = np.array([[V(x) for x in row] for row in xs])
-        cap = np.maximum(v[0], level) * (1 + REL) + ABS * max(1.0, level)
-        bad = np.argwhere(v > cap[None, :])
-        if len(bad):
-            k, s = (int(i) for i in bad[0])
-            return (f"from x0 = {X0[s].tolist()} V(t = {ts[k]:.3g}) = {v[k, s]:.6g} > "
-                    f"max(V(0), c = {level:.6g})")
-        for i, (lo, hi) in enumerate(box):
-            xi = xs[:, inside, i]
-            slack = REL * (hi - lo) + ABS
-            if xi.min() < lo - slack or xi.max() > hi + slack:
-                return (f"a solution from V <= c reaches x{i + 1} in [{xi.min():.6g}, "
-                        f"{xi.max():.6g}], outside the claimed [{lo:.6g}, {hi:.6g}]")
+        found = _level_violation(X0, ts, xs, v, level, dict(enumerate(box)))
+        if found:
+            return found
     return None
