@@ -10,6 +10,9 @@ description: >
 # expected (docs/catalog.md):
 #   rk4 at 400 Hz reproduces the continuous-time loop (appendixA-model-follower) to
 #   plotting accuracy; cruder discretizations (euler, or much lower rates) degrade
+#   lyapunov: the sampled loop's fixed point y = r is locally exponentially stable: the
+#   one-step map's Jacobian has spectral radius 0.9997678 (near e^(-0.0929/400) of the
+#   continuous loop's abscissa -0.0929), a contraction rho = 0.9997679 per period certified
 parameters:
   theta_hat: 1.5
 plant:
@@ -26,4 +29,8 @@ controller:
     C_P: same_as_C
   sampling: {rate_hz: 400, method: rk4}
 reference: {step: 1.0}
-checks: [structure]
+checks:
+  structure:
+  lyapunov:             # the sampled loop's one-step map, linearized at its fixed point
+    certificates: [linearization]
+expect: {"lyapunov:linearization": proved}

@@ -181,14 +181,17 @@ def test_appendixC_sampling_rate_sweep_and_replay(run_cli, db_path: Path, tmp_pa
     # A); a 1 Hz zero-order hold is far below the loop's bandwidth (compensator poles
     # near -4 rad/s, a period of 1 s) and must lose it.
     text = (SPECS / "appendixC-discrete-model-follower.yaml").read_text()
-    text = text.replace("checks: [structure]", """checks:
+    # the spec's own checks and expectations (structure, lyapunov) give way to the sweep
+    text = text[:text.index("\nchecks:")] + """
+checks:
   montecarlo:
     samples: 1
     families: [zero]
     adversarial: false
     tracking: {final: 0.05}
     extend: 2
-    sweep: {parameter: rate_hz, values: [400, 20, 5, 2, 1]}""")
+    sweep: {parameter: rate_hz, values: [400, 20, 5, 2, 1]}
+"""
     assert "sweep: {parameter: rate_hz" in text
     spec = tmp_path / "appendixC-rates.yaml"
     spec.write_text(text)
