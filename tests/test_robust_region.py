@@ -4,7 +4,6 @@ sets under bang-bang and constant vertex disturbances (tests/soundness/oracles.p
 
 from __future__ import annotations
 
-import json
 import math
 from fractions import Fraction
 from pathlib import Path
@@ -14,17 +13,7 @@ import pytest
 import sympy as sp
 
 from tests.soundness import oracles
-
-
-def _certify(run_cli, path: Path, *args: str) -> tuple[int, dict]:
-    code, out, err = run_cli("certify", str(path), "--json", "--no-store", *args)
-    assert code in (0, 1, 3), err
-    return code, json.loads(out)
-
-
-def _result(data: dict, target: str) -> dict:
-    return next(c for c in data["certificates"] if c["target"] == target) | next(
-        c for c in data["checks"] if c["target"] == target)
+from tests.test_certify import _certify, _result
 
 
 def _spec(tmp_path: Path, name: str, states: str, dynamics: str, bound: float,
