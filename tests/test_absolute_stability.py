@@ -234,3 +234,32 @@ def test_a_channel_away_from_its_zero_takes_the_slope_as_sector(run_cli, tmp_pat
     assert circle["verdict"] == "proved", circle["summary"]
     assert circle["evidence"]["center"] == [-0.5]
     assert circle["evidence"]["rechecked"]["channels"][0]["shifted"] is True
+
+
+def test_spec_functions_and_two_channels(run_cli, tmp_path) -> None:
+    """f = 2 tanh(s/3) and the dead zone g = s − sat(s), the spec's own functions: the
+    parser inlines them, so the channels are tanh(x1/3) (B = −2) and sat(x2) (B = 1); the
+    circle claim is simulated with the true f and g under bang-bang and vertex
+    disturbances."""
+    path = tmp_path / "two.yaml"
+    path.write_text(
+        "nlverify: 1\nname: two\nplant:\n  states: {x1: 0, x2: 0}\n  inputs: [u]\n"
+        "  outputs: {y: x1}\n  functions: {f: \"2*tanh(s/3)\", g: \"s - sat(s)\"}\n"
+        "  dynamics: {x1: x2, x2: \"-2*x1 - 3*x2 - f(x1) - g(x2) + u\"}\n"
+        "controller: {map: \"0\"}\ndisturbances: {u1: {bound: 1.0}}\n"
+        "checks: {lyapunov: {certificates: [circle]}}\n")
+    circle = _result(_certify(run_cli, path), "circle")
+    assert circle["verdict"] == "proved", circle["summary"]
+    ev = circle["evidence"]
+    channels = {c["phi"]: c for c in ev["rechecked"]["channels"]}
+    assert set(channels) == {"tanh(x1/3)", "sat(x2)"}
+    assert channels["tanh(x1/3)"]["c"] == [1 / 3, 0.0] and channels["sat(x2)"]["c"] == [0, 1]
+    x = sp.symbols("x1 x2", real=True)
+    w = sp.Symbol("u1", real=True)
+    g = x[1] - sp.Min(sp.Max(x[1], -1), 1)
+    loop = oracles.Loop.from_sympy(
+        [x[1], -2 * x[0] - 3 * x[1] - 2 * sp.tanh(x[0] / 3) - g + w], x, [w], [1.0])
+    box = {i: tuple(ev["region"][f"x{i + 1}"]) for i in range(2)}
+    found = oracles.level_set_refutes(loop, np.array(ev["P"]), np.zeros(2),
+                                      float(ev["level"]), box=box)
+    assert found is None, found
