@@ -121,9 +121,14 @@ class StoreError(NlverifyError):
 
 
 class Interrupted(NlverifyError):
-    """Interrupted (Ctrl-C); what was finished is kept, as the message says."""
+    """Interrupted (Ctrl-C, 130; or SIGTERM, 143); what was finished is kept, as the
+    message says."""
 
     exit_code = 130
+
+    def __init__(self, message: str, *, exit_code: int = 130) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 def is_solver_panic(exc: BaseException) -> bool:

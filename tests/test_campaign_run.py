@@ -256,7 +256,7 @@ def test_failed_expectation_gives_exit_1_and_a_junit_failure_with_replay(
     assert failure is not None
     assert "montecarlo: expected falsified, got no_counterexample" in (failure.get("message")
                                                                      or "")
-    assert "nlverify check" in (failure.text or "") and "--set beta=2" in (failure.text or "")
+    assert "nlverify check" in (failure.text or "") and "--set beta=2.0" in (failure.text or "")
     # the passing case's counterexample is replayable from the run the campaign stored
     with sqlite3.connect(db) as conn:
         run_id = conn.execute(

@@ -230,7 +230,7 @@ def test_a_schema_1_database_is_brought_forward_with_typed_evidence(tmp_path: Pa
         before = conn.execute("select count(*) from check_results").fetchone()[0]
     store = Store.open(db)
     try:
-        assert store.schema_version == 3
+        assert store.schema_version == 4
         runs = store.runs()
         assert len(runs) == 5
         ex11 = next(r for r in runs if r.command == "nlverify check specs/example11.yaml")
@@ -269,7 +269,7 @@ def test_reading_a_schema_1_database_read_only_changes_no_byte(tmp_path: Path) -
     data = db.read_bytes()
     store = Store.open(db, readonly=True)
     try:
-        assert store.schema_version == 3 and len(store.runs()) == 5
+        assert store.schema_version == 4 and len(store.runs()) == 5
     finally:
         store.close()
     assert db.read_bytes() == data

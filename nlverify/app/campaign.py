@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import shlex
 import time
 import uuid
 from pathlib import Path
@@ -17,13 +18,17 @@ from typing import TYPE_CHECKING, Any, cast
 
 from nlverify.campaign.judge import CaseOutcome, Limit, judge_case, limits, summary
 from nlverify.campaign.model import LoadedCampaign, load_campaign_file
-from nlverify.campaign.plan import Plan, plan_campaign
+from nlverify.campaign.plan import Plan, PlannedUnit, plan_campaign
 from nlverify.campaign.run import CampaignProgress, ExecutorKind, no_progress, run_units
+from nlverify.campaign.stopping import Terminated, sigterm_as_interrupt
 from nlverify.errors import Interrupted, UsageError
 from nlverify.verdicts import Outcome
 
 if TYPE_CHECKING:
     from nlverify.store.db import Store
+
+TERMINATED = 128 + 15
+"""The exit code after SIGTERM, as a shell reports a process that SIGTERM ended."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,49 +112,59 @@ def run_campaign_file(path: str, *, command: str, executor: str | None = None,
     SpecError, UsageError
         For anything wrong in the campaign, its specs or the arguments (nothing written).
     Interrupted
-        On Ctrl-C, after marking the campaign interrupted; every finished unit is kept.
+        On Ctrl-C (exit 130) or SIGTERM (143), after marking the campaign interrupted;
+        every finished unit is kept, and the message gives the command that finishes it.
     """
     from nlverify.store.campaigns import (
         CampaignRecord,
         UnitRow,
         finish_campaign,
+        resume_campaign,
         start_campaign,
         unit_rows,
     )
-    from nlverify.store.db import check_db_path, now
+    from nlverify.store.db import Store, check_db_path, now
+    from nlverify.store.lease import Heartbeat
 
     loaded = load_campaign_file(path)
     plan = plan_campaign(loaded)
     settings = resolve_settings(loaded, executor=executor, workers=workers,
                                 scheduler=scheduler, db=db, junit=junit)
     check_db_path(settings.db)
-    from nlverify.store.db import Store
-
+    if resume is not None and not Path(settings.db).is_file():
+        raise UsageError(f"--resume {resume}: no such campaign: there is no results "
+                         f"database at {settings.db} (give the --db the campaign ran with)")
     clock = time.perf_counter()
     store = Store.open(settings.db)
     try:
         if resume is not None:
             campaign_id, started = _resumable(store, plan, resume)
+            lease = resume_campaign(store, campaign_id, f"--resume {resume}")
         else:
             campaign_id, started = uuid.uuid4().hex[:12], now()
-            start_campaign(store, CampaignRecord(
+            lease = start_campaign(store, CampaignRecord(
                 campaign_id, loaded.campaign.campaign, loaded.file, loaded.hash, loaded.text,
                 loaded.campaign.seed, started, settings.to_json()),
                 [UnitRow(u.key, u.case_key, case.id, u.work.check, u.position)
                  for case in plan.cases for u in case.units])
-        done = {row.key for row in unit_rows(store, campaign_id) if row.done}
-        todo = [u for u in plan.units if u.key not in done]
+        todo: list[PlannedUnit] = []
         try:
-            run_units(store, campaign_id, todo, {c.key: c for c in plan.cases},
-                      kind=settings.executor, workers=settings.workers,
-                      scheduler=settings.scheduler, command=command,
-                      total=len(plan.units), progress=progress)
-        except KeyboardInterrupt:
+            with sigterm_as_interrupt(), Heartbeat(settings.db, lease):
+                done = {row.key for row in unit_rows(store, campaign_id) if row.done}
+                todo = [u for u in plan.units if u.key not in done]
+                run_units(store, campaign_id, todo, {c.key: c for c in plan.cases},
+                          kind=settings.executor, workers=settings.workers,
+                          scheduler=settings.scheduler, command=command,
+                          total=len(plan.units), progress=progress)
+                outcomes = _judge(store, plan, campaign_id)
+        except KeyboardInterrupt as exc:
+            code = TERMINATED if isinstance(exc, Terminated) else int(Outcome.INTERRUPTED)
             kept = sum(row.done for row in unit_rows(store, campaign_id))
-            finish_campaign(store, campaign_id, "interrupted", int(Outcome.INTERRUPTED))
-            raise Interrupted(f"interrupted; {kept} of {len(plan.units)} units are stored: "
-                              f"finish with --resume {campaign_id}") from None
-        outcomes = _judge(store, plan, campaign_id)
+            finish_campaign(store, lease, "interrupted", code)
+            what = "terminated (SIGTERM)" if code == TERMINATED else "interrupted"
+            raise Interrupted(f"{what}; {kept} of {len(plan.units)} units are stored: finish "
+                              f"with {resume_command(path, settings.db, campaign_id)}",
+                              exit_code=code) from None
         run = CampaignRun(campaign_id, loaded.campaign.campaign, loaded.file, settings,
                           outcomes, tuple(limits(outcomes)), len(plan.units), len(todo),
                           time.perf_counter() - clock)
@@ -158,18 +173,24 @@ def run_campaign_file(path: str, *, command: str, executor: str | None = None,
 
             write_junit(settings.junit, junit_tree(run.name, outcomes, db=settings.db,
                                                    started=started, seconds=run.seconds))
-        finish_campaign(store, campaign_id, "passed" if run.exit_code == 0 else "failed",
+        finish_campaign(store, lease, "passed" if run.exit_code == 0 else "failed",
                         run.exit_code)
     finally:
         store.close()
     return run
 
 
+def resume_command(path: str, db: str, campaign_id: str) -> str:
+    """The command that finishes the campaign: only its units not yet stored."""
+    return (f"nlverify campaign {shlex.quote(path)} --db {shlex.quote(db)} "
+            f"--resume {campaign_id}")
+
+
 def _resumable(store: Store, plan: Plan, resume: str) -> tuple[str, str]:
     """The id and start of the campaign to resume, refused if its plan differs."""
     from nlverify.store.campaigns import find_campaign, unit_rows
 
-    row = find_campaign(store, resume)
+    row = find_campaign(store, resume, "--resume")
     if row["hash"] != plan.loaded.hash:
         raise UsageError(f"--resume {resume}: {plan.loaded.file} is not the campaign file "
                          f"that run started from ({row['file']}, changed since?); start a new "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -30,16 +32,49 @@ def bisect_only(only: str | None, bisect: str | None
     return "montecarlo", {"bisect": {"channel": bisect}}
 
 
+def parse_options(only: str | None, items: Sequence[str]) -> dict[str, Any]:
+    """``--option NAME=VALUE`` items as options of the ``--only`` check: VALUE is read as
+    JSON (``10``, ``0.25``, ``[1, 2]``, ``{"channel": "u2"}``), else taken as text
+    (``rk4``); never evaluated.
+
+    Raises
+    ------
+    UsageError
+        For an item without ``=``, or ``--option`` without ``--only``.
+    """
+    if items and only is None:
+        raise UsageError("--option sets an option of the --only check; give --only CHECK")
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip().isidentifier() or not text.strip():
+            raise UsageError(f"--option {item}: expected NAME=VALUE, e.g. --option samples=10")
+        try:
+            out[name.strip()] = json.loads(text, parse_constant=_not_finite)
+        except ValueError:
+            out[name.strip()] = text.strip()
+    return out
+
+
+def _not_finite(text: str) -> Any:
+    raise UsageError(f"--option: {text} is not a finite number")
+
+
 def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
                overrides: Sequence[tuple[str, Value]] = (), progress: Progress | None = None,
-               store_results: bool = True, only_options: Mapping[str, Any] | None = None
-               ) -> CheckRun:
+               store_results: bool = True, only_options: Mapping[str, Any] | None = None,
+               seed: int | None = None) -> CheckRun:
     """Run a spec's checks and store the run in one transaction.
 
-    Nothing is written unless every check has finished: a bad spec, an exception inside a
-    check or an interrupt leave the database as it was.
+    ``seed`` replaces the spec's ``seed:`` (what a campaign's reproduce command gives: the
+    unit's seed). Nothing is written unless every check has finished: a bad spec, an
+    exception inside a check or an interrupt leave the database as it was.
     """
     prepared = prepare(path, overrides, only, only_options)
+    if seed is not None:
+        spec = prepared.loaded.spec.model_copy(update={"seed": seed})
+        prepared = dataclasses.replace(
+            prepared, loaded=dataclasses.replace(prepared.loaded, spec=spec))
     from nlverify.store.db import check_db_path, now
 
     if store_results:

@@ -122,9 +122,13 @@ def _links(folder: Path) -> Callable[[StoredRun], str | None]:
     return href
 
 
-def report_campaign(db_path: str, campaign_id: str, out: str | None = None) -> Written:
-    """Write a campaign's report: the spec × scenario matrix and its runs' sweeps."""
+def report_campaign(db_path: str, campaign: str, out: str | None = None) -> Written:
+    """Write a campaign's report (``campaign``: its id, a unique id prefix, or its name for
+    the latest run of it): the spec × scenario matrix and its runs' sweeps."""
+    from nlverify.store.campaigns import find_campaign
+
     with open_store(db_path) as store:
+        campaign_id = str(find_campaign(store, campaign, "--campaign")["id"])
         runs = store.runs(campaign=campaign_id)
         if not runs:
             raise UsageError(f"no runs of campaign '{campaign_id}' in {db_path} "

@@ -89,15 +89,20 @@ def parse_since(text: str, now: dt.datetime | None = None) -> str:
 def list_runs(db_path: str, *, spec: str | None = None, verdict: str | None = None,
               since: str | None = None, campaign: str | None = None,
               limit: int | None = None) -> list[StoredRun]:
-    """The stored runs, newest first, filtered as ``nlverify results list`` is."""
+    """The stored runs, newest first, filtered as ``nlverify results list`` is
+    (``campaign``: an id, a unique id prefix, or a name for the latest run of it)."""
     if verdict is not None and verdict not in VERDICTS:
         raise UsageError(f"--verdict {verdict}: expected one of {', '.join(VERDICTS)}")
     if limit is not None and limit < 1:
         raise UsageError(f"--limit {limit}: expected a positive number of runs")
+    from nlverify.store.campaigns import find_campaign
+
     with open_store(db_path) as store:
+        campaign_id = None if campaign is None else \
+            str(find_campaign(store, campaign, "--campaign")["id"])
         return store.runs(spec=spec, verdict=verdict,
                           since=None if since is None else parse_since(since),
-                          campaign=campaign, limit=limit)
+                          campaign=campaign_id, limit=limit)
 
 
 def run_json(run: StoredRun) -> dict[str, Any]:

@@ -17,16 +17,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from nlverify.campaign.judge import CaseOutcome
-from nlverify.campaign.plan import value_text
 from nlverify.verdicts import Verdict
 
 
 def replay_commands(outcome: CaseOutcome, db: str) -> list[str]:
-    """The commands that reproduce a case: the check with its overrides, and the replay of
-    every stored counterexample (a falsified montecarlo result's run)."""
-    case = outcome.case
-    sets = " ".join(f"--set {a}={value_text(v)}" for a, v in case.scenario if "." not in a)
-    commands = [f"nlverify check {shlex.quote(case.spec_file)}" + (f" {sets}" if sets else "")]
+    """The commands that reproduce a case: each unit's check with its overrides, options
+    and seed, and the replay of every stored counterexample (a falsified montecarlo
+    result's run)."""
+    commands = [unit.reproduce for unit in outcome.case.units]
     for run_id, result in zip(outcome.result_runs, outcome.results, strict=True):
         if result.check == "montecarlo" and result.verdict is Verdict.FALSIFIED:
             commands.append(f"nlverify replay {run_id} --db {shlex.quote(db)}")

@@ -31,6 +31,7 @@ Axis = Annotated[str, Field(pattern=AXIS_PATTERN, max_length=130)]
 ``--set`` name (a parameter ``theta_hat``, ``rate_hz``, ``method``, ``u2.bound``, ...)."""
 ExpectKey = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(:\S.*)?$")]
 MAX_POINTS = 10_000
+CAMPAIGN_START = "'nlverify: 1' and 'campaign: NAME'"
 
 _OPERATORS: dict[str, Callable[[float, float], bool]] = {
     "<=": operator.le, ">=": operator.ge, "<": operator.lt, ">": operator.gt,
@@ -210,11 +211,11 @@ def load_campaign_file(path: str | FsPath) -> LoadedCampaign:
     """
     file = str(path)
     data = read_input_file(path, "campaign")
-    tree, marks = load_yaml(data, file)
+    tree, marks = load_yaml(data, file, kind="campaign file", starts=CAMPAIGN_START)
     if tree.get("nlverify") != 1 or "campaign" not in tree:
         line = marks.get(("nlverify",), (1, 1))[0]
-        raise SpecError("not a campaign file: it starts with 'nlverify: 1' and "
-                        "'campaign: NAME'", file=file, line=line,
+        raise SpecError(f"not a campaign file: it starts with {CAMPAIGN_START}", file=file,
+                        line=line,
                         field="campaign" if tree.get("nlverify") == 1 else "nlverify")
     try:
         campaign = Campaign.model_validate(tree)

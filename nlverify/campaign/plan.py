@@ -14,7 +14,8 @@ import glob
 import hashlib
 import itertools
 import json
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -22,6 +23,7 @@ import numpy as np
 import pydantic
 
 from nlverify.campaign.model import Entry, LoadedCampaign, Threshold, parse_threshold
+from nlverify.campaign.reproduce import check_command
 from nlverify.errors import UsageError
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part, validation_error
 from nlverify.spec.options import merge_options
@@ -30,6 +32,8 @@ from nlverify.units import WorkUnit
 from nlverify.verdicts import Verdict
 
 Scenario = tuple[tuple[str, Any], ...]
+MAX_UNITS = 100_000
+"""The most work units a campaign may plan (counted before any is built)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,6 +44,7 @@ class PlannedUnit:
     case_key: str
     position: int  # within the case, in the spec's check order
     work: WorkUnit
+    reproduce: str = ""  # the `nlverify check` command that computes the same unit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,7 +118,8 @@ def plan_campaign(loaded: LoadedCampaign) -> Plan:
         matched: set[int] = set()
         for spec_path in _spec_files(loaded, i, entry):
             spec = load_spec_file(spec_path)
-            for case in _cases(loaded, i, entry, spec, registry, matched):
+            for case in _cases(loaded, i, entry, spec, registry, matched,
+                               sum(len(c.units) for c in cases)):
                 if case.key in seen:
                     raise loaded.error(f"the case {case.id} ({spec.file}) is planned twice "
                                        f"(also by {seen[case.key]})", ("specs", i, "path"))
@@ -162,10 +168,13 @@ def _is_option(axis: str, registry: Mapping[str, Any]) -> bool:
 
 
 def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
-           registry: Mapping[str, Any], matched: set[int]) -> list[Case]:
+           registry: Mapping[str, Any], matched: set[int], planned: int) -> list[Case]:
+    """The cases of one spec of an entry; ``planned``: the units of the cases before."""
     spec_checks = spec.spec.check_options()
     checks = list(spec_checks) if entry.checks is None else entry.checks
     for j, name in enumerate(checks):
+        if name in checks[:j]:  # its units would share one key
+            raise loaded.error(f"the check '{name}' is listed twice", ("specs", i, "checks", j))
         if name not in registry:  # a check the spec does not list runs with its defaults
             close = difflib.get_close_matches(name, list(registry), n=1)
             raise loaded.error(f"unknown check '{name}' (available: {', '.join(registry)})",
@@ -181,21 +190,35 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
                                f"'{axis.partition('.')[0]}', which this entry does not run "
                                f"(checks: {', '.join(checks)})",
                                ("specs", i, "grid", "axes", axis))
-    out = []
+    # Counted before any unit is built: a huge plan (chunk: 1 of a million samples) is
+    # refused at once instead of being built in memory for minutes.
+    resolved = []
     for scenario in _scenarios(entry):
         overrides = _overrides(loaded, i, spec, scenario, registry)
+        options = {check: _options(loaded, i, entry, spec, registry[check], check, scenario)
+                   for check in checks}
+        planned += sum(_chunk_count(entry, check, options[check]) for check in checks)
+        if planned > MAX_UNITS:
+            raise loaded.error(f"the campaign has more than {MAX_UNITS} work units",
+                               ("specs", i, "chunk" if entry.chunk else "path"),
+                               "a larger chunk, a smaller grid, or several campaigns")
+        resolved.append((scenario, overrides, options))
+    out = []
+    for scenario, overrides, options_of in resolved:
         key = digest([spec.hash, [list(item) for item in scenario]])
         units: list[PlannedUnit] = []
         for check in checks:
-            options = _options(loaded, i, entry, spec, registry[check], check, scenario)
+            options = options_of[check]
             seed = unit_seed(loaded.campaign.seed, key, check)
+            campaign_set = [*entry.options.get(check, {}), *_axis_options(check, scenario)]
             for index_range in _chunks(entry, check, options):
                 work = WorkUnit(spec_text=spec.text, spec_hash=spec.hash, spec_file=spec.file,
                                 overrides=overrides, check=check, options=options, seed=seed,
                                 index_range=index_range)
                 unit_key = digest([key, check, options,
                                    None if index_range is None else list(index_range)])
-                units.append(PlannedUnit(unit_key, key, len(units), work))
+                units.append(PlannedUnit(unit_key, key, len(units), work,
+                                         check_command(work, campaign_set)))
         expect, thresholds = _expectations(loaded, i, entry, spec, checks, scenario, matched)
         name = spec.spec.name
         if scenario:
@@ -205,17 +228,25 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
     return out
 
 
+def _chunk_count(entry: Entry, check: str, options: Mapping[str, Any]) -> int:
+    """How many units the check is split into (``entry.chunk`` random cases each)."""
+    samples = options.get("samples")
+    if check != "montecarlo" or entry.chunk is None or not isinstance(samples, int):
+        return 1
+    return max(1, math.ceil(samples / entry.chunk))
+
+
 def _chunks(entry: Entry, check: str, options: Mapping[str, Any]
-            ) -> list[tuple[int, int] | None]:
+            ) -> Iterator[tuple[int, int] | None]:
     """The index ranges of a montecarlo check's random cases, ``entry.chunk`` per unit
     (all chunks share the case's seed, so together they try exactly what one unit would;
     the adversarial stages run in the first)."""
-    samples = options.get("samples")
-    if check != "montecarlo" or entry.chunk is None or not isinstance(samples, int) \
-            or samples <= entry.chunk:
-        return [None]
-    return [(start, min(start + entry.chunk, samples))
-            for start in range(0, samples, entry.chunk)]
+    if _chunk_count(entry, check, options) == 1:
+        yield None
+        return
+    samples, chunk = int(options["samples"]), int(entry.chunk or 1)
+    for start in range(0, samples, chunk):
+        yield start, min(start + chunk, samples)
 
 
 def _overrides(loaded: LoadedCampaign, i: int, spec: LoadedSpec, scenario: Scenario,
@@ -240,8 +271,7 @@ def _overrides(loaded: LoadedCampaign, i: int, spec: LoadedSpec, scenario: Scena
 def _options(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec, check: Any,
              name: str, scenario: Scenario) -> dict[str, Any]:
     """The check's options: the spec's, the entry's on top, then the scenario's axes."""
-    axis_values = {axis.partition(".")[2]: v for axis, v in scenario
-                   if axis.partition(".")[0] == name and "." in axis}
+    axis_values = _axis_options(name, scenario)
     spec_options = spec.spec.check_options().get(name, {})
     raw = merge_options(merge_options(spec_options, entry.options.get(name, {})), axis_values)
     try:
@@ -260,6 +290,12 @@ def _options(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec, che
         raise loaded.error(f"{name}: {error.field}: {error.message}"
                            + (f" (at {where})" if where else ""), path, error.hint) from None
     return dict(options.model_dump(mode="json"))
+
+
+def _axis_options(check: str, scenario: Scenario) -> dict[str, Any]:
+    """The options of ``check`` that the scenario's axes set (``montecarlo.samples``)."""
+    return {axis.partition(".")[2]: v for axis, v in scenario
+            if axis.partition(".")[0] == check and "." in axis}
 
 
 def _expectations(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,

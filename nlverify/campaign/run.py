@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
-import signal
+import os
 import time
 from collections.abc import Callable, Generator, Mapping, Sequence
 from typing import TYPE_CHECKING, Literal
 
 from nlverify.campaign.plan import Case, PlannedUnit
+from nlverify.campaign.stopping import worker_started
 from nlverify.store.campaigns import commit_unit
 from nlverify.store.db import RunRecord, Store, now
 from nlverify.verdicts import CheckResult, Outcome, Verdict, judge
@@ -94,11 +95,6 @@ def _not_applicable(work: WorkUnit) -> str | None:
     return check.accepts(system, check.Options.model_validate(dict(work.options)))
 
 
-def _ignore_sigint() -> None:
-    # Ctrl-C reaches the whole process group; the parent alone decides (it stops the pool).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
             scheduler: str | None = None) -> Generator[UnitOutcome, None, None]:
     """The units' outcomes in the order they finish (serial: in order).
@@ -114,7 +110,8 @@ def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
     elif kind == "local":
         # spawn, not fork: workers start clean (no copy of the parent's threads or state).
         context = multiprocessing.get_context("spawn")
-        with context.Pool(min(workers, len(units)), initializer=_ignore_sigint) as pool:
+        with context.Pool(min(workers, len(units)), initializer=worker_started,
+                          initargs=(os.getpid(),)) as pool:
             yield from pool.imap_unordered(compute, units, chunksize=1)
     else:
         yield from _dask(units, workers, scheduler)

@@ -31,8 +31,14 @@ from nlverify.spec.overrides import parse_sets
 @click.option("--bisect", "bisect", metavar="CHANNEL",
               help="Run only the montecarlo check, adding the smallest falsifying constant "
                    "bias (or initial value) of CHANNEL, e.g. u2.")
+@click.option("--option", "options", multiple=True, metavar="NAME=VALUE",
+              help="An option of the --only check (repeatable; VALUE is JSON, else text), "
+                   "e.g. --only montecarlo --option samples=10.")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1),
+              help="The random seed, in place of the spec's seed: (a campaign unit's).")
 def check(spec: str, db_path: str, as_json: bool, only: str | None,
-          sets: tuple[str, ...], no_store: bool, bisect: str | None) -> None:
+          sets: tuple[str, ...], no_store: bool, bisect: str | None,
+          options: tuple[str, ...], seed: int | None) -> None:
     """Run a spec's checks, print the verdict table and store the run.
 
     Exit codes: 0 every check passed (or every `expect:` held), 1 a check failed or an
@@ -44,13 +50,17 @@ def check(spec: str, db_path: str, as_json: bool, only: str | None,
       nlverify check specs/appendixA-model-follower.yaml --set theta_hat=2 --json
       nlverify check specs/example11.yaml --bisect u2
     """
-    from nlverify.app.check import bisect_only, check_spec
+    from nlverify.app.check import bisect_only, check_spec, parse_options
+    from nlverify.spec.options import merge_options
 
     only, only_options = bisect_only(only, bisect)
+    given = parse_options(only, options)
+    if given:
+        only_options = merge_options(only_options or {}, given)
     render.runs.run_command(as_json, lambda progress: check_spec(
         spec, db_path=db_path, command=command_line(), only=only, overrides=parse_sets(sets),
-        store_results=not no_store, only_options=only_options, progress=progress),
-        render.runs.show_check)
+        store_results=not no_store, only_options=only_options, progress=progress,
+        seed=seed), render.runs.show_check)
 
 
 @click.command()
@@ -168,8 +178,9 @@ def lambda_(spec: str, sets: tuple[str, ...], db_path: str, as_json: bool,
                    "else a LocalCluster of --workers processes); serial: this process.")
 @click.option("--scheduler", metavar="ADDR",
               help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor dask).")
-@click.option("--resume", metavar="RUN",
-              help="Finish an interrupted campaign: run only its units not yet stored.")
+@click.option("--resume", metavar="CAMPAIGN",
+              help="Finish an interrupted campaign (its id, a unique id prefix, or its name "
+                   "for the latest run of it): run only its units not yet stored.")
 @click.option("--junit", metavar="PATH", help="Write a JUnit XML report.")
 @click.option("--db", "db_path", metavar="PATH", help=DB_HELP)
 @json_option
@@ -178,8 +189,10 @@ def campaign(campaign_file: str, workers: int | None, executor: str | None,
              db_path: str | None, as_json: bool) -> None:
     """Run a campaign: specs × scenario grids, in parallel, stored unit by unit.
 
-    Exit codes: 0 every expectation held, 1 one did not, 2 bad campaign or arguments,
-    130 interrupted (finished units are kept; finish with --resume).
+    Exit codes: 0 every expectation held, 1 one did not, 2 bad campaign or arguments
+    (or --resume of a campaign that is running), 4 the database cannot be written, 130
+    interrupted, 143 terminated by SIGTERM (finished units are kept; finish with the
+    printed --resume command).
 
     \b
     Example:

@@ -59,7 +59,8 @@ def results(ctx: click.Context) -> None:
                    "no_counterexample, inconclusive) or outcome (passed, failed).")
 @click.option("--since", metavar="DATE", help="Only runs started since DATE (2026-01-31, "
                                                "2026-01-31T14:00) or an age (7d, 12h, 2w).")
-@click.option("--campaign", metavar="ID", help="Only runs of this campaign.")
+@click.option("--campaign", metavar="ID", help="Only runs of this campaign: its id, a unique "
+              "id prefix, or its name (the latest run of it).")
 @click.option("--limit", type=click.IntRange(1), metavar="N", help="The newest N runs.")
 @db_option
 @json_option
@@ -128,8 +129,9 @@ def results_schema(as_json: bool) -> None:
 
 @click.command()
 @click.argument("run_id", metavar="RUN", required=False)
-@click.option("--campaign", "campaign", metavar="ID", help="Report a campaign: the spec × "
-              "scenario matrix and its sweeps.")
+@click.option("--campaign", "campaign", metavar="ID", help="Report a campaign (its id, a "
+              "unique id prefix, or its name: the latest run of it): the spec × scenario "
+              "matrix and its sweeps.")
 @click.option("--index", "index", is_flag=True, help="Write the index of every stored run.")
 @click.option("-o", "--output", "output", metavar="PATH", type=click.Path(dir_okay=False),
               help="The HTML file (default: reports/run-ID.html, reports/campaign-ID.html, "

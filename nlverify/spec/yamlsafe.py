@@ -44,8 +44,12 @@ _YAML11_BOOL = frozenset(
 _STR_TAG = "tag:yaml.org,2002:str"
 
 
-def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
+def load_yaml(data: bytes | str, file: str, *, kind: str = "spec",
+              starts: str = "'nlverify: 1'") -> tuple[Any, Marks]:
     """Parse one YAML document into dicts, lists and scalars plus a map path -> (line, col).
+
+    ``kind`` and ``starts``: what the file is and how it begins, for the message about an
+    empty file (a campaign file starts with 'nlverify: 1' and 'campaign: NAME').
 
     Raises
     ------
@@ -53,7 +57,7 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks]:
         For syntax errors and every construct the spec format refuses, with its position.
     """
     text = _decode(data, file)
-    empty = SpecError("the file is empty; a spec starts with 'nlverify: 1'", file=file, line=1)
+    empty = SpecError(f"the file is empty; a {kind} starts with {starts}", file=file, line=1)
     if not text.strip():
         raise empty
     fields = _FieldTracker()

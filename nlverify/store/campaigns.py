@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 from nlverify.errors import UsageError
-from nlverify.store.db import RunRecord, Store, now
+from nlverify.store.db import RunRecord, Store, like_prefix, now
+from nlverify.store.lease import Lease, refuse_live, release_lease, take_lease
 from nlverify.verdicts import CheckResult
 
 
@@ -51,20 +52,43 @@ class UnitRow:
         return self.run_id is not None or self.error is not None or self.skipped is not None
 
 
-def start_campaign(store: Store, record: CampaignRecord, units: Sequence[UnitRow]) -> None:
-    """Write the campaign and every planned unit (none done yet) in one transaction."""
-    _write(store, lambda: (
+def start_campaign(store: Store, record: CampaignRecord, units: Sequence[UnitRow]) -> Lease:
+    """Write the campaign, every planned unit (none done yet) and this process's lease on
+    it in one transaction; the lease."""
+    def write() -> Lease:
         store.db.table("campaigns").insert({
             "id": record.id, "name": record.name, "file": record.file, "hash": record.hash,
             "text": record.text, "seed": record.seed, "started": record.started,
             "finished": None, "status": "running", "exit_code": None, "units": len(units),
-            "settings": json.dumps(record.settings)}, pk="id"),
+            "settings": json.dumps(record.settings)}, pk="id")
         store.db.table("campaign_units").insert_all(
             [{"campaign_id": record.id, "key": u.key, "case_key": u.case_key,
               "case_id": u.case_id, "check_name": u.check, "position": u.position,
               "run_id": None, "error": None, "skipped": None, "finished": None,
               "seconds": None}
-             for u in units], pk=("campaign_id", "key"))))
+             for u in units], pk=("campaign_id", "key"))
+        return take_lease(store, record.id, "campaign")
+
+    return store.write(write, "the campaign")
+
+
+def resume_campaign(store: Store, campaign_id: str, option: str) -> Lease:
+    """Take the campaign's lease (refused while its holder lives) and mark it running
+    again, in one transaction; the lease.
+
+    Raises
+    ------
+    UsageError
+        When a live process holds the lease (one line naming it).
+    """
+    def write() -> Lease:
+        lease = take_lease(store, campaign_id, option)
+        store.db.execute("update campaigns set status = 'running', finished = null, "
+                         "exit_code = null where id = ?", [campaign_id])
+        return lease
+
+    refuse_live(store, campaign_id, option)  # at once, without waiting for the lock
+    return store.write(write, "the campaign")
 
 
 def commit_unit(store: Store, campaign_id: str, key: str, run: RunRecord | None,
@@ -79,33 +103,42 @@ def commit_unit(store: Store, campaign_id: str, key: str, run: RunRecord | None,
                          "finished = ?, seconds = ? where campaign_id = ? and key = ?",
                          [run_id, error, skipped, now(), seconds, campaign_id, key])
 
-    _write(store, write)
+    store.write(write, "the campaign")
 
 
-def finish_campaign(store: Store, campaign_id: str, status: str, exit_code: int) -> None:
-    _write(store, lambda: store.db.execute(
-        "update campaigns set finished = ?, status = ?, exit_code = ? where id = ?",
-        [now(), status, exit_code, campaign_id]))
+def finish_campaign(store: Store, lease: Lease, status: str, exit_code: int) -> None:
+    """Record how the campaign ended and give its lease back, in one transaction."""
+    def write() -> None:
+        store.db.execute(
+            "update campaigns set finished = ?, status = ?, exit_code = ? where id = ?",
+            [now(), status, exit_code, lease.campaign_id])
+        release_lease(store, lease)
+
+    store.write(write, "the campaign")
 
 
-def find_campaign(store: Store, id_or_prefix: str) -> dict[str, Any]:
-    """The campaign with this id or unique id prefix.
+def find_campaign(store: Store, given: str, option: str) -> dict[str, Any]:
+    """The campaign with this id, unique id prefix or name (the latest run of that name);
+    an id or prefix is tried first. ``option`` is the flag it came with, for the message.
 
     Raises
     ------
     UsageError
-        When no campaign, or more than one, matches.
+        When nothing matches, or a prefix matches several campaigns.
     """
-    rows = list(store.db["campaigns"].rows_where("id = ? or id like ?",
-                                                 [id_or_prefix, f"{id_or_prefix}%"]))
-    exact = [r for r in rows if r["id"] == id_or_prefix]
-    if exact:
-        return exact[0]
-    if not rows:
-        raise UsageError(f"--resume {id_or_prefix}: no such campaign in the database")
+    table = store.db["campaigns"]
+    rows = list(table.rows_where("id = ?", [given]))
+    if not rows and given:
+        rows = list(table.rows_where("id like ? escape '\\'", [like_prefix(given)],
+                                     limit=10))
     if len(rows) > 1:
-        raise UsageError(f"--resume {id_or_prefix}: ambiguous, matches "
-                         f"{', '.join(r['id'] for r in rows)}")
+        raise UsageError(f"{option} {given}: ambiguous, matches "
+                         f"{', '.join(sorted(r['id'] for r in rows))}; give more characters")
+    if not rows:
+        rows = list(table.rows_where("name = ?", [given], order_by="started desc", limit=1))
+    if not rows:
+        raise UsageError(f"{option} {given}: no campaign with this id, id prefix or name in "
+                         "the database")
     return rows[0]
 
 
@@ -113,8 +146,3 @@ def unit_rows(store: Store, campaign_id: str) -> list[UnitRow]:
     rows = store.db["campaign_units"].rows_where("campaign_id = ?", [campaign_id])
     return [UnitRow(r["key"], r["case_key"], r["case_id"], r["check_name"], r["position"],
                     r["run_id"], r["error"], r["skipped"], r["seconds"]) for r in rows]
-
-
-def _write(store: Store, step: Callable[[], object]) -> None:
-    # one transaction, run again while another writer holds the lock
-    store.write(step, "the campaign")

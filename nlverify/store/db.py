@@ -138,7 +138,7 @@ class Store:
     -------
     >>> store = Store.open(":memory:")
     >>> store.schema_version
-    3
+    4
     """
 
     def __init__(self, db: sqlite_utils.Database) -> None:
@@ -289,7 +289,7 @@ class Store:
         rows = list(self.db["runs"].rows_where("id = ?", [run_id]))
         if not rows and run_id:
             rows = list(self.db["runs"].rows_where("id like ? escape '\\'",
-                                                   [_like_prefix(run_id)], limit=10))
+                                                   [like_prefix(run_id)], limit=10))
         if len(rows) > 1:
             listed = ", ".join(sorted(r["id"] for r in rows))
             raise UsageError(f"run id prefix '{run_id}' is ambiguous: it matches {listed}; "
@@ -415,7 +415,7 @@ def _looks_like_sqlite(path: Path) -> bool:
         return fh.read(16) == b"SQLite format 3\x00"
 
 
-def _like_prefix(prefix: str) -> str:
+def like_prefix(prefix: str) -> str:
     escaped = prefix.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
     return escaped + "%"
 

@@ -4,7 +4,8 @@ Version 1: specs, runs, check_results. Version 2: what a run was (parameter over
 the checks and options as resolved, the design verdict apart from whether the spec's
 ``expect:`` held, the campaign a run belongs to) and typed evidence (a ``kind`` tag on
 every stored evidence object; rows written by version 1 are converted). Version 3:
-campaigns and their planned work units (``campaigns``, ``campaign_units``).
+campaigns and their planned work units (``campaigns``, ``campaign_units``). Version 4: the
+lease of a running campaign (``campaign_leases``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from nlverify.evidence import Evidence, NoteEvidence
 from nlverify.store.locking import immediate
 from nlverify.verdicts import Verdict, combined_verdict
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 
 def _v1(db: sqlite_utils.Database) -> None:
@@ -127,7 +128,15 @@ def _v3(db: sqlite_utils.Database) -> None:
     db.table("campaign_units").create_index(["run_id"])
 
 
-MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_v1, _v2, _v3]
+def _v4(db: sqlite_utils.Database) -> None:
+    """The lease of a running campaign: who runs it (pid, host), since when, and its
+    heartbeat; a resume is refused while the holder lives (nlverify/store/lease.py)."""
+    db.table("campaign_leases").create(
+        {"campaign_id": str, "pid": int, "host": str, "started": str, "heartbeat": str},
+        pk="campaign_id", foreign_keys=[("campaign_id", "campaigns", "id")])
+
+
+MIGRATIONS: list[Callable[[sqlite_utils.Database], None]] = [_v1, _v2, _v3, _v4]
 
 
 def schema_version(db: sqlite_utils.Database) -> int:
