@@ -131,7 +131,7 @@ def test_example15_circle_bound_and_gain_against_simulation_and_sweep(run_cli) -
     gain = circle["metrics"]["l2_gain"]
     lower = max(oracles.hinf_lower(A15 + k * np.outer([1.0, 0, 0], [1.0, 0, 0]), E15)
                 for k in np.linspace(0, 1, 11))
-    assert lower <= gain <= 3 * lower, (lower, gain)
+    assert lower <= gain <= 1.05 * lower, (lower, gain)  # measured: 7.957 <= 8.220
 
 
 # --- a saturation beyond the circle criterion's limit --------------------------------------
@@ -180,6 +180,11 @@ def test_popov_proves_a_saturation_beyond_the_circle_limit(run_cli, tmp_path, ga
     w = sp.Symbol("u1", real=True)
     loop = oracles.Loop.from_sympy(
         [x[1], -x[0] - x[1] - gain * sp.Min(sp.Max(x[0], -1), 1) + w], x, [w], [0.5])
+    # the L2 gain from u1 to x: at least that of every linear loop k·x1, k in [0, gain]
+    # (the largest at k = 0, 1/(s^2 + s + 1): 1.46789); measured within 1e-6 of it
+    lower = max(oracles.hinf_lower(np.array([[0, 1.0], [-1 - k, -1]]), np.array([[0], [1.0]]))
+                for k in np.linspace(0, gain, 21))
+    assert lower <= popov["metrics"]["l2_gain"] <= 1.01 * lower
     ev = popov["evidence"]
     P, level = np.array(ev["P"]), float(ev["level"])
     q = ev["rechecked"]["multipliers"]["q"][0]
