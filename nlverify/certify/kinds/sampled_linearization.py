@@ -101,7 +101,9 @@ def _decide(cert_loop: CertLoop, jac: SampledJacobian, mid: np.ndarray,
         center=[float(c) for c in cert_loop.center], rate=per_second, status=lmi.status,
         solve_time_s=solve_time,
         margins={"spectral_radius": spectral, "rho": best.rho,
-                 "lyapunov_equation_rho": equation.rho, "enclosure_radius": widest},
+                 "lyapunov_equation_rho": equation.rho, "enclosure_radius": widest,
+                 # near 1 at a high rate: the gaps are what a table can show
+                 "spectral_gap": 1 - spectral, "contraction_gap": 1 - best.rho},
         rechecked={"P_positive_definite": "exact rational elimination",
                    "contraction": "rho^2 P - A_m'PA_m - delta I >= 0 in exact rationals, "
                                   "delta bounding every matrix of the enclosure",
