@@ -17,7 +17,7 @@ computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
 Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
 states box 30, map 80, montecarlo 8, design 25, Taylor models 12, sampled loops 16,
-Lur'e loops 24 (367), plus 2 per class through the CLI.
+Lur'e loops 24, contraction 20 (387), plus 2 per class through the CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
 """
@@ -143,12 +143,17 @@ def test_sampled_loops_no_false_claim() -> None:
     _harness(draws.sampled_cases(), 16)
 
 
+@pytest.mark.slow
+def test_contraction_no_false_claim() -> None:
+    _harness(draws.contraction_cases(), 20)
+
+
 STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
               "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
               "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
               "design": draws.design_cases, "robust": draws.robust_cases,
               "taylor": draws.taylor_cases, "sampled": draws.sampled_cases,
-              "lure": draws.lure_cases}
+              "lure": draws.lure_cases, "contraction": draws.contraction_cases}
 
 
 @pytest.mark.slow

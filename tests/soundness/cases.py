@@ -25,7 +25,7 @@ import yaml
 from tests.soundness import oracles
 
 KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial",
-         "robust", "taylor", "sampled", "lure")
+         "robust", "taylor", "sampled", "lure", "contraction")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -387,6 +387,7 @@ JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] =
     "states_box": _judge_polytope, "map": _judge_map, "montecarlo": _judge_montecarlo,
     "design": _judge_design, "robust": _judge_robust, "taylor": _judge_taylor,
     "sampled": _judge_sampled, "lure": _judge_lure,
+    "contraction": _judge_polynomial,  # its contraction claims, judged the same way
 }
 
 

@@ -576,3 +576,49 @@ def lure_cases(draw: st.DrawFn) -> Case:
         "A": rows, "B": [[v * g] for v in b], "C": [c],
         "E": [[v] for v in e] if disturbed else [[] for _ in e], "sector": [0.0, 1.0]})
 
+
+# --- class: contraction on a box, through cancellations and non-polynomial terms --------------
+
+CONTRACTION_TERMS = ("tanh(x2)", "sin(x1)*x2", "x1**3", "x1*x2", "x2/(2 + x1**2)", "cos(x2)",
+                     "x1*tanh(x1)")
+# the same function written two ways: their difference is 0, which the tool must find
+# symbolically or enclose (either way, not claim a rate the loop lacks)
+CANCELLING = (("(x{i} + 1)**2", "x{i}**2 + 2*x{i} + 1"),
+              ("sin(2*x{i})", "2*sin(x{i})*cos(x{i})"),
+              ("cos(x{i})**2", "1 - sin(x{i})**2"),
+              ("tanh(x{i})*(1 + x{j}**2)", "tanh(x{i}) + tanh(x{i})*x{j}**2"))
+
+
+@st.composite
+def contraction_cases(draw: st.DrawFn) -> Case:
+    """x' = A x + k·φ(x) + c·(ψ(x) − ψ(x) written another way) (+ e·d1), 2 states, on a
+    random box of states: the Jacobian is constant after cancellation, or varies through
+    tanh, sin, cubes, products and a division. Certificate: contraction; truth: the rhs,
+    against which a claimed metric is sampled (JᵀP + PJ + 2ρP at the box's corners,
+    centre and random points)."""
+    names = ["x1", "x2"]
+    base = [[draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5])), draw(QUARTERS)],
+            [draw(QUARTERS), draw(st.sampled_from([-3.0, -2.0, -1.0, -0.5]))]]
+    rhs = [_lin(row, names) for row in base]
+    for i in range(2):
+        if draw(st.booleans()):
+            k = draw(st.sampled_from([-2.0, -1.0, -0.5, 0.5, 1.0, 2.0]))
+            rhs[i] += f" + ({_num(k)})*{draw(st.sampled_from(CONTRACTION_TERMS))}"
+        if draw(st.booleans()):
+            one, other = draw(st.sampled_from(CANCELLING))
+            at = {"i": draw(st.integers(1, 2)), "j": draw(st.integers(1, 2))}
+            c = draw(st.sampled_from([-2.0, -1.0, 1.0, 2.0]))
+            rhs[i] += f" + ({_num(c)})*{one.format(**at)} - ({_num(c)})*({other.format(**at)})"
+    disturbed = draw(st.booleans())
+    bound = draw(BOUNDS)
+    if disturbed:
+        rhs[0] += " + d1"
+    r = draw(st.sampled_from([0.25, 0.5, 1.0, 2.0]))
+    name = _name("contraction")
+    spec = _ode_spec(name, names, {"x1": rhs[0] + " + u", "x2": rhs[1]},
+                     disturbances={"d1": bound} if disturbed else None,
+                     checks="{lyapunov: {certificates: [contraction], region: "
+                            f"{{x1: [{-r}, {r}], x2: [{-r}, {r}]}}}}}}")
+    return Case("contraction", name, spec, {
+        "states": names, "disturbances": ["d1"] if disturbed else [],
+        "bounds": [bound] if disturbed else [], "rhs": rhs})
