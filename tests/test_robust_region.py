@@ -103,13 +103,15 @@ def test_too_large_a_disturbance_is_inconclusive(run_cli, tmp_path):
     assert code == 3
 
 
-def test_two_state_loop_sets_hold_under_worst_case_disturbances(run_cli, tmp_path):
-    """x1' = x2, x2' = −x1 − x2 + x1³ + d, |d| ≤ 0.1: locally stable (saddles at x1 = ±1).
-    From {V = c_out} and {V = c_in}, under bang-bang and constant ±0.1 disturbances,
+@pytest.mark.parametrize("kink", [0.0, 0.25])
+def test_two_state_loop_sets_hold_under_worst_case_disturbances(run_cli, tmp_path, kink):
+    """x1' = x2, x2' = −x1 − x2 − k|x1| + x1³ + d, |d| ≤ 0.1: locally stable (saddles near
+    x1 = ±1); with k > 0 x* is a kink, where V comes from one P for both pieces. From
+    {V = c_out} and {V = c_in}, under bang-bang and constant ±0.1 disturbances,
     V(t) <= max(c_in, V(0) e^(−εt)) (solve_ivp, rtol 1e-10), and every solution is in
     {V <= c_in} by t = 30: the true loop decays at about e^(−t/2) to its attracting set."""
     path = _spec(tmp_path, "duffing", "x1: 0, x2: 0",
-                 'x1: "x2", x2: "-x1 - x2 + x1**3 + u + d"', 0.1)
+                 f'x1: "x2", x2: "-x1 - x2 - {kink}*abs(x1) + x1**3 + u + d"', 0.1)
     code, data = _certify(run_cli, path)
     result = _result(data, "robust_region")
     assert result["verdict"] == "proved", result["summary"]
@@ -118,7 +120,8 @@ def test_two_state_loop_sets_hold_under_worst_case_disturbances(run_cli, tmp_pat
     c_out, c_in = evidence["level"], evidence["bounds"]["level_in"]
     assert 0 < c_in < c_out
     x1, x2, d = sp.symbols("x1 x2 d", real=True)
-    loop = oracles.Loop.from_sympy([x2, -x1 - x2 + x1**3 + d], [x1, x2], [d], [0.1])
+    loop = oracles.Loop.from_sympy([x2, -x1 - x2 - sp.Rational(kink) * sp.Abs(x1) + x1**3 + d],
+                                   [x1, x2], [d], [0.1])
     assert oracles.robust_region_refutes(loop, P, center, c_out, c_in,
                                          evidence["margins"]["epsilon"], horizon=30.0,
                                          enter_by=30.0) is None

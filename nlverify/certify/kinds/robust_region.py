@@ -7,11 +7,18 @@ only with an instability proof, otherwise ``inconclusive`` with the reason.
 
 from __future__ import annotations
 
+import numpy as np
+import sympy as sp
+
 from nlverify.certify import exact, robust
+from nlverify.certify.bounded import normalized_lyapunov
 from nlverify.certify.kinds.common import box_text, result
 from nlverify.certify.kinds.levels import bounding_box, level_evidence, output_bound, quadratic_P
+from nlverify.certify.kinds.linearization import local_pieces
+from nlverify.certify.linear import decay_rate
 from nlverify.certify.loop import CertLoop
 from nlverify.certify.options import LyapunovOptions
+from nlverify.certify.pieces import jacobian_at
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -20,7 +27,7 @@ def robust_region(system: System, cert_loop: CertLoop, options: LyapunovOptions
                   ) -> CheckResult:
     """The largest certified robustly invariant {V ≤ c_out} and the smallest {V ≤ c_in}
     that every trajectory from it enters."""
-    P = quadratic_P(cert_loop)
+    P = shell_P(cert_loop)
     cert = robust.robust_levels(cert_loop, P, epsilon=options.epsilon,
                                 max_level=options.max_level, tolerance=options.tolerance)
     outer, c_in = cert.outer, cert.inner
@@ -56,6 +63,28 @@ def robust_region(system: System, cert_loop: CertLoop, options: LyapunovOptions
         f"({_text(sets['out'], outputs['out'])}) is invariant, and every trajectory "
         f"starting in it enters V <= c_in ({_text(sets['in'], outputs['in'])}) and stays "
         f"(SOS identity re-verified exactly)", metrics, evidence)
+
+
+def shell_P(cert_loop: CertLoop) -> exact.RationalMatrix:
+    """P of V = ξᵀPξ (λ_max(P) = 1): the Lyapunov equation's of the Jacobian at x*, and at
+    a kink one P for the Jacobians of every piece active there (the decay-rate LMI), so
+    that V decreases near x* on every side. Any P gives a sound certificate; this one gives
+    a shell where the linearization holds."""
+    if not (cert_loop.switching and cert_loop.found):
+        return quadratic_P(cert_loop)
+    local = local_pieces(cert_loop)
+    if not local.known:
+        return quadratic_P(cert_loop)
+    origin = {s: sp.Integer(0) for s in cert_loop.states}
+    matrices = [np.array(jacobian_at(piece, cert_loop.states, origin).evalf(), dtype=float)
+                for piece in local.pieces]
+    n = len(cert_loop.states)
+    if len(matrices) == 1:
+        return normalized_lyapunov(matrices[0], n)
+    lmi = decay_rate(matrices)
+    if lmi.P is None or not lmi.proved:
+        return quadratic_P(cert_loop)
+    return exact.rational_matrix(lmi.P / np.max(np.linalg.eigvalsh(lmi.P)), symmetric=True)
 
 
 def _text(region: dict[str, list[float]], y: tuple[float, float] | None) -> str:
