@@ -171,12 +171,17 @@ def test_pd_loop_with_tustin_agrees_with_python_control(run_cli, tmp_path, rate,
     assert lin["verdict"] == ("proved" if stable else "falsified"), lin["summary"]
 
 
+def _example15(run_cli) -> dict:
+    code, out, err = run_cli("check", str(SPECS / "example15.yaml"), "--only", "lyapunov",
+                             "--json")
+    assert code in (0, 1, 3), err
+    return json.loads(out)
+
+
 def test_default_certificates_that_do_not_apply_are_listed_as_not_sought(run_cli):
     # Example 15 has tanh in the loop: the SOS ultimate bound does not apply; listed with
     # the reason, stored, and without weight in any verdict
-    code, out, err = run_cli("check", str(SPECS / "example15.yaml"), "--only", "lyapunov",
-                             "--json")
-    data = json.loads(out)
+    data = _example15(run_cli)
     bound = _target(data, "ultimate_bound")
     assert bound["counts"] is False and "not sought" in bound["summary"]
     assert "tanh" in bound["summary"]
@@ -186,6 +191,13 @@ def test_default_certificates_that_do_not_apply_are_listed_as_not_sought(run_cli
     assert data["verdict"] == expected
     shown = run_cli("results", "show", data["run_id"])[1]
     assert "ultimate_bound" in shown and "not sought" in shown.replace("\n", " ")
+
+
+def test_the_html_report_shows_not_sought_instead_of_a_verdict(run_cli, tmp_path):
+    page = tmp_path / "report.html"
+    code, out, err = run_cli("report", _example15(run_cli)["run_id"], "-o", str(page))
+    assert code == 0, err
+    assert "not sought</td>" in page.read_text()
 
 
 def test_explicitly_asked_certificate_that_does_not_apply_stays_inconclusive(run_cli,

@@ -109,7 +109,8 @@ def show_stored_run(detail: RunDetail, evidence: bool, as_json: bool) -> None:
     for column in ("#", "check", "target", "verdict", "summary", "metrics"):
         table.add_column(column, overflow="fold")
     for i, r in enumerate(detail.results):
-        table.add_row(str(i), escape(r.check), escape(r.target), _verdict(str(r.verdict)),
+        verdict = _verdict(str(r.verdict)) if r.counts else "[dim]not sought[/]"
+        table.add_row(str(i), escape(r.check), escape(r.target), verdict,
                       escape(r.summary), escape(", ".join(f"{k} {cell_text(v)}"
                                                           for k, v in r.metrics.items())))
     con.print(table)

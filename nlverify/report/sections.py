@@ -64,8 +64,10 @@ def overview(run: StoredRun) -> Section:
 
 def verdicts(run: StoredRun, results: Sequence[CheckResult]) -> Section:
     """The verdict of every check and target, and the expect: entries."""
-    rows = [[Cell(r.check), Cell(r.target), verdict_cell(str(r.verdict)), Cell(r.summary)]
-            for r in results]
+    # a certificate not sought is listed without a verdict that counts (docs/verdicts.md §2)
+    rows = [[Cell(r.check), Cell(r.target),
+             verdict_cell(str(r.verdict)) if r.counts else Cell("not sought"),
+             Cell(r.summary)] for r in results]
     tables = [Table(["check", "target", "verdict", "evidence"], rows, "verdicts")]
     if run.expectations:
         tables.append(Table.of(["expect", "expected", "got", "held"],
