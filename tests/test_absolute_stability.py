@@ -268,3 +268,23 @@ def test_spec_functions_and_two_channels(run_cli, tmp_path) -> None:
     found = oracles.level_set_refutes(loop, np.array(ev["P"]), np.zeros(2),
                                       float(ev["level"]), box=box)
     assert found is None, found
+
+
+def test_a_pendulum_with_other_equilibria_is_not_proved_global(run_cli, tmp_path) -> None:
+    """x1'' = −sin(x1) − x1' has the equilibrium x1 = π too, so x* = 0 is not globally
+    attractive: neither certificate may prove it (sin's sector [−0.2173, 1] reaches the
+    unstable slope). With −x1 added, every slope gives s² + s + 1 + k, k ≥ −0.2173,
+    Hurwitz, and x* = 0 is the only equilibrium (x1 + sin(x1) = 0 only at 0): proved."""
+    def spec(extra: str) -> Path:
+        path = tmp_path / f"pendulum{len(extra)}.yaml"
+        path.write_text(
+            "nlverify: 1\nname: pendulum\nplant:\n  states: {x1: 0.1, x2: 0}\n  inputs: [u]\n"
+            f"  outputs: {{y: x1}}\n  dynamics: {{x1: x2, x2: \"-sin(x1){extra} - x2 + u\"}}\n"
+            "controller: {map: \"0\"}\ndisturbances: {u1: {bound: 0.2}}\n"
+            "checks: {lyapunov: {certificates: [circle, popov]}}\n")
+        return path
+    assert np.sin(np.pi) == pytest.approx(0.0, abs=1e-15)  # the other equilibrium
+    data = _certify(run_cli, spec(""))
+    assert {_result(data, t)["verdict"] for t in ("circle", "popov")} == {"inconclusive"}
+    data = _certify(run_cli, spec(" - x1"))
+    assert {_result(data, t)["verdict"] for t in ("circle", "popov")} == {"proved"}

@@ -42,7 +42,8 @@ class Channel:
     c: tuple[Fraction, ...]
     d: tuple[Fraction, ...]
     sector: tuple[Fraction, Fraction]
-    shifted: bool  # σ* ≠ 0: the sector is the function's slope bounds
+    offset: Fraction  # σ* = σ(x*, 0)
+    shifted: bool  # φ̃ = φ(σ + σ*) − φ(σ*) ≠ φ: the sector is the function's slope bounds
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,15 +116,17 @@ def _recognize(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol], w: Sequence[
         c = _linear(argument, variables)
         if c is None:
             return f"the argument of {node} is not affine in the states and disturbances"
-        offset = argument.xreplace(zero)
-        declared = known.sector if offset == 0 and known.sector else known.slope
+        offset = sp.Rational(argument.xreplace(zero))  # the argument is affine, rational
+        shifted = not (offset == 0 and known.sector)
+        declared = known.slope if shifted else known.sector
         if declared is None:
             return f"{known.name} has no declared slope bounds to shift to {offset}"
         own = argument.xreplace({s: s + sp.Rational(x.numerator, x.denominator)
                                  for s, x in zip(states, center, strict=True) if x})
         channels.append(Channel(
             known.name, f"{known.name}({own})", tuple(c[:len(states)]), tuple(c[len(states):]),
-            (Fraction(declared[0]), Fraction(declared[1])), offset != 0))
+            (Fraction(declared[0]), Fraction(declared[1])),
+            Fraction(int(offset.p), int(offset.q)), shifted))
     A, B, E = [], [], []
     for e in replaced:
         row = _linear(e, (*variables, *p))

@@ -41,7 +41,8 @@ def absolute(cert_loop: CertLoop, popov: bool) -> CheckResult:
     view = dataclasses.replace(cert_loop, states=tuple(sp.Symbol(n) for n in form.names),
                                center=form.center)
     sectors = "; ".join(f"{ch.text}{' less its value at x*' if ch.shifted else ''} in "
-                        f"sector [{ch.sector[0]}, {ch.sector[1]}]" for ch in form.channels)
+                        f"sector [{float(ch.sector[0]):g}, {float(ch.sector[1]):g}]"
+                        for ch in form.channels)
     where = "" if form.coordinates == "the loop's states" else f", in {form.coordinates}"
     metrics: dict[str, float] = {"solve_time_s": cert.solve_time_s, "programs": cert.programs}
     if not cert.proved or cert.P is None or cert.level is None:
@@ -103,8 +104,9 @@ def _integral_text(form: LureForm, cert: AbsoluteCertificate) -> str:
             sigma = sp.sympify(0)
             for c, n in zip(ch.c, form.names, strict=True):
                 sigma += sp.Rational(c.numerator, c.denominator) * sp.Symbol(n)
-            integrand = (f"{ch.function}(s)" if ch.sector[0] == 0 else
-                         f"{ch.function}(s) - ({float(ch.sector[0]):g})*s")
+            phi = (f"{ch.function}(s + {float(ch.offset):g}) - {ch.function}"
+                   f"({float(ch.offset):g})" if ch.shifted else f"{ch.function}(s)")
+            integrand = phi if ch.sector[0] == 0 else f"{phi} - ({float(ch.sector[0]):g})*s"
             out += f" + 2*{float(q):.6g}*int_0^({sigma}) ({integrand}) ds"
     return out
 
