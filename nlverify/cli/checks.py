@@ -100,7 +100,8 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
 @click.option("--certificate", "certificates", multiple=True, metavar="NAME",
               type=click.Choice(CERTIFICATE_NAMES),
               help="Seek this certificate (repeatable; default: the spec's lyapunov "
-                   "options, else the linearization and the ultimate bound).")
+                   "options, else those sought by default where they apply, "
+                   "docs/certificates.md).")
 @set_option
 @db_option
 @json_option
