@@ -186,7 +186,8 @@ def test_report_of_a_run_and_the_index(run_cli: Cli, store: dict[str, str], tmp_
     for bad, message in ((("report", "--db", db), "one of RUN"),
                          (("report", store["clean"], "--index", "--db", db), "one of RUN"),
                          (("report", store["clean"], "-o", "x.txt", "--db", db), "HTML"),
-                         (("report", "--campaign", "none", "--db", db), "no runs of")):
+                         (("report", "--campaign", "none", "--db", db),
+                          "no campaign with this id")):
         code, _, err = run_cli(*bad)
         assert code == 2 and message in err, (bad, err)
 

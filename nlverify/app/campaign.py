@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 from nlverify.campaign.judge import CaseOutcome, Limit, judge_case, limits, summary
 from nlverify.campaign.model import LoadedCampaign, load_campaign_file
-from nlverify.campaign.plan import Plan, PlannedUnit, plan_campaign
+from nlverify.campaign.plan import Plan, plan_campaign
 from nlverify.campaign.run import CampaignProgress, ExecutorKind, no_progress, run_units
 from nlverify.campaign.stopping import Terminated, sigterm_as_interrupt
 from nlverify.errors import Interrupted, UsageError
@@ -147,7 +147,6 @@ def run_campaign_file(path: str, *, command: str, executor: str | None = None,
                 loaded.campaign.seed, started, settings.to_json()),
                 [UnitRow(u.key, u.case_key, case.id, u.work.check, u.position)
                  for case in plan.cases for u in case.units])
-        todo: list[PlannedUnit] = []
         try:
             with sigterm_as_interrupt(), Heartbeat(settings.db, lease):
                 done = {row.key for row in unit_rows(store, campaign_id) if row.done}
