@@ -123,7 +123,7 @@ def robust_levels(cert_loop: CertLoop, P: exact.RationalMatrix, *, epsilon: floa
         _, _, out_search = search_level(grow, 16 * cap, Fraction(1), tolerance,
                                         smallest=False)
         _merge(search, out_search, seed)
-        outers = sorted((u * seed for u, ok, _ in out_search.tried if ok), reverse=True)
+        outers = sorted({u * seed for u, ok, _ in out_search.tried if ok}, reverse=True)
         for c_out in outers[:_RETRIES]:
             # 3: c_in = t·c_out, t ≤ 1, re-verified exactly
             final = programs(_shell(V, n, (Fraction(0), c_out), (c_out, Fraction(0))))
