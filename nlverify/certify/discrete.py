@@ -4,9 +4,12 @@ every true matrix lies within the exact entrywise radius R of the doubles A_m.
 - The discrete Lyapunov equation AᵀPA − P = −I (scipy) and the decay-rate LMI
   AᵀPA ⪯ ρ²P, P ≻ 0 (cvxpy + Clarabel, bisection on ρ²) give a P; the contraction ρ is
   then re-verified in exact rationals for every matrix of the enclosure.
-- An instability proof: P with AᵀPA − P ≻ 0 for every matrix of the enclosure and
-  zᵀPz > 0 for some z (Chetaev's theorem for maps: V = zᵀPz grows along every orbit that
-  starts where V > 0, so orbits from arbitrarily close to the fixed point leave it).
+- An instability proof: P and σ ≥ 1 with AᵀPA − σ²P ≻ 0 for every matrix of the
+  enclosure and zᵀPz > 0 for some z. Then ΔV = V(Az) − V(z) ≥ (σ² − 1)V(z) + c|z|² > 0
+  wherever V ≥ 0, z ≠ 0, and the o(|z|²) of a nonlinear map does not change that near
+  the fixed point: Chetaev's theorem for maps, orbits from arbitrarily close to the fixed
+  point leave it. σ > 1 serves where σ = 1 cannot (two eigenvalues with λᵢλⱼ = 1 make
+  the equation AᵀPA − P = I singular).
 
 The enclosure enters through one margin: for A = A_m + E with |E| ≤ R entrywise,
 ‖AᵀPA − A_mᵀPA_m‖₂ ≤ 2‖E‖‖PA_m‖ + ‖E‖²‖P‖ ≤ δ = 2r‖PA_m‖_F + r²‖P‖_F with r = ‖R‖_F,
@@ -17,6 +20,7 @@ inequality is checked exactly at A_m with δ·I added on the side that needs it.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from fractions import Fraction
 
@@ -89,10 +93,15 @@ def lyapunov_equation(mid: np.ndarray, radius: exact.RationalMatrix) -> Contract
     import scipy.linalg as sla
 
     started = time.perf_counter()
-    P = sla.solve_discrete_lyapunov(mid.T, np.eye(len(mid)))
+    with np.errstate(all="ignore"):
+        try:
+            P = sla.solve_discrete_lyapunov(mid.T, np.eye(len(mid)))
+        except (np.linalg.LinAlgError, ValueError):
+            P = np.full(mid.shape, np.nan)
     P = (P + P.T) / 2
     if not np.isfinite(P).all():
-        return Contraction(None, float("nan"), "not_finite", "the equation has no solution")
+        return Contraction(None, float("nan"), "singular",
+                           "the Lyapunov equation A'PA - P = -I has no solution")
     P = P / np.max(np.abs(np.linalg.eigvalsh(P)))
     rho, reason = certified_rho(mid, radius, P)
     return Contraction(P, rho, "solved", reason, time.perf_counter() - started)
@@ -140,29 +149,38 @@ def decay_rate(mid: np.ndarray, radius: exact.RationalMatrix, tolerance: float =
 
 
 def instability(mid: np.ndarray, radius: exact.RationalMatrix) -> np.ndarray | None:
-    """A rational z with zᵀPz > 0 for a P with AᵀPA − P ≻ 0 for every A of the enclosure
-    (an instability proof), or None. P solves AᵀPA − P = I at A_m (scipy): it exists
-    when no two eigenvalues have λᵢλⱼ = 1, and it is positive on the unstable ones."""
+    """A rational z with zᵀPz > 0 for a P and σ ≥ 1 with AᵀPA − σ²P ≻ 0 for every A of the
+    enclosure (an instability proof, module docstring), or None. P solves
+    (A/σ)ᵀP(A/σ) − P = I at A_m (scipy), for σ = 1 or, where that equation is singular or
+    the check fails, σ between 1 and the spectral radius: P is positive on the
+    eigenvalues beyond σ."""
     import scipy.linalg as sla
 
     n = len(mid)
-    with np.errstate(all="ignore"):
-        try:
-            P = sla.solve_discrete_lyapunov(mid.T, -np.eye(n))
-        except (np.linalg.LinAlgError, ValueError):
-            return None
-    P = (P + P.T) / 2
-    if not np.isfinite(P).all():
+    top = float(np.max(np.abs(np.linalg.eigvals(mid))))
+    if not top > 1:
         return None
-    values, vectors = np.linalg.eigh(P)
-    if values[-1] <= 0:
-        return None
-    scale = np.max(np.abs(values))
-    p = exact.rational_matrix(P / scale, symmetric=True)
-    delta = margin(mid, radius, p)
-    lhs = exact.add((Fraction(1), _quadratic(mid, p)), (Fraction(-1), p),
-                    (-delta, exact.identity(n)))
-    z = [exact.rational(v) for v in vectors[:, -1]]
-    if exact.is_psd(lhs, strict=True) and exact.quadratic_form(p, z) > 0:
-        return np.array([float(v) for v in z])
+    for t in (0.0, 0.5, 0.25, 0.75):
+        sigma2 = exact.rational(top ** (2 * t))
+        if sigma2 < 1:
+            continue
+        scaled = mid / math.sqrt(float(sigma2))
+        with np.errstate(all="ignore"):
+            try:
+                P = sla.solve_discrete_lyapunov(scaled.T, -np.eye(n))
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+        P = (P + P.T) / 2
+        if not np.isfinite(P).all():
+            continue
+        values, vectors = np.linalg.eigh(P)
+        if values[-1] <= 0:
+            continue
+        p = exact.rational_matrix(P / np.max(np.abs(values)), symmetric=True)
+        delta = margin(mid, radius, p)
+        lhs = exact.add((Fraction(1), _quadratic(mid, p)), (-sigma2, p),
+                        (-delta, exact.identity(n)))
+        z = [exact.rational(v) for v in vectors[:, -1]]
+        if exact.is_psd(lhs, strict=True) and exact.quadratic_form(p, z) > 0:
+            return np.array([float(v) for v in z])
     return None

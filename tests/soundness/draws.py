@@ -459,8 +459,10 @@ def montecarlo_cases(draw: st.DrawFn) -> Case:
 def sampled_cases(draw: st.DrawFn) -> Case:
     """A 1- or 2-state plant x' = A x + B u (+ q x1², which leaves the Jacobian at the
     origin unchanged) under a sampled first-order controller (b1 s + b0)/(s + a0) on
-    r − y, r = 0, by zoh, tustin, euler or rk4 at 1 to 50 Hz; the truth is the sampled
-    loop's spectral radius by python-control (oracles.sampled_loop_radius)."""
+    r − y, r = 0, by zoh, tustin, euler or rk4 at 1 to 50 Hz (for euler and rk4 often as
+    its ODE z' = −a0 z − y + c z², u = (b0 − a0 b1) z − b1 y, nonlinear but with that
+    linearization); the truth is the sampled loop's spectral radius by python-control
+    (oracles.sampled_loop_radius)."""
     two = draw(st.booleans())
     q = draw(st.sampled_from([0.0, 0.25, -0.5]))
     if two:
@@ -481,11 +483,18 @@ def sampled_cases(draw: st.DrawFn) -> Case:
     radius = oracles.sampled_loop_radius(A, B, num, den, rate, method)
     assume(abs(radius - 1) > 1e-6)  # the verdict on the unit circle itself is not judged
     name = _name("sampled")
+    b1, b0, a0 = num[0], num[1], den[1]
+    controller = f"tf: {{num: {num}, den: {den}}}"
+    c = draw(st.sampled_from([0.0, 0.5, -1.0])) if method in ("euler", "rk4") else 0.0
+    if c:  # the same transfer function as an ODE with c z², flat to first order at z = 0
+        controller = (f'ode: {{states: {{z: 0}}, dynamics: {{z: "-({_num(a0)})*z - y + '
+                      f'({_num(c)})*z**2"}}, output: "({_num(b0 - a0 * b1)})*z - '
+                      f'({_num(b1)})*y"}}')
     spec = "\n".join([
         "nlverify: 1", f"name: {name}", "plant:",
         "  states: {" + ", ".join(f"{s}: 0" for s in states) + "}",
         "  inputs: [u]", "  outputs: {y: x1}", f"  dynamics: {_yaml_map(dyn)}",
-        f"controller: {{tf: {{num: {num}, den: {den}}}, "
+        f"controller: {{{controller}, "
         f"sampling: {{rate_hz: {_num(rate)}, method: {method}}}}}",
         "reference: {step: 0}",
         "checks: {lyapunov: {certificates: [linearization]}}"]) + "\n"
