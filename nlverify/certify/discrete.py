@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -43,6 +44,16 @@ class Contraction:
     @property
     def proved(self) -> bool:
         return bool(self.rho < 1)
+
+
+def _stein(a: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """P with aᵀPa − P = −q (scipy); an ill-conditioned solve is not warned about, since
+    whatever P it gives is checked exactly."""
+    import scipy.linalg as sla
+
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", sla.LinAlgWarning)
+        return np.asarray(sla.solve_discrete_lyapunov(a.T, q))
 
 
 def margin(mid: np.ndarray, radius: exact.RationalMatrix, p: exact.RationalMatrix
@@ -90,14 +101,12 @@ def certified_rho(mid: np.ndarray, radius: exact.RationalMatrix, P: np.ndarray
 
 def lyapunov_equation(mid: np.ndarray, radius: exact.RationalMatrix) -> Contraction:
     """P from AᵀPA − P = −I at A_m (scipy), with the ρ it certifies for the enclosure."""
-    import scipy.linalg as sla
 
     started = time.perf_counter()
-    with np.errstate(all="ignore"):
-        try:
-            P = sla.solve_discrete_lyapunov(mid.T, np.eye(len(mid)))
-        except (np.linalg.LinAlgError, ValueError):
-            P = np.full(mid.shape, np.nan)
+    try:
+        P = _stein(mid, np.eye(len(mid)))
+    except (np.linalg.LinAlgError, ValueError):
+        P = np.full(mid.shape, np.nan)
     P = (P + P.T) / 2
     if not np.isfinite(P).all():
         return Contraction(None, float("nan"), "singular",
@@ -154,7 +163,6 @@ def instability(mid: np.ndarray, radius: exact.RationalMatrix) -> np.ndarray | N
     (A/σ)ᵀP(A/σ) − P = I at A_m (scipy), for σ = 1 or, where that equation is singular or
     the check fails, σ between 1 and the spectral radius: P is positive on the
     eigenvalues beyond σ."""
-    import scipy.linalg as sla
 
     n = len(mid)
     top = float(np.max(np.abs(np.linalg.eigvals(mid))))
@@ -165,11 +173,10 @@ def instability(mid: np.ndarray, radius: exact.RationalMatrix) -> np.ndarray | N
         if sigma2 < 1:
             continue
         scaled = mid / math.sqrt(float(sigma2))
-        with np.errstate(all="ignore"):
-            try:
-                P = sla.solve_discrete_lyapunov(scaled.T, -np.eye(n))
-            except (np.linalg.LinAlgError, ValueError):
-                continue
+        try:
+            P = _stein(scaled, -np.eye(n))
+        except (np.linalg.LinAlgError, ValueError):
+            continue
         P = (P + P.T) / 2
         if not np.isfinite(P).all():
             continue
