@@ -288,3 +288,15 @@ def test_a_pendulum_with_other_equilibria_is_not_proved_global(run_cli, tmp_path
     assert {_result(data, t)["verdict"] for t in ("circle", "popov")} == {"inconclusive"}
     data = _certify(run_cli, spec(" - x1"))
     assert {_result(data, t)["verdict"] for t in ("circle", "popov")} == {"proved"}
+
+
+def test_without_disturbances_global_asymptotic_stability_alone(run_cli, tmp_path) -> None:
+    path = tmp_path / "nominal.yaml"
+    path.write_text(_sat_spec(tmp_path, 10.0).read_text().replace(
+        "disturbances: {u1: {bound: 0.5}}\n", ""))
+    data = _certify(run_cli, path)
+    circle, popov = _result(data, "circle"), _result(data, "popov")
+    assert circle["verdict"] == "inconclusive"  # beyond the circle limit 3
+    assert popov["verdict"] == "proved", popov["summary"]
+    assert "V' <= -|x - x*|^2/2" in popov["summary"] and "l2_gain" not in popov["metrics"]
+    assert popov["evidence"]["level"] is None

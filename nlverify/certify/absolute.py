@@ -14,7 +14,8 @@ V = ξᵀPξ + 2 Σᵢ qᵢ ∫₀^{σᵢ} (φ̃ᵢ(s) − αᵢ s) ds (q = 0: t
 Ultimate bound: V' + εV̄ + λ-terms − Σ μⱼwⱼ² ⪯ 0 gives V' ≤ −εV + Σ μⱼbⱼ², so
 V(t) − c ≤ (V(0) − c)e^{−εt} with c = Σ μⱼbⱼ²/ε; at w = 0, V' ≤ −εV. L2 gain:
 V' + |ξ|² − γ²|w|² + λ-terms ⪯ 0 gives ∫|ξ|² ≤ γ²∫|w|² + V(ξ(0)). Without
-disturbances: P ⪰ I and V' + λ-terms ⪯ −|z|² (global exponential stability).
+disturbances: P ⪰ I and V' + λ-terms ⪯ −|z|², re-checked as ⪯ −|z|²/2 (global
+exponential stability).
 """
 
 from __future__ import annotations
@@ -193,8 +194,9 @@ def _float(a: Matrix) -> np.ndarray:
 
 
 def _rechecked(form: LureForm, forms: _Forms, values: dict[str, float], eps: float,
-               strict: bool) -> tuple[dict[str, Fraction], Matrix, Fraction] | None:
-    """The rounded values when −L ⪰ 0 (≻ 0 when ``strict``) and P ≻ 0 hold exactly."""
+               floor: Fraction = Fraction(0)
+               ) -> tuple[dict[str, Fraction], Matrix, Fraction] | None:
+    """The rounded values when −L ⪰ floor·I and P ≻ 0 hold exactly."""
     n = len(form.names)
     exact_values = {k: (exact.rational(v) if k.startswith("P:") else max(Fraction(0),
                         exact.rational(v))) for k, v in values.items()}
@@ -202,7 +204,9 @@ def _rechecked(form: LureForm, forms: _Forms, values: dict[str, float], eps: flo
         exact_values["gamma2"] = exact.rational(values["gamma2"] * (1 + 1e-9) + 1e-12)
     e = exact.rational(eps)
     L = _value(forms, exact_values, e)
-    if not exact.is_psd([[-v for v in row] for row in L], strict=strict):
+    minus = [[-v - (floor if i == j else 0) for j, v in enumerate(row)]
+             for i, row in enumerate(L)]
+    if not exact.is_psd(minus):
         return None
     P = _zeros(n, n)
     for i in range(n):
@@ -236,7 +240,7 @@ def _stable(form: LureForm, popov: bool, started: float) -> AbsoluteCertificate:
     if not values:
         return AbsoluteCertificate(False, f"the LMI is {status}", programs=1,
                                    solve_time_s=time.perf_counter() - started)
-    checked = _rechecked(form, forms, values, 0.0, strict=True)
+    checked = _rechecked(form, forms, values, 0.0, floor=Fraction(1, 2))
     if checked is None:
         return AbsoluteCertificate(False, "the LMI does not hold exactly for the rounded "
                                    "solution", programs=1,
@@ -286,7 +290,7 @@ def _bound(form: LureForm, popov: bool) -> AbsoluteCertificate:
                 f"tolerance (with margin {margin:g} it is {status}), and its solution fails "
                 "the exact re-check", programs=programs,
                 solve_time_s=time.perf_counter() - started)
-        checked = _rechecked(form, forms, values, best, strict=False)
+        checked = _rechecked(form, forms, values, best)
         if checked is not None:
             exact_values, _, e = checked
             level = sum((exact_values[f"mu:{j}"] * b * b
@@ -305,7 +309,7 @@ def _gain(form: LureForm, popov: bool) -> tuple[float | None, int]:
         status, values, _ = program(0.0, margin)
         if not values:
             return None, k + 1
-        checked = _rechecked(form, forms, values, 0.0, strict=False)
+        checked = _rechecked(form, forms, values, 0.0)
         if checked is not None:
             return exact.sqrt_up(checked[0]["gamma2"]), k + 1
     return None, len(_MARGINS)

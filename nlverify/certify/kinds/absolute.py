@@ -77,7 +77,7 @@ def absolute(cert_loop: CertLoop, popov: bool) -> CheckResult:
                                    "mu": [float(v) for v in cert.mu]}})
     stable = (f"x* = {point_text(view)} is globally asymptotically stable for w = 0"
               + (f" (V' <= -{float(cert.epsilon):.4g} V)" if cert.level > 0 else
-                 " (V' <= -|x - x*|^2)"))
+                 " (V' <= -|x - x*|^2/2)"))
     if cert.level == 0:
         summary = f"V = {V}{where}, {sectors}: {stable} (LMI re-verified exactly)"
     else:
