@@ -366,6 +366,14 @@ def test_judge_reports_a_planted_false_verdict_of_each_kind() -> None:
     claim = {"checks": ["β is positive for every admissible d: |β| ≥ 1/10000 > 0 (proved)"]}
     assert judge(design, Outcome({"design:checks": {"verdict": "", "evidence": claim}}))
     assert judge(mc, Outcome({}, error="PolynomialError: boom"))
+    # x' = −x + x³ + d, |d| <= 0.1: invariant only up to |x| = 0.9456 (V = x² = 0.894)
+    robust = Case("robust", "planted", "", {"states": ["x1"], "disturbances": ["d1"],
+                                            "bounds": [0.1], "rhs": ["-x1 + x1**3 + d1"]})
+    box = {"x1_out_min": -0.96, "x1_out_max": 0.96, "x1_in_min": -0.2, "x1_in_max": 0.2}
+    claim = {"verdict": "proved", "evidence": {
+        "P": [[1.0]], "center": [0.0], "level": 0.92, "margins": {"epsilon": 1e-3},
+        "bounds": {"level_in": 0.04, **box}}}
+    assert judge(robust, Outcome({"lyapunov:robust_region": claim}))
 
 
 def test_lure_judge_refutes_planted_false_claims() -> None:
