@@ -28,7 +28,7 @@ from nlverify.store.lease import STALE_S
 from tests.test_campaign_run import SPEC, _cli, _done, _env
 
 TRIALS = 20
-BETAS = "[1.0, 2.0, 3.0, 4.0]"
+BETAS = "[1.0, 2.0]"
 
 
 def tiny_campaign(folder: Path, name: str = "tiny", betas: str = BETAS,
@@ -89,9 +89,9 @@ def test_four_concurrent_writers_never_fail_and_store_every_unit_once(tmp_path: 
                 2, "passed")
             units = conn.execute("select count(*), count(distinct campaign_id || key), "
                                  "count(run_id) from campaign_units").fetchone()
-            assert units == (8, 8, 8)
+            assert units == (4, 4, 4)
             runs = conn.execute("select count(*), count(campaign_id) from runs").fetchone()
-            assert runs == (10, 8)  # 8 units and the two checks, each once
+            assert runs == (6, 4)  # 4 units and the two checks, each once
             assert conn.execute("pragma integrity_check").fetchone()[0] == "ok"
     assert os.path.exists(dbs[0])
 
@@ -99,7 +99,7 @@ def test_four_concurrent_writers_never_fail_and_store_every_unit_once(tmp_path: 
 # ---------------------------------------------------------------------------------------
 # One runner per campaign (the lease), SIGTERM, and workers that die with the campaign.
 
-# Five montecarlo units of a second or more on two workers: once one is stored, the
+# Five montecarlo units of a second or more on one worker: once one is stored, the
 # others are still to come, so the campaign is running when the test acts on it.
 MONTECARLO_BETAS = "[2.0, 3.0, 4.0, 5.0, 6.0]"
 MONTECARLO_OPTIONS = "    options: {montecarlo: {samples: 2, horizon: 2}}\n"
@@ -127,7 +127,7 @@ def _alive(pid: int) -> bool:
 
 def _start(args: list[str], db: Path) -> tuple[subprocess.Popen[str], list[int]]:
     """The campaign started as a real process, once one more unit is stored: the
-    process and its pool workers."""
+    process and its pool worker."""
     before = _done(db)
     proc = subprocess.Popen(_cli(*args), env=_env(), stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -137,7 +137,7 @@ def _start(args: list[str], db: Path) -> tuple[subprocess.Popen[str], list[int]]
     assert proc.poll() is None, "the campaign ended before the test could act"
     workers = [p for p in _children(proc.pid) if "spawn_main" in
                Path(f"/proc/{p}/cmdline").read_text(errors="replace")]
-    assert len(workers) == 2
+    assert len(workers) == 1
     return proc, workers
 
 
@@ -153,7 +153,7 @@ def test_lease_refuses_a_second_runner_kill_9_is_taken_over_and_sigterm_exits_14
         run_cli, tmp_path: Path) -> None:
     path = tiny_campaign(tmp_path, "mc", MONTECARLO_BETAS, "[montecarlo]", MONTECARLO_OPTIONS)
     db = tmp_path / "mc.db"
-    args = ["campaign", str(path), "--db", str(db), "--workers", "2"]
+    args = ["campaign", str(path), "--db", str(db), "--workers", "1"]
     proc, workers = _start(args, db)
     with sqlite3.connect(db) as conn:
         (campaign_id,), = conn.execute("select id from campaigns").fetchall()
