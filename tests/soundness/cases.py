@@ -362,10 +362,19 @@ def _judge_lure(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str
         channel_claim = {"q": 0.0, "c": truth["C"][0]}
     else:
         (channel,) = ev["rechecked"]["channels"]
-        channel_claim = {"q": ev["rechecked"]["multipliers"]["q"][0], "c": channel["c"]}
+        # the tool's σ is ± the truth's (sympy takes the sign out of an odd function);
+        # both write the same V, as the truth's φ̃ is odd about its own offset
+        c = np.array(truth["C"][0])
+        if not (np.allclose(channel["c"], c) or np.allclose(channel["c"], -c)):
+            return f"the channel's sigma = {channel['c']}·x, but the loop's is ±{c.tolist()}·x"
+        channel_claim = {"q": ev["rechecked"]["multipliers"]["q"][0], "c": truth["C"][0]}
         if ev.get("center") != [0.0] * len(truth["states"]):
             return f"x* = {ev.get('center')}, but the loop's equilibrium is 0"
-    phi, integral = _LURE[truth["function"]]
+    f, antiderivative = _LURE[truth["function"]]
+    d0 = float(truth.get("offset", 0.0))  # φ̃(σ) = φ(σ + d0) − φ(d0), ∫₀^σ φ̃ in closed form
+    phi = lambda s: f(s + d0) - f(np.array(d0))  # noqa: E731
+    integral = lambda s: (antiderivative(s + d0) - antiderivative(np.array(d0))  # noqa: E731
+                          - f(np.array(d0)) * s)
     names = truth["states"]
     region = ev.get("region") or {}
     if ev.get("level") and not all(x in region for x in names):

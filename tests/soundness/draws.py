@@ -538,16 +538,21 @@ def design_cases(draw: st.DrawFn) -> Case:
 
 # --- class: Lur'e loops (circle, popov) --------------------------------------------------------
 
-LURE_FUNCTIONS = {"tanh": ("tanh({})", "tanh({})"), "atan": ("atan({})", "atan({})"),
-                  "sat": ("sat({})", "Min(Max({}, -1), 1)")}
+LURE_FUNCTIONS = {"tanh": ("tanh({})",), "atan": ("atan({})",), "sat": ("sat({})",)}
 
 
 @st.composite
 def lure_cases(draw: st.DrawFn) -> Case:
-    """x' = A x + b·g·φ(cᵀx) + e·d1, φ one of tanh, atan, sat (sector and slope [0, 1]), 2 or
-    3 states, A with a stable-leaning diagonal, a gain g of either sign (sometimes beyond
-    what any certificate proves), 0 or 1 disturbance in a random box. Certificates: circle
-    and popov; truth: the matrices, the sector and the loop's rhs."""
+    """x' = A x + b·g·φ̃(cᵀx) + e·d1, φ one of tanh, atan, sat (sector and slope [0, 1]), 2
+    or 3 states, A with a stable-leaning diagonal, a gain g of either sign (sometimes
+    beyond what any certificate proves), 0 or 1 disturbance in a random box. φ̃ = φ, or
+    φ(σ + d0) − φ(d0) (the channel away from φ's zero: its slope is the sector), or the
+    loop is an 𝓛 plant whose outputs x carry it (M = (x1, x2 + g·φ(c1 x1)), the chain of
+    two integrators, u = −Kx): the certificates must change coordinates to see it.
+    Certificates: circle and popov; truth: the matrices, the sector and the offset."""
+    variant = draw(st.sampled_from(["ode", "ode", "shifted", "plant_outputs"]))
+    if variant == "plant_outputs":
+        return draw(_lure_l_plant())
     n = draw(st.integers(2, 3))
     names = [f"x{i + 1}" for i in range(n)]
     rows = []
@@ -557,23 +562,24 @@ def lure_cases(draw: st.DrawFn) -> Case:
         rows.append(row)
     b = draw(st.lists(SMALL, min_size=n, max_size=n).filter(any))
     c = draw(st.lists(SMALL, min_size=n, max_size=n).filter(any))
-    g = draw(st.sampled_from([-4.0, -2.0, -1.0, -0.5, 0.5, 1.0, 2.0, 4.0]))
+    g = draw(GAINS)
     function = draw(st.sampled_from(sorted(LURE_FUNCTIONS)))
-    tool_f, true_f = LURE_FUNCTIONS[function]
+    offset = draw(st.sampled_from([-1.0, -0.5, 0.5, 1.0])) if variant == "shifted" else 0.0
+    tool_f = LURE_FUNCTIONS[function][0]
+    channel = (f"({tool_f.format(f'{_lin(c, names)} + ({_num(offset)})')} - "
+               f"{tool_f.format(_num(offset))})" if offset else tool_f.format(_lin(c, names)))
     disturbed = draw(st.integers(0, 4)) > 0
     e = draw(st.lists(st.sampled_from([0.0, 1.0, -1.0, 0.5]), min_size=n, max_size=n)
              .filter(any)) if disturbed else [0.0] * n
     bound = draw(BOUNDS)
-    sigma = _lin(c, names)
-    tool, truth = [], []
+    tool = []
     for i in range(n):
         terms = [_lin(rows[i], names)]
         if b[i]:
-            terms.append(f"({_num(b[i] * g)})*{{}}")
+            terms.append(f"({_num(b[i] * g)})*{channel}")
         if e[i]:
             terms.append(f"({_num(e[i])})*d1")
-        tool.append(" + ".join(terms).replace("{}", tool_f.format(sigma)))
-        truth.append(" + ".join(terms).replace("{}", true_f.format(sigma)))
+        tool.append(" + ".join(terms))
     tool[0] += " + u"
     name = _name("lure")
     spec = _ode_spec(name, names, dict(zip(names, tool, strict=True)),
@@ -581,9 +587,38 @@ def lure_cases(draw: st.DrawFn) -> Case:
                      checks="{lyapunov: {certificates: [circle, popov]}}")
     return Case("lure", name, spec, {
         "states": names, "disturbances": ["d1"] if disturbed else [],
-        "bounds": [bound] if disturbed else [], "rhs": truth, "function": function,
-        "A": rows, "B": [[v * g] for v in b], "C": [c],
+        "bounds": [bound] if disturbed else [], "rhs": tool, "function": function,
+        "offset": offset, "A": rows, "B": [[v * g] for v in b], "C": [c],
         "E": [[v] for v in e] if disturbed else [[] for _ in e], "sector": [0.0, 1.0]})
+
+
+GAINS = st.sampled_from([-4.0, -2.0, -1.0, -0.5, 0.5, 1.0, 2.0, 4.0])
+
+
+@st.composite
+def _lure_l_plant(draw: st.DrawFn) -> Case:
+    """x1' = x2 + g·φ(c1 x1), x2' = −k1 x1 − k2 x2 + u1 in the plant's outputs; the plant's
+    states are ξ = M(x) = (x1, x2 + g·φ(c1 x1)) with F = ∂M2/∂x1 · x1'."""
+    function = draw(st.sampled_from(["atan", "tanh"]))  # smooth: M must be
+    g, c1 = draw(GAINS), draw(st.sampled_from([-2.0, -1.0, -0.5, 0.5, 1.0, 2.0]))
+    k1, k2 = draw(st.sampled_from([0.5, 1.0, 2.0, 4.0, 8.0])), draw(st.sampled_from(
+        [0.5, 1.0, 2.0, 3.0, 6.0]))
+    bound = draw(BOUNDS)
+    name = _name("lure")
+    f = f"({_num(g)})*{function}(({_num(c1)})*s)"
+    spec = (f"nlverify: 1\nname: {name}\nplant:\n  class: L\n  output: [x1, x2]\n"
+            "  M:\n    map: [\"x1\", \"x2 + f(x1)\"]\n"
+            "  P:\n    ss: {A: [[0, 1], [0, 0]], B: [[0], [1]], C: [[1, 0], [0, 1]]}\n"
+            "  F: \"diff(f(x1), x1)*(x2 + f(x1))\"\n"
+            f"  functions: {{f: \"{f}\"}}\n"
+            f"controller:\n  gain: [[{_num(k1)}, {_num(k2)}]]\n"
+            f"disturbances: {{u1: {{bound: {_num(bound)}}}}}\n"
+            "checks: {lyapunov: {certificates: [circle, popov]}}\n")
+    return Case("lure", name, spec, {
+        "states": ["x1", "x2"], "disturbances": ["u1"], "bounds": [bound],
+        "rhs": [f"x2 + {f.replace('s)', 'x1)')}", f"-{k1}*x1 - {k2}*x2 + u1"],
+        "function": function, "offset": 0.0, "A": [[0.0, 1.0], [-k1, -k2]],
+        "B": [[g], [0.0]], "C": [[c1, 0.0]], "E": [[0.0], [1.0]], "sector": [0.0, 1.0]})
 
 
 # --- class: contraction on a box, through cancellations and non-polynomial terms --------------
