@@ -4,6 +4,9 @@ Linearization (Lyapunov equation and decay-rate LMI), a common quadratic Lyapuno
 function over a polytope, ultimate bounds of piecewise-polynomial loops under box-bounded
 disturbances (SOS with S-procedure multipliers), regions of attraction, and contraction
 metrics. Every certificate is re-verified in exact arithmetic before it is ``proved``.
+Under a sampled controller only the linearization applies, as that of the sampled loop's
+one-step map; a certificate sought by default that does not apply is listed as not
+sought, with the reason, and counts toward no verdict.
 """
 
 from __future__ import annotations
