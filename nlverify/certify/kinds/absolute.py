@@ -76,9 +76,9 @@ def absolute(cert_loop: CertLoop, popov: bool) -> CheckResult:
                                    "q": [float(v) for v in cert.q],
                                    "mu": [float(v) for v in cert.mu]}})
     stable = (f"x* = {point_text(view)} is globally asymptotically stable for w = 0"
-              + (f" (V' <= -{float(cert.epsilon):.4g} V)" if cert.level > 0 else
+              + (f" (V' <= -{float(cert.epsilon):.4g} V)" if form.w_names else
                  " (V' <= -|x - x*|^2/2)"))
-    if cert.level == 0:
+    if cert.level == 0:  # no disturbance, or none that reaches the loop
         summary = f"V = {V}{where}, {sectors}: {stable} (LMI re-verified exactly)"
     else:
         boxes = ", ".join(f"{k} in [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in region.items())
