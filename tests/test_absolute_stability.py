@@ -238,7 +238,9 @@ def test_a_channel_away_from_its_zero_takes_the_slope_as_sector(run_cli, tmp_pat
     circle = _result(_certify(run_cli, path), "circle")
     assert circle["verdict"] == "proved", circle["summary"]
     assert circle["evidence"]["center"] == [-0.5]
-    assert circle["evidence"]["rechecked"]["channels"][0]["shifted"] is True
+    (channel,) = circle["evidence"]["rechecked"]["channels"]
+    assert channel["shifted"] is True and channel["phi"] == "sat(x1 - 1/2)"
+    assert "sat(x1 - 1/2) less its value at x* in sector [0, 1]" in circle["summary"]
 
 
 def test_spec_functions_and_two_channels(run_cli, tmp_path) -> None:

@@ -121,7 +121,8 @@ def _recognize(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol], w: Sequence[
         declared = known.slope if shifted else known.sector
         if declared is None:
             return f"{known.name} has no declared slope bounds to shift to {offset}"
-        own = argument.xreplace({s: s + sp.Rational(x.numerator, x.denominator)
+        # in the form's own coordinates x = ξ + x*: ξ ↦ x − x*
+        own = argument.xreplace({s: s - sp.Rational(x.numerator, x.denominator)
                                  for s, x in zip(states, center, strict=True) if x})
         channels.append(Channel(
             known.name, f"{known.name}({own})", tuple(c[:len(states)]), tuple(c[len(states):]),
