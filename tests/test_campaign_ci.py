@@ -15,6 +15,7 @@ import multiprocessing
 import os
 import shlex
 import signal
+import socket
 import sqlite3
 import subprocess
 import time
@@ -196,7 +197,7 @@ def test_lease_refuses_a_second_runner_kill_9_is_taken_over_and_sigterm_exits_14
     assert units == (5, 5) and runs == 5 and leases == 0 and status == ("passed", 0)
 
 
-def test_a_lease_held_on_another_host_is_refused_until_its_heartbeat_is_stale(
+def test_a_lease_is_live_by_its_pid_on_this_host_and_by_its_heartbeat_elsewhere(
         run_cli, tmp_path: Path) -> None:
     path = tiny_campaign(tmp_path, betas="[1.0]")
     db = tmp_path / "l.db"
@@ -204,21 +205,32 @@ def test_a_lease_held_on_another_host_is_refused_until_its_heartbeat_is_stale(
                              "--json")
     assert code == 0, err
     campaign_id = json.loads(out)["campaign_id"]
-    beat = dt.datetime.now(dt.UTC)
-    for age, refused in ((0.0, True), (STALE_S + 5, False)):
-        stamp = (beat - dt.timedelta(seconds=age)).isoformat(timespec="milliseconds")
-        with sqlite3.connect(db) as conn:
-            conn.execute("insert or replace into campaign_leases values (?, 4242, "
-                         "'ci-runner-7', ?, ?)", [campaign_id, stamp, stamp])
-        code, _, err = run_cli("campaign", str(path), "--db", str(db), "--executor",
-                               "serial", "--resume", "tiny")
-        if refused:
-            assert code == 2 and "pid 4242 on ci-runner-7" in err, err
-            assert err.strip().count("\n") == 0
-        else:
-            assert code == 0, err
-    with sqlite3.connect(db) as conn:
-        assert conn.execute("select count(*) from campaign_leases").fetchone() == (0,)
+    finished = subprocess.Popen(["true"])
+    finished.wait()  # reaped: its pid is no process's now
+    alive = subprocess.Popen(["sleep", "60"])
+    here, stale = socket.gethostname(), STALE_S + 5
+    try:
+        for host, pid, age, refused in (("ci-runner-7", 4242, 0.0, True),
+                                        ("ci-runner-7", 4242, stale, False),
+                                        (here, alive.pid, stale, True),
+                                        (here, finished.pid, 0.0, False)):
+            stamp = (dt.datetime.now(dt.UTC) - dt.timedelta(seconds=age)).isoformat()
+            with sqlite3.connect(db) as conn:
+                conn.execute("insert or replace into campaign_leases values (?, ?, ?, ?, ?)",
+                             [campaign_id, pid, host, stamp, stamp])
+            code, _, err = run_cli("campaign", str(path), "--db", str(db), "--executor",
+                                   "serial", "--resume", "tiny")
+            if refused:
+                assert code == 2 and f"pid {pid} on {host}" in err, (host, age, err)
+                assert err.strip().count("\n") == 0
+            else:
+                assert code == 0, (host, age, err)
+                with sqlite3.connect(db) as conn:  # given back when the campaign ended
+                    assert conn.execute("select count(*) from campaign_leases"
+                                        ).fetchone() == (0,)
+    finally:
+        alive.kill()
+        alive.wait()
 
 
 # ---------------------------------------------------------------------------------------

@@ -4,9 +4,9 @@ The process that runs a campaign writes a ``campaign_leases`` row (its pid, host
 took the lease, and a heartbeat it renews every :data:`BEAT_S` seconds from a thread) and
 deletes it when the campaign finishes or is interrupted. ``--resume`` takes the lease in
 one transaction with the write lock held, so of two resumes at once one wins; it is
-refused while the holder is alive, and taken over when the holder has died: its pid is not
-alive on this host (kill -9), or its heartbeat is older than :data:`STALE_S` (a holder on
-another host, or one that hangs). Docs: docs/store.md#the-campaign-lease.
+refused while the holder is alive, and taken over when the holder has died: on this host
+its pid is not alive (kill -9), on another host its heartbeat is older than
+:data:`STALE_S`. Docs: docs/store.md#the-campaign-lease.
 """
 
 from __future__ import annotations
@@ -49,10 +49,12 @@ class Lease:
                 ).total_seconds()
 
     def live(self) -> bool:
-        """Whether the holder may still be running the campaign."""
-        if self.age() > STALE_S:
-            return False
-        return self.host != socket.gethostname() or pid_alive(self.pid)
+        """Whether the holder may still be running the campaign: on this host, whether its
+        pid is alive (a heartbeat can lag while a unit holds the interpreter); on another,
+        whether its heartbeat is recent."""
+        if self.host == socket.gethostname():
+            return pid_alive(self.pid)
+        return self.age() <= STALE_S
 
     def describe(self) -> str:
         return (f"pid {self.pid} on {self.host}, since {self.started}, last heartbeat "
@@ -90,8 +92,8 @@ def refuse_live(store: Store, campaign_id: str, option: str) -> None:
     if held is not None and held.live():
         raise UsageError(f"{option}: campaign {campaign_id} is running ({held.describe()}); "
                          "wait for it to finish or stop it (a lease whose holder died is "
-                         f"taken over, at once on this host, after {STALE_S:.0f} s without "
-                         "a heartbeat elsewhere)")
+                         f"taken over: at once on this host, after {STALE_S:.0f} s without "
+                         "a heartbeat from another)")
 
 
 def take_lease(store: Store, campaign_id: str, option: str) -> Lease:
