@@ -131,6 +131,12 @@ class Interrupted(NlverifyError):
         self.exit_code = exit_code
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM reached a command that handles it as Ctrl-C (a CI job cancelled); exit 143."""
+
+    exit_code = 128 + 15
+
+
 def is_solver_panic(exc: BaseException) -> bool:
     """Whether ``exc`` is a compiled solver's internal failure: Clarabel (Rust, through
     pyo3) raises pyo3's ``PanicException``, a BaseException that ``except Exception``

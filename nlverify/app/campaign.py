@@ -20,16 +20,12 @@ from nlverify.campaign.judge import CaseOutcome, Limit, judge_case, limits, summ
 from nlverify.campaign.model import LoadedCampaign, load_campaign_file
 from nlverify.campaign.plan import Plan, plan_campaign
 from nlverify.campaign.run import CampaignProgress, ExecutorKind, no_progress, run_units
-from nlverify.campaign.stopping import Terminated, sigterm_as_interrupt
-from nlverify.errors import Interrupted, UsageError
+from nlverify.campaign.stopping import sigterm_as_interrupt
+from nlverify.errors import Interrupted, Terminated, UsageError
 from nlverify.verdicts import Outcome
 
 if TYPE_CHECKING:
     from nlverify.store.db import Store
-
-TERMINATED = 128 + 15
-"""The exit code after SIGTERM, as a shell reports a process that SIGTERM ended."""
-
 
 @dataclasses.dataclass(frozen=True)
 class Settings:
@@ -105,7 +101,7 @@ def run_campaign_file(path: str, *, command: str, executor: str | None = None,
                       resume: str | None = None, junit: str | None = None,
                       db: str | None = None, progress: CampaignProgress = no_progress
                       ) -> CampaignRun:
-    """Run (or resume) a campaign and judge every case.
+    """Run (or resume) a campaign and judge every case; SIGTERM is Ctrl-C throughout.
 
     Raises
     ------
@@ -115,6 +111,16 @@ def run_campaign_file(path: str, *, command: str, executor: str | None = None,
         On Ctrl-C (exit 130) or SIGTERM (143), after marking the campaign interrupted;
         every finished unit is kept, and the message gives the command that finishes it.
     """
+    with sigterm_as_interrupt():
+        return _run_campaign_file(path, command=command, executor=executor, workers=workers,
+                                  scheduler=scheduler, resume=resume, junit=junit, db=db,
+                                  progress=progress)
+
+
+def _run_campaign_file(path: str, *, command: str, executor: str | None,
+                       workers: int | None, scheduler: str | None, resume: str | None,
+                       junit: str | None, db: str | None, progress: CampaignProgress
+                       ) -> CampaignRun:
     from nlverify.store.campaigns import (
         CampaignRecord,
         UnitRow,
@@ -148,7 +154,7 @@ def run_campaign_file(path: str, *, command: str, executor: str | None = None,
                 [UnitRow(u.key, u.case_key, case.id, u.work.check, u.position)
                  for case in plan.cases for u in case.units])
         try:
-            with sigterm_as_interrupt(), Heartbeat(settings.db, lease):
+            with Heartbeat(settings.db, lease):
                 done = {row.key for row in unit_rows(store, campaign_id) if row.done}
                 todo = [u for u in plan.units if u.key not in done]
                 run_units(store, campaign_id, todo, {c.key: c for c in plan.cases},
@@ -157,10 +163,11 @@ def run_campaign_file(path: str, *, command: str, executor: str | None = None,
                           total=len(plan.units), progress=progress)
                 outcomes = _judge(store, plan, campaign_id)
         except KeyboardInterrupt as exc:
-            code = TERMINATED if isinstance(exc, Terminated) else int(Outcome.INTERRUPTED)
+            sigterm = isinstance(exc, Terminated)
+            code = Terminated.exit_code if sigterm else int(Outcome.INTERRUPTED)
             kept = sum(row.done for row in unit_rows(store, campaign_id))
             finish_campaign(store, lease, "interrupted", code)
-            what = "terminated (SIGTERM)" if code == TERMINATED else "interrupted"
+            what = "terminated (SIGTERM)" if sigterm else "interrupted"
             raise Interrupted(f"{what}; {kept} of {len(plan.units)} units are stored: finish "
                               f"with {resume_command(path, settings.db, campaign_id)}",
                               exit_code=code) from None

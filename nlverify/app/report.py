@@ -125,10 +125,10 @@ def _links(folder: Path) -> Callable[[StoredRun], str | None]:
 def report_campaign(db_path: str, campaign: str, out: str | None = None) -> Written:
     """Write a campaign's report (``campaign``: its id, a unique id prefix, or its name for
     the latest run of it): the spec × scenario matrix and its runs' sweeps."""
-    from nlverify.store.campaigns import find_campaign
+    from nlverify.store.campaigns import campaign_id_of
 
     with open_store(db_path) as store:
-        campaign_id = str(find_campaign(store, campaign, "--campaign")["id"])
+        campaign_id = campaign_id_of(store, campaign, "--campaign")
         runs = store.runs(campaign=campaign_id)
         if not runs:
             raise UsageError(f"no runs of campaign '{campaign_id}' in {db_path} "

@@ -95,11 +95,11 @@ def list_runs(db_path: str, *, spec: str | None = None, verdict: str | None = No
         raise UsageError(f"--verdict {verdict}: expected one of {', '.join(VERDICTS)}")
     if limit is not None and limit < 1:
         raise UsageError(f"--limit {limit}: expected a positive number of runs")
-    from nlverify.store.campaigns import find_campaign
+    from nlverify.store.campaigns import campaign_id_of
 
     with open_store(db_path) as store:
         campaign_id = None if campaign is None else \
-            str(find_campaign(store, campaign, "--campaign")["id"])
+            campaign_id_of(store, campaign, "--campaign")
         return store.runs(spec=spec, verdict=verdict,
                           since=None if since is None else parse_since(since),
                           campaign=campaign_id, limit=limit)

@@ -21,13 +21,11 @@ import time
 from collections.abc import Iterator
 from types import FrameType
 
+from nlverify.errors import Terminated
+
 PARENT_POLL_S = 0.2
 """How often a worker looks whether its parent is still there (where prctl is not)."""
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM reached the campaign process (a CI job cancelled)."""
 
 
 @contextlib.contextmanager
@@ -67,4 +65,4 @@ def _exit_with(parent: int) -> None:
     os._exit(1)  # no cleanup: nothing the worker holds is worth a traceback
 
 
-__all__ = ["PARENT_POLL_S", "Terminated", "sigterm_as_interrupt", "worker_started"]
+__all__ = ["PARENT_POLL_S", "sigterm_as_interrupt", "worker_started"]

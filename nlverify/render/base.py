@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from nlverify.errors import NlverifyError, UsageError
+from nlverify.errors import NlverifyError, Terminated, UsageError
 from nlverify.verdicts import Outcome, Verdict
 
 STYLE = {Verdict.PROVED: "green", Verdict.NO_COUNTEREXAMPLE: "green",
@@ -111,6 +111,10 @@ def report_failure(exc: BaseException, *, as_json: bool, debug: bool) -> int:
     int
         The exit code of the error.
     """
+    if isinstance(exc, Terminated):  # SIGTERM before a command had anything to keep
+        report(NlverifyError("terminated (SIGTERM); nothing of this run was stored"),
+               as_json, "Interrupted")
+        return Terminated.exit_code
     if isinstance(exc, click.exceptions.Abort | KeyboardInterrupt):
         report(NlverifyError("interrupted; nothing of this run was stored"), as_json,
                "Interrupted")

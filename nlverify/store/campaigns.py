@@ -142,6 +142,19 @@ def find_campaign(store: Store, given: str, option: str) -> dict[str, Any]:
     return rows[0]
 
 
+def campaign_id_of(store: Store, given: str, option: str) -> str:
+    """The id of the campaign ``given`` names (as :func:`find_campaign` takes it), or
+    ``given`` itself when runs carry it as their campaign id without a campaign row (runs
+    stored under a campaign id by another tool)."""
+    try:
+        return str(find_campaign(store, given, option)["id"])
+    except UsageError:
+        if store.db.execute("select 1 from runs where campaign_id = ? limit 1",
+                            [given]).fetchone() is None:
+            raise
+        return given
+
+
 def unit_rows(store: Store, campaign_id: str) -> list[UnitRow]:
     rows = store.db["campaign_units"].rows_where("campaign_id = ?", [campaign_id])
     return [UnitRow(r["key"], r["case_key"], r["case_id"], r["check_name"], r["position"],
