@@ -8,6 +8,7 @@ for root too), plus a read-only folder when not root.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sqlite3
 from pathlib import Path
@@ -55,8 +56,12 @@ def _spec(tmp_path: Path, checks: str = "[structure]", name: str = "s.yaml") -> 
 
 
 def _snapshot(db: Path) -> dict[str, bytes]:
-    """Every file of the database (main file, -wal, -shm) by name, with its bytes."""
-    return {p.name: p.read_bytes() for p in sorted(db.parent.glob(db.name + "*"))}
+    """The database's files by name, with their bytes: the main file and a -wal holding
+    frames. An empty -wal and the -shm (the WAL's index, rebuilt from the -wal) hold no
+    data; they come and go as connections open and close."""
+    files = {p.name: p.read_bytes() for p in sorted(db.parent.glob(db.name + "*"))}
+    return {name: data for name, data in files.items()
+            if not name.endswith("-shm") and not (name.endswith("-wal") and not data)}
 
 
 @pytest.fixture
@@ -64,7 +69,9 @@ def stored(run_cli, tmp_path: Path, db_path: Path) -> dict[str, bytes]:
     """A database holding one earlier run, and its snapshot."""
     code, _, err = run_cli("check", _spec(tmp_path, name="earlier.yaml"))
     assert code == 0, err
-    with sqlite3.connect(db_path) as conn:
+    # closed before the snapshot: a connection left open keeps the -wal and -shm files,
+    # which its closing later (whenever it is collected) would delete
+    with contextlib.closing(sqlite3.connect(db_path)) as conn:
         assert conn.execute("select count(*) from runs").fetchone() == (1,)
     return _snapshot(db_path)
 
