@@ -74,7 +74,7 @@ def _polynomial_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | 
 
 
 def _attraction_why_not(cert_loop: CertLoop, options: LyapunovOptions) -> str | None:
-    if cert_loop.pieces is None and cert_loop.switching:  # a smooth loop: a Taylor model
+    if cert_loop.pieces is None and cert_loop.switching:  # smooth ones: a Taylor model
         return ("the SOS certificates need a piecewise polynomial loop, or a smooth one for "
                 f"its Taylor model on the region; {cert_loop.why_not_polynomial}")
     if not cert_loop.equilibrium:
