@@ -17,15 +17,28 @@ from nlverify.progress import Progress, no_progress
 from nlverify.spec.load import LoadedSpec, load_spec_file, validate_part
 from nlverify.spec.options import merge_options
 from nlverify.spec.overrides import Value
-from nlverify.verdicts import CheckResult, Expectation, Outcome, design_verdict
+from nlverify.verdicts import (
+    CheckResult,
+    Expectation,
+    Outcome,
+    deciding_checks,
+    design_verdict,
+)
 
 if TYPE_CHECKING:  # the model and check modules import scipy and sympy (seconds): see prepare
     from nlverify.checks.registry import Check
     from nlverify.model.system import System
     from nlverify.units import WorkUnit
 
-OVERRIDE_NOTE = ("--set changes the spec: its expect: verdicts were written for the spec as "
-                 "written, so whether they hold says nothing about this variant")
+NOT_JUDGED_NOTE = ("--set changes the design: its expect: verdicts were written for the spec "
+                   "as written and are not judged; the exit code follows the design verdict "
+                   "(--expect judges them)")
+JUDGED_NOTE = ("--set changes the design and --expect judges the expect: verdicts written "
+               "for the spec as written")
+# What a spec says about the design (the loop and what it must withstand), as opposed to how
+# it is checked (checks, expect, seed) and what it is called.
+DESIGN_FIELDS = ("parameters", "plant", "controller", "disturbances", "reference",
+                 "lambda_program")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +64,7 @@ class Prepared:
     system: System
     plan: tuple[PlannedCheck, ...]
     skipped: tuple[tuple[str, str], ...] = ()  # (check, why it does not apply)
+    changes_design: bool = False  # the overrides change the design, not only its checking
 
     @property
     def resolved(self) -> dict[str, Any]:
@@ -68,6 +82,7 @@ class CheckRun:
     expectations: list[Expectation]
     run_id: str | None
     store_error: NlverifyError | None = None  # the run could not be written (exit 4)
+    expectations_judged: bool = True  # False: a variant's exit follows the design verdict
 
     @property
     def skipped(self) -> tuple[tuple[str, str], ...]:
@@ -79,8 +94,26 @@ class CheckRun:
 
     @property
     def note(self) -> str | None:
-        spec = self.prepared.loaded.spec
-        return OVERRIDE_NOTE if self.prepared.overrides and spec.expect else None
+        if not (self.prepared.changes_design and self.prepared.loaded.spec.expect):
+            return None
+        return JUDGED_NOTE if self.expectations_judged else NOT_JUDGED_NOTE
+
+    @property
+    def headline(self) -> str:
+        """The run's last line: the design's verdict, the expectations' outcome and the
+        exit code, distinctly (``design: falsified (montecarlo); expectations: 4/4 held →
+        exit 0``)."""
+        checks = deciding_checks(self.results)
+        design = (f"design: {self.design_verdict} ({', '.join(checks)})" if checks else
+                  "design: nothing checked (no check produced a verdict)")
+        if not self.expectations_judged:
+            expected = "expectations: not judged (--set changed the design)"
+        elif self.expectations:
+            held = sum(e.met for e in self.expectations)
+            expected = f"expectations: {held}/{len(self.expectations)} held"
+        else:
+            expected = "no expectations"
+        return f"{design}; {expected} → exit {self.exit_code} ({self.outcome.word})"
 
     def to_json(self, *, evidence: bool = False) -> dict[str, Any]:
         loaded = self.prepared.loaded
@@ -90,6 +123,9 @@ class CheckRun:
             "overrides": dict(self.prepared.overrides),
             "verdict": self.outcome.word,
             "design_verdict": self.design_verdict,
+            "design_checks": deciding_checks(self.results),
+            "expectations_judged": self.expectations_judged,
+            "headline": self.headline,
             "exit_code": self.exit_code,
             "checks": [r.to_json(evidence=evidence) for r in self.results],
             "expectations": [e.to_json() for e in self.expectations],
@@ -122,6 +158,9 @@ def prepare(path: str, overrides: Sequence[tuple[str, Value]] = (),
     from nlverify.spec.overrides import apply_overrides
 
     applied = apply_overrides(loaded, overrides)
+    written = {**loaded.spec.plant.parameters, **loaded.spec.parameters}
+    changes_design = any(written.get(n) != v for n, v in applied.parameters.items()) or any(
+        getattr(loaded.spec, f) != getattr(applied.loaded.spec, f) for f in DESIGN_FIELDS)
     plan = plan_checks(applied.loaded, only, only_options)
     from nlverify.units import built_system
 
@@ -133,7 +172,8 @@ def prepare(path: str, overrides: Sequence[tuple[str, Value]] = (),
             runnable.append(planned)
         else:
             skipped.append((planned.check.name, reason))
-    return Prepared(loaded, tuple(overrides), system, tuple(runnable), tuple(skipped))
+    return Prepared(loaded, tuple(overrides), system, tuple(runnable), tuple(skipped),
+                    changes_design)
 
 
 def plan_checks(loaded: LoadedSpec, only: str | None = None,

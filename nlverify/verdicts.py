@@ -135,6 +135,16 @@ def design_verdict(results: Sequence[CheckResult]) -> Verdict:
     return combined_verdict([r.verdict for r in results if r.counts])
 
 
+def deciding_checks(results: Sequence[CheckResult]) -> list[str]:
+    """The checks whose combined verdict is the design verdict (the ones that decided it),
+    in the order they ran; none when no result counts."""
+    counted = [r for r in results if r.counts]
+    verdict = design_verdict(counted)
+    checks = dict.fromkeys(r.check for r in counted)
+    return [c for c in checks
+            if combined_verdict([r.verdict for r in counted if r.check == c]) == verdict]
+
+
 @dataclasses.dataclass(frozen=True)
 class Expectation:
     """An ``expect:`` entry of a spec (``check`` or ``check:target``) and how it came out."""
@@ -161,11 +171,12 @@ class Expectation:
 
 def judge(results: list[CheckResult], expect: dict[str, Verdict]
           ) -> tuple[Outcome, list[Expectation]]:
-    """Combine results and expectations into the exit outcome.
+    """Combine results and expectations into the exit outcome (docs/verdicts.md §4).
 
     A check (or check:target) with an expectation passes exactly when its verdict matches;
     any other result passes on proved / no_counterexample, fails on falsified and leaves
-    the run inconclusive otherwise.
+    the run inconclusive otherwise. A run in which no result counts (every check skipped,
+    every certificate not sought) checked nothing: inconclusive, never passed.
     """
     results = [r for r in results if r.counts]
     expectations = []
@@ -179,6 +190,8 @@ def judge(results: list[CheckResult], expect: dict[str, Verdict]
         expectations.append(Expectation(key, expected, actual))
     if any(not e.met for e in expectations):
         return Outcome.FAILED, expectations
+    if not results:
+        return Outcome.INCONCLUSIVE, expectations
     rest = [r.verdict for i, r in enumerate(results) if i not in covered]
     if Verdict.FALSIFIED in rest:
         return Outcome.FAILED, expectations

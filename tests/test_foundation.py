@@ -127,7 +127,7 @@ def _run_row(db_path: Path, run_id: str) -> dict[str, Any]:
 
 
 def _run_id(out: str) -> str:
-    return out.split("(run ")[1].split()[0]
+    return out.split("\nrun ")[1].split()[0]
 
 
 def test_a_run_stores_its_overrides_resolved_options_and_both_verdicts(
@@ -146,12 +146,16 @@ def test_a_run_stores_its_overrides_resolved_options_and_both_verdicts(
     assert resolved["montecarlo"]["state_bound"] == 1e6
     assert resolved["structure"]["radius"] == 100.0
     assert json.loads(row["overrides"]) == {}
-    # with the sensor bias bounded by 0.4 the design survives: expectations missed, the
-    # design itself passed, and the note says why the expectation is moot
+    # with the sensor bias bounded by 0.4 the design survives: the expectations, written
+    # for the spec as written, are not judged and the exit code is the design's
     code, out, _ = run_cli("check", str(spec), "--set", "u2.bound=0.4")
-    assert code == 1 and "expect: verdicts were written for the spec as written" in out
+    assert code == 0 and "expect: verdicts were written for the spec as written" in out
     row = _run_row(db_path, _run_id(out))
-    assert row["design_verdict"] == "no_counterexample" and row["expectations_met"] == 0
+    assert row["design_verdict"] == "no_counterexample" and row["expectations_met"] is None
+    # --expect judges them on the variant: the expected counterexample is missing
+    code, out, _ = run_cli("check", str(spec), "--set", "u2.bound=0.4", "--expect")
+    assert code == 1
+    assert _run_row(db_path, _run_id(out))["expectations_met"] == 0
     with sqlite3.connect(db_path) as conn:
         bound = conn.execute("select json_extract(overrides, '$.\"u2.bound\"') from runs "
                              "where id = ?", [row["id"]]).fetchone()[0]

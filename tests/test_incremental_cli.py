@@ -285,7 +285,7 @@ controller:
 checks: [incremental]
 """)
     code, out, _ = run_cli("incremental", str(spec))
-    assert code == 0
+    assert code == 3  # nothing was checked: inconclusive, never passed
     assert "nothing to analyse" in out
 
 

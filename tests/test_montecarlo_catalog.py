@@ -86,7 +86,7 @@ def test_example2_beta2_no_escape_up_to_d0_10(run_cli, db_path: Path) -> None:
     assert not _example2_escapes(10.0, 2.0)
     code, (loop, bisect) = check(run_cli, db_path, "example2-observer-cubic.yaml",
                                  "--set", "beta=2")
-    assert code == 1  # the spec expects beta = 1's escape
+    assert code == 0  # the design verdict: --set changes the design, its expect: is moot
     assert loop["verdict"] == bisect["verdict"] == "no_counterexample"
     assert bisect["metrics"]["max_amplitude"] == 10.0
 
@@ -131,7 +131,7 @@ def test_example1_output_tracking_law_leaves_states_unbounded(run_cli, db_path: 
 @pytest.mark.slow
 def test_example1_augmented_design_is_bounded(run_cli, db_path: Path) -> None:
     code, (loop,) = check(run_cli, db_path, "example1-nmp.yaml", "--set", "augmented=1")
-    assert code == 1  # the spec expects the output-tracking law's failure
+    assert code == 0  # the design verdict: --set changes the design, its expect: is moot
     assert loop["verdict"] == "no_counterexample"
 
 

@@ -63,12 +63,14 @@ def _not_finite(text: str) -> Any:
 def check_spec(path: str, *, db_path: str, command: str, only: str | None = None,
                overrides: Sequence[tuple[str, Value]] = (), progress: Progress | None = None,
                store_results: bool = True, only_options: Mapping[str, Any] | None = None,
-               seed: int | None = None) -> CheckRun:
+               seed: int | None = None, expect: bool = False) -> CheckRun:
     """Run a spec's checks and store the run in one transaction.
 
     ``seed`` replaces the spec's ``seed:`` (what a campaign's reproduce command gives: the
-    unit's seed). Nothing is written unless every check has finished: a bad spec, an
-    exception inside a check or an interrupt leave the database as it was.
+    unit's seed). When the overrides change the design, the spec's ``expect:`` verdicts
+    (written for the spec as written) are judged only with ``expect``; otherwise the exit
+    code follows the design verdict. Nothing is written unless every check has finished:
+    a bad spec, an exception inside a check or an interrupt leave the database as it was.
     """
     prepared = prepare(path, overrides, only, only_options)
     if seed is not None:
@@ -81,9 +83,10 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
         check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
     started = now()
     results = run_prepared(prepared, progress or no_progress)
-    expect = {k: v for k, v in prepared.loaded.spec.expect.items()
-              if only is None or k.partition(":")[0] == only}
-    outcome, expectations = judge(results, expect)
+    judged = expect or not prepared.changes_design
+    expected = {k: v for k, v in prepared.loaded.spec.expect.items()
+                if judged and (only is None or k.partition(":")[0] == only)}
+    outcome, expectations = judge(results, expected)
     run_id, failed = None, None
     if store_results:
         # The store is opened (and created) only now: an exception or an interrupt in a
@@ -93,5 +96,5 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
                                command=command, started=started)
         except StoreError as exc:  # disk full, read-only: the verdicts are still shown
             failed = exc
-    return CheckRun(prepared, results, outcome, expectations, run_id, failed)
+    return CheckRun(prepared, results, outcome, expectations, run_id, failed, judged)
 

@@ -15,7 +15,7 @@ from nlverify.spec.overrides import Value
 def incremental_spec(path: str, *, maps: Sequence[str] = (), radii: Sequence[float] = (),
                      deltas: Sequence[float] = (), overrides: Sequence[tuple[str, Value]] = (),
                      db_path: str, command: str, store_results: bool = True,
-                     progress: Progress = no_progress) -> CheckRun:
+                     progress: Progress = no_progress, expect: bool = False) -> CheckRun:
     """Run the ``incremental`` check with the command's options over the spec's.
 
     Raises
@@ -38,4 +38,4 @@ def incremental_spec(path: str, *, maps: Sequence[str] = (), radii: Sequence[flo
         options["deltas"] = list(deltas)
     return check_spec(path, db_path=db_path, command=command, only="incremental",
                       overrides=overrides, only_options=options, progress=progress,
-                      store_results=store_results)
+                      store_results=store_results, expect=expect)

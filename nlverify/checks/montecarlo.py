@@ -16,6 +16,7 @@ from collections.abc import Mapping
 import numpy as np
 from pydantic import BaseModel
 
+from nlverify.analysis.sampled_loop import sampled_loop_or_error
 from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
 from nlverify.evidence import (
@@ -31,6 +32,7 @@ from nlverify.falsify.search import Search, confirm, run_search
 from nlverify.falsify.simulate import Simulator
 from nlverify.falsify.stiffness import Stiffness, too_stiff
 from nlverify.falsify.sweep import sweep_outcome
+from nlverify.model.stability import stability
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 from nlverify.verdicts import CheckResult, Verdict
@@ -148,12 +150,17 @@ def search_result(target: str, search: Search, system: System | None = None
         for kind, count in kinds.items():
             metrics[f"kept_{kind}"] = count
         what = describe(worst, system) if system is not None else worst.family
+        # every case run is counted: failing, undecided (growth not shown sustained) or
+        # bounded, so that the counts add up to what was run
+        undecided = sum(search.undecided.values())
+        rest = (f", {undecided} undecided, {n - failures - undecided} bounded" if undecided
+                else "")
         return CheckResult("montecarlo", target, Verdict.FALSIFIED,
                            # "draw", not "case": case numbers are replay --case's
                            f"{KIND_WORDS.get(worst.kind, worst.kind)} under {what} "
                            f"(the first stored case, {worst.stage} draw "
                            f"#{worst.index}): {worst.reason}; {failures} of {n} cases "
-                           f"fail ({_where(search)}){proved}", metrics, evidence)
+                           f"fail{rest} ({_where(search)}){proved}", metrics, evidence)
     if search.inconclusive and worst is not None:
         undecided = sum(search.undecided.values())
         metrics["undecided"] = undecided
@@ -205,8 +212,9 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
             assert context.rebuild is not None
             overrides = {**context.overrides, sweep.parameter: value}
             point, options_here = context.rebuild({sweep.parameter: value}), point_options
-        result = loop_result(f"{sweep.parameter}={value:g}", point, options_here, seed,
-                             overrides).with_metrics(**{sweep.parameter: value})
+        result = with_exact_poles(loop_result(
+            f"{sweep.parameter}={value:g}", point, options_here, seed, overrides
+        ).with_metrics(**{sweep.parameter: value}), point, options_here)
         results.append(result)
         passed.append(result.verdict.passed)
     outcome = sweep_outcome(sweep.values, passed)
@@ -236,6 +244,28 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
                                    downward=sweep.values[0] > sweep.values[-1],
                                    intervals=[list(i) for i in outcome.intervals])))
     return results
+
+
+def with_exact_poles(result: CheckResult, system: System, options: MonteCarloOptions
+                     ) -> CheckResult:
+    """A sweep point of a sampled LTI loop with its exact discrete poles: the spectral
+    radius |z|max as a metric, and ``falsified`` where the exact Schur test (the
+    structure check's) says not stable, |z| >= 1, whatever the finite search saw."""
+    sampling = Simulator(system, options).sampling
+    if sampling is None:
+        return result
+    loop = sampled_loop_or_error(system, *sampling)
+    if loop.matrix is None:  # not linear time-invariant: the search alone decides
+        return result
+    poles = stability(loop.matrix, "discrete")
+    result = result.with_metrics(spectral_radius=poles.abscissa)
+    if poles.stable or result.verdict == Verdict.FALSIFIED:
+        return result
+    rate, method = sampling
+    return result.replace(verdict=Verdict.FALSIFIED, summary=(
+        f"not stable at {rate:g} Hz ({method}): the exact discrete poles reach |z| = "
+        f"{poles.abscissa:.6g} (Schur test on the loop's one-step map: |z| >= 1 is not "
+        f"stable); the search alone: {result.summary}"))
 
 
 def bisect_results(system: System, options: MonteCarloOptions,

@@ -13,6 +13,7 @@ from nlverify.cli.options import (
     POSITIVE,
     command_line,
     db_option,
+    expect_option,
     json_option,
     no_store_option,
     set_option,
@@ -27,6 +28,7 @@ from nlverify.spec.overrides import parse_sets
 @json_option
 @click.option("--only", metavar="CHECK", help="Run only this check.")
 @set_option
+@expect_option
 @no_store_option
 @click.option("--bisect", "bisect", metavar="CHANNEL",
               help="Run only the montecarlo check, adding the smallest falsifying constant "
@@ -38,11 +40,14 @@ from nlverify.spec.overrides import parse_sets
               help="The random seed, in place of the spec's seed: (a campaign unit's).")
 def check(spec: str, db_path: str, as_json: bool, only: str | None,
           sets: tuple[str, ...], no_store: bool, bisect: str | None,
-          options: tuple[str, ...], seed: int | None) -> None:
+          options: tuple[str, ...], seed: int | None, expect: bool) -> None:
     """Run a spec's checks, print the verdict table and store the run.
 
+    The last line gives the design's verdict, the expectations' outcome and the exit code.
     Exit codes: 0 every check passed (or every `expect:` held), 1 a check failed or an
-    expectation did not hold, 2 bad spec or arguments, 3 inconclusive, 4 runtime failure.
+    expectation did not hold, 2 bad spec or arguments, 3 inconclusive (or nothing checked:
+    every check skipped), 4 runtime failure. With --set changing the design, the exit code
+    follows the design verdict unless --expect.
 
     \b
     Example:
@@ -60,7 +65,7 @@ def check(spec: str, db_path: str, as_json: bool, only: str | None,
     render.runs.run_command(as_json, lambda progress: check_spec(
         spec, db_path=db_path, command=command_line(), only=only, overrides=parse_sets(sets),
         store_results=not no_store, only_options=only_options, progress=progress,
-        seed=seed), render.runs.show_check)
+        seed=seed, expect=expect), render.runs.show_check)
 
 
 @click.command()
@@ -73,11 +78,12 @@ def check(spec: str, db_path: str, as_json: bool, only: str | None,
 @click.option("--delta", "deltas", multiple=True, metavar="D", type=POSITIVE,
               help="Deviation ‖v‖ <= δ (repeatable; default 0.1, 1, 10).")
 @set_option
+@expect_option
 @db_option
 @json_option
 @no_store_option
 def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
-                deltas: tuple[float, ...], sets: tuple[str, ...], db_path: str,
+                deltas: tuple[float, ...], sets: tuple[str, ...], expect: bool, db_path: str,
                 as_json: bool, no_store: bool) -> None:
     """Incremental stability of the design's maps: growth table ω(δ, R) and verdicts.
 
@@ -91,7 +97,7 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
 
     render.runs.run_command(as_json, lambda progress: incremental_spec(
         spec, maps=maps, radii=radii, deltas=deltas, overrides=parse_sets(sets), db_path=db_path,
-        command=command_line(), store_results=not no_store, progress=progress),
+        command=command_line(), store_results=not no_store, progress=progress, expect=expect),
         render.runs.show_incremental)
 
 
@@ -103,10 +109,11 @@ def incremental(spec: str, maps: tuple[str, ...], radii: tuple[float, ...],
                    "options, else those sought by default where they apply, "
                    "docs/certificates.md).")
 @set_option
+@expect_option
 @db_option
 @json_option
 @no_store_option
-def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
+def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...], expect: bool,
             db_path: str, as_json: bool, no_store: bool) -> None:
     """Prove stability with Lyapunov, LMI and SOS certificates (the `lyapunov` check).
 
@@ -122,8 +129,8 @@ def certify(spec: str, certificates: tuple[str, ...], sets: tuple[str, ...],
 
     render.runs.run_command(as_json, lambda progress: certify_spec(
         spec, certificates=certificates, overrides=parse_sets(sets), db_path=db_path,
-        command=command_line(), store_results=not no_store, progress=progress),
-        render.runs.show_certify)
+        command=command_line(), store_results=not no_store, progress=progress,
+        expect=expect), render.runs.show_certify)
 
 
 @click.command()

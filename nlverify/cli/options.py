@@ -32,6 +32,12 @@ json_option = click.option("--json", "as_json", is_flag=True,
 
 set_option = click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help=SET_HELP)
 
+EXPECT_HELP = ("Judge the spec's expect: verdicts even when --set changes the design "
+               "(by default a variant's exit code follows its design verdict, since the "
+               "expectations were written for the spec as written).")
+
+expect_option = click.option("--expect", is_flag=True, help=EXPECT_HELP)
+
 no_store_option = click.option("--no-store", is_flag=True,
                                help="Do not write the run to the database.")
 

@@ -68,9 +68,17 @@ class Simulator:
     @property
     def rate_hz(self) -> float | None:
         """The controller's sampling rate in these runs (None: a continuous controller)."""
+        sampling = self.sampling
+        return None if sampling is None else sampling[0]
+
+    @property
+    def sampling(self) -> tuple[float, str] | None:
+        """The controller's (rate, method) in these runs (None: a continuous controller);
+        a rate of the options keeps the spec's method, else RK4."""
+        spec = self.system.sampling
         if self.options.rate_hz is not None:
-            return self.options.rate_hz
-        return None if self.system.sampling is None else float(self.system.sampling.rate_hz)
+            return self.options.rate_hz, spec.method if spec is not None else "rk4"
+        return None if spec is None else (float(spec.rate_hz), str(spec.method))
 
     @property
     def window(self) -> float | None:
@@ -88,10 +96,7 @@ class Simulator:
     def settings(self, horizon: float | None = None, threshold: float | None = None,
                  transient: float | None = None) -> SimulationSettings:
         o = self.options
-        sampling: Any = "spec"
-        if o.rate_hz is not None:
-            spec = self.system.sampling
-            sampling = (o.rate_hz, spec.method if spec is not None else "rk4")
+        sampling: Any = "spec" if o.rate_hz is None else self.sampling
         end = horizon or o.horizon
         if transient is None:
             transient = o.transient

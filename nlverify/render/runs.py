@@ -59,14 +59,15 @@ def verdict_table(title: str, results: list[CheckResult], expectations: list[Exp
 
 
 def print_run_end(con: Console, run: CheckRun) -> None:
-    """What follows a run's tables: skipped checks, the override note, the verdict and
-    where it was stored (or why it could not be)."""
+    """What follows a run's tables: skipped checks, the override note, then the headline
+    (design verdict, expectations, exit code) and where the run was stored (or why it
+    could not be)."""
     for name, reason in run.skipped:
         con.print(f"skipped {escape(name)}: {escape(reason)}")
     if run.note:
         con.print(f"note: {escape(run.note)}")
-    stored = f"run {run.run_id} stored" if run.run_id else "not stored"
-    con.print(f"verdict: {run.outcome.word} ({stored})")
+    con.print(escape(run.headline))
+    con.print(f"run {run.run_id} stored" if run.run_id else "not stored")
     if run.store_error is not None:  # the run's verdicts were not stored
         print_error(" ".join(f"{run.store_error} (the verdicts above were not "
                              "stored)".split()))
@@ -94,8 +95,11 @@ def show_check_run(run: CheckRun, as_json: bool, *, data: Mapping[str, Any] | No
     con = console()
     for item in before:
         con.print(item)
-    con.print(verdict_table(title or run.prepared.loaded.spec.name, run.results,
-                            run.expectations))
+    title = title or run.prepared.loaded.spec.name
+    if run.results or run.expectations:
+        con.print(verdict_table(title, run.results, run.expectations))
+    else:  # a run that checked nothing has no rows to show
+        con.print(escape(title))
     for item in after:
         con.print(item)
     print_run_end(con, run)
