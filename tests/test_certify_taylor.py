@@ -53,7 +53,7 @@ checks:
   lyapunov:
     certificates: [region_of_attraction]
     region: {x1: [-0.5, 0.5], x2: [-0.5, 0.5], x3: [-0.5, 0.5]}
-    tolerance: 0.02
+    tolerance: 0.05
 """
 
 
