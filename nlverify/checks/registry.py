@@ -51,7 +51,8 @@ class Check(Protocol):
 
 
 _CHECKS: dict[str, Check] = {}
-CHECK_MODULES = ("structure", "incremental", "montecarlo", "lyapunov", "lambda_program")
+CHECK_MODULES = ("structure", "incremental", "montecarlo", "lyapunov", "lambda_program",
+                 "requirements")
 
 
 def register(check: Check) -> Check:

@@ -1,9 +1,9 @@
 """Command-line interface: each command parses its arguments, calls one library function
 (nlverify.app) and hands the result to one view (nlverify.render).
 
-The commands live in three modules by what they do (:mod:`~nlverify.cli.checks`,
-:mod:`~nlverify.cli.specs`, :mod:`~nlverify.cli.store`); their shared options in
-:mod:`~nlverify.cli.options`. This module is the group and the entry point.
+The commands live in modules by what they do (:mod:`~nlverify.cli.checks`,
+:mod:`~nlverify.cli.specs`, :mod:`~nlverify.cli.linear`, :mod:`~nlverify.cli.store`); their
+shared options in :mod:`~nlverify.cli.options`. This module is the group and the entry point.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import click
 
 from nlverify import __version__, render
-from nlverify.cli import checks, specs, store
+from nlverify.cli import checks, linear, specs, store
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -50,5 +50,5 @@ def main(argv: Sequence[str] | None = None) -> None:
                                                     debug=debug)) from None
 
 
-for _command in (*checks.COMMANDS, *specs.COMMANDS, *store.COMMANDS):
+for _command in (*checks.COMMANDS, *specs.COMMANDS, *linear.COMMANDS, *store.COMMANDS):
     cli.add_command(_command)

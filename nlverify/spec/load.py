@@ -16,6 +16,7 @@ import pydantic
 
 from nlverify.errors import SpecError
 from nlverify.spec import models
+from nlverify.spec.lti_file import LTIFileError, resolve_lti_files
 from nlverify.spec.models import Spec
 from nlverify.spec.yamlsafe import MAX_BYTES, Marks, Path, format_path, load_yaml
 
@@ -101,6 +102,12 @@ def load_spec_text(data: bytes | str, file: str = "<spec>") -> LoadedSpec:
         raise SpecError(f"unsupported format version {tree['nlverify']!r}; this tool reads "
                         "'nlverify: 1'", file=file, line=marks.get(("nlverify",), (1, 1))[0],
                         field="nlverify")
+    try:
+        tree = resolve_lti_files(tree, file)
+    except LTIFileError as exc:
+        line, col = LoadedDocument(text, file, marks).locate(exc.path)
+        raise SpecError(exc.message, file=file, line=line, col=col,
+                        field=format_path(exc.path)) from None
     try:
         spec = Spec.model_validate(tree)
     except pydantic.ValidationError as exc:

@@ -26,6 +26,7 @@ import pydantic
 
 from nlverify.errors import UsageError
 from nlverify.spec.load import LoadedSpec, validation_error
+from nlverify.spec.lti_file import resolve_lti_files
 from nlverify.spec.models import Spec
 from nlverify.spec.yamlsafe import load_yaml
 
@@ -103,8 +104,8 @@ def apply_overrides(loaded: LoadedSpec, overrides: Sequence[tuple[str, Value]] |
         _write(tree, _path(name, tree, parameters), value, name)
     if tree is None:
         return Applied(loaded, values)
-    try:
-        spec = Spec.model_validate(tree)
+    try:  # the files named by {from: ...} are read again, as when the spec loaded
+        spec = Spec.model_validate(resolve_lti_files(tree, loaded.file))
     except pydantic.ValidationError as exc:
         # the spec's own messages, with the field path cleaned as for the file itself
         error = validation_error(exc, tree, {}, loaded.file)
