@@ -21,14 +21,18 @@ import sympy as sp
 TOL = 1e-3
 
 
+CERTIFY = ("certify", "--certificate", "contraction")
+
+
 def _contraction(run_cli, tmp_path: Path, name: str, plant: str, controller: str,
-                 region: str = "") -> dict:
+                 region: str = "", via: tuple[str, ...] = CERTIFY) -> dict:
+    """The contraction result of ``nlverify certify`` (or ``via``: ``check --only
+    lyapunov``, the spec asking for contraction alone)."""
     path = tmp_path / f"{name}.yaml"
     where = f", region: {{{region}}}" if region else ""
     path.write_text(f"nlverify: 1\nname: {name}\n{plant}\ncontroller: {{map: \"{controller}\"}}\n"
                     f"checks: {{lyapunov: {{certificates: [contraction]{where}}}}}\n")
-    code, out, err = run_cli("certify", str(path), "--json", "--no-store",
-                             "--certificate", "contraction")
+    code, out, err = run_cli(via[0], str(path), "--json", "--no-store", *via[1:])
     assert code in (0, 1, 3), err
     return next(c for c in json.loads(out)["checks"] if c["target"] == "contraction")
 
@@ -50,10 +54,11 @@ CANCELLED = _plant({"x1": "x2", "x2": "(x1 + 1)**2 - 1 + sin(2*x1) + u"}, "y1: x
 CANCELLING = "-y1**2 - 2*y1 - 2*sin(y1)*cos(y1) - 6*y1 - 5*y2"
 
 
-@pytest.mark.parametrize("region", ["", "x1: [-0.1, 0.1], x2: [-0.1, 0.1]"],
-                         ids=["default box", "small box"])
-def test_a_cancelled_nonlinearity_gives_the_linear_loops_rate(run_cli, tmp_path, region):
-    result = _contraction(run_cli, tmp_path, "cancelled", CANCELLED, CANCELLING, region)
+@pytest.mark.parametrize("region, via", [
+    ("", CERTIFY), ("x1: [-0.1, 0.1], x2: [-0.1, 0.1]", ("check", "--only", "lyapunov"))],
+    ids=["default box, certify", "small box, check --only lyapunov"])
+def test_a_cancelled_nonlinearity_gives_the_linear_loops_rate(run_cli, tmp_path, region, via):
+    result = _contraction(run_cli, tmp_path, "cancelled", CANCELLED, CANCELLING, region, via)
     # the best quadratic-metric rate of a constant A is −max Re λ(A) (A diagonalizable)
     truth = -max(sla.eigvals(np.array([[0.0, 1.0], [-6.0, -5.0]])).real)
     assert truth == pytest.approx(2.0, rel=1e-12)
