@@ -177,3 +177,12 @@ def test_a_kink_beside_a_non_polynomial_function_is_not_modelled(run_cli, tmp_pa
     assert not data["certificates"]
     (skipped,) = data["skipped"]
     assert "a smooth one for its Taylor model" in skipped["reason"]
+
+
+def test_schema_lists_the_taylor_degree(run_cli):
+    code, out, _ = run_cli("schema")
+    assert code == 0
+    schema = json.loads(out)
+    found = [d["properties"]["taylor_degree"] for d in schema.get("$defs", {}).values()
+             if "taylor_degree" in d.get("properties", {})]
+    assert found and found[0]["default"] == 3 and found[0]["maximum"] == 6
