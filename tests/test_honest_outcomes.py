@@ -38,16 +38,11 @@ expect: {montecarlo: falsified, "structure:loop poles": falsified}
 
 # a sampled static gain and a time-varying reference: no certificate applies (they need an
 # autonomous loop) and there is no map for incremental
-SAMPLED_PD = """\
+SAMPLED_GAIN = """\
 nlverify: 1
-name: sampled-pd
-plant:
-  states: {th: 0.5, om: 0}
-  outputs: {th: th, om: om}
-  dynamics: {th: "om", om: "-9.81*sin(th) - 0.1*om + u"}
-controller:
-  gain: [[20, 5]]
-  sampling: {rate_hz: 50, method: zoh}
+name: sampled-gain
+plant: {states: {x: 0.5}, outputs: {y: x}, dynamics: {x: "-x + u"}}
+controller: {gain: 2.0, sampling: {rate_hz: 50, method: zoh}}
 reference: {expr: "sin(t)"}
 checks: [structure, incremental, lyapunov]
 """
@@ -73,7 +68,7 @@ def _stored_run(db_path: Path, run_id: str) -> tuple[str, int, str, int | None]:
 
 def test_a_run_in_which_no_check_produced_a_verdict_exits_3(run_cli, db_path: Path,
                                                             tmp_path: Path) -> None:
-    spec = _write(tmp_path, SAMPLED_PD)
+    spec = _write(tmp_path, SAMPLED_GAIN)
     code, out, _ = run_cli("check", spec, "--only", "lyapunov")
     assert code == 3
     assert "skipped lyapunov: the loop is time-varying" in " ".join(out.split())
@@ -94,7 +89,7 @@ def test_a_run_in_which_no_check_produced_a_verdict_exits_3(run_cli, db_path: Pa
 
 def test_an_expectation_of_a_check_that_produced_nothing_does_not_hold(
         run_cli, tmp_path: Path) -> None:
-    spec = _write(tmp_path, SAMPLED_PD.replace("checks:", "expect: {lyapunov: proved}\n"
+    spec = _write(tmp_path, SAMPLED_GAIN.replace("checks:", "expect: {lyapunov: proved}\n"
                                                "checks:"))
     code, out, _ = run_cli("check", spec, "--only", "lyapunov", "--no-store")
     assert code == 1

@@ -1,7 +1,8 @@
 """An installed nlverify (a wheel, not the editable checkout) lists and checks its catalog.
 
 The wheel is built from a copy of the project (so the checkout gets no build folders),
-installed without dependencies into a fresh venv that sees the environment's packages,
+installed without dependencies into a fresh venv that sees the environment's packages
+(the base interpreter's, and, when the tests run inside a virtualenv, that virtualenv's),
 and run from an unrelated folder with no PYTHONPATH: the catalog must come from the
 installed package data.
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import site
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +25,23 @@ from tests.conftest import ROOT, SPECS
 def _run(*args: str | Path, cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
     return subprocess.run([str(a) for a in args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=900, check=False)
+
+
+def see_the_outer_venv(python: Path, env: dict[str, str]) -> None:
+    """Let the venv of ``python`` see the packages of the virtualenv these tests run in.
+
+    ``--system-site-packages`` shows the base interpreter's packages only; inside a
+    virtualenv (sys.prefix != sys.base_prefix) the dependencies live in its site-packages,
+    which a .pth file in the new venv's site-packages puts on sys.path after the new venv's
+    own (so the wheel installed there comes first). Outside one this does nothing.
+    """
+    if sys.prefix == sys.base_prefix:
+        return
+    purelib = _run(python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])",
+                   cwd=python.parent, env=env)
+    assert purelib.returncode == 0, purelib.stderr
+    outer = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    (Path(purelib.stdout.strip()) / "outer-venv.pth").write_text("\n".join(outer) + "\n")
 
 
 @pytest.mark.slow
@@ -46,6 +65,7 @@ def test_wheel_ships_the_catalog_and_checks_a_spec_from_any_folder(tmp_path: Pat
                 env=env)
     assert made.returncode == 0, made.stderr
     python, nlverify = venv / "bin" / "python", venv / "bin" / "nlverify"
+    see_the_outer_venv(python, env)
     installed = _run(python, "-m", "pip", "install", "--no-deps", "--no-index", wheel,
                      cwd=tmp_path, env=env)
     assert installed.returncode == 0, installed.stderr[-3000:]
