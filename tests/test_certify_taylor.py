@@ -186,3 +186,17 @@ def test_schema_lists_the_taylor_degree(run_cli):
     found = [d["properties"]["taylor_degree"] for d in schema.get("$defs", {}).values()
              if "taylor_degree" in d.get("properties", {})]
     assert found and found[0]["default"] == 3 and found[0]["maximum"] == 6
+
+
+def test_a_scalar_loop_gets_nearly_its_whole_region_of_attraction(run_cli, tmp_path):
+    # x' = -x + 3x(1 - cos x) = x(2 - 3 cos x): the region of attraction of 0 is exactly
+    # |x| < acos(2/3) = 0.8411 (the next equilibria); measured: 0.8164 (97 %)
+    body = ("plant:\n  states: {x: 0.1}\n  inputs: [u]\n  outputs: {y: x}\n"
+            "  dynamics: {x: \"-x + 3*x*(1 - cos(x)) + u\"}\ncontroller: {gain: 0}\n"
+            "checks:\n  lyapunov: {certificates: [region_of_attraction], "
+            "region: {x: [-2, 2]}}\n")
+    result = _certified(run_cli, tmp_path, "cos-loop", body)
+    assert result["verdict"] == "proved", result["summary"]
+    lo, hi = result["evidence"]["region"]["x"]
+    edge = np.arccos(2 / 3)
+    assert -edge < lo < -0.95 * edge and 0.95 * edge < hi < edge
