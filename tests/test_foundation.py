@@ -391,6 +391,7 @@ LAYERS: list[set[str]] = [
     {"pipeline", "campaign"},
     {"report"},  # HTML pages and plots of stored runs
     {"app"},  # one module per command
+    {"api"},  # the Python API: the commands' app functions, typed (docs/python-api.md)
     {"render"},  # with cli, the only ones that know rich
     {"cli"},  # parses and renders
 ]
@@ -422,7 +423,9 @@ def test_imports_point_one_way_between_the_parts_of_the_package() -> None:
     wrong = []
     for path in sorted(PACKAGE.rglob("*.py")):
         part = path.relative_to(PACKAGE).with_suffix("").parts[0]
-        for imported in _imports(path) - {part}:
+        # the package's front door re-exports the API (imported on first use)
+        front = {"api"} if path == PACKAGE / "__init__.py" else set()
+        for imported in _imports(path) - {part} - front:
             if _layer(imported) > _layer(part) or (
                     _layer(imported) == _layer(part) and _layer(part) != 0):
                 wrong.append(f"{path.relative_to(ROOT)} imports nlverify.{imported}")
