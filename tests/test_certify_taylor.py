@@ -91,6 +91,13 @@ def _certified(run_cli, tmp_path: Path, name: str, body: str) -> dict:
         c for c in data["certificates"] if c["target"] == "region_of_attraction")
 
 
+def _scalar(rhs: str, options: str) -> str:
+    """The spec body of x' = rhs + u with u = 0, seeking the region of attraction."""
+    return ("plant:\n  states: {x: 0.1}\n  inputs: [u]\n  outputs: {y: x}\n"
+            f"  dynamics: {{x: \"{rhs} + u\"}}\ncontroller: {{gain: 0}}\n"
+            f"checks:\n  lyapunov: {{certificates: [region_of_attraction]{options}}}\n")
+
+
 def _boundary(P: np.ndarray, level: float, count: int, seed: int) -> np.ndarray:
     """Points on {xᵀPx = level}: the axes, P's eigenvectors and random directions."""
     n = len(P)
@@ -153,10 +160,7 @@ def test_appendix_a_tanh_design_gets_a_region_of_attraction(run_cli, tmp_path):
 def test_a_function_undefined_on_part_of_the_region_shrinks_it(run_cli, tmp_path):
     # x' = -x + (sqrt(1 + x) - 1)/2: sqrt is undefined below x = -1 and its derivatives
     # unbounded at -1, so [-2, 2] and [-1, 1] have no model; [-0.5, 0.5] has one
-    body = ("plant:\n  states: {x: 0.1}\n  inputs: [u]\n  outputs: {y: x}\n"
-            "  dynamics: {x: \"-x + (sqrt(1 + x) - 1)/2 + u\"}\ncontroller: {gain: 0}\n"
-            "checks:\n  lyapunov: {certificates: [region_of_attraction], "
-            "region: {x: [-2, 2]}}\n")
+    body = _scalar("-x + (sqrt(1 + x) - 1)/2", ", region: {x: [-2, 2]}")
     result = _certified(run_cli, tmp_path, "sqrt-loop", body)
     assert result["verdict"] == "proved", result["summary"]
     assert result["evidence"]["rechecked"]["taylor_region"]["x"][0] > -1
@@ -168,10 +172,7 @@ def test_a_function_undefined_on_part_of_the_region_shrinks_it(run_cli, tmp_path
 
 def test_a_kink_beside_a_non_polynomial_function_is_not_modelled(run_cli, tmp_path):
     path = tmp_path / "kinked.yaml"
-    path.write_text("nlverify: 1\nname: kinked\nplant:\n  states: {x: 0.1}\n  inputs: [u]\n"
-                    "  outputs: {y: x}\n  dynamics: {x: \"-x - sin(x)*abs(x) + u\"}\n"
-                    "controller: {gain: 0}\n"
-                    "checks:\n  lyapunov: {certificates: [region_of_attraction]}\n")
+    path.write_text("nlverify: 1\nname: kinked\n" + _scalar("-x - sin(x)*abs(x)", ""))
     code, out, err = run_cli("certify", str(path), "--json", "--no-store")
     data = json.loads(out)
     assert not data["certificates"]
@@ -191,10 +192,7 @@ def test_schema_lists_the_taylor_degree(run_cli):
 def test_a_scalar_loop_gets_nearly_its_whole_region_of_attraction(run_cli, tmp_path):
     # x' = -x + 3x(1 - cos x) = x(2 - 3 cos x): the region of attraction of 0 is exactly
     # |x| < acos(2/3) = 0.8411 (the next equilibria); measured: 0.8164 (97 %)
-    body = ("plant:\n  states: {x: 0.1}\n  inputs: [u]\n  outputs: {y: x}\n"
-            "  dynamics: {x: \"-x + 3*x*(1 - cos(x)) + u\"}\ncontroller: {gain: 0}\n"
-            "checks:\n  lyapunov: {certificates: [region_of_attraction], "
-            "region: {x: [-2, 2]}}\n")
+    body = _scalar("-x + 3*x*(1 - cos(x))", ", region: {x: [-2, 2]}")
     result = _certified(run_cli, tmp_path, "cos-loop", body)
     assert result["verdict"] == "proved", result["summary"]
     lo, hi = result["evidence"]["region"]["x"]
