@@ -184,3 +184,37 @@ def test_every_sampled_jacobian_lies_in_its_sub_boxs_polytope(f):
             fit = linprog(np.zeros(len(gens)), A_eq=N, b_eq=target, bounds=bounds,
                           method="highs")
             assert fit.status == 0, (f, v, "J(v) is outside the sub-box's polytope")
+
+
+# --- the simplification: identities only, and only where the entry is defined ---------------
+
+def test_entries_equal_to_a_number_are_that_number_exactly():
+    from nlverify.certify.jacobian_box import exact_value
+
+    x, y = sp.symbols("x y", real=True)
+    # each an identity of real functions (double angle, cosh² − sinh² = 1, sec² − tan² = 1,
+    # the exponential of a sum, a binomial, a common factor)
+    assert exact_value(sp.sin(2 * x) - 2 * sp.sin(x) * sp.cos(x)) == 0
+    assert exact_value(sp.cosh(x) ** 2 - sp.sinh(x) ** 2) == 1
+    assert exact_value(1 / sp.cos(x) ** 2 - sp.tan(x) ** 2) == 1
+    assert exact_value(sp.exp(x + y) - sp.exp(x) * sp.exp(y)) == 0
+    assert exact_value((x + 1) ** 2 - x ** 2 - 2 * x - sp.Rational(1, 3)) == Fraction(2, 3)
+    assert exact_value(sp.tanh(x) * (1 + y ** 2) - sp.tanh(x) - sp.tanh(x) * y ** 2) == 0
+    # not constant: never made one
+    assert exact_value(sp.sin(x) ** 2 - sp.cos(x) ** 2) is None
+    assert exact_value(x - sp.sin(x)) is None
+
+
+@pytest.mark.parametrize("box, proved", [("[-0.5, 0.5]", True), ("[-2, 2]", False)])
+def test_a_cancelled_pole_counts_only_off_the_pole(run_cli, tmp_path, box, proved):
+    # f = −2x + (x² − 1)/(x − 1) − 1 is −x where it is defined (x ≠ 1): f' simplifies to
+    # −1, the rate 1; a box through x = 1 holds a point where the loop is undefined
+    result = _contraction(run_cli, tmp_path, "pole",
+                          _plant({"x": "-2*x + (x**2 - 1)/(x - 1) - 1 + u"}, "y: x"), "0",
+                          f"x: {box}")
+    if proved:
+        assert result["verdict"] == "proved"
+        assert 1 - TOL <= result["metrics"]["rate"] <= 1
+    else:
+        assert result["verdict"] == "inconclusive"
+        assert "division by a range that contains 0" in result["summary"]
