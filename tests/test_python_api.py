@@ -234,3 +234,27 @@ def test_a_run_renders_its_report_inline(db_path: Path, tmp_path: Path, spec: st
     unstored = nlverify.check(spec, set={"k": K}, store=False)
     page = html.unescape(unstored._repr_html_())
     assert "linearization" in page and "(not stored)" in page
+
+
+@pytest.mark.slow
+def test_jupyter_shows_the_report_and_a_browser_reads_it_whole(db_path: Path, tmp_path: Path,
+                                                               spec: str) -> None:
+    formatters = pytest.importorskip("IPython.core.formatters")
+    from tests.browser import load
+
+    hostile = Path(spec).with_name("hostile.yaml")  # a title that would leave the frame
+    hostile.write_text(SPEC.replace("name: api-pendulum\n", "name: api-pendulum\ntitle: "
+                                    "'\" onload=\"alert(1)\" <script>alert(2)</script> &amp;'\n"))
+    run = nlverify.check(str(hostile), only="structure")
+    shown, _ = formatters.DisplayFormatter().format(run)  # what Jupyter calls
+    assert _without_times(shown["text/html"]) == _without_times(run._repr_html_())
+    assert shown["text/plain"].startswith(f"<nlverify.Run {run.run_id}: design: ")
+    notebook = tmp_path / "notebook.html"
+    notebook.write_text(f"<!doctype html><html><body><div class='output'>{shown['text/html']}"
+                        "</div></body></html>")
+    loaded = load(notebook, tmp_path / "notebook.png")
+    assert loaded.console == []  # nothing ran: no alert, no blocked script
+    [frame] = re.findall(r'<iframe srcdoc="([^"]*)"', loaded.dom)
+    # the browser parsed the attribute into the very report, hostile title as text
+    assert _without_times(html.unescape(frame)) == _without_times(run.report_html())
+    assert "&lt;script&gt;alert(2)&lt;/script&gt;" in html.unescape(frame)
