@@ -32,7 +32,7 @@ class LambdaRun:
 
 def lambda_spec(path: str, *, db_path: str, command: str,
                 overrides: Sequence[tuple[str, Value]] = (), store_results: bool = True,
-                progress: Progress = no_progress) -> LambdaRun:
+                progress: Progress = no_progress, expect: bool = False) -> LambdaRun:
     """Run the spec's ``lambda`` check (options from its ``checks:``) and store the run.
 
     Raises
@@ -44,7 +44,8 @@ def lambda_spec(path: str, *, db_path: str, command: str,
         raise UsageError(f"{path}: the spec has no lambda_program block; add one to run "
                          "the λ program (see specs/README.md)")
     run = check_spec(path, db_path=db_path, command=command, only="lambda",
-                     overrides=overrides, progress=progress, store_results=store_results)
+                     overrides=overrides, progress=progress, store_results=store_results,
+                     expect=expect)
     evidence = next(r.evidence for r in run.results if r.target == "program")
     assert isinstance(evidence, LambdaProgramEvidence)
     return LambdaRun(run, evidence)

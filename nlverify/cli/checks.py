@@ -156,10 +156,11 @@ def rank(specs: tuple[str, ...], db_path: str, as_json: bool) -> None:
 @click.command("lambda")
 @spec_argument
 @set_option
+@expect_option
 @db_option
 @json_option
 @no_store_option
-def lambda_(spec: str, sets: tuple[str, ...], db_path: str, as_json: bool,
+def lambda_(spec: str, sets: tuple[str, ...], expect: bool, db_path: str, as_json: bool,
             no_store: bool) -> None:
     """Solve a spec's λ program (lambda_program block) and re-simulate C(λ*).
 
@@ -174,7 +175,7 @@ def lambda_(spec: str, sets: tuple[str, ...], db_path: str, as_json: bool,
 
     render.runs.run_command(as_json, lambda progress: lambda_spec(
         spec, db_path=db_path, command=command_line(), overrides=parse_sets(sets),
-        store_results=not no_store, progress=progress), render.runs.show_lambda)
+        store_results=not no_store, progress=progress, expect=expect), render.runs.show_lambda)
 
 
 @click.command()
