@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import sys
 import types
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the API's signatures, for type checkers and editors
+    from nlverify.api import Run, Simulation, certify, check, result, results, simulate
 
 __version__ = "0.1.0"
 
-API = ("Run", "Simulation", "certify", "check", "result", "results", "simulate")
+__all__ = ["Run", "Simulation", "certify", "check", "result", "results", "simulate"]
 
 
 def __getattr__(name: str) -> Any:
-    if name in API:
+    if name in __all__:
         from nlverify import api
 
         return getattr(api, name)
@@ -25,7 +28,7 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *API])
+    return sorted([*globals(), *__all__])
 
 
 class _CertifyPackage(types.ModuleType):
