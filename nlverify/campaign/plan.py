@@ -219,7 +219,8 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
                                    None if index_range is None else list(index_range)])
                 units.append(PlannedUnit(unit_key, key, len(units), work,
                                          check_command(work, campaign_set)))
-        expect, thresholds = _expectations(loaded, i, entry, spec, checks, scenario, matched)
+        expect, thresholds = _expectations(loaded, i, entry, spec, options_of, scenario,
+                                           matched)
         name = spec.spec.name
         if scenario:
             name += "[" + ",".join(f"{a}={value_text(v)}" for a, v in scenario) + "]"
@@ -299,10 +300,12 @@ def _axis_options(check: str, scenario: Scenario) -> dict[str, Any]:
 
 
 def _expectations(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
-                  checks: list[str], scenario: Scenario, matched: set[int]
-                  ) -> tuple[dict[str, Verdict], tuple[Threshold, ...]]:
+                  options_of: Mapping[str, Mapping[str, Any]], scenario: Scenario,
+                  matched: set[int]) -> tuple[dict[str, Verdict], tuple[Threshold, ...]]:
     """The case's expected verdicts and thresholds: the entry's (else the spec's), then
-    those of every ``scenarios`` item whose ``when`` matches."""
+    those of every ``scenarios`` item whose ``when`` matches; ``options_of``: each check
+    the case runs, with its resolved options."""
+    checks = list(options_of)
     if entry.expect is None:  # the spec's own, for the checks this entry runs
         expect = {k: v for k, v in spec.spec.expect.items() if k.partition(":")[0] in checks}
     else:
@@ -330,8 +333,22 @@ def _expectations(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec
     for text, path in texts:
         threshold = parse_threshold(text)
         _known(loaded, checks, [(threshold.check, path)])
+        _producible(loaded, threshold, options_of[threshold.check], path)
         thresholds.append(threshold)
     return expect, tuple(thresholds)
+
+
+def _producible(loaded: LoadedCampaign, threshold: Threshold, options: Mapping[str, Any],
+                path: tuple[str | int, ...]) -> None:
+    """Refuse a threshold on a metric its check cannot produce: it would fail the case
+    only after every unit ran."""
+    from nlverify.checks.metric_names import DECLARED, unknown_metric
+
+    declared = DECLARED.get(threshold.check)
+    hint = None if declared is None else unknown_metric(threshold.metric, declared, options)
+    if hint is not None:
+        raise loaded.error(f"'{threshold.text}': the {threshold.check} check produces no "
+                           f"metric '{threshold.metric}'", path, hint)
 
 
 def _known(loaded: LoadedCampaign, checks: list[str],
