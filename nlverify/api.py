@@ -355,6 +355,7 @@ def simulate(spec: str, *, disturbance: str = "zero", n: int | None = None, seed
     -------
     >>> sim = nlverify.simulate("specs/example11.yaml", horizon=5)  # doctest: +SKIP
     >>> sim.t.shape, sim.x.shape  # doctest: +SKIP
+    ((5001,), (5001, 1))
     """
     from nlverify.app.simulate import check_plot, simulate_spec
     from nlverify.progress import no_progress
