@@ -1,7 +1,7 @@
 """nlverify: analysis and verification of nonlinear feedback systems.
 
-``nlverify.check``, ``certify``, ``simulate``, ``results`` and ``result`` are the Python
-API (:mod:`nlverify.api`, docs/python-api.md), imported on first use so that
+``nlverify.check``, ``certify``, ``simulate``, ``results``, ``result`` and ``query`` are the
+Python API (:mod:`nlverify.api`, docs/python-api.md), imported on first use so that
 ``import nlverify`` (and with it every command's start) stays cheap.
 """
 
@@ -12,11 +12,20 @@ import types
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the API's signatures, for type checkers and editors
-    from nlverify.api import Run, Simulation, certify, check, result, results, simulate
+    from nlverify.api import (
+        Run,
+        Simulation,
+        certify,
+        check,
+        query,
+        result,
+        results,
+        simulate,
+    )
 
 __version__ = "0.1.0"
 
-__all__ = ["Run", "Simulation", "certify", "check", "result", "results", "simulate"]
+__all__ = ["Run", "Simulation", "certify", "check", "query", "result", "results", "simulate"]
 
 
 def __getattr__(name: str) -> Any:

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from nlverify.sim.vectorized import Trace
     from nlverify.spec.overrides import Value
     from nlverify.store.db import StoredRun
+    from nlverify.store.queries import QueryResult
     from nlverify.verdicts import CheckResult, Expectation
 
 Sets = Mapping[str, "float | str"] | Sequence[str]
@@ -390,4 +391,14 @@ def result(run_id: str, *, db: str | None = None) -> RunDetail:
     return show_run(_db(db), run_id)
 
 
-__all__ = ["Run", "Simulation", "certify", "check", "result", "results", "simulate"]
+def query(sql: str, parameters: Sequence[Any] = (), *, db: str | None = None) -> QueryResult:
+    """One reading SQL statement on the results database (``nlverify query``): its
+    ``columns`` and ``rows``; ``?`` placeholders take ``parameters``. A statement that would
+    write raises :class:`~nlverify.errors.UsageError` (``nlverify results schema``
+    describes the tables)."""
+    from nlverify.store.queries import run_query
+
+    return run_query(_db(db), sql, parameters)
+
+
+__all__ = ["Run", "Simulation", "certify", "check", "query", "result", "results", "simulate"]

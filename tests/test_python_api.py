@@ -1,4 +1,5 @@
-"""The Python API (nlverify.check, certify, simulate, results, result) as a notebook calls it.
+"""The Python API (nlverify.check, certify, simulate, results, result, query) as a notebook
+calls it.
 
 Its runs are compared with what the CLI stores and prints for the same spec, its numbers
 with closed forms (the linearization's eigenvalues) and with scipy's solve_ivp at rtol 1e-12.
@@ -211,6 +212,15 @@ def test_results_query_the_runs_the_cli_lists(db_path: Path, spec: str, run_cli:
     assert detail.run.id == second.run_id and detail.spec_text == SPEC
     with pytest.raises(UsageError, match="--verdict maybe"):
         nlverify.results(verdict="maybe")
+    found = nlverify.query("select id, json_extract(overrides, '$.k') from runs "
+                           "where spec_name = ? order by started", ["api-pendulum"])
+    code, out, _ = run_cli("query", "select id, json_extract(overrides, '$.k') from runs "
+                           "where spec_name = ? order by started", "-p", "api-pendulum",
+                           "--json")
+    assert found.rows == [(first.run_id, None), (second.run_id, K)]
+    assert found.to_json() == json.loads(out)
+    with pytest.raises(UsageError, match="read-only"):
+        nlverify.query("delete from runs")
 
 
 def _without_times(page: str) -> str:
