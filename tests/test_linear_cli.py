@@ -121,7 +121,10 @@ def test_plot_and_text_output(run_cli: Cli, tmp_path: Path) -> None:
 
 def test_sampled_loop_is_the_discrete_loop(run_cli: Cli, tmp_path: Path) -> None:
     rate = 10.0
-    spec = loop_spec(tmp_path, sampling=f"  sampling: {{rate_hz: {rate:g}, method: zoh}}\n")
+    # the gain k from a file (a state-space with no states), beside the spec's sampling
+    (tmp_path / "k.json").write_text(json.dumps({"A": [], "B": [], "C": [], "D": [[K]]}))
+    spec = loop_spec(tmp_path, controller="{from: k.json}",
+                     sampling=f"  sampling: {{rate_hz: {rate:g}, method: zoh}}\n")
     data = linear_json(run_cli, str(spec))
     assert data["domain"] == "discrete" and data["dt"] == pytest.approx(1 / rate)
     # the truth: the plant under the hold by scipy's cont2discrete, times the gain
@@ -204,6 +207,24 @@ def test_a_bad_lti_file_is_one_located_line(run_cli: Cli, tmp_path: Path,
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert words in err
     assert f"{spec}:6:" in err  # the line of P
+
+
+def test_the_spec_hash_covers_the_files_it_reads(run_cli: Cli, tmp_path: Path) -> None:
+    import hashlib
+
+    def hash_of(spec: Path) -> str:
+        code, out, err = run_cli("validate", str(spec), "--json")
+        assert code == 0, err
+        return str(json.loads(out)["valid"][0]["hash"])
+
+    plain = loop_spec(tmp_path, name="plain")
+    assert hash_of(plain) == hashlib.sha256(plain.read_bytes()).hexdigest()
+    file = tmp_path / "p.json"
+    file.write_text(json.dumps({"A": [[-1]], "B": [[1]], "C": [[1]]}))
+    spec = loop_spec(tmp_path, P="{from: p.json}")
+    first = hash_of(spec)
+    file.write_text(json.dumps({"A": [[-2]], "B": [[1]], "C": [[1]]}))
+    assert hash_of(spec) != first
 
 
 def test_a_missing_system_names_those_the_file_has(run_cli: Cli, tmp_path: Path) -> None:

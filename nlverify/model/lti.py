@@ -126,10 +126,14 @@ def _from_ss(ss: StateSpace, field: str) -> StateSpaceMatrices:
     def matrix(rows: list[list[float]], name: str) -> np.ndarray:
         if len({len(r) for r in rows}) > 1:
             raise ModelError("rows of different lengths", field=f"{field}.{name}")
-        return np.asarray(rows, dtype=float).reshape(len(rows), -1)
+        return np.asarray(rows, dtype=float).reshape(len(rows), len(rows[0]) if rows else 0)
 
     A, B, C = matrix(ss.A, "A"), matrix(ss.B, "B"), matrix(ss.C, "C")
     n = A.shape[0]
+    if n == 0 and ss.D is not None:  # a static gain: empty B (0 x m) and C (p x 0) sized by D
+        p, m = matrix(ss.D, "D").shape
+        B = np.zeros((0, m)) if B.size == 0 else B
+        C = np.zeros((p, 0)) if C.size == 0 else C
     if A.shape != (n, n):
         raise ModelError(f"A must be square, got {A.shape[0]}x{A.shape[1]}", field=field + ".A")
     if B.shape[0] != n:

@@ -50,9 +50,19 @@ class LoadedDocument:
 
 @dataclasses.dataclass(frozen=True)
 class LoadedSpec(LoadedDocument):
-    """A validated spec with the text it came from, its content hash and line marks."""
+    """A validated spec with the text it came from, its content hash and line marks;
+    ``included`` names the LTI files it reads (``{from: FILE}``) with their sha256, which
+    the hash covers too: a changed file is another spec version."""
 
     spec: Spec
+    included: tuple[str, ...] = ()
+
+    @property
+    def hash(self) -> str:
+        if not self.included:
+            return super().hash
+        content = "\n".join((self.text, *self.included))
+        return hashlib.sha256(content.encode("utf-8")).hexdigest()
 
 
 def load_spec_file(path: str | FsPath) -> LoadedSpec:
@@ -102,8 +112,9 @@ def load_spec_text(data: bytes | str, file: str = "<spec>") -> LoadedSpec:
         raise SpecError(f"unsupported format version {tree['nlverify']!r}; this tool reads "
                         "'nlverify: 1'", file=file, line=marks.get(("nlverify",), (1, 1))[0],
                         field="nlverify")
+    included: list[str] = []
     try:
-        tree = resolve_lti_files(tree, file)
+        tree = resolve_lti_files(tree, file, included)
     except LTIFileError as exc:
         line, col = LoadedDocument(text, file, marks).locate(exc.path)
         raise SpecError(exc.message, file=file, line=line, col=col,
@@ -112,7 +123,7 @@ def load_spec_text(data: bytes | str, file: str = "<spec>") -> LoadedSpec:
         spec = Spec.model_validate(tree)
     except pydantic.ValidationError as exc:
         raise validation_error(exc, tree, marks, file) from None
-    return LoadedSpec(text=text, file=file, marks=marks, spec=spec)
+    return LoadedSpec(text=text, file=file, marks=marks, spec=spec, included=tuple(included))
 
 
 def validate_part(loaded: LoadedSpec, model: type[pydantic.BaseModel], data: Any,

@@ -13,6 +13,7 @@ and optionally ``D`` and ``dt``. Paths are relative to the spec file's folder.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path as FsPath
@@ -22,6 +23,7 @@ from nlverify.spec.yamlsafe import MAX_BYTES, Path
 
 FORMAT = "nlverify-lti/1"  # the "format" an exported file declares
 _KEYS = frozenset({"from", "system"})
+_LTI_FIELDS = frozenset({"P", "C", "C_P", "P0", "C0", "controller"})
 _MATRICES = ("A", "B", "C", "D")
 
 
@@ -34,9 +36,11 @@ class LTIFileError(ValueError):
         self.path = path
 
 
-def resolve_lti_files(tree: Any, spec_file: str, path: Path = ()) -> Any:
+def resolve_lti_files(tree: Any, spec_file: str, read: list[str] | None = None,
+                      path: Path = ()) -> Any:
     """The tree with every ``{from: FILE[, system: NAME]}`` mapping replaced by the
-    ``{ss: {A, B, C, D}}`` it reads (the YAML's own keys stay where they were).
+    ``{ss: {A, B, C, D}}`` it reads (the YAML's own keys stay where they were); ``read``
+    collects "FILE sha256" of each file, for the spec's content hash.
 
     Raises
     ------
@@ -44,15 +48,27 @@ def resolve_lti_files(tree: Any, spec_file: str, path: Path = ()) -> Any:
         For a file that is missing, unreadable, not of the format, or a discrete system.
     """
     if isinstance(tree, dict):
-        if "from" in tree and isinstance(tree["from"], str) and set(tree) <= _KEYS:
-            return {"ss": _read(tree, spec_file, path)}
-        return {k: resolve_lti_files(v, spec_file, (*path, k)) for k, v in tree.items()}
+        if _lti_place(path) and isinstance(tree.get("from"), str):
+            rest = {k: v for k, v in tree.items() if k not in _KEYS}  # a controller's sampling
+            return {"ss": _read(tree, spec_file, path, read), **rest}
+        return {k: resolve_lti_files(v, spec_file, read, (*path, k)) for k, v in tree.items()}
     if isinstance(tree, list):
-        return [resolve_lti_files(v, spec_file, (*path, i)) for i, v in enumerate(tree)]
+        return [resolve_lti_files(v, spec_file, read, (*path, i)) for i, v in enumerate(tree)]
     return tree
 
 
-def _read(node: dict[str, Any], spec_file: str, path: Path) -> dict[str, Any]:
+def _lti_place(path: Path) -> bool:
+    """Whether the spec has an LTI operator at ``path``: the fields of type LTI or
+    Operator in :mod:`nlverify.spec.models` (the controller among them), a λ basis item."""
+    if not path:
+        return False
+    if isinstance(path[-1], int):
+        return len(path) > 1 and path[-2] == "basis"
+    return path[-1] in _LTI_FIELDS
+
+
+def _read(node: dict[str, Any], spec_file: str, path: Path, read: list[str] | None
+          ) -> dict[str, Any]:
     name = node["from"]
     file = FsPath(name) if FsPath(name).is_absolute() else FsPath(spec_file).parent / name
     where = (*path, "from")
@@ -61,6 +77,8 @@ def _read(node: dict[str, Any], spec_file: str, path: Path) -> dict[str, Any]:
     if file.stat().st_size > MAX_BYTES:
         raise LTIFileError(f"'{name}' is larger than {MAX_BYTES} bytes", where)
     data = _npz(file, where) if file.suffix == ".npz" else _json(file, name, where)
+    if read is not None:
+        read.append(f"{name} {hashlib.sha256(file.read_bytes()).hexdigest()}")
     system = node.get("system")
     if system is not None:
         if not isinstance(system, str) or not isinstance(data.get(system), dict):
