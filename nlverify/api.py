@@ -20,6 +20,8 @@ from __future__ import annotations
 import dataclasses
 import html
 import json
+import numbers
+import os
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -40,6 +42,8 @@ if TYPE_CHECKING:
 Sets = Mapping[str, "float | str"] | Sequence[str]
 """Overrides as ``{"theta_hat": 1.5, "u2.bound": 0.4}`` or as the CLI's ``"NAME=VALUE"``."""
 
+Path = str | os.PathLike[str]  # a file, as text or a pathlib.Path
+
 REPORT_HEIGHT_PX = 720  # of the frame a run's report is shown in, inline in Jupyter
 
 
@@ -50,19 +54,19 @@ def _overrides(sets: Sets | None) -> tuple[tuple[str, Value], ...]:
     if sets is None:
         return ()
     if isinstance(sets, Mapping):
-        # repr of a float is exact, so a number arrives as the very float that was given
-        items = [f"{name}={value!r}" if isinstance(value, int | float) and
+        # repr of a float is exact, so a number (numpy's too) arrives as the very float given
+        items = [f"{name}={float(value)!r}" if isinstance(value, numbers.Real) and
                  not isinstance(value, bool) else f"{name}={value}"
                  for name, value in sets.items()]
         return parse_sets(items)
     return parse_sets([sets] if isinstance(sets, str) else list(sets))
 
 
-def _db(db: str | None) -> str:
+def _db(db: Path | None) -> str:
     """The results database: ``db``, else the CLI's default (read when called)."""
     from nlverify.store.db import default_db_path
 
-    return str(db) if db is not None else default_db_path()
+    return os.fspath(db) if db is not None else default_db_path()
 
 
 def _call(name: str, spec: str, **given: Any) -> str:
@@ -189,9 +193,9 @@ class Run:
         return f"<nlverify.Run {self.run_id or '(not stored)'}: {self.headline}>"
 
 
-def check(spec: str, *, set: Sets | None = None, only: str | None = None,  # noqa: A002
+def check(spec: Path, *, set: Sets | None = None, only: str | None = None,  # noqa: A002
           options: Mapping[str, Any] | None = None, bisect: str | None = None,
-          seed: int | None = None, expect: bool = False, db: str | None = None,
+          seed: int | None = None, expect: bool = False, db: Path | None = None,
           store: bool = True, progress: Progress | None = None) -> Run:
     """Run a spec's checks, judge its expectations and store the run (``nlverify check``).
 
@@ -228,6 +232,7 @@ def check(spec: str, *, set: Sets | None = None, only: str | None = None,  # noq
     from nlverify.app.check import bisect_only, check_spec, parse_options
     from nlverify.spec.options import merge_options
 
+    spec = os.fspath(spec)
     only, only_options = bisect_only(only, bisect)
     # read as --option NAME=JSON is, with its checks and messages
     given = parse_options(only, [f"{k}={json.dumps(v)}" for k, v in (options or {}).items()])
@@ -242,8 +247,8 @@ def check(spec: str, *, set: Sets | None = None, only: str | None = None,  # noq
     return _stored(checked, path if store else None)
 
 
-def certify(spec: str, *, certificates: Sequence[str] = (), set: Sets | None = None,  # noqa: A002
-            expect: bool = False, db: str | None = None, store: bool = True,
+def certify(spec: Path, *, certificates: Sequence[str] = (), set: Sets | None = None,  # noqa: A002
+            expect: bool = False, db: Path | None = None, store: bool = True,
             progress: Progress | None = None) -> Run:
     """Seek a spec's Lyapunov, LMI and SOS certificates, each re-verified exactly before it
     is called proved (``nlverify certify``); stored as :func:`check` stores.
@@ -256,6 +261,7 @@ def certify(spec: str, *, certificates: Sequence[str] = (), set: Sets | None = N
     from nlverify.errors import UsageError
     from nlverify.progress import no_progress
 
+    spec = os.fspath(spec)
     names = [certificates] if isinstance(certificates, str) else list(certificates)
     for name in names:
         if name not in CERTIFICATE_NAMES:  # what --certificate's choice refuses
@@ -342,7 +348,7 @@ class Simulation:
         return self.run.to_json()
 
 
-def simulate(spec: str, *, disturbance: str = "zero", n: int | None = None, seed: int = 0,
+def simulate(spec: Path, *, disturbance: str = "zero", n: int | None = None, seed: int = 0,
              set: Sets | None = None, engine: str = "fast",  # noqa: A002
              horizon: float = 20.0, dt: float | None = None, plot: str | None = None,
              progress: Progress | None = None) -> Simulation:
@@ -362,6 +368,7 @@ def simulate(spec: str, *, disturbance: str = "zero", n: int | None = None, seed
     from nlverify.progress import no_progress
     from nlverify.sim.disturbances import parse_family
 
+    spec = os.fspath(spec)
     family, family_options = parse_family(disturbance)
     check_plot(plot)
     return Simulation(simulate_spec(spec, family, family_options, n=n, seed=seed,
@@ -371,7 +378,7 @@ def simulate(spec: str, *, disturbance: str = "zero", n: int | None = None, seed
 
 def results(*, spec: str | None = None, verdict: str | None = None, since: str | None = None,
             campaign: str | None = None, limit: int | None = None,
-            db: str | None = None) -> list[StoredRun]:
+            db: Path | None = None) -> list[StoredRun]:
     """Stored runs, oldest first, filtered as ``nlverify results list`` filters.
 
     ``spec`` a spec's name; ``verdict`` a design verdict or outcome; ``since`` a date or an
@@ -383,7 +390,7 @@ def results(*, spec: str | None = None, verdict: str | None = None, since: str |
                      limit=limit)
 
 
-def result(run_id: str, *, db: str | None = None) -> RunDetail:
+def result(run_id: str, *, db: Path | None = None) -> RunDetail:
     """One stored run with its results, spec text and counterexamples
     (``nlverify results show``); ``run_id`` may be a unique prefix."""
     from nlverify.app.results import show_run
@@ -391,7 +398,7 @@ def result(run_id: str, *, db: str | None = None) -> RunDetail:
     return show_run(_db(db), run_id)
 
 
-def query(sql: str, parameters: Sequence[Any] = (), *, db: str | None = None) -> QueryResult:
+def query(sql: str, parameters: Sequence[Any] = (), *, db: Path | None = None) -> QueryResult:
     """One reading SQL statement on the results database (``nlverify query``): its
     ``columns`` and ``rows``; ``?`` placeholders take ``parameters``. A statement that would
     write raises :class:`~nlverify.errors.UsageError` (``nlverify results schema``

@@ -116,7 +116,7 @@ def test_the_store_is_chosen_or_not_written(tmp_path: Path, db_path: Path, spec:
     assert unstored.run_id is None and unstored.db is None and not db_path.exists()
     with pytest.raises(UsageError, match="not stored"):
         unstored.stored()
-    stored = nlverify.check(spec, only="structure", db=str(other))
+    stored = nlverify.check(Path(spec), only="structure", db=other)
     assert not db_path.exists()
     assert [r.id for r in nlverify.results(db=str(other))] == [stored.run_id]
     assert stored.to_json()["checks"] == unstored.to_json()["checks"]
@@ -166,7 +166,7 @@ def test_certify_runs_the_lyapunov_check_as_the_command_does(db_path: Path, spec
 
 def test_simulate_returns_the_trajectories_that_solve_ivp_computes(spec: str,
                                                                    run_cli: Cli) -> None:
-    sim = nlverify.simulate(spec, set={"k": K}, horizon=5.0)
+    sim = nlverify.simulate(Path(spec), set={"k": np.float64(K)}, horizon=5.0)
     assert isinstance(sim, nlverify.Simulation)
     assert (sim.state_names, sim.output_names, sim.input_names) == (("x1", "x2"), ("y",),
                                                                    ("u",))
