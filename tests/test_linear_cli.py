@@ -274,6 +274,20 @@ def test_requirements_check_judges_the_step_response(run_cli: Cli, tmp_path: Pat
     code, _, err = run_cli("check", str(loop_spec(tmp_path, checks="checks:\n  requirements: {}\n",
                                                   name="none")))
     assert code == 2 and "give at least one requirement" in err
+    # top-level requirements: add the check after the spec's own
+    top = loop_spec(tmp_path, checks="checks: [structure]\nrequirements: {overshoot: 0.5}\n",
+                    name="top")
+    code, out, err = run_cli("check", str(top), "--json", "--no-store")
+    assert code == 0, err
+    assert [(r["check"], r["target"], r["verdict"]) for r in json.loads(out)["checks"]][-1] \
+        == ("requirements", "overshoot", "no_counterexample")  # 38.9 % <= 50 %
+    twice = loop_spec(tmp_path, checks="checks: {requirements: {overshoot: 0.5}}\n"
+                      "requirements: {overshoot: 0.5}\n", name="twice")
+    code, _, err = run_cli("validate", str(twice))
+    assert code == 2 and "given twice" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli("validate", str(loop_spec(
+        tmp_path, checks="requirements: {overshot: 0.1}\n", name="typo")))
+    assert code == 2 and "did you mean 'overshoot'?" in err and "typo.yaml:14:" in err  # its line
 
 
 def test_requirements_falsified_claims_hold_on_random_loops(run_cli: Cli,

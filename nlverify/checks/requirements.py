@@ -13,7 +13,7 @@ linearization is unstable (the exact pole test), gets ``inconclusive``.
 from __future__ import annotations
 
 import sympy as sp
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel
 
 from nlverify.analysis.loop_linearization import Linearized, linearize_loop
 from nlverify.analysis.margins import SETTLING_BAND, StepFigures, loop_figures, siso_reason
@@ -21,31 +21,10 @@ from nlverify.certify.loop import certification_loop
 from nlverify.checks.registry import RunContext, register
 from nlverify.evidence import NoteEvidence
 from nlverify.model.system import System
-from nlverify.spec.options import CheckOptions
+from nlverify.spec.models import REQUIREMENTS, Requirements
 from nlverify.verdicts import CheckResult, Verdict
 
 _ROUNDING = 1e-9  # relative: a figure this close to its limit is not called a violation
-
-
-class RequirementsOptions(CheckOptions):
-    """Upper limits on the nominal linear step response r → y (each optional, one at
-    least): ``overshoot`` as a fraction of the final value, ``settling_time`` (2 % band)
-    and ``rise_time`` (10 % to 90 %) in the spec's time unit, ``steady_state_error`` as
-    |1 − DC gain| of a unit step."""
-
-    overshoot: float | None = Field(default=None, ge=0)
-    settling_time: float | None = Field(default=None, gt=0)
-    rise_time: float | None = Field(default=None, gt=0)
-    steady_state_error: float | None = Field(default=None, ge=0)
-
-    @model_validator(mode="after")
-    def _one_at_least(self) -> RequirementsOptions:
-        if all(getattr(self, k) is None for k in REQUIREMENTS):
-            raise ValueError(f"give at least one requirement: {', '.join(REQUIREMENTS)}")
-        return self
-
-
-REQUIREMENTS = ("overshoot", "settling_time", "rise_time", "steady_state_error")
 
 
 def nominal_linearization(system: System) -> tuple[dict[str, float], Linearized]:
@@ -64,12 +43,12 @@ class RequirementsCheck:
     name = "requirements"
     description = ("the nominal linear loop's step response (overshoot, settling and rise "
                    "time, steady-state error) against the spec's limits")
-    Options: type[BaseModel] = RequirementsOptions
+    Options: type[BaseModel] = Requirements
 
-    def accepts(self, system: System, options: RequirementsOptions) -> str | None:
+    def accepts(self, system: System, options: Requirements) -> str | None:
         return None
 
-    def run(self, system: System, options: RequirementsOptions, context: RunContext
+    def run(self, system: System, options: Requirements, context: RunContext
             ) -> list[CheckResult]:
         asked = {k: float(v) for k in REQUIREMENTS
                  if (v := getattr(options, k)) is not None}

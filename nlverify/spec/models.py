@@ -466,6 +466,26 @@ class LambdaProgram(Strict):
 
 CheckOptions = dict[str, Any]
 
+REQUIREMENTS = ("overshoot", "settling_time", "rise_time", "steady_state_error")
+
+
+class Requirements(Strict):
+    """Upper limits on the nominal linearized loop's unit step response r → y, each
+    optional, one at least: ``overshoot`` as a fraction of the final value,
+    ``settling_time`` (2 % band) and ``rise_time`` (10 % to 90 %) in the spec's time unit,
+    ``steady_state_error`` as |1 − DC gain|; the ``requirements`` check judges them."""
+
+    overshoot: NonNegativeNumber | None = None
+    settling_time: PositiveNumber | None = None
+    rise_time: PositiveNumber | None = None
+    steady_state_error: NonNegativeNumber | None = None
+
+    @model_validator(mode="after")
+    def _one_at_least(self) -> Requirements:
+        if all(getattr(self, k) is None for k in REQUIREMENTS):
+            raise ValueError(f"give at least one requirement: {', '.join(REQUIREMENTS)}")
+        return self
+
 
 class Spec(Strict):
     """A whole design spec (format version 1)."""
@@ -486,9 +506,22 @@ class Spec(Strict):
                  Verdict] = {}
     seed: Seed = 0
     lambda_program: LambdaProgram | None = None
+    requirements: Requirements | None = None  # judged by the requirements check
+
+    @model_validator(mode="after")
+    def _requirements_once(self) -> Spec:
+        if self.requirements is not None and "requirements" in self.checks:
+            raise ValueError("the requirements are given twice (requirements: and "
+                             "checks.requirements); keep one")
+        return self
 
     def check_options(self) -> dict[str, CheckOptions]:
-        """The checks to run, in order, with their options."""
+        """The checks to run, in order, with their options; top-level ``requirements:``
+        adds the requirements check after the listed ones."""
         if isinstance(self.checks, list):
-            return {name: {} for name in self.checks}
-        return {name: dict(opts or {}) for name, opts in self.checks.items()}
+            out: dict[str, CheckOptions] = {name: {} for name in self.checks}
+        else:
+            out = {name: dict(opts or {}) for name, opts in self.checks.items()}
+        if self.requirements is not None:
+            out["requirements"] = self.requirements.model_dump(exclude_none=True)
+        return out
