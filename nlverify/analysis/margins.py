@@ -102,7 +102,7 @@ def loop_transfer(parts: LoopParts) -> Any:
                         _names("u", P.n_inputs), _names("yhat", ny))
     controller = state_space(StateSpaceMatrices(K.A, K.B[:, :ny], K.C, K.D[:, :ny]),
                              parts.dt, _names("yhat", ny), _names("u", K.n_outputs))
-    return -(controller * plant)
+    return (-(controller * plant)).copy(name="L")
 
 
 def closed_loop(parts: LoopParts) -> Any:

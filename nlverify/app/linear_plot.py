@@ -24,9 +24,10 @@ def plot_loop(L: Any, title: str, out: str) -> None:
         warnings.simplefilter("ignore")  # python-control's notes on its frequency ranges
         control.bode_plot(L, ax=bode, display_margins=True, title="")
         control.nyquist_plot(L, ax=nyquist, title="")
-    bode[0][0].set_title("Bode: L = −K P at the plant input", loc="left", fontsize=10)
+    # the Bode axes' title is python-control's line of margins
     nyquist.set_title("Nyquist: L(jω)", loc="left", fontsize=10)
-    fig.suptitle(f"{title}: the loop linearized at x*", fontsize=11)
+    fig.suptitle(f"{title}: L = −K P, the loop linearized at x* and broken at the plant "
+                 "input (Bode left, Nyquist right)", fontsize=11)
     fig.tight_layout()
     fig.savefig(out, format="svg")
     plt.close(fig)
