@@ -17,7 +17,8 @@ computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
 Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
 states box 30, map 80, montecarlo 8, design 25, Taylor models 12, sampled loops 16,
-Lur'e loops 24, contraction 20 (387), plus 2 per class through the CLI.
+sampled rate sweeps 4, Lur'e loops 24, contraction 20 (391), plus 2 per class through the
+CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
 """
@@ -144,6 +145,11 @@ def test_sampled_loops_no_false_claim() -> None:
 
 
 @pytest.mark.slow
+def test_sampled_sweeps_no_false_claim() -> None:
+    _harness(draws.sampled_sweep_cases(), 4)
+
+
+@pytest.mark.slow
 def test_contraction_no_false_claim() -> None:
     _harness(draws.contraction_cases(), 20)
 
@@ -209,6 +215,15 @@ def test_linearization_oracle_refutes_wrong_verdicts() -> None:
     assert oracles.linearization_refutes("falsified", -1.0, None)
     assert oracles.linearization_refutes("proved", -1.0, 0.999) is None
     assert oracles.linearization_refutes("falsified", 1e-3, None) is None
+
+
+def test_sweep_point_oracle_refutes_wrong_verdicts() -> None:
+    assert oracles.sweep_point_refutes("no_counterexample", 1.0005, 1.0005)  # the bug
+    assert oracles.sweep_point_refutes("falsified", 0.9, 0.9)
+    assert oracles.sweep_point_refutes("falsified", 1.2, 1.1)  # a wrong radius carried
+    assert oracles.sweep_point_refutes("falsified", 1.2, None)
+    assert oracles.sweep_point_refutes("falsified", 1.2, 1.2) is None
+    assert oracles.sweep_point_refutes("no_counterexample", 0.9, 0.9) is None
 
 
 def test_sampled_oracle_refutes_wrong_verdicts() -> None:

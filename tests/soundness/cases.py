@@ -338,6 +338,10 @@ def _judge_design(truth: dict[str, Any], target: str, data: dict[str, Any]) -> s
 
 
 def _judge_sampled(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str | None:
+    point = target.removeprefix("montecarlo:rate_hz=")
+    if point != target and "radii" in truth:  # a sweep point (draws.sampled_sweep_cases)
+        return oracles.sweep_point_refutes(data["verdict"], float(truth["radii"][point]),
+                                           data.get("metrics", {}).get("spectral_radius"))
     if target != "lyapunov:linearization":
         return None
     rho = data.get("metrics", {}).get("rho")

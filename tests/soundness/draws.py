@@ -501,6 +501,46 @@ def sampled_cases(draw: st.DrawFn) -> Case:
     return Case("sampled", name, spec, {"radius": radius, "method": method, "rate": rate})
 
 
+@st.composite
+def sampled_sweep_cases(draw: st.DrawFn) -> Case:
+    """A 1- or 2-state LTI plant under a sampled first-order controller (as
+    :func:`sampled_cases`, linear) with a montecarlo sweep of rate_hz over three rates,
+    under a sensor bias; the truth is the spectral radius at each rate by python-control
+    (a kind ``sampled`` case: its judge reads the sweep points)."""
+    if draw(st.booleans()):
+        A = np.array([[0.0, 1.0], [draw(SMALL), draw(SMALL)]])
+        B = np.array([[0.0], [1.0]])
+        dyn = {"x1": "x2", "x2": f"({_num(A[1, 0])})*x1 + ({_num(A[1, 1])})*x2 + u"}
+    else:
+        A = np.array([[draw(SMALL)]])
+        B = np.array([[1.0]])
+        dyn = {"x1": f"({_num(A[0, 0])})*x1 + u"}
+    num = [draw(st.integers(0, 8).map(lambda k: k / 4)),
+           draw(st.integers(1, 12).map(lambda k: k / 4))]
+    den = [1.0, draw(st.integers(1, 16).map(lambda k: k / 4))]
+    rates = sorted(draw(st.sets(st.sampled_from([1.0, 2.0, 5.0, 10.0, 50.0]), min_size=3,
+                                max_size=3)), reverse=True)
+    method = draw(st.sampled_from(["zoh", "tustin", "euler", "rk4"]))
+    # keyed as the sweep names its points (rate_hz=50)
+    radii = {f"{r:g}": oracles.sampled_loop_radius(A, B, num, den, r, method) for r in rates}
+    assume(all(abs(v - 1) > 1e-6 for v in radii.values()))  # the circle itself: not judged
+    name = _name("sampled")
+    spec = "\n".join([
+        "nlverify: 1", f"name: {name}", "plant:",
+        "  states: {" + ", ".join(f"{s}: 0" for s in dyn) + "}",
+        "  inputs: [u]", "  outputs: {y: x1}", f"  dynamics: {_yaml_map(dyn)}",
+        f"controller: {{tf: {{num: {num}, den: {den}}}, "
+        f"sampling: {{rate_hz: {_num(rates[0])}, method: {method}}}}}",
+        "reference: {step: 1}", "disturbances: {u2: {bound: 0.1}}",
+        # a short search (horizon 1, extended to 2 at most) misses slow divergences, which
+        # the exact poles must then catch
+        "checks: {montecarlo: {samples: 2, adversarial: false, horizon: 1, extend: 2, "
+        "horizon_budget: 2, sweep: {parameter: rate_hz, values: "
+        f"[{', '.join(_num(r) for r in rates)}]}}}}}}"]) + "\n"
+    return Case("sampled", name, spec, {"radius": radii[f"{rates[0]:g}"], "method": method,
+                                        "rate": rates[0], "radii": radii})
+
+
 # --- class 5: the design's "(proved)" bounds -------------------------------------------------
 
 BETAS = ("(c + d1)**2", "c + d1**2", "(c + d1)**3", "c + d1", "(c + d1)*(c + 2 + d1)",

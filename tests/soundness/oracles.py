@@ -674,6 +674,22 @@ def sampled_refutes(verdict: str, radius: float, rho: float | None) -> str | Non
     return None
 
 
+def sweep_point_refutes(verdict: str, radius: float, claimed: float | None) -> str | None:
+    """A montecarlo sweep point of a sampled LTI loop: it may pass only where the true
+    spectral radius is < 1, be ``falsified`` only where it is > 1 (a stable sampled LTI
+    loop is bounded under bounded disturbances), and its ``spectral_radius`` metric must be
+    the true one within ``REL``."""
+    if claimed is None:
+        return f"no spectral radius carried (true: {radius:.9g})"
+    if abs(claimed - radius) > REL * max(1.0, radius):
+        return f"spectral radius {claimed:.9g} carried, but it is {radius:.9g}"
+    if verdict in ("proved", "no_counterexample") and radius >= 1:
+        return f"{verdict}, but the sampled loop's spectral radius is {radius:.9g} >= 1"
+    if verdict == "falsified" and radius <= 1:
+        return f"falsified, but the sampled loop's spectral radius is {radius:.9g} <= 1"
+    return None
+
+
 # --- design bounds -------------------------------------------------------------------------
 
 def min_abs_over_interval(expr: sp.Expr, d: sp.Symbol, lo: float, hi: float) -> float:
