@@ -318,3 +318,17 @@ def test_requirements_falsified_claims_hold_on_random_loops(run_cli: Cli,
             elif verdict == "no_counterexample":
                 assert truth[name] <= limits[name] * (1 + 1e-2), (i, name)
     assert claims  # the draws include violations
+
+
+def test_requirements_relative_to_a_zero_final_value_are_inconclusive(
+        run_cli: Cli, tmp_path: Path) -> None:
+    # L = s/((s+1)(s+2)): r → y = s/(s^2 + 4s + 2) has DC gain 0, so no overshoot exists
+    spec = loop_spec(tmp_path, P="{tf: {num: [1, 0], den: [1, 3, 2]}}",
+                     controller="{gain: 1}",
+                     checks="requirements: {overshoot: 0.1, steady_state_error: 0.5}\n")
+    code, out, _ = run_cli("check", str(spec), "--json", "--no-store")
+    by = {r["target"]: r for r in json.loads(out)["checks"] if r["check"] == "requirements"}
+    assert by["overshoot"]["verdict"] == "inconclusive"
+    assert "relative to the final value" in by["overshoot"]["summary"]
+    assert by["steady_state_error"]["verdict"] == "falsified"  # |1 - 0| = 1 > 0.5
+    assert code == 1

@@ -32,7 +32,8 @@ _GRID = 4000  # frequencies of the disk-margin grid
 class StepFigures:
     """The nominal closed loop's unit step response r → y, on python-control's time grid.
 
-    ``overshoot`` is a fraction of the final value; ``settling_time`` the first grid time
+    ``overshoot`` is a fraction of the final value (NaN, as the settling and rise times,
+    when the final value is 0); ``settling_time`` the first grid time
     after which the response stays within :data:`SETTLING_BAND` of it; ``grid_step`` the
     spacing of the grid (the true settling time is at least ``settling_time −
     grid_step``); ``steady_state_error`` is 1 − the closed loop's DC gain.
@@ -203,9 +204,14 @@ def _step(T: Any) -> StepFigures:
     final = float(control.dcgain(T))
     info = control.step_info(y, time, final_output=final,
                              SettlingTimeThreshold=SETTLING_BAND)
+    # overshoot, settling and rise are relative to the final value: none when it is 0
+    # (a zero of r → y at s = 0), where python-control's ratios are rounding noise
+    relative = abs(final) > 1e-9 * max(1.0, float(np.max(np.abs(y), initial=0.0)))
+    kept = {k: float(info[k]) if relative else math.nan
+            for k in ("Overshoot", "SettlingTime", "RiseTime")}
     return StepFigures(
-        overshoot=float(info["Overshoot"]) / 100, settling_time=float(info["SettlingTime"]),
-        rise_time=float(info["RiseTime"]), peak=float(info["Peak"]),
+        overshoot=kept["Overshoot"] / 100, settling_time=kept["SettlingTime"],
+        rise_time=kept["RiseTime"], peak=float(info["Peak"]),
         peak_time=float(info["PeakTime"]),
         steady_state_error=1.0 - final, final_value=final,
         grid_step=float(np.max(np.diff(time))) if time.size > 1 else 0.0,

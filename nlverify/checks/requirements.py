@@ -12,6 +12,8 @@ linearization is unstable (the exact pole test), gets ``inconclusive``.
 
 from __future__ import annotations
 
+import math
+
 import sympy as sp
 from pydantic import BaseModel
 
@@ -83,6 +85,11 @@ def _judge(name: str, limit: float, step: StepFigures) -> CheckResult:
             "rise_time": f"rise time (10-90 %) {value:.6g}",
             "steady_state_error": f"steady-state error {value:.6g} (1 - DC gain)"}[name]
     shown = f"{100 * limit:g} %" if name == "overshoot" else f"{limit:g}"
+    if not math.isfinite(value):
+        return _result(name, limit, Verdict.INCONCLUSIVE,
+                       f"the step response has no {name.replace('_', ' ')}: it is relative to "
+                       f"the final value, here {step.final_value:.3g} (r → y has a zero at "
+                       "s = 0)", figures)
     if seen > limit + tolerance:
         return _result(name, limit, Verdict.FALSIFIED,
                        f"{what} > {shown}: the linearized loop's unit step response (exact "

@@ -12,7 +12,7 @@ if TYPE_CHECKING:
 
 
 def _value(value: float | None, unit: str = "", db: bool = False) -> str:
-    if value is None:
+    if value is None or math.isnan(value):
         return "-"
     if math.isinf(value):
         return "∞"
