@@ -465,16 +465,7 @@ def sampled_cases(draw: st.DrawFn) -> Case:
     (oracles.sampled_loop_radius)."""
     two = draw(st.booleans())
     q = draw(st.sampled_from([0.0, 0.25, -0.5]))
-    if two:
-        A = np.array([[0.0, 1.0], [draw(SMALL), draw(SMALL)]])
-        B = np.array([[0.0], [1.0]])
-        dyn = {"x1": "x2" + (f" + ({_num(q)})*x1**2" if q else ""),
-               "x2": f"({_num(A[1, 0])})*x1 + ({_num(A[1, 1])})*x2 + u"}
-    else:
-        A = np.array([[draw(SMALL)]])
-        B = np.array([[1.0]])
-        dyn = {"x1": f"({_num(A[0, 0])})*x1 + u" + (f" + ({_num(q)})*x1**2" if q else "")}
-    states = list(dyn)
+    A, B, dyn = _sampled_plant(draw, two, q)
     num = [draw(st.integers(0, 8).map(lambda k: k / 4)), draw(st.integers(1, 12).map(
         lambda k: k / 4))]
     den = [1.0, draw(st.integers(1, 16).map(lambda k: k / 4))]
@@ -490,15 +481,37 @@ def sampled_cases(draw: st.DrawFn) -> Case:
         controller = (f'ode: {{states: {{z: 0}}, dynamics: {{z: "-({_num(a0)})*z - y + '
                       f'({_num(c)})*z**2"}}, output: "({_num(b0 - a0 * b1)})*z - '
                       f'({_num(b1)})*y"}}')
-    spec = "\n".join([
+    spec = _sampled_spec(name, dyn, controller, rate, method, [
+        "reference: {step: 0}", "checks: {lyapunov: {certificates: [linearization]}}"])
+    return Case("sampled", name, spec, {"radius": radius, "method": method, "rate": rate})
+
+
+def _sampled_plant(draw: st.DrawFn, two: bool, q: float
+                   ) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:
+    """A, B and the dynamics of x' = A x + B u (+ q x1², flat at the origin), y = x1: a
+    double integrator with feedback (two states) or one state."""
+    if two:
+        A = np.array([[0.0, 1.0], [draw(SMALL), draw(SMALL)]])
+        B = np.array([[0.0], [1.0]])
+        dyn = {"x1": "x2" + (f" + ({_num(q)})*x1**2" if q else ""),
+               "x2": f"({_num(A[1, 0])})*x1 + ({_num(A[1, 1])})*x2 + u"}
+    else:
+        A = np.array([[draw(SMALL)]])
+        B = np.array([[1.0]])
+        dyn = {"x1": f"({_num(A[0, 0])})*x1 + u" + (f" + ({_num(q)})*x1**2" if q else "")}
+    return A, B, dyn
+
+
+def _sampled_spec(name: str, dyn: dict[str, str], controller: str, rate: float, method: str,
+                  rest: list[str]) -> str:
+    """The spec of the plant ``dyn`` (y = x1) under ``controller`` sampled at ``rate`` by
+    ``method``, then the lines ``rest`` (reference, disturbances, checks)."""
+    return "\n".join([
         "nlverify: 1", f"name: {name}", "plant:",
-        "  states: {" + ", ".join(f"{s}: 0" for s in states) + "}",
+        "  states: {" + ", ".join(f"{s}: 0" for s in dyn) + "}",
         "  inputs: [u]", "  outputs: {y: x1}", f"  dynamics: {_yaml_map(dyn)}",
         f"controller: {{{controller}, "
-        f"sampling: {{rate_hz: {_num(rate)}, method: {method}}}}}",
-        "reference: {step: 0}",
-        "checks: {lyapunov: {certificates: [linearization]}}"]) + "\n"
-    return Case("sampled", name, spec, {"radius": radius, "method": method, "rate": rate})
+        f"sampling: {{rate_hz: {_num(rate)}, method: {method}}}}}", *rest]) + "\n"
 
 
 @st.composite
@@ -507,14 +520,7 @@ def sampled_sweep_cases(draw: st.DrawFn) -> Case:
     :func:`sampled_cases`, linear) with a montecarlo sweep of rate_hz over three rates,
     under a sensor bias; the truth is the spectral radius at each rate by python-control
     (a kind ``sampled`` case: its judge reads the sweep points)."""
-    if draw(st.booleans()):
-        A = np.array([[0.0, 1.0], [draw(SMALL), draw(SMALL)]])
-        B = np.array([[0.0], [1.0]])
-        dyn = {"x1": "x2", "x2": f"({_num(A[1, 0])})*x1 + ({_num(A[1, 1])})*x2 + u"}
-    else:
-        A = np.array([[draw(SMALL)]])
-        B = np.array([[1.0]])
-        dyn = {"x1": f"({_num(A[0, 0])})*x1 + u"}
+    A, B, dyn = _sampled_plant(draw, draw(st.booleans()), 0.0)
     num = [draw(st.integers(0, 8).map(lambda k: k / 4)),
            draw(st.integers(1, 12).map(lambda k: k / 4))]
     den = [1.0, draw(st.integers(1, 16).map(lambda k: k / 4))]
@@ -525,18 +531,13 @@ def sampled_sweep_cases(draw: st.DrawFn) -> Case:
     radii = {f"{r:g}": oracles.sampled_loop_radius(A, B, num, den, r, method) for r in rates}
     assume(all(abs(v - 1) > 1e-6 for v in radii.values()))  # the circle itself: not judged
     name = _name("sampled")
-    spec = "\n".join([
-        "nlverify: 1", f"name: {name}", "plant:",
-        "  states: {" + ", ".join(f"{s}: 0" for s in dyn) + "}",
-        "  inputs: [u]", "  outputs: {y: x1}", f"  dynamics: {_yaml_map(dyn)}",
-        f"controller: {{tf: {{num: {num}, den: {den}}}, "
-        f"sampling: {{rate_hz: {_num(rates[0])}, method: {method}}}}}",
+    spec = _sampled_spec(name, dyn, f"tf: {{num: {num}, den: {den}}}", rates[0], method, [
         "reference: {step: 1}", "disturbances: {u2: {bound: 0.1}}",
         # a short search (horizon 1, extended to 2 at most) misses slow divergences, which
         # the exact poles must then catch
         "checks: {montecarlo: {samples: 2, adversarial: false, horizon: 1, extend: 2, "
         "horizon_budget: 2, sweep: {parameter: rate_hz, values: "
-        f"[{', '.join(_num(r) for r in rates)}]}}}}}}"]) + "\n"
+        f"[{', '.join(_num(r) for r in rates)}]}}}}}}"])
     return Case("sampled", name, spec, {"radius": radii[f"{rates[0]:g}"], "method": method,
                                         "rate": rates[0], "radii": radii})
 
