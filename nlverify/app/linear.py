@@ -106,8 +106,11 @@ def write_export(parts: LoopParts, equilibrium: dict[str, float], siso: bool,
                                list(sys.input_labels), list(sys.output_labels),
                                list(sys.state_labels))
     document = {"format": FORMAT, "equilibrium": equilibrium, **systems}
+    # one top-level entry a line, each compact: a loop of tens of states stays small
+    text = "{\n" + ",\n".join(f" {json.dumps(k)}: {json.dumps(v)}"
+                               for k, v in document.items()) + "\n}\n"
     try:
-        Path(out).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+        Path(out).write_text(text, encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"--export {out}: cannot write it ({exc.strerror})") from None
 

@@ -19,9 +19,10 @@ import math
 from pathlib import Path as FsPath
 from typing import Any
 
-from nlverify.spec.yamlsafe import MAX_BYTES, Path
+from nlverify.spec.yamlsafe import Path
 
 FORMAT = "nlverify-lti/1"  # the "format" an exported file declares
+MAX_FILE_BYTES = 1 << 20  # numbers only: a loop of a few hundred states
 _KEYS = frozenset({"from", "system"})
 _LTI_FIELDS = frozenset({"P", "C", "C_P", "P0", "C0", "controller"})
 _MATRICES = ("A", "B", "C", "D")
@@ -74,8 +75,8 @@ def _read(node: dict[str, Any], spec_file: str, path: Path, read: list[str] | No
     where = (*path, "from")
     if not file.is_file():
         raise LTIFileError(f"no such file '{name}' (looked for {file})", where)
-    if file.stat().st_size > MAX_BYTES:
-        raise LTIFileError(f"'{name}' is larger than {MAX_BYTES} bytes", where)
+    if file.stat().st_size > MAX_FILE_BYTES:
+        raise LTIFileError(f"'{name}' is larger than {MAX_FILE_BYTES} bytes", where)
     data = _npz(file, where) if file.suffix == ".npz" else _json(file, name, where)
     if read is not None:
         read.append(f"{name} {hashlib.sha256(file.read_bytes()).hexdigest()}")
