@@ -78,7 +78,10 @@ def _judge(name: str, limit: float, step: StepFigures) -> CheckResult:
     # violation is claimed only when it survives that step
     seen = value - h if name in ("settling_time", "rise_time") else value
     tolerance = _ROUNDING * max(1.0, abs(limit))
-    figures = {"value": value, "limit": limit, "grid_step": h, "horizon": step.horizon}
+    figures = {k: v for k, v in (("value", value), ("limit", limit), ("grid_step", h),
+                                 ("horizon", step.horizon), ("peak", step.peak),
+                                 ("peak_time", step.peak_time),
+                                 ("final_value", step.final_value)) if math.isfinite(v)}
     what = {"overshoot": f"overshoot {100 * value:.4g} % (peak {step.peak:.6g} at t = "
                          f"{step.peak_time:.6g}, final value {step.final_value:.6g})",
             "settling_time": f"settling time ({100 * SETTLING_BAND:g} % band) {value:.6g}",
