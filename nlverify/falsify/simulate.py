@@ -77,7 +77,7 @@ class Simulator:
         a rate of the options keeps the spec's method, else RK4."""
         spec = self.system.sampling
         if self.options.rate_hz is not None:
-            return self.options.rate_hz, spec.method if spec is not None else "rk4"
+            return self.options.rate_hz, str(spec.method) if spec is not None else "rk4"
         return None if spec is None else (float(spec.rate_hz), str(spec.method))
 
     @property
