@@ -332,3 +332,29 @@ def test_requirements_relative_to_a_zero_final_value_are_inconclusive(
     assert "relative to the final value" in by["overshoot"]["summary"]
     assert by["steady_state_error"]["verdict"] == "falsified"  # |1 - 0| = 1 > 0.5
     assert code == 1
+
+
+def test_a_nonlinear_plant_is_linearized_at_its_equilibrium(run_cli: Cli,
+                                                           tmp_path: Path) -> None:
+    """x' = -x + u + 0.1 sin x under a PI controller sampled by tustin at 5 Hz: at
+    y = r = 0.5 the plant is 1/(s - a), a = -1 + 0.1 cos 0.5; the truth is python-control's
+    sample_system of that plant (zoh) and of the controller (tustin)."""
+    spec = tmp_path / "pi.yaml"
+    spec.write_text("nlverify: 1\nname: pi\nplant:\n  states: {x: 0}\n  outputs: {y: x}\n"
+                    "  dynamics: {x: \"-x + u + 0.1*sin(x)\"}\ncontroller:\n"
+                    "  tf: {num: [2, 1], den: [1, 0]}\n"
+                    "  sampling: {rate_hz: 20, method: tustin}\nreference: {step: 0.5}\n")
+    data = linear_json(run_cli, str(spec), "--set", "rate_hz=5")
+    assert data["equilibrium"]["x"] == pytest.approx(0.5, abs=1e-12)
+    a = -1 + 0.1 * math.cos(0.5)
+    Ld = control.sample_system(control.tf([2, 1], [1, 0]), 0.2, "tustin") * \
+        control.sample_system(control.tf([1], [1, -a]), 0.2, "zoh")
+    _, pm, sm, _, wgc, _ = control.stability_margins(Ld, method="poly")
+    f = data["figures"]
+    assert f["gain_margin"] == "inf"
+    assert f["phase_margin_deg"] == pytest.approx(pm, rel=1e-6)
+    assert f["gain_crossover"] == pytest.approx(wgc, rel=1e-6)
+    assert f["sensitivity_peak"] == pytest.approx(1 / sm, rel=1e-6)
+    z = control.poles(control.feedback(Ld, 1))
+    assert np.sort_complex(np.array([complex(*p) for p in f["closed_loop_poles"]])) == \
+        pytest.approx(np.sort_complex(z), abs=1e-9)
