@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import html
+import json
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -46,13 +49,17 @@ class Loaded:
     console: list[str]  # every console message (CSP violations, errors, logs)
 
 
+def _flags(folder: Path) -> list[str]:
+    """Headless, no network reach beyond the file, a profile in ``folder``, 1280 px wide."""
+    return ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+            "--disable-extensions", f"--user-data-dir={folder / 'chromium-profile'}",
+            "--window-size=1280,2400"]
+
+
 def load(page: Path, screenshot: Path) -> Loaded:
     """Open ``page`` in headless Chromium with no network; save a screenshot."""
     browser = chromium()
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr",
-             "--v=0", "--no-first-run", "--disable-extensions",
-             f"--user-data-dir={screenshot.parent / 'chromium-profile'}",
-             "--window-size=1280,2400"]
+    flags = [*_flags(screenshot.parent), "--enable-logging=stderr", "--v=0"]
     url = page.resolve().as_uri()
     dump = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True,
                           text=True, timeout=120, check=True)
@@ -61,3 +68,20 @@ def load(page: Path, screenshot: Path) -> Loaded:
     console = [line for out in (dump.stderr, shot.stderr) for line in out.splitlines()
                if ":CONSOLE" in line]
     return Loaded(dump.stdout, console)
+
+
+def measure(page: Path, script: str, folder: Path) -> object:
+    """The JSON value of the JavaScript expression ``script`` evaluated in ``page`` after
+    layout at 1280 px. The report's policy forbids scripts, so a copy of the page without
+    that one meta element gets the script, which writes its value into the DOM."""
+    text = re.sub(r'<meta http-equiv="Content-Security-Policy"[^>]*>', "",
+                  page.read_text(encoding="utf-8"), count=1)
+    probe = (f"<script>document.body.setAttribute('data-measured', "
+             f"JSON.stringify(({script})));</script>")
+    copy = folder / f"measured-{page.name}"
+    copy.write_text(text.replace("</body>", probe + "</body>"), encoding="utf-8")
+    dump = subprocess.run([chromium(), *_flags(folder), "--dump-dom", copy.resolve().as_uri()],
+                          capture_output=True, text=True, timeout=120, check=True)
+    found = re.search(r'data-measured="([^"]*)"', dump.stdout)
+    assert found, dump.stdout[-2000:]
+    return json.loads(html.unescape(found.group(1)))

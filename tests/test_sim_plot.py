@@ -1,4 +1,5 @@
-"""`nlverify simulate --plot`: every trajectory named in the legends, disturbances drawn."""
+"""`nlverify simulate --plot`: one panel per signal, every trajectory named in the legends,
+disturbances drawn."""
 
 from __future__ import annotations
 
@@ -16,8 +17,11 @@ def test_plot_legend_names_every_trajectory_and_draws_the_disturbances(
     assert code == 0, err
     # Text is drawn as paths; matplotlib keeps each text as an XML comment beside it.
     texts = set(re.findall(r"<!-- (.*?) -->", plot.read_text()))
-    assert "disturbances w (free channels)" in texts
+    # one panel per signal, titled by what it is: signals of different scales never share
+    assert {"output y", "input (applied) u", "disturbance (free channel) u1",
+            "disturbance (free channel) u2", "state xp1"} <= texts, sorted(texts)
+    assert plot.read_text().count('id="axes_') == 5
     for k in range(3):
-        # Example 11's loop: output y, input u, free channels u1 and u2, one state.
+        # Example 11's loop: output y, input u, free channels u1 and u2, one state xp1.
         for signal in ("y", "u", "u1", "u2"):
             assert f"{signal} #{k}" in texts, (signal, k, sorted(texts))

@@ -87,13 +87,15 @@ def _search_sections(run: StoredRun, results: list[CheckResult], text: str | Non
 
 
 def run_page(run: StoredRun, results: list[CheckResult], text: str | None) -> Page:
-    """The report of one run, its sections chosen by what the run holds."""
-    parts: list[Section | None] = [sections.overview(run), sections.verdicts(run, results)]
+    """The report of one run, its sections chosen by what the run holds: the outcome
+    first, then the evidence and its plots, the metadata and options last (collapsed)."""
+    parts: list[Section | None] = [sections.outcome(run, results)]
     parts += _search_sections(run, results, text)
     parts += sections.sweeps(run.spec_name, results)
     parts += [sections.growth(results),
               sections.certificates(results), sections.lambda_program(results),
-              sections.metrics(results), sections.options(run), sections.spec_text(text)]
+              sections.metrics(results), sections.overview(run), sections.options(run),
+              sections.spec_text(text)]
     title = f"{run.spec_name}: {run.design_verdict}"
     subtitle = f"run {run.id}, {run.started[:19].replace('T', ' ')} UTC"
     if text is not None:
@@ -115,6 +117,11 @@ def report_run(db_path: str, run_id: str, out: str | None = None) -> Written:
     return _write(page, Path(out) if out else REPORTS / run_file(run.id))
 
 
+def campaign_file(campaign_id: str) -> str:
+    """The file name of a campaign's report (in the reports folder)."""
+    return f"campaign-{campaign_id}.html"
+
+
 def _links(folder: Path) -> Callable[[StoredRun], str | None]:
     """Links to the run reports that exist beside the page being written."""
     def href(run: StoredRun) -> str | None:
@@ -122,10 +129,18 @@ def _links(folder: Path) -> Callable[[StoredRun], str | None]:
     return href
 
 
+def _campaign_links(folder: Path) -> Callable[[str], str | None]:
+    """Links to the campaign reports that exist beside the page being written."""
+    def href(campaign_id: str) -> str | None:
+        name = campaign_file(campaign_id)
+        return name if (folder / name).is_file() else None
+    return href
+
+
 def report_campaign(db_path: str, campaign: str, out: str | None = None) -> Written:
     """Write a campaign's report (``campaign``: its id, a unique id prefix, or its name for
     the latest run of it): the spec × scenario matrix and its runs' sweeps."""
-    from nlverify.store.campaigns import campaign_id_of
+    from nlverify.store.campaigns import campaign_id_of, find_campaign
 
     with open_store(db_path) as store:
         campaign_id = campaign_id_of(store, campaign, "--campaign")
@@ -134,16 +149,21 @@ def report_campaign(db_path: str, campaign: str, out: str | None = None) -> Writ
             raise UsageError(f"no runs of campaign '{campaign_id}' in {db_path} "
                              "(`nlverify results list` shows the campaign ids)")
         results = {r.id: store.results(r.id) for r in runs}
-    path = Path(out) if out else REPORTS / f"campaign-{campaign_id}.html"
+        try:
+            name = str(find_campaign(store, campaign_id, "--campaign")["name"])
+        except UsageError:  # runs that carry the id without a campaign row
+            name = campaign_id
+    path = Path(out) if out else REPORTS / campaign_file(campaign_id)
     href = _links(path.parent)
     curves: dict[str, dict[str, sections.Curve]] = {}
     for run in runs:
         for parameter, curve in sections.sweep_points(results[run.id]).items():
             curves.setdefault(parameter, {})[run.spec_name] = curve
-    parts = [sections.matrix(runs, href)]
+    parts = [sections.matrix(name, runs, href)]
     parts += [sections.sweep_section(parameter, found) for parameter, found in curves.items()]
     parts.append(sections.runs_index(runs, href))
-    page = Page(f"campaign {campaign_id}", f"{len(runs)} runs of "
+    title = f"campaign {name}" + (f" ({campaign_id})" if name != campaign_id else "")
+    page = Page(title, f"{len(runs)} runs of "
                 f"{len({r.spec_name for r in runs})} specs", parts, now())
     return _write(page, path)
 
@@ -157,7 +177,7 @@ def report_index(db_path: str, out: str | None = None) -> Written:
     linked = sum(href(r) is not None for r in runs)
     page = Page("nlverify results", f"{len(runs)} runs in {db_path}; {linked} with a "
                 "report in this folder (`nlverify report RUN` writes one)",
-                [sections.runs_index(runs, href)], now())
+                [sections.runs_index(runs, href, _campaign_links(path.parent))], now())
     return _write(page, path)
 
 

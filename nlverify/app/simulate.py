@@ -142,46 +142,42 @@ def step_warnings(system: System, settings: SimulationSettings, result: BatchRes
     return () if found is None else (found.message(),)
 
 
+PANEL_HEIGHT = 2.0  # inches per signal of `simulate --plot`
+
+
 def plot_run(run: SimulationRun, out: str) -> None:
-    """An SVG of y, u, the disturbances w and the loop states of every trajectory.
-
-    Every line is in the legend by signal and trajectory (``y #2``), one colour per
-    trajectory, one line style per signal.
+    """An SVG with one panel per signal (each output y, applied input u, free disturbance
+    channel w and loop state), every trajectory in it: signals of different scales never
+    share an axis. Each line is in its panel's legend by signal and trajectory (``y #2``),
+    one colour per trajectory.
     """
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(4, 1, figsize=(8, 12), sharex=True)
-    names = run.system.output_names
-    u_names = [s.name for s in run.system.u]
-    w_names = run.system.loop.w_names
-    styles = ("-", "--", ":", "-.")
+    system = run.system
+    groups = (("output", system.output_names), ("input (applied)", [s.name for s in system.u]),
+              ("disturbance (free channel)", list(system.loop.w_names)),
+              ("state", list(run.result.state_names)))
+    panels = [(f"{kind} {name}", name) for kind, names in groups for name in names]
+    # Figure(), not pyplot: no global state, no GUI backend, nothing to close.
+    fig = Figure(figsize=(8, 1.0 + PANEL_HEIGHT * len(panels)), layout="constrained")
+    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
     for number, (key, trace) in enumerate(run.result.traces.items()):
-        colour = f"C{number % 10}"
         # The free disturbances as the engine applied them, on (at most) 600 of the times.
         times = trace.t[:: max(1, len(trace.t) // 600)]
         signal = run.disturbance.select([int(key)])
         w = np.array([signal.evaluate(t)[0] for t in times]).reshape(len(times), -1)
-        panels = ((axes[0], trace.t, trace.y, names), (axes[1], trace.t, trace.u, u_names),
-                  (axes[2], times, w, w_names),
-                  (axes[3], trace.t, trace.x, run.result.state_names))
-        for ax, t, values, labels in panels:
-            for i, name in enumerate(labels):
-                ax.plot(t, values[:, i], color=colour, ls=styles[i % len(styles)], lw=0.9,
-                        label=f"{name} #{key}")
-    titles = ("outputs y", "inputs u (applied)", "disturbances w (free channels)",
-              "loop states")
-    for ax, title in zip(axes, titles, strict=True):
+        columns = [(trace.t, trace.y), (trace.t, trace.u), (times, w), (trace.t, trace.x)]
+        series = [(t, values[:, i]) for (t, values), (_, names) in zip(columns, groups,
+                                                                       strict=True)
+                  for i in range(len(names))]
+        for ax, (t, values), (_, name) in zip(axes, series, panels, strict=True):
+            ax.plot(t, values, color=f"C{number % 10}", lw=0.9, label=f"{name} #{key}")
+    for ax, (title, _) in zip(axes, panels, strict=True):
         ax.set_title(title, loc="left", fontsize=10)
         ax.grid(alpha=0.3)
-        if ax.lines:
-            ax.legend(fontsize=7, ncol=4, loc="upper right")
-    axes[3].set_xlabel("t")
-    fig.suptitle(f"{run.system.name}: {run.disturbance.family} disturbance, {run.engine} "
+        ax.legend(fontsize=7, ncol=6, loc="upper right")
+    axes[-1].set_xlabel("t")
+    fig.suptitle(f"{system.name}: {run.disturbance.family} disturbance, {run.engine} "
                  "engine", fontsize=11)
-    fig.tight_layout()
     fig.savefig(out, format="svg")
-    plt.close(fig)
 

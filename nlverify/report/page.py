@@ -33,6 +33,18 @@ def verdict_cell(verdict: str, href: str | None = None) -> Cell:
     return Cell(verdict, href, f"verdict {verdict}")
 
 
+def held_cell(text: str, held: bool | None, href: str | None = None) -> Cell:
+    """A cell coloured by whether an expectation held (None: nothing was expected), not
+    by the verdict it shows: a falsified design that was expected falsified is green."""
+    state = {True: "held", False: "not-held", None: "unjudged"}[held]
+    return Cell(text, href, f"verdict {state}")
+
+
+def id_cell(text: str, href: str | None = None) -> Cell:
+    """An identifier (run id, spec name, key): never broken across lines."""
+    return Cell(text, href, "id")
+
+
 @dataclasses.dataclass(frozen=True)
 class Table:
     """A table: column headers and rows of cells."""
@@ -64,6 +76,8 @@ class Section:
     tables: Sequence[Table] = ()
     plots: Sequence[Plot] = ()
     code: Sequence[str] = ()  # preformatted blocks (spec text, commands)
+    collapsed: bool = False  # shown closed (<details>): reference, not the answer
+    headline: bool = False  # its first paragraph is the page's answer, in bold
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,4 +101,5 @@ def render(page: Page) -> str:
     return env.get_template("page.html").render(page=page, version=__version__)
 
 
-__all__ = ["Cell", "Page", "Plot", "Section", "Table", "cell", "render", "verdict_cell"]
+__all__ = ["Cell", "Page", "Plot", "Section", "Table", "cell", "held_cell", "id_cell", "render",
+           "verdict_cell"]

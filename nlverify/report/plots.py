@@ -72,10 +72,8 @@ def envelope(t: np.ndarray, samples: np.ndarray, output: str, *,
                 label="nominal (no disturbance)")
     if worst is not None:
         ax.plot(worst[0], worst[1], color="tab:red", lw=1.4, label=_plain(worst_label))
-    spread = float(np.nanmax(np.abs(band))) if np.isfinite(band).any() else 1.0
-    if worst is not None and np.nanmax(np.abs(worst[1]), initial=0.0) > 10 * spread:
-        # a diverging worst case would flatten the band: linear near it, log beyond
-        ax.set_yscale("symlog", linthresh=max(spread, 1e-6))
+    if worst is not None:
+        _mark_escape(ax, worst, [band, nominal], output)
     ax.set_title(f"{_plain(output)}(t): Monte Carlo envelope", loc="left", fontsize=10)
     ax.set_ylabel(_plain(output))
     ax.legend(fontsize=7, loc="best")
@@ -87,6 +85,35 @@ def envelope(t: np.ndarray, samples: np.ndarray, output: str, *,
         axes[1].legend(fontsize=7, loc="best")
     axes[-1].set_xlabel("t")
     return to_svg(fig)
+
+
+def _mark_escape(ax: Axes, worst: tuple[np.ndarray, np.ndarray],
+                 kept: Sequence[np.ndarray | None], output: str) -> None:
+    """A worst case that leaves the range of the ``kept`` curves by far would flatten them
+    on a linear axis (and a symlog axis kinks them): the axis keeps their range, linear,
+    and the point where the worst case leaves it is marked with how far it goes."""
+    values = np.concatenate([np.ravel(k) for k in kept if k is not None])
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return
+    lo, hi = float(values.min()), float(values.max())
+    pad = 0.15 * max(hi - lo, 1e-6 * max(abs(lo), abs(hi)), 1e-12)
+    lo, hi = lo - pad, hi + pad
+    t, y = worst
+    finite = np.isfinite(y)
+    outside = np.flatnonzero(finite & ((y < lo) | (y > hi)))
+    if not len(outside) or np.nanmax(np.abs(y)) <= 10 * max(abs(lo), abs(hi)):
+        return  # it stays near the rest: the axis shows it whole
+    ax.set_ylim(lo, hi)
+    first = outside[0]
+    edge = hi if y[first] > hi else lo
+    peak = float(y[finite][np.argmax(np.abs(y[finite]))])
+    ax.plot([t[first]], [edge], marker="^" if edge == hi else "v", ms=8, color="tab:red",
+            clip_on=False, zorder=5)
+    ax.annotate(f"worst case leaves the axes at t = {t[first]:.3g} "
+                f"(reaches {_plain(output)} = {peak:.3g})", xy=(t[first], edge),
+                xytext=(6, -12 if edge == hi else 6), textcoords="offset points",
+                fontsize=7, color="tab:red")
 
 
 def growth(radii: Sequence[float], deltas: Sequence[float],
@@ -164,9 +191,10 @@ def iterations(series: Mapping[str, Sequence[float]], title: str) -> str:
 
 
 def sweep(curves: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[bool]]],
-          parameter: str, quantity: str) -> str:
-    """One curve per design of ``quantity`` against the swept parameter; failing points
-    marked with a cross (``curves[name] = (values, quantity, passed)``)."""
+          parameter: str, quantity: str, threshold: float) -> str:
+    """One curve per design of ``quantity`` against the swept parameter, the ``threshold``
+    above which a point fails; failing points marked with a cross (``curves[name] =
+    (values, quantity, passed)``)."""
     fig, (ax,) = _figure()
     for name, (values, ys, passed) in curves.items():
         x = np.asarray(values, dtype=float)
@@ -175,7 +203,11 @@ def sweep(curves: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[
         (line,) = ax.plot(x, y, lw=1.2, label=_plain(name))
         ax.scatter(x[ok], y[ok], s=14, color=line.get_color())
         ax.scatter(x[~ok], y[~ok], s=30, marker="x", color=line.get_color())
-    ax.set_yscale("symlog", linthresh=1e-3)
+    every = np.concatenate([np.asarray(ys, dtype=float) for _, ys, _ in curves.values()])
+    every = every[np.isfinite(every)]
+    if len(every) and every.min() > 0 and every.max() > 100 * every.min():
+        ax.set_yscale("log")  # margins over decades; a log axis has no kink, unlike symlog
+    ax.axhline(threshold, color="tab:red", lw=0.8, ls=":", label=f"{threshold:g}: fails above")
     ax.set_xlabel(_plain(parameter))
     ax.set_ylabel(_plain(quantity))
     ax.set_title(f"sweep over {_plain(parameter)} (x: the point fails)", loc="left",

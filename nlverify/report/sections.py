@@ -22,9 +22,9 @@ from nlverify.evidence import (
 )
 from nlverify.report import plots as figures
 from nlverify.report.envelope import Envelope
-from nlverify.report.page import Cell, Plot, Section, Table, verdict_cell
+from nlverify.report.page import Cell, Plot, Section, Table, held_cell, verdict_cell
 from nlverify.store.db import StoredRun
-from nlverify.verdicts import CheckResult
+from nlverify.verdicts import CheckResult, Expectation, Verdict, combined_verdict
 
 
 def number(value: Any, digits: int = 4) -> str:
@@ -47,34 +47,64 @@ def scenario(run: StoredRun) -> str:
 
 
 def overview(run: StoredRun) -> Section:
-    """What ran, on which spec version, when, and how it ended."""
-    met = {None: "no expect:", True: "every expectation held", False: "NOT as expected"}
+    """What ran, on which spec version and when (collapsed: the outcome leads the page)."""
     rows = [("run", run.id), ("spec", f"{run.spec_name} ({run.spec_path})"),
-            ("spec version", run.spec_hash[:16]), ("design verdict", run.design_verdict),
-            ("expectations", met[run.expectations_met]), ("exit code", run.exit_code),
+            ("spec version", run.spec_hash[:16]), ("exit code", run.exit_code),
             ("scenario", scenario(run)), ("seed", run.seed), ("command", run.command),
             ("started", run.started), ("finished", run.finished),
             ("nlverify", run.tool_version)]
     if run.campaign_id:
         rows.append(("campaign", run.campaign_id))
-    table = Table(["", ""], [[Cell(k), verdict_cell(str(v)) if k == "design verdict"
-                               else Cell(str(v))] for k, v in rows])
-    return Section("Run", tables=[table])
+    table = Table(["", ""], [[Cell(k, css="id"), Cell(str(v))] for k, v in rows])
+    return Section("Run details", tables=[table], collapsed=True)
 
 
-def verdicts(run: StoredRun, results: Sequence[CheckResult]) -> Section:
-    """The verdict of every check and target, and the expect: entries."""
+def expectations_line(run: StoredRun) -> str:
+    """How the run's expect: entries came out, in words."""
+    if not run.expectations:
+        return "no expect: stated"
+    held = sum(e.met for e in run.expectations)
+    return f"{held}/{len(run.expectations)} held"
+
+
+def _per_check(run: StoredRun, results: Sequence[CheckResult]) -> Table:
+    """One row per check (its verdict over its targets) and per check:target expectation:
+    the verdict, what was expected and whether it held."""
+    by_check: dict[str, list[CheckResult]] = {}
+    for r in results:
+        by_check.setdefault(r.check, []).append(r)
+    expected = {e.key: e for e in run.expectations}
+    rows = []
+    for check, found in by_check.items():
+        counted = [r.verdict for r in found if r.counts]
+        verdict = str(combined_verdict(counted)) if counted else "not sought"
+        rows.append(_outcome_row(check, verdict, expected.pop(check, None)))
+    for key, e in expected.items():  # check:target entries, and checks with no result
+        rows.append(_outcome_row(key, str(e.actual or "no result"), e))
+    return Table(["check", "verdict", "expected", "as expected"], rows, "per check")
+
+
+def _outcome_row(key: str, verdict: str, e: Expectation | None) -> list[Cell]:
+    if e is None:
+        return [Cell(key, css="id"), verdict_cell(verdict), Cell("–"), Cell("–")]
+    return [Cell(key, css="id"), verdict_cell(verdict), verdict_cell(str(e.expected)),
+            held_cell("yes" if e.met else "NO", e.met)]
+
+
+def outcome(run: StoredRun, results: Sequence[CheckResult]) -> Section:
+    """The answer first: the design verdict, whether the expectations held, the verdict of
+    every check and of every target with its evidence in words."""
     # a certificate not sought is listed without a verdict that counts (docs/verdicts.md §2)
-    rows = [[Cell(r.check), Cell(r.target),
+    rows = [[Cell(r.check, css="id"), Cell(r.target, css="id"),
              verdict_cell(str(r.verdict)) if r.counts else Cell("not sought"),
              Cell(r.summary)] for r in results]
-    tables = [Table(["check", "target", "verdict", "evidence"], rows, "verdicts")]
-    if run.expectations:
-        tables.append(Table.of(["expect", "expected", "got", "held"],
-                               [[e.key, str(e.expected), str(e.actual or "–"),
-                                 "yes" if e.met else "NO"]
-                                for e in run.expectations], "expectations"))
-    return Section("Verdicts", tables=tables)
+    headline = (f"design: {run.design_verdict}; expectations: {expectations_line(run)}; "
+                f"exit code {run.exit_code}")
+    return Section("Outcome", paragraphs=[headline, f"scenario: {scenario(run)}"],
+                   tables=[_per_check(run, results),
+                           Table(["check", "target", "verdict", "evidence"], rows,
+                                 "per target")],
+                   headline=True)
 
 
 def metrics(results: Sequence[CheckResult]) -> Section:
@@ -90,12 +120,12 @@ def options(run: StoredRun) -> Section:
                       sort_keys=True)
     return Section("Options", paragraphs=["The options as resolved for this run (defaults "
                                           "filled in) and the --set overrides."],
-                   code=[text])
+                   code=[text], collapsed=True)
 
 
 def spec_text(text: str | None) -> Section:
     return Section("Spec", paragraphs=["The exact text this run was computed from."],
-                   code=[text or "(not stored)"])
+                   code=[text or "(not stored)"], collapsed=True)
 
 
 def growth(results: Sequence[CheckResult]) -> Section | None:
@@ -200,7 +230,8 @@ def sweep_points(results: Sequence[CheckResult]) -> dict[str, Curve]:
 def sweep_section(parameter: str, curves: dict[str, Curve]) -> Section:
     """Sweeps of one parameter, one curve per design (the Appendix A ranking): the worst
     violation margin of the search at each grid value, and how far each design passes."""
-    plot = Plot(figures.sweep(curves, parameter, "worst violation margin (≥ 1 fails)"),
+    plot = Plot(figures.sweep(curves, parameter,
+                              "worst violation margin of the search (≥ 1: fails)", 1.0),
                 f"the worst case of the search at each {parameter}; a cross: the point "
                 "fails")
     rows = []
@@ -247,30 +278,66 @@ def search(result: CheckResult, drawn: Envelope | None, why: str | None = None
                    tables=tables, plots=plots)
 
 
-def matrix(runs: Sequence[StoredRun], href: Callable[[StoredRun], str | None]) -> Section:
-    """A campaign's spec × scenario matrix of design verdicts, each linked to its run."""
+Held = bool | None  # an expectation held, did not, or the run was inconclusive
+
+
+def run_held(run: StoredRun) -> Held:
+    """Whether a run came out as expected: its outcome word judges exactly that (every
+    expect: entry held and every result without one passed; a campaign's unit is judged
+    by its case's expectations of that check)."""
+    return {"passed": True, "failed": False}.get(run.status)
+
+
+def cell_held(runs: Sequence[StoredRun]) -> Held:
+    """A cell came out as expected when every run of it did; not, when one did not."""
+    states = [run_held(r) for r in runs]
+    return False if False in states else (True if all(states) else None)
+
+
+def cell_of(runs: Sequence[StoredRun], href: Callable[[StoredRun], str | None]) -> Cell:
+    """A campaign cell (a spec under a scenario, one run per check): the design verdict
+    over its runs and the verdicts expected, coloured by whether they came out as
+    expected, not by the verdict."""
+    verdict = combined_verdict([Verdict(r.design_verdict) for r in runs])
+    expected = sorted({str(e.expected) for r in runs for e in r.expectations})
+    held = cell_held(runs)
+    text = f"{verdict} (expected {', '.join(expected)})" if expected else str(verdict)
+    # one run: the cell links to its report; several (a check each): the first with one
+    link = next((h for h in map(href, runs) if h is not None), None)
+    return held_cell(text, held, link)
+
+
+def matrix(name: str, runs: Sequence[StoredRun], href: Callable[[StoredRun], str | None]
+           ) -> Section:
+    """A campaign's spec × scenario matrix: the design verdict of each cell, what was
+    expected, coloured by whether it came out as expected; each linked to its run."""
     specs = sorted({r.spec_name for r in runs})
     scenarios = sorted({scenario(r) for r in runs})
-    latest = {(r.spec_name, scenario(r)): r for r in sorted(runs, key=lambda r: r.started)}
-    rows = []
-    for spec in specs:
-        row = [Cell(spec)]
-        for name in scenarios:
-            run = latest.get((spec, name))
-            row.append(verdict_cell(run.design_verdict, href(run)) if run else Cell("–"))
-        rows.append(row)
+    cells: dict[tuple[str, str], list[StoredRun]] = {}
+    for r in sorted(runs, key=lambda r: r.started):
+        cells.setdefault((r.spec_name, scenario(r)), []).append(r)
+    rows = [[Cell(spec, css="id"), *(cell_of(cells[spec, s], href) if (spec, s) in cells
+                                     else Cell("–") for s in scenarios)] for spec in specs]
+    held = sum(cell_held(found) is True for found in cells.values())
     return Section("Spec × scenario", paragraphs=[
-        "The design verdict of each spec under each scenario (its --set overrides); a "
-        "cell links to the run's report."], tables=[Table(["spec", *scenarios], rows)])
+        f"{name}: {held}/{len(cells)} as expected",
+        "The design verdict of each spec under each scenario (its --set overrides) and the "
+        "verdicts its runs expected; green: as expected, red: not, amber: inconclusive. A "
+        "cell links to its run's report."], tables=[Table(["spec", *scenarios], rows)],
+        headline=True)
 
 
-def runs_index(runs: Sequence[StoredRun], href: Callable[[StoredRun], str | None]
-               ) -> Section:
-    """Every run, newest first, linked to its report where one was written."""
+def runs_index(runs: Sequence[StoredRun], href: Callable[[StoredRun], str | None],
+               campaign_href: Callable[[str], str | None] = lambda _: None) -> Section:
+    """Every run, newest first, linked to its report (and its campaign's) where written."""
     met = {None: "–", True: "held", False: "NOT held"}
-    rows = [[Cell(r.id, href(r)), Cell(r.started[:19].replace("T", " ")), Cell(r.spec_name),
-             verdict_cell(r.design_verdict), Cell(met[r.expectations_met]),
-             Cell(scenario(r)), Cell(r.campaign_id or "–")]
+    rows = [[Cell(r.id, href(r), "id"), Cell(r.started[:19].replace("T", " "), css="id"),
+             Cell(r.spec_name, css="id"), verdict_cell(r.design_verdict),
+             held_cell(met[r.expectations_met], r.expectations_met)
+             if r.expectations_met is not None else Cell("–"),
+             Cell(scenario(r)),
+             Cell(r.campaign_id, campaign_href(r.campaign_id), "id") if r.campaign_id
+             else Cell("–")]
             for r in sorted(runs, key=lambda r: r.started, reverse=True)]
     return Section("Runs", tables=[Table(["run", "started", "spec", "verdict", "expect",
                                           "scenario", "campaign"], rows)])
