@@ -98,6 +98,9 @@ def _written_keys(tree: ast.AST) -> set[str | tuple[str, ...]]:
                 key(k) if k is not None else keys_of(v)  # None: a ** unpacking
         elif isinstance(node, ast.DictComp):
             key(node.key)
+            pairs = node.generators[0].iter  # {k: v for k, v in (("name", value), ...)}
+            for pair in pairs.elts if isinstance(pairs, ast.Tuple | ast.List) else []:
+                key(pair.elts[0] if isinstance(pair, ast.Tuple) and pair.elts else None)
         elif isinstance(node, ast.BinOp):  # {**a} | {...}
             keys_of(node.left)
             keys_of(node.right)

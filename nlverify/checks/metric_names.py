@@ -124,7 +124,8 @@ DECLARED: Mapping[str, MetricNames] = {
     "lambda": MetricNames.of(
         "lambda_l1", "small_gain", "iterations", "solve_time_s", "predicted_error",
         "predicted_error_c0", "measured_error", "measured_error_c0"),
-    "requirements": MetricNames.of("value", "limit", "grid_step", "horizon"),
+    "requirements": MetricNames.of("value", "limit", "grid_step", "horizon", "peak",
+                                   "peak_time", "final_value"),
 }
 """Each registered check's metrics, by check name (tests/test_metric_names.py requires
 one for every check)."""
