@@ -89,10 +89,12 @@ def _judge(name: str, limit: float, step: StepFigures) -> CheckResult:
             "steady_state_error": f"steady-state error {value:.6g} (1 - DC gain)"}[name]
     shown = f"{100 * limit:g} %" if name == "overshoot" else f"{limit:g}"
     if not math.isfinite(value):
+        why = (f"it is relative to the final value, here {step.final_value:.3g} (r → y has a "
+               "zero at s = 0)" if math.isnan(step.overshoot) else
+               f"the response did not settle within python-control's horizon "
+               f"{step.horizon:.4g}")
         return _result(name, limit, Verdict.INCONCLUSIVE,
-                       f"the step response has no {name.replace('_', ' ')}: it is relative to "
-                       f"the final value, here {step.final_value:.3g} (r → y has a zero at "
-                       "s = 0)", figures)
+                       f"the step response has no {name.replace('_', ' ')}: {why}", figures)
     if seen > limit + tolerance:
         return _result(name, limit, Verdict.FALSIFIED,
                        f"{what} > {shown}: the linearized loop's unit step response (exact "
