@@ -7,7 +7,7 @@ stored spec text, options, seed and worst case with the project's engine.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import pydantic
@@ -61,8 +61,8 @@ def _envelope_targets(results: list[CheckResult]) -> list[CheckResult]:
     return searches[:ENVELOPES]
 
 
-def _search_sections(run: StoredRun, results: list[CheckResult], text: str | None
-                     ) -> list[Section]:
+def _search_sections(run: StoredRun, results: list[CheckResult], text: str | None,
+                     units: Mapping[str, str]) -> list[Section]:
     from nlverify.app.stored import stored_system
     from nlverify.report.envelope import envelope
 
@@ -82,27 +82,30 @@ def _search_sections(run: StoredRun, results: list[CheckResult], text: str | Non
             except (NlverifyError, pydantic.ValidationError) as exc:
                 # a run stored by another version may not rebuild: report the rest
                 why = " ".join(str(exc).split())
-        out.append(sections.search(result, drawn, None if drawn else why))
+        out.append(sections.search(result, drawn, None if drawn else why, units))
     return out
 
 
 def run_page(run: StoredRun, results: list[CheckResult], text: str | None) -> Page:
     """The report of one run, its sections chosen by what the run holds: the outcome
     first, then the evidence and its plots, the metadata and options last (collapsed)."""
+    spec = None
+    if text is not None:
+        from nlverify.spec.load import load_spec_text
+
+        spec = load_spec_text(text, f"<spec of run {run.id}>").spec
+    units = spec.units if spec is not None else {}
     parts: list[Section | None] = [sections.outcome(run, results)]
-    parts += _search_sections(run, results, text)
+    parts += _search_sections(run, results, text, units)
     parts += sections.sweeps(run.spec_name, results)
     parts += [sections.growth(results),
-              sections.certificates(results), sections.lambda_program(results),
+              sections.certificates(results, units), sections.lambda_program(results),
               sections.metrics(results), sections.overview(run), sections.options(run),
               sections.spec_text(text)]
     title = f"{run.spec_name}: {run.design_verdict}"
     subtitle = f"run {run.id}, {run.started[:19].replace('T', ' ')} UTC"
-    if text is not None:
-        from nlverify.spec.load import load_spec_text
-
-        spec_title = load_spec_text(text, f"<spec of run {run.id}>").spec.title
-        subtitle = f"{spec_title} — {subtitle}" if spec_title else subtitle
+    if spec is not None and spec.title:
+        subtitle = f"{spec.title} — {subtitle}"
     return Page(title, subtitle,
                 [p for p in parts if p is not None], now())
 

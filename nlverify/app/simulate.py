@@ -38,6 +38,7 @@ class SimulationRun:
     engine: str
     warnings: tuple[str, ...] = ()
     plot: str | None = None  # the SVG written
+    units: Mapping[str, str] = dataclasses.field(default_factory=dict)  # the spec's units:
 
     def to_json(self) -> dict[str, Any]:
         r = self.result
@@ -124,7 +125,8 @@ def simulate_spec(path: str, family: str = "zero", options: Mapping[str, float] 
                                   error_estimate=error_estimate and engine != "reference")
     result = simulate_batch(system, batch, settings, engine=engine, progress=progress)
     run = SimulationRun(path, system, batch, settings, result, engine,
-                        step_warnings(system, settings, result, engine), plot)
+                        step_warnings(system, settings, result, engine), plot,
+                        loaded.spec.units)
     if plot is not None:
         plot_run(run, plot)
     return run
@@ -149,9 +151,11 @@ def plot_run(run: SimulationRun, out: str) -> None:
     """An SVG with one panel per signal (each output y, applied input u, free disturbance
     channel w and loop state), every trajectory in it: signals of different scales never
     share an axis. Each line is in its panel's legend by signal and trajectory (``y #2``),
-    one colour per trajectory.
+    one colour per trajectory; the spec's units on the axes.
     """
     from matplotlib.figure import Figure
+
+    from nlverify.report.plots import label
 
     system = run.system
     groups = (("output", system.output_names), ("input (applied)", [s.name for s in system.u]),
@@ -172,11 +176,12 @@ def plot_run(run: SimulationRun, out: str) -> None:
                   for i in range(len(names))]
         for ax, (t, values), (_, name) in zip(axes, series, panels, strict=True):
             ax.plot(t, values, color=f"C{number % 10}", lw=0.9, label=f"{name} #{key}")
-    for ax, (title, _) in zip(axes, panels, strict=True):
+    for ax, (title, name) in zip(axes, panels, strict=True):
         ax.set_title(title, loc="left", fontsize=10)
+        ax.set_ylabel(label(name, run.units))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=6, loc="upper right")
-    axes[-1].set_xlabel("t")
+    axes[-1].set_xlabel(label("t", run.units, "time"))
     fig.suptitle(f"{system.name}: {run.disturbance.family} disturbance, {run.engine} "
                  "engine", fontsize=11)
     fig.savefig(out, format="svg")

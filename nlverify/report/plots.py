@@ -49,14 +49,23 @@ def _plain(name: str) -> str:
     return name.replace("$", r"\$")
 
 
+def label(name: str, units: Mapping[str, str], key: str | None = None) -> str:
+    """An axis label: the name, and its unit in brackets where the spec declares one
+    (``key``: the name the unit is declared under, e.g. ``time`` for ``t``)."""
+    unit = units.get(key or name)
+    return _plain(f"{name} [{unit}]" if unit else name)
+
+
 def envelope(t: np.ndarray, samples: np.ndarray, output: str, *,
              nominal: np.ndarray | None, worst: tuple[np.ndarray, np.ndarray] | None,
              worst_label: str, disturbance: tuple[np.ndarray, np.ndarray] | None,
-             channels: Sequence[str], percentiles: tuple[float, float] = (5.0, 95.0)
-             ) -> str:
+             channels: Sequence[str], percentiles: tuple[float, float] = (5.0, 95.0),
+             units: Mapping[str, str] | None = None) -> str:
     """The Monte Carlo envelope of an output: the percentile band of ``samples`` (N, len t;
     NaN past an escape), the median, the nominal and the worst trace, and below it the
-    disturbance (t, (len t, channels)) that drove the worst."""
+    disturbance (t, (len t, channels)) that drove the worst; ``units`` of the spec
+    (``time`` and the output) on the axes."""
+    units = units or {}
     fig, axes = _figure(2 if disturbance is not None else 1)
     ax = axes[0]
     lo, hi = percentiles
@@ -75,7 +84,7 @@ def envelope(t: np.ndarray, samples: np.ndarray, output: str, *,
     if worst is not None:
         _mark_escape(ax, worst, [band, nominal], output)
     ax.set_title(f"{_plain(output)}(t): Monte Carlo envelope", loc="left", fontsize=10)
-    ax.set_ylabel(_plain(output))
+    ax.set_ylabel(label(output, units))
     ax.legend(fontsize=7, loc="best")
     if disturbance is not None:
         tw, w = disturbance
@@ -83,7 +92,7 @@ def envelope(t: np.ndarray, samples: np.ndarray, output: str, *,
             axes[1].plot(tw, w[:, i], lw=1.0, label=_plain(name))
         axes[1].set_title("disturbance of the worst case", loc="left", fontsize=10)
         axes[1].legend(fontsize=7, loc="best")
-    axes[-1].set_xlabel("t")
+    axes[-1].set_xlabel(label("t", units, "time"))
     return to_svg(fig)
 
 
@@ -134,13 +143,15 @@ def growth(radii: Sequence[float], deltas: Sequence[float],
 
 def level_set(P: np.ndarray, level: float, states: Sequence[str],
               region: Mapping[str, Sequence[float]], samples: np.ndarray,
-              center: np.ndarray | None = None) -> str:
+              center: np.ndarray | None = None, units: Mapping[str, str] | None = None
+              ) -> str:
     """The certified sublevel set (x - c)'P(x - c) <= level of one or two states, the
-    region checked and the V-dot samples (rows (x..., V-dot)); one state: V-dot against x."""
+    region checked and the V-dot samples (rows (x..., V-dot)); one state: V-dot against x.
+    The states' ``units`` of the spec on the axes."""
     c = np.zeros(len(states)) if center is None else np.asarray(center, dtype=float)
     fig, (ax,) = _figure(height=4.2 if len(states) == 2 else 3.2)
     P = np.atleast_2d(np.asarray(P, dtype=float))
-    names = [_plain(s) for s in states]
+    names = [label(s, units or {}) for s in states]
     if len(states) == 1:
         edge = float(np.sqrt(level / P[0, 0]))
         ax.axvspan(c[0] - edge, c[0] + edge, color="tab:green", alpha=0.2,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -150,8 +150,10 @@ def growth(results: Sequence[CheckResult]) -> Section | None:
                    plots=plots)
 
 
-def certificates(results: Sequence[CheckResult]) -> Section | None:
-    """Each certificate in words; the level set and V̇ samples for one or two states."""
+def certificates(results: Sequence[CheckResult], units: Mapping[str, str]
+                 ) -> Section | None:
+    """Each certificate in words; the level set and V̇ samples for one or two states (the
+    spec's ``units`` on the axes)."""
     rows, plots = [], []
     for r in results:
         ev = r.evidence
@@ -169,7 +171,7 @@ def certificates(results: Sequence[CheckResult]) -> Section | None:
             # a set centred elsewhere than the origin (an equilibrium) says where
             center = np.asarray(getattr(ev, "center", None) or np.zeros(len(ev.states)))
             plots.append(Plot(figures.level_set(np.asarray(ev.P), float(ev.level), ev.states,
-                                                ev.region, samples, center),
+                                                ev.region, samples, center, units),
                               f"{r.target}: the certified set V ≤ {number(ev.level)} "
                               f"({ev.method}) and V̇ at {len(samples)} samples"))
     if not rows:
@@ -249,10 +251,10 @@ def sweeps(name: str, results: Sequence[CheckResult]) -> list[Section]:
             for parameter, curve in sweep_points(results).items()]
 
 
-def search(result: CheckResult, drawn: Envelope | None, why: str | None = None
-           ) -> Section:
+def search(result: CheckResult, drawn: Envelope | None, why: str | None = None,
+           units: Mapping[str, str] | None = None) -> Section:
     """A Monte Carlo search: stages tried and failing, the envelope and the worst case
-    (``why`` the envelope is missing, if it is)."""
+    (``why`` the envelope is missing, if it is; the spec's ``units`` on the axes)."""
     ev = result.evidence
     assert isinstance(ev, SearchEvidence)
     rows = [[stage, tried, ev.failures.get(stage, 0)] for stage, tried in ev.tried.items()]
@@ -269,7 +271,8 @@ def search(result: CheckResult, drawn: Envelope | None, why: str | None = None
         worst = f"worst stored case ({cases[0].kind})" if cases else "worst"
         plots.append(Plot(figures.envelope(
             drawn.t, drawn.samples, drawn.output, nominal=drawn.nominal, worst=drawn.worst,
-            worst_label=worst, disturbance=drawn.disturbance, channels=drawn.channels),
+            worst_label=worst, disturbance=drawn.disturbance, channels=drawn.channels,
+            units=units),
             f"{drawn.output}(t) of {len(drawn.samples)} trajectories re-simulated from the "
             "stored spec and options (the run's random draws), the nominal trajectory and "
             "the worst stored case; below, the disturbance that drove the worst case"))

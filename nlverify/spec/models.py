@@ -487,6 +487,24 @@ class Requirements(Strict):
         return self
 
 
+def _unit_text(text: str) -> str:
+    if not text.strip() or any(c in text for c in "[]{}$<>\\\n"):
+        raise ValueError(f"unit {text!r}: give it as plain text such as m, rad/s or N·m (no "
+                         "brackets, $, <, > or backslash)")
+    return text
+
+
+# A unit as text for an axis label ("m", "rad/s", "N·m"), shown as "y [m]".
+UnitText = Annotated[str, Field(max_length=24), AfterValidator(_unit_text)]
+
+
+def unit_names(plant: LPlant | ODEPlant) -> set[str]:
+    """The names ``units:`` may give a unit: the plant's states and outputs, and time."""
+    signals = (set(plant.output) if isinstance(plant, LPlant)
+               else set(plant.states) | set(plant.outputs))
+    return signals | {"time"}
+
+
 class Spec(Strict):
     """A whole design spec (format version 1)."""
 
@@ -507,6 +525,21 @@ class Spec(Strict):
     seed: Seed = 0
     lambda_program: LambdaProgram | None = None
     requirements: Requirements | None = None  # judged by the requirements check
+    units: dict[Name, UnitText] = {}  # of states, outputs and `time`: the plots' axis labels
+
+    @field_validator("units")
+    @classmethod
+    def _units_name_signals(cls, units: dict[str, str], info: ValidationInfo
+                            ) -> dict[str, str]:
+        plant = info.data.get("plant")  # absent when the plant itself is invalid
+        if plant is None:
+            return units
+        known = unit_names(plant)
+        for name in units:
+            if name not in known:
+                raise ValueError(f"'{name}' names no state, output or 'time' (known: "
+                                 f"{', '.join(sorted(known))})")
+        return units
 
     @model_validator(mode="after")
     def _requirements_once(self) -> Spec:
