@@ -251,7 +251,7 @@ def test_loops_without_margins_say_why(run_cli: Cli, tmp_path: Path) -> None:
                     "controller: {gain: [[1, 0], [0, 1]]}\n")
     code, out, err = run_cli("linear", str(mimo))
     assert code == 3, err
-    assert "single-input single-output loops only" in " ".join(out.split())
+    assert "loops with one input u only" in " ".join(out.split())
 
 
 def test_requirements_check_judges_the_step_response(run_cli: Cli, tmp_path: Path) -> None:
@@ -358,3 +358,21 @@ def test_a_nonlinear_plant_is_linearized_at_its_equilibrium(run_cli: Cli,
     z = control.poles(control.feedback(Ld, 1))
     assert np.sort_complex(np.array([complex(*p) for p in f["closed_loop_poles"]])) == \
         pytest.approx(np.sort_complex(z), abs=1e-9)
+
+
+def test_state_feedback_is_broken_at_its_one_plant_input(run_cli: Cli,
+                                                         tmp_path: Path) -> None:
+    """A double integrator with both states measured, u = 4 (r - y) - 2 v: at the plant
+    input L = (2 s + 4)/s², one loop whatever the number of measurements."""
+    spec = tmp_path / "sf.yaml"
+    spec.write_text("nlverify: 1\nname: sf\nplant:\n  states: {x1: 0, x2: 0}\n"
+                    "  outputs: {y: x1, v: x2}\n  dynamics: {x1: x2, x2: u}\n"
+                    "controller: {gain: [[4, 2]]}\nreference: {step: 1.0}\n")
+    f = linear_json(run_cli, str(spec))["figures"]
+    gm, pm, sm, _, wgc, _ = control.stability_margins(control.tf([2, 4], [1, 0, 0]))
+    assert f["gain_margin"] == "inf" and gm == math.inf
+    assert f["phase_margin_deg"] == pytest.approx(pm, rel=1e-9)
+    assert f["gain_crossover"] == pytest.approx(wgc, rel=1e-9)
+    assert f["sensitivity_peak"] == pytest.approx(1 / sm, rel=1e-6)
+    # r → y = 4/(s² + 2 s + 4): ζ = 1/2, overshoot e^{-πζ/√(1-ζ²)}
+    assert f["step"]["overshoot"] == pytest.approx(math.exp(-math.pi / math.sqrt(3)), rel=1e-3)

@@ -1,4 +1,4 @@
-"""Margins, frequency and step-response figures of a linearized SISO loop, by
+"""Margins, frequency and step-response figures of a linearized single-input loop, by
 python-control.
 
 From the loop's parts (:mod:`nlverify.analysis.loop_linearization`): L = −K P broken at
@@ -119,19 +119,20 @@ def closed_loop(parts: LoopParts) -> Any:
                                 outlist=_names("y", P.n_outputs - ny))
 
 
-def siso_reason(parts: LoopParts) -> str | None:
-    """Why the margins do not apply (a loop that is not single-input single-output)."""
-    if parts.plant.n_inputs != 1 or parts.n_measured != 1:
-        return (f"the loop has {parts.plant.n_inputs} input(s) and {parts.n_measured} "
-                "measured output(s): margins are computed for single-input single-output "
-                "loops only")
+def single_input_reason(parts: LoopParts) -> str | None:
+    """Why the margins do not apply: broken at the plant input, L = −K P is scalar for a
+    plant with one input u, however many outputs the controller measures."""
+    if parts.plant.n_inputs != 1:
+        return (f"the plant has {parts.plant.n_inputs} inputs: L = −K P at the plant input "
+                "is a matrix, and margins are computed for loops with one input u only")
     if parts.plant.n_outputs - parts.n_measured < 1:
         return "the plant has no output y"
     return None
 
 
 def loop_figures(parts: LoopParts) -> LoopFigures:
-    """Every figure of a SISO loop (see the module docstring); :func:`siso_reason` first."""
+    """Every figure of a single-input loop (the module docstring); :func:`single_input_reason`
+    first."""
     import control
 
     L = loop_transfer(parts)
@@ -189,7 +190,7 @@ def _grid(L: Any, dt: float) -> np.ndarray:
 
 
 def _response(L: Any, omega: np.ndarray) -> np.ndarray:
-    """L(jω) (SISO) at the frequencies."""
+    """L(jω) (scalar) at the frequencies."""
     import control
 
     return np.asarray(control.frequency_response(L, omega).complex).reshape(-1)

@@ -15,7 +15,7 @@ from nlverify.analysis.margins import (
     closed_loop,
     loop_figures,
     loop_transfer,
-    siso_reason,
+    single_input_reason,
 )
 from nlverify.app.simulate import check_plot
 from nlverify.checks.requirements import nominal_linearization
@@ -74,7 +74,7 @@ def linear_analysis(path: str, overrides: Sequence[tuple[str, Value]] = (),
     _, system = built_system(loaded.text, loaded.file, tuple(overrides))
     equilibrium, linearized = nominal_linearization(system)
     parts = linearized.parts
-    reason = linearized.reason or (siso_reason(parts) if parts is not None else "") or ""
+    reason = linearized.reason or (single_input_reason(parts) if parts is not None else "") or ""
     figures = loop_figures(parts) if parts is not None and not reason else None
     if parts is not None and export is not None:
         write_export(parts, equilibrium, figures is not None, export)
@@ -87,10 +87,10 @@ def linear_analysis(path: str, overrides: Sequence[tuple[str, Value]] = (),
                           export if parts is not None else None)
 
 
-def write_export(parts: LoopParts, equilibrium: dict[str, float], siso: bool,
+def write_export(parts: LoopParts, equilibrium: dict[str, float], scalar: bool,
                  out: str) -> None:
     """The linearization as python-control StateSpace data (:mod:`nlverify.spec.lti_file`):
-    ``plant`` u → ŷ, ``controller`` (ŷ, r) → u as it acts, and for a SISO loop ``loop``
+    ``plant`` u → ŷ, ``controller`` (ŷ, r) → u as it acts, and for a single-input loop ``loop``
     (L = −K P) and ``closed_loop`` r → y."""
     ny = parts.n_measured
     P, K = parts.plant, parts.controller
@@ -100,7 +100,7 @@ def write_export(parts: LoopParts, equilibrium: dict[str, float], siso: bool,
         "plant": _ss(StateSpaceMatrices(P.A, P.B, P.C[:ny], P.D[:ny]), parts.dt, u, yhat,
                      list(parts.plant_states)),
         "controller": _ss(K, parts.dt, [*yhat, "r"], u, list(parts.controller_states))}
-    if siso:
+    if scalar:
         for key, sys in (("loop", loop_transfer(parts)), ("closed_loop", closed_loop(parts))):
             systems[key] = _ss(StateSpaceMatrices(sys.A, sys.B, sys.C, sys.D), parts.dt,
                                list(sys.input_labels), list(sys.output_labels),

@@ -18,7 +18,7 @@ import sympy as sp
 from pydantic import BaseModel
 
 from nlverify.analysis.loop_linearization import Linearized, linearize_loop
-from nlverify.analysis.margins import SETTLING_BAND, StepFigures, loop_figures, siso_reason
+from nlverify.analysis.margins import SETTLING_BAND, StepFigures, loop_figures, single_input_reason
 from nlverify.certify.loop import certification_loop
 from nlverify.checks.registry import RunContext, register
 from nlverify.evidence import NoteEvidence
@@ -56,7 +56,7 @@ class RequirementsCheck:
                  if (v := getattr(options, k)) is not None}
         _, linearized = nominal_linearization(system)
         parts = linearized.parts
-        why = linearized.reason or (siso_reason(parts) if parts is not None else "")
+        why = linearized.reason or (single_input_reason(parts) if parts is not None else "")
         if parts is None or why:
             return [_result(k, limit, Verdict.INCONCLUSIVE, f"no linearization: {why}")
                     for k, limit in asked.items()]
