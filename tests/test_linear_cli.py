@@ -376,3 +376,20 @@ def test_state_feedback_is_broken_at_its_one_plant_input(run_cli: Cli,
     assert f["sensitivity_peak"] == pytest.approx(1 / sm, rel=1e-6)
     # r → y = 4/(s² + 2 s + 4): ζ = 1/2, overshoot e^{-πζ/√(1-ζ²)}
     assert f["step"]["overshoot"] == pytest.approx(math.exp(-math.pi / math.sqrt(3)), rel=1e-3)
+
+
+def test_the_schema_accepts_lti_files_and_requirements(run_cli: Cli, tmp_path: Path) -> None:
+    import jsonschema
+
+    from nlverify.spec.yamlsafe import load_yaml
+
+    code, out, _ = run_cli("schema")
+    assert code == 0
+    validator = jsonschema.Draft202012Validator(json.loads(out))
+    spec = loop_spec(tmp_path, P="{from: lin.json, system: plant}",
+                     controller="{from: k.json}",
+                     checks="requirements: {overshoot: 0.1, settling_time: 2}\n")
+    data, _ = load_yaml(spec.read_bytes(), str(spec))
+    assert not [e.message for e in validator.iter_errors(data)]
+    data["requirements"]["overshot"] = 0.1
+    assert list(validator.iter_errors(data))

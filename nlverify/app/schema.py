@@ -15,6 +15,7 @@ from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
 
 from nlverify.checks.registry import load_all
+from nlverify.spec.lti_file import schema_properties
 from nlverify.spec.models import Spec
 
 SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
@@ -50,6 +51,8 @@ def spec_schema() -> dict[str, Any]:
          "properties": {name: {"anyOf": [refs[(model, "validation")], {"type": "null"}]}
                         for name, model in options.items()}},
     ]
+    for name in ("LTI", "Operator", "Controller"):  # {from: FILE} stands for an ss
+        defs[name]["properties"].update(schema_properties())
     alternatives = "|".join(re.escape(name) for name in names)
     root["properties"]["expect"]["propertyNames"] = {
         "pattern": f"^({alternatives})(:\\S.*)?$"}

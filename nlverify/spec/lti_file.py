@@ -58,6 +58,15 @@ def resolve_lti_files(tree: Any, spec_file: str, read: list[str] | None = None,
     return tree
 
 
+def schema_properties() -> dict[str, Any]:
+    """The JSON Schema of ``from`` and ``system``, for the LTI operators of the spec's
+    schema (the loader reads them before the models see the spec)."""
+    return {"from": {"type": "string", "description": "an LTI file (JSON or .npz, relative "
+                     "to the spec) with the matrices A, B, C, D (docs/linear.md)"},
+            "system": {"type": "string",
+                       "description": "the system of a file holding several"}}
+
+
 def _lti_place(path: Path) -> bool:
     """Whether the spec has an LTI operator at ``path``: the fields of type LTI or
     Operator in :mod:`nlverify.spec.models` (the controller among them), a λ basis item."""
