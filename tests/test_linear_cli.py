@@ -332,6 +332,8 @@ def test_requirements_relative_to_a_zero_final_value_are_inconclusive(
     assert "relative to the final value" in by["overshoot"]["summary"]
     assert by["steady_state_error"]["verdict"] == "falsified"  # |1 - 0| = 1 > 0.5
     assert code == 1
+    f = linear_json(run_cli, str(spec))["figures"]
+    assert f["bandwidth"] is None and f["step"]["overshoot"] is None  # none exists
 
 
 def test_a_nonlinear_plant_is_linearized_at_its_equilibrium(run_cli: Cli,

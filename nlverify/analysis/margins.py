@@ -155,7 +155,7 @@ def loop_figures(parts: LoopParts) -> LoopFigures:
         verdict = stability(np.asarray(T.A, dtype=float),
                             "discrete" if parts.dt else "continuous")
         poles, stable = tuple(complex(p) for p in verdict.poles), verdict.stable
-        bandwidth = float(control.bandwidth(T)) if stable and not parts.dt else None
+        bandwidth = _bandwidth(T) if stable and not parts.dt else None
         step = _step(T) if stable else None
     return LoopFigures(
         dt=parts.dt, gain_margin=gm, phase_margin_deg=pm, delay_margin=_delay(pms, wgcs),
@@ -163,6 +163,20 @@ def loop_figures(parts: LoopParts) -> LoopFigures:
         sensitivity_peak=1.0 / sm if sm > 0 else math.inf, disk_margin=dm,
         disk_gain_margin=dgm, disk_phase_margin_deg=dpm, bandwidth=bandwidth,
         closed_loop_poles=poles, stable=stable, step=step)
+
+
+def _bandwidth(T: Any) -> float | None:
+    """python-control's −3 dB bandwidth (below the DC gain), None for a DC gain of 0
+    (where "3 dB below" means nothing) or where it finds no crossing."""
+    import control
+
+    if abs(float(control.dcgain(T))) <= 1e-12:
+        return None
+    try:
+        value = float(control.bandwidth(T))
+    except ValueError:  # its root finder finds no crossing
+        return None
+    return None if math.isnan(value) else value
 
 
 def _names(prefix: str, count: int) -> list[str]:
