@@ -96,7 +96,7 @@ def test_show_describes_counterexamples_that_replay(run_cli: Cli, store: dict[st
     assert again["case"] == last and again["replayed"] == cases[last]["metrics"]
     code, out, _ = run_cli("results", "show", run_id, "--db", db, "--evidence")
     assert code == 0 and "counterexamples" in out and f"--case {last}" in out
-    assert '"kind": "search"' in out
+    assert "\n  kind: search\n" in out  # the evidence rendered field by field, not JSON
 
 
 def test_show_refuses_unknown_runs(run_cli: Cli, store: dict[str, str], tmp_path: Path

@@ -149,8 +149,10 @@ def rank(specs: tuple[str, ...], db_path: str, as_json: bool) -> None:
     """
     from nlverify.app.rank import rank_specs
 
-    render.runs.show_ranking(rank_specs(list(specs), db_path=db_path, command=command_line()),
-                             as_json)
+    # one line per spec off a terminal: each is a whole sweep, minutes long
+    render.progress.shown(as_json, lambda progress: rank_specs(
+        list(specs), db_path=db_path, command=command_line(), progress=progress),
+        render.runs.show_ranking, lines=True)
 
 
 @click.command("lambda")

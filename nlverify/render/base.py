@@ -6,12 +6,14 @@ import json
 import os
 import sys
 import traceback
+from collections.abc import Collection
 from typing import Any
 
 import click
-from rich.console import Console
+from rich.console import Console, Group
 from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 from nlverify.errors import NlverifyError, Terminated, UsageError
 from nlverify.verdicts import Outcome, Verdict
@@ -41,14 +43,19 @@ def print_json(data: Any) -> None:
     sys.stdout.write(json.dumps(data, indent=2, default=str) + "\n")
 
 
-def rows_table(title: str, rows: list[dict[str, str]]) -> Table:
-    """A plain table of string rows (the keys of the first row are the columns)."""
-    table = Table(title=escape(title), title_justify="left")
+def rows_table(title: str, rows: list[dict[str, str]],
+               numeric: Collection[str] | None = None) -> Group:
+    """A plain table of string rows (the keys of the first row are the columns) under its
+    title; the ``numeric`` columns right-aligned, text left (default: all but ``""`` and
+    ``#`` right)."""
+    table = Table()
     for column in (rows[0] if rows else {}):
-        table.add_column(escape(column), justify="left" if column in ("", "#") else "right")
+        right = column not in ("", "#") if numeric is None else column in numeric
+        table.add_column(escape(column), justify="right" if right else "left")
     for row in rows:
         table.add_row(*(escape(str(v)) for v in row.values()))
-    return table
+    # the title on its own line: as a table title it is padded to the table's width
+    return Group(Text(title), table)
 
 
 def plural(count: int, word: str) -> str:

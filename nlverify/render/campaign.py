@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from rich.console import RenderableType
 from rich.markup import escape
 from rich.table import Table
 
@@ -27,7 +28,7 @@ def campaign_table(run: CampaignRun) -> Table:
     return table
 
 
-def limits_table(run: CampaignRun) -> Table | None:
+def limits_table(run: CampaignRun) -> RenderableType | None:
     """Per spec with a one-axis grid: the passing run from its first value, the passing
     set."""
     if not run.limits:

@@ -9,6 +9,8 @@ import time
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, TypeVar
 
+from rich.markup import escape
+
 from nlverify.render.base import console
 
 if TYPE_CHECKING:
@@ -19,13 +21,17 @@ T = TypeVar("T")
 
 
 @contextlib.contextmanager
-def progress_bar(enabled: bool) -> Iterator[Callable[[str, float], None]]:
+def progress_bar(enabled: bool, lines: bool = False) -> Iterator[Callable[[str, float], None]]:
     """A ``progress(message, fraction)`` callback drawing a transient bar on stderr.
 
-    Disabled (a no-op callback) with ``--json`` or when stderr is not a terminal.
+    Disabled (a no-op callback) with ``--json`` or when stderr is not a terminal; there,
+    with ``lines`` (a command of few long steps, such as `rank`), each message is a line.
     """
     if not enabled:
-        yield lambda message, fraction: None
+        con = console(stderr=True)
+        yield ((lambda message, fraction: con.print(f"{escape(message)} "
+                                                    f"({fraction:.0%} done)"))
+               if lines else (lambda message, fraction: None))
         return
     from rich.progress import Progress
 
@@ -38,10 +44,10 @@ def progress_bar(enabled: bool) -> Iterator[Callable[[str, float], None]]:
         yield update
 
 
-def shown(as_json: bool, start: Callable[[Progress], T], show: Callable[[T, bool], None]
-          ) -> T:
-    """Run ``start`` under a progress bar (on a terminal, not with ``--json``), then
-    ``show`` what it returned.
+def shown(as_json: bool, start: Callable[[Progress], T], show: Callable[[T, bool], None],
+          lines: bool = False) -> T:
+    """Run ``start`` under a progress bar (on a terminal, not with ``--json``; off one,
+    with ``lines``, a line per message), then ``show`` what it returned.
 
     Parameters
     ----------
@@ -51,13 +57,15 @@ def shown(as_json: bool, start: Callable[[Progress], T], show: Callable[[T, bool
         The command's call, given the progress callback.
     show
         The command's view of the result.
+    lines
+        Off a terminal, print each progress message as a line on stderr.
 
     Returns
     -------
     T
         What ``start`` returned.
     """
-    with progress_bar(not as_json and sys.stderr.isatty()) as progress:
+    with progress_bar(not as_json and sys.stderr.isatty(), lines and not as_json) as progress:
         result = start(progress)
     show(result, as_json)
     return result

@@ -37,24 +37,30 @@ def run_command(as_json: bool, start: Callable[[Progress], R],
     raise SystemExit(shown(as_json, start, show).exit_code)
 
 
-def verdict_table(title: str, results: list[CheckResult], expectations: list[Expectation]
-                  ) -> Table:
-    """One row per result (check, target, verdict, evidence), then one per expectation."""
-    # Titles, targets and summaries carry text of the spec: escaped, '[/x]' is not markup.
-    table = Table(title=escape(title), title_justify="left")
+READABLE_WIDTH = 120  # columns of a verdict table row: the evidence wraps, names do not
+
+
+def verdict_table(results: list[CheckResult], expectations: list[Expectation]) -> Table:
+    """One row per result (check, target, verdict, evidence), then one per expectation; the
+    evidence wrapped at word boundaries so that a row fits :data:`READABLE_WIDTH`."""
+    # Targets and summaries carry text of the spec: escaped, '[/x]' is not markup.
+    rows = [(r.check, r.target,
+             f"[{STYLE[r.verdict]}]{r.verdict}[/]" if r.counts else "[dim]not sought[/]",
+             # a certificate not sought is listed, without a verdict that counts
+             str(r.verdict) if r.counts else "not sought", r.summary) for r in results]
+    rows += [("expect", e.key, "[green]as expected[/]" if e.met else "[red]NOT as expected[/]",
+              "as expected" if e.met else "NOT as expected",
+              f"expected {e.expected}, got {e.actual or 'no result'}") for e in expectations]
+    names = [max(len(row[k]) for row in rows) for k in (0, 1, 3)]
+    # 13: the borders and padding of four columns
+    evidence = max(40, READABLE_WIDTH - 13 - sum(max(n, 7) for n in names))
+    table = Table()
     table.add_column("check")
     table.add_column("target")
     table.add_column("verdict")
-    table.add_column("evidence", overflow="fold")
-    for r in results:
-        # a certificate not sought is listed, without a verdict that counts
-        verdict = f"[{STYLE[r.verdict]}]{r.verdict}[/]" if r.counts else "[dim]not sought[/]"
-        table.add_row(escape(r.check), escape(r.target), verdict, escape(r.summary))
-    if expectations:
-        for e in expectations:
-            mark = "[green]as expected[/]" if e.met else "[red]NOT as expected[/]"
-            table.add_row("expect", escape(e.key), mark,
-                          f"expected {e.expected}, got {e.actual or 'no result'}")
+    table.add_column("evidence", overflow="fold", max_width=evidence)
+    for check, target, verdict, _, summary in rows:
+        table.add_row(escape(check), escape(target), verdict, escape(summary))
     return table
 
 
@@ -96,10 +102,10 @@ def show_check_run(run: CheckRun, as_json: bool, *, data: Mapping[str, Any] | No
     for item in before:
         con.print(item)
     title = title or run.prepared.loaded.spec.name
-    if run.results or run.expectations:
-        con.print(verdict_table(title, run.results, run.expectations))
-    else:  # a run that checked nothing has no rows to show
-        con.print(escape(title))
+    # the title on its own line: as a table title it is padded to the table's width
+    con.print(escape(title))
+    if run.results or run.expectations:  # a run that checked nothing has no rows to show
+        con.print(verdict_table(run.results, run.expectations))
     for item in after:
         con.print(item)
     print_run_end(con, run)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import textwrap
 from typing import TYPE_CHECKING, Any
 
 from rich.markup import escape
@@ -141,8 +142,50 @@ def show_stored_run(detail: RunDetail, evidence: bool, as_json: bool) -> None:
         con.print(cases)
     if evidence:
         for i, r in enumerate(detail.results):
-            con.print(f"evidence #{i} {escape(r.check)} {escape(r.target)}:",
-                      escape(json.dumps(r.evidence.to_json(), sort_keys=True)))
+            con.print(f"evidence #{i} {escape(r.check)} {escape(r.target)}:")
+            for line in evidence_lines(r.evidence.to_json()):
+                con.print(escape(line))
+
+
+EVIDENCE_WIDTH = 120  # columns of `results show --evidence`: a long list wraps
+
+
+def _wrap(text: str, first: str, rest: str) -> list[str]:
+    # numbers such as 1e-06 stay whole: no break after their hyphen
+    return textwrap.wrap(text, EVIDENCE_WIDTH, initial_indent=first, subsequent_indent=rest,
+                         break_on_hyphens=False)
+
+
+def _scalar(value: Any) -> str:
+    """A value on one line: numbers to 6 digits, a nested list in brackets."""
+    if isinstance(value, list):
+        return "[" + ", ".join(_scalar(v) for v in value) + "]"
+    return json.dumps(value) if isinstance(value, dict) else cell_text(value)
+
+
+def evidence_lines(data: Any, indent: int = 1) -> list[str]:
+    """Evidence (its JSON form) as indented ``field: value`` lines: a mapping one field a
+    line, a list of numbers or words on one wrapped line, a list of mappings one item a
+    line (``- field: value; …``); fields without a value left out."""
+    pad = "  " * indent
+    if not isinstance(data, dict):
+        return _wrap(_scalar(data), pad, pad + "  ")
+    out: list[str] = []
+    for key, value in data.items():
+        if value is None:
+            continue  # a field this evidence does not have (`--json` lists it as null)
+        if isinstance(value, dict) and value:
+            out += [f"{pad}{key}:", *evidence_lines(value, indent + 1)]
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            out.append(f"{pad}{key}: {len(value)}")
+            for item in value:
+                out += _wrap("; ".join(f"{k}: {_scalar(v)}" for k, v in item.items()),
+                             f"{pad}  - ", f"{pad}    ")
+        else:
+            text = (", ".join(_scalar(v) for v in value) or "–" if isinstance(value, list)
+                    else _scalar(value) if value != {} else "–")
+            out += _wrap(f"{key}: {text}", pad, pad + "  ")
+    return out
 
 
 def _change_rows(title: str, changes: list[Any], columns: tuple[str, str, str],
@@ -160,6 +203,13 @@ def _change_rows(title: str, changes: list[Any], columns: tuple[str, str, str],
     return table
 
 
+def _split(changes: list[Any]) -> tuple[list[Any], list[Any], list[Any]]:
+    """Changes of value, things missing in B (after None) and things only in B."""
+    return ([c for c in changes if c.before is not None and c.after is not None],
+            [c for c in changes if c.after is None and c.before is not None],
+            [c for c in changes if c.before is None and c.after is not None])
+
+
 def show_comparison(cmp: Comparison, as_json: bool) -> None:
     """`results compare A B`: the verdicts, metrics, overrides and options that changed,
     and the spec diff."""
@@ -171,23 +221,38 @@ def show_comparison(cmp: Comparison, as_json: bool) -> None:
               f"{cmp.b.id} ({escape(cmp.b.spec_name)}, {cmp.b.started[:19]})")
     con.print(f"design verdict: {_verdict(cmp.a.design_verdict)} -> "
               f"{_verdict(cmp.b.design_verdict)}")
-    if cmp.verdicts:
+    changed, missing, added = _split(cmp.verdicts)
+    if changed:
         table = Table(title="verdicts that changed", title_justify="left")
         for column in ("check:target", "before", "after"):
             table.add_column(column, overflow="fold")
-        for c in cmp.verdicts:
+        for c in changed:
             table.add_row(escape(c.what), _verdict(c.before), _verdict(c.after))
         con.print(table)
-    else:
+    elif not (missing or added):
         con.print("every verdict is the same")
+    # a metric of a result that only one run has comes with it: not listed on its own
+    alone = [c.what + " " for c in (*missing, *added)]
+    metrics_changed, metrics_missing, metrics_added = _split(
+        [c for c in cmp.metrics if not c.what.startswith(tuple(alone))])
     for title, changes, columns, delta in (
-            ("metrics that changed", cmp.metrics, ("check:target metric", "before", "after"),
-             True),
+            ("metrics that changed", metrics_changed,
+             ("check:target metric", "before", "after"), True),
             ("--set overrides that differ", cmp.overrides, ("parameter", "before", "after"),
              False),
             ("options that differ", cmp.options, ("option", "before", "after"), False)):
         if changes:
             con.print(_change_rows(title, changes, columns, delta))
+    # what one run has and the other has not is not a change of value: listed apart
+    for what, gone, new, value in (("results", missing, added, _verdict),
+                                   ("metrics", metrics_missing, metrics_added,
+                                    lambda v: escape(cell_text(v)))):
+        if gone:
+            con.print(f"{what} missing in B (run {cmp.b.id}): "
+                      + ", ".join(f"{escape(c.what)} ({value(c.before)})" for c in gone))
+        if new:
+            con.print(f"{what} only in B (run {cmp.b.id}): "
+                      + ", ".join(f"{escape(c.what)} ({value(c.after)})" for c in new))
     if cmp.spec_diff:
         con.print("spec text changed:")
         for line in cmp.spec_diff:
@@ -230,7 +295,11 @@ def show_query(result: QueryResult, as_json: bool) -> None:
         return
     rows = [{c: cell_text(v) for c, v in zip(result.columns, row, strict=True)}
             for row in result.rows]
-    console().print(rows_table(plural(len(rows), "row"), rows) if rows else
+    # numbers right-aligned, text left: a column is numeric when each value is a number
+    numeric = [c for i, c in enumerate(result.columns)
+               if all(v[i] is None or (isinstance(v[i], int | float)
+                                       and not isinstance(v[i], bool)) for v in result.rows)]
+    console().print(rows_table(plural(len(rows), "row"), rows, numeric) if rows else
                     f"no rows ({', '.join(result.columns) or 'no columns'})")
 
 
