@@ -173,7 +173,8 @@ def certificates(results: Sequence[CheckResult], units: Mapping[str, str]
             plots.append(Plot(figures.level_set(np.asarray(ev.P), float(ev.level), ev.states,
                                                 ev.region, samples, center, units),
                               f"{r.target}: the certified set V ≤ {number(ev.level)} "
-                              f"({ev.method}) and V̇ at {len(samples)} samples"))
+                              f"({ev.method}) and V̇ under the worst admissible disturbance "
+                              f"at {len(samples)} samples"))
     if not rows:
         return None
     return Section("Certificates", tables=[Table.of(

@@ -8,6 +8,7 @@ only with an instability proof, otherwise ``inconclusive`` with the reason.
 
 from __future__ import annotations
 
+import itertools
 from fractions import Fraction
 
 import numpy as np
@@ -50,27 +51,36 @@ def level_evidence(method: str, cert_loop: CertLoop, cert: LevelCertificate,
                    "program_pieces": cert.programs,
                    "variables": [v.name for v in cert_loop.variables],
                    "multipliers": cert.multipliers},
-        samples=vdot_samples(cert_loop, cert.P, cert.level))
+        # a region of attraction is about the loop at w = 0, a bound about every w
+        samples=vdot_samples(cert_loop, cert.P, cert.level,
+                             worst=method != "region_of_attraction"))
 
 
-def vdot_samples(cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction | None
-             ) -> list[list[float]]:
-    """V' of the nominal loop (w = 0) on a 9-point-per-axis grid of 1.5 times the box of
-    V <= level, rows (x_1, ..., x_n, V'), for plots of loops with at most 3 states."""
+def vdot_samples(cert_loop: CertLoop, P: exact.RationalMatrix, level: Fraction | None,
+                 worst: bool = True) -> list[list[float]]:
+    """V' on a 9-point-per-axis grid of 1.5 times the box of V <= level, rows (x_1, ...,
+    x_n, V'), for plots of loops with at most 3 states: under the ``worst`` disturbance
+    (what a bound is about), else at w = 0. The worst is the max over the points -b, 0, b
+    of each channel (the box's vertices, centre and midpoints): exact where V' is affine
+    in w (an additive disturbance), a lower bound elsewhere."""
     n = len(cert_loop.states)
     if level is None or level <= 0 or n > 3:
         return []
     from nlverify.expr.compile import compile_vector
 
-    rhs = compile_vector([as_expr(e).xreplace({w: 0 for w in cert_loop.w}) for e in cert_loop.rhs],
-                         list(cert_loop.states))
+    rhs = compile_vector([as_expr(e) for e in cert_loop.rhs], list(cert_loop.variables))
     p = exact.to_float(P)
     half = 1.5 * np.sqrt(float(level) * np.diag(np.linalg.inv(p)))
     axes = [np.linspace(-h, h, 9) for h in half]
     xi = np.array(np.meshgrid(*axes, indexing="ij")).reshape(n, -1).T
-    with np.errstate(all="ignore"):
-        f = np.asarray(rhs(*xi.T), dtype=float).reshape(n, -1).T
-    vdot = 2 * np.einsum("ki,ij,kj->k", xi, p, f)
+    vdot = np.full(len(xi), -np.inf)
+    levels = [(-float(b), 0.0, float(b)) if worst else (0.0,) for b in cert_loop.w_bound]
+    for w in itertools.product(*levels):
+        columns = [*xi.T, *(np.full(len(xi), v) for v in w)]
+        with np.errstate(all="ignore"):
+            f = np.asarray(rhs(*columns), dtype=float).reshape(n, -1).T
+        # a NaN at any w (outside the loop's domain) makes the sample NaN: dropped below
+        vdot = np.maximum(vdot, 2 * np.einsum("ki,ij,kj->k", xi, p, f))
     centre = np.array([float(c) for c in cert_loop.center])
     return [[*(row + centre), v] for row, v in zip(xi, vdot, strict=True) if np.isfinite(v)]
 
