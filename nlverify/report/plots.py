@@ -157,10 +157,10 @@ def level_set(P: np.ndarray, level: float, states: Sequence[str],
         ax.axvspan(c[0] - edge, c[0] + edge, color="tab:green", alpha=0.2,
                    label=f"V <= {level:.4g}")
         if len(samples):
-            ax.scatter(samples[:, 0], samples[:, 1], s=6, color="tab:blue", label="V̇ samples (worst w)")
+            ax.scatter(samples[:, 0], samples[:, 1], s=6, color="tab:blue", label="V̇ samples")
         ax.axhline(0.0, color="black", lw=0.8)
         ax.set_xlabel(names[0])
-        ax.set_ylabel("V̇ under the worst w")
+        ax.set_ylabel("V̇")
     else:
         # The ellipse x'Px = level from the eigendecomposition of P (symmetric, > 0).
         eigenvalues, vectors = np.linalg.eigh(P)
@@ -171,8 +171,8 @@ def level_set(P: np.ndarray, level: float, states: Sequence[str],
                 label=f"V = {level:.4g}")
         if len(samples):
             points = ax.scatter(samples[:, 0], samples[:, 1], c=samples[:, 2], s=6,
-                                cmap="coolwarm", label="V̇ samples (worst w)")
-            fig.colorbar(points, ax=ax, label="V̇ under the worst w")
+                                cmap="coolwarm", label="V̇ samples")
+            fig.colorbar(points, ax=ax, label="V̇")
         ax.set_xlabel(names[0])
         ax.set_ylabel(names[1])
         ax.set_aspect("equal", adjustable="datalim")

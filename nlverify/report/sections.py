@@ -150,6 +150,13 @@ def growth(results: Sequence[CheckResult]) -> Section | None:
                    plots=plots)
 
 
+def _vdot_at(method: str) -> str:
+    """Where a certificate's V̇ samples are taken (certify/kinds/levels.py): under the worst
+    disturbance for a bound, at w = 0 for a statement about the undisturbed loop."""
+    return ("under the worst admissible disturbance"
+            if method in ("ultimate_bound", "robust_region") else "at w = 0")
+
+
 def certificates(results: Sequence[CheckResult], units: Mapping[str, str]
                  ) -> Section | None:
     """Each certificate in words; the level set and V̇ samples for one or two states (the
@@ -173,8 +180,8 @@ def certificates(results: Sequence[CheckResult], units: Mapping[str, str]
             plots.append(Plot(figures.level_set(np.asarray(ev.P), float(ev.level), ev.states,
                                                 ev.region, samples, center, units),
                               f"{r.target}: the certified set V ≤ {number(ev.level)} "
-                              f"({ev.method}) and V̇ under the worst admissible disturbance "
-                              f"at {len(samples)} samples"))
+                              f"({ev.method}) and V̇ {_vdot_at(ev.method)} at "
+                              f"{len(samples)} samples"))
     if not rows:
         return None
     return Section("Certificates", tables=[Table.of(
