@@ -89,6 +89,20 @@ def test_linear_loop_rate_through_the_cli(run_cli, tmp_path):
     assert "globally" in result["summary"]
 
 
+
+def test_a_loop_that_is_a_bare_disturbance_is_an_integrator_not_a_crash(run_cli, tmp_path):
+    # u = y cancels -x: x' = u1, a pure integrator of the disturbance (every x is an
+    # equilibrium for w = 0, and |u1| <= 1/2 drifts x at up to 1/2 from every state), so
+    # neither certificate can hold; the right-hand side is the bare symbol u1
+    path = _spec(tmp_path, "drift", "plant:\n  states: {x: 0}\n  inputs: [u]\n"
+                 "  outputs: {y: x}\n  dynamics: {x: \"-x + u\"}\n"
+                 "controller: {map: \"y\"}\ndisturbances:\n  u1: {bound: 0.5}\n")
+    code, data = _certify(run_cli, path, "--certificate", "ultimate_bound",
+                          "--certificate", "linearization")
+    assert code == 3
+    assert {_result(data, t)["verdict"] for t in ("ultimate_bound", "linearization")} == {
+        "inconclusive"}
+
 # --- Lur'e systems: the circle criterion as a polytope of gains ----------------------------
 
 def _circle_gain() -> float:

@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 from fractions import Fraction
 
 import numpy as np
+import sympy as sp
 
 from nlverify.certify import exact
 from nlverify.certify.loop import CertLoop
@@ -100,7 +101,7 @@ def pieces_of(cert_loop: CertLoop, V: Poly, with_box: bool) -> list[_Piece]:
     assert cert_loop.pieces is not None
     variables = cert_loop.variables if with_box else cert_loop.states
     n = len(variables)
-    nominal = {} if with_box else {s: 0 for s in cert_loop.w}
+    nominal = {} if with_box else {s: sp.S.Zero for s in cert_loop.w}
     box = [(f"|{s.name}| <= {float(b):g}",
             combine((b * b, constant(1, n)), (Fraction(-1), to_poly(s ** 2, variables))))
            for s, b in zip(cert_loop.w, cert_loop.w_bound, strict=True)] if with_box else []

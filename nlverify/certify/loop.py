@@ -104,7 +104,7 @@ def certification_loop(system: System) -> CertLoop:
     """Centre, substitute and split the system's closed loop (see the module docstring)."""
     loop = system.loop
     keep = [i for i, b in enumerate(loop.w_bound) if b > 0]
-    zero = {s: 0 for i, s in enumerate(loop.w) if i not in keep}
+    zero = {s: sp.S.Zero for i, s in enumerate(loop.w) if i not in keep}
     w = tuple(loop.w[i] for i in keep)
     rhs = tuple(exact_expr(as_expr(e).xreplace(zero)) for e in loop.rhs)
     center, is_equilibrium, found = _equilibrium(system, rhs, w)
@@ -171,7 +171,7 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
             converged = False
     # the rounded root and the spec's x(0) are tried as exact equilibria first
     candidates = [np.round(found, d) for d in (12, 9, 6)] if converged else []
-    nominal = {s: 0 for s in w}
+    nominal = {s: sp.S.Zero for s in w}
     candidates += _on_switches(loop.states, [as_expr(e).xreplace(nominal) for e in rhs], start)
     for x in [*candidates, start]:
         center = tuple(exact.rational(v) for v in x)
@@ -263,5 +263,5 @@ def jacobian_at_center(cert_loop: CertLoop) -> np.ndarray | None:
     if cert_loop.switching or not cert_loop.found:
         return None
     J = sp.Matrix(cert_loop.rhs).jacobian(sp.Matrix(cert_loop.states))
-    point = {s: 0 for s in cert_loop.variables}
+    point = {s: sp.S.Zero for s in cert_loop.variables}
     return np.array(J.xreplace(point).evalf(), dtype=float)

@@ -105,7 +105,7 @@ def _recognize(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol], w: Sequence[
     replaced = [e.xreplace(marks) for e in rhs]  # top-down: outermost applications
     used = [node for node in applications if any(e.has(marks[node]) for e in replaced)]
     p = [marks[node] for node in used]
-    zero = {v: 0 for v in variables}
+    zero = {v: sp.S.Zero for v in variables}
     channels = []
     for node in used:
         application = applications[node]

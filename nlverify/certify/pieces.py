@@ -358,7 +358,7 @@ def invariant_instability(piece: LocalPiece, a: sp.Matrix, states: Sequence[sp.S
     if column is None:
         return None
     v = [sp.Poly(adjugate[i, column], _S, domain=sp.QQ) for i in range(n)]
-    origin = {s: 0 for s in states}
+    origin = {s: sp.S.Zero for s in states}
     signs = set()
     for c in piece.conditions:
         gradient = [sp.diff(c, s).xreplace(origin) for s in states]

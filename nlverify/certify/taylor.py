@@ -157,7 +157,7 @@ def _derivative(G: sp.Expr, own: tuple[sp.Symbol, ...], alpha: tuple[int, ...]) 
 
 
 def _taylor_term(G: sp.Expr, own: tuple[sp.Symbol, ...], alpha: tuple[int, ...]) -> sp.Expr:
-    at = _derivative(G, own, alpha).xreplace({v: 0 for v in own})
+    at = _derivative(G, own, alpha).xreplace({v: sp.S.Zero for v in own})
     return at * sp.Mul(
         *[v ** k for v, k in zip(own, alpha, strict=True)])
 

@@ -55,7 +55,7 @@ def linearization(cert_loop: CertLoop) -> CheckResult:
         return result("linearization", Verdict.INCONCLUSIVE,
                       f"no linearization at x* = {point_text(cert_loop)}: {local.reason}{why}",
                       {}, certificate(method=method, states=states))
-    origin = {s: 0 for s in cert_loop.states}
+    origin = {s: sp.S.Zero for s in cert_loop.states}
     jacobians = [jacobian_at(p, cert_loop.states, origin) for p in local.pieces]
     matrices = [np.array(a.evalf(), dtype=float) for a in jacobians]
     if not all(np.isfinite(a).all() for a in matrices):
@@ -228,7 +228,7 @@ def _scope(cert_loop: CertLoop, local: LocalPieces) -> str:
     """Globally when the loop is piecewise linear with every kink at x*: every piece and
     every condition linear and homogeneous in ξ = x − x*, every kink active at x*; then
     each piece is the loop on a whole cone, and V decreases on all of them."""
-    origin = {s: 0 for s in cert_loop.states}
+    origin = {s: sp.S.Zero for s in cert_loop.states}
 
     def homogeneous_linear(e: sp.Expr) -> bool:
         return (is_polynomial(e, cert_loop.states)

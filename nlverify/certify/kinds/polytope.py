@@ -96,7 +96,7 @@ def polytope(system: System, options: LyapunovOptions,
     J = sp.Matrix(rhs).jacobian(sp.Matrix(cert_loop.states))
     why_not = _not_multi_affine(J, fixed, list(variables), cert_loop.names)
     if not why_not:
-        return _at_vertices(J.xreplace({s: 0 for s in fixed}), variables, cert_loop, states,
+        return _at_vertices(J.xreplace({s: sp.S.Zero for s in fixed}), variables, cert_loop, states,
                             region, shown)
     found = box_rate(J, whole, cert_loop.names, options.max_boxes)
     cert = found.certificate
