@@ -265,6 +265,23 @@ def test_failed_expectation_gives_exit_1_and_a_junit_failure_with_replay(
         ).fetchone()[0]
     code, _, err = run_cli("replay", run_id, "--db", str(db))
     assert code == 0, err
+    # each unit's run stores the case's expectations of its check, judged, as check does
+    with sqlite3.connect(db) as conn:
+        stored = dict(conn.execute(
+            "select u.case_id || '/' || r.id, r.expectations from campaign_units u "
+            "join runs r on r.id = u.run_id").fetchall())
+        campaign = str(conn.execute("select id from campaigns").fetchone()[0])
+    judged = {key.partition("/")[0]: json.loads(text) for key, text in stored.items()
+              if "montecarlo" in text}
+    assert {(e["key"], e["expected"], e["met"]) for e in judged["cubic[beta=2]"]} == {
+        ("montecarlo", "falsified", False)}
+    assert {(e["key"], e["expected"], e["met"]) for e in judged["cubic[beta=1]"]} == {
+        ("montecarlo", "falsified", True)}
+    page = tmp_path / "campaign.html"
+    code, _, err = run_cli("report", "--campaign", campaign, "--db", str(db), "-o", str(page))
+    assert code == 0, err
+    # the cell of beta = 2: its design verdict and what its two checks were expected to give
+    assert "no_counterexample (expected falsified, proved)" in page.read_text()
 
 
 @pytest.mark.slow

@@ -20,7 +20,7 @@ from nlverify.campaign.plan import Case, PlannedUnit
 from nlverify.campaign.stopping import worker_started
 from nlverify.store.campaigns import commit_unit
 from nlverify.store.db import RunRecord, Store, now
-from nlverify.verdicts import CheckResult, Outcome, Verdict, judge
+from nlverify.verdicts import CheckResult, Expectation, Outcome, Verdict, judge
 
 if TYPE_CHECKING:
     from nlverify.units import WorkUnit
@@ -140,10 +140,11 @@ def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None
 
 
 def unit_outcome(results: list[CheckResult], expect: Mapping[str, Verdict], check: str
-                 ) -> Outcome:
-    """A unit's outcome under the case's expectations of its check."""
+                 ) -> tuple[Outcome, list[Expectation]]:
+    """A unit's outcome under the case's expectations of its check, and those
+    expectations judged (stored with the unit's run, as ``check`` stores its own)."""
     mine = {k: v for k, v in expect.items() if k.partition(":")[0] == check}
-    return judge(results, dict(mine))[0]
+    return judge(results, dict(mine))
 
 
 def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
@@ -168,9 +169,11 @@ def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
             record = None
             if outcome.error is None and outcome.skipped is None:
                 case = cases[unit.case_key]
-                status = unit_outcome(outcome.results, case.expect, unit.work.check)
+                status, expectations = unit_outcome(outcome.results, case.expect,
+                                                    unit.work.check)
                 failures += status is not Outcome.PASSED
-                record = _run_record(case, unit, outcome, status, command, campaign_id)
+                record = _run_record(case, unit, outcome, status, expectations, command,
+                                     campaign_id)
             else:
                 failures += outcome.error is not None
             commit_unit(store, campaign_id, unit.key, record, outcome.results, outcome.error,
@@ -183,12 +186,14 @@ def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
 
 
 def _run_record(case: Case, unit: PlannedUnit, outcome: UnitOutcome, status: Outcome,
-                command: str, campaign_id: str) -> RunRecord:
+                expectations: list[Expectation], command: str, campaign_id: str
+                ) -> RunRecord:
     work = unit.work
     return RunRecord.of(spec_hash=work.spec_hash, spec_name=case.spec_name,
                         spec_text=work.spec_text, spec_path=work.spec_file, command=command,
                         started=outcome.started, finished=outcome.finished, outcome=status,
-                        seed=work.seed, results=outcome.results, overrides=dict(work.overrides),
+                        seed=work.seed, results=outcome.results, expectations=expectations,
+                        overrides=dict(work.overrides),
                         resolved={"checks": {work.check: dict(work.options)},
                                   "index_range": None if work.index_range is None
                                   else list(work.index_range)},
