@@ -21,6 +21,7 @@ from nlverify.app.simulate import check_plot
 from nlverify.checks.requirements import nominal_linearization
 from nlverify.errors import UsageError
 from nlverify.model.lti import StateSpaceMatrices
+from nlverify.model.system import System
 from nlverify.spec.load import load_spec_file
 from nlverify.spec.lti_file import FORMAT
 from nlverify.spec.overrides import Value
@@ -72,19 +73,26 @@ def linear_analysis(path: str, overrides: Sequence[tuple[str, Value]] = (),
     from nlverify.units import built_system
 
     _, system = built_system(loaded.text, loaded.file, tuple(overrides))
-    equilibrium, linearized = nominal_linearization(system)
-    parts = linearized.parts
-    reason = linearized.reason or (single_input_reason(parts) if parts is not None else "") or ""
-    figures = loop_figures(parts) if parts is not None and not reason else None
+    analysis = system_analysis(system, path)
+    parts, figures = analysis.parts, analysis.figures
     if parts is not None and export is not None:
-        write_export(parts, equilibrium, figures is not None, export)
+        write_export(parts, analysis.equilibrium, figures is not None, export)
     if figures is not None and parts is not None and plot is not None:
         from nlverify.app.linear_plot import plot_loop
 
         plot_loop(loop_transfer(parts), system.name, plot)
-    return LinearAnalysis(path, system.name, equilibrium, parts, figures, reason,
-                          plot if figures is not None else None,
-                          export if parts is not None else None)
+    return dataclasses.replace(analysis, plot=plot if figures is not None else None,
+                               export=export if parts is not None else None)
+
+
+def system_analysis(system: System, spec: str) -> LinearAnalysis:
+    """The System's loop linearized at x* and its figures, or why it has none (no file
+    written): what `nlverify linear` prints and the report shows."""
+    equilibrium, linearized = nominal_linearization(system)
+    parts = linearized.parts
+    reason = linearized.reason or (single_input_reason(parts) if parts is not None else "") or ""
+    figures = loop_figures(parts) if parts is not None and not reason else None
+    return LinearAnalysis(spec, system.name, equilibrium, parts, figures, reason)
 
 
 def write_export(parts: LoopParts, equilibrium: dict[str, float], scalar: bool,

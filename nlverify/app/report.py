@@ -86,6 +86,30 @@ def _search_sections(run: StoredRun, results: list[CheckResult], text: str | Non
     return out
 
 
+def _linear_section(run: StoredRun, text: str | None) -> Section:
+    """The run's loop linearized at x* as `nlverify linear` does it, with its margins and
+    Bode/Nyquist plot, or why there is none."""
+    from nlverify.analysis.margins import loop_transfer
+    from nlverify.app.linear import system_analysis
+    from nlverify.app.linear_plot import loop_figure
+    from nlverify.app.stored import run_system
+    from nlverify.report.linear import linear, no_linear
+    from nlverify.report.plots import to_svg
+
+    if text is None:
+        return no_linear("the run's spec text is not stored")
+    try:
+        analysis = system_analysis(run_system(run, text), run.spec_path)
+    except (NlverifyError, pydantic.ValidationError) as exc:
+        # a run stored by another version may not rebuild: report the rest
+        return no_linear(" ".join(str(exc).split()).rstrip("."))
+    parts, found = analysis.parts, analysis.figures
+    if parts is None or found is None:
+        return no_linear(analysis.reason)
+    svg = to_svg(loop_figure(loop_transfer(parts), analysis.name))
+    return linear(parts, found, analysis.equilibrium, svg)
+
+
 def run_page(run: StoredRun, results: list[CheckResult], text: str | None) -> Page:
     """The report of one run, its sections chosen by what the run holds: the outcome
     first, then the evidence and its plots, the metadata and options last (collapsed)."""
@@ -100,8 +124,8 @@ def run_page(run: StoredRun, results: list[CheckResult], text: str | None) -> Pa
     parts += sections.sweeps(run.spec_name, results)
     parts += [sections.growth(results),
               sections.certificates(results, units), sections.lambda_program(results),
-              sections.metrics(results), sections.overview(run), sections.options(run),
-              sections.spec_text(text)]
+              _linear_section(run, text), sections.metrics(results), sections.overview(run),
+              sections.options(run), sections.spec_text(text)]
     title = f"{run.spec_name}: {run.design_verdict}"
     subtitle = f"run {run.id}, {run.started[:19].replace('T', ' ')} UTC"
     if spec is not None and spec.title:

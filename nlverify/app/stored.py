@@ -27,3 +27,18 @@ def stored_system(run: StoredRun, text: str, evidence: CaseEvidence
     options = MonteCarloOptions.model_validate(evidence.options)
     _, system = built_system(text, f"<spec of run {run.id}>", tuple(evidence.overrides.items()))
     return options, system
+
+
+def run_system(run: StoredRun, text: str) -> System:
+    """The System of a run as it was checked: its stored spec text with the run's --set
+    overrides.
+
+    Raises
+    ------
+    SpecError, UsageError
+        When the stored text or overrides no longer validate (a run of another version).
+    """
+    from nlverify.units import built_system
+
+    _, system = built_system(text, f"<spec of run {run.id}>", tuple(run.overrides.items()))
+    return system

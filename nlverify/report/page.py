@@ -2,7 +2,8 @@
 
 Pages are rendered by jinja2 templates shipped in ``nlverify/report/templates`` with
 autoescape on: every text of a spec (names, titles, summaries) is escaped; only the SVG
-that :mod:`nlverify.report.plots` draws is inserted as markup. A Content-Security-Policy
+that matplotlib draws (:mod:`nlverify.report.plots`, and python-control's Bode/Nyquist
+figure of :mod:`nlverify.app.linear_plot`) is inserted as markup. A Content-Security-Policy
 forbids every script and every load from outside the file.
 """
 
