@@ -224,6 +224,9 @@ def test_results_query_the_runs_the_cli_lists(db_path: Path, spec: str, run_cli:
 
 
 def _without_times(page: str) -> str:
+    """The page but for when it was generated and its SVG element ids (salted per plot
+    drawn in the process: nlverify/report/plots.py), quoted plainly or as &quot;."""
+    page = re.sub(r"(?<=[\"#;])[a-z][0-9a-f]{10}(?=[\"&)])", "ID", page)
     return re.sub(r"\d{4}-\d\d-\d\dT[\d:.]+\+00:00", "TIME", page)
 
 

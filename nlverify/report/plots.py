@@ -39,7 +39,8 @@ def to_svg(fig: Figure) -> str:
     out = io.StringIO()
     with matplotlib.rc_context({"svg.fonttype": "path",
                                 "svg.hashsalt": f"nlverify-{next(_SALT)}"}):
-        fig.savefig(out, format="svg")
+        # no date in the metadata: a page differs from another only by what it shows
+        fig.savefig(out, format="svg", metadata={"Date": None})
     text = out.getvalue()
     return text[text.index("<svg"):]
 
