@@ -99,6 +99,17 @@ def test_bench_reports_four_implementations_their_ratios_and_agreement(run_cli: 
     code, out, _ = run_cli("bench", "--n", "2", "--reference-n", "0", "--plain-n", "0",
                            "--rounds", "1")
     assert code == 0 and "trajectories/s" in out and "hand-written" in out
+    # a baseline that was not measured has no ratio: "–", never "nanx"
+    assert "nan" not in out.lower() and "fast engine: – plain solve_ivp" in out
+    code, out, _ = run_cli("bench", "--n", "2", "--reference-n", "0", "--plain-n", "0",
+                           "--rounds", "1", "--json")
+
+    def strict(constant: str) -> None:
+        raise ValueError(f"not JSON: {constant}")
+
+    data = json.loads(out, parse_constant=strict)  # NaN is not JSON
+    assert code == 0 and data["ratio_to_plain_solve_ivp"] is None
+    assert data["ratio_to_reference"] is None and data["ratio_to_handwritten"] > 0
 
 
 def test_theta_hat_draws_are_uniform_on_1_3_and_prefix_stable() -> None:

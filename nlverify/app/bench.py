@@ -85,10 +85,10 @@ class BenchResult:
     scaling: list[Row]
     horizons: list[Row]
 
-    def ratio(self, baseline: str) -> float:
-        """Fast-engine throughput over that of ``baseline`` (NaN when not measured)."""
+    def ratio(self, baseline: str) -> float | None:
+        """Fast-engine throughput over that of ``baseline`` (None when not measured)."""
         row = self.rows.get(baseline)
-        return self.rows["fast"].per_second / row.per_second if row else float("nan")
+        return self.rows["fast"].per_second / row.per_second if row else None
 
     def to_json(self) -> dict[str, Any]:
         return {

@@ -49,6 +49,11 @@ def show_simulation(run: SimulationRun, as_json: bool) -> None:
     con.print(note + (f"; plot written to {run.plot}" if run.plot else ""))
 
 
+def _times(ratio: float | None, spec: str) -> str:
+    """A ratio as "12.3x", or "–" where its baseline was not measured (--plain-n 0)."""
+    return "–" if ratio is None else f"{ratio:{spec}}x"
+
+
 def show_bench(result: BenchResult, as_json: bool) -> None:
     """`nlverify bench`: each engine's throughput and its ratio to the fast engine, the
     scaling rows, the agreement of the results and how many tracked."""
@@ -64,11 +69,12 @@ def show_bench(result: BenchResult, as_json: bool) -> None:
               "reference": "reference engine (solve_ivp)"}
     rows = [{"": labels[key], "trajectories": str(row.n), "horizon": f"{row.horizon:g}",
              "seconds": f"{row.seconds:.3g}", "trajectories/s": f"{row.per_second:.4g}",
-             "fast engine ratio": f"{result.ratio(key):.3g}x"}
+             "fast engine ratio": _times(result.ratio(key), ".3g")}
             for key, row in result.rows.items()]
     con.print(rows_table(CAMPAIGN, rows))
-    con.print(f"fast engine: {result.ratio('plain_solve_ivp'):.4g}x plain solve_ivp, "
-              f"{result.ratio('handwritten'):.3g}x the hand-written kernel; compile "
+    con.print(f"fast engine: {_times(result.ratio('plain_solve_ivp'), '.4g')} plain "
+              f"solve_ivp, {_times(result.ratio('handwritten'), '.3g')} the hand-written "
+              "kernel; compile "
               f"{result.compile_seconds:.2f} s")
     extra = [{"": "fast engine", "trajectories": str(r.n), "horizon": f"{r.horizon:g}",
               "seconds": f"{r.seconds:.3g}", "trajectories/s": f"{r.per_second:.4g}",
