@@ -5,9 +5,11 @@ the figure, its value and what python-control computed it with. One table, print
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-from nlverify.analysis.loop_linearization import LoopParts
-from nlverify.analysis.margins import LoopFigures
+if TYPE_CHECKING:  # the loop's modules import sympy and python-control: not at CLI start
+    from nlverify.analysis.loop_linearization import LoopParts
+    from nlverify.analysis.margins import LoopFigures
 
 
 def _value(value: float | None, unit: str = "", db: bool = False) -> str:
