@@ -194,8 +194,8 @@ def _rational(q: Fraction) -> sp.Rational:
 
 def _rational_polynomial(e: sp.Expr, variables: tuple[sp.Symbol, ...], name: str) -> sp.Expr:
     """e itself when it is a polynomial with rational coefficients, else NoModel."""
-    for _, c in sp.Poly(e, *variables).terms():
-        if not sp.sympify(c).is_Rational:
+    for c in sp.Poly(e, *variables).coeffs():  # sympy numbers (Poly converts from its domain)
+        if not c.is_Rational:
             raise NoModel(f"{name}': the Taylor coefficient {c} at x* is irrational; the "
                           "exact re-check needs rational ones (an equilibrium where the "
                           "functions' derivatives are rational, such as 0)")

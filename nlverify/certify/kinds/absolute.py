@@ -101,9 +101,8 @@ def _integral_text(form: LureForm, cert: AbsoluteCertificate) -> str:
     out = ""
     for ch, q in zip(form.channels, cert.q, strict=True):
         if q > 0:
-            sigma = sp.sympify(0)
-            for c, n in zip(ch.c, form.names, strict=True):
-                sigma += sp.Rational(c.numerator, c.denominator) * sp.Symbol(n)
+            sigma = sp.Add(*(sp.Rational(c.numerator, c.denominator) * sp.Symbol(n)
+                             for c, n in zip(ch.c, form.names, strict=True)))
             phi = (f"{ch.function}(s + {float(ch.offset):g}) - {ch.function}"
                    f"({float(ch.offset):g})" if ch.shifted else f"{ch.function}(s)")
             integrand = phi if ch.sector[0] == 0 else f"{phi} - ({float(ch.sector[0]):g})*s"
