@@ -439,6 +439,14 @@ def _channels(ctx: SpecContext, spec: object, u: tuple[sp.Symbol, ...],
         if entry is None:
             channels.append(Channel(name, role, syms, (0.0,) * dim))  # type: ignore[arg-type]
             continue
+        if entry.periodic is not None:
+            if dim != 1:
+                raise ctx.fail(f"'{name}' has {dim} channels; a periodic signal is declared on "
+                               "a single channel", (*path, "periodic"))
+            level = entry.periodic.sup_bound if entry.bound is None else float(entry.bound)
+            channels.append(Channel(name, role, syms, (level,),  # type: ignore[arg-type]
+                                    periodic=entry.periodic))
+            continue
         if entry.bound is not None:
             bound = entry.bound if isinstance(entry.bound, list) else [entry.bound] * dim
             if len(bound) != dim:
@@ -522,8 +530,7 @@ def _subs_map(m: AlgebraicMap, values: dict[sp.Symbol, sp.Expr]) -> AlgebraicMap
 
 
 def _subs_channel(c: Channel, values: dict[sp.Symbol, sp.Expr]) -> Channel:
-    return Channel(c.name, c.role, c.symbols, c.bound, _subs(c.dynamics, values),
-                   c.initial_bound)
+    return dataclasses.replace(c, dynamics=_subs(c.dynamics, values))
 
 
 def _subs_structure(s: LStructure | None, values: dict[sp.Symbol, sp.Expr]

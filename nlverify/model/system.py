@@ -15,7 +15,7 @@ import sympy as sp
 
 from nlverify.expr.compile import VectorFunction, compile_vector
 from nlverify.model.lti import StateSpaceMatrices
-from nlverify.spec.models import LambdaProgram, Sampling
+from nlverify.spec.models import LambdaProgram, PeriodicSignal, Sampling
 
 T = sp.Symbol("t", real=True)
 R = sp.Symbol("r", real=True)
@@ -40,7 +40,9 @@ class Channel:
     """A disturbance channel: actuator (u1), sensor (u2) or exogenous (named in the plant).
 
     A free channel is any signal with |w_i(t)| <= bound_i; a generated one is the state of
-    ``dynamics`` started anywhere in |w(0)| <= initial_bound.
+    ``dynamics`` started anywhere in |w(0)| <= initial_bound. A free channel may declare
+    its ``periodic`` signal (within its bound): the checks that quantify over the bounded
+    signals still take every one; those that drive the loop with one (harmonics) take it.
     """
 
     name: str
@@ -49,6 +51,7 @@ class Channel:
     bound: tuple[float, ...] = ()
     dynamics: tuple[sp.Expr, ...] = ()
     initial_bound: float = 0.0
+    periodic: PeriodicSignal | None = None
 
     @property
     def generated(self) -> bool:

@@ -24,12 +24,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from nlverify.errors import UsageError
 from nlverify.sim.registry import FAMILIES
+
+if TYPE_CHECKING:
+    from nlverify.model.system import Channel
 
 #: The keys of the common form, with the trailing shape of each after the leading N:
 #: "m" channels, "km" components by channels, "" a scalar per trajectory.
@@ -176,11 +179,24 @@ def _sinusoid(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, f
     return _sines(rng, bounds, frequencies, rng.uniform(0.0, 1.0, size=(1, channels)))
 
 
+def _harmonics(rng: np.random.Generator, bounds: np.ndarray, f0: float, count: int
+               ) -> dict[str, np.ndarray]:
+    """The first ``count`` harmonics of f0 on every channel, random weights summing to the
+    bound and random phases."""
+    frequencies = np.outer(np.arange(1, count + 1), np.ones(len(bounds))) * f0
+    return _sines(rng, bounds, frequencies, _split(rng, count, len(bounds)))
+
+
 def _multisine(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
                ) -> dict[str, np.ndarray]:
-    components, channels = int(options["components"]), len(bounds)
-    frequencies = np.outer(np.arange(1, components + 1), np.ones(channels)) * options["f0"]
-    return _sines(rng, bounds, frequencies, _split(rng, components, channels))
+    return _harmonics(rng, bounds, options["f0"], int(options["components"]))
+
+
+def _periodic(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
+              ) -> dict[str, np.ndarray]:
+    # One fundamental per trajectory, shared by its channels: the signal has one period.
+    f0 = math.exp(rng.uniform(math.log(options["fmin"]), math.log(options["fmax"])))
+    return _harmonics(rng, bounds, f0, int(options["harmonics"]))
 
 
 def _noise(rng: np.random.Generator, bounds: np.ndarray, options: dict[str, float]
@@ -207,7 +223,7 @@ Draw = Callable[[np.random.Generator, np.ndarray, dict[str, float]], dict[str, n
 
 _DRAW: dict[str, Draw] = {"constant": _constant, "sinusoid": _sinusoid,
                           "multisine": _multisine, "piecewise": _piecewise, "noise": _noise,
-                          "decaying": _decaying}
+                          "decaying": _decaying, "periodic": _periodic}
 """The random draw of each family declared in :data:`FAMILIES` (``zero`` and ``vertex``
 are deterministic and drawn in :func:`draw` itself)."""
 
@@ -232,16 +248,16 @@ def family_options(family: str, given: dict[str, Any]) -> tuple[dict[str, float]
     options = {**defaults, **{k: float(v) for k, v in given.items() if k != "scale"}}
     scale = float(given.get("scale", 1.0))
     positive = [k for k in ("fmin", "fmax", "components", "f0", "hold", "horizon",
-                            "bandwidth") if k in options and not options[k] > 0]
+                            "bandwidth", "harmonics") if k in options and not options[k] > 0]
     if positive or not 0 <= scale <= 1 or options.get("fmin", 0) > options.get("fmax", 1) \
             or not all(math.isfinite(v) for v in options.values()):
         raise UsageError(f"disturbance family '{family}': options must be positive and "
                          "finite, fmin <= fmax and 0 <= scale <= 1")
-    components = options.get("components")
-    if components is not None and (components != int(components)
-                                   or components > MAX_COMPONENTS):
-        raise UsageError(f"disturbance family '{family}': components must be a whole number "
-                         f"from 1 to {MAX_COMPONENTS}, got {components:g}")
+    for count in ("components", "harmonics"):
+        value = options.get(count)
+        if value is not None and (value != int(value) or value > MAX_COMPONENTS):
+            raise UsageError(f"disturbance family '{family}': {count} must be a whole number "
+                             f"from 1 to {MAX_COMPONENTS}, got {value:g}")
     if "hold" in options and options["horizon"] / options["hold"] > MAX_LEVELS:
         raise UsageError(f"disturbance family '{family}': horizon / hold must be at most "
                          f"{MAX_LEVELS} levels, got {options['horizon'] / options['hold']:.3g}")
@@ -291,6 +307,25 @@ def draw(family: str, n: int, bounds: np.ndarray, *, seed: int, start: int = 0,
     params = {key: np.stack([np.asarray(r[key], dtype=float) for r in rows])
               for key in rows[0]}
     return DisturbanceBatch(family, params, m)
+
+
+def declared(channels: Sequence[Channel]) -> DisturbanceBatch:
+    """One trajectory: the spec's declared periodic signal on each free channel that has
+    one, zero on the others (the columns of ``ClosedLoop.w``: the free channels' symbols in
+    order), in the common form, so every engine evaluates it as it does the sines."""
+    free = [c for c in channels if not c.generated]
+    width = sum(len(c.symbols) for c in free)
+    count = max((len(c.periodic.amplitudes) for c in free if c.periodic), default=0)
+    params = {key: np.zeros((1, count, width)) for key in ("amplitude", "frequency", "phase")}
+    column = 0
+    for c in free:
+        if c.periodic is not None:
+            k = len(c.periodic.amplitudes)
+            params["amplitude"][0, :k, column] = c.periodic.amplitudes
+            params["frequency"][0, :k, column] = c.periodic.f0 * np.arange(1, k + 1)
+            params["phase"][0, :k, column] = c.periodic.phases or 0.0
+        column += len(c.symbols)
+    return DisturbanceBatch("periodic", params, width)
 
 
 def constant(values: np.ndarray) -> DisturbanceBatch:

@@ -41,6 +41,10 @@ _FAMILIES = (
                "below `bandwidth` Hz", {"bandwidth": 5.0, "components": 32}),
     FamilyDecl("decaying", "a decaying bias d(t) = d(0) e^(-rate t), |d(0)| within the "
                "bound (an L2 signal such as d' = -d)", {"rate": 1.0}),
+    FamilyDecl("periodic", "a periodic signal: fundamental f0 log-uniform in [fmin, fmax] Hz "
+               "(fixed when equal), its first `harmonics` harmonics with random amplitudes "
+               "summing to the bound and random phases", {"fmin": 1.0, "fmax": 1.0,
+                                                          "harmonics": 7}, in_campaign=False),
 )
 
 FAMILIES: dict[str, FamilyDecl] = {f.name: f for f in _FAMILIES}

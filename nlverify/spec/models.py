@@ -378,16 +378,43 @@ def _exactly_one_of(model: BaseModel, forms: tuple[str, ...], what: str) -> None
 
 # ---------------------------------------------------------------- signals
 
+class PeriodicSignal(Strict):
+    """A declared periodic signal w(t) = sum_k amplitudes[k-1] sin(2 pi k f0 t +
+    phases[k-1]), k = 1..len(amplitudes) (phases in radians, default 0)."""
+
+    f0: PositiveNumber
+    amplitudes: list[Number] = Field(min_length=1, max_length=1000)
+    phases: list[Number] = []
+
+    @model_validator(mode="after")
+    def _one_phase_per_harmonic(self) -> PeriodicSignal:
+        if self.phases and len(self.phases) != len(self.amplitudes):
+            raise ValueError(f"give one phase per amplitude ({len(self.amplitudes)}), or none "
+                             f"(all 0); got {len(self.phases)}")
+        return self
+
+    @property
+    def sup_bound(self) -> float:
+        """sum_k |a_k|: the signal's sup norm is at most this (and reaches it when the
+        phases line up)."""
+        return float(sum(abs(a) for a in self.amplitudes))
+
+
 class Disturbance(Strict):
     """A disturbance channel: a free signal with a sup-norm ``bound`` (scalar or per
-    channel), or a generated one, ``dynamics`` in its own name, with ``initial_bound``."""
+    channel), or a generated one, ``dynamics`` in its own name, with ``initial_bound``;
+    or a declared ``periodic`` signal (its bound: ``bound`` if given, else the sum of its
+    amplitudes)."""
 
     bound: NonNegativeNumber | list[NonNegativeNumber] | None = None
     dynamics: Expr | None = None
     initial_bound: NonNegativeNumber | None = None
+    periodic: PeriodicSignal | None = None
 
     @model_validator(mode="after")
     def _one_kind(self) -> Disturbance:
+        if self.periodic is not None:
+            return self._periodic_within_bound(self.periodic)
         if (self.bound is None) == (self.dynamics is None):
             raise ValueError("give either 'bound' (a bounded signal) or 'dynamics' with "
                              "'initial_bound' (a generated signal such as d' = -d)")
@@ -395,6 +422,18 @@ class Disturbance(Strict):
             raise ValueError("a generated disturbance needs 'initial_bound', the bound on d(0)")
         if self.dynamics is None and self.initial_bound is not None:
             raise ValueError("'initial_bound' goes with 'dynamics'")
+        return self
+
+    def _periodic_within_bound(self, signal: PeriodicSignal) -> Disturbance:
+        if self.dynamics is not None or self.initial_bound is not None:
+            raise ValueError("'periodic' declares the signal itself; 'dynamics' and "
+                             "'initial_bound' describe a generated one: give one kind")
+        if isinstance(self.bound, list):
+            raise ValueError("a periodic disturbance is one channel: give 'bound' as a number")
+        if self.bound is not None and self.bound < signal.sup_bound * (1 - 1e-12):
+            raise ValueError(f"the periodic signal's amplitudes sum to {signal.sup_bound:g}, "
+                             f"above its bound {self.bound:g}: raise the bound or leave it "
+                             "out (it is then the sum)")
         return self
 
 
