@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pydantic
 
+from nlverify.campaign.cost import declared_states, estimated_cost
 from nlverify.campaign.model import Entry, LoadedCampaign, Threshold, parse_threshold
 from nlverify.campaign.reproduce import check_command
 from nlverify.errors import UsageError
@@ -45,6 +46,7 @@ class PlannedUnit:
     position: int  # within the case, in the spec's check order
     work: WorkUnit
     reproduce: str = ""  # the `nlverify check` command that computes the same unit
+    cost: float = 0.0  # its expected simulated work (campaign.cost.estimated_cost)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,6 +206,7 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
                                "a larger chunk, a smaller grid, or several campaigns")
         resolved.append((scenario, overrides, options))
     out = []
+    states = declared_states(spec)
     for scenario, overrides, options_of in resolved:
         key = digest([spec.hash, [list(item) for item in scenario]])
         units: list[PlannedUnit] = []
@@ -218,7 +221,8 @@ def _cases(loaded: LoadedCampaign, i: int, entry: Entry, spec: LoadedSpec,
                 unit_key = digest([key, check, options,
                                    None if index_range is None else list(index_range)])
                 units.append(PlannedUnit(unit_key, key, len(units), work,
-                                         check_command(work, campaign_set)))
+                                         check_command(work, campaign_set),
+                                         estimated_cost(check, options, states)))
         expect, thresholds = _expectations(loaded, i, entry, spec, options_of, scenario,
                                            matched)
         name = spec.spec.name

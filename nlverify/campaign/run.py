@@ -10,15 +10,23 @@ units still running.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import multiprocessing
 import os
 import time
 from collections.abc import Callable, Generator, Mapping, Sequence
 from typing import TYPE_CHECKING, Literal
 
+from nlverify.campaign.cost import longest_first
 from nlverify.campaign.plan import Case, PlannedUnit
 from nlverify.campaign.stopping import worker_started
-from nlverify.store.campaigns import commit_unit
+from nlverify.campaign.threads import (
+    library_environment,
+    unit_threads,
+    use_threads,
+    worker_environment,
+)
+from nlverify.store.campaigns import commit_unit, recorded_seconds
 from nlverify.store.db import RunRecord, Store, now
 from nlverify.verdicts import CheckResult, Expectation, Outcome, Verdict, judge
 
@@ -65,11 +73,13 @@ def no_progress(state: ProgressState) -> None:
     """The default progress callback: does nothing."""
 
 
-def compute(unit: PlannedUnit) -> UnitOutcome:
-    """Run one unit in a worker; an exception becomes the unit's error, not a crash, and a
-    check that does not apply to the design is skipped with the reason."""
+def compute(unit: PlannedUnit, threads: int | None = None) -> UnitOutcome:
+    """Run one unit in a worker on ``threads`` compute threads (None: every core); an
+    exception becomes the unit's error, not a crash, and a check that does not apply to
+    the design is skipped with the reason."""
     from nlverify.units import run_unit  # the model stack: imported in the worker
 
+    use_threads(threads)
     started, clock = now(), time.perf_counter()
     results: list[CheckResult] = []
     error = skipped = None
@@ -97,28 +107,34 @@ def _not_applicable(work: WorkUnit) -> str | None:
 
 def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
             scheduler: str | None = None) -> Generator[UnitOutcome, None, None]:
-    """The units' outcomes in the order they finish (serial: in order).
+    """The units' outcomes in the order they finish (serial: in order); handed out in
+    the order given, each on its share of the cores (:func:`unit_threads`).
 
     Closing the iterator (or an exception in the consumer) stops the executor: the pool
     is terminated, Dask futures cancelled and a LocalCluster shut down.
     """
     if not units:
         return
+    running = min(workers, len(units))
+    threads = unit_threads(kind, running, remote=scheduler is not None)
     if kind == "serial":
         for unit in units:
             yield compute(unit)
     elif kind == "local":
-        # spawn, not fork: workers start clean (no copy of the parent's threads or state).
+        # spawn, not fork: workers start clean (no copy of the parent's threads or state),
+        # and with the environment as it is when they start.
         context = multiprocessing.get_context("spawn")
-        with context.Pool(min(workers, len(units)), initializer=worker_started,
-                          initargs=(os.getpid(),)) as pool:
-            yield from pool.imap_unordered(compute, units, chunksize=1)
+        with worker_environment(threads):
+            pool = context.Pool(running, initializer=worker_started, initargs=(os.getpid(),))
+        with pool:
+            yield from pool.imap_unordered(functools.partial(compute, threads=threads),
+                                           units, chunksize=1)
     else:
-        yield from _dask(units, workers, scheduler)
+        yield from _dask(units, workers, scheduler, threads)
 
 
-def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None
-          ) -> Generator[UnitOutcome, None, None]:
+def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None,
+          threads: int | None) -> Generator[UnitOutcome, None, None]:
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -126,9 +142,13 @@ def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.ERROR,
+                               env=library_environment(threads) if threads else None)
     client = Client(cluster if cluster is not None else scheduler)
-    futures = client.map(compute, list(units), pure=False)
+    # One submission each, earliest first: the scheduler hands queued tasks out by
+    # priority, so the units start in the order given (client.map's keys would not keep it).
+    futures = [client.submit(compute, unit, threads, pure=False, priority=len(units) - i)
+               for i, unit in enumerate(units)]
     try:
         for future in as_completed(futures):
             yield future.result()
@@ -162,7 +182,8 @@ def run_units(store: Store, campaign_id: str, units: Sequence[PlannedUnit],
     failures, done = 0, done_before
     clock = time.perf_counter()
     progress(ProgressState(done, total, failures, 0.0, done_before))
-    outcomes = execute(units, kind, workers, scheduler)
+    order = longest_first(units, recorded_seconds(store, by_key))
+    outcomes = execute(order, kind, workers, scheduler)
     try:
         for outcome in outcomes:
             unit = by_key[outcome.key]

@@ -159,3 +159,12 @@ def unit_rows(store: Store, campaign_id: str) -> list[UnitRow]:
     rows = store.db["campaign_units"].rows_where("campaign_id = ?", [campaign_id])
     return [UnitRow(r["key"], r["case_key"], r["case_id"], r["check_name"], r["position"],
                     r["run_id"], r["error"], r["skipped"], r["seconds"]) for r in rows]
+
+
+def recorded_seconds(store: Store, keys: Iterable[str]) -> dict[str, float]:
+    """How long each of ``keys`` took the last time a campaign of the store ran it
+    without an error (a key is the same unit in every campaign), for those any ran."""
+    wanted = set(keys)
+    rows = store.db.execute("select key, seconds from campaign_units where seconds is not "
+                            "null and error is null order by finished").fetchall()
+    return {key: float(seconds) for key, seconds in rows if key in wanted}

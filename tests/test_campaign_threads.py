@@ -1,0 +1,133 @@
+"""Campaign scaling: each unit's share of the cores, longest units first, and the stored
+metrics bit for bit the same whatever the thread count (trajectories are integrated
+independently of each other, so no thread count may change a digit)."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from nlverify.campaign.cost import estimated_cost, longest_first
+from nlverify.campaign.plan import PlannedUnit
+from nlverify.campaign.threads import (
+    LIBRARY_THREADS,
+    cores,
+    unit_threads,
+    use_threads,
+    worker_environment,
+)
+from nlverify.units import WorkUnit
+
+# x' = -x + x^3/4 + u, u = u1 - x (u1 enters at the plant input): x' = -2x + x^3/4 + u1
+# has its stable equilibrium near 0 and stays bounded for |u1| <= 0.2 (a cheap 1-state loop)
+SPEC = """nlverify: 1
+name: damped
+plant:
+  states: {x: 0.1}
+  inputs: [u]
+  outputs: {y: x}
+  dynamics: {x: "-x + x**3/4 + u"}
+controller:
+  map: "-y"
+disturbances:
+  u1: {bound: 0.2}
+checks:
+  montecarlo: {samples: 6, horizon: 2, adversarial: false, families: [constant, noise]}
+"""
+
+
+def stored(db: Path) -> dict[str, list[tuple[str, str, str]]]:
+    """Per unit key: (target, verdict, metrics as stored text) of each result."""
+    with sqlite3.connect(db) as conn:
+        rows = conn.execute(
+            "select u.key, r.target, r.verdict, r.metrics from campaign_units u "
+            "join check_results r on r.run_id = u.run_id order by u.key, r.position"
+        ).fetchall()
+    out: dict[str, list[tuple[str, str, str]]] = {}
+    for key, target, verdict, metrics in rows:
+        out.setdefault(key, []).append((target, verdict, metrics))
+    return out
+
+
+def test_two_pool_workers_store_the_serial_metrics_bit_for_bit(run_cli, tmp_path: Path
+                                                               ) -> None:
+    from nlverify.store.campaigns import recorded_seconds, unit_rows
+    from nlverify.store.db import Store
+
+    (tmp_path / "damped.yaml").write_text(SPEC)
+    path = tmp_path / "camp.yaml"
+    path.write_text("nlverify: 1\ncampaign: threads\nseed: 3\nspecs:\n  - path: damped.yaml\n"
+                    "    grid: {axes: {montecarlo.horizon: [1.0, 2.0]}}\n")
+    runs = {}
+    for name, flags in (("serial", ["--executor", "serial"]),
+                        ("pool2", ["--executor", "local", "--workers", "2"])):
+        db = tmp_path / f"{name}.db"
+        code, out, err = run_cli("campaign", str(path), "--db", str(db), "--json", *flags)
+        assert code == 0, err
+        assert json.loads(out)["summary"]["passed"] == 2
+        runs[name] = stored(db)
+    assert len(runs["serial"]) == 2
+    assert runs["pool2"] == runs["serial"]  # the stored text, digit for digit
+    store = Store.open(str(tmp_path / "serial.db"))
+    try:
+        (campaign,) = store.db.execute("select id from campaigns").fetchall()
+        seconds = {r.key: r.seconds for r in unit_rows(store, campaign[0])}
+        assert recorded_seconds(store, seconds) == seconds
+        assert recorded_seconds(store, ["no such key"]) == {}
+    finally:
+        store.close()
+
+
+def _unit(key: str, cost: float) -> PlannedUnit:
+    work = WorkUnit("", "", "", (), "montecarlo", {}, 0)
+    return PlannedUnit(key, "case", 0, work, cost=cost)
+
+
+def test_units_are_handed_out_longest_first() -> None:
+    units = [_unit("a", 1.0), _unit("b", 30.0), _unit("c", 0.0), _unit("d", 30.0)]
+    # by the plan's estimate (ties in the plan's order) ...
+    assert [u.key for u in longest_first(units, {})] == ["b", "d", "a", "c"]
+    # ... unless the store recorded every unit, and not when it recorded only some
+    recorded = {"a": 9.0, "b": 2.0, "c": 5.0, "d": 1.0}
+    assert [u.key for u in longest_first(units, recorded)] == ["a", "c", "b", "d"]
+    del recorded["d"]
+    assert [u.key for u in longest_first(units, recorded)] == ["b", "d", "a", "c"]
+    # trajectories x horizon x states x sweep points; a check that does not simulate: 0
+    options = {"samples": 30, "horizon": 5.0, "sweep": {"values": [1, 2, 3]}}
+    assert estimated_cost("montecarlo", options, 2) == 30 * 5.0 * 2 * 3
+    assert estimated_cost("montecarlo", {"samples": 4, "horizon": 2.0}, 1) == 8.0
+    assert estimated_cost("structure", options, 2) == 0.0
+
+
+def test_each_parallel_unit_gets_its_share_of_the_cores(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    from nlverify.sim import kernel
+
+    assert unit_threads("serial", 4) is None and unit_threads("local", 1) is None
+    assert unit_threads("local", 2) == max(1, cores() // 2)
+    assert unit_threads("dask", 2 * cores()) == 1
+    assert unit_threads("dask", 1, remote=True) == 1
+    monkeypatch.setattr(kernel, "THREADS", kernel.THREADS)  # restored afterwards
+    use_threads(1)
+    assert kernel.THREADS == 1
+    use_threads(None)
+    assert kernel.THREADS == 1
+
+
+def _environment(names: tuple[str, ...]) -> list[str | None]:
+    return [os.environ.get(name) for name in names]
+
+
+def test_worker_processes_start_with_the_libraries_held_to_their_threads() -> None:
+    before = _environment(LIBRARY_THREADS)
+    context = multiprocessing.get_context("spawn")
+    with worker_environment(1):
+        pool = context.Pool(1)
+    with pool:
+        assert pool.apply(_environment, (LIBRARY_THREADS,)) == ["1"] * len(LIBRARY_THREADS)
+    assert _environment(LIBRARY_THREADS) == before  # the campaign process's is restored
