@@ -124,10 +124,12 @@ def template(applied: Applied) -> Template:
 
 def build(applied: Applied, built: Template) -> System:
     """The System of a spec with its overrides, from its template; a model error located
-    in the spec."""
+    in the spec. The parameters the overrides set are runtime values of the simulation
+    (one compiled model for every value: ``--set``, sweeps, campaign axes and replay
+    share it); the others are folded into it."""
     loaded: LoadedSpec = applied.loaded
     try:
-        system = instantiate(built, applied.parameters)
+        system = instantiate(built, applied.parameters, runtime=applied.parameters)
     except ModelError as exc:
         raise loaded.error(exc.message, tuple(exc.field.split(".")) if exc.field else ()
                            ) from None

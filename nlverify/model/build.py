@@ -25,6 +25,7 @@ from nlverify.model.system import (
     ClosedLoop,
     LStructure,
     R,
+    Runtime,
     System,
     T,
 )
@@ -143,6 +144,9 @@ class Template:
 
     system: System
     symbols: dict[str, sp.Symbol]
+    # the Systems of Runtime views, per (symbolic names, values folded): one per sweep
+    views: dict[tuple[frozenset[str], tuple[tuple[str, float], ...]], System] = \
+        dataclasses.field(default_factory=dict, compare=False, repr=False)
 
 
 def build_system(loaded: LoadedSpec, overrides: Mapping[str, float] | None = None, *,
@@ -181,15 +185,36 @@ def _values(defaults: Mapping[str, float], overrides: Mapping[str, float] | None
 
 
 def instantiate(template: Template, overrides: Mapping[str, float] | None = None, *,
-                symbolic: Collection[str] = ()) -> System:
+                symbolic: Collection[str] = (), runtime: Collection[str] = ()) -> System:
     """The System of a template with parameter values substituted (see
     :func:`build_system`): the same System, expression for expression, as building the
-    spec with these overrides, since building substitutes the values only at its end."""
+    spec with these overrides, since building substitutes the values only at its end.
+
+    ``runtime``: parameters whose values the simulation takes at run time (a
+    :class:`~nlverify.model.system.Runtime` view, shared by every instance of the template
+    with the same names): the System itself still folds them.
+    """
     base = template.system
     values = _values(base.parameters, overrides)
-    unknown = sorted(set(symbolic) - set(values))
+    unknown = sorted((set(symbolic) | set(runtime)) - set(values))
     if unknown:
         raise UsageError(f"'{unknown[0]}' is not a parameter of the spec")
+    system = _substituted(template, values, symbolic)
+    names = tuple(sorted(set(runtime) - set(symbolic)))
+    if not names:
+        return system
+    kept = frozenset({*names, *symbolic})
+    folded = tuple((k, float(v)) for k, v in (overrides or {}).items() if k not in kept)
+    view = template.views.get((kept, folded))
+    if view is None:
+        view = template.views[(kept, folded)] = _substituted(
+            template, _values(base.parameters, dict(folded)), kept)
+    return dataclasses.replace(system, runtime=Runtime(names, view, system.loop))
+
+
+def _substituted(template: Template, values: dict[str, float], symbolic: Collection[str]
+                 ) -> System:
+    base = template.system
     # exact rationals of the values as written: sp.Float would reach the kernels printed
     # to 15 digits (0.12345678901234567 ran as 0.123456789012346)
     numeric = {template.symbols[k]: exact(v) for k, v in values.items() if k not in symbolic}

@@ -138,6 +138,24 @@ class ClosedLoop:
         return out if np.ndim(x) == 2 else out[0]
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class Runtime:
+    """The simulation's view of a System whose parameters ``names`` were given values
+    (``--set``, a sweep's point, a campaign's axis, a replayed run's overrides): the same
+    spec built with those parameters left as symbols, so that every value runs on one
+    compiled model and takes the value as a runtime double (``System.parameters``), the
+    double the folded value rounds to. Everything else (certificates, equilibria,
+    Jacobians) keeps the System's exact rationals.
+
+    ``loop`` is the folded loop this view stands for: a System given another loop
+    (``dataclasses.replace``) no longer matches it and is simulated as it is.
+    """
+
+    names: tuple[str, ...]
+    system: System
+    loop: ClosedLoop
+
+
 @dataclasses.dataclass(frozen=True)
 class System:
     """Everything the checks need about one spec, with parameters substituted.
@@ -165,6 +183,8 @@ class System:
     loop: ClosedLoop
     lambda_program: LambdaProgram | None = None  # the spec's block, checked when built
     spec_file: str = ""  # the spec's path (a CSV log is read relative to it)
+    # what the simulation compiles instead (see Runtime); not part of the System's value
+    runtime: Runtime | None = dataclasses.field(default=None, compare=False)
 
     def channel(self, name: str) -> Channel | None:
         return next((c for c in self.channels if c.name == name), None)

@@ -115,12 +115,27 @@ def resolve_sampling(system: System, sampling: Sampling) -> tuple[float, str] | 
 def sim_model(system: System, sampling: Sampling = "spec") -> SimModel:
     """The simulation view of a System (cached per System and sampling).
 
+    A System with a :class:`~nlverify.model.system.Runtime` view is simulated on the
+    view's expressions (its parameters symbols, one model for every value) with this
+    System's values as the nominal parameter vector.
+
     Raises
     ------
     ModelError
         For ``zoh`` / ``tustin`` on a controller that is not LTI on e = r - ŷ.
     """
-    return _sim_model(_Ref(system), sampling)
+    runtime = system.runtime
+    if runtime is None or runtime.loop is not system.loop:
+        return _sim_model(_Ref(system), sampling)
+    model = _sim_model(_Ref(runtime.system), sampling)
+    return dataclasses.replace(model, p_nominal=nominal_parameters(model.p, system))
+
+
+def nominal_parameters(p: tuple[sp.Symbol, ...], system: System) -> np.ndarray:
+    """The doubles of the parameters ``p`` in ``system``: each the double its exact
+    rational (what the System folds) rounds to, so a runtime value is the folded one."""
+    return np.array([float(exact(system.parameters.get(s.name, 0.0))) for s in p],
+                    dtype=float)
 
 
 class _Ref:
@@ -141,7 +156,7 @@ def _sim_model(ref: _Ref, sampling: Sampling) -> SimModel:
     system = ref.system
     loop = system.loop
     p = free_parameters(system)
-    p_nominal = np.array([system.parameters.get(s.name, 0.0) for s in p], dtype=float)
+    p_nominal = nominal_parameters(p, system)
     sig = loop.signals
     n_y, n_u = len(sig["y"]), len(sig["u"])
     resolved = resolve_sampling(system, sampling)
