@@ -1,4 +1,4 @@
-"""LTI operators of the spec as state-space matrices (scipy realizations)."""
+"""LTI operators of the spec as state-space matrices (controller canonical realizations)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import sympy as sp
 
 from nlverify.errors import ModelError
 from nlverify.expr.parse import exact
+from nlverify.model.canonical import controller_form, zpk_polynomials
 from nlverify.spec.models import LTI, StateSpace, ZerosPolesGain
 
 
@@ -75,9 +76,7 @@ def _from_polynomials(num: np.ndarray, den: np.ndarray, field: str) -> StateSpac
                      f"degree {den.size - 1}", field)
     if den.size == 1:
         return _static_gain(num[-1] / den[0])
-    import scipy.signal  # here, not at the top: it takes over a second to import
-
-    A, B, C, D = scipy.signal.tf2ss(num, den)
+    A, B, C, D = controller_form(num, den)
     return StateSpaceMatrices(np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C),
                               np.atleast_2d(D))
 
@@ -116,9 +115,7 @@ def _from_zpk(zpk: ZerosPolesGain, field: str) -> StateSpaceMatrices:
     _refuse_improper(zeros.size > poles.size, f"{zeros.size} zeros > {poles.size} poles", field)
     if poles.size == 0:
         return _static_gain(float(zpk.gain))
-    import scipy.signal  # here, not at the top: it takes over a second to import
-
-    A, B, C, D = scipy.signal.zpk2ss(zeros, poles, float(zpk.gain))
+    A, B, C, D = controller_form(*zpk_polynomials(zeros, poles, float(zpk.gain)))
     return StateSpaceMatrices(*(np.atleast_2d(np.real(m)).astype(float) for m in (A, B, C, D)))
 
 

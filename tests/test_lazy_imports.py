@@ -1,0 +1,66 @@
+"""The fixed cost of a small command: what it imports.
+
+Each command runs in a fresh interpreter (an import made by an earlier test would hide
+one here), then the modules it imported are listed. A module named below takes a
+second or more to import and the command does not use it: an import of it at the top of
+a module on the command's path makes the test fail.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import example11_spec
+
+ROOT = Path(__file__).resolve().parent.parent
+# scipy.signal alone is 1.5 s (it imports scipy.stats, interpolate and optimize); numba
+# and cvxpy a second each; matplotlib is for plots only.
+UNUSED_BY_VALIDATE = ("scipy.signal", "scipy.stats", "numba", "llvmlite", "cvxpy",
+                      "matplotlib", "sqlite_utils", "control")
+UNUSED_BY_RESULTS = ("sympy", "scipy", "numba", "cvxpy", "matplotlib", "control")
+
+
+def imported_by(*args: str) -> set[str]:
+    """The top modules and the scipy subpackages imported by ``nlverify ARGS``."""
+    program = ("import json, sys\n"
+               "from nlverify.cli import main\n"
+               "try:\n    main(sys.argv[1:])\n"
+               "except SystemExit:\n    pass\n"
+               "print(json.dumps(sorted(sys.modules)))\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
+        "PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", program, *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, check=True, timeout=120)
+    return set(json.loads(done.stdout.splitlines()[-1]))
+
+
+@pytest.fixture(scope="module")
+def spec_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Example 11 with every check: its plant is a transfer function (realized when the
+    model is built) and validate asks each check whether it applies."""
+    path = tmp_path_factory.mktemp("lazy") / "example11.yaml"
+    path.write_text(example11_spec(
+        "lazy", checks="[structure, incremental, lyapunov, montecarlo]"))
+    return path
+
+
+def test_validate_imports_no_simulation_solver_or_plotting(spec_file: Path) -> None:
+    modules = imported_by("validate", str(spec_file))
+    assert "sympy" in modules  # the model was built (else the test proves nothing)
+    assert {m for m in UNUSED_BY_VALIDATE if m in modules} == set()
+
+
+def test_results_list_imports_no_numerical_stack(tmp_path: Path) -> None:
+    from nlverify.store.db import Store
+
+    db = tmp_path / "runs.db"
+    Store.open(str(db)).close()  # an empty store, with its schema
+    modules = imported_by("results", "list", "--db", str(db))
+    assert "nlverify.render.store" in modules  # the listing was rendered
+    assert {m for m in UNUSED_BY_RESULTS if m in modules} == set()
