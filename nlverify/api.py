@@ -49,7 +49,7 @@ REPORT_HEIGHT_PX = 720  # of the frame a run's report is shown in, inline in Jup
 
 def _overrides(sets: Sets | None) -> tuple[tuple[str, Value], ...]:
     """``set=`` as the pipeline's overrides, read as ``--set`` is (same checks, messages)."""
-    from nlverify.spec.overrides import parse_sets
+    from nlverify.spec.sets import parse_sets
 
     if sets is None:
         return ()

@@ -19,7 +19,7 @@ from nlverify.cli.options import (
     set_option,
     spec_argument,
 )
-from nlverify.spec.overrides import parse_sets
+from nlverify.spec.sets import parse_sets
 
 
 @click.command()

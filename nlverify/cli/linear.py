@@ -6,7 +6,7 @@ import click
 
 from nlverify import render
 from nlverify.cli.options import json_option, set_option, spec_argument
-from nlverify.spec.overrides import parse_sets
+from nlverify.spec.sets import parse_sets
 
 
 @click.command()

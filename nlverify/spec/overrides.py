@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
-import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -28,43 +26,16 @@ from nlverify.errors import UsageError
 from nlverify.spec.load import LoadedSpec, validation_error
 from nlverify.spec.lti_file import resolve_lti_files
 from nlverify.spec.models import Spec
+from nlverify.spec.sets import Value
+from nlverify.spec.sets import parse_sets as parse_sets  # where cli/specs.py imports it
 from nlverify.spec.yamlsafe import load_yaml
 
-Value = float | str
 SHORT_NAMES: dict[str, tuple[str, ...]] = {
     "rate_hz": ("controller", "sampling", "rate_hz"),
     "method": ("controller", "sampling", "method"),
     "sampling.rate_hz": ("controller", "sampling", "rate_hz"),
     "sampling.method": ("controller", "sampling", "method"),
 }
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
-_NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
-
-
-def parse_sets(items: Sequence[str]) -> tuple[tuple[str, Value], ...]:
-    """``NAME=VALUE`` strings as (name, value) pairs: a value that reads as a number is a
-    float, any other is text (a method name, an expression).
-
-    Raises
-    ------
-    UsageError
-        For an item without ``=``, a malformed name, or a non-finite number.
-    """
-    out: list[tuple[str, Value]] = []
-    for item in items:
-        name, sep, text = item.partition("=")
-        name, text = name.strip(), text.strip()
-        if not sep or not _NAME.match(name) or not text:
-            raise UsageError(f"--set {item}: expected NAME=VALUE, e.g. --set theta_hat=1.5, "
-                             "--set rate_hz=50 or --set u2.bound=0.4")
-        value: Value = float(text) if _NUMBER.match(text) else text
-        if text.lower().lstrip("+-") in ("nan", "inf", "infinity") or (
-                isinstance(value, float) and not math.isfinite(value)):
-            raise UsageError(f"--set {item}: the value must be a finite number")
-        out.append((name, value))
-    return tuple(out)
-
-
 @dataclasses.dataclass(frozen=True)
 class Applied:
     """A spec with its overrides: the spec to build and the parameter values to pass."""
