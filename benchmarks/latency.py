@@ -5,7 +5,9 @@ nlverify.cli import main; main()" ...``) from the checkout's root, with that che
 on ``PYTHONPATH``, so the code timed is the checkout's whatever is installed. A warm row
 is run once untimed first (caches filled); the cold row starts each run with an empty
 ``NLVERIFY_CACHE_DIR`` and an empty numba cache. Each row reports the median wall time of
-``--runs`` runs and the load average (1 min) before and after.
+``--runs`` runs, the median CPU time of the process (user + system, all its threads: less
+sensitive than the wall time to other processes on a shared machine, and above it when
+the command computes on several threads), and the load average (1 min) before and after.
 
 With ``--compare OTHER`` the same rows are timed on a second checkout (e.g. the code
 before a change, ``git worktree add /tmp/before <commit>``), interleaved run by run, so
@@ -23,6 +25,7 @@ import dataclasses
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -87,31 +90,37 @@ class Checkout:
         return env
 
 
-def run_once(checkout: Checkout, row: Row) -> float:
-    """Wall seconds of one fresh process running the row's command (the exit code is the
-    command's verdict: only a crash, exit 3 or more, stops the bench)."""
+Timing = tuple[float, float]  # wall seconds, CPU seconds
+
+
+def run_once(checkout: Checkout, row: Row) -> Timing:
+    """Wall and CPU seconds of one fresh process running the row's command (the exit code
+    is the command's verdict: only a crash, exit 3 or more, stops the bench)."""
     if row.warm:
         cache = checkout.scratch / "cache"
         return _timed(checkout, row, cache)
     return cold_run(checkout, row)
 
 
-def cold_run(checkout: Checkout, row: Row) -> float:
+def cold_run(checkout: Checkout, row: Row) -> Timing:
     """A first run ever: empty nlverify and numba caches (a fresh directory each run)."""
     with tempfile.TemporaryDirectory(prefix="cold-", dir=checkout.scratch) as cache:
         return _timed(checkout, row, Path(cache))
 
 
-def _timed(checkout: Checkout, row: Row, cache: Path) -> float:
+def _timed(checkout: Checkout, row: Row, cache: Path) -> Timing:
     command = [sys.executable, "-c", ENTRY, *row.args(checkout.scratch)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run(command, cwd=checkout.root, env=checkout.env(cache),
                           capture_output=True, text=True, check=False)
     elapsed = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if done.returncode > 2:
         raise SystemExit(f"{checkout.name}: {' '.join(command[3:])} exited "
                          f"{done.returncode}:\n{done.stderr[-2000:]}")
-    return elapsed
+    return elapsed, cpu
 
 
 def machine() -> dict[str, object]:
@@ -139,28 +148,32 @@ def bench(checkouts: list[Checkout], rows: Sequence[Row], runs: int) -> list[dic
                     run_once(c, STORED_RUN)
                 run_once(c, row)  # fills the caches (and the store for `results list`)
         load_before = os.getloadavg()[0]
-        times: dict[str, list[float]] = {c.name: [] for c in checkouts}
+        times: dict[str, list[Timing]] = {c.name: [] for c in checkouts}
         for _ in range(runs):
             for c in checkouts:
                 times[c.name].append(run_once(c, row))
         load_after = os.getloadavg()[0]
+        median = {n: statistics.median(w for w, _ in t) for n, t in times.items()}
+        cpu = {n: statistics.median(c for _, c in t) for n, t in times.items()}
         out.append({"row": row.name, "command": row.label, "load_before": load_before,
-                    "load_after": load_after, "runs": times,
-                    "median": {n: statistics.median(t) for n, t in times.items()}})
-        print(f"  {row.name}: " + ", ".join(f"{n} {statistics.median(t):.2f} s"
-                                            for n, t in times.items())
+                    "load_after": load_after, "runs": times, "median": median,
+                    "median_cpu": cpu})
+        print(f"  {row.name}: " + ", ".join(f"{n} {median[n]:.2f} s ({cpu[n]:.2f} s CPU)"
+                                            for n in times)
               + f" (load {load_before:.1f} → {load_after:.1f})", file=sys.stderr)
     return out
 
 
 def table(results: list[dict[str, object]], names: list[str]) -> str:
-    """The markdown table: one column per checkout, the load average of each row."""
-    head = "| command | " + " | ".join(f"{n} (s)" for n in names) + " | load avg (1 min) |"
-    lines = [head, "|" + "---|" * (len(names) + 2)]
+    """The markdown table: wall and CPU seconds per checkout, the load average of each row."""
+    head = ("| command | " + " | ".join(f"{n} wall (s)" for n in names) + " | "
+            + " | ".join(f"{n} CPU (s)" for n in names) + " | load avg (1 min) |")
+    lines = [head, "|" + "---|" * (2 * len(names) + 2)]
     for r in results:
-        median = r["median"]
-        assert isinstance(median, dict)
-        cells = " | ".join(f"{median[n]:.2f}" for n in names)
+        median, cpu = r["median"], r["median_cpu"]
+        assert isinstance(median, dict) and isinstance(cpu, dict)
+        cells = " | ".join([*(f"{median[n]:.2f}" for n in names),
+                            *(f"{cpu[n]:.2f}" for n in names)])
         lines.append(f"| {r['command']} | {cells} | {r['load_before']:.1f} → "
                      f"{r['load_after']:.1f} |")
     return "\n".join(lines)

@@ -26,6 +26,7 @@ from nlverify.certify.polynomial import exact_expr, is_polynomial
 from nlverify.expr.compile import as_expr
 from nlverify.expr.functions import kinks
 from nlverify.expr.selection import switching_arguments
+from nlverify.memo import ByIdentity
 from nlverify.model.system import System, T
 
 _MAX_SWITCHES = 4  # 2^4 polynomial pieces at most
@@ -100,6 +101,7 @@ def sampled_reason(cert_loop: CertLoop) -> str | None:
             "map); remove controller.sampling to certify the continuous design")
 
 
+@ByIdentity  # once per System: the lyapunov check asks when it is planned, vetted and run
 def certification_loop(system: System) -> CertLoop:
     """Centre, substitute and split the system's closed loop (see the module docstring)."""
     loop = system.loop

@@ -12,6 +12,7 @@ from collections.abc import Callable
 import numpy as np
 
 from nlverify.expr.compile import compile_vector
+from nlverify.memo import ByIdentity
 from nlverify.model.system import T
 from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
@@ -45,24 +46,16 @@ def _compile(group: Group, model: SimModel) -> GroupFunction:
 
 
 _CACHE: dict[str, dict[str, GroupFunction]] = {}
-# model.key() prints every expression (sympy's str, milliseconds), and a check asks for the
-# functions of one model hundreds of times (a domain replay per escaped trajectory): the
-# models last seen are looked up by identity first (held here, so their ids stay theirs).
-_SEEN: dict[int, tuple[SimModel, dict[str, GroupFunction]]] = {}
-_SEEN_LIMIT = 8
 
 
+# found by identity first: model.key() prints every expression (sympy's str, milliseconds),
+# and a check asks for one model's functions hundreds of times (a replay per escape)
+@ByIdentity
 def functions(model: SimModel) -> dict[str, GroupFunction]:
     """The compiled numpy functions of a model's groups (cached by structure)."""
-    seen = _SEEN.get(id(model))
-    if seen is not None and seen[0] is model:
-        return seen[1]
     key = model.key()
     if key not in _CACHE:
         _CACHE[key] = {name: _compile(g, model) for name, g in model.groups().items()}
-    if len(_SEEN) >= _SEEN_LIMIT:
-        _SEEN.pop(next(iter(_SEEN)))
-    _SEEN[id(model)] = (model, _CACHE[key])
     return _CACHE[key]
 
 
