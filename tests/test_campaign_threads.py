@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-import sqlite3
 from pathlib import Path
 
 import pytest
@@ -22,6 +21,7 @@ from nlverify.campaign.threads import (
     worker_environment,
 )
 from nlverify.units import WorkUnit
+from tests.test_campaign_run import stored
 
 # x' = -x + x^3/4 + u, u = u1 - x (u1 enters at the plant input): x' = -2x + x^3/4 + u1
 # has its stable equilibrium near 0 and stays bounded for |u1| <= 0.2 (a cheap 1-state loop)
@@ -39,19 +39,6 @@ disturbances:
 checks:
   montecarlo: {samples: 6, horizon: 2, adversarial: false, families: [constant, noise]}
 """
-
-
-def stored(db: Path) -> dict[str, list[tuple[str, str, str]]]:
-    """Per unit key: (target, verdict, metrics as stored text) of each result."""
-    with sqlite3.connect(db) as conn:
-        rows = conn.execute(
-            "select u.key, r.target, r.verdict, r.metrics from campaign_units u "
-            "join check_results r on r.run_id = u.run_id order by u.key, r.position"
-        ).fetchall()
-    out: dict[str, list[tuple[str, str, str]]] = {}
-    for key, target, verdict, metrics in rows:
-        out.setdefault(key, []).append((target, verdict, metrics))
-    return out
 
 
 def test_two_pool_workers_store_the_serial_metrics_bit_for_bit(run_cli, tmp_path: Path
@@ -131,3 +118,45 @@ def test_worker_processes_start_with_the_libraries_held_to_their_threads() -> No
     with pool:
         assert pool.apply(_environment, (LIBRARY_THREADS,)) == ["1"] * len(LIBRARY_THREADS)
     assert _environment(LIBRARY_THREADS) == before  # the campaign process's is restored
+
+
+def test_bench_campaign_times_every_executor_interleaved_and_compares_results(
+        run_cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from nlverify.app import bench_campaign
+
+    (tmp_path / "damped.yaml").write_text(SPEC)
+    path = tmp_path / "camp.yaml"
+    path.write_text("nlverify: 1\ncampaign: b\nspecs:\n  - path: damped.yaml\n")
+    walls = {"serial": [12.0, 10.0, 14.0], "local": [6.0, 8.0, 5.0], "dask": [9.0, 7.0, 20.0]}
+    calls: list[tuple[str, int]] = []
+
+    def run(file: str, executor: str, workers: int, db: Path
+            ) -> tuple[bench_campaign.CampaignTiming, dict[str, int]]:
+        calls.append((executor, workers))
+        wall = 30.0 if len(calls) == 1 else walls[executor].pop(0)
+        db.write_text(f"{executor} {len(calls)}")
+        timing = bench_campaign.CampaignTiming(executor, workers, wall, wall, wall - 1, wall,
+                                               0.5, 0.7, 0)
+        return timing, {"units": 1}
+
+    def results(db: Path) -> dict[str, list[tuple[str, str, str]]]:
+        # the second dask run stores another metric
+        text = "2.0" if db.read_text() == "dask 7" else "1.0"
+        return {"unit": [("loop", "no_counterexample", text)]}
+
+    monkeypatch.setattr(bench_campaign, "_run", run)
+    monkeypatch.setattr(bench_campaign, "_results", results)
+    code, out, err = run_cli("bench", "--campaign", str(path), "--workers", "3",
+                             "--rounds", "3", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert calls == [("serial", 1)] + [("serial", 1), ("local", 3), ("dask", 3)] * 3
+    assert data["wall"] == {"serial": 12.0, "local": 6.0, "dask": 9.0}  # medians
+    assert data["speedup"] == {"serial": 1.0, "local": 2.0, "dask": 12.0 / 9.0}
+    assert data["warmup"]["wall"] == 30.0 and len(data["runs"]) == 9
+    assert data["identical"] is False
+    # a campaign that does not plan is refused before anything runs
+    calls.clear()
+    (tmp_path / "bad.yaml").write_text("nlverify: 1\ncampaign: b\nspecs:\n  - path: no.yaml\n")
+    code, out, err = run_cli("bench", "--campaign", str(tmp_path / "bad.yaml"))
+    assert code == 2 and "no such spec file" in err and not calls

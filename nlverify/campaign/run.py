@@ -4,7 +4,8 @@ Executors: ``serial`` (this process), ``local`` (a pool of spawned worker proces
 ``dask`` (a ``distributed`` scheduler, or a LocalCluster of worker processes). Workers
 only compute (:func:`compute`); every finished unit comes back here and is committed in
 one transaction before the next is taken, so an interrupt or a kill loses at most the
-units still running.
+units still running. Units are handed out longest first (:mod:`~nlverify.campaign.cost`),
+and units that run side by side share the cores (:mod:`~nlverify.campaign.threads`).
 """
 
 from __future__ import annotations

@@ -102,9 +102,15 @@ def simulate(spec: str, disturbance: str, n: int | None, seed: int, sets: tuple[
 @click.option("--scaling", is_flag=True, help="Also N = 1e3, 1e4, 1e5 (throughput, memory).")
 @click.option("--horizons", is_flag=True, help="Also horizons 10, 20, 40 s at N.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the θ̂ draws.")
+@click.option("--campaign", "campaign", metavar="FILE",
+              type=click.Path(exists=True, dir_okay=False),
+              help="Instead: time this campaign file serial, on a process pool and on a "
+                   "Dask LocalCluster (--rounds rounds, interleaved).")
+@click.option("--workers", type=click.IntRange(2), default=2, show_default=True,
+              help="With --campaign: workers of the pool and of the LocalCluster.")
 @json_option
 def bench(n: int, reference_n: int, plain_n: int, rounds: int, scaling: bool, horizons: bool,
-          seed: int, as_json: bool) -> None:
+          seed: int, campaign: str | None, workers: int, as_json: bool) -> None:
     """Benchmark the fast engine on the Appendix A campaign against plain solve_ivp, a
     hand-written numba kernel and the reference engine, in one process.
 
@@ -113,7 +119,14 @@ def bench(n: int, reference_n: int, plain_n: int, rounds: int, scaling: bool, ho
     \b
     Example:
       nlverify bench --n 2000 --scaling --horizons
+      nlverify bench --campaign campaigns/benchmark.yaml --workers 2 --rounds 1
     """
+    if campaign is not None:
+        from nlverify.app.bench_campaign import run_campaign_bench
+
+        render.progress.shown(as_json, lambda progress: run_campaign_bench(
+            campaign, workers, rounds, progress), render.simulate.show_campaign_bench)
+        return
     from nlverify.app.bench import run_bench
 
     render.progress.shown(as_json, lambda progress: run_bench(

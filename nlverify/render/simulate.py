@@ -10,6 +10,7 @@ from nlverify.render.base import console, print_json, rows_table
 
 if TYPE_CHECKING:
     from nlverify.app.bench import BenchResult
+    from nlverify.app.bench_campaign import CampaignBench
     from nlverify.app.simulate import SimulationRun
 
 
@@ -87,3 +88,29 @@ def show_bench(result: BenchResult, as_json: bool) -> None:
     con.print(f"agreement: {agreement}")
     con.print(f"{result.tracking} of {result.rows['fast'].n} track (|y(20) - 1| < 0.05), "
               f"{result.diverged} diverged")
+
+
+def show_campaign_bench(result: CampaignBench, as_json: bool) -> None:
+    """`nlverify bench --campaign`: each run's wall time and load, then each executor's
+    median and its speed-up over serial, and whether the stored results agree."""
+    if as_json:
+        print_json(result.to_json())
+        return
+    con = console()
+    labels = {"serial": "serial", "local": "process pool", "dask": "Dask LocalCluster"}
+    rows = [{"executor": labels[r.executor], "workers": str(r.workers),
+             "wall s": f"{r.wall:.1f}", "CPU s": f"{r.cpu:.1f}",
+             "campaign s": f"{r.campaign:.1f}",
+             "units' compute s": f"{r.unit_seconds:.1f}",
+             "load before, after": f"{r.load_before:.2f}, {r.load_after:.2f}"}
+            for r in (result.warmup, *result.runs)]
+    rows[0]["executor"] += " (warm-up, not counted)"
+    con.print(rows_table(f"{result.file}: {result.units} units, {result.cores} cores", rows,
+                         numeric=("workers", "wall s", "CPU s", "campaign s",
+                                  "units' compute s")))
+    con.print("; ".join(f"{labels[e]} {result.wall(e):.1f} s ({result.speedup(e):.2f}x)"
+                        for e in ("serial", "local", "dask"))
+              + " (median wall, speed-up over serial)")
+    con.print("stored results identical on every executor" if result.identical else
+              "stored results DIFFER between executors")
+
