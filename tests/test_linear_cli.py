@@ -290,36 +290,6 @@ def test_requirements_check_judges_the_step_response(run_cli: Cli, tmp_path: Pat
     assert code == 2 and "did you mean 'overshoot'?" in err and "typo.yaml:14:" in err  # its line
 
 
-def test_requirements_falsified_claims_hold_on_random_loops(run_cli: Cli,
-                                                            tmp_path: Path) -> None:
-    """Soundness: random stable loops k/((s+a)(s+b)s); every `falsified` the check
-    claims is a violation scipy's own fine step response shows."""
-    rng = np.random.default_rng(24)
-    claims = 0
-    for i in range(4):
-        a, b = (float(v) for v in rng.uniform(0.5, 4, 2))
-        k = float(rng.uniform(0.1, 0.9)) * a * b * (a + b)  # below the Routh bound ab(a+b)
-        den = np.polymul([1, a + b, a * b], [1, 0])
-        limits = {"overshoot": float(rng.uniform(0.05, 0.4)),
-                  "settling_time": float(rng.uniform(2, 30))}
-        spec = loop_spec(tmp_path, P=f"{{tf: {{num: [1], den: {den.tolist()}}}}}",
-                         controller=f"{{gain: {k!r}}}", name=f"random{i}",
-                         checks=f"checks:\n  requirements: {json.dumps(limits)}\n")
-        _, out, _ = run_cli("check", str(spec), "--json", "--no-store")
-        by = {r["target"]: r["verdict"] for r in json.loads(out)["checks"]}
-        t = np.linspace(0, 200, 100_001)
-        _, y = scipy.signal.step(([k], np.polyadd(den, [k])), T=t)
-        settling = t[np.nonzero(np.abs(y - 1) > 0.02)[0][-1] + 1]
-        truth = {"overshoot": y.max() - 1, "settling_time": settling}
-        for name, verdict in by.items():
-            if verdict == "falsified":
-                claims += 1
-                assert truth[name] > limits[name], (i, name, truth[name], limits[name])
-            elif verdict == "no_counterexample":
-                assert truth[name] <= limits[name] * (1 + 1e-2), (i, name)
-    assert claims  # the draws include violations
-
-
 def test_requirements_relative_to_a_zero_final_value_are_inconclusive(
         run_cli: Cli, tmp_path: Path) -> None:
     # L = s/((s+1)(s+2)): r → y = s/(s^2 + 4s + 2) has DC gain 0, so no overshoot exists

@@ -17,8 +17,8 @@ computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
 Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
 states box 30, map 80, montecarlo 8, design 25, Taylor models 12, sampled loops 16,
-sampled rate sweeps 4, Lur'e loops 24, contraction 20 (391), plus 2 per class through the
-CLI.
+sampled rate sweeps 4, Lur'e loops 24, contraction 20, step-response requirements 8 (399),
+plus 2 per class through the CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
 """
@@ -154,12 +154,17 @@ def test_contraction_no_false_claim() -> None:
     _harness(draws.contraction_cases(), 20)
 
 
+def test_requirements_no_false_claim() -> None:
+    _harness(draws.requirements_cases(), 8)
+
+
 STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
               "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
               "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
               "design": draws.design_cases, "robust": draws.robust_cases,
               "taylor": draws.taylor_cases, "sampled": draws.sampled_cases,
-              "lure": draws.lure_cases, "contraction": draws.contraction_cases}
+              "lure": draws.lure_cases, "contraction": draws.contraction_cases,
+              "requirements": draws.requirements_cases}
 
 
 @pytest.mark.slow

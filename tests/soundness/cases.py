@@ -25,7 +25,7 @@ import yaml
 from tests.soundness import oracles
 
 KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial",
-         "robust", "taylor", "sampled", "lure", "contraction")
+         "robust", "taylor", "sampled", "lure", "contraction", "requirements")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -395,12 +395,22 @@ def _judge_lure(truth: dict[str, Any], target: str, data: dict[str, Any]) -> str
                                 circle=target == "lyapunov:circle")
 
 
+def _judge_requirements(truth: dict[str, Any], target: str, data: dict[str, Any]
+                        ) -> str | None:
+    figure = target.removeprefix("requirements:")
+    if figure == target or figure not in truth["limits"]:
+        return None
+    return oracles.requirement_refutes(data["verdict"], float(truth["figures"][figure]),
+                                       float(truth["limits"][figure]))
+
+
 JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] = {
     "kink": _judge_kink, "polynomial": _judge_polynomial, "polytope": _judge_polytope,
     "states_box": _judge_polytope, "map": _judge_map, "montecarlo": _judge_montecarlo,
     "design": _judge_design, "robust": _judge_robust, "taylor": _judge_taylor,
     "sampled": _judge_sampled, "lure": _judge_lure,
     "contraction": _judge_polynomial,  # its contraction claims, judged the same way
+    "requirements": _judge_requirements,
 }
 
 

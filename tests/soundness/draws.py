@@ -662,6 +662,42 @@ def _lure_l_plant(draw: st.DrawFn) -> Case:
         "B": [[g], [0.0]], "C": [[c1, 0.0]], "E": [[0.0], [1.0]], "sector": [0.0, 1.0]})
 
 
+# --- class: step-response requirements of LTI loops ----------------------------------------------
+
+REQUIREMENT_LIMITS = {"overshoot": st.sampled_from([0.02, 0.05, 0.1, 0.2, 0.4]),
+                      "settling_time": st.sampled_from([1.0, 2.0, 5.0, 10.0, 20.0]),
+                      "rise_time": st.sampled_from([0.25, 0.5, 1.0, 2.0, 4.0]),
+                      "steady_state_error": st.sampled_from([0.01, 0.05, 0.2, 0.5])}
+
+
+@st.composite
+def requirements_cases(draw: st.DrawFn) -> Case:
+    """The 𝓛 plant P = 1/((s + a)(s + b)), with an integrator or without, under u = k(r − y):
+    a stable closed loop k/(den + k) (k below the Routh bound ab(a + b) with the
+    integrator). Truth: its step figures by scipy (oracles.step_figures); a draw whose
+    figure lies within 1 % of its limit is not judged (the verdict there is the grid's)."""
+    a, b = draw(st.integers(2, 16).map(lambda k: k / 4)), draw(st.integers(2, 16).map(
+        lambda k: k / 4))
+    integrator = draw(st.booleans())
+    den = np.polymul([1.0, a + b, a * b], [1.0, 0.0] if integrator else [1.0])
+    routh = a * b * (a + b) if integrator else 64.0
+    k = draw(st.integers(1, 15).map(lambda j: j / 16)) * routh
+    k = math.floor(k * 4) / 4 or 0.25
+    closed = np.polyadd(den, [k])
+    assume(float(np.max(np.roots(closed).real)) < -0.25)  # settled long before t = 100
+    truth = oracles.step_figures([k], closed)
+    limits = {name: draw(limit) for name, limit in REQUIREMENT_LIMITS.items()
+              if draw(st.booleans())} or {"overshoot": 0.1}
+    assume(all(abs(truth[n] - v) > 0.01 * v for n, v in limits.items()))
+    name = _name("requirements")
+    spec = (f"nlverify: 1\nname: {name}\nplant:\n  class: L\n  M: identity\n"
+            f"  P: {{tf: {{num: [1], den: {[float(c) for c in den]}}}}}\n  F: [\"0\"]\n"
+            f"controller: {{gain: {_num(k)}}}\nreference: {{step: 1.0}}\n"
+            "checks: {requirements: {" + ", ".join(f"{n}: {_num(v)}" for n, v in limits.items())
+            + "}}\n")
+    return Case("requirements", name, spec, {"figures": truth, "limits": limits})
+
+
 # --- class: contraction on a box, through cancellations and non-polynomial terms --------------
 
 CONTRACTION_TERMS = ("tanh(x2)", "sin(x1)*x2", "x1**3", "x1*x2", "x2/(2 + x1**2)", "cos(x2)",

@@ -690,6 +690,39 @@ def sweep_point_refutes(verdict: str, radius: float, claimed: float | None) -> s
     return None
 
 
+# --- step-response requirements --------------------------------------------------------------
+
+STEP_GRID = 200_001  # points of the oracle's step response on [0, 100]
+
+
+def step_figures(num: Sequence[float], den: Sequence[float]) -> dict[str, float]:
+    """The unit-step figures of the stable closed loop num/den by scipy.signal.step on a
+    grid of spacing 5e-4 over [0, 100] (the draws' slowest pole decays past 1e-10 there):
+    overshoot as a fraction of the final value num(0)/den(0), the 2 % settling time, the
+    10–90 % rise time, and the steady-state error |1 − final value|."""
+    import scipy.signal
+
+    t = np.linspace(0.0, 100.0, STEP_GRID)
+    _, y = scipy.signal.step((list(num), list(den)), T=t)
+    final = float(num[-1]) / float(den[-1])
+    outside = np.nonzero(np.abs(y - final) > 0.02 * abs(final))[0]
+    return {"overshoot": max(float(y.max()) / final - 1.0, 0.0),
+            "settling_time": float(t[outside[-1] + 1]) if len(outside) else 0.0,
+            "rise_time": float(t[np.argmax(y >= 0.9 * final)] - t[np.argmax(y >= 0.1 * final)]),
+            "steady_state_error": abs(1.0 - final)}
+
+
+def requirement_refutes(verdict: str, truth: float, limit: float) -> str | None:
+    """A step-response requirement ``figure ≤ limit``: ``falsified`` needs the true figure
+    above the limit, ``no_counterexample`` (nothing seen beyond it) needs it at most the
+    limit within the oracle grid's resolution (1e-3 s and 1e-3 relative)."""
+    if verdict == "falsified" and truth <= limit:
+        return f"falsified, but the step response gives {truth:.6g} <= {limit:.6g}"
+    if verdict == "no_counterexample" and truth > limit * (1 + 1e-3) + 1e-3:
+        return f"no violation seen, but the step response gives {truth:.6g} > {limit:.6g}"
+    return None
+
+
 # --- design bounds -------------------------------------------------------------------------
 
 def min_abs_over_interval(expr: sp.Expr, d: sp.Symbol, lo: float, hi: float) -> float:
