@@ -2,12 +2,13 @@
 the units that run at once.
 
 A unit's simulations run on the engine's threads (:data:`nlverify.sim.kernel.THREADS`,
-every core by default), and numpy's OpenBLAS, OpenMP code and numba's parallel regions
-start their own pools, one thread a core each. Two pool workers on two cores would run
-four compute threads (more with BLAS), so each unit would take longer than it would
-alone. Units that run one at a time (serial, one worker) keep every core; units that run
-side by side get the cores divided among them, at least one each. The results do not
-depend on the thread count: every trajectory is integrated on its own.
+every core by default), and numpy's OpenBLAS, OpenMP code, numba's parallel regions and
+the solvers' Rust thread pool start their own pools, one thread a core each. Two pool
+workers on two cores would run four compute threads (more with BLAS), so each unit would
+take longer than it would alone. Units that run one at a time (serial, one worker) keep
+every core; units that run side by side get the cores divided among them, at least one
+each. The results do not depend on the thread count: every trajectory is integrated on
+its own.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ from collections.abc import Iterator
 from typing import Literal
 
 LIBRARY_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                   "NUMBA_NUM_THREADS")
-"""What the libraries a worker loads read once, when they load: set before it starts."""
+                   "NUMBA_NUM_THREADS", "RAYON_NUM_THREADS")
+"""What the libraries a worker loads read once, when they load (OpenMP, numpy's OpenBLAS,
+MKL, numba's parallel regions, Rust's rayon pool as Clarabel's faer solver may use it):
+set before it starts."""
 
 
 def cores() -> int:
