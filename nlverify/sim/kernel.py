@@ -31,6 +31,7 @@ import numba
 import numpy as np
 from numba.core.errors import NumbaError, NumbaExperimentalFeatureWarning
 
+from nlverify.sim import lanes as _lanes
 from nlverify.sim import specialized as _specialized
 from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.disturbances import LEVEL_EPS, DisturbanceBatch
@@ -404,14 +405,16 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
         trace[k, row, n + i] = s[i]
 
 
-def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int) -> None:
+def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int,
+             granule: int = 1) -> None:
     """A kernel over threads: it releases the GIL, and threads share the trajectories in
-    blocks so that a thread whose trajectories escape early takes more of them."""
+    blocks (a multiple of ``granule``: the lane kernel's block) so that a thread whose
+    trajectories escape early takes more of them."""
     workers = min(THREADS, n)
     if workers <= 1:
         kernel(*head, 0, n, *args)
         return
-    block = max(1, n // (4 * workers))
+    block = -(-max(1, n // (4 * workers)) // granule) * granule
     with concurrent.futures.ThreadPoolExecutor(workers) as pool:
         futures = [pool.submit(functools.partial(kernel, *head, lo, min(n, lo + block), *args))
                    for lo in range(0, n, block)]
@@ -420,7 +423,7 @@ def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int) 
 
 
 def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
-          x0: np.ndarray, p: np.ndarray, grid: Grid, traces: bool
+          x0: np.ndarray, p: np.ndarray, grid: Grid, traces: bool, lanes: bool = True
           ) -> tuple[Metrics, list[Trace] | None]:
     n = len(x0)
     metrics = Metrics.empty(n, model)
@@ -436,7 +439,13 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
             grid.threshold, metrics.sup_state, metrics.sup_y, metrics.sup_u,
             metrics.sup_error, metrics.final_error, metrics.final_state,
             metrics.escape_time, trace, grid.stride)
-    _threads(_kernel if compiled.specialized is None else compiled.specialized, head, args, n)
+    run, granule = (_kernel if compiled.specialized is None else compiled.specialized), 1
+    lane_kernel = _lane_kernel(compiled, model, n * grid.steps) if (
+        lanes and compiled.specialized is not None
+        and _lanes.applies(d, n, traces, min(THREADS, n))) else None
+    if lane_kernel is not None:
+        run, granule = lane_kernel, _lanes.LANES
+    _threads(run, head, args, n, granule)
     metrics.finish()
     if not traces:
         return metrics, None
@@ -450,12 +459,14 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
     return metrics, kept
 
 
-def compiled_runner(model: SimModel, specialized: bool = True
+def compiled_runner(model: SimModel, specialized: bool = True, lanes: bool = True
                     ) -> Callable[..., tuple[Metrics, list[Trace] | None]] | None:
     """The chunk runner of the compiled kernel, or None when numba cannot compile it.
 
     ``specialized``: try the model's generated kernel first, then the generic one;
-    False: the generic kernel only.
+    False: the generic kernel only. ``lanes``: the specialized kernel's chunks run on its
+    lane kernel where :func:`nlverify.sim.lanes.applies` (False: one trajectory per
+    iteration always, as the bench's scalar row measures it).
     """
     key = (model.key(), specialized)
     if key not in _KERNELS:
@@ -485,7 +496,7 @@ def compiled_runner(model: SimModel, specialized: bool = True
                   p: np.ndarray, grid: Grid, traces: bool = False
                   ) -> tuple[Metrics, list[Trace] | None]:
         started = time.perf_counter()
-        result = _call(ready, model, disturbance, x0, p, grid, traces)
+        result = _call(ready, model, disturbance, x0, p, grid, traces, lanes)
         if ready.specialized is None:
             spent = _GENERIC_SECONDS.get(model.key(), 0.0)
             _GENERIC_SECONDS[model.key()] = spent + time.perf_counter() - started
@@ -528,3 +539,45 @@ def _warm_up(compiled: _Compiled, model: SimModel) -> None:
     zero = draw("zero", 1, np.zeros(len(model.w)), seed=0)
     grid = Grid(1e-3, 1, 1, 0.0, 1e6, 1)
     _call(compiled, model, zero, model.x0[None], model.p_nominal[None], grid, True)
+
+def _lane_kernel(compiled: _Compiled, model: SimModel, work: int,
+                 compile_anyway: bool = False) -> Any | None:
+    """The model's lane kernel (:mod:`nlverify.sim.lanes`) for a chunk of ``work`` plant
+    steps where it applies: loaded once per process where it pays
+    (:func:`nlverify.sim.lanes.worth_compiling`) or where asked to; None where it does
+    not pay yet or numba cannot compile it (the specialized kernel's loop runs it)."""
+    key = model.key()
+    if key not in _LANE_KERNELS:
+        if not (compile_anyway or _lanes.worth_compiling(model, work)):
+            return None
+        _LANE_KERNELS[key] = None
+        try:
+            _LANE_KERNELS[key] = _lanes.load(model)
+            # numba compiles on the first call: here, on a one-step chunk of full blocks
+            from nlverify.sim.disturbances import draw
+
+            n = _lanes.LANES * THREADS
+            zeros = draw("zero", n, np.zeros(len(model.w)), seed=0)
+            _call(compiled, model, zeros, np.tile(model.x0, (n, 1)),
+                  np.tile(model.p_nominal, (n, 1)), Grid(1e-3, 1, 1, 0.0, 1e6, 1), False)
+        except (NumbaError, TypeError, ValueError, NameError, AttributeError, AssertionError,
+                _specialized.Unprintable, OSError):
+            _LANE_KERNELS[key] = None
+    return _LANE_KERNELS[key]
+
+
+def load_lanes(model: SimModel) -> bool:
+    """Compile (or load) the model's lane kernel now, whatever the work (the bench's
+    campaign); whether the model's constant-w chunks will run in lanes."""
+    ready = _KERNELS.get((model.key(), True))
+    if ready is None or ready.specialized is None:
+        return False
+    return _lane_kernel(ready, model, 0, compile_anyway=True) is not None
+
+
+def has_lanes(model: SimModel) -> bool:
+    """Whether this process runs the model's chunks in lanes where they apply."""
+    return _LANE_KERNELS.get(model.key()) is not None
+
+
+_LANE_KERNELS: dict[str, Any | None] = {}
