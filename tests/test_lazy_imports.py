@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # and cvxpy a second each; matplotlib is for plots only.
 UNUSED_BY_VALIDATE = ("scipy.signal", "scipy.stats", "numba", "llvmlite", "cvxpy",
                       "matplotlib", "sqlite_utils", "control")
-UNUSED_BY_RESULTS = ("sympy", "scipy", "numba", "cvxpy", "matplotlib", "control")
+UNUSED_BY_RESULTS = ("sympy", "scipy", "numba", "cvxpy", "matplotlib", "control",
+                     "nlverify.spec.models", "yaml")  # the spec's models: pydantic schemas
 
 
 def imported_by(*args: str) -> set[str]:

@@ -13,7 +13,7 @@ from nlverify.cli.options import (
     spec_argument,
 )
 from nlverify.sim.registry import ENGINE_NAMES, engine_help, family_help
-from nlverify.spec.overrides import parse_sets
+from nlverify.spec.sets import parse_sets
 
 
 @click.command()

@@ -27,7 +27,6 @@ from nlverify.spec.load import LoadedSpec, validation_error
 from nlverify.spec.lti_file import resolve_lti_files
 from nlverify.spec.models import Spec
 from nlverify.spec.sets import Value
-from nlverify.spec.sets import parse_sets as parse_sets  # where cli/specs.py imports it
 from nlverify.spec.yamlsafe import load_yaml
 
 SHORT_NAMES: dict[str, tuple[str, ...]] = {
