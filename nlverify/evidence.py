@@ -444,3 +444,25 @@ class LambdaProgramEvidence(Evidence):
     filtering: str
     simulation: str
     solve_time_s: Number
+
+
+@evidence_kind
+class HarmonicsEvidence(Evidence):
+    """The steady-state harmonics of y and e = r − y (``harmonics`` check): dB per
+    harmonic of the design and of its baseline, the window and the disturbance that drove
+    the loop (docs/harmonics.md)."""
+
+    kind: Literal["harmonics"] = "harmonics"
+    reason: str = ""
+    fundamental_hz: Number = 0.0
+    harmonics: list[int] = []
+    y_db: list[float] = []
+    e_db: list[float] = []
+    baseline: dict[str, float | str] = {}
+    baseline_y_db: list[float] = []
+    baseline_e_db: list[float] = []
+    settle: Number = 0.0
+    periods: int = 0
+    step: Number = 0.0
+    aligned: bool = True
+    disturbance: JSONDict = {}

@@ -65,6 +65,7 @@ SOURCES = {
     "montecarlo": ["checks/montecarlo.py"],
     "lambda": ["checks/lambda_program.py"],
     "requirements": ["checks/requirements.py"],
+    "harmonics": ["checks/harmonics.py"],
     "incremental": ["checks/incremental.py", "analysis/dynamic_verdict.py",
                     "analysis/map_verdict.py", "analysis/unimodular.py", "analysis/theory.py"],
     "lyapunov": ["checks/lyapunov.py", *sorted(

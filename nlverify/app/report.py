@@ -124,7 +124,8 @@ def run_page(run: StoredRun, results: list[CheckResult], text: str | None) -> Pa
     parts += sections.sweeps(run.spec_name, results)
     parts += [sections.growth(results),
               sections.certificates(results, units), sections.lambda_program(results),
-              _linear_section(run, text), sections.metrics(results), sections.overview(run),
+              sections.harmonics(results), _linear_section(run, text),
+              sections.metrics(results), sections.overview(run),
               sections.options(run), sections.spec_text(text)]
     title = f"{run.spec_name}: {run.design_verdict}"
     subtitle = f"run {run.id}, {run.started[:19].replace('T', ' ')} UTC"

@@ -126,6 +126,10 @@ DECLARED: Mapping[str, MetricNames] = {
         "predicted_error_c0", "measured_error", "measured_error_c0"),
     "requirements": MetricNames.of("value", "limit", "grid_step", "horizon", "peak",
                                    "peak_time", "final_value"),
+    "harmonics": MetricNames.of(
+        "fundamental_hz", "periods", "steady_change_db", "min_reduction_db",
+        "harmonic{index}_db", "error_harmonic{index}_db", "baseline_harmonic{index}_db",
+        "harmonic{index}_reduction_db", "error_harmonic{index}_reduction_db"),
 }
 """Each registered check's metrics, by check name (tests/test_metric_names.py requires
 one for every check)."""

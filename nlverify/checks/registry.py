@@ -52,7 +52,7 @@ class Check(Protocol):
 
 _CHECKS: dict[str, Check] = {}
 CHECK_MODULES = ("structure", "incremental", "montecarlo", "lyapunov", "lambda_program",
-                 "requirements")
+                 "requirements", "harmonics")
 
 
 def register(check: Check) -> Check:

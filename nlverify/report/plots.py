@@ -227,3 +227,24 @@ def sweep(curves: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[
     ax.legend(fontsize=7)
     return to_svg(fig)
 
+
+
+def spectrum(orders: Sequence[int], fundamental_hz: float,
+             series: Mapping[str, Sequence[float]], title: str) -> str:
+    """Bars at the harmonics k·f0 (dB axis), one bar per series (design, baseline) side
+    by side at each harmonic."""
+    fig, (ax,) = _figure()
+    x = np.asarray(orders, dtype=float) * fundamental_hz
+    width = 0.8 * fundamental_hz / max(1, len(series))
+    values = np.concatenate([np.asarray(v, dtype=float) for v in series.values()])
+    bottom = float(np.floor(values.min() / 10.0) * 10.0 - 10.0)  # bars rise from below
+    for i, (name, dbs) in enumerate(series.items()):
+        offset = (i - (len(series) - 1) / 2) * width
+        heights = np.asarray(dbs, dtype=float) - bottom
+        ax.bar(x + offset, heights, width=width, bottom=bottom, label=_plain(name))
+    ax.set_xticks(x, [f"{v:g}" for v in x])
+    ax.set_xlabel("frequency [Hz] (harmonics of the fundamental)")
+    ax.set_ylabel("amplitude [dB]")
+    ax.set_title(_plain(title), loc="left", fontsize=10)
+    ax.legend(fontsize=7)
+    return to_svg(fig)

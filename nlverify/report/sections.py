@@ -16,6 +16,7 @@ import numpy as np
 from nlverify.evidence import (
     CertificateEvidence,
     GrowthEvidence,
+    HarmonicsEvidence,
     LambdaProgramEvidence,
     SearchEvidence,
     SweepEvidence,
@@ -212,6 +213,37 @@ def lambda_program(results: Sequence[CheckResult]) -> Section | None:
         return None
     return Section("λ program", tables=[Table.of(["iteration", "objective", "λ", "status",
                                                   "accepted"], rows)], plots=plots)
+
+
+def harmonics(results: Sequence[CheckResult]) -> Section | None:
+    """The steady-state spectra of y and e before (baseline) and after (the design)."""
+    plots, rows = [], []
+    for r in results:
+        ev = r.evidence
+        if not isinstance(ev, HarmonicsEvidence) or not ev.y_db:
+            continue
+        for signal, own, base in (("y", ev.y_db, ev.baseline_y_db),
+                                  ("e = r − y", ev.e_db, ev.baseline_e_db)):
+            series = {"design": own} if not base else {"baseline": base, "design": own}
+            plots.append(Plot(figures.spectrum(ev.harmonics, ev.fundamental_hz, series,
+                                               f"{signal}: harmonics of "
+                                               f"{ev.fundamental_hz:g} Hz"),
+                              f"steady state over {ev.periods} periods after {ev.settle:g} s"
+                              + (f"; baseline: {_overrides(ev.baseline)}" if base else "")))
+        rows += [[k, number(k * ev.fundamental_hz), number(a),
+                  number(b) if ev.baseline_y_db else "–",
+                  number(b - a) if ev.baseline_y_db else "–"]
+                 for k, a, b in zip(ev.harmonics, ev.y_db,
+                                    ev.baseline_y_db or ev.y_db, strict=True)]
+    if not plots:
+        return None
+    return Section("Harmonics", tables=[Table.of(
+        ["k", "Hz", "y [dB]", "baseline y [dB]", "reduction [dB]"], rows)], plots=plots)
+
+
+def _overrides(values: Mapping[str, float | str]) -> str:
+    return ", ".join(f"{k} = {v:g}" if isinstance(v, float | int) else f"{k} = {v}"
+                     for k, v in values.items())
 
 
 Curve = tuple[list[float], list[float], list[bool]]  # grid values, worst margins, passed
