@@ -68,6 +68,11 @@ specs:
   # (the spec's grid); appendixA-sensitivity.yaml runs the fine grid.
   - path: ../specs/appendixA-*.yaml
   - path: ../specs/appendixC-discrete-model-follower.yaml
+  # Appendix C testbed (Figure 14): the harmonics of y with the model follower and its
+  # 7-harmonic identifier against follower = 0, continuous (still falling at 8 s:
+  # inconclusive) and at 400 Hz RK4 (steady, at least 7 dB at every harmonic)
+  - path: ../specs/appendixC-testbed.yaml
+  - path: ../specs/appendixC-testbed-400hz.yaml
   # Section 2.4.1: the lambda program on consistent data (proved) and on data no plant
   # in the uncertainty set explains (falsified at the first checkpoint)
   - path: ../specs/sec241-lambda*.yaml

@@ -13,8 +13,9 @@ from typing import TYPE_CHECKING
 import sympy as sp
 
 from nlverify.errors import ModelError
-from nlverify.expr.parse import Namespace, exact
-from nlverify.model.linearize import Linearization, linearize
+from nlverify.expr.parse import Namespace, UserFunction, exact
+from nlverify.model.identifier import BuiltIdentifier, build_identifiers
+from nlverify.model.linearize import Linearization, OutputChain, linearize, output_chain
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix
 from nlverify.model.system import AlgebraicMap, Block, LStructure, R, T
 from nlverify.spec.models import (
@@ -25,7 +26,9 @@ from nlverify.spec.models import (
     Linearizing,
     ModelFollower,
     Observer,
+    ODEPlant,
     Operator,
+    Sampling,
     StateFeedback,
 )
 from nlverify.spec.yamlsafe import Path
@@ -69,6 +72,12 @@ class _Parts:
             out = rational_matrix(m.D) @ U
         return [sp.expand(e) for e in out]
 
+    def add_identifiers(self, blocks: list[BuiltIdentifier]) -> None:
+        for b in blocks:
+            self.states += b.states
+            self.x0 += b.x0
+            self.dynamics += b.dynamics
+
     def block(self, outputs: list[sp.Expr]) -> Block:
         return Block(tuple(self.states), tuple(self.x0), tuple(self.dynamics), tuple(outputs))
 
@@ -85,7 +94,8 @@ def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
     path: Path = ("controller", spec.form)
     form = spec.form
     if form in LINEARIZING_FORMS:
-        return _linearizing(ctx, getattr(spec, form), form, plant, u, base, path)
+        return _linearizing(ctx, getattr(spec, form), form, plant, u, base, path,
+                            _Context(output_names, spec.sampling, taken))
     yhat = _meas_symbols(ctx, output_names)
     measured = plant.outputs
     names = {n: s for n, s in zip(output_names, yhat, strict=True)}
@@ -109,9 +119,13 @@ def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
         ns_c = ns.with_names(xc)
         if set(ode.dynamics) != set(ode.states):
             raise ctx.fail("give one dynamics entry per controller state", (*path, "dynamics"))
+        estimates, blocks = build_identifiers(ctx, ode.identifiers, ns_c, spec.sampling,
+                                              path, taken)
+        ns_c = ns_c.with_names(estimates)
         parts.states = list(xc.values())
         parts.x0 = list(ode.states.values())
         parts.dynamics = [ctx.expr(ode.dynamics[n], (*path, "dynamics", n), ns_c) for n in xc]
+        parts.add_identifiers(blocks)
         out = list(ctx.exprs(ode.output, (*path, "output"), ns_c))
         _count(ctx, out, len(u), (*path, "output"))
         return BuiltController(parts.block(out), yhat, measured, None, ())
@@ -167,22 +181,37 @@ def _undo(ctx: SpecContext, C_P: Operator, s: LStructure, yhat: tuple[sp.Symbol,
     return BuiltController(parts.block(out), yhat, measured, None, maps, cp)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Context:
+    """What a model follower's identifiers need beside the common inputs: the plant's
+    output names (the measured signals they read), the controller's sampling (their
+    Nyquist limit) and the names declared so far."""
+
+    output_names: tuple[str, ...]
+    sampling: Sampling | None
+    taken: dict[str, Path]
+
+
 def _linearizing(ctx: SpecContext, spec: Linearizing, form: str, plant: Block,
-                 u: tuple[sp.Symbol, ...], base: Namespace, path: Path) -> BuiltController:
-    if len(u) != 1 or len(plant.outputs) != 1:
+                 u: tuple[sp.Symbol, ...], base: Namespace, path: Path, context: _Context
+                 ) -> BuiltController:
+    follower = isinstance(spec, ModelFollower)
+    # a model follower's further outputs are measurements for its identifiers
+    several = follower and bool(spec.identifiers)  # type: ignore[attr-defined]
+    if len(u) != 1 or (len(plant.outputs) != 1 and not several):
         raise ctx.fail(f"{form} needs a single-input single-output plant", path)
-    estimate: dict[sp.Symbol, sp.Expr] = {}
-    for name, text in spec.estimate.items():
-        sym = base.names.get(name)
-        if sym is None:
-            raise ctx.fail(f"'{name}' is not a parameter of the spec", (*path, "estimate", name))
-        estimate[sym] = ctx.expr(text, (*path, "estimate", name), base)
-    # The controller's copy of the plant: estimated parameters, unknown disturbances zero.
-    free = set().union(*(f.free_symbols for f in plant.dynamics)) - set(plant.states) - set(u)
-    unknown = {s: sp.Integer(0) for s in free if s not in base.names.values() and s != T}
-    model = {**estimate, **unknown}
-    dyn = tuple(f.xreplace(model) for f in plant.dynamics)
-    h = plant.outputs[0].xreplace(model)
+    namespace, yhat = base, ()
+    blocks: list[BuiltIdentifier] = []
+    if isinstance(spec, ModelFollower):
+        yhat = _meas_symbols(ctx, ("y",) if len(plant.outputs) == 1 else context.output_names)
+        signals = base.with_names({**dict(zip(context.output_names, yhat, strict=True)),
+                                   "r": R, "t": T})
+        found, blocks = build_identifiers(ctx, spec.identifiers, signals, context.sampling,
+                                          path, context.taken)
+        namespace = base.with_names(found)
+    dyn, h = _model_of_plant(ctx, spec, plant, u[0], base, namespace, path)
+    if isinstance(spec, ModelFollower):
+        return _model_follower(ctx, spec, plant, u[0], dyn, h, base, path, yhat, blocks)
     try:
         lin = linearize(plant.states, u[0], dyn, h, ctx.fresh_prefix("xi", len(plant.states)))
     except ModelError as exc:
@@ -193,12 +222,62 @@ def _linearizing(ctx: SpecContext, spec: Linearizing, form: str, plant: Block,
     n = len(plant.states)
     if isinstance(spec, StateFeedback):
         return _state_feedback(ctx, lin, C, plant, parts)
-    if isinstance(spec, Observer):
-        if len(spec.L) != n:
-            raise ctx.fail(f"L must have {n} entries, one per state", (*path, "L"))
-        return _observer(ctx, spec, lin, C, plant, u[0], dyn, h, parts)
-    assert isinstance(spec, ModelFollower)
-    return _model_follower(ctx, spec, lin, C, plant, parts, path)
+    assert isinstance(spec, Observer)
+    if len(spec.L) != n:
+        raise ctx.fail(f"L must have {n} entries, one per state", (*path, "L"))
+    return _observer(ctx, spec, lin, C, plant, u[0], dyn, h, parts)
+
+
+def _model_of_plant(ctx: SpecContext, spec: Linearizing, plant: Block, u: sp.Symbol,
+                    base: Namespace, namespace: Namespace, path: Path
+                    ) -> tuple[tuple[sp.Expr, ...], sp.Expr]:
+    """The controller's copy of the plant (its dynamics and first output): the
+    ``estimate`` entries substituted (a parameter or disturbance takes the value, an
+    expression in ``namespace``; a function is replaced by the one named), unknown
+    disturbances zero."""
+    free = set().union(*(f.free_symbols for f in plant.dynamics)) - set(plant.states) - {u}
+    exogenous = {s.name: s for s in free if s not in base.names.values() and s != T}
+    estimate: dict[sp.Symbol, sp.Expr] = {}
+    swaps: dict[str, UserFunction] = {}
+    for name, text in spec.estimate.items():
+        where: Path = (*path, "estimate", name)
+        if name in base.functions:
+            swaps[name] = _function_estimate(ctx, name, text, base, where)
+            continue
+        sym = base.names.get(name, exogenous.get(name))
+        if sym is None:
+            raise ctx.fail(f"'{name}' is not a parameter, disturbance or function of the "
+                           "plant", where)
+        estimate[sym] = ctx.expr(text, where, namespace)
+    dyn, h = plant.dynamics, plant.outputs[0]
+    if swaps:
+        source = ctx.loaded.spec.plant
+        if not isinstance(source, ODEPlant):
+            raise ctx.fail("a function of the model given by another needs a plant written "
+                           "as an ODE (states, dynamics)", (*path, "estimate", next(iter(swaps))))
+        names = {**{s.name: s for s in (*plant.states, u)}, **exogenous}
+        ns = Namespace({**base.names, **names}, {**base.functions, **swaps})
+        dyn = tuple(ctx.expr(source.dynamics[s.name], ("plant", "dynamics", s.name), ns)
+                    for s in plant.states)
+        first = next(iter(source.outputs))
+        h = ctx.expr(source.outputs[first], ("plant", "outputs", first), ns)
+    unknown = {s: sp.Integer(0) for s in exogenous.values() if s not in estimate}
+    model = {**estimate, **unknown}
+    return tuple(f.xreplace(model) for f in dyn), h.xreplace(model)
+
+
+def _function_estimate(ctx: SpecContext, name: str, text: str | float, base: Namespace,
+                       where: Path) -> UserFunction:
+    """The function the model uses in place of the plant's function ``name``."""
+    other = base.functions.get(text) if isinstance(text, str) else None
+    if other is None or other.name == name:
+        listed = ", ".join(f for f in base.functions if f != name) or "none"
+        raise ctx.fail(f"'{name}' is a function of the plant: give the name of the function "
+                       f"the model uses instead (the plant's functions: {listed})", where)
+    if len(other.args) != len(base.functions[name].args):
+        raise ctx.fail(f"'{text}' takes {len(other.args)} argument(s), '{name}' "
+                       f"{len(base.functions[name].args)}", where)
+    return UserFunction(name, other.args, other.body)
 
 
 def _linearizing_law(lin: Linearization, v: sp.Expr, at: dict[sp.Symbol, sp.Expr],
@@ -260,20 +339,50 @@ def _observer(ctx: SpecContext, spec: Observer, lin: Linearization, C: StateSpac
     return BuiltController(parts.block([law]), (yhat,), plant.outputs, None, ())
 
 
-def _model_follower(ctx: SpecContext, spec: ModelFollower, lin: Linearization,
-                    C: StateSpaceMatrices, plant: Block, parts: _Parts, path: Path
+def _model_follower(ctx: SpecContext, spec: ModelFollower, plant: Block, u: sp.Symbol,
+                    dyn: tuple[sp.Expr, ...], h: sp.Expr, base: Namespace, path: Path,
+                    yhat: tuple[sp.Symbol, ...], identifiers: list[BuiltIdentifier]
                     ) -> BuiltController:
-    (yhat,) = _meas_symbols(ctx, ("y",))
+    """The model simulated in ξ coordinates (relative degree n: the chain) or, with zero
+    dynamics (relative degree r < n), in x coordinates with y_m⁽ʳ⁾ = v_m."""
     n = len(plant.states)
-    xm = list(ctx.fresh_series("xim", n))
+    try:
+        chain = output_chain(plant.states, u, dyn, h)
+        lin = (linearize(plant.states, u, dyn, h, ctx.fresh_prefix("xi", n))
+               if len(chain.phi) == n else None)
+    except ModelError as exc:
+        raise ctx.fail(exc.message, path) from None
+    C = ctx.realize(spec.C, (*path, "C"))
+    _check_io(ctx, C, 1, 1, (*path, "C"))
+    parts = _Parts()
+    if lin is not None:
+        xm = list(ctx.fresh_series("xim", n))
+        y_m: sp.Expr = xm[0]
+    else:
+        xm = list(ctx.fresh_series("xm", n))
+        at_x = dict(zip(plant.states, xm, strict=True))
+        y_m = h.xreplace(at_x)
     C_P = C if spec.C_P == "same_as_C" else ctx.realize(spec.C_P, (*path, "C_P"))
     if isinstance(spec.C_P, LTI):
         _check_io(ctx, C_P, 1, 1, (*path, "C_P"))
-    (v_m,) = parts.add_lti(ctx, C, [R - xm[0]], "xc")
-    at = dict(zip(lin.xi, xm, strict=True))
-    u_m = _linearizing_law(lin, v_m, at, in_xi=True)
+    (v_m,) = parts.add_lti(ctx, C, [R - y_m], "xc")
     parts.states += xm
-    parts.x0 += [0.0] * n
-    parts.dynamics += [*xm[1:], v_m]
-    (feedback,) = parts.add_lti(ctx, C_P, [xm[0] - yhat], "xcp")
-    return BuiltController(parts.block([u_m + feedback]), (yhat,), plant.outputs, None, ())
+    if lin is not None:
+        at = dict(zip(lin.xi, xm, strict=True))
+        u_m = _linearizing_law(lin, v_m, at, in_xi=True)
+        parts.x0 += [0.0] * n
+        parts.dynamics += [*xm[1:], v_m]
+    else:
+        u_m = _chain_law(chain, v_m, at_x)
+        parts.x0 += list(plant.x0)  # the model starts where the plant is declared to
+        parts.dynamics += [f.xreplace({**at_x, u: u_m}) for f in dyn]
+    sigma = ctx.expr(spec.engage, (*path, "engage"), base)
+    (feedback,) = parts.add_lti(ctx, C_P, [sigma * y_m + (1 - sigma) * R - yhat[0]], "xcp")
+    parts.add_identifiers(identifiers)
+    return BuiltController(parts.block([sigma * u_m + feedback]), yhat, plant.outputs, None,
+                           ())
+
+
+def _chain_law(chain: OutputChain, v: sp.Expr, at: dict[sp.Symbol, sp.Expr]) -> sp.Expr:
+    """u with y⁽ʳ⁾ = v: (v − a)/b at the model's state."""
+    return (v - chain.a.xreplace(at)) / chain.b.xreplace(at)

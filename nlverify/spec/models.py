@@ -293,12 +293,48 @@ class Sampling(Strict):
     method: SamplingMethod = "rk4"
 
 
+IDENTIFIER_METHODS: dict[str, str] = {
+    "gradient": "c' = gain·φ (s − φᵀc): the gradient of the squared fit error",
+    "rls": "c' = P φ (s − φᵀc), P' = forgetting·P − P φ φᵀ P, P(0) = gain·I: recursive "
+           "least squares",
+}
+"""The update laws of an identifier, by name, with what each does."""
+
+if TYPE_CHECKING:  # built from IDENTIFIER_METHODS, which mypy cannot follow
+    IdentifierMethod = str
+else:
+    IdentifierMethod = Literal[tuple(IDENTIFIER_METHODS)]
+
+
+class Identifier(Strict):
+    """An identifier of the Fourier coefficients c of a measured periodic ``signal``: the
+    regressor φ(t) = [cos kωt, sin kωt], k = 1 … ``harmonics`` (ω = 2π·fundamental_hz, a
+    constant first with ``dc``), coefficients from zero, the estimate φ(t)ᵀc under the
+    identifier's name in the controller's expressions."""
+
+    signal: Expr
+    fundamental_hz: PositiveNumber
+    harmonics: Count
+    method: IdentifierMethod = "gradient"
+    gain: NonNegativeNumber = 1.0
+    forgetting: NonNegativeNumber = 0.0
+    dc: bool = False
+
+    @model_validator(mode="after")
+    def _forgetting_of_rls(self) -> Identifier:
+        if self.forgetting and self.method != "rls":
+            raise ValueError("'forgetting' belongs to the rls method")
+        return self
+
+
 class ControllerODE(Strict):
-    """A controller ODE in its own states, the measured outputs, ``r`` and ``t``."""
+    """A controller ODE in its own states, the measured outputs, ``r`` and ``t``; the
+    estimates of its ``identifiers`` by name."""
 
     states: dict[Name, Number] = {}
     dynamics: dict[Name, Expr] = {}
     output: list[Expr] | Expr
+    identifiers: dict[Name, Identifier] = {}
 
 
 class Undo(Strict):
@@ -328,9 +364,18 @@ class Observer(Linearizing):
 
 
 class ModelFollower(Linearizing):
-    """Feedforward from a linearized model (ξ_m) plus feedback C_P(y_m − ŷ)."""
+    """Feedforward from a linearized model (ξ_m) plus feedback C_P(y_m − ŷ).
+
+    ``identifiers`` estimate measured periodic signals; an ``estimate`` entry may give an
+    exogenous disturbance the value of one (the model is driven by it), and a plant
+    function the name of another (the model uses it instead). ``engage`` (σ, default 1)
+    weighs the generator: u = σ u_m + C_P(σ y_m + (1 − σ) r − ŷ), so σ = 0 is the loop
+    C_P on r − ŷ alone.
+    """
 
     C_P: LTI | Literal["same_as_C"] = "same_as_C"
+    identifiers: dict[Name, Identifier] = {}
+    engage: Expr = 1.0
 
 
 class Controller(Operator):
