@@ -9,13 +9,14 @@ is run once untimed first (caches filled); the cold row starts each run with an 
 sensitive than the wall time to other processes on a shared machine, and above it when
 the command computes on several threads), and the load average (1 min) before and after.
 
-With ``--compare OTHER`` the same rows are timed on a second checkout (e.g. the code
-before a change, ``git worktree add /tmp/before <commit>``), interleaved run by run, so
-that both see the same load on a shared machine::
+With ``--compare [NAME=]CHECKOUT`` (repeatable) the same rows are timed on other
+checkouts too (e.g. the code before a change, ``git worktree add /tmp/before <commit>``),
+interleaved run by run, so that all see the same load on a shared machine; this checkout's
+column is then "after"::
 
     python benchmarks/latency.py --runs 5
     python benchmarks/latency.py --compare /tmp/before --json latency.json
-    python benchmarks/latency.py --rows validate,montecarlo
+    python benchmarks/latency.py --compare before=/tmp/a --compare mine=/tmp/b --rows validate
 """
 
 from __future__ import annotations
@@ -182,8 +183,9 @@ def table(results: list[dict[str, object]], names: list[str]) -> str:
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3, help="timed runs per row (median)")
-    parser.add_argument("--compare", metavar="CHECKOUT",
-                        help="a second checkout to time side by side (its column: before)")
+    parser.add_argument("--compare", metavar="[NAME=]CHECKOUT", action="append", default=[],
+                        help="another checkout to time side by side (repeatable; its column "
+                             "is NAME, by default 'before')")
     parser.add_argument("--rows", default=",".join(r.name for r in ROWS),
                         help="rows to time, comma-separated: " + ", ".join(r.name for r in ROWS))
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
@@ -194,10 +196,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         parser.error(f"unknown rows: {', '.join(unknown)}")
     rows = [r for r in ROWS if r.name in wanted]
     with tempfile.TemporaryDirectory(prefix="nlverify-latency-") as tmp:
-        checkouts = [Checkout("after" if args.compare else "this", REPO, Path(tmp) / "this")]
-        if args.compare:
-            checkouts.insert(0, Checkout("before", Path(args.compare).resolve(),
-                                         Path(tmp) / "before"))
+        checkouts: list[Checkout] = []
+        for item in args.compare:
+            name, _, path = item.rpartition("=")
+            checkouts.append(Checkout(name or "before", Path(path).resolve(),
+                                      Path(tmp) / f"c{len(checkouts)}"))
+        checkouts.append(Checkout("after" if args.compare else "this", REPO, Path(tmp) / "this"))
+        if len({c.name for c in checkouts}) < len(checkouts):
+            parser.error("two checkouts with one name: name them, --compare NAME=PATH")
         for c in checkouts:
             c.scratch.mkdir()
         info = machine()
