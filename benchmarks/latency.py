@@ -96,7 +96,7 @@ Timing = tuple[float, float]  # wall seconds, CPU seconds
 
 def run_once(checkout: Checkout, row: Row) -> Timing:
     """Wall and CPU seconds of one fresh process running the row's command (the exit code
-    is the command's verdict: only a crash, exit 3 or more, stops the bench)."""
+    is the command's verdict: a crash, exit 3 or more or a signal, stops the bench)."""
     if row.warm:
         cache = checkout.scratch / "cache"
         return _timed(checkout, row, cache)
@@ -118,7 +118,7 @@ def _timed(checkout: Checkout, row: Row, cache: Path) -> Timing:
     elapsed = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    if done.returncode > 2:
+    if not 0 <= done.returncode <= 2:  # a crash, or killed by a signal (negative)
         raise SystemExit(f"{checkout.name}: {' '.join(command[3:])} exited "
                          f"{done.returncode}:\n{done.stderr[-2000:]}")
     return elapsed, cpu
