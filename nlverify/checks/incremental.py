@@ -20,6 +20,7 @@ from nlverify.analysis.unimodular import check_unimodular
 from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
 from nlverify.evidence import GrowthEvidence
+from nlverify.model.adaptive import NOT_INCREMENTAL, AdaptiveLoop
 from nlverify.model.system import AlgebraicMap, R, System, T
 from nlverify.spec.options import CheckOptions
 from nlverify.verdicts import CheckResult, Finding, Verdict
@@ -93,6 +94,8 @@ class IncrementalCheck:
     Options: type[BaseModel] = IncrementalOptions
 
     def accepts(self, system: System, options: IncrementalOptions) -> str | None:
+        if AdaptiveLoop.of(system) is not None:
+            return NOT_INCREMENTAL
         targets = available_targets(system)
         unknown = [n for n in options.maps or () if n not in targets]
         if unknown:

@@ -18,6 +18,7 @@ from nlverify.certify.options import LyapunovOptions
 from nlverify.certify.registry import CERTIFICATES, CertificateKind, Request
 from nlverify.checks.registry import RunContext, register
 from nlverify.evidence import NoteEvidence, NotSoughtEvidence
+from nlverify.model.adaptive import NOT_CERTIFIED, AdaptiveLoop
 from nlverify.model.system import System
 from nlverify.verdicts import CheckResult, Verdict
 
@@ -57,6 +58,8 @@ class LyapunovCheck:
 
     def accepts(self, system: System, options: LyapunovOptions) -> str | None:
         """None when at least one requested certificate applies, else why none does."""
+        if AdaptiveLoop.of(system) is not None:
+            return NOT_CERTIFIED
         reason = autonomy_reason(system)
         if reason is not None:
             return reason

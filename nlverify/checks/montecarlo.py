@@ -26,12 +26,14 @@ from nlverify.evidence import (
     SweepEvidence,
     SweepPoint,
 )
+from nlverify.falsify import adaptive
 from nlverify.falsify.bisect import bisect
 from nlverify.falsify.options import MonteCarloOptions
 from nlverify.falsify.search import Search, confirm, run_search
 from nlverify.falsify.simulate import Simulator
 from nlverify.falsify.stiffness import Stiffness, too_stiff
 from nlverify.falsify.sweep import sweep_outcome
+from nlverify.model.adaptive import AdaptiveLoop
 from nlverify.model.stability import stability
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
@@ -58,6 +60,7 @@ class MonteCarloCheck:
             raise UsageError(f"montecarlo sweep: no parameter '{sweep.parameter}' "
                              f"(parameters: {known}, or rate_hz for the controller's "
                              "sampling rate)")
+        adaptive.check_options(system, options.adaptive)
         return None
 
     def run(self, system: System, options: MonteCarloOptions, context: RunContext
@@ -67,6 +70,9 @@ class MonteCarloCheck:
         if options.sweep is None:
             results.append(loop_result("loop", system, options, seed, context.overrides,
                                        context.progress, context.index_range))
+            if AdaptiveLoop.of(system) is not None:
+                results.append(adaptive.adaptive_result("adaptive", system, options, seed,
+                                                        context.rebuild, {}))
         else:
             results.extend(sweep_results(system, options, seed, context))
         if options.bisect is not None:
@@ -202,6 +208,7 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
     point_options = options.model_copy(update={"sweep": None, "bisect": None} | (
         {"samples": sweep.samples} if sweep.samples else {}))
     results, passed = [], []
+    adaptive_points: list[CheckResult] = []
     for i, value in enumerate(sweep.values):
         context.progress(f"montecarlo sweep: {sweep.parameter} = {value:g}",
                          i / len(sweep.values))
@@ -217,6 +224,10 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
         ).with_metrics(**{sweep.parameter: value}), point, options_here)
         results.append(result)
         passed.append(result.verdict.passed)
+        if AdaptiveLoop.of(point) is not None:  # the transient's cost per point (γ, θ)
+            adaptive_points.append(adaptive.adaptive_result(
+                f"adaptive:{sweep.parameter}={value:g}", point, options_here, seed,
+                context.rebuild, {} if rate else {sweep.parameter: value}))
     outcome = sweep_outcome(sweep.values, passed)
     metrics: dict[str, float] = {"points": len(sweep.values), "passing": sum(passed)}
     if outcome.limit is not None:
@@ -243,7 +254,7 @@ def sweep_results(system: System, options: MonteCarloOptions, seed: int,
                                    passing=outcome.limit, first_failing=outcome.first_failing,
                                    downward=sweep.values[0] > sweep.values[-1],
                                    intervals=[list(i) for i in outcome.intervals])))
-    return results
+    return results + adaptive_points
 
 
 def with_exact_poles(result: CheckResult, system: System, options: MonteCarloOptions

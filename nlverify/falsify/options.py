@@ -65,6 +65,33 @@ class Sweep(CheckOptions):
         return self
 
 
+class AdaptiveOptions(CheckOptions):
+    """What the montecarlo check asks of an adaptive loop beyond its nominal run and
+    frozen twin: ``draws`` more runs with ψ̂(0) entries drawn uniformly in ``initial``
+    ranges and spec or plant parameters (the true θ, γ) in ``parameters`` ranges; a limit
+    ``peak_ratio`` on peak |y − r| against the frozen design's (an unacceptable
+    transient falsifies); ``excitation`` the level α0 that λ_min of W's Gram matrix
+    (1/L) ∫ W Wᵀ dt over the final window must reach to count as persistently exciting
+    (the definition's ∫ W Wᵀ ≥ α0 L I, on that window)."""
+
+    draws: int = Field(0, ge=0, le=1000)
+    initial: dict[str, list[float]] = Field(default_factory=dict)
+    parameters: dict[str, list[float]] = Field(default_factory=dict)
+    peak_ratio: float | None = Field(None, gt=0)
+    excitation: float = Field(1e-6, gt=0)
+
+    @model_validator(mode="after")
+    def _ranges(self) -> AdaptiveOptions:
+        for field in ("initial", "parameters"):
+            for name, span in getattr(self, field).items():
+                if len(span) != 2:
+                    raise ValueError(f"{field}.{name}: give a range [low, high]")
+                ordered(span[0], span[1], f"{field}.{name}[0]", f"{field}.{name}[1]")
+            if getattr(self, field) and not self.draws:
+                raise ValueError(f"{field} gives ranges to draw from: set draws as well")
+        return self
+
+
 class MonteCarloOptions(CheckOptions):
     """Random and adversarial bounded-disturbance search on the closed loop.
 
@@ -105,6 +132,7 @@ class MonteCarloOptions(CheckOptions):
     sweep: Sweep | None = None
     engine: Engine = "fast"
     rate_hz: float | None = Field(None, gt=0)  # sample the controller at this rate instead
+    adaptive: AdaptiveOptions | None = None  # an adaptive controller's draws and limits
 
     @field_validator("family_options", mode="before")
     @classmethod

@@ -276,7 +276,7 @@ def build_template(loaded: LoadedSpec) -> Template:
     reference = _reference(ctx, spec, base)
     channels = _channels(ctx, spec, u, built.yhat, exogenous, base)
     loop = assemble(plant_block, u, built.measured, built.yhat, built.block, reference,
-                    channels)
+                    channels, built.signals)
     system = System(
         name=spec.name,
         plant=plant_block,
@@ -490,8 +490,11 @@ def _channels(ctx: SpecContext, spec: object, u: tuple[sp.Symbol, ...],
 
 def assemble(plant: Block, u: tuple[sp.Symbol, ...], measured: tuple[sp.Expr, ...],
              yhat: tuple[sp.Symbol, ...], controller: Block, reference: sp.Expr,
-             channels: list[Channel]) -> ClosedLoop:
-    """Interconnect: ŷ = measured + u2, u = controller output + u1, r = r(t).
+             channels: list[Channel],
+             controller_signals: Mapping[str, tuple[sp.Expr, ...]] | None = None
+             ) -> ClosedLoop:
+    """Interconnect: ŷ = measured + u2, u = controller output + u1, r = r(t); the
+    controller's named signals (of ŷ, r and its states) join the loop's.
 
     Raises
     ------
@@ -535,6 +538,8 @@ def assemble(plant: Block, u: tuple[sp.Symbol, ...], measured: tuple[sp.Expr, ..
         "yhat": tuple(yhat_value[s].xreplace(u_applied) for s in yhat),
         "r": (reference,),
         "e": (reference - y[0],),
+        **{k: tuple(e.xreplace(subs_c) for e in v)
+           for k, v in (controller_signals or {}).items()},
     }
     return ClosedLoop(tuple(states), np.asarray(x0, dtype=float), tuple(w),
                       np.asarray(w_bound, dtype=float), tuple(rhs), signals, tuple(generated),

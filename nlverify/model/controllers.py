@@ -8,12 +8,14 @@ with the parameters the controller assumes (``estimate``) substituted into its c
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import sympy as sp
 
 from nlverify.errors import ModelError
 from nlverify.expr.parse import Namespace, UserFunction, exact
+from nlverify.model.adaptive import build_adaptive
 from nlverify.model.identifier import BuiltIdentifier, build_identifiers
 from nlverify.model.linearize import Linearization, OutputChain, linearize, output_chain
 from nlverify.model.lti import StateSpaceMatrices, rational_matrix
@@ -47,6 +49,8 @@ class BuiltController:
     lti: StateSpaceMatrices | None
     maps: tuple[AlgebraicMap, ...]
     C_P: StateSpaceMatrices | AlgebraicMap | None = None
+    # named signals of the controller (in ŷ, r and its states) the loop exports
+    signals: Mapping[str, tuple[sp.Expr, ...]] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -96,6 +100,10 @@ def build_controller(ctx: SpecContext, spec: Controller, plant: Block,
     if form in LINEARIZING_FORMS:
         return _linearizing(ctx, getattr(spec, form), form, plant, u, base, path,
                             _Context(output_names, spec.sampling, taken))
+    if form == "adaptive":
+        assert spec.adaptive is not None
+        xhat = _meas_symbols(ctx, tuple(s.name for s in plant.states))
+        return build_adaptive(ctx, spec.adaptive, plant, u, base, path, _Parts(), xhat)
     yhat = _meas_symbols(ctx, output_names)
     measured = plant.outputs
     names = {n: s for n, s in zip(output_names, yhat, strict=True)}

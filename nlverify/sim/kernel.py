@@ -481,8 +481,9 @@ def compiled_runner(model: SimModel, specialized: bool = True, lanes: bool = Tru
                     compiled = _compile(model, kind)
                     _warm_up(compiled, model)
             except (NumbaError, TypeError, ValueError, NameError, AttributeError,
-                    _specialized.Unprintable, OSError):
-                # numba rejects this model (an unsupported function or type), or the
+                    AssertionError, _specialized.Unprintable, OSError):
+                # numba rejects this model (an unsupported function or type; an internal
+                # assertion of its bytecode passes on some generated modules), or the
                 # cache cannot be written: the next kind, at last numpy.
                 continue
             _KERNELS[key] = compiled

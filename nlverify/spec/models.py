@@ -378,6 +378,61 @@ class ModelFollower(Linearizing):
     engage: Expr = 1.0
 
 
+ADAPTIVE_LAWS: dict[str, str] = {
+    "augmented_error": "ψ̂' = γ ζ η, ζ = h2 W, η = e − h1(ζᵀψ̂) + h1 h2 (W ψ̂) (h1 strictly "
+                       "positive real): the report's eq. 17-18",
+    "gradient": "ψ̂' = γ ζ ε, ζ = H W, ε = e − ζᵀψ̂ + H(W ψ̂), H the error operator",
+    "normalized_gradient": "ψ̂' = γ ζ ε / (1 + ζᵀζ), ζ and ε as for gradient",
+}
+"""The update laws of the ``adaptive`` controller form, by name, with what each does."""
+
+if TYPE_CHECKING:  # built from ADAPTIVE_LAWS, which mypy cannot follow
+    AdaptiveLawKind = str
+else:
+    AdaptiveLawKind = Literal[tuple(ADAPTIVE_LAWS)]
+
+
+class AdaptiveParameter(Strict):
+    """One entry of ψ: its true value (an expression of the plant's parameters), its
+    column of G1 (an expression of the plant's states) and the estimate's ψ̂(0)."""
+
+    truth: Expr
+    regressor: Expr
+    initial: Number = 0.0
+
+
+class AdaptiveLaw(Strict):
+    """The update law of ψ̂: its ``kind``, the gain ``gamma`` (γ ≥ 0; 0 freezes ψ̂), for
+    augmented_error the operators ``h1`` (strictly positive real, strictly proper;
+    default 1/(s+1)) and ``h2`` (proper, stable; default H/h1), and an optional box
+    ``projection`` of ψ̂ entries."""
+
+    kind: AdaptiveLawKind
+    gamma: Expr
+    h1: LTI | None = None
+    h2: LTI | None = None
+    projection: dict[Name, Annotated[list[Number], Field(min_length=2, max_length=2)]] = {}
+
+    @model_validator(mode="after")
+    def _filters_of_augmented_error(self) -> AdaptiveLaw:
+        if self.kind != "augmented_error" and (self.h1 is not None or self.h2 is not None):
+            raise ValueError(f"h1 and h2 belong to the augmented_error law; {self.kind} "
+                             "filters the regressor by the error operator H itself")
+        for name, (low, high) in self.projection.items():
+            ordered(low, high, f"projection.{name}[0]", f"projection.{name}[1]")
+        return self
+
+
+class Adaptive(Strict):
+    """Certainty-equivalence adaptive law u = C(r − y) − g0(x) − G1(x) ψ̂ on the measured
+    state x of a plant with y⁽ⁿ⁾ = u + g0(x) + G1(x) ψ, ψ̂ updated by ``law``."""
+
+    C: LTI
+    g0: Expr = 0.0
+    psi: dict[Name, AdaptiveParameter] = Field(min_length=1)
+    law: AdaptiveLaw
+
+
 class Controller(Operator):
     """Exactly one controller form; LTI forms and ``map`` act on e = r − ŷ."""
 
@@ -386,6 +441,7 @@ class Controller(Operator):
     state_feedback: StateFeedback | None = None
     observer: Observer | None = None
     model_follower: ModelFollower | None = None
+    adaptive: Adaptive | None = None
     sampling: Sampling | None = None
 
     @model_validator(mode="after")
