@@ -226,6 +226,7 @@ def run_prepared(prepared: Prepared, progress: Progress = no_progress) -> list[C
     from nlverify.units import run_unit
 
     units = units_of(prepared)
+    _compile_ahead(units)
     results: list[CheckResult] = []
     for k, unit in enumerate(units):
         def scaled(message: str, fraction: float, k: int = k) -> None:
@@ -233,6 +234,21 @@ def run_prepared(prepared: Prepared, progress: Progress = no_progress) -> list[C
 
         results.extend(run_unit(unit, scaled))
     return results
+
+
+def _compile_ahead(units: list[WorkUnit]) -> None:
+    """Start compiling the simulation kernel of the first check that simulates in a
+    second process, when other checks run before it (:mod:`nlverify.sim.background`)."""
+    from nlverify.checks.registry import get_check
+
+    first = next((k for k, unit in enumerate(units)
+                  if getattr(get_check(unit.check), "simulates", False)), 0)
+    if first > 0:
+        from nlverify.sim import background
+        from nlverify.units import built_system
+
+        unit = units[first]
+        background.start(built_system(unit.spec_text, unit.spec_file, unit.overrides)[1])
 
 
 def store_run(db_path: str, prepared: Prepared, results: list[CheckResult],

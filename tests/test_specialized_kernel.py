@@ -133,10 +133,13 @@ def test_a_second_process_loads_the_kernel_from_the_disk_cache(kernel_cache: Pat
 
 
 def test_the_engine_compiles_the_specialized_kernel_only_where_it_pays(
-        run_cli: Cli, kernel_cache: Path, tmp_path: Path) -> None:
+        run_cli: Cli, kernel_cache: Path, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """A short batch of a new model runs on the generic kernel (compiling the specialized
     one would cost more than it saves); once the specialized kernel is on disk, every
     batch uses it. Both answer the same."""
+    # the generic kernel compiled (on disk, or by an earlier test): its cfuncs are cheap
+    monkeypatch.setattr(kernel, "generic_compiled", lambda: True)
     # a model no other test compiles, so that no kernel of it is on disk or in memory yet
     path = tmp_path / "fresh.yaml"
     path.write_text("nlverify: 1\nname: fresh\nplant: {states: {x: 0}, outputs: {y: x}, "
@@ -167,6 +170,7 @@ def test_the_engine_specializes_a_model_once_the_generic_kernel_ran_it_long_enou
                     "reference: {step: 1.0}\n")
     model = sim_model(system_of(path))
     monkeypatch.setattr(kernel, "SPECIALIZE_AFTER", 1e-9)  # any time spent is enough
+    monkeypatch.setattr(kernel, "generic_compiled", lambda: True)
     assert not kernel.worth_specializing(model, 1)  # the generic kernel has not run it
     code, before, err = run_cli("simulate", str(path), "--horizon", "1", "--json")
     assert code == 0, before + err

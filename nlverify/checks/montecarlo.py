@@ -44,6 +44,7 @@ KIND_WORDS = {"domain": "domain exit"}  # a kept case's kind, where its name is 
 
 class MonteCarloCheck:
     name = "montecarlo"
+    simulates = True  # its kernel can be compiled ahead (nlverify.sim.background)
     description = ("random and adversarial bounded disturbances (u2 always included): "
                    "escape, unbounded growth, tracking bounds; thresholds and sweeps")
     Options: type[BaseModel] = MonteCarloOptions

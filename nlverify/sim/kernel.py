@@ -22,6 +22,7 @@ import dataclasses
 import functools
 import math
 import os
+import pickle
 import time
 import warnings
 from collections.abc import Callable
@@ -31,6 +32,8 @@ import numba
 import numpy as np
 from numba.core.errors import NumbaError, NumbaExperimentalFeatureWarning
 
+from nlverify.sim import background as _background
+from nlverify.sim import cfunc_cache as _cfunc_cache
 from nlverify.sim import lanes as _lanes
 from nlverify.sim import specialized as _specialized
 from nlverify.sim.compiled_model import Group, SimModel
@@ -54,6 +57,10 @@ RESYNC = 64  # steps between exact evaluations of the sines
 SPECIALIZE_WORK = 30_000_000
 SPECIALIZE_AFTER = 5.0
 _GENERIC_SECONDS: dict[str, float] = {}
+# Plant steps (trajectories x steps) a thread must have to pay for starting it: a thread
+# costs 1-15 ms to start and join (the more, the busier the machine); 10^6 steps take
+# 0.07 s on the specialized kernel and 0.4 s on the generic one.
+MIN_THREAD_WORK = 1_000_000
 
 
 @numba.njit(cache=True)
@@ -199,7 +206,9 @@ def _compile(model: SimModel, specialized: bool) -> _Compiled:
     else:
         groups = (model.rhs, model.signals, model.measure, model.control_rhs,
                   model.control_out)
-        functions, kernel = tuple(_cfunc(g, model) for g in groups), None
+        # from the generated module on disk (compiled once), else compiled in memory
+        functions = _cfunc_cache.functions(model) or tuple(_cfunc(g, model) for g in groups)
+        kernel = None
     return _Compiled(functions, kernel, layout, model.fast_index.astype(np.int64),
                      model.control_index.astype(np.int64))
 
@@ -406,11 +415,11 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
 
 
 def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int,
-             granule: int = 1) -> None:
+             granule: int = 1, work: int = MIN_THREAD_WORK * THREADS) -> None:
     """A kernel over threads: it releases the GIL, and threads share the trajectories in
     blocks (a multiple of ``granule``: the lane kernel's block) so that a thread whose
     trajectories escape early takes more of them."""
-    workers = min(THREADS, n)
+    workers = min(THREADS, n, max(1, work // MIN_THREAD_WORK))
     if workers <= 1:
         kernel(*head, 0, n, *args)
         return
@@ -445,7 +454,7 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
         and _lanes.applies(d, n, traces, min(THREADS, n))) else None
     if lane_kernel is not None:
         run, granule = lane_kernel, _lanes.LANES
-    _threads(run, head, args, n, granule)
+    _threads(run, head, args, n, granule, n * grid.steps)
     metrics.finish()
     if not traces:
         return metrics, None
@@ -478,6 +487,8 @@ def compiled_runner(model: SimModel, specialized: bool = True, lanes: bool = Tru
                     # The generic kernel takes its functions as first-class function
                     # values on purpose (one compiled loop for every model).
                     warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+                    if kind:
+                        _background.wait(model)  # a child compiling it: load its work
                     compiled = _compile(model, kind)
                     _warm_up(compiled, model)
             except (NumbaError, TypeError, ValueError, NameError, AttributeError,
@@ -516,9 +527,29 @@ def worth_specializing(model: SimModel, work: int) -> bool:
     if ((key, True) in _KERNELS or work >= SPECIALIZE_WORK
             or _GENERIC_SECONDS.get(key, 0.0) >= SPECIALIZE_AFTER):
         return True
+    if not generic_compiled():
+        # On a fresh installation the generic kernel itself is not compiled: 8-15 s of
+        # CPU, more than the model's specialized kernel (4-6 s), so the first model goes
+        # straight to its specialized one (a model that cannot be printed falls back).
+        return True
     try:
         return _specialized.is_cached(model)
     except _specialized.Unprintable:
+        return False
+
+
+def generic_compiled() -> bool:
+    """Whether the generic kernel is compiled: in this process, or in numba's cache on
+    disk (an index written for this source; asked once per process)."""
+    return bool(_kernel.signatures) or _generic_on_disk()
+
+
+@functools.cache
+def _generic_on_disk() -> bool:
+    try:
+        dispatcher: Any = _kernel  # numba's on-disk cache of it, read-only
+        return bool(dispatcher._cache._cache_file._load_index())
+    except (AttributeError, OSError, EOFError, pickle.UnpicklingError):
         return False
 
 
@@ -540,6 +571,7 @@ def _warm_up(compiled: _Compiled, model: SimModel) -> None:
     zero = draw("zero", 1, np.zeros(len(model.w)), seed=0)
     grid = Grid(1e-3, 1, 1, 0.0, 1e6, 1)
     _call(compiled, model, zero, model.x0[None], model.p_nominal[None], grid, True)
+
 
 def _lane_kernel(compiled: _Compiled, model: SimModel, work: int,
                  compile_anyway: bool = False) -> Any | None:
