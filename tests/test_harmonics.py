@@ -91,13 +91,17 @@ def test_an_output_disturbance_is_reduced_by_the_ratio_of_the_sensitivities(
     assert "baseline: k = 3, ki = 4" in html
 
 
-def test_an_input_disturbance_below_a_harmonic_limit_is_falsified(run_cli: Cli,
-                                                                  tmp_path: Path) -> None:
+def test_an_input_disturbance_against_another_controller_below_a_limit_is_falsified(
+        run_cli: Cli, tmp_path: Path) -> None:
     design, baseline = _gain(20, 40, True), _gain(3, 4, True)
     truth = 20 * np.log10(baseline / design)  # P cancels: the same |S| ratio
     limits = [truth[0] - 1, truth[1] + 1, truth[2] - 1]
     path = _spec(tmp_path, channel="u1",
                  limit=f"min_reduction_db: [{', '.join(f'{v:.3f}' for v in limits)}]")
+    # the baseline as another controller block: C = 3 + 4/s
+    path.write_text(path.read_text().replace("{set: {k: 3, ki: 4}}", (
+        '{controller: {ode: {states: {xc: 0}, dynamics: {xc: "r - y"}, '
+        'output: "3*(r - y) + 4*xc"}}}')))
     _, result = _harmonics(run_cli, path)
     metrics = result["metrics"]
     assert isinstance(metrics, dict)
@@ -189,6 +193,10 @@ SAMPLED = ('output: "k*(r - y) + ki*xc"}',
      "'gain_k' names nothing to set"),
     (("count: 3,", "count: 3, min_reduction_db: [1, 2],"), "checks.harmonics",
      "one number or one per harmonic"),
+    (("{set: {k: 3, ki: 4}}", "{controller: {tf: {num: [1]}}}"),
+     "checks.harmonics.baseline.controller", "tf.den: Field required"),
+    (("{set: {k: 3, ki: 4}}", '{controller: {ode: {output: "q*e"}}}'),
+     "checks.harmonics.baseline.controller", "the baseline controller does not build"),
     (("{periodic:", "{bound: 0.4, periodic:"), "disturbances.u1", "above its bound 0.4"),
     # harmonic 3 of 2 Hz against a controller sampled at 10 Hz (Nyquist 5 Hz)
     (SAMPLED, "checks.harmonics.count", "harmonic 3 of 2 Hz is at 6 Hz, not below"),

@@ -6,7 +6,8 @@ channels) and its reference, past a settling time, then over two windows of ``pe
 whole periods each: the second gives the spectrum (:mod:`nlverify.analysis.spectrum`), the
 first how far the loop still is from its steady state (the largest change in dB between
 the two windows, over the harmonics that carry signal). The baseline is the same spec
-with ``--set`` overrides (``baseline: {set: {follower: 0}}``), simulated the same way.
+with ``--set`` overrides (``baseline: {set: {follower: 0}}``) or another controller block
+(``baseline: {controller: {tf: ...}}``), simulated the same way.
 
 It is a measurement on one simulated trajectory, judged like a requirement
 (docs/verdicts.md): ``falsified`` when a harmonic's reduction is below
@@ -20,10 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from nlverify.analysis.spectrum import Window, decibels, harmonic_amplitudes, sample
 from nlverify.checks.registry import RunContext, register
@@ -35,6 +37,7 @@ from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.disturbances import DisturbanceBatch, declared
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.sim.stepping import make_grid
+from nlverify.spec.models import Controller
 from nlverify.spec.options import CheckOptions
 from nlverify.spec.overrides import SHORT_NAMES
 from nlverify.verdicts import CheckResult, Verdict
@@ -44,10 +47,31 @@ STEADY_RELATIVE = 1e-6  # harmonics below this fraction of the largest carry no 
 
 
 class Baseline(CheckOptions):
-    """The design the reduction is measured against: the same spec with these ``set``
+    """The design the reduction is measured against: the same spec with another
+    ``controller`` block (any controller form, as the spec's own), and/or these ``set``
     overrides (``--set NAME=VALUE``: a parameter, ``rate_hz``, ``r``, a dotted path)."""
 
-    set: dict[str, float | str] = Field(min_length=1)
+    set: dict[str, float | str] = {}
+    controller: dict[str, Any] | None = None
+
+    @field_validator("controller")
+    @classmethod
+    def _a_controller(cls, value: dict[str, Any] | None) -> dict[str, Any] | None:
+        if value is not None:
+            try:
+                Controller.model_validate(value)
+            except ValidationError as exc:
+                first = exc.errors()[0]
+                where = ".".join(str(p) for p in first["loc"])
+                raise ValueError(f"{where}: {first['msg']}" if where else first["msg"]
+                                 ) from None
+        return value
+
+    @model_validator(mode="after")
+    def _names_a_design(self) -> Baseline:
+        if not self.set and self.controller is None:
+            raise ValueError("give the baseline's set: {NAME: VALUE} or controller: {...}")
+        return self
 
 
 class HarmonicsOptions(CheckOptions):
@@ -109,6 +133,9 @@ class HarmonicsCheck:
                                    f"spec ({', '.join(sorted(system.parameters)) or 'none'})"
                                    ", rate_hz, method, r, or a dotted path such as "
                                    "u2.bound")
+            if options.baseline.controller is not None:
+                _vet_controller(system, options.baseline.controller,
+                                tuple(options.baseline.set.items()))
         return None
 
     def run(self, system: System, options: HarmonicsOptions, context: RunContext
@@ -121,6 +148,19 @@ class HarmonicsCheck:
             _below_nyquist(base_system, options, "the baseline's ")
             base = measure(base_system, declared(base_system.channels), options)
         return [judge(system, options, own, base, disturbance)]
+
+
+def _vet_controller(system: System, controller: dict[str, Any],
+                    overrides: Sequence[tuple[str, float | str]]) -> None:
+    """Build the baseline controller on the spec file as written, so that one that does
+    not build is refused before anything runs."""
+    from nlverify.spec.load import read_input_file
+
+    try:
+        text = read_input_file(system.spec_file).decode("utf-8")
+    except (NlverifyError, OSError, UnicodeDecodeError):
+        return  # no file to read (a stored text): the run builds it
+    _with_controller(system, text, system.spec_file, controller, overrides)
 
 
 def _located(system: System, path: tuple[str | int, ...], message: str) -> SpecError:
@@ -150,13 +190,40 @@ def _below_nyquist(system: System, options: HarmonicsOptions, whose: str) -> Non
 
 
 def _baseline_system(system: System, baseline: Baseline, context: RunContext) -> System:
+    """The spec's System with the baseline's controller block and overrides."""
     if context.rebuild is None:
         raise UsageError("harmonics: a baseline needs the spec to rebuild the system")
+    if baseline.controller is None:
+        try:
+            return context.rebuild(baseline.set)
+        except UsageError as exc:
+            raise _located(system, ("checks", "harmonics", "baseline", "set"),
+                           str(exc)) from None
+    text = getattr(context.rebuild, "spec_text", None)
+    if text is None:
+        raise UsageError("harmonics: a baseline controller needs the spec's text")
+    file = getattr(context.rebuild, "spec_file", system.spec_file)
+    overrides = (*getattr(context.rebuild, "overrides", ()), *baseline.set.items())
+    return _with_controller(system, text, file, baseline.controller, overrides)
+
+
+def _with_controller(system: System, text: str, file: str, controller: dict[str, Any],
+                     overrides: Sequence[tuple[str, float | str]]) -> System:
+    """The spec ``text`` with another controller block, built like the spec itself
+    (cached per text and overrides: the check's vetting builds what its run uses)."""
+    import yaml
+
+    from nlverify.spec.yamlsafe import load_yaml
+    from nlverify.units import built_system
+
+    tree = load_yaml(text, file)[0]
+    tree["controller"] = controller
     try:
-        return context.rebuild(baseline.set)
-    except UsageError as exc:
-        raise _located(system, ("checks", "harmonics", "baseline", "set"),
-                       str(exc)) from None
+        return built_system(yaml.safe_dump(tree, sort_keys=False), file, tuple(overrides))[1]
+    except (SpecError, UsageError) as exc:
+        said = f"{exc.field}: {exc.message}" if isinstance(exc, SpecError) else str(exc)
+        raise _located(system, ("checks", "harmonics", "baseline", "controller"),
+                       f"the baseline controller does not build: {said}") from None
 
 
 def _window_plan(system: System, options: HarmonicsOptions) -> tuple[float, float, float]:
@@ -259,7 +326,7 @@ def judge(system: System, options: HarmonicsOptions, own: Spectrum | None,
         metrics[f"harmonic{k}_reduction_db"] = float(b)
         metrics[f"error_harmonic{k}_reduction_db"] = float(c)
     metrics["min_reduction_db"] = float(np.min(reduction))
-    evidence.update(baseline=dict(options.baseline.set) if options.baseline else {},
+    evidence.update(baseline=_described(options.baseline),
                     baseline_y_db=decibels(base.y).tolist(),
                     baseline_e_db=decibels(base.e).tolist(),
                     aligned=own.aligned and base.aligned)
@@ -270,6 +337,14 @@ def judge(system: System, options: HarmonicsOptions, own: Spectrum | None,
     verdict, why = _verdict(options, reduction, uncertainty)
     summary = f"{head}: {why}" if why else head
     return _result(verdict, summary, metrics, HarmonicsEvidence(reason=summary, **evidence))
+
+
+def _described(baseline: Baseline | None) -> dict[str, float | str]:
+    """The baseline's overrides, and its controller's form when it gives one."""
+    if baseline is None:
+        return {}
+    form = [k for k in baseline.controller or {} if k != "sampling"]
+    return {**baseline.set, **({"controller": form[0]} if form else {})}
 
 
 def _settle(options: HarmonicsOptions) -> float:
