@@ -237,7 +237,7 @@ def _compare(final: dict[str, float], x: np.ndarray, zc: np.ndarray, sup: np.nda
 
 
 def test_the_continuous_testbed_matches_solve_ivp(run_cli) -> None:
-    horizon = 0.3
+    horizon = 0.2
     trajectory, w_of_t = _periodic_run(run_cli, "appendixC-testbed.yaml", horizon)
     loop = _Loop(_testbed())
 

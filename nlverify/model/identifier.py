@@ -5,6 +5,9 @@ The regressor of k harmonics of ω = 2π f0 is φ(t) = [1,] cos ωt, sin ωt, �
 sin kωt; the estimate is ŝ = φᵀc with c(0) = 0 and the fit error ε = s − φᵀc. The
 gradient law c' = γ φ ε averages to c̃' = −(γ/2) c̃ (the mean of φφᵀ over a period is
 I/2 for the harmonics): the coefficients converge at the rate γ/2 for γ small against ω.
+Since φ(t)ᵀφ(τ) = [1 +] Σ cos kω(t − τ), the gradient estimate is w filtered by an LTI
+system: the error is ε = s / (1 + γ [1/s +] Σ s/(s² + k²ω²)), notches at the harmonics,
+so components of s at other frequencies do not leak into the fitted harmonics.
 Recursive least squares c' = P φ ε, P' = λP − P φ φᵀ P gives, for λ = 0, the regularized
 least-squares fit c(t) = (P(0)⁻¹ + ∫φφᵀ)⁻¹ ∫φ s. Being states of the controller, every
 engine simulates the block and a sampled controller's RK4 step advances it.
