@@ -65,7 +65,9 @@ specs:
       - when: {augmented: 1.0}
         expect: {montecarlo: no_counterexample}
   # Appendix A: the four certainty-equivalence schemes, each with its own theta_hat sweep
-  # (the spec's grid); appendixA-sensitivity.yaml runs the fine grid.
+  # (the spec's grid); appendixA-sensitivity.yaml runs the fine grid. The glob takes the
+  # two adaptive runs of Section 3.3.1 too (appendixA-adaptive-*.yaml): bounded, with a
+  # transient beyond adaptive.peak_ratio against the frozen design (falsified, expected).
   - path: ../specs/appendixA-*.yaml
   - path: ../specs/appendixC-discrete-model-follower.yaml
   # Appendix C testbed (Figure 14): the harmonics of y with the model follower and its

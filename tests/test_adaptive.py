@@ -194,3 +194,88 @@ def test_bad_adaptive_options(run_cli, tmp_path, extra, message):
     code, _, err = run_cli("check", scalar_spec(tmp_path, extra=extra), "--no-store")
     assert code == 2 and message in err
     assert len(err.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------- the report's two runs
+
+CN, CD = [70.2223, 40.0553, 10.0], [1.0, 9.5219, 35.3333, 66.6297]  # C(s), App. A §3.2
+
+
+def _ss(num: list[float], den: list[float]) -> tuple[np.ndarray, ...]:
+    A, B, C, D = tf2ss(num, den)
+    return np.atleast_2d(A), B.reshape(-1), C.reshape(-1), np.atleast_2d(D)[0, 0]
+
+
+def _report_loop(f: Callable, df: Callable, d2f: Callable, theta: float, gamma: float,
+                 r: float) -> Callable[[float, np.ndarray], np.ndarray]:
+    """x1' = x2 + θ f(x1), x2' = x3, x3' = u = C(r − y) − W ψ̂ with ψ = (θ, θ², θ³); the
+    ideal loop 1/s³ under C gives y_m; H = d_C / (s³ d_C + n_C); h1 = 1/(s+1),
+    h2 = H/h1; η = (y − y_m) − h1(ζᵀψ̂) + H(W ψ̂), ζ = h2 W; ψ̂' = γ ζ η."""
+    delta = np.polyadd(np.polymul([1, 0, 0, 0], CD), CN)
+    Cs, h2, h1, H = (_ss(CN, CD), _ss(np.polymul(CD, [1, 1]), delta), _ss([1.0], [1, 1]),
+                     _ss(CD, delta))
+    n2 = h2[0].shape[0]
+
+    def rhs(t: float, z: np.ndarray) -> np.ndarray:
+        x, xc, xim, xcm = z[:3], z[3:6], z[6:9], z[9:12]
+        xz, xa, xb, p = z[12:12 + 3 * n2].reshape(3, n2), z[12 + 3 * n2:13 + 3 * n2], \
+            z[13 + 3 * n2:19 + 3 * n2], z[-3:]
+        x1, x2, x3 = x
+        W = np.array([x2**2 * d2f(x1) + x3 * df(x1), 2 * x2 * f(x1) * d2f(x1) + x2 * df(x1)**2,
+                      f(x1) * df(x1)**2 + f(x1)**2 * d2f(x1)])
+        A, B, C, D = Cs
+        v, vm = C @ xc + D * (r - x1), C @ xcm + D * (r - xim[0])
+        A2, B2, C2, D2 = h2
+        zeta = np.array([C2 @ xz[i] + D2 * W[i] for i in range(3)])
+        A1, B1, C1, D1 = h1
+        AH, BH, CH, DH = H
+        eta = (x1 - xim[0]) - (C1 @ xa + D1 * (zeta @ p)) + (CH @ xb + DH * (W @ p))
+        return np.concatenate([
+            [x2 + theta * f(x1), x3, v - W @ p], A @ xc + B * (r - x1),
+            [xim[1], xim[2], vm], A @ xcm + B * (r - xim[0]),
+            *(A2 @ xz[i] + B2 * W[i] for i in range(3)), A1 @ xa + B1 * (zeta @ p),
+            AH @ xb + BH * (W @ p), gamma * zeta * eta])
+
+    return rhs
+
+
+REPORT_RUNS = {  # spec: (f, f', f'', θ, γ, r)
+    "appendixA-adaptive-rational": (
+        lambda s: -s**2 / (0.05 * s**2 + 1), lambda s: -2 * s / (0.05 * s**2 + 1)**2,
+        lambda s: (0.3 * s**2 - 2) / (0.05 * s**2 + 1)**3, 1.0, 10.0, 1.0),
+    "appendixA-adaptive-tanh": (
+        lambda s: -np.tanh(4 * s), lambda s: -4 * (1 - np.tanh(4 * s)**2),
+        lambda s: 32 * np.tanh(4 * s) * (1 - np.tanh(4 * s)**2), -1.0, 1.0, 0.1),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(REPORT_RUNS))
+def test_report_runs_against_solve_ivp(run_cli, name):
+    from tests.conftest import SPECS
+
+    f, df, d2f, theta, gamma, r = REPORT_RUNS[name]
+    T, dt = 10.0, 1e-3  # the spec's horizon; the engine's grid, where it takes its peaks
+    rhs = _report_loop(f, df, d2f, theta, gamma, r)
+    n = 12 + 3 * 6 + 1 + 6 + 3  # plant, C, ideal loop, ζ (h2 of order 6), h1, H, ψ̂
+    sol = solve_ivp(rhs, (0, T), np.zeros(n), method="LSODA", rtol=1e-10, atol=1e-12,
+                    dense_output=True)
+    t = np.arange(0.0, T + dt / 2, dt)
+    Z = sol.sol(t)
+    y, p = Z[0], Z[-3:]
+    x1, x2, x3 = Z[:3]
+    W = np.array([x2**2 * d2f(x1) + x3 * df(x1), 2 * x2 * f(x1) * d2f(x1) + x2 * df(x1)**2,
+                  f(x1) * df(x1)**2 + f(x1)**2 * d2f(x1)])
+    A, B, C, D = _ss(CN, CD)
+    u = (C @ Z[3:6]).reshape(-1) + D * (r - x1) - np.sum(W * p, axis=0)
+    window = t >= 0.9 * T - 1e-12
+    _, results = checked(run_cli, str(SPECS / f"{name}.yaml"))
+    m = results["adaptive"]["metrics"]
+    truth = np.array([theta, theta**2, theta**3])
+    np.testing.assert_allclose(m["peak_error"], np.max(np.abs(y - r)), rtol=1e-5)
+    np.testing.assert_allclose(m["peak_u"], np.max(np.abs(u)), rtol=1e-5)
+    np.testing.assert_allclose(m["window_error"], np.max(np.abs(y - r)[window]), rtol=1e-5)
+    np.testing.assert_allclose(m["psi_error"], np.max(np.abs(p[:, -1] - truth)), rtol=1e-5)
+    np.testing.assert_allclose(m["sup_psi_hat"], np.max(np.abs(p)), rtol=1e-5)
+    # the frozen design is the linear loop y = T r: |y − r| peaks at t = 0 (y(0) = 0)
+    np.testing.assert_allclose(m["frozen_peak_error"], abs(r), rtol=1e-12)

@@ -18,6 +18,7 @@ CATALOG = {
     "example2-observer-cubic", "example1-nmp", "appendixA-state-x", "appendixA-observer-x",
     "appendixA-observer-xi", "appendixA-model-follower", "appendixC-discrete-model-follower",
     "sec241-lambda", "sec241-lambda-inconsistent",
+    "appendixA-adaptive-rational", "appendixA-adaptive-tanh",
 }
 SPEC_FILES = sorted(SPECS.glob("*.yaml"))
 
