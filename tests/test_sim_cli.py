@@ -80,13 +80,15 @@ def test_bench_reports_four_implementations_their_ratios_and_agreement(run_cli: 
     assert code == 0, err
     data = json.loads(out)
     rows = data["rows"]
-    assert set(rows) == {"fast", "handwritten", "plain_solve_ivp", "reference"}
+    assert set(rows) == {"fast", "scalar", "handwritten", "plain_solve_ivp", "reference"}
     assert rows["fast"]["n"] == 8 and rows["reference"]["n"] == 1
     fast = rows["fast"]["trajectories_per_second"]
-    for key in ("plain_solve_ivp", "handwritten", "reference"):
+    for key in ("plain_solve_ivp", "handwritten", "reference", "scalar"):
         ratio = data[f"ratio_to_{key}"]
         assert ratio == pytest.approx(fast / rows[key]["trajectories_per_second"])
     agreement = data["agreement"]
+    # 8 trajectories: one block of lanes per thread, the same doubles as without lanes
+    assert agreement["scalar_bit_identical"] == 1.0
     # The hand-written kernel integrates the same grid: round-off only.
     assert agreement["handwritten_max_final_state_difference"] < 1e-10
     assert agreement["handwritten_max_sup_y_difference"] < 1e-12

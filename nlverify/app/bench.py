@@ -5,7 +5,10 @@ the kernel as a per-trajectory parameter; the loop runs 20 s with the controller
 at 400 Hz (one RK4 step per sample) and 10 plant RK4 substeps per sample. Measured in
 one process:
 
-- the fast engine (the model's generated kernel), N trajectories;
+- the fast engine (the model's generated kernel, its trajectories in SIMD lanes:
+  :mod:`nlverify.sim.lanes`), N trajectories;
+- the same generated kernel one trajectory per loop iteration (the engine without
+  lanes), the same N, interleaved with the others;
 - the same loop hand-written as one numba kernel (``benchmarks/handwritten.py``, kept
   outside the package as the yardstick), the same N trajectories, interleaved with the
   fast engine (``rounds`` times each, medians reported);
@@ -41,6 +44,7 @@ from nlverify.sim import kernel
 from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.disturbances import draw
 from nlverify.sim.engine import BatchResult, SimulationSettings, simulate_batch
+from nlverify.sim.stepping import Metrics, make_grid
 from nlverify.spec.load import load_spec_file
 from nlverify.spec.package_data import BENCH_SPEC
 
@@ -77,7 +81,7 @@ class Row:
 class BenchResult:
     """The rows, the ratios between them and the agreement of their results."""
 
-    rows: dict[str, Row]              # fast, handwritten, plain_solve_ivp, reference
+    rows: dict[str, Row]              # fast, scalar, handwritten, plain_solve_ivp, reference
     compile_seconds: float
     agreement: dict[str, float]
     diverged: int
@@ -96,6 +100,7 @@ class BenchResult:
             "ratio_to_plain_solve_ivp": self.ratio("plain_solve_ivp"),
             "ratio_to_handwritten": self.ratio("handwritten"),
             "ratio_to_reference": self.ratio("reference"),
+            "ratio_to_scalar": self.ratio("scalar"),
             "compile_seconds": self.compile_seconds, "agreement": self.agreement,
             "diverged": self.diverged, "tracking": self.tracking,
             "scaling": [r.to_json() for r in self.scaling],
@@ -139,6 +144,17 @@ class _Campaign:
         return simulate_batch(self.system, self.zero.select(slice(0, n)), settings,
                               engine=engine, parameters={"theta_hat": self.theta[:n]})
 
+    def scalar(self, n: int) -> Metrics:
+        """The fast engine's chunk runner with the lanes off: the specialized kernel one
+        trajectory per loop iteration (one chunk of n, the engine's grid)."""
+        model = sim_model(self.system, SAMPLING)
+        runner = kernel.compiled_runner(model, lanes=False)
+        assert runner is not None
+        grid = make_grid(model, 20.0, None, 10, None, 1e6)
+        metrics, _ = runner(model, self.zero.select(slice(0, n)), np.tile(model.x0, (n, 1)),
+                            self.theta[:n, None], grid)
+        return metrics
+
 
 def _timed(run: Callable[[], Any]) -> tuple[float, Any]:
     started = time.perf_counter()
@@ -179,24 +195,33 @@ def run_bench(n: int = 2_000, reference_n: int = 2, seed: int = 0,
     size = max(n, reference_n, plain_n, *(SCALING_N if scaling else ()))
     campaign = _Campaign(size, seed)
     progress("compiling", 0.0)
-    # The campaign runs on the specialized kernel whatever N (below SPECIALIZE_WORK the
-    # engine would choose the generic one to save compiling).
-    compile_seconds, _ = _timed(lambda: kernel.compiled_runner(sim_model(campaign.system,
-                                                                         SAMPLING)))
+    # The campaign runs on the specialized kernel, in lanes, whatever N (below
+    # SPECIALIZE_WORK the engine would choose the generic one to save compiling, below
+    # lanes.LANES_WORK the specialized kernel's loop without lanes).
+    model = sim_model(campaign.system, SAMPLING)
+    compile_seconds, _ = _timed(lambda: (kernel.compiled_runner(model),
+                                         kernel.load_lanes(model)))
     handwritten = _benchmarks("handwritten")
     if handwritten is not None:
         handwritten.run(campaign.theta[:1], horizon=0.01)
-    fast_times, hand_times = [], []
+    fast_times, hand_times, scalar_times = [], [], []
     for r in range(rounds):
-        progress(f"round {r + 1} of {rounds}: fast engine and hand-written kernel",
-                 0.6 * r / rounds)
+        progress(f"round {r + 1} of {rounds}: fast engine, without lanes and hand-written "
+                 "kernel", 0.6 * r / rounds)
         seconds, fast = _timed(lambda: campaign.fast(n))
         fast_times.append(seconds)
+        seconds, scalar = _timed(lambda: campaign.scalar(n))
+        scalar_times.append(seconds)
         if handwritten is not None:
             seconds, hand = _timed(lambda: handwritten.run(campaign.theta[:n]))
             hand_times.append(seconds)
-    rows = {"fast": Row("fast", n, statistics.median(fast_times))}
-    agreement: dict[str, float] = {}
+    rows = {"fast": Row("fast", n, statistics.median(fast_times)),
+            "scalar": Row("scalar", n, statistics.median(scalar_times))}
+    # 1.0 where every metric of every trajectory is the same double in both (NaN for NaN)
+    agreement: dict[str, float] = {"scalar_bit_identical": float(all(
+        np.array_equal(getattr(fast, name), getattr(scalar, name), equal_nan=True)
+        for name in ("sup_state", "sup_y", "sup_u", "sup_error", "final_error",
+                     "final_state", "escape_time")))}
     ok = ~fast.diverged
     if handwritten is not None:
         rows["handwritten"] = Row("handwritten", n, statistics.median(hand_times))

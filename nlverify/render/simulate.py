@@ -64,7 +64,8 @@ def show_bench(result: BenchResult, as_json: bool) -> None:
         print_json(result.to_json())
         return
     con = console()
-    labels = {"fast": "fast engine (generated kernel)",
+    labels = {"fast": "fast engine (generated kernel, SIMD lanes)",
+              "scalar": "fast engine without lanes (one trajectory an iteration)",
               "handwritten": "hand-written numba kernel (benchmarks/)",
               "plain_solve_ivp": "plain solve_ivp per trajectory (benchmarks/)",
               "reference": "reference engine (solve_ivp)"}
