@@ -17,7 +17,8 @@ computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
 Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
 states box 30, map 80, montecarlo 8, design 25, Taylor models 12, sampled loops 16,
-sampled rate sweeps 4, Lur'e loops 24, contraction 20, step-response requirements 8 (399),
+sampled rate sweeps 4, Lur'e loops 24, contraction 20, step-response requirements 8,
+harmonic reductions 4 (403),
 plus 2 per class through the CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
@@ -158,13 +159,19 @@ def test_requirements_no_false_claim() -> None:
     _harness(draws.requirements_cases(), 8)
 
 
+@pytest.mark.slow
+def test_harmonics_no_false_claim() -> None:
+    _harness(draws.harmonics_cases(), 4)
+
+
 STRATEGIES = {"kink": draws.kink_cases, "polynomial": draws.polynomial_cases,
               "polytope": draws.polytope_cases, "states_box": draws.states_box_cases,
               "map": draws.map_cases, "montecarlo": draws.montecarlo_cases,
               "design": draws.design_cases, "robust": draws.robust_cases,
               "taylor": draws.taylor_cases, "sampled": draws.sampled_cases,
               "lure": draws.lure_cases, "contraction": draws.contraction_cases,
-              "requirements": draws.requirements_cases}
+              "requirements": draws.requirements_cases,
+              "harmonics": draws.harmonics_cases}
 
 
 @pytest.mark.slow

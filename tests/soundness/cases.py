@@ -25,7 +25,7 @@ import yaml
 from tests.soundness import oracles
 
 KINDS = ("kink", "polytope", "states_box", "map", "montecarlo", "design", "polynomial",
-         "robust", "taylor", "sampled", "lure", "contraction", "requirements")
+         "robust", "taylor", "sampled", "lure", "contraction", "requirements", "harmonics")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -404,6 +404,14 @@ def _judge_requirements(truth: dict[str, Any], target: str, data: dict[str, Any]
                                        float(truth["limits"][figure]))
 
 
+def _judge_harmonics(truth: dict[str, Any], target: str, data: dict[str, Any]
+                     ) -> str | None:
+    if target != "harmonics:reduction":
+        return None
+    return oracles.harmonics_refute(data["verdict"], list(truth["reduction_db"]),
+                                    list(truth["limits"]))
+
+
 JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] = {
     "kink": _judge_kink, "polynomial": _judge_polynomial, "polytope": _judge_polytope,
     "states_box": _judge_polytope, "map": _judge_map, "montecarlo": _judge_montecarlo,
@@ -411,6 +419,7 @@ JUDGES: dict[str, Callable[[dict[str, Any], str, dict[str, Any]], str | None]] =
     "sampled": _judge_sampled, "lure": _judge_lure,
     "contraction": _judge_polynomial,  # its contraction claims, judged the same way
     "requirements": _judge_requirements,
+    "harmonics": _judge_harmonics,
 }
 
 

@@ -743,3 +743,43 @@ def contraction_cases(draw: st.DrawFn) -> Case:
     return Case("contraction", name, spec, {
         "states": names, "disturbances": ["d1"] if disturbed else [],
         "bounds": [bound] if disturbed else [], "rhs": rhs})
+
+
+# --- class: harmonic reductions of PI loops ------------------------------------------------
+
+@st.composite
+def harmonics_cases(draw: st.DrawFn) -> Case:
+    """P = 1/(s + a) under the PI controller k + ki/s on r − y and a baseline PI, a
+    periodic disturbance at the output (y = x + d) or the input (u1), its fundamental f0
+    and three harmonics. Truth: the reduction at harmonic k is |S_base| / |S| at
+    2π k f0 in dB (python-control, oracles.sensitivity_reduction), P cancelling for the
+    input disturbance; limits near it, none within 0.02 dB of it (the measurement's own
+    resolution there)."""
+    a = draw(st.sampled_from([0.5, 1.0, 2.0]))
+    gains = st.tuples(st.sampled_from([1.0, 2.0, 4.0, 8.0, 16.0]),
+                      st.sampled_from([1.0, 2.0, 4.0, 8.0]))
+    (k, ki), (kb, kib) = draw(gains), draw(gains)
+    f0 = draw(st.sampled_from([0.5, 1.0, 2.0]))
+    output = draw(st.booleans())
+    slowest = min(oracles.pi_decay(a, k, ki), oracles.pi_decay(a, kb, kib))
+    assume(slowest > 1.0)  # settled (e^-12) within 12 s
+    truth = oracles.sensitivity_reduction(a, (k, ki), (kb, kib), f0, 3)
+    offsets = [draw(st.sampled_from([-1.0, -0.2, 0.2, 1.0])) for _ in range(3)]
+    limits = [t + o for t, o in zip(truth, offsets, strict=True)]
+    name = _name("harmonics")
+    channel = "d" if output else "u1"
+    spec = (f"nlverify: 1\nname: {name}\nplant:\n  states: {{x: 0}}\n  inputs: [u]\n"
+            f"  outputs: {{y: \"x{' + d' if output else ''}\"}}\n"
+            f"  dynamics: {{x: \"-{_num(a)}*x + u\"}}\n"
+            "controller:\n  ode: {states: {xc: 0}, dynamics: {xc: \"r - y\"}, "
+            f"output: \"{_num(k)}*(r - y) + {_num(ki)}*xc\"}}\n"
+            f"disturbances:\n  {channel}: {{periodic: {{f0: {_num(f0)}, "
+            "amplitudes: [0.3, 0.1, 0.05], phases: [0, 1, 2]}}\n"
+            "reference: {step: 0}\n"
+            f"checks:\n  harmonics: {{fundamental_hz: {_num(f0)}, count: 3, baseline: "
+            "{controller: {ode: {states: {xc: 0}, dynamics: {xc: \"r - y\"}, "
+            f"output: \"{_num(kb)}*(r - y) + {_num(kib)}*xc\"}}}}}}, "
+            f"min_reduction_db: {[round(v, 6) for v in limits]}, "
+            f"settle: {_num(math.ceil(12 / slowest))}, periods: 2, dt: 0.01, "
+            "engine: numpy}\n")
+    return Case("harmonics", name, spec, {"reduction_db": truth, "limits": limits})

@@ -927,3 +927,41 @@ def _lure_simulation_refutes(A: np.ndarray, b: np.ndarray, c: np.ndarray, E: np.
         if found:
             return found
     return None
+
+
+# --- harmonic reductions -----------------------------------------------------------------
+
+def pi_decay(a: float, k: float, ki: float) -> float:
+    """The slowest decay rate of the loop 1/(s + a) under k + ki/s: min −Re of the roots
+    of s² + (a + k) s + ki."""
+    return float(-np.max(np.roots([1.0, a + k, ki]).real))
+
+
+def sensitivity_reduction(a: float, design: tuple[float, float],
+                          baseline: tuple[float, float], f0: float, count: int
+                          ) -> list[float]:
+    """20 log10 |S_base(jω)| / |S(jω)| at ω = 2π k f0, k = 1 … count, S = 1/(1 + CP) with
+    P = 1/(s + a) and C = k + ki/s (python-control)."""
+    import control
+
+    s = control.tf("s")
+    omega = 2 * np.pi * f0 * np.arange(1, count + 1)
+
+    def gain(k: float, ki: float) -> np.ndarray:
+        return np.abs((s * (s + a) / (s**2 + (a + k) * s + ki))(1j * omega))
+
+    return [float(v) for v in 20 * np.log10(gain(*baseline) / gain(*design))]
+
+
+def harmonics_refute(verdict: str, truth: list[float], limits: list[float]) -> str | None:
+    """``min_reduction_db`` per harmonic: ``falsified`` needs a true reduction below its
+    limit, ``no_counterexample`` every one at least its limit (within 0.01 dB)."""
+    below = [k + 1 for k, (t, v) in enumerate(zip(truth, limits, strict=True)) if t < v]
+    if verdict == "falsified" and not below:
+        return f"falsified, but every true reduction {truth} is at least its limit {limits}"
+    short = [k + 1 for k, (t, v) in enumerate(zip(truth, limits, strict=True))
+             if t < v - 0.01]
+    if verdict == "no_counterexample" and short:
+        return (f"no_counterexample, but harmonic {short[0]} is reduced by "
+                f"{truth[short[0] - 1]:.6g} dB < {limits[short[0] - 1]:.6g}")
+    return None
