@@ -170,20 +170,8 @@ def loop_source(model: SimModel) -> str:
             "for sample in range(samples):", *_indent(sample),
             "for l in range(hi - lo if hi - lo < LANES else LANES):",
             *_indent(["k = lo + l",
-                      *(f"sup_state[k, {c}] = S[{rows.start['sx'] + i}, l]"
-                        for i, c in enumerate(fast)),
-                      *(f"final_state[k, {c}] = S[{rows.start['xs'] + i}, l]"
-                        for i, c in enumerate(fast)),
-                      *(f"sup_state[k, {c}] = S[{rows.start['sc'] + i}, l]"
-                        for i, c in enumerate(ctrl)),
-                      *(f"final_state[k, {c}] = S[{rows.start['xc'] + i}, l]"
-                        for i, c in enumerate(ctrl)),
-                      *(f"sup_y[k, {i}] = S[{rows.start['sy'] + i}, l]"
-                        for i in range(model.n_y)),
-                      *(f"sup_u[k, {i}] = S[{rows.start['su'] + i}, l]"
-                        for i in range(model.n_u)),
-                      f"sup_error[k] = {rows.scalar('serr')}",
-                      f"final_error[k] = {rows.scalar('ferr')}",
+                      *specialized.output_stores(model, lambda name, i: (
+                          f"S[{rows.start[name] + (i or 0)}, l]")),
                       f"if not np.isnan({escape}):", f"    escape[k] = {escape}"])]
     return _function("lanes(period, lo, hi, x0, P, offset, decay, rate, amplitude, "
                      "frequency, phase, levels, hold, h, samples, substeps, transient, "
@@ -191,13 +179,7 @@ def loop_source(model: SimModel) -> str:
                      "final_state, escape)", body)
 
 
-_KERNEL = """
-@numba.njit(cache=True, nogil=True)
-def kernel(layout, period, fast_index, ctrl_index, lo, hi, x0, P, offset, decay, rate,
-           amplitude, frequency, phase, levels, hold, h, samples, substeps, transient,
-           threshold, sup_state, sup_y, sup_u, sup_error, final_error, final_state, escape,
-           trace, stride):
-    for start in range(lo, hi, LANES):
+_KERNEL = specialized.KERNEL_HEAD + """    for start in range(lo, hi, LANES):
         lanes(period, start, min(hi, start + LANES), x0, P, offset, decay, rate, amplitude,
               frequency, phase, levels, hold, h, samples, substeps, transient, threshold,
               sup_state, sup_y, sup_u, sup_error, final_error, final_state, escape)

@@ -26,6 +26,7 @@ import importlib.util
 import os
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -272,26 +273,39 @@ def loop_source(model: SimModel) -> str:
             "        rc[i, j] = math.cos(math.pi * frequency[k, i, j] * h)",
             "        rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)",
             "for sample in range(samples):", *_indent(sample)]
-    body += [f"sup_state[k, {c}] = sx[{i}]" for i, c in enumerate(fast)]
-    body += [f"final_state[k, {c}] = xs[{i}]" for i, c in enumerate(fast)]
-    body += [f"sup_state[k, {c}] = sc[{i}]" for i, c in enumerate(ctrl)]
-    body += [f"final_state[k, {c}] = xc[{i}]" for i, c in enumerate(ctrl)]
-    body += [f"sup_y[k, {i}] = sy[{i}]" for i in range(model.n_y)]
-    body += [f"sup_u[k, {i}] = su[{i}]" for i in range(model.n_u)]
-    body += ["sup_error[k] = serr", "final_error[k] = ferr"]
+    body += output_stores(model, lambda name, i: name if i is None else f"{name}[{i}]")
     return _function("trajectory(period, k, x0, P, offset, decay, rate, amplitude, "
                      "frequency, phase, levels, hold, h, samples, substeps, transient, "
                      "threshold, sup_state, sup_y, sup_u, sup_error, final_error, "
                      "final_state, escape, trace, stride)", body)
 
 
-_KERNEL = """
+def output_stores(model: SimModel, value: Callable[[str, int | None], str]) -> list[str]:
+    """The stores of trajectory k's metrics into the output arrays; ``value(name, i)``
+    is the code of element i of the loop's running quantity ``name`` (sx, xs, sc, xc,
+    sy, su; serr and ferr with i None)."""
+    fast = [int(i) for i in model.fast_index]
+    ctrl = [int(i) for i in model.control_index]
+    body = [f"sup_state[k, {c}] = {value('sx', i)}" for i, c in enumerate(fast)]
+    body += [f"final_state[k, {c}] = {value('xs', i)}" for i, c in enumerate(fast)]
+    body += [f"sup_state[k, {c}] = {value('sc', i)}" for i, c in enumerate(ctrl)]
+    body += [f"final_state[k, {c}] = {value('xc', i)}" for i, c in enumerate(ctrl)]
+    body += [f"sup_y[k, {i}] = {value('sy', i)}" for i in range(model.n_y)]
+    body += [f"sup_u[k, {i}] = {value('su', i)}" for i in range(model.n_u)]
+    return [*body, f"sup_error[k] = {value('serr', None)}",
+            f"final_error[k] = {value('ferr', None)}"]
+
+
+# The entry point of a generated module, as the engine calls it (the generic kernel's
+# arguments less its functions).
+KERNEL_HEAD = """
 @numba.njit(cache=True, nogil=True)
 def kernel(layout, period, fast_index, ctrl_index, lo, hi, x0, P, offset, decay, rate,
            amplitude, frequency, phase, levels, hold, h, samples, substeps, transient,
            threshold, sup_state, sup_y, sup_u, sup_error, final_error, final_state, escape,
            trace, stride):
-    for k in range(lo, hi):
+"""
+_KERNEL = KERNEL_HEAD + """    for k in range(lo, hi):
         trajectory(period, k, x0, P, offset, decay, rate, amplitude, frequency, phase,
                    levels, hold, h, samples, substeps, transient, threshold, sup_state,
                    sup_y, sup_u, sup_error, final_error, final_state, escape, trace, stride)
