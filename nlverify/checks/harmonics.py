@@ -11,10 +11,11 @@ with ``--set`` overrides (``baseline: {set: {follower: 0}}``) or another control
 
 It is a measurement on one simulated trajectory, judged like a requirement
 (docs/verdicts.md): ``falsified`` when a harmonic's reduction is below
-``min_reduction_db`` by more than the measurement's uncertainty (the stored, replayable
-trajectory is the counterexample), ``no_counterexample`` when every one is above it by
-more than that, ``inconclusive`` in between, when the loop is not in steady state, when it
-diverged, or when no threshold was asked. It never proves.
+``min_reduction_db`` by more than the measurement's uncertainty (the trajectory is the
+counterexample: deterministic, the stored spec and disturbance reproduce it),
+``no_counterexample`` when every one is above it by more than that, ``inconclusive`` in
+between, when the loop is not in steady state, when it diverged, or when no threshold was
+asked. It never proves.
 """
 
 from __future__ import annotations
@@ -368,7 +369,8 @@ def _verdict(options: HarmonicsOptions, reduction: np.ndarray, uncertainty: floa
         k = int(below[0])
         return Verdict.FALSIFIED, (
             f"harmonic {k + 1} is reduced by {reduction[k]:.4g} dB < min_reduction_db "
-            f"{limits[k]:g} on the simulated trajectory (stored, replayable)")
+            f"{limits[k]:g} on the simulated trajectory (deterministic: the stored spec "
+            "reproduces it)")
     close = np.flatnonzero(reduction - uncertainty < limits)
     if close.size:
         k = int(close[0])
