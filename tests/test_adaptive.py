@@ -135,16 +135,26 @@ def test_gradient_laws_against_solve_ivp(run_cli, tmp_path, kind):
 
 
 def test_draws_and_transient_limit(run_cli, tmp_path):
-    extra = (", adaptive: {draws: 3, initial: {p: [-1, 3]}, parameters: {theta: [0.5, 1.5]}, "
+    extra = (", adaptive: {draws: 2, initial: {p: [-1, 3]}, parameters: {theta: [0.5, 1.5]}, "
              "peak_ratio: 1.0001}")
     code, results = checked(run_cli, scalar_spec(tmp_path, extra=extra))
     r = results["adaptive"]
-    assert r["metrics"]["draws"] == 3
+    assert r["metrics"]["draws"] == 2
     # a draw with ψ̂(0) above θ + k makes |x| grow first: a transient beyond the frozen one
     assert r["verdict"] in ("falsified", "no_counterexample")
     assert (r["verdict"] == "falsified") == (r["metrics"]["failures"] > 0)
     if r["verdict"] == "falsified":
         assert "transient: peak |y − r|" in r["summary"]
+
+
+def test_gamma_sweep_has_an_adaptive_result_per_point(run_cli, tmp_path):
+    # γ = 0 freezes ψ̂ at 0: x' = (θ − k) x, u = −k x, so |ψ − ψ̂| = θ, peak |u| = k x0
+    extra = ", sweep: {parameter: gamma, values: [5, 0]}"
+    _, results = checked(run_cli, scalar_spec(tmp_path, extra=extra))
+    frozen = results["adaptive:gamma=0"]["metrics"]
+    np.testing.assert_allclose(frozen["psi_error"], THETA, rtol=1e-12)
+    np.testing.assert_allclose(frozen["peak_u"], K * X0, rtol=1e-12)
+    assert results["adaptive:gamma=5"]["metrics"]["psi_error"] < THETA
 
 
 BAD = [

@@ -62,7 +62,7 @@ def _campaign(folder: Path, metrics: list[str], checks: str = "[structure]") -> 
 # with_metrics/update calls and of the metrics given to a result).
 SOURCES = {
     "structure": ["checks/structure.py"],
-    "montecarlo": ["checks/montecarlo.py"],
+    "montecarlo": ["checks/montecarlo.py", "falsify/adaptive.py"],
     "lambda": ["checks/lambda_program.py"],
     "requirements": ["checks/requirements.py"],
     "harmonics": ["checks/harmonics.py"],

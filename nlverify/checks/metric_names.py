@@ -115,7 +115,12 @@ DECLARED: Mapping[str, MetricNames] = {
         "{option:sweep.parameter}", "spectral_radius", "points", "passing", "limit",
         "first_failing",
         # bisection targets
-        "threshold", "max_amplitude", "tolerance"),
+        "threshold", "max_amplitude", "tolerance",
+        # an adaptive loop's result (nlverify.falsify.adaptive)
+        "peak_error", "frozen_peak_error", "peak_error_ratio", "peak_u", "frozen_peak_u",
+        "peak_u_ratio", "window_error", "psi_error", "sup_psi_hat", "excitation",
+        "excitation_ratio", "persistently_exciting", "bounded", "draws",
+        "worst_peak_error_ratio"),
     "lyapunov": MetricNames.of(
         *_LEVEL_SETS, "rate", "rate_hz", "rho", "lyapunov_equation_rho",
         "lyapunov_equation_rate", "spectral_abscissa", "spectral_radius", "enclosure_radius",

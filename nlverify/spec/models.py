@@ -378,18 +378,8 @@ class ModelFollower(Linearizing):
     engage: Expr = 1.0
 
 
-ADAPTIVE_LAWS: dict[str, str] = {
-    "augmented_error": "ψ̂' = γ ζ η, ζ = h2 W, η = e − h1(ζᵀψ̂) + h1 h2 (W ψ̂) (h1 strictly "
-                       "positive real): the report's eq. 17-18",
-    "gradient": "ψ̂' = γ ζ ε, ζ = H W, ε = e − ζᵀψ̂ + H(W ψ̂), H the error operator",
-    "normalized_gradient": "ψ̂' = γ ζ ε / (1 + ζᵀζ), ζ and ε as for gradient",
-}
-"""The update laws of the ``adaptive`` controller form, by name, with what each does."""
-
-if TYPE_CHECKING:  # built from ADAPTIVE_LAWS, which mypy cannot follow
-    AdaptiveLawKind = str
-else:
-    AdaptiveLawKind = Literal[tuple(ADAPTIVE_LAWS)]
+AdaptiveLawKind = Literal["augmented_error", "gradient", "normalized_gradient"]
+"""The update laws of the ``adaptive`` controller form (nlverify/model/adaptive.py)."""
 
 
 class AdaptiveParameter(Strict):
