@@ -81,12 +81,18 @@ def test_a_fresh_installation_goes_straight_to_the_specialized_kernel(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """With the generic kernel compiled, a short batch of a new model stays on it (the
     ski-rental rule); with nothing compiled, compiling the generic kernel would cost
-    more than the model's specialized one, which is chosen."""
+    more than the model's specialized one, which is chosen, up to GENERIC_COMPILE
+    seconds of such compiles in the process."""
     model = sim_model(system_of(_spec(tmp_path, "0.2213")))
     monkeypatch.setattr(kernel, "generic_compiled", lambda: True)
     assert not kernel.worth_specializing(model, 1)
     monkeypatch.setattr(kernel, "generic_compiled", lambda: False)
+    monkeypatch.setattr(kernel, "COMPILE_SECONDS", {})
     assert kernel.worth_specializing(model, 1)
+    # once this process has compiled specialized kernels for as long as the generic
+    # kernel takes, a new model gets the generic one (compiled once for all models)
+    monkeypatch.setattr(kernel, "COMPILE_SECONDS", {"earlier": kernel.GENERIC_COMPILE})
+    assert not kernel.worth_specializing(model, 1)
 
 
 def test_a_small_batch_runs_on_one_thread(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -119,6 +125,7 @@ def test_the_kernel_compiled_ahead_in_a_child_gives_the_same_results(
                     "{samples: 6, horizon: 2.0}\n")
     model = sim_model(system_of(path))
     monkeypatch.setattr(kernel, "generic_compiled", lambda: False)
+    monkeypatch.setattr(kernel, "COMPILE_SECONDS", {})
     before = len(background.STARTED)
     code, cold, err = run_cli("check", str(path), "--no-store", "--json")
     assert code in (0, 1), err

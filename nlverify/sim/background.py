@@ -10,10 +10,10 @@ its machine code to the kernel cache, and the engine, when it first needs the ke
 waits for the child (:func:`wait`) and loads the kernel from the cache. The results are
 those of a kernel compiled in the process itself: the same source, options and cache.
 
-Started only when it can save time: the generic kernel is not compiled (else the
-engine's ski-rental rule, :func:`nlverify.sim.kernel.worth_specializing`, decides), the
-model's specialized kernel is not on disk, and the model can be printed. A child still
-compiling when the process ends is stopped.
+Started only when it can save time: the engine would take the specialized kernel for
+the model's first batch (:func:`nlverify.sim.kernel.worth_specializing`: on a fresh
+installation, where the generic kernel is not compiled), the kernel is not on disk, and
+the model can be printed. A child still compiling when the process ends is stopped.
 """
 
 from __future__ import annotations
@@ -40,10 +40,11 @@ def start(system: System) -> bool:
 
     model = sim_model(system)
     key = model.key()
-    if key in _RUNNING or kernel.generic_compiled() or kernel.kernel_kind(model):
+    if key in _RUNNING or kernel.kernel_kind(model):
         return False
     try:
-        if specialized.is_cached(model):
+        # the engine's choice for its first batch, and only where it has to compile
+        if not kernel.worth_specializing(model, 0) or specialized.is_cached(model):
             return False
         data = pickle.dumps(model)
     except (specialized.Unprintable, pickle.PicklingError, TypeError, AttributeError):

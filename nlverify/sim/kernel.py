@@ -61,6 +61,10 @@ _GENERIC_SECONDS: dict[str, float] = {}
 # costs 1-15 ms to start and join (the more, the busier the machine); 10^6 steps take
 # 0.07 s on the specialized kernel and 0.4 s on the generic one.
 MIN_THREAD_WORK = 1_000_000
+# Seconds the generic kernel's own compile takes on a fresh installation (8-15 s of CPU):
+# while it is not compiled, new models go to their specialized kernels until this
+# process has spent as long compiling them (ski rental again).
+GENERIC_COMPILE = 10.0
 
 
 @numba.njit(cache=True)
@@ -414,11 +418,12 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
         trace[k, row, n + i] = s[i]
 
 
-def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int,
-             granule: int = 1, work: int = MIN_THREAD_WORK * THREADS) -> None:
+def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int, work: int,
+             granule: int = 1) -> None:
     """A kernel over threads: it releases the GIL, and threads share the trajectories in
     blocks (a multiple of ``granule``: the lane kernel's block) so that a thread whose
-    trajectories escape early takes more of them."""
+    trajectories escape early takes more of them. ``work`` (plant steps, trajectories x
+    steps) gives each thread at least MIN_THREAD_WORK: a small batch runs on this one."""
     workers = min(THREADS, n, max(1, work // MIN_THREAD_WORK))
     if workers <= 1:
         kernel(*head, 0, n, *args)
@@ -454,7 +459,7 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
         and _lanes.applies(d, n, traces, min(THREADS, n))) else None
     if lane_kernel is not None:
         run, granule = lane_kernel, _lanes.LANES
-    _threads(run, head, args, n, granule, n * grid.steps)
+    _threads(run, head, args, n, n * grid.steps, granule)
     metrics.finish()
     if not traces:
         return metrics, None
@@ -527,10 +532,10 @@ def worth_specializing(model: SimModel, work: int) -> bool:
     if ((key, True) in _KERNELS or work >= SPECIALIZE_WORK
             or _GENERIC_SECONDS.get(key, 0.0) >= SPECIALIZE_AFTER):
         return True
-    if not generic_compiled():
+    if not generic_compiled() and sum(COMPILE_SECONDS.values()) < GENERIC_COMPILE:
         # On a fresh installation the generic kernel itself is not compiled: 8-15 s of
-        # CPU, more than the model's specialized kernel (4-6 s), so the first model goes
-        # straight to its specialized one (a model that cannot be printed falls back).
+        # CPU, more than a model's specialized kernel (4-6 s), so the first models go
+        # straight to their specialized ones (a model that cannot be printed falls back).
         return True
     try:
         return _specialized.is_cached(model)
