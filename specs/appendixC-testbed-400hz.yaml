@@ -74,4 +74,5 @@ checks:
     min_reduction_db: 7
     settle: 8
     periods: 4
+    substeps: 4           # plant steps of 0.625 ms per sample (the fastest mode is 42 Hz)
 expect: {harmonics: no_counterexample, structure: proved}

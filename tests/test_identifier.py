@@ -276,3 +276,23 @@ def test_the_400_hz_testbed_matches_a_hand_sampled_loop(run_cli) -> None:
         zs.append(zc)
     sup = np.concatenate([np.max(np.abs(xs), axis=0), np.max(np.abs(zs), axis=0)[2:]])
     _compare(trajectory["final_state"], x, zc, sup, 1e-6)
+
+
+@pytest.mark.parametrize(("estimate", "message"), [
+    ("{nope: 1}", "'nope' is not a parameter, disturbance or function of the plant"),
+    ("{f: g}", "'f' is a function of the plant: give the name of the function the model "
+               "uses instead (the plant's functions: none)"),
+])
+def test_a_model_follower_estimate_that_names_nothing_is_refused(run_cli, tmp_path: Path,
+                                                                  estimate: str,
+                                                                  message: str) -> None:
+    path = tmp_path / "spec.yaml"
+    path.write_text(
+        "nlverify: 1\nname: follower\n"
+        "plant:\n  states: {x1: 0, x2: 0}\n  inputs: [u]\n  outputs: {y: x1}\n"
+        "  functions: {f: \"-s**2\"}\n  dynamics: {x1: \"x2 + f(x1)\", x2: \"u\"}\n"
+        "controller:\n  model_follower:\n"
+        f"    estimate: {estimate}\n    C: {{tf: {{num: [4, 1], den: [1, 4]}}}}\n")
+    code, _, err = run_cli("check", str(path))
+    assert code == 2
+    assert err.strip().count("\n") == 0 and message in err and f"{path}:" in err
