@@ -126,37 +126,45 @@ def _window_length(system: System, options: MonteCarloOptions) -> float:
 
 def _runs(system: System, view: AdaptiveLoop, options: MonteCarloOptions, x0: np.ndarray
           ) -> list[Run]:
-    settings = dataclasses.replace(Simulator(system, options).settings(transient=0.0),
-                                   keep=tuple(str(k) for k in range(len(x0))))
-    batch = draw("zero", len(x0), system.loop.w_bound, seed=0)
-    result = simulate_batch(system, batch, settings, x0=x0, engine=options.engine)
+    """The runs' metrics: peaks, final values and the window's sup from the engine's
+    streamed metrics (every plant step), the Gram matrix from the kept traces."""
     length = _window_length(system, options)
-    return [_metrics(system, view, result.traces[str(k)], options.horizon - length,
-                     float(result.escape_time[k]))
-            for k in range(len(x0))]
+    start = options.horizon - length
+    simulator = Simulator(system, options)
+    batch = draw("zero", len(x0), system.loop.w_bound, seed=0)
+    whole = simulate_batch(system, batch, dataclasses.replace(
+        simulator.settings(transient=0.0), keep=tuple(str(k) for k in range(len(x0)))),
+        x0=x0, engine=options.engine)
+    window = simulate_batch(system, batch, simulator.settings(transient=start), x0=x0,
+                            engine=options.engine)
+    indices = list(view.indices)
+    runs = []
+    for k in range(len(x0)):
+        escape = float(whole.escape_time[k])
+        excitation, ratio = _excitation(system, whole.traces[str(k)], start)
+        runs.append(Run(
+            bool(np.isnan(escape)), float(whole.sup_error[k]), float(np.max(whole.sup_u[k])),
+            float(window.sup_error[k]),
+            float(np.max(np.abs(whole.final_state[k, indices] - view.truth))),
+            float(np.max(whole.sup_state[k, indices])), excitation, ratio, escape))
+    return runs
 
 
-def _metrics(system: System, view: AdaptiveLoop, trace: Trace, start: float,
-             escape_time: float) -> Run:
+def _excitation(system: System, trace: Trace, start: float) -> tuple[float, float]:
+    """λ_min and λ_min/λ_max of (1/L) ∫ W Wᵀ dt over [start, T] (trapezoid, the trace's
+    samples), NaN where the run left the bound."""
     loop = system.loop
     t, x = trace.t, trace.x
-    w = np.zeros((len(t), len(loop.w)))
-    r = loop.signal("r", t, x, w)[:, 0]
-    error = np.abs(trace.y[:, 0] - r)
-    psi_hat = x[:, list(view.indices)]
-    bounded = bool(np.isnan(escape_time) and np.all(np.isfinite(x)))
-    in_window = t >= start - 1e-12
-    W = loop.signal("W", t, x, w)
-    gram = (np.trapezoid(W[in_window, :, None] * W[in_window, None, :], t[in_window], axis=0)
-            / max(t[in_window][-1] - t[in_window][0], 1e-300)) if in_window.sum() > 1 else \
-        np.zeros((len(view.indices),) * 2)
-    eig = np.linalg.eigvalsh(gram) if np.all(np.isfinite(gram)) else np.array([np.nan])
-    high = float(eig[-1])
-    ratio = float(eig[0] / high) if high > 0 else 0.0
-    return Run(bounded, float(np.max(error)), float(np.max(np.abs(trace.u))),
-               float(np.max(error[in_window])),
-               float(np.max(np.abs(psi_hat[-1] - view.truth))),
-               float(np.max(np.abs(psi_hat))), float(eig[0]), ratio, escape_time)
+    inside = t >= start - 1e-12
+    if inside.sum() < 2:
+        return float("nan"), float("nan")
+    W = loop.signal("W", t[inside], x[inside], np.zeros((int(inside.sum()), len(loop.w))))
+    span = t[inside][-1] - t[inside][0]
+    gram = np.trapezoid(W[:, :, None] * W[:, None, :], t[inside], axis=0) / span
+    if not np.all(np.isfinite(gram)):
+        return float("nan"), float("nan")
+    eig = np.linalg.eigvalsh(gram)
+    return float(eig[0]), float(eig[0] / eig[-1]) if eig[-1] > 0 else 0.0
 
 
 def adaptive_result(target: str, system: System, options: MonteCarloOptions, seed: int,
