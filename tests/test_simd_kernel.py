@@ -9,6 +9,7 @@ escape times and final states of a finite-time blow-up, from scipy's solve_ivp.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from scipy.integrate import solve_ivp
 
 from nlverify.app.bench import SAMPLING
 from nlverify.model.build import build_system
-from nlverify.sim import kernel, lanes
+from nlverify.sim import kernel, lanes, specialized
 from nlverify.sim.compiled_model import SimModel, sim_model
 from nlverify.sim.disturbances import DisturbanceBatch, draw
 from nlverify.sim.stepping import Grid, Metrics, make_grid
@@ -163,25 +164,31 @@ def test_simulate_gives_the_same_metrics_with_and_without_lanes(
     assert json.loads(simd)["trajectories"] == json.loads(scalar)["trajectories"]
 
 
-def _catalog(name: str, sampling: object = "spec", symbolic: tuple[str, ...] = ()
-             ) -> SimModel:
-    spec = load_spec_file(str(ROOT / "specs" / name))
+def _catalog(name: str, sampling: object, symbolic: tuple[str, ...], edit: tuple[str, str],
+             tmp_path: Path) -> SimModel:
+    """A catalog model, its spec text with ``edit`` (old, new) replaced."""
+    path = tmp_path / name
+    path.write_text((ROOT / "specs" / name).read_text().replace(*edit))
+    spec = load_spec_file(str(path))
     return sim_model(build_system(spec, symbolic=list(symbolic)), sampling)  # type: ignore[arg-type]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", [
-    ("appendixA-model-follower.yaml", SAMPLING, ("theta_hat",)),  # the bench: rk4 at 400 Hz
-    ("appendixC-discrete-model-follower.yaml", "spec", ()),       # a sampled map
-    ("appendixA-observer-xi.yaml", "spec", ()),                   # tanh
-    ("example11.yaml", "spec", ()),
+    # the bench: rk4 at 400 Hz, θ̂ per trajectory
+    ("appendixA-model-follower.yaml", SAMPLING, ("theta_hat",), ("", "")),
+    ("appendixC-discrete-model-follower.yaml", "spec", (), ("", "")),  # a sampled map
+    # the report's f = -tanh(4 s): a call in the lane loop
+    ("appendixA-observer-xi.yaml", "spec", (), ('{f: "-s**2"}', '{f: "-tanh(4*s)"}')),
+    ("example11.yaml", "spec", (), ("", "")),
 ], ids=lambda c: c[0].removesuffix(".yaml"))
-def test_catalog_models_are_bit_identical_in_lanes(case: tuple[str, object, tuple[str, ...]]
-                                                   ) -> None:
+def test_catalog_models_are_bit_identical_in_lanes(
+        case: tuple[str, object, tuple[str, ...], tuple[str, str]], tmp_path: Path) -> None:
     """The threshold is the median sup of a first run: about half the trajectories
     escape, at different times and through the plant or the controller's states."""
-    name, sampling, symbolic = case
-    model = _catalog(name, sampling, symbolic)
+    name, sampling, symbolic, edit = case
+    model = _catalog(name, sampling, symbolic, edit, tmp_path)
+    assert edit[1] == "" or "math.tanh(" in lanes.module_source(model)
     n = 4 * lanes.LANES + 1
     rng = np.random.default_rng(5)
     x0 = np.tile(model.x0, (n, 1)) + 0.5 * rng.standard_normal((n, model.n_states))
@@ -195,3 +202,16 @@ def test_catalog_models_are_bit_identical_in_lanes(case: tuple[str, object, tupl
     a, b = _runs(model, batch, x0, p, grid)
     _identical(a, b, f"{name} with escapes")
     assert 0 < np.sum(~np.isnan(b.escape_time)) < n
+    if name == "appendixA-model-follower.yaml" and _avx2():
+        # the point of the lanes: the bench model's arithmetic in 4-double vectors
+        module = specialized.load_source(lanes.module_source(model))
+        asm = "\n".join(module.lanes.inspect_asm().values())
+        assert len(re.findall(r"vmulpd\s+%ymm", asm)) >= 50
+
+
+def _avx2() -> bool:
+    """Whether this is an x86-64 machine with AVX2 (the lanes' vector width)."""
+    try:
+        return " avx2" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
