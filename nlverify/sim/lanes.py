@@ -15,9 +15,10 @@ escape, as the scalar loop's ``break`` does; a block stops when all its lanes es
 
 It covers the batches that dominate the campaign's time: a disturbance constant in time
 (zero, constant, vertex: no sines, decays or levels) and no trace recorded;
-:func:`nlverify.sim.kernel.lanes_apply` says when, and the other batches run on the
-specialized kernel. A block at the end of a range with fewer than LANES trajectories
-fills its lanes with copies of its last one, whose results are not written.
+:func:`applies` says when and :func:`worth_compiling` when compiling it pays (the
+engine asks both, :func:`nlverify.sim.kernel._lane_kernel`); the other batches run on
+the specialized kernel. A block at the end of a range with fewer than LANES
+trajectories fills its lanes with copies of its last one, whose results are not written.
 
 The source is generated from the model's sympy expressions by the specialized kernel's
 printer (the same group functions and RK4 steps) and cached on disk as its module is.
