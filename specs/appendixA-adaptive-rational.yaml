@@ -11,7 +11,7 @@ description: >
   from W e_psi to y - T r, so the error is not filtered). psi_hat(0) = 0, r = 1.
 # expected (docs/catalog.md): bounded over [0, 10] (psi_hat included), but the transient
 #   is unacceptable: peak |y - r| 33.3 against 1 for the frozen design psi_hat = psi
-#   (x33; the frozen loop is the linear one, |y - r| largest at t = 0), peak |u| 55.8
+#   (x33; the frozen loop is the linear one, |y - r| largest at t = 0), peak |u| 57.5
 #   against 5.28; adaptive.peak_ratio: 2 makes that a falsified transient. Tracking is not
 #   seen: sup |y - r| = 16.9 over [9, 10], and y still swings at t = 80 (y(80) = -9.7,
 #   scipy solve_ivp) with this factorization; the report does not give its own.
@@ -43,6 +43,7 @@ checks:
     families: [zero]
     adversarial: false
     horizon: 10
+    dt: 1.0e-4          # psi_hat needs it: at 1e-3 its RK4 error is 1e-2 (y's 1e-7)
     extend: 2
     adaptive: {peak_ratio: 2}   # "the transient responses are unacceptable"
   lyapunov:             # not applicable to the adaptive loop (listed with the reason)

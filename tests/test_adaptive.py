@@ -265,7 +265,7 @@ def test_report_runs_against_solve_ivp(run_cli, name):
     from tests.conftest import SPECS
 
     f, df, d2f, theta, gamma, r = REPORT_RUNS[name]
-    T, dt = 10.0, 1e-3  # the spec's horizon; the engine's grid, where it takes its peaks
+    T, dt = 10.0, 1e-4  # the spec's horizon and step: the engine takes its peaks there
     rhs = _report_loop(f, df, d2f, theta, gamma, r)
     n = 12 + 3 * 6 + 1 + 6 + 3  # plant, C, ideal loop, ζ (h2 of order 6), h1, H, ψ̂
     sol = solve_ivp(rhs, (0, T), np.zeros(n), method="LSODA", rtol=1e-10, atol=1e-12,

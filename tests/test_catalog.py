@@ -56,7 +56,7 @@ def test_readme_has_an_example_for_every_construct() -> None:
     for construct in ("class: L", "M: identity", "map:", "inverse:", "tf:", "zpk:", "ss:",
                       "states:", "parameters:", "functions:", "args:", "diff(", "gain:",
                       "ode:", "undo:", "state_feedback:", "observer:", "coordinates: xi",
-                      "model_follower:", "sampling:", "bound:", "initial_bound:",
+                      "model_follower:", "adaptive:", "sampling:", "bound:", "initial_bound:",
                       "reference:", "expr:", "checks:", "expect:", "seed:",
                       "lambda_program:", "simulate:"):
         assert construct in text, construct
