@@ -20,10 +20,37 @@ CliResult = tuple[int, str, str]
 Cli = Callable[..., CliResult]  # the run_cli fixture's type
 
 
+_SHARED_CACHE = pytest.StashKey[Path]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """One kernel cache for the whole run, outside the user's home: a model's specialized
+    kernel compiled by one test is loaded from disk by the next that simulates it (the
+    catalog's models are simulated by a dozen modules). Set here, in the controlling
+    process, so that pytest-xdist's workers inherit it; tests that count compiles take
+    a fresh one with ``kernel_cache``."""
+    import os
+    import tempfile
+
+    if "NLVERIFY_CACHE_DIR" not in os.environ:
+        folder = tempfile.mkdtemp(prefix="nlverify-test-kernels-")
+        os.environ["NLVERIFY_CACHE_DIR"] = folder
+        config.stash[_SHARED_CACHE] = Path(folder)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    import shutil
+
+    folder = config.stash.get(_SHARED_CACHE, None)
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 @pytest.fixture(scope="module")
 def kernel_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """Generated and compiled kernels go to a fresh directory (one per test module), not
-    the user's cache: use with ``pytestmark = pytest.mark.usefixtures("kernel_cache")``."""
+    the run's shared one, for tests that count compiles: use with
+    ``pytestmark = pytest.mark.usefixtures("kernel_cache")``."""
     folder = tmp_path_factory.mktemp("kernels")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("NLVERIFY_CACHE_DIR", str(folder))

@@ -22,7 +22,7 @@ import pytest
 from tests.conftest import ROOT, SPECS
 
 GOLDEN = ROOT / "tests" / "golden" / "catalog"
-pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("kernel_cache")]
+pytestmark = pytest.mark.slow
 
 
 def _without_times(value: Any) -> Any:
