@@ -378,7 +378,7 @@ def test_chunks_of_a_search_try_exactly_the_random_cases_of_the_whole(tmp_path: 
 # One direction of imports between the package's parts.
 
 LAYERS: list[set[str]] = [
-    {"__init__", "errors", "evidence", "verdicts", "progress"},  # the vocabulary
+    {"__init__", "errors", "evidence", "verdicts", "progress", "memo"},  # the vocabulary
     {"expr"},
     {"spec"},
     {"model", "store"},  # the store knows results, not checks
