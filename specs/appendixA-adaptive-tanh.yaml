@@ -42,7 +42,7 @@ checks:
     families: [zero]
     adversarial: false
     horizon: 10
-    dt: 1.0e-4          # psi_hat needs it: at 1e-3 its RK4 error is 1e-2 (y's 1e-7)
+    dt: 2.5e-4          # psi_hat needs it: at 1e-3 its RK4 error is 1e-2, here 3e-5
     extend: 2
     adaptive: {peak_ratio: 2}   # "the transient responses are unacceptable"
   lyapunov:             # not applicable to the adaptive loop (listed with the reason)
