@@ -33,6 +33,7 @@ from typing import Any
 
 import numba
 import sympy as sp
+from numba.core.caching import UserProvidedCacheLocator
 from sympy.printing.codeprinter import PrintMethodNotImplementedError
 from sympy.printing.pycode import PythonCodePrinter
 
@@ -395,9 +396,14 @@ def source_on_disk(source: str) -> bool:
     if name in _MODULES:
         return True
     path = cache_dir() / "kernels" / _version() / f"{name}.py"
+    folders = [path.parent / "__pycache__"]
+    numba_dir = getattr(numba.config, "CACHE_DIR", "")  # NUMBA_CACHE_DIR: numba's cache
+    if numba_dir:
+        folders.append(Path(numba_dir)
+                       / UserProvidedCacheLocator.get_suitable_cache_subpath(str(path)))
     try:
         return path.read_text() == source and any(
-            (path.parent / "__pycache__").glob(f"{name}.kernel-*.nbi"))
+            any(folder.glob(f"{name}.kernel-*.nbi")) for folder in folders)
     except OSError:
         return False
 
