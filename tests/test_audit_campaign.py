@@ -6,6 +6,8 @@ spec's description or here, or numpy.roots of a characteristic polynomial writte
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 from pathlib import Path
@@ -27,14 +29,18 @@ def results(run_cli: Any, db_path: Path, spec: Path | str, *args: str
     code, out, err = run_cli("check", str(spec), "--json", *args)
     if code == 2:
         return code, {}, err
-    printed = json.loads(out)
+    return code, by_target(json.loads(out), db_path), err
+
+
+def by_target(printed: dict[str, Any], db_path: Path) -> dict[str, dict[str, Any]]:
+    """The printed results of a run by target, with their stored evidence."""
     by: dict[str, dict[str, Any]] = {}
     for c in printed["checks"]:
         by[c["target"]] = dict(c)
     for check in {c["check"] for c in printed["checks"]}:
         for row in stored_results(db_path, printed["run_id"], check):
             by[row["target"]]["evidence"] = row["evidence"]
-    return code, by, err
+    return by
 
 
 def montecarlo(run_cli: Any, db_path: Path, spec: Path | str, *args: str
@@ -52,10 +58,28 @@ def escape_time(b: float) -> float:
     return (math.pi / 2 + math.atan(0.5 / math.sqrt(e))) / math.sqrt(e)
 
 
-def test_saddle_node_bisect_finds_a_quarter_and_the_escape_times(run_cli, db_path: Path
-                                                                ) -> None:
-    code, by = montecarlo(run_cli, db_path, AUDIT / "saddle_node_u1.yaml")
-    assert code == 1
+@pytest.fixture(scope="module")
+def saddle_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, dict[str, Any], Path]:
+    """One ``nlverify check saddle_node_u1.yaml --json`` (its only check is montecarlo) in a
+    database of its own, shared by the bisect test and the replay tests, which read the
+    same run: its exit code, printed JSON and database."""
+    from nlverify.cli import main
+
+    db = tmp_path_factory.mktemp("saddle") / "results.db"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        try:
+            main(["check", str(AUDIT / "saddle_node_u1.yaml"), "--json", "--db", str(db)])
+            code = 0
+        except SystemExit as exc:
+            code = int(exc.code or 0)
+    return code, json.loads(out.getvalue()), db
+
+
+def test_saddle_node_bisect_finds_a_quarter_and_the_escape_times(saddle_run) -> None:
+    code, printed, db = saddle_run
+    assert code == 1 and {c["check"] for c in printed["checks"]} == {"montecarlo"}
+    by = by_target(printed, db)
     loop, bis = by["loop"], by["bisect:u1+"]
     tol = bis["metrics"]["tolerance"]
     # bounded iff b <= 1/4: the smallest falsifying bias lies in (1/4, 1/4 + tol]
@@ -130,7 +154,11 @@ def test_sweep_of_a_sampled_gain_stops_below_two_over_h(run_cli, db_path: Path) 
 def test_tracking_bound_fails_and_holds_by_the_computed_margin(run_cli, db_path: Path,
                                                                tmp_path: Path) -> None:
     k, b2, tol = 49.0, 0.01, 0.05
-    code, by = montecarlo(run_cli, db_path, AUDIT / "tracking_margin.yaml")
+    # plant step 5e-3 (h lambda = -0.25 for lambda = -50): RK4's fixed point under constant
+    # inputs is the exact equilibrium and its step weights stay positive, so the closed forms
+    # below hold as at 1e-3, for a fifth of the steps
+    step = ("--option", "dt=0.005")
+    code, by = montecarlo(run_cli, db_path, AUDIT / "tracking_margin.yaml", *step)
     worst = (1 + k * b2 + 1.5) / (1 + k)  # u1 = -1.5, u2 = +0.01
     loop = by["loop"]
     assert code == 1 and loop["verdict"] == "falsified"
@@ -142,7 +170,7 @@ def test_tracking_bound_fails_and_holds_by_the_computed_margin(run_cli, db_path:
     easy = tmp_path / "easy.yaml"
     easy.write_text((AUDIT / "tracking_margin.yaml").read_text().replace(
         "u1: {bound: 1.5}", "u1: {bound: 0.5}"))
-    code, by = montecarlo(run_cli, db_path, easy)
+    code, by = montecarlo(run_cli, db_path, easy, *step)
     loop = by["loop"]
     assert code == 0 and loop["verdict"] == "no_counterexample"
     assert loop["metrics"]["worst_margin"] == pytest.approx((1 + k * b2 + 0.5) / (1 + k) / tol,
@@ -210,32 +238,33 @@ def test_sensor_bias_just_inside_the_threshold_is_not_flagged(run_cli, db_path: 
 
 
 @pytest.fixture
-def stored_run(run_cli, db_path: Path) -> tuple[str, int]:
-    code, out, _ = run_cli("check", str(AUDIT / "saddle_node_u1.yaml"), "--json")
+def stored_run(saddle_run) -> tuple[str, int, str]:
+    """The shared saddle-node run: its id, number of stored cases and database."""
+    code, printed, db = saddle_run
     assert code == 1
-    run_id = json.loads(out)["run_id"]
-    rows = stored_results(db_path, run_id, "montecarlo")
-    return run_id, sum(len(r["evidence"].get("cases", [])) for r in rows)
+    run_id = printed["run_id"]
+    rows = stored_results(db, run_id, "montecarlo")
+    return run_id, sum(len(r["evidence"].get("cases", [])) for r in rows), str(db)
 
 
 def test_replay_reproduces_every_stored_case_exactly(run_cli, stored_run) -> None:
-    run_id, n = stored_run
-    code, out, _ = run_cli("replay", run_id, "--json")
+    run_id, n, db = stored_run
+    code, out, _ = run_cli("replay", run_id, "--json", "--db", db)
     replay = json.loads(out)
     assert code == 0 and replay["exact"] is True and len(replay["cases"]) == n
     assert all(c["stored"] == c["replayed"] for c in replay["cases"])
     last = replay["cases"][-1]
     assert last["target"] == "bisect:u1+" and last["kind"] == "escape"
-    code, out, _ = run_cli("replay", run_id[:8], "--case", str(n - 1))
+    code, out, _ = run_cli("replay", run_id[:8], "--case", str(n - 1), "--db", db)
     assert code == 0 and "reproduced exactly" in out
 
 
 def test_replay_bad_arguments_exit_2_and_create_nothing(run_cli, stored_run,
                                                         tmp_path: Path) -> None:
-    run_id, n = stored_run
-    code, _, err = run_cli("replay", run_id, "--case", str(n))
+    run_id, n, db = stored_run
+    code, _, err = run_cli("replay", run_id, "--case", str(n), "--db", db)
     assert code == 2 and f"cases 0 to {n - 1}" in err and "Traceback" not in err
-    code, _, err = run_cli("replay", "feedfacecafe")
+    code, _, err = run_cli("replay", "feedfacecafe", "--db", db)
     assert code == 2 and "no run" in err
     missing = tmp_path / "elsewhere.db"
     code, _, err = run_cli("replay", run_id, "--db", str(missing))

@@ -12,4 +12,6 @@ plant:
 controller: {tf: {num: [1, 0.5], den: [1, 0]}}
 disturbances: {u1: {bound: 2.0}, u2: {bound: 2.0}}
 checks:
-  montecarlo: {samples: 40, seed: 3, optimizer_iterations: 3}
+  # a linear loop with modes of at most a few 1/s: RK4 at 1e-2 is far inside its accuracy
+  # and stability; the 40 samples (the rule of three) stay
+  montecarlo: {samples: 40, seed: 3, optimizer_iterations: 3, dt: 0.01}

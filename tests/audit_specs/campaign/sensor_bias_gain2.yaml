@@ -10,5 +10,8 @@ disturbances: {u1: {bound: 0.2}, u2: {bound: 1.5}}
 checks:
   montecarlo:
     samples: 20
+    # y^2 cancels: the loop is linear in y, its rates within [-5, 1]/s, and near b = -1 the
+    # extended runs reach 2000 s; RK4 at 1e-2 is exact to ~1e-9 there (1e-3: 10x the steps)
+    dt: 0.01
     optimizer_iterations: 3
     bisect: {channel: u2, sign: both, tolerance: 0.005}
