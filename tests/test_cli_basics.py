@@ -19,6 +19,7 @@ CATALOG = {
     "appendixA-observer-xi", "appendixA-model-follower", "appendixC-discrete-model-follower",
     "sec241-lambda", "sec241-lambda-inconsistent",
     "appendixA-adaptive-rational", "appendixA-adaptive-tanh",
+    "appendixC-testbed", "appendixC-testbed-400hz",
 }
 SPEC_FILES = sorted(SPECS.glob("*.yaml"))
 

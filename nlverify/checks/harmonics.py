@@ -30,7 +30,7 @@ from pydantic import BaseModel, Field, ValidationError, field_validator, model_v
 
 from nlverify.analysis.spectrum import Window, decibels, harmonic_amplitudes, sample
 from nlverify.checks.registry import RunContext, register
-from nlverify.errors import NlverifyError, SpecError, UsageError
+from nlverify.errors import ModelError, NlverifyError, SpecError, UsageError
 from nlverify.evidence import HarmonicsEvidence
 from nlverify.falsify.options import Engine
 from nlverify.model.system import System
@@ -210,19 +210,23 @@ def _baseline_system(system: System, baseline: Baseline, context: RunContext) ->
 
 def _with_controller(system: System, text: str, file: str, controller: dict[str, Any],
                      overrides: Sequence[tuple[str, float | str]]) -> System:
-    """The spec ``text`` with another controller block, built like the spec itself
-    (cached per text and overrides: the check's vetting builds what its run uses)."""
+    """The spec ``text`` with another controller block, built like the spec itself."""
     import yaml
 
+    from nlverify.model.build import build_system
+    from nlverify.spec.load import load_spec_text
+    from nlverify.spec.overrides import apply_overrides
     from nlverify.spec.yamlsafe import load_yaml
-    from nlverify.units import built_system
 
     tree = load_yaml(text, file)[0]
     tree["controller"] = controller
     try:
-        return built_system(yaml.safe_dump(tree, sort_keys=False), file, tuple(overrides))[1]
-    except (SpecError, UsageError) as exc:
-        said = f"{exc.field}: {exc.message}" if isinstance(exc, SpecError) else str(exc)
+        applied = apply_overrides(load_spec_text(yaml.safe_dump(tree, sort_keys=False), file),
+                                  tuple(overrides))
+        return build_system(applied.loaded, applied.parameters)
+    except (SpecError, UsageError, ModelError) as exc:
+        said = (f"{exc.field}: {exc.message}" if isinstance(exc, SpecError | ModelError)
+                else str(exc))
         raise _located(system, ("checks", "harmonics", "baseline", "controller"),
                        f"the baseline controller does not build: {said}") from None
 
