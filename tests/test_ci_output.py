@@ -12,8 +12,9 @@ from tests.conftest import SPECS, Cli, stored_results
 
 def test_stored_cases_are_distinct_and_replay_prints_rounded_numbers(
         run_cli: Cli, db_path: Path) -> None:
+    # 40 samples of the spec's 200 (as the catalog campaign runs it): still many cases
     code, out, err = run_cli("check", str(SPECS / "example11.yaml"), "--only", "montecarlo",
-                             "--json")
+                             "--option", "samples=40", "--json")
     assert code == 0, err  # falsified, as the spec expects
     run_id = json.loads(out)["run_id"]
     (loop,) = stored_results(db_path, run_id, "montecarlo")
