@@ -65,15 +65,25 @@ specs:
       - when: {augmented: 1.0}
         expect: {montecarlo: no_counterexample}
   # Appendix A: the four certainty-equivalence schemes, each with its own theta_hat sweep
-  # (the spec's grid); appendixA-sensitivity.yaml runs the fine grid. The glob takes the
-  # two adaptive runs of Section 3.3.1 too (appendixA-adaptive-*.yaml): bounded, with a
-  # transient beyond adaptive.peak_ratio against the frozen design (falsified, expected).
-  - path: ../specs/appendixA-*.yaml
+  # (the spec's grid); appendixA-sensitivity.yaml runs the fine grid.
+  - path: ../specs/appendixA-[!a]*.yaml
+  # The two adaptive runs of Section 3.3.1: bounded, with a transient beyond
+  # adaptive.peak_ratio against the frozen design (falsified, expected). The tanh run over
+  # [0, 3] of its 10 s (cheaper): its peak |y - r| there is already 10 times the frozen
+  # design's (limit 2); not the rational one, whose peak comes later (at 3 s it is 1.1
+  # times). The full horizons and their metrics are tests/test_catalog_golden.py's.
+  - path: ../specs/appendixA-adaptive-rational.yaml
+  - path: ../specs/appendixA-adaptive-tanh.yaml
+    options: {montecarlo: {horizon: 3}}
   - path: ../specs/appendixC-discrete-model-follower.yaml
   # Appendix C testbed (Figure 14): the harmonics of y with the model follower and its
   # 7-harmonic identifier against follower = 0, continuous (still falling at 8 s:
-  # inconclusive) and at 400 Hz RK4 (steady, at least 7 dB at every harmonic)
+  # inconclusive) and at 400 Hz RK4 (steady, at least 7 dB at every harmonic). The
+  # continuous run's harmonics, the campaign's most expensive unit, are judged with their
+  # numbers by tests/test_catalog_golden.py; here only its structure.
   - path: ../specs/appendixC-testbed.yaml
+    checks: [structure]
+    expect: {structure: proved}
   - path: ../specs/appendixC-testbed-400hz.yaml
   # Section 2.4.1: the lambda program on consistent data (proved) and on data no plant
   # in the uncertainty set explains (falsified at the first checkpoint)
