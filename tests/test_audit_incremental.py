@@ -296,6 +296,10 @@ def test_repeated_radii_in_the_spec_are_refused(run_cli, tmp_path) -> None:
 # --- dynamic maps --------------------------------------------------------------------
 
 LAG = 'ode: {{states: {{xc: 0}}, dynamics: {{xc: "{rhs}"}}, output: "xc"}}'
+# RK4 at dt = 0.02 (1000 steps over the horizon 20, 8000 over its 160 s re-run) instead of
+# 0.01: the paired simulations' cost is per step, and on these lags (|λ| <= 1, signals of
+# frequency <= a few rad/s) RK4's error at 0.02 is ~1e-8, far below the 1e-3 of the asserts
+COARSE = "{radii: [1, 10, 100, 1000], steps: 1000}"
 
 
 @pytest.mark.parametrize(("rhs", "expected"), [
@@ -306,7 +310,7 @@ def test_saturating_lags_find_the_centred_pair(run_cli, tmp_path, rhs: str, expe
                                                ) -> None:
     # The family had only |u| = R: at R = 1e4 tanh no longer moves, and ω(δ, R) fell with R
     # (φ̃(1) ≈ 0.006 instead of 2 tanh(1/2) = 0.924).
-    code, r = analyse(run_cli, ode_spec(tmp_path, "lag", LAG.format(rhs=rhs)))
+    code, r = analyse(run_cli, ode_spec(tmp_path, "lag", LAG.format(rhs=rhs), options=COARSE))
     c = r["controller"]
     assert code == 0 and c["verdict"] == "no_counterexample", c["summary"]
     table = omega_table(c)
@@ -316,7 +320,8 @@ def test_saturating_lags_find_the_centred_pair(run_cli, tmp_path, rhs: str, expe
 
 
 def test_lag_witness_replays_with_an_independent_solver(run_cli, tmp_path) -> None:
-    code, r = analyse(run_cli, ode_spec(tmp_path, "rp", LAG.format(rhs="-xc + tanh(y)")))
+    code, r = analyse(run_cli, ode_spec(tmp_path, "rp", LAG.format(rhs="-xc + tanh(y)"),
+                                        options=COARSE))
     w = r["controller"]["evidence"]["witness"]
 
     def signal(s: dict[str, Any], t: float) -> float:
@@ -336,7 +341,8 @@ def test_lag_witness_replays_with_an_independent_solver(run_cli, tmp_path) -> No
 @pytest.mark.slow
 def test_slow_lag_is_not_called_unstable(run_cli, tmp_path) -> None:
     # x' = −0.05 x + y rises by ×1.61 between t = 10 and t = 20: it was 'not stable'.
-    code, r = analyse(run_cli, ode_spec(tmp_path, "sl", LAG.format(rhs="-0.05*xc + y")))
+    code, r = analyse(run_cli, ode_spec(tmp_path, "sl", LAG.format(rhs="-0.05*xc + y"),
+                                        options=COARSE))
     c = r["controller"]
     assert code == 0 and c["verdict"] == "proved", c["summary"]  # linear, A = −0.05
     table = omega_table(c)
@@ -370,7 +376,7 @@ def test_cubic_damping_is_never_falsified_by_a_numerical_blowup(run_cli, tmp_pat
 @pytest.mark.slow
 def test_resonant_controller_keeps_growing(run_cli, tmp_path) -> None:
     ctrl = 'ode: {states: {a: 0, b: 0}, dynamics: {a: "b", b: "-a + y"}, output: "a"}'
-    code, r = analyse(run_cli, ode_spec(tmp_path, "rs2", ctrl))
+    code, r = analyse(run_cli, ode_spec(tmp_path, "rs2", ctrl, options=COARSE))
     c = r["controller"]
     assert code == 1 and c["verdict"] == "falsified"
     assert "keeps growing" in c["summary"] and "t = 160" in c["summary"]
@@ -471,7 +477,8 @@ def test_linear_second_order_controller_gain_is_the_l1_norm(run_cli, tmp_path) -
 
 
 def test_a_linear_but_unstable_controller_is_not_proved(run_cli, tmp_path) -> None:
-    code, r = analyse(run_cli, ode_spec(tmp_path, "un", LAG.format(rhs="0.1*xc + y")))
+    code, r = analyse(run_cli, ode_spec(tmp_path, "un", LAG.format(rhs="0.1*xc + y"),
+                                        options=COARSE))
     assert code == 1 and r["controller"]["verdict"] == "falsified"
 
 
