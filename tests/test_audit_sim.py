@@ -296,9 +296,11 @@ def test_cubic_plant_under_bias_and_sines_matches_solve_ivp(run_cli: Cli, tmp_pa
         np.testing.assert_allclose(tr["final_state"]["x"], y[-1], atol=tol)
 
 
+# The reference engine's solve_ivp restarts at every jump (its cost is per piece): 3 s
+# holds 5 and 8 jumps of each trajectory, all the finding needs, for half the pieces of 6 s
 @pytest.mark.parametrize(("hold", "engine", "n", "horizon"), [
-    (0.5, "fast", 3, 6.0), (0.37, "fast", 3, 6.0), (0.5, "reference", 3, 6.0),
-    (0.37, "reference", 3, 6.0), (0.37, "numpy", 1, 2.0)])
+    (0.5, "fast", 3, 6.0), (0.37, "fast", 3, 6.0), (0.5, "reference", 3, 3.0),
+    (0.37, "reference", 3, 3.0), (0.37, "numpy", 1, 2.0)])
 def test_piecewise_constant_disturbances_are_integrated_to_rk4_accuracy(
         run_cli: Cli, tmp_path: Path, hold: float, engine: str, n: int,
         horizon: float) -> None:
@@ -333,7 +335,8 @@ def test_x_squared_plus_one_escapes_at_pi_over_2(run_cli: Cli, tmp_path: Path,
                                                  engine: str) -> None:
     path = write(tmp_path, TAN)
     with no_hang("simulating tan(t) past its pole"):
-        data = simulate(run_cli, path, "--disturbance", "vertex", "-n", "2", "--horizon", "3",
+        # horizon 2: past the pole at pi/2, and the numpy engine's cost is per step
+        data = simulate(run_cli, path, "--disturbance", "vertex", "-n", "2", "--horizon", "2",
                         "--engine", engine)
     up, down = data["trajectories"]
     assert up["disturbance"]["params"]["offset"][0] == 1.0 and up["diverged"]
@@ -347,12 +350,12 @@ def test_x_squared_plus_one_escapes_at_pi_over_2(run_cli: Cli, tmp_path: Path,
         assert 0 <= data["step_halving_error"] < 1e-9
     # Only the escaping one: nothing to compare, and null rather than NaN (not JSON).
     code, out, _ = run_cli("simulate", path, "--json", "--disturbance", "vertex", "-n", "1",
-                           "--horizon", "3", "--engine", engine)
+                           "--horizon", "2", "--engine", engine)
     assert code == 0 and json.loads(out, parse_constant=lambda c: pytest.fail(c)) \
         ["step_halving_error"] is None
     assert not down["diverged"]
-    np.testing.assert_allclose(down["final_state"]["x"], -math.tanh(3.0), rtol=1e-9)
-    np.testing.assert_allclose(down["sup_y"][0], math.tanh(3.0), rtol=1e-9)
+    np.testing.assert_allclose(down["final_state"]["x"], -math.tanh(2.0), rtol=1e-9)
+    np.testing.assert_allclose(down["sup_y"][0], math.tanh(2.0), rtol=1e-9)
 
 
 # (6) three states, continuous and sampled ----------------------------------------------
