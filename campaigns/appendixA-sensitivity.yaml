@@ -10,7 +10,7 @@ description: >
   the others are reported (unexpected: report).
 seed: 0
 specs:
-  - path: ../specs/appendixA-*.yaml
+  - path: ../specs/appendixA-[!a]*.yaml  # the four schemes (not the adaptive designs)
     checks: [montecarlo]
     options: {montecarlo: {sweep: null}}
     grid: {axes: {theta_hat: {start: 1.0, stop: 4.5, step: 0.05}}}

@@ -94,7 +94,12 @@ def test_sampled_rk4_at_400_hz_reproduces_the_continuous_loop_euler_at_100_hz_do
 # Sliding-mode control (sign of y - r) has no classical solution for an adaptive solver to
 # converge to; it is checked separately below.
 DISCONTINUOUS = {"sec233-nonlinear-damping.yaml"}
-CATALOG = sorted(p.name for p in SPECS.glob("*.yaml") if p.name not in DISCONTINUOUS)
+# The adaptive designs need their own step (2.5e-4: the update law subtracts two large
+# filtered signals) and the testbed its stiff flexible modes; both are checked against
+# solve_ivp at their steps in tests/test_adaptive.py and tests/test_identifier.py.
+OWN_STEP = ("appendixA-adaptive-", "appendixC-testbed")
+CATALOG = sorted(p.name for p in SPECS.glob("*.yaml")
+                 if p.name not in DISCONTINUOUS and not p.stem.startswith(OWN_STEP))
 
 
 def test_reference_engine_gives_up_on_sliding_mode_instead_of_hanging() -> None:

@@ -23,7 +23,13 @@ from nlverify.sim.stepping import Metrics, make_grid
 from nlverify.spec.load import load_spec_file
 from tests.conftest import ROOT, Cli, system_of
 
-CATALOG = sorted((ROOT / "specs").glob("*.yaml"))
+# The adaptive and Appendix C testbed designs (36 to 40 states with their frozen twin or
+# identifier) are left out: numba fails to compile their specialized kernel (the engine
+# falls back to the generic one), each costs a minute of compiling, and their fast engine
+# is checked against solve_ivp at their own step in tests/test_adaptive.py and
+# tests/test_identifier.py.
+LARGE = ("appendixA-adaptive-", "appendixC-testbed")
+CATALOG = sorted(p for p in (ROOT / "specs").glob("*.yaml") if not p.stem.startswith(LARGE))
 # Each model compiles its own kernel (tens of seconds): the audit specs that exercise what
 # the catalog does not (a Newton inverse, realizations of every LTI form, a generated
 # disturbance, a sampled LTI controller), so that the matrix fits the CI budget.
