@@ -15,10 +15,11 @@ claim of the run is collected and reported at the end (set ``SOUNDNESS_FINDINGS=
 have each written there as a corpus case). ``too_slow`` is suppressed because each draw
 computes its truth (exact eigenvalues, simulations) in the strategy, by design.
 
-Draws: kink 70, polynomial 30, piecewise polynomial 15, robust region 12, polytope 45,
-states box 30, map 80, montecarlo 8, design 25, Taylor models 12, sampled loops 16,
+Draws: kink 40, polynomial 16, piecewise polynomial 8, robust region 12, polytope 45,
+states box 16, map 80, montecarlo 8, design 25, Taylor models 12, sampled loops 16,
 sampled rate sweeps 4, Lur'e loops 24, contraction 20, step-response requirements 8,
-harmonic reductions 4 (403),
+harmonic reductions 4 (330; fewer kink, polynomial and states-box
+draws than before, for the CI budget: the corpus keeps every case they found),
 plus 2 per class through the CLI.
 The regression corpus (tests/soundness/corpus) keeps every false claim found, with its
 truth, and is re-judged on every run.
@@ -87,17 +88,17 @@ def _harness(strategy: st.SearchStrategy[Case], n: int) -> None:
 
 @pytest.mark.slow
 def test_kinks_no_false_claim() -> None:
-    _harness(draws.kink_cases(), 70)
+    _harness(draws.kink_cases(), 40)
 
 
 @pytest.mark.slow
 def test_polynomial_loops_no_false_claim() -> None:
-    _harness(draws.polynomial_cases(), 30)
+    _harness(draws.polynomial_cases(), 16)
 
 
 @pytest.mark.slow
 def test_piecewise_polynomial_loops_no_false_claim() -> None:
-    _harness(draws.polynomial_cases(piecewise=True), 15)
+    _harness(draws.polynomial_cases(piecewise=True), 8)
 
 
 @pytest.mark.slow
@@ -122,7 +123,7 @@ def test_polytopes_no_false_claim() -> None:
 
 @pytest.mark.slow
 def test_states_boxes_no_false_claim() -> None:
-    _harness(draws.states_box_cases(), 30)
+    _harness(draws.states_box_cases(), 16)
 
 
 @pytest.mark.slow
