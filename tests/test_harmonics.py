@@ -65,19 +65,27 @@ def _harmonics(run_cli: Cli, path: Path) -> tuple[dict[str, object], dict[str, o
     return data, result
 
 
-def test_an_output_disturbance_is_reduced_by_the_ratio_of_the_sensitivities(
-        run_cli: Cli, tmp_path: Path) -> None:
-    design, baseline = _gain(20, 40, False), _gain(3, 4, False)
-    truth = 20 * np.log10(baseline / design)
-    path = _spec(tmp_path, channel="d", limit=f"min_reduction_db: {truth.min() - 1:.3f}")
-    data, result = _harmonics(run_cli, path)
+def _levels_agree(result: dict[str, object], design: np.ndarray, truth: np.ndarray
+                  ) -> dict[str, float]:
+    """Each harmonic's level |a_k S(jω_k)| and its reduction against the baseline, as the
+    frequency responses give them; returns the metrics."""
     metrics = result["metrics"]
     assert isinstance(metrics, dict)
     for k in range(1, 4):
         assert abs(metrics[f"harmonic{k}_reduction_db"] - truth[k - 1]) < TOLERANCE_DB
         own = 20 * np.log10(AMPLITUDES[k - 1] * design[k - 1])
         assert abs(metrics[f"harmonic{k}_db"] - own) < TOLERANCE_DB
-        # r = 0: e = −y has the same spectrum
+    return metrics
+
+
+def test_an_output_disturbance_is_reduced_by_the_ratio_of_the_sensitivities(
+        run_cli: Cli, tmp_path: Path) -> None:
+    design, baseline = _gain(20, 40, False), _gain(3, 4, False)
+    truth = 20 * np.log10(baseline / design)
+    path = _spec(tmp_path, channel="d", limit=f"min_reduction_db: {truth.min() - 1:.3f}")
+    data, result = _harmonics(run_cli, path)
+    metrics = _levels_agree(result, design, truth)
+    for k in range(1, 4):  # r = 0: e = −y has the same spectrum
         assert abs(metrics[f"error_harmonic{k}_reduction_db"] - truth[k - 1]) < TOLERANCE_DB
     assert truth.min() > 0.5  # the controllers differ by more than the tolerance
     assert result["verdict"] == "no_counterexample"
@@ -103,12 +111,7 @@ def test_an_input_disturbance_against_another_controller_below_a_limit_is_falsif
         '{controller: {ode: {states: {xc: 0}, dynamics: {xc: "r - y"}, '
         'output: "3*(r - y) + 4*xc"}}}')))
     _, result = _harmonics(run_cli, path)
-    metrics = result["metrics"]
-    assert isinstance(metrics, dict)
-    for k in range(1, 4):
-        assert abs(metrics[f"harmonic{k}_reduction_db"] - truth[k - 1]) < TOLERANCE_DB
-        own = 20 * np.log10(AMPLITUDES[k - 1] * design[k - 1])
-        assert abs(metrics[f"harmonic{k}_db"] - own) < TOLERANCE_DB
+    _levels_agree(result, design, truth)
     assert result["verdict"] == "falsified"
     assert "harmonic 2 is reduced by" in str(result["summary"])
 

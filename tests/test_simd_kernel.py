@@ -157,7 +157,7 @@ def test_simulate_gives_the_same_metrics_with_and_without_lanes(
             "2", "--json")
     code, simd, err = run_cli(*args)
     assert code == 0, err
-    assert True in taken
+    assert any(taken)  # some chunk ran in lanes
     monkeypatch.setattr(lanes, "applies", lambda *args: False)
     code, scalar, err = run_cli(*args)
     assert code == 0, err
