@@ -5,8 +5,9 @@ store keeps), against tests/golden/catalog/SPEC.json.
 A change meant to keep behaviour (a refactor, a rename, a new module) must leave these
 identical. A change meant to alter a result regenerates them knowingly:
 ``NLVERIFY_REGENERATE_GOLDEN=1 python -m pytest tests/test_catalog_golden.py`` and the
-diff of tests/golden/catalog/ shows what changed. Solver wall times (keys ending in
-``time_s``) are left out; numbers are compared to 1e-9 relative, text exactly.
+diff of tests/golden/catalog/ shows what changed. Solver wall times (the metric names of
+``metric_names.WALL_CLOCK``, wherever they appear) are left out; numbers are compared to
+1e-9 relative, text exactly.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 import pytest
 
+from nlverify.checks.metric_names import WALL_CLOCK
 from tests.conftest import ROOT, SPECS
 
 GOLDEN = ROOT / "tests" / "golden" / "catalog"
@@ -27,7 +29,7 @@ pytestmark = pytest.mark.slow
 
 def _without_times(value: Any) -> Any:
     if isinstance(value, dict):
-        return {k: _without_times(v) for k, v in value.items() if not k.endswith("time_s")}
+        return {k: _without_times(v) for k, v in value.items() if k not in WALL_CLOCK}
     if isinstance(value, list):
         return [_without_times(v) for v in value]
     return value

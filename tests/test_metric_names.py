@@ -20,7 +20,13 @@ import pytest
 
 from nlverify.campaign.model import load_campaign_file
 from nlverify.campaign.plan import plan_campaign
-from nlverify.checks.metric_names import DECLARED, MetricNames, unknown_metric
+from nlverify.checks.metric_names import (
+    DECLARED,
+    WALL_CLOCK,
+    MetricNames,
+    design_metrics,
+    unknown_metric,
+)
 from nlverify.checks.registry import load_all
 from nlverify.errors import SpecError
 from nlverify.spec.load import load_spec_file
@@ -148,6 +154,17 @@ def test_every_metric_key_in_the_source_is_declared(check: str) -> None:
     undeclared = {k for k in written if (k not in skeletons if isinstance(k, tuple)
                                          else not declared.matches(k, {}))}
     assert len(written) >= 4 and not undeclared
+
+
+def test_every_seconds_metric_written_in_the_source_is_declared_wall_clock() -> None:
+    # A metric in seconds of the machine differs between any two runs: comparisons of
+    # stored results (goldens, the campaign bench) must know it. Seconds of the design
+    # (an escape time) are named without the "_s" suffix.
+    written = set().union(*(_written_keys(ast.parse((ROOT / "nlverify" / f).read_text()))
+                            for files in SOURCES.values() for f in files))
+    seconds = {k for k in written if isinstance(k, str) and k.endswith("_s")}
+    assert "solve_time_s" in seconds and seconds <= WALL_CLOCK
+    assert design_metrics({"solve_time_s": 0.4, "rate": 1.0}) == {"rate": 1.0}
 
 
 @pytest.mark.parametrize("golden", sorted(GOLDEN.glob("*.json")), ids=lambda p: p.stem)

@@ -78,14 +78,16 @@ class CampaignBench:
 
 
 def _results(db: Path) -> dict[str, list[tuple[str, str, str]]]:
-    """Per unit key, each result as (target, verdict, metrics as JSON text)."""
+    """Per unit key, each result as (target, verdict, metrics as JSON text), the
+    wall-clock metrics left out (they differ between any two runs)."""
+    from nlverify.checks.metric_names import design_metrics
     from nlverify.store.campaigns import unit_rows
     from nlverify.store.db import Store
 
     store = Store.open(str(db), readonly=True)
     try:
         (campaign,) = store.db.execute("select id from campaigns").fetchall()
-        return {row.key: [(r.target, str(r.verdict), json.dumps(dict(r.metrics),
+        return {row.key: [(r.target, str(r.verdict), json.dumps(design_metrics(r.metrics),
                                                                  sort_keys=True))
                           for r in store.results(row.run_id)]
                 for row in unit_rows(store, campaign[0]) if row.run_id is not None}

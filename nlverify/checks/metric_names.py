@@ -92,6 +92,17 @@ def unknown_metric(metric: str, declared: MetricNames, options: Mapping[str, Any
     return (f"did you mean '{close[0]}'? " if close else "") + "it produces " + ", ".join(names)
 
 
+WALL_CLOCK: frozenset[str] = frozenset({"solve_time_s"})
+"""Metrics that are seconds of the machine that ran the check, not properties of the
+design: left out wherever two runs' results are compared (the catalog goldens, the
+campaign bench's identical-results check)."""
+
+
+def design_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """The metrics without the :data:`WALL_CLOCK` ones."""
+    return {k: v for k, v in metrics.items() if k not in WALL_CLOCK}
+
+
 _LEVEL_SETS = ("level", "level_in", "level_out", "programs", "solve_time_s",
                "{name}0_min", "{name}0_max", "{name}_{which}_min", "{name}_{which}_max",
                "y_{which}_min", "y_{which}_max", "y_min", "y_max", "sup_abs_y", "norm_x")
