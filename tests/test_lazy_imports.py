@@ -21,8 +21,10 @@ from tests.conftest import example11_spec
 ROOT = Path(__file__).resolve().parent.parent
 # scipy.signal alone is 1.5 s (it imports scipy.stats, interpolate and optimize); numba
 # and cvxpy a second each; matplotlib is for plots only.
-UNUSED_BY_VALIDATE = ("scipy.signal", "scipy.stats", "numba", "llvmlite", "cvxpy",
-                      "matplotlib", "sqlite_utils", "control")
+# scipy.optimize (a second: scipy parses its docstrings): the lyapunov check's centre is
+# x(0) when the loop is at rest there, without the root finder (certify/loop.py _at_rest).
+UNUSED_BY_VALIDATE = ("scipy.signal", "scipy.stats", "scipy.optimize", "numba", "llvmlite",
+                      "cvxpy", "matplotlib", "sqlite_utils", "control")
 UNUSED_BY_RESULTS = ("sympy", "scipy", "numba", "cvxpy", "matplotlib", "control",
                      "nlverify.spec.models", "yaml")  # the spec's models: pydantic schemas
 

@@ -3,7 +3,8 @@
 From the built System: the free disturbances that the spec admits (bound > 0) become
 variables of a box, absent ones are zero, generated ones (d' = −d) are states. The loop
 is centred at its nominal equilibrium x* (w = 0), found by scipy's root finder from the
-spec's initial state and kept when the rational x* is an equilibrium exactly.
+spec's initial state (not needed, nor imported, when the loop is at rest there) and kept
+when the rational x* is an equilibrium exactly.
 ``sign(g)`` and ``|g|`` of polynomial g split the loop into polynomial pieces on which
 σ g ≥ 0 (σ = ±1). The loop *switches* when anything in it is declared non-smooth
 (:func:`nlverify.expr.functions.kinks`: max, min, sat, abs, sign, ...): its Jacobian is
@@ -30,6 +31,7 @@ from nlverify.memo import ByIdentity
 from nlverify.model.system import System, T
 
 _MAX_SWITCHES = 4  # 2^4 polynomial pieces at most
+_ROUNDINGS = (12, 9, 6)  # decimals of the root tried as exact equilibria
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,6 +151,40 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
                  ) -> tuple[tuple[Fraction, ...], bool, bool]:
     """x* (rational), whether it is an equilibrium exactly, and whether it is one at all
     (the root finder converged); without one, the spec's x(0) is the centre."""
+    nominal = {s: sp.S.Zero for s in w}
+    nominal_rhs = [as_expr(e).xreplace(nominal) for e in rhs]
+    center = _at_rest(system, nominal_rhs)
+    if center is not None:
+        return center, True, True
+    return _root_found(system, nominal_rhs)
+
+
+def _at_rest(system: System, rhs: Sequence[sp.Expr]) -> tuple[Fraction, ...] | None:
+    """What :func:`_root_found` returns as the exact x*, known without the root finder
+    (scipy.optimize takes a second to import), or None when it is not.
+
+    hybr ends where it starts when f(x(0), 0) is 0 in floating point (MINPACK's hybrd
+    stops at ||f|| = 0 before any step): its candidates are then x(0) rounded (when it
+    converged) or none, and when both candidate lists give the same exact equilibrium,
+    that is the answer whichever way the convergence test went."""
+    loop = system.loop
+    start = np.asarray(loop.x0, dtype=float)
+    with np.errstate(all="ignore"):
+        rests = bool(np.isfinite(start).all()
+                     and (loop.f(0.0, start, np.zeros(len(loop.w))) == 0).all())
+    if not rests:
+        return None
+    switched = _on_switches(loop.states, rhs, start)
+    rounded = [np.round(start, d) for d in _ROUNDINGS]
+    center = _first_exact([*rounded, *switched, start], loop.states, rhs)
+    if center is None or center != _first_exact([*switched, start], loop.states, rhs):
+        return None
+    return center
+
+
+def _root_found(system: System, rhs: Sequence[sp.Expr]
+                ) -> tuple[tuple[Fraction, ...], bool, bool]:
+    """x* from scipy's root finder (hybr) started at x(0), with w = 0 in ``rhs``."""
     from scipy.optimize import root
 
     loop = system.loop
@@ -171,20 +207,29 @@ def _equilibrium(system: System, rhs: tuple[sp.Expr, ...], w: tuple[sp.Symbol, .
             converged = bool(np.abs(step).max(initial=0.0) <= 1e-8 * size)
         except np.linalg.LinAlgError:
             converged = False
-    # the rounded root and the spec's x(0) are tried as exact equilibria first
-    candidates = [np.round(found, d) for d in (12, 9, 6)] if converged else []
-    nominal = {s: sp.S.Zero for s in w}
-    candidates += _on_switches(loop.states, [as_expr(e).xreplace(nominal) for e in rhs], start)
-    for x in [*candidates, start]:
-        center = tuple(exact.rational(v) for v in x)
-        point = {s: sp.Rational(c.numerator, c.denominator)
-                 for s, c in zip(loop.states, center, strict=True)}
-        values = [as_expr(e).xreplace(nominal).xreplace(point) for e in rhs]
-        if all(v == 0 for v in values):
-            return center, True, True
+    # the rounded root, the points on switching surfaces and the spec's x(0) are tried as
+    # exact equilibria first
+    candidates = [np.round(found, d) for d in _ROUNDINGS] if converged else []
+    center = _first_exact([*candidates, *_on_switches(loop.states, rhs, start), start],
+                          loop.states, rhs)
+    if center is not None:
+        return center, True, True
     if converged:
         return tuple(exact.rational(v) for v in found), False, True
     return tuple(exact.exact(v) for v in start), False, False
+
+
+def _first_exact(candidates: Sequence[np.ndarray], states: Sequence[sp.Symbol],
+                 rhs: Sequence[sp.Expr]) -> tuple[Fraction, ...] | None:
+    """The first candidate whose rational point (:func:`exact.rational`) is an exact
+    equilibrium of the nominal right-hand side, or None."""
+    for x in candidates:
+        center = tuple(exact.rational(v) for v in x)
+        point = {s: sp.Rational(c.numerator, c.denominator)
+                 for s, c in zip(states, center, strict=True)}
+        if all(e.xreplace(point) == 0 for e in rhs):
+            return center
+    return None
 
 
 def _on_switches(states: Sequence[sp.Symbol], rhs: Sequence[sp.Expr], start: np.ndarray
