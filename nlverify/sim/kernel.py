@@ -108,6 +108,17 @@ def _sines(k: int, t: float, frequency: np.ndarray, phase: np.ndarray, sn: np.nd
 
 
 @numba.njit(cache=True)
+def _rotate(sn: np.ndarray, cs: np.ndarray, rc: np.ndarray, rs: np.ndarray
+            ) -> None:  # pragma: no cover - compiled
+    """Rotate every component's (sin, cos) by the angle whose (cos, sin) are (rc, rs)."""
+    for i in range(sn.shape[0]):
+        for j in range(sn.shape[1]):
+            s_new = sn[i, j] * rc[i, j] + cs[i, j] * rs[i, j]
+            cs[i, j] = cs[i, j] * rc[i, j] - sn[i, j] * rs[i, j]
+            sn[i, j] = s_new
+
+
+@numba.njit(cache=True)
 def _advance(k: int, t: float, offset: np.ndarray, decay: np.ndarray, rate: np.ndarray,
              amplitude: np.ndarray, levels: np.ndarray, hold: np.ndarray, sn: np.ndarray,
              cs: np.ndarray, rc: np.ndarray, rs: np.ndarray,
@@ -117,11 +128,7 @@ def _advance(k: int, t: float, offset: np.ndarray, decay: np.ndarray, rate: np.n
     A rotation is four products where sin and cos of the angle cost some fifty
     nanoseconds each: sums of many sines (the noise family) dominate a step otherwise.
     """
-    for i in range(sn.shape[0]):
-        for j in range(sn.shape[1]):
-            s_new = sn[i, j] * rc[i, j] + cs[i, j] * rs[i, j]
-            cs[i, j] = cs[i, j] * rc[i, j] - sn[i, j] * rs[i, j]
-            sn[i, j] = s_new
+    _rotate(sn, cs, rc, rs)
     e = math.exp(-rate[k] * t)
     n_levels = levels.shape[1]
     index = 0
