@@ -8,6 +8,7 @@ state, so that ``nlverify replay`` rebuilds exactly the same trajectory.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -43,14 +44,22 @@ class CaseBatch:
     def groups(self) -> list[tuple[np.ndarray, DisturbanceBatch]]:
         """The cases by family, each group as its own compact batch (a merged batch pays
         for the union of the families' terms, e.g. 32 sines of ``noise`` for every case)."""
-        if not (self.labels and self.sources) or len(set(self.labels)) == 1:
-            return [(np.arange(len(self)), self.batch)]
+        return list(self._groups)
+
+    @functools.cached_property
+    def _groups(self) -> tuple[tuple[np.ndarray, DisturbanceBatch], ...]:
+        # built once per CaseBatch: a classification evaluates and runs its cases often.
+        # One family is compact already, unless it was selected from a merged batch (the
+        # escapes of one family among the random cases): rebuilt, it drops the others' terms.
+        if not (self.labels and self.sources) or (len(set(self.labels)) == 1
+                                                  and self.batch.family != "mixed"):
+            return ((np.arange(len(self)), self.batch),)
         labels = np.array(self.labels)
         out = []
         for family in dict.fromkeys(self.labels):
             rows = np.flatnonzero(labels == family)
             out.append((rows, from_cases([dict(self.sources[k]) for k in rows])))
-        return out
+        return tuple(out)
 
     def evaluate(self, t: float) -> np.ndarray:
         """The free disturbance signals of every case at time t, shape (N, m)."""

@@ -44,6 +44,12 @@ class Group:
     a: tuple[sp.Symbol, ...]
 
     def key(self) -> str:
+        return self._key
+
+    @functools.cached_property
+    def _key(self) -> str:
+        # Printed once per Group (milliseconds of sympy printing; the engine asks for the
+        # key on every batch), and shared by the models dataclasses.replace derives.
         # A numeric inverse prints as Minv_k(z) whatever M it inverts: the Ms are part of
         # the key, or two models differing only in M would share compiled code.
         return repr((self.exprs, self.x, self.a, numeric_inverses(self.exprs)))
@@ -81,6 +87,11 @@ class SimModel:
 
     def key(self) -> str:
         """A structural key: equal models compile to the same kernels."""
+        return self._key
+
+    @functools.cached_property
+    def _key(self) -> str:
+        # computed once per SimModel: the kernels' caches look it up several times a batch
         return repr((self.mode, self.step, self.period, self.w, self.p,
                      tuple(g.key() for g in self.groups().values())))
 

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from nlverify.memo import ByIdentity
 from nlverify.model.system import T
 from nlverify.sim import vectorized
 from nlverify.sim.compiled_model import Group, SimModel
@@ -154,9 +155,11 @@ def _checked(name: str, group: Group, model: SimModel, labels: tuple[str, ...],
 
     def f(t: Any, x: np.ndarray, a: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         out = plain(t, x, a, w, p)
+        if np.all(np.isfinite(out)):
+            return out
         inputs = np.concatenate([np.atleast_1d(np.asarray(t, dtype=float)).ravel()[:1],
                                  x.ravel(), a.ravel(), w.ravel(), p.ravel()])
-        if not np.all(np.isfinite(out)) and np.all(np.isfinite(inputs)):
+        if np.all(np.isfinite(inputs)):
             fault = locate(group, model, name, labels, dict(zip(symbols, inputs,
                                                                 strict=True)))
             if fault is not None:
@@ -166,6 +169,7 @@ def _checked(name: str, group: Group, model: SimModel, labels: tuple[str, ...],
     return f
 
 
+@ByIdentity  # once per model: a batch replays every escaped trajectory
 def _functions(model: SimModel) -> dict[str, vectorized.GroupFunction]:
     plain = vectorized.functions(model)
     fast = tuple(model.state_names[i] for i in model.fast_index)

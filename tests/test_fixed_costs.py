@@ -1,0 +1,76 @@
+"""The fixed costs around the kernel that a small check no longer pays, same results.
+
+A SimModel's structural key prints every expression (sympy's str): it is printed once per
+expression group, whatever the number of look-ups and of models ``dataclasses.replace``
+derives. The escapes of one family among merged random cases are re-run on that family's
+own compact signals, as the random stage ran them (not on the union of every family's
+terms: 32 sines of noise for a constant bias), so with the random stage's metrics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nlverify.falsify.cases import random_cases
+from nlverify.model.build import build_system
+from nlverify.sim import compiled_model
+from nlverify.sim.compiled_model import sim_model
+from nlverify.sim.engine import SimulationSettings, simulate_batch
+from nlverify.spec.load import load_spec_file
+from tests.conftest import SPECS
+
+
+@pytest.fixture(scope="module")
+def example11():
+    return build_system(load_spec_file(SPECS / "example11.yaml"))
+
+
+def test_model_key_is_printed_once_per_group(example11, monkeypatch) -> None:
+    printed = []
+    original = compiled_model.numeric_inverses  # called once per Group key printed
+
+    def counting(exprs):
+        printed.append(exprs)
+        return original(exprs)
+
+    monkeypatch.setattr(compiled_model, "numeric_inverses", counting)
+    model = sim_model(example11, "continuous")
+    fresh = dataclasses.replace(model)  # a model of its own, its groups not yet printed
+    fresh = dataclasses.replace(fresh, rhs=dataclasses.replace(fresh.rhs),
+                                signals=dataclasses.replace(fresh.signals))
+    keys = {fresh.key() for _ in range(50)}
+    assert len(keys) == 1 and len(printed) == len(fresh.groups()) == 2
+    # a model derived with other nominal values shares the printed groups
+    derived = dataclasses.replace(fresh, p_nominal=fresh.p_nominal + 1.0)
+    assert derived.key() == fresh.key() and len(printed) == 2
+    # a model with another expression has another key
+    other = dataclasses.replace(fresh, rhs=dataclasses.replace(
+        fresh.rhs, exprs=tuple(-e for e in fresh.rhs.exprs)))
+    assert other.key() != fresh.key() and len(printed) == 3
+
+
+def test_one_family_selected_from_merged_cases_runs_as_the_random_stage(example11) -> None:
+    loop = example11.loop
+    cases = random_cases(loop, ["constant", "noise", "piecewise"], 9, seed=3, horizon=5.0)
+    assert cases.batch.family == "mixed"
+    rows = np.flatnonzero(np.array(cases.labels) == "constant")
+    sub = cases.select(rows)  # as classify selects the escapes
+    assert sub.batch.family == "mixed" and "amplitude" in sub.batch.params
+    ((together, compact),) = sub.groups()
+    assert together.tolist() == list(range(len(rows)))
+    assert compact.family == "constant" and sorted(compact.params) == ["offset"]
+    for t in (0.0, 0.7, 1.0, 3.3):  # the dropped terms are exact zeros
+        assert np.array_equal(sub.evaluate(t), sub.batch.evaluate(t))
+    # the random stage ran these cases in their family's group: the same trajectories,
+    # bit for bit (the merged form's levels split steps at jumps no constant signal has)
+    (stage_rows, stage_batch), = [(r, b) for r, b in cases.groups() if b.family == "constant"]
+    assert stage_rows.tolist() == rows.tolist()
+    settings = SimulationSettings(horizon=5.0, divergence_threshold=10.0)
+    got = simulate_batch(example11, compact, settings, x0=sub.x0)
+    stage = simulate_batch(example11, stage_batch, settings, x0=cases.x0[rows])
+    for name in ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
+                 "escape_time"):
+        assert np.array_equal(getattr(got, name), getattr(stage, name), equal_nan=True), name
