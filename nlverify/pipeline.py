@@ -238,13 +238,16 @@ def run_prepared(prepared: Prepared, progress: Progress = no_progress) -> list[C
 
 def _compile_ahead(units: list[WorkUnit]) -> None:
     """Start compiling the simulation kernel of the first check that simulates in a
-    second process, when other checks run before it (:mod:`nlverify.sim.background`)."""
+    second process, when other checks run before it or a child started early prepares
+    the spec (:mod:`nlverify.sim.background`); that child is stopped if none simulates."""
     from nlverify.checks.registry import get_check
+    from nlverify.sim import background
 
     first = next((k for k, unit in enumerate(units)
-                  if getattr(get_check(unit.check), "simulates", False)), 0)
-    if first > 0:
-        from nlverify.sim import background
+                  if getattr(get_check(unit.check), "simulates", False)), None)
+    if first is None:
+        background.stop_early()
+    elif first > 0 or background.started_early():
         from nlverify.units import built_system
 
         unit = units[first]

@@ -126,6 +126,9 @@ def test_the_kernel_compiled_ahead_in_a_child_gives_the_same_results(
     model = sim_model(system_of(path))
     monkeypatch.setattr(kernel, "generic_compiled", lambda: False)
     monkeypatch.setattr(kernel, "COMPILE_SECONDS", {})
+    # the child started once the model is built (a first run ever starts it earlier:
+    # test_a_first_run_compiles_the_kernel_in_a_child_started_before_the_spec_is_prepared)
+    monkeypatch.setattr(background, "start_early", lambda *args: False)
     before = len(background.STARTED)
     code, cold, err = run_cli("check", str(path), "--no-store", "--json")
     assert code in (0, 1), err
@@ -150,3 +153,113 @@ def test_the_kernel_compiled_ahead_in_a_child_gives_the_same_results(
     for field in FIELDS:
         np.testing.assert_allclose(getattr(fast, field), getattr(slow, field),
                                    rtol=RTOL_NUMPY, atol=RTOL_NUMPY, err_msg=field)
+
+
+# A first run ever in a fresh process (empty kernel and numba caches): `nlverify check`,
+# then what the process knows of its kernel. With "failing", the child started early
+# reads its job and exits 1 without compiling anything.
+_FIRST_RUN = """
+import contextlib, io, json, subprocess, sys
+from nlverify.cli import main
+from nlverify.sim import background, kernel
+from nlverify.sim.compiled_model import sim_model
+from tests.conftest import system_of
+
+def failing(args, stdin=subprocess.DEVNULL):
+    return subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.buffer.read(); "
+                             "sys.exit(1)"], stdin=stdin, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+if sys.argv[2] == "failing":
+    background._spawn = failing
+out = io.StringIO()
+with contextlib.redirect_stdout(out):
+    try:
+        main(["check", sys.argv[1], "--no-store", "--json"])
+    except SystemExit as exc:
+        code = exc.code
+model = sim_model(system_of(sys.argv[1]))
+stats = kernel._KERNELS[(model.key(), True)].specialized.stats
+print(json.dumps({"code": code, "early": background.EARLY,
+                  "handed": background.STARTED == [model.key()],
+                  "kind": kernel.kernel_kind(model), "hits": sum(stats.cache_hits.values()),
+                  "misses": sum(stats.cache_misses.values()),
+                  "checks": json.loads(out.getvalue())["checks"]}))
+"""
+
+
+def _first_run(tmp_path: Path, spec: Path, child: str) -> dict[str, object]:
+    cache = tmp_path / child
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "NLVERIFY_CACHE_DIR": str(cache / "nl"),
+           "NUMBA_CACHE_DIR": str(cache / "numba")}
+    done = subprocess.run([sys.executable, "-c", _FIRST_RUN, str(spec), child], env=env,
+                          cwd=ROOT, capture_output=True, text=True, check=True)
+    out: dict[str, object] = json.loads(done.stdout)
+    return out
+
+
+@pytest.mark.slow
+def test_a_first_run_compiles_the_kernel_in_a_child_started_before_the_spec_is_prepared(
+        tmp_path: Path) -> None:
+    """On a fresh installation (empty kernel and numba caches, fresh processes) the check
+    run starts a child before preparing the spec; the child prepares it, compiles the
+    montecarlo model's specialized kernel into the cache, and the engine loads that
+    kernel (numba's counters: a cache hit, no compile). A child that fails leaves the run
+    to compile the kernel itself (a miss, no hit), and both runs give the same verdicts
+    and metrics, bit for bit (the same generated source and options)."""
+    spec = tmp_path / "first.yaml"
+    spec.write_text(SPEC.format(a="0.1313") + "checks:\n  structure: {}\n  montecarlo: "
+                    "{samples: 6, horizon: 2.0}\n")
+    early = _first_run(tmp_path, spec, "working")
+    alone = _first_run(tmp_path, spec, "failing")
+    for run in (early, alone):
+        assert run["code"] in (0, 1) and run["early"] == [str(spec)] and run["handed"]
+        assert run["kind"] == "specialized"
+    assert (early["hits"], early["misses"]) == (1, 0)  # loaded: the child compiled it
+    assert (alone["hits"], alone["misses"]) == (0, 1)  # compiled by the run itself
+    assert early["checks"] == alone["checks"]
+
+
+def test_the_fresh_installation_test_reads_the_kernel_cache_of_specialized(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The check run's test for a first run ever (no generated module in the kernel
+    cache, read without importing numba) looks where the kernels are written, with
+    NLVERIFY_CACHE_DIR, with XDG_CACHE_HOME and with neither."""
+    from nlverify.sim import specialized
+
+    for env in ({"NLVERIFY_CACHE_DIR": str(tmp_path / "a")},
+                {"NLVERIFY_CACHE_DIR": "", "XDG_CACHE_HOME": str(tmp_path / "b")},
+                {"NLVERIFY_CACHE_DIR": "", "XDG_CACHE_HOME": "", "HOME": str(tmp_path / "c")}):
+        for name, value in env.items():
+            monkeypatch.setenv(name, value)
+        assert not background._compiled_anything()
+        module = specialized.cache_dir() / "kernels" / "version" / "m0.py"
+        module.parent.mkdir(parents=True)
+        module.write_text("")
+        assert background._compiled_anything()
+
+
+@pytest.mark.parametrize("args", [("--only", "structure", "--no-store"),
+                                  ("--db", "/proc/no/runs.db")])
+def test_a_child_started_early_is_stopped_when_the_run_does_not_simulate(
+        run_cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        args: tuple[str, ...]) -> None:
+    """On a fresh installation a run that simulates nothing (--only structure), or that
+    stops before its checks (a --db that cannot be written), stops the child started
+    early (here a stand-in that would sleep for a minute) and leaves no child behind."""
+    path = _spec(tmp_path, "0.3301")
+    path.write_text(path.read_text() + "checks:\n  structure: {}\n  montecarlo: {}\n")
+    children: list[subprocess.Popen[bytes]] = []
+
+    def sleeping(argv: list[str], stdin: int = subprocess.DEVNULL) -> subprocess.Popen[bytes]:
+        children.append(subprocess.Popen(
+            [sys.executable, "-c", "import sys, time; sys.stdin.buffer.read(); "
+             "time.sleep(60)"], stdin=stdin))
+        return children[-1]
+
+    monkeypatch.setattr(background, "_spawn", sleeping)
+    monkeypatch.setenv("NLVERIFY_CACHE_DIR", str(tmp_path / "fresh"))
+    code, _, err = run_cli("check", str(path), *args)
+    assert len(children) == 1 and children[0].poll() is not None  # stopped, reaped
+    assert not background.started_early() and not background._RUNNING
+    assert code in (0, 1) if args[0] == "--only" else code >= 2, err

@@ -10,6 +10,7 @@ from typing import Any
 from nlverify.errors import StoreError, UsageError
 from nlverify.pipeline import CheckRun, prepare, run_prepared, store_run
 from nlverify.progress import Progress, no_progress
+from nlverify.sim import background
 from nlverify.spec.overrides import Value
 from nlverify.verdicts import judge
 
@@ -72,17 +73,22 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     code follows the design verdict. Nothing is written unless every check has finished:
     a bad spec, an exception inside a check or an interrupt leave the database as it was.
     """
-    prepared = prepare(path, overrides, only, only_options)
-    if seed is not None:
-        spec = prepared.loaded.spec.model_copy(update={"seed": seed})
-        prepared = dataclasses.replace(
-            prepared, loaded=dataclasses.replace(prepared.loaded, spec=spec))
-    from nlverify.store.db import check_db_path, now
+    # A first run ever: a child compiles the simulation kernel while this prepares the spec
+    background.start_early(path, overrides, only, only_options)
+    try:
+        prepared = prepare(path, overrides, only, only_options)
+        if seed is not None:
+            spec = prepared.loaded.spec.model_copy(update={"seed": seed})
+            prepared = dataclasses.replace(
+                prepared, loaded=dataclasses.replace(prepared.loaded, spec=spec))
+        from nlverify.store.db import check_db_path, now
 
-    if store_results:
-        check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
-    started = now()
-    results = run_prepared(prepared, progress or no_progress)
+        if store_results:
+            check_db_path(db_path)  # fail early on a bad --db, but write nothing yet
+        started = now()
+        results = run_prepared(prepared, progress or no_progress)
+    finally:
+        background.stop_early()  # not handed over: the spec or --db was refused
     judged = expect or not prepared.changes_design
     expected = {k: v for k, v in prepared.loaded.spec.expect.items()
                 if judged and (only is None or k.partition(":")[0] == only)}
