@@ -183,13 +183,13 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
     ``only_options`` (with ``only``) override the spec's options of that check, as a
     command's own flags do (``nlverify incremental --radius ...``).
     """
-    from nlverify.checks.registry import load_all
+    from nlverify.checks.registry import check_names, get_check
 
-    registry = load_all()
+    registry = check_names()  # only the checks planned are imported, below
     requested = loaded.spec.check_options()
     for name in requested:
         if name not in registry:
-            close = difflib.get_close_matches(name, list(registry), n=1)
+            close = difflib.get_close_matches(name, registry, n=1)
             raise loaded.error(f"unknown check '{name}' (available: {', '.join(registry)})",
                                ("checks", name) if isinstance(loaded.spec.checks, dict)
                                else ("checks", list(requested).index(name)),
@@ -205,7 +205,8 @@ def plan_checks(loaded: LoadedSpec, only: str | None = None,
         requested = {only: merge_options(requested.get(only, {}), only_options or {})}
     plan = []
     for name, raw in requested.items():
-        check = registry[name]
+        check = get_check(name)
+        assert check is not None  # every name in check_names() registers its check
         # Located like any spec error: FILE:LINE:COL: checks.NAME.option: message (hint).
         options = validate_part(loaded, check.Options, raw, ("checks", name))
         plan.append(PlannedCheck(check, options))

@@ -53,8 +53,14 @@ def spec_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def test_validate_imports_no_simulation_solver_or_plotting(spec_file: Path) -> None:
-    modules = imported_by("validate", str(spec_file))
+@pytest.fixture(scope="module")
+def validate_modules(spec_file: Path) -> set[str]:
+    return imported_by("validate", str(spec_file))
+
+
+def test_validate_imports_no_simulation_solver_or_plotting(validate_modules: set[str]
+                                                           ) -> None:
+    modules = validate_modules
     assert "sympy" in modules  # the model was built (else the test proves nothing)
     assert {m for m in UNUSED_BY_VALIDATE if m in modules} == set()
 
@@ -67,3 +73,18 @@ def test_results_list_imports_no_numerical_stack(tmp_path: Path) -> None:
     modules = imported_by("results", "list", "--db", str(db))
     assert "nlverify.render.store" in modules  # the listing was rendered
     assert {m for m in UNUSED_BY_RESULTS if m in modules} == set()
+
+
+def test_validate_imports_only_the_checks_it_plans(validate_modules: set[str]) -> None:
+    # the spec plans structure, incremental, lyapunov and montecarlo, not these
+    modules = validate_modules
+    unplanned = ("nlverify.checks.lambda_program", "nlverify.checks.requirements",
+                 "nlverify.checks.harmonics")
+    assert "nlverify.checks.montecarlo" in modules
+    assert {m for m in unplanned if m in modules} == set()
+
+
+def test_every_listed_check_module_registers_its_name() -> None:
+    from nlverify.checks.registry import CHECK_MODULES, check_names, load_all
+
+    assert list(load_all()) == check_names() == list(CHECK_MODULES)

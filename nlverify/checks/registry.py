@@ -1,7 +1,9 @@
 """The registry of checks. Each check declares its options model and what it applies to.
 
-A check module registers itself with :func:`register`; :func:`load_all` imports every
-check module so the registry is complete.
+A check module registers itself with :func:`register`. The checks' names are known without
+importing their modules (:data:`CHECK_MODULES`): :func:`get_check` imports only the module
+of the check asked for (they import scipy, cvxpy and the simulation engine), and
+:func:`load_all` every one.
 """
 
 from __future__ import annotations
@@ -51,8 +53,11 @@ class Check(Protocol):
 
 
 _CHECKS: dict[str, Check] = {}
-CHECK_MODULES = ("structure", "incremental", "montecarlo", "lyapunov", "lambda_program",
-                 "requirements", "harmonics")
+# each check's name and the module of nlverify.checks that registers it, in the order
+# checks are listed
+CHECK_MODULES = {"structure": "structure", "incremental": "incremental",
+                 "montecarlo": "montecarlo", "lyapunov": "lyapunov", "lambda": "lambda_program",
+                 "requirements": "requirements", "harmonics": "harmonics"}
 
 
 def register(check: Check) -> Check:
@@ -62,10 +67,18 @@ def register(check: Check) -> Check:
 
 def load_all() -> dict[str, Check]:
     """Every registered check, by name, in registration order."""
-    for module in CHECK_MODULES:
-        importlib.import_module(f"nlverify.checks.{module}")
+    for name in CHECK_MODULES:
+        get_check(name)
     return dict(_CHECKS)
 
 
+def check_names() -> list[str]:
+    """The name of every check, in order, without importing any check module."""
+    return [*CHECK_MODULES, *(name for name in _CHECKS if name not in CHECK_MODULES)]
+
+
 def get_check(name: str) -> Check | None:
-    return load_all().get(name)
+    """The check of that name (its module imported now), or None."""
+    if name not in _CHECKS and name in CHECK_MODULES:
+        importlib.import_module(f"nlverify.checks.{CHECK_MODULES[name]}")
+    return _CHECKS.get(name)

@@ -57,7 +57,9 @@ def compile_vector(
     [[3.0, 6.0], [2.0, 2.0]]
     """
     forms = [numerically_stable_form(as_expr(e)) if simplify else as_expr(e) for e in exprs]
-    raw = sp.lambdify(list(args), forms, modules="numpy", cse=True)
+    # numpy's own namespace, not modules="numpy": that runs `from numpy import *`, which
+    # imports numpy.f2py, testing and ma (0.2 s of every command); same printer and names
+    raw = sp.lambdify(list(args), forms, modules=[np], cse=True)
     count = len(forms)
 
     def evaluate(*values: Any) -> np.ndarray:
