@@ -18,7 +18,7 @@ import pytest
 from nlverify.model.build import build_system
 from nlverify.sim import kernel, specialized, vectorized
 from nlverify.sim.compiled_model import sim_model
-from nlverify.sim.disturbances import draw
+from nlverify.sim.disturbances import DisturbanceBatch, draw, from_cases
 from nlverify.sim.stepping import Metrics, make_grid
 from nlverify.spec.load import load_spec_file
 from tests.conftest import ROOT, Cli, system_of
@@ -57,14 +57,39 @@ def _agree(a: Metrics, b: Metrics, what: str, rtol: float = RTOL) -> None:
             f"{what}: {field} differs by {np.max(diff / scale):.3g} (relative)")
 
 
-def _three_engines(path: Path, family: str, horizon: float = 2.0) -> None:
+def _identical(a: Metrics, b: Metrics, what: str) -> None:
+    for field in FIELDS:
+        x, y = getattr(a, field), getattr(b, field)
+        assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), (
+            f"{what}: {field} differs in its bits")
+
+
+# A batch of every family's trajectories merged into the common form (from_cases): sines,
+# decays and levels in one batch, the levels' jumps split with sines evaluated exactly.
+MIXED = ("sinusoid", "piecewise", "decaying", "noise", "constant")
+
+
+def _batch(family: str, n: int, bounds: np.ndarray, horizon: float) -> DisturbanceBatch:
+    def one(name: str) -> DisturbanceBatch:
+        # a hold off the step grid: jumps inside steps split them
+        options = {"horizon": horizon, "hold": 0.2937} if name == "piecewise" else {}
+        return draw(name, n, bounds, seed=3, **options)
+
+    if family != "mixed":
+        return one(family)
+    return from_cases([one(MIXED[k % len(MIXED)]).case(k) for k in range(n)])
+
+
+def _three_engines(path: Path, family: str, horizon: float = 2.0,
+                   exact: bool = False) -> None:
+    """``exact``: the specialized kernel's metrics equal the generic kernel's bit for bit
+    (the same operations in the same order), else within RTOL."""
     spec = load_spec_file(str(path))
     system = build_system(spec)
     model = sim_model(system)
     n = 5
     grid = make_grid(model, horizon, None, 4, None, 1e6)
-    options = {"horizon": horizon, "hold": 0.3} if family == "piecewise" else {}
-    batch = draw(family, n, system.loop.w_bound, seed=3, **options)
+    batch = _batch(family, n, system.loop.w_bound, horizon)
     rng = np.random.default_rng(1)
     x0 = np.tile(model.x0, (n, 1)) + 0.05 * rng.standard_normal((n, model.n_states))
     p = np.tile(model.p_nominal, (n, 1))
@@ -82,16 +107,19 @@ def _three_engines(path: Path, family: str, horizon: float = 2.0) -> None:
     a, _ = fast(model, batch, x0, p, grid)
     b, _ = generic(model, batch, x0, p, grid)
     c, _ = vectorized.run_chunk(model, batch, x0, p, grid)
-    _agree(a, b, f"{path.name} specialized vs generic")
+    (_identical if exact else _agree)(a, b, f"{path.name} specialized vs generic")
     _agree(a, c, f"{path.name} specialized vs numpy", RTOL_NUMPY)
 
 
 # The specialized loop has two paths: w the same at every step (zero, constant, vertex)
-# and w evaluated per step (sines and decays; levels split at their jumps).
+# and w evaluated per step, whose evaluation depends on what the trajectory's w holds
+# (sines or not, a decay or not, levels alone: a segment's three stages share one w);
+# each family takes its own, the mixed batch all of them in one batch.
 @pytest.mark.parametrize("name", ["appendixA-model-follower.yaml", "example11.yaml"])
-@pytest.mark.parametrize("family", ["constant", "noise"])
+@pytest.mark.parametrize("family", ["constant", "sinusoid", "multisine", "decaying",
+                                    "piecewise", "noise", "mixed"])
 def test_specialized_generic_and_numpy_agree(name: str, family: str) -> None:
-    _three_engines(ROOT / "specs" / name, family)
+    _three_engines(ROOT / "specs" / name, family, exact=True)
 
 
 @pytest.mark.slow
