@@ -65,6 +65,7 @@ def _printer() -> PythonCodePrinter:
 
 
 _JIT = "@numba.njit(cache=True, error_model='numpy')\n"
+_INLINE = "@numba.njit(cache=True, error_model='numpy', inline='always')\n"
 
 
 def _float(code: str, expr: sp.Expr) -> str:
@@ -138,8 +139,8 @@ def _indent(lines: list[str], level: int = 1) -> list[str]:
     return ["    " * level + line for line in lines]
 
 
-def _function(head: str, body: list[str]) -> str:
-    return _JIT + f"def {head}:\n" + "\n".join(_indent(body)) + "\n"
+def _function(head: str, body: list[str], jit: str = _JIT) -> str:
+    return jit + f"def {head}:\n" + "\n".join(_indent(body)) + "\n"
 
 
 def helpers_source(model: SimModel) -> str:
@@ -389,7 +390,9 @@ def disturbance_source(model: SimModel) -> str:
              *(f"    v{j} += amplitude[k, i, {j}] * sn[i, {j}]" for j in range(n_w)),
              "if levels.shape[1]:", *(f"    v{j} += levels[k, index, {j}]" for j in range(n_w)),
              f"return {_each(n_w, 'v{i}')}"]
-    return _function("_w(k, e, index, offset, decay, amplitude, sn, levels)", body)
+    # inlined by numba: a call would pass its six arrays field by field every stage
+    return _function("_w(k, e, index, offset, decay, amplitude, sn, levels)", body,
+                     _INLINE)
 
 
 def _module_source(model: SimModel) -> str:
