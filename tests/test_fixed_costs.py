@@ -2,9 +2,11 @@
 
 A SimModel's structural key prints every expression (sympy's str): it is printed once per
 expression group, whatever the number of look-ups and of models ``dataclasses.replace``
-derives. The escapes of one family among merged random cases are re-run on that family's
-own compact signals, as the random stage ran them (not on the union of every family's
-terms: 32 sines of noise for a constant bias), so with the random stage's metrics.
+derives, and a System's model is one object however often the engine asks (a Runtime
+view's too, with that System's values). The escapes of one family among merged random
+cases are re-run on that family's own compact signals, as the random stage ran them (not
+on the union of every family's terms: 32 sines of noise for a constant bias), so with the
+random stage's metrics.
 """
 
 from __future__ import annotations
@@ -15,11 +17,11 @@ import numpy as np
 import pytest
 
 from nlverify.falsify.cases import random_cases
-from nlverify.model.build import build_system
+from nlverify.model.build import build_system, build_template, instantiate
 from nlverify.sim import compiled_model
 from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.engine import SimulationSettings, simulate_batch
-from nlverify.spec.load import load_spec_file
+from nlverify.spec.load import load_spec_file, load_spec_text
 from tests.conftest import SPECS
 
 
@@ -50,6 +52,25 @@ def test_model_key_is_printed_once_per_group(example11, monkeypatch) -> None:
     other = dataclasses.replace(fresh, rhs=dataclasses.replace(
         fresh.rhs, exprs=tuple(-e for e in fresh.rhs.exprs)))
     assert other.key() != fresh.key() and len(printed) == 3
+
+
+def test_a_runtime_view_is_one_model_per_system() -> None:
+    template = build_template(load_spec_text("""nlverify: 1
+name: offset
+parameters: {a: 0.0}
+plant:
+  states: {x: 0.5}
+  inputs: [u]
+  outputs: {y: x}
+  dynamics: {x: "-x + a + u"}
+controller: {map: "0"}
+""", "offset.yaml"))
+    one, two = (instantiate(template, {"a": v}, runtime=["a"]) for v in (0.25, 1 / 3))
+    model = sim_model(one)
+    assert sim_model(one) is model and model.p_nominal.tolist() == [0.25]
+    other = sim_model(two)
+    assert other is not model and other.p_nominal.tolist() == [1 / 3]
+    assert other.key() == model.key()  # one kernel for both values
 
 
 def test_one_family_selected_from_merged_cases_runs_as_the_random_stage(example11) -> None:

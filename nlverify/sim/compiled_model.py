@@ -135,9 +135,17 @@ def sim_model(system: System, sampling: Sampling = "spec") -> SimModel:
     ModelError
         For ``zoh`` / ``tustin`` on a controller that is not LTI on e = r - ŷ.
     """
+    return _view(_Ref(system), sampling)
+
+
+@functools.lru_cache(maxsize=64)
+def _view(ref: _Ref, sampling: Sampling) -> SimModel:
+    # One object per System and sampling, a Runtime view's too: the engine asks once per
+    # batch, and the caches found by identity (numpy functions, domain replay) keep it.
+    system = ref.system
     runtime = system.runtime
     if runtime is None or runtime.loop is not system.loop:
-        return _sim_model(_Ref(system), sampling)
+        return _sim_model(ref, sampling)
     model = _sim_model(_Ref(runtime.system), sampling)
     return dataclasses.replace(model, p_nominal=nominal_parameters(model.p, system))
 
