@@ -6,7 +6,8 @@ derives, and a System's model is one object however often the engine asks (a Run
 view's too, with that System's values). The escapes of one family among merged random
 cases are re-run on that family's own compact signals, as the random stage ran them (not
 on the union of every family's terms: 32 sines of noise for a constant bias), so with the
-random stage's metrics.
+random stage's metrics. A run asked without domain exits (escape times, margins) skips
+the replay of each escape and has the same metrics.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from nlverify.falsify.cases import random_cases
 from nlverify.model.build import build_system, build_template, instantiate
 from nlverify.sim import compiled_model
 from nlverify.sim.compiled_model import sim_model
+from nlverify.sim.disturbances import constant
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.spec.load import load_spec_file, load_spec_text
 from tests.conftest import SPECS
@@ -95,3 +97,29 @@ def test_one_family_selected_from_merged_cases_runs_as_the_random_stage(example1
     for name in ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
                  "escape_time"):
         assert np.array_equal(getattr(got, name), getattr(stage, name), equal_nan=True), name
+
+
+def test_a_run_without_exits_has_the_same_metrics_and_no_replay() -> None:
+    # x' = sqrt(x) - 1 + b from x(0) = 1/2 under constant biases b < 1: x reaches 0 and
+    # sqrt its domain's edge at t* = -2 s0 - 2 c ln(1 - s0 / c), c = 1 - b, s0 = sqrt(1/2)
+    system = build_system(load_spec_text("""nlverify: 1
+name: domain-sqrt
+plant:
+  states: {x: 0.5}
+  inputs: [u]
+  outputs: {y: x}
+  dynamics: {x: "sqrt(x) - 1 + u"}
+controller: {map: "0*y"}
+disturbances: {u1: {bound: 0.1}}
+""", "sqrt.yaml"))
+    b = np.array([-0.1, 0.0, 0.1])
+    batch = constant(np.column_stack([b, np.zeros(3)]))  # (u1, u2), u2 = 0
+    settings = SimulationSettings(horizon=5.0)
+    told = simulate_batch(system, batch, settings)
+    quiet = simulate_batch(system, batch, settings, exits=False)
+    s0, c = np.sqrt(0.5), 1.0 - b
+    assert told.escape_time == pytest.approx(-2 * s0 - 2 * c * np.log(1 - s0 / c), abs=2e-3)
+    assert sorted(told.domain) == [0, 1, 2] and quiet.domain == {}
+    for name in ("sup_state", "sup_y", "sup_u", "sup_error", "final_error", "final_state",
+                 "escape_time"):
+        assert np.array_equal(getattr(told, name), getattr(quiet, name), equal_nan=True)

@@ -73,7 +73,7 @@ def optimize(sim: Simulator, seed: int, sinusoid: Mapping[str, float]
 
     def objective(z: np.ndarray) -> np.ndarray:
         params = np.asarray(z).T  # vectorized: z is (dims, S)
-        score = margin(quiet.run(cases_from_parameters(loop, params)), o)
+        score = margin(quiet.run(cases_from_parameters(loop, params), exits=False), o)
         seen.append((params, score))
         # deferred updating: one call per generation, maxiter + 1 in all
         sim.progress(f"generation {len(seen)} of {o.optimizer_iterations + 1}",

@@ -436,11 +436,11 @@ def _acceleration(sim: Simulator, sub: CaseBatch, t_b: np.ndarray, horizon: floa
     a slow passage, say), where the first cannot resolve the times.
     Per case: (escape?, the exponential rate between B^(1/2) and B, the reason).
     """
-    t_q = sim.run(sub, horizon, B ** 0.25).escape_time
-    t_a = sim.run(sub, horizon, math.sqrt(B)).escape_time
+    t_q = sim.run(sub, horizon, B ** 0.25, exits=False).escape_time
+    t_a = sim.run(sub, horizon, math.sqrt(B), exits=False).escape_time
     later = float(min(sim.options.extend * horizon,
                       horizon + 4.0 * float(np.nanmax(t_b - t_a, initial=0.0)) + 1.0))
-    t_c = sim.run(sub, max(later, horizon), B ** 1.5).escape_time
+    t_c = sim.run(sub, max(later, horizon), B ** 1.5, exits=False).escape_time
     out = []
     for j in range(len(sub)):
         before, first, second = t_a[j] - t_q[j], t_b[j] - t_a[j], t_c[j] - t_b[j]
@@ -467,7 +467,9 @@ def _extended(sim: Simulator, sub: CaseBatch, base: Outcomes, rows: np.ndarray,
     o = sim.options
     scale = time_scale(sim, base.horizon)
     E = scale.horizon
-    quarter, half, ext = sim.run(sub, E / 4), sim.run(sub, E / 2), sim.run(sub, E)
+    # only the full run's domain exits are read
+    quarter, half = sim.run(sub, E / 4, exits=False), sim.run(sub, E / 2, exits=False)
+    ext = sim.run(sub, E)
     loop = sim.system.loop
     settle = np.zeros(len(rows), dtype=bool)
     # the distance to the equilibrium found (NaN where none): |x − x*| ~ e^(a t) exactly
@@ -597,7 +599,7 @@ def _shrinking(sim: Simulator, cases: CaseBatch, base: Outcomes, kind: np.ndarra
     rows = np.flatnonzero((kind == "tracking") & (base.window_error >= tracking.final))
     if not rows.size:
         return
-    before = sim.run(cases.select(rows), base.horizon - window).window_error
+    before = sim.run(cases.select(rows), base.horizon - window, exits=False).window_error
     for k, earlier in zip(rows, before, strict=True):
         if base.window_error[k] < SHRINKING * earlier:
             reason[k] += (f"; the error is still shrinking at T (sup {earlier:.4g} over "

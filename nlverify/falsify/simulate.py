@@ -39,7 +39,9 @@ class Outcomes:
     sup_error: np.ndarray  # sup |r − y| after the transient, inf where diverged
     escape_time: np.ndarray  # first time |x| ≥ threshold (or non-finite), NaN if none
     window_error: np.ndarray  # sup |r − y| over the final window; NaN without final bound
-    domain: np.ndarray  # str: how the case left the model's domain ("" where it did not)
+    # str: how the case left the model's domain ("" where it did not, or where the run
+    # was asked without exits: Simulator.run(..., exits=False))
+    domain: np.ndarray
 
     @property
     def left_domain(self) -> np.ndarray:
@@ -118,7 +120,10 @@ class Simulator:
                 [max(0.0, s.horizon - window), s.horizon]}
 
     def run(self, cases: CaseBatch, horizon: float | None = None,
-            threshold: float | None = None) -> Outcomes:
+            threshold: float | None = None, exits: bool = True) -> Outcomes:
+        """The outcomes of one run of the cases; ``exits=False`` skips telling domain
+        exits from escapes (a replay of every escaped case) for a caller that uses only
+        the metrics, such as escape times or margins."""
         settings = self.settings(horizon, threshold)
         n, n_states = len(cases), len(self.system.loop.states)
         fields = {"sup_state": np.zeros(n), "sup_y": np.zeros(n),
@@ -127,7 +132,7 @@ class Simulator:
                   "escape_time": np.zeros(n)}
         domain = np.full(n, "", dtype=object)
         if n:
-            self._simulate(cases, settings, fields, domain)
+            self._simulate(cases, settings, fields, domain, exits)
         fields["window_error"] = np.full(n, np.nan)
         if n and self.window is not None:
             if self._window_only():
@@ -135,14 +140,14 @@ class Simulator:
             else:
                 window = {"sup_error": np.zeros(n)}
                 self._simulate(cases, self.settings(horizon, threshold, max(
-                    0.0, settings.horizon - self.window)), window, domain.copy())
+                    0.0, settings.horizon - self.window)), window, domain.copy(), False)
                 fields["window_error"] = window["sup_error"]
         sup_output = fields.pop("sup_y")
         return Outcomes(settings.horizon, settings.divergence_threshold, **fields,
                         sup_output=sup_output, domain=domain)
 
     def _simulate(self, cases: CaseBatch, settings: SimulationSettings,
-                  fields: dict[str, np.ndarray], domain: np.ndarray) -> None:
+                  fields: dict[str, np.ndarray], domain: np.ndarray, exits: bool) -> None:
         """Fill the given fields of every case, and how cases left the model's domain,
         from one run with the settings."""
         # A merged batch pays for the union of its families' terms (32 sines of the noise
@@ -155,7 +160,7 @@ class Simulator:
                 self.progress(f"{family}: {message}", (done + fraction * size) / n)
 
             result = simulate_batch(self.system, batch, settings, x0=cases.x0[rows],
-                                    engine=self.options.engine, progress=moved)
+                                    engine=self.options.engine, progress=moved, exits=exits)
             done += len(rows)
             for key, array in fields.items():
                 value = getattr(result, key)

@@ -158,7 +158,8 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
                    settings: SimulationSettings = SimulationSettings(),  # noqa: B008
                    x0: np.ndarray | None = None, engine: str = "fast",
                    progress: Progress = no_progress,
-                   parameters: Mapping[str, Any] | None = None) -> BatchResult:
+                   parameters: Mapping[str, Any] | None = None,
+                   exits: bool = True) -> BatchResult:
     """Simulate N closed-loop trajectories, one per disturbance signal of the batch.
 
     Parameters
@@ -178,6 +179,10 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     parameters
         Per-trajectory values (scalars or (N,) arrays) of parameters the System keeps
         symbolic (see ``build_system(..., symbolic=...)``); others take their nominal value.
+    exits
+        Tell the escaped trajectories that left the model's domain (``BatchResult.domain``,
+        a replay of each escape); False leaves ``domain`` empty, for a caller that uses
+        only the metrics (they are the same either way).
 
     Returns
     -------
@@ -210,7 +215,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
     progress("simulation done", 1.0)
     metrics = Metrics.concatenate(parts) if parts else Metrics.empty(0, model)
     _escaped_at_start(metrics, x, settings.divergence_threshold)
-    exits = domain_exits(runner, model, grid, disturbance, x, p, metrics)
+    found = domain_exits(runner, model, grid, disturbance, x, p, metrics) if exits else {}
     elapsed = time.perf_counter() - started
     traces = _traces(settings.keep, metrics, runner, model, disturbance, x, p, grid)
     estimate = _step_halving(runner, model, settings, disturbance, x, p, metrics) \
@@ -219,7 +224,7 @@ def simulate_batch(system: System, disturbance: DisturbanceBatch,
                        metrics.sup_error, metrics.final_error, metrics.final_state,
                        metrics.escape_time, ~np.isnan(metrics.escape_time), traces, estimate,
                        engine if runner is not vectorized.run_chunk else "numpy", elapsed,
-                       grid, compile_s, exits)
+                       grid, compile_s, found)
 
 
 def _escaped_at_start(metrics: Metrics, x0: np.ndarray, threshold: float) -> None:
