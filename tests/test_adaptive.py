@@ -268,7 +268,9 @@ def test_report_runs_against_solve_ivp(run_cli, name):
     T, dt = 10.0, 2.5e-4  # the spec's horizon and step: the engine takes its peaks there
     rhs = _report_loop(f, df, d2f, theta, gamma, r)
     n = 12 + 3 * 6 + 1 + 6 + 3  # plant, C, ideal loop, ζ (h2 of order 6), h1, H, ψ̂
-    sol = solve_ivp(rhs, (0, T), np.zeros(n), method="LSODA", rtol=1e-10, atol=1e-12,
+    # DOP853: LSODA at this tolerance takes 1e5 steps on the rational run (30 s CPU), the
+    # explicit 8th-order method 7e3 (10 s); the two agree to 2e-11 relative on every metric
+    sol = solve_ivp(rhs, (0, T), np.zeros(n), method="DOP853", rtol=1e-10, atol=1e-12,
                     dense_output=True)
     t = np.arange(0.0, T + dt / 2, dt)
     Z = sol.sol(t)

@@ -20,6 +20,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+import yaml
 
 from tests.conftest import ROOT
 
@@ -305,14 +306,64 @@ def test_a_failing_unit_is_a_junit_error_and_the_rest_still_runs(run_cli, tmp_pa
     assert root.get("errors") == "1"
 
 
+CATALOG = ROOT / "campaigns" / "report-catalog.yaml"
+
+
+def _catalog_entries() -> list[dict]:
+    return list(yaml.safe_load(CATALOG.read_text())["specs"])
+
+
+def _bare(entry: dict) -> bool:
+    """An entry that runs a spec's own checks with its own options and expectations (just
+    a ``path``): exactly what tests/test_catalog_golden.py runs and compares, verdicts
+    included, to its goldens; the others carry options, grids, scenarios or expectations
+    of the campaign's own."""
+    return set(entry) == {"path"}
+
+
+def test_report_catalog_plain_entries_hold_their_verdicts_on_the_goldens() -> None:
+    """The bare entries' cases, judged by the campaign's own judge on the golden results:
+    test_catalog_golden keeps the engine's results equal to those (verdicts exactly), so
+    together they hold the campaign's verdicts without running these specs a second time.
+    Their units are deterministic but for example15's sampled search (same verdicts, seen
+    on a full campaign run); .github/workflows/campaign.yml runs the whole file."""
+    from nlverify.campaign.judge import judge_case
+    from nlverify.campaign.model import load_campaign_file
+    from nlverify.campaign.plan import plan_campaign
+    from nlverify.verdicts import CheckResult
+
+    entries = _catalog_entries()
+    plan = plan_campaign(load_campaign_file(CATALOG))
+    cases = [c for c in plan.cases if _bare(entries[c.entry])]
+    assert len(cases) >= sum(map(_bare, entries))  # a glob gives one case per spec
+    for case in cases:
+        golden = json.loads((ROOT / "tests" / "golden" / "catalog" /
+                             f"{case.spec_name}.json").read_text())
+        checks = {u.work.check for u in case.units}
+        # without evidence: the goldens leave out its wall times, and judging needs none
+        results = [CheckResult.from_json({k: v for k, v in r.items() if k != "evidence"})
+                   for r in golden if r["check"] in checks]
+        assert results, case.id
+        outcome = judge_case(case, [("golden", results)], [], [], 0.0)
+        assert outcome.status == "passed", (case.id, outcome.problems())
+
+
 @pytest.mark.slow
 def test_report_catalog_campaign_holds_every_expected_verdict(run_cli, tmp_path: Path
                                                               ) -> None:
+    """The entries of the catalog campaign with options, grids or expectations of their own,
+    run as a campaign (the bare ones are judged above on the goldens)."""
+    own = [e for e in _catalog_entries() if not _bare(e)]
+    assert own
+    text = yaml.safe_load(CATALOG.read_text())
+    text["specs"] = [{**e, "path": str((CATALOG.parent / e["path"]).resolve())} for e in own]
+    path = tmp_path / "catalog.yaml"
+    path.write_text(yaml.safe_dump(text, sort_keys=False))
     junit = tmp_path / "catalog.xml"
-    code, out, err = run_cli("campaign", str(ROOT / "campaigns" / "report-catalog.yaml"),
-                             "--db", str(tmp_path / "c.db"), "--junit", str(junit),
-                             "--workers", "2", "--json")
+    code, out, err = run_cli("campaign", str(path), "--db", str(tmp_path / "c.db"),
+                             "--junit", str(junit), "--workers", "2", "--json")
     data = json.loads(out)
     problems = {c["case"]: c["problems"] for c in data["cases"] if c["status"] != "passed"}
     assert code == 0 and not problems, problems
+    assert data["summary"]["cases"] >= len(own)
     check_junit_structure(ET.parse(junit).getroot())
