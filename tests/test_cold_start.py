@@ -128,7 +128,7 @@ def test_the_kernel_compiled_ahead_in_a_child_gives_the_same_results(
     monkeypatch.setattr(kernel, "COMPILE_SECONDS", {})
     # the child started once the model is built (a first run ever starts it earlier:
     # test_a_first_run_compiles_the_kernel_in_a_child_started_before_the_spec_is_prepared)
-    monkeypatch.setattr(background, "start_early", lambda *args: False)
+    monkeypatch.setattr(background, "start_early", lambda: False)
     before = len(background.STARTED)
     code, cold, err = run_cli("check", str(path), "--no-store", "--json")
     assert code in (0, 1), err
@@ -157,7 +157,7 @@ def test_the_kernel_compiled_ahead_in_a_child_gives_the_same_results(
 
 # A first run ever in a fresh process (empty kernel and numba caches): `nlverify check`,
 # then what the process knows of its kernel. With "failing", the child started early
-# reads its job and exits 1 without compiling anything.
+# reads the model's path, removes the file and exits 1 without compiling anything.
 _FIRST_RUN = """
 import contextlib, io, json, subprocess, sys
 from nlverify.cli import main
@@ -166,9 +166,9 @@ from nlverify.sim.compiled_model import sim_model
 from tests.conftest import system_of
 
 def failing(args, stdin=subprocess.DEVNULL):
-    return subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.buffer.read(); "
-                             "sys.exit(1)"], stdin=stdin, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    return subprocess.Popen([sys.executable, "-c", "import os, sys; "
+                             "os.unlink(sys.stdin.readline().strip()); sys.exit(1)"],
+                            stdin=stdin, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 if sys.argv[2] == "failing":
     background._spawn = failing
@@ -180,7 +180,7 @@ with contextlib.redirect_stdout(out):
         code = exc.code
 model = sim_model(system_of(sys.argv[1]))
 stats = kernel._KERNELS[(model.key(), True)].specialized.stats
-print(json.dumps({"code": code, "early": background.EARLY,
+print(json.dumps({"code": code, "early": len(background.EARLY),
                   "handed": background.STARTED == [model.key()],
                   "kind": kernel.kernel_kind(model), "hits": sum(stats.cache_hits.values()),
                   "misses": sum(stats.cache_misses.values()),
@@ -202,18 +202,19 @@ def _first_run(tmp_path: Path, spec: Path, child: str) -> dict[str, object]:
 def test_a_first_run_compiles_the_kernel_in_a_child_started_before_the_spec_is_prepared(
         tmp_path: Path) -> None:
     """On a fresh installation (empty kernel and numba caches, fresh processes) the check
-    run starts a child before preparing the spec; the child prepares it, compiles the
-    montecarlo model's specialized kernel into the cache, and the engine loads that
-    kernel (numba's counters: a cache hit, no compile). A child that fails leaves the run
-    to compile the kernel itself (a miss, no hit), and both runs give the same verdicts
-    and metrics, bit for bit (the same generated source and options)."""
+    run starts a child before preparing the spec; handed the model once it is built, the
+    child compiles the montecarlo model's specialized kernel into the cache, and the
+    engine loads that kernel (numba's counters: a cache hit, no compile). A child that
+    fails leaves the run to compile the kernel itself (a miss, no hit), and both runs
+    give the same verdicts and metrics, bit for bit (the same generated source and
+    options)."""
     spec = tmp_path / "first.yaml"
     spec.write_text(SPEC.format(a="0.1313") + "checks:\n  structure: {}\n  montecarlo: "
                     "{samples: 6, horizon: 2.0}\n")
     early = _first_run(tmp_path, spec, "working")
     alone = _first_run(tmp_path, spec, "failing")
     for run in (early, alone):
-        assert run["code"] in (0, 1) and run["early"] == [str(spec)] and run["handed"]
+        assert run["code"] in (0, 1) and run["early"] == 1 and run["handed"]
         assert run["kind"] == "specialized"
     assert (early["hits"], early["misses"]) == (1, 0)  # loaded: the child compiled it
     assert (alone["hits"], alone["misses"]) == (0, 1)  # compiled by the run itself
@@ -253,8 +254,8 @@ def test_a_child_started_early_is_stopped_when_the_run_does_not_simulate(
 
     def sleeping(argv: list[str], stdin: int = subprocess.DEVNULL) -> subprocess.Popen[bytes]:
         children.append(subprocess.Popen(
-            [sys.executable, "-c", "import sys, time; sys.stdin.buffer.read(); "
-             "time.sleep(60)"], stdin=stdin))
+            [sys.executable, "-c", "import sys, time; sys.stdin.read(); time.sleep(60)"],
+            stdin=stdin))
         return children[-1]
 
     monkeypatch.setattr(background, "_spawn", sleeping)

@@ -73,8 +73,8 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     code follows the design verdict. Nothing is written unless every check has finished:
     a bad spec, an exception inside a check or an interrupt leave the database as it was.
     """
-    # A first run ever: a child compiles the simulation kernel while this prepares the spec
-    background.start_early(path, overrides, only, only_options)
+    # A first run ever: a child starts compiling the simulation kernel while this prepares
+    background.start_early()
     try:
         prepared = prepare(path, overrides, only, only_options)
         if seed is not None:

@@ -17,13 +17,14 @@ the model can be printed. A child still compiling when the process ends is stopp
 
 On the very first run (:func:`start_early`: the kernel cache holds no generated module
 yet, which is read without importing numba or sympy) the child is started before the
-spec is even prepared: it prepares the spec itself from its file and overrides
-(:func:`nlverify.pipeline.prepare`, as the check run does), builds the model of the
-check that simulates and compiles its kernel, if the same tests say it pays, while the
-check run prepares the spec too (its imports and model build, some 2.5 s, then run on
-two cores at once). The check run hands that child its model (:func:`start`) or stops
-it when no check simulates. Its output goes nowhere, it writes only the kernel cache,
-and whatever becomes of it the engine compiles the kernel itself if it finds none.
+spec is even prepared: while the check run prepares the spec and runs its first checks,
+it imports the engine and compiles what every model's specialized kernel calls (the
+disturbance helpers of :mod:`nlverify.sim.kernel`, which numba then caches once for the
+installation, 1-3 s of CPU), then waits on its stdin for the model. The check run hands
+it the model when it is built (:func:`start`, with the tests above) or stops it when no
+check simulates or the model's kernel need not be compiled. Its output goes nowhere, it
+writes only numba's cache, and whatever becomes of it the engine compiles the kernel
+itself if it finds none.
 """
 
 from __future__ import annotations
@@ -34,89 +35,70 @@ import pickle
 import subprocess
 import sys
 import tempfile
-from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # sympy and numba (a second and more): start_early runs before them
     from nlverify.model.system import System
     from nlverify.sim.compiled_model import SimModel
-    from nlverify.spec.overrides import Value
 
 _RUNNING: dict[str, subprocess.Popen[bytes]] = {}
 _EARLY: list[subprocess.Popen[bytes]] = []  # at most one: started early, no model yet
 STARTED: list[str] = []  # model keys handed to a child, in order (for tests and benchmarks)
-EARLY: list[str] = []  # spec files whose child was started early (for tests and benchmarks)
+EARLY: list[int] = []  # process ids of the children started early (for tests and benchmarks)
 
 
 def start(system: System) -> bool:
     """Start compiling the specialized kernel of the system's simulation model in a child
-    process, when that can save time (or hand it the child started early); whether one
+    process (the one started early, if one waits), when that can save time; whether one
     was started."""
-    from nlverify.sim import specialized
+    from nlverify.sim import kernel, specialized
     from nlverify.sim.compiled_model import sim_model
 
     model = sim_model(system)
     key = model.key()
-    if key in _RUNNING:
+    if key in _RUNNING or kernel.kernel_kind(model):
+        stop_early()
         return False
-    if _EARLY:  # it prepares this spec: its model is this one, and it tests what follows
-        from nlverify.sim import kernel
-
-        if kernel.kernel_kind(model):  # compiled in this process already
-            stop_early()
-            return False
-        _RUNNING[key] = _EARLY.pop()
-        STARTED.append(key)
-        return True
     try:
-        if not _pays(model):
+        # the engine's choice for its first batch, and only where it has to compile
+        if not kernel.worth_specializing(model, 0) or specialized.is_cached(model):
+            stop_early()
             return False
         data = pickle.dumps(model)
     except (specialized.Unprintable, pickle.PicklingError, TypeError, AttributeError):
+        stop_early()
         return False
     with tempfile.NamedTemporaryFile(suffix=".model", delete=False) as out:
         out.write(data)
-    _RUNNING[key] = _spawn([out.name])
+    _RUNNING[key] = _hand(out.name)
     STARTED.append(key)
     return True
 
 
-def _pays(model: SimModel) -> bool:
-    """Whether compiling the model's kernel ahead can save time: the engine would take
-    the specialized kernel for the model's first batch and has to compile it.
+def _hand(path: str) -> subprocess.Popen[bytes]:
+    """The child that compiles the model pickled at ``path``: the one started early, told
+    the path on its stdin, else a new one."""
+    while _EARLY:
+        child = _EARLY.pop()
+        assert child.stdin is not None
+        try:
+            with child.stdin:
+                child.stdin.write(path.encode() + b"\n")
+            return child
+        except OSError:  # it has ended: start another
+            child.wait()
+    return _spawn([path])
 
-    Raises
-    ------
-    Unprintable
-        When the model cannot be written as numba source.
-    """
-    from nlverify.sim import kernel, specialized
 
-    return (not kernel.kernel_kind(model) and kernel.worth_specializing(model, 0)
-            and not specialized.is_cached(model))
-
-
-def start_early(path: str, overrides: Sequence[tuple[str, Value]] = (),
-                only: str | None = None, only_options: Mapping[str, Any] | None = None
-                ) -> bool:
-    """On a fresh installation, start a child that prepares the spec as the check run
-    will and compiles the kernel of its simulating check; whether one was started."""
+def start_early() -> bool:
+    """On a fresh installation, start the compiling child now, before the spec is
+    prepared (it waits for its model: :func:`start`); whether one was started."""
     if _EARLY or _RUNNING or _compiled_anything():
         return False
-    child = _spawn(["--spec"], stdin=subprocess.PIPE)
-    assert child.stdin is not None
-    try:
-        with child.stdin:
-            child.stdin.write(pickle.dumps((path, tuple(overrides), only,
-                                            None if only_options is None
-                                            else dict(only_options))))
-    except (OSError, pickle.PicklingError, TypeError):
-        child.kill()
-        child.wait()
-        return False
+    child = _spawn(["--early"], stdin=subprocess.PIPE)
     _EARLY.append(child)
-    EARLY.append(path)
+    EARLY.append(child.pid)
     return True
 
 
@@ -126,7 +108,8 @@ def started_early() -> bool:
 
 
 def stop_early() -> None:
-    """Stop the child started early (no check of the run simulates)."""
+    """Stop the child started early (no check of the run simulates, or its kernel need
+    not be compiled)."""
     while _EARLY:
         _end(_EARLY.pop())
 
@@ -165,6 +148,8 @@ def wait(model: SimModel) -> None:
 
 
 def _end(child: subprocess.Popen[bytes]) -> None:
+    if child.stdin is not None:
+        child.stdin.close()
     if child.poll() is None:
         child.terminate()
     child.wait()
@@ -180,37 +165,47 @@ def _stop() -> None:
 
 def _compile(path: str) -> None:
     """The child: unpickle the model, compile its kernel as the engine does."""
+    from nlverify.sim import kernel
+
     file = Path(path)
     try:
         model = pickle.loads(file.read_bytes())
     finally:
         file.unlink(missing_ok=True)
-    _compile_model(model)
-
-
-def _compile_model(model: SimModel) -> None:
-    from nlverify.sim import kernel
-
     if kernel.compiled_runner(model, True) is None:
         sys.exit(1)
 
 
-def _prepare_and_compile(job: bytes) -> None:
-    """The child started early: prepare the spec, compile the kernel of the model of its
-    first simulating check where that pays (the engine's own tests)."""
-    from nlverify.pipeline import prepare
-    from nlverify.sim.compiled_model import sim_model
+def _compile_helpers() -> None:
+    """What every generated kernel calls from :mod:`nlverify.sim.kernel` (the disturbance
+    helpers), compiled for the argument types the generated loop passes (the engine's
+    disturbance arrays, float64 scratch arrays): numba caches them for the installation,
+    and the model's kernel, compiled next, loads them from that cache."""
+    import numpy as np
 
-    path, overrides, only, only_options = pickle.loads(job)
-    prepared = prepare(path, overrides, only, only_options)
-    if any(getattr(p.check, "simulates", False) for p in prepared.plan):
-        model = sim_model(prepared.system)
-        if _pays(model):
-            _compile_model(model)
+    from nlverify.sim import kernel
+    from nlverify.sim.disturbances import draw
+
+    d = draw("noise", 1, np.ones(1), seed=0).full()
+    scratch = [np.zeros((d["amplitude"].shape[1], 1)) for _ in range(4)]
+    kernel._level(0, 0.0, d["levels"], d["hold"])
+    kernel._disturbance(0, 0.0, 0.0, d["offset"], d["decay"], d["rate"], d["amplitude"],
+                        d["frequency"], d["phase"], d["levels"], d["hold"], np.zeros(1))
+    kernel._sines(0, 0.0, d["frequency"], d["phase"], scratch[0], scratch[1])
+    kernel._rotate(*scratch)
+
+
+def _early() -> None:
+    """The child started early: the helpers, then the model whose path the check run
+    writes on stdin (nothing: it ends)."""
+    _compile_helpers()
+    path = sys.stdin.readline().strip()
+    if path:
+        _compile(path)
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--spec"]:
-        _prepare_and_compile(sys.stdin.buffer.read())
+    if sys.argv[1:] == ["--early"]:
+        _early()
     else:
         _compile(sys.argv[1])
