@@ -6,7 +6,7 @@ import json
 import sqlite3
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
@@ -21,6 +21,8 @@ Cli = Callable[..., CliResult]  # the run_cli fixture's type
 
 
 _SHARED_CACHE = pytest.StashKey[Path]()
+_SHARED_RUNS = pytest.StashKey[Path]()
+_CATALOG_RUNS = "NLVERIFY_TEST_CATALOG_RUNS"  # the folder of catalog_check's runs
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -36,14 +38,44 @@ def pytest_configure(config: pytest.Config) -> None:
         folder = tempfile.mkdtemp(prefix="nlverify-test-kernels-")
         os.environ["NLVERIFY_CACHE_DIR"] = folder
         config.stash[_SHARED_CACHE] = Path(folder)
+    if _CATALOG_RUNS not in os.environ:  # see catalog_check
+        folder = tempfile.mkdtemp(prefix="nlverify-test-catalog-runs-")
+        os.environ[_CATALOG_RUNS] = folder
+        config.stash[_SHARED_RUNS] = Path(folder)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
     import shutil
 
-    folder = config.stash.get(_SHARED_CACHE, None)
-    if folder is not None:
-        shutil.rmtree(folder, ignore_errors=True)
+    for key in (_SHARED_CACHE, _SHARED_RUNS):
+        folder = config.stash.get(key, None)
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def catalog_check(spec: Path) -> dict[str, Any]:
+    """``nlverify check SPEC`` of a catalog spec as written (nothing stored): its exit code
+    (``code``, the outcome) and ``results`` as JSON, evidence included. Computed once per
+    test session, by whichever test (and xdist worker) asks first, the others waiting on a
+    file lock: test_catalog_golden compares these to its goldens and test_montecarlo_catalog
+    judges the same run against closed forms and solve_ivp, instead of each running the
+    spec again. Each asks for this session's run, so each still fails when it changes."""
+    import fcntl
+    import os
+
+    from nlverify.app.check import check_spec
+
+    folder = Path(os.environ[_CATALOG_RUNS])
+    done = folder / f"{spec.stem}.json"
+    with open(folder / f"{spec.stem}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            run = check_spec(str(spec), db_path="", command="check", store_results=False)
+            part = done.with_suffix(".part")
+            part.write_text(json.dumps({"code": int(run.outcome),
+                                        "results": [r.to_json() for r in run.results]}))
+            part.replace(done)
+    return dict(json.loads(done.read_text()))
 
 
 @pytest.fixture(scope="module")

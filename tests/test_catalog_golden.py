@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 
 from nlverify.checks.metric_names import WALL_CLOCK
-from tests.conftest import ROOT, SPECS
+from tests.conftest import ROOT, SPECS, catalog_check
 
 GOLDEN = ROOT / "tests" / "golden" / "catalog"
 pytestmark = pytest.mark.slow
@@ -55,10 +55,8 @@ def _differences(expected: Any, actual: Any, path: str = "") -> list[str]:
 
 @pytest.mark.parametrize("spec", sorted(SPECS.glob("*.yaml")), ids=lambda p: p.stem)
 def test_catalog_results_are_unchanged(spec: Path) -> None:
-    from nlverify.pipeline import prepare, run_prepared
-
-    results = run_prepared(prepare(str(spec)))
-    actual = _without_times([r.to_json() for r in results])
+    # the session's one run of the spec, which test_montecarlo_catalog also judges
+    actual = _without_times(catalog_check(spec)["results"])
     golden = GOLDEN / f"{spec.stem}.json"
     if os.environ.get("NLVERIFY_REGENERATE_GOLDEN"):
         golden.write_text(json.dumps(actual, indent=1, sort_keys=True) + "\n")

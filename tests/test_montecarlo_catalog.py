@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tests.conftest import SPECS, stored_results
+from tests.conftest import SPECS, catalog_check, stored_results
 
 
 def results(db_path: Path, run_id: str) -> list[dict[str, Any]]:
@@ -25,10 +25,16 @@ def check(run_cli: Any, db_path: Path, spec: str, *args: str) -> tuple[int, list
     return code, results(db_path, json.loads(out)["run_id"])
 
 
-def test_example11_default_check_finds_the_constant_sensor_bias(run_cli, db_path: Path
-                                                                ) -> None:
+def as_written(spec: str) -> tuple[int, list[dict]]:
+    """`nlverify check SPEC` of the spec as written: its exit code and montecarlo results,
+    from the session's one run of it (test_catalog_golden compares the same run)."""
+    run = catalog_check(SPECS / spec)
+    return run["code"], [r for r in run["results"] if r["check"] == "montecarlo"]
+
+
+def test_example11_default_check_finds_the_constant_sensor_bias() -> None:
     # y' = -(1 + 2 u2) y - u2 - u2^2 + u1 under a constant bias: unbounded iff u2 <= -1/2.
-    code, (loop,) = check(run_cli, db_path, "example11.yaml", "--only", "montecarlo")
+    code, (loop,) = as_written("example11.yaml")  # every check: its expectations hold
     assert code == 0 and loop["verdict"] == "falsified"
     biases = [c["disturbance"]["params"]["offset"] for c in loop["evidence"]["cases"]
               if set(c["disturbance"]["params"]) == {"offset"}]
@@ -65,14 +71,13 @@ def _example2_escapes(d0: float, beta: float, alpha: float = 1.0) -> bool:
     return bool(sol.t_events[0].size)
 
 
-def test_example2_beta1_critical_d0_matches_an_independent_solver(run_cli, db_path: Path
-                                                                  ) -> None:
+def test_example2_beta1_critical_d0_matches_an_independent_solver() -> None:
     lo, hi = 0.5, 10.0
     assert not _example2_escapes(lo, 1.0) and _example2_escapes(hi, 1.0)
     while hi - lo > 1e-3:
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if _example2_escapes(mid, 1.0) else (mid, hi)
-    code, (loop, bisect) = check(run_cli, db_path, "example2-observer-cubic.yaml")
+    code, (loop, bisect) = as_written("example2-observer-cubic.yaml")
     assert code == 0
     assert loop["verdict"] == "falsified" and loop["evidence"]["cases"][0]["kind"] == "escape"
     assert bisect["target"] == "bisect:u2+" and bisect["verdict"] == "falsified"
@@ -91,11 +96,10 @@ def test_example2_beta2_no_escape_up_to_d0_10(run_cli, db_path: Path) -> None:
     assert bisect["metrics"]["max_amplitude"] == 10.0
 
 
-def test_sec233_delta1_tracks_for_every_admissible_disturbance(run_cli, db_path: Path
-                                                               ) -> None:
+def test_sec233_delta1_tracks_for_every_admissible_disturbance() -> None:
     # |d1|, |d2| <= 1 satisfy |d1^2 + d2| <= alpha1 = 2, 2|d1| <= alpha2 = 2; with
     # e = y - r, e e' <= -e^2 (nonlinear damping), so y -> r for every such disturbance.
-    code, (loop, minus, plus) = check(run_cli, db_path, "sec233-nonlinear-damping.yaml")
+    code, (loop, minus, plus) = as_written("sec233-nonlinear-damping.yaml")
     assert code == 0
     assert loop["verdict"] == minus["verdict"] == plus["verdict"] == "no_counterexample"
 
@@ -119,11 +123,10 @@ def test_sec233_delta0_is_unbounded_growth_not_a_finite_escape(run_cli, db_path:
     assert 0.9 <= max(c["growth_rate"] for c in unbounded) <= 1.05
 
 
-def test_example1_output_tracking_law_leaves_states_unbounded(run_cli, db_path: Path
-                                                              ) -> None:
+def test_example1_output_tracking_law_leaves_states_unbounded() -> None:
     # y -> r, but the zero dynamics x1' = x1 + x1^3 + r + ... escape in finite time: the
     # check watches every state, not only y.
-    code, (loop,) = check(run_cli, db_path, "example1-nmp.yaml")
+    code, (loop,) = as_written("example1-nmp.yaml")
     assert code == 0 and loop["verdict"] == "falsified"
     assert loop["evidence"]["cases"][0]["kind"] == "escape"
 
@@ -136,9 +139,9 @@ def test_example1_augmented_design_is_bounded(run_cli, db_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_example14_no_counterexample_in_1000_samples(run_cli, db_path: Path) -> None:
+def test_example14_no_counterexample_in_1000_samples() -> None:
     # C_P = I + (.)^3: y' = -y^3 + O(y^2) for large |y| whatever |u1|, |u2| <= 1.
-    code, (loop,) = check(run_cli, db_path, "example14.yaml", "--only", "montecarlo")
+    code, (loop,) = as_written("example14.yaml")  # every check: its expectations hold
     assert code == 0 and loop["verdict"] == "no_counterexample"
     assert loop["metrics"]["samples"] >= 1000
     assert loop["metrics"]["failure_bound"] <= 3.0 / 1000
