@@ -239,8 +239,8 @@ def run_prepared(prepared: Prepared, progress: Progress = no_progress) -> list[C
 
 def _compile_ahead(units: list[WorkUnit]) -> None:
     """Start compiling the simulation kernel of the first check that simulates in a
-    second process, when other checks run before it or a child started early prepares
-    the spec (:mod:`nlverify.sim.background`); that child is stopped if none simulates."""
+    second process, when other checks run before it or a child started early waits for
+    the model (:mod:`nlverify.sim.background`); that child is stopped if none simulates."""
     from nlverify.checks.registry import get_check
     from nlverify.sim import background
 
