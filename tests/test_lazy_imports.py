@@ -84,6 +84,17 @@ def test_validate_imports_only_the_checks_it_plans(validate_modules: set[str]) -
     assert {m for m in unplanned if m in modules} == set()
 
 
+def test_validate_imports_the_montecarlo_options_not_its_search(validate_modules: set[str]
+                                                               ) -> None:
+    # a planned montecarlo check is asked for its options and accepts(); its search, the
+    # engine and the classification are imported when it runs
+    modules = validate_modules
+    assert {"nlverify.checks.montecarlo", "nlverify.falsify.options"} <= modules
+    running = ("nlverify.sim.engine", "nlverify.falsify.search", "nlverify.falsify.classify",
+               "nlverify.falsify.simulate", "nlverify.falsify.adaptive")
+    assert {m for m in running if m in modules} == set()
+
+
 def test_every_listed_check_module_registers_its_name() -> None:
     from nlverify.checks.registry import CHECK_MODULES, check_names, load_all
 

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydantic import BaseModel
 
-from nlverify.analysis.sampled_loop import sampled_loop_or_error
 from nlverify.checks.registry import RunContext, register
 from nlverify.errors import UsageError
 from nlverify.evidence import (
@@ -26,18 +26,18 @@ from nlverify.evidence import (
     SweepEvidence,
     SweepPoint,
 )
-from nlverify.falsify import adaptive
-from nlverify.falsify.bisect import bisect
 from nlverify.falsify.options import MonteCarloOptions
-from nlverify.falsify.search import Search, confirm, run_search
-from nlverify.falsify.simulate import Simulator
-from nlverify.falsify.stiffness import Stiffness, too_stiff
-from nlverify.falsify.sweep import sweep_outcome
 from nlverify.model.adaptive import AdaptiveLoop
 from nlverify.model.stability import stability
 from nlverify.model.system import System
 from nlverify.progress import Progress, no_progress
 from nlverify.verdicts import CheckResult, Verdict
+
+# The search, the engine and the optimizer are imported by the functions that run them:
+# validate and a check's planning import this module for its options and accepts() only.
+if TYPE_CHECKING:
+    from nlverify.falsify.search import Search
+    from nlverify.falsify.stiffness import Stiffness
 
 KIND_WORDS = {"domain": "domain exit"}  # a kept case's kind, where its name is not a noun
 
@@ -61,11 +61,18 @@ class MonteCarloCheck:
             raise UsageError(f"montecarlo sweep: no parameter '{sweep.parameter}' "
                              f"(parameters: {known}, or rate_hz for the controller's "
                              "sampling rate)")
-        adaptive.check_options(system, options.adaptive)
+        if options.adaptive is not None:  # no adaptive options: nothing to refuse
+            from nlverify.falsify import adaptive
+
+            adaptive.check_options(system, options.adaptive)
         return None
 
     def run(self, system: System, options: MonteCarloOptions, context: RunContext
             ) -> list[CheckResult]:
+        from nlverify.falsify import adaptive
+        from nlverify.falsify.simulate import Simulator
+        from nlverify.falsify.stiffness import too_stiff
+
         seed = context.seed if options.seed is None else options.seed
         results: list[CheckResult] = []
         if options.sweep is None:
@@ -90,6 +97,10 @@ def loop_result(target: str, system: System, options: MonteCarloOptions, seed: i
                 index_range: tuple[int, int] | None = None) -> CheckResult:
     """The search's result, or ``inconclusive`` when the loop is too stiff for the
     engine's step (its simulations would blow up numerically)."""
+    from nlverify.falsify.search import run_search
+    from nlverify.falsify.simulate import Simulator
+    from nlverify.falsify.stiffness import too_stiff
+
     stiff = too_stiff(Simulator(system, options))
     if stiff is not None:
         return _stiff_result(target, stiff)
@@ -201,6 +212,9 @@ def failure_bound(n: int) -> float:
 def sweep_results(system: System, options: MonteCarloOptions, seed: int,
                   context: RunContext) -> list[CheckResult]:
     """One search per grid value of the swept parameter, then the largest passing one."""
+    from nlverify.falsify import adaptive
+    from nlverify.falsify.sweep import sweep_outcome
+
     sweep = options.sweep
     assert sweep is not None
     rate = sweep.parameter == "rate_hz"
@@ -263,6 +277,9 @@ def with_exact_poles(result: CheckResult, system: System, options: MonteCarloOpt
     """A sweep point of a sampled LTI loop with its exact discrete poles: the spectral
     radius |z|max as a metric, and ``falsified`` where the exact Schur test (the
     structure check's) says not stable, |z| >= 1, whatever the finite search saw."""
+    from nlverify.analysis.sampled_loop import sampled_loop_or_error
+    from nlverify.falsify.simulate import Simulator
+
     sampling = Simulator(system, options).sampling
     if sampling is None:
         return result
@@ -283,6 +300,10 @@ def with_exact_poles(result: CheckResult, system: System, options: MonteCarloOpt
 def bisect_results(system: System, options: MonteCarloOptions,
                    overrides: Mapping[str, float | str]) -> list[CheckResult]:
     """One result per sign: the smallest falsifying amplitude, with its case stored."""
+    from nlverify.falsify.bisect import bisect
+    from nlverify.falsify.search import confirm
+    from nlverify.falsify.simulate import Simulator
+
     assert options.bisect is not None
     sim = Simulator(system, options)
     found = system.channel(options.bisect.channel)
