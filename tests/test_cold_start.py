@@ -180,7 +180,13 @@ with contextlib.redirect_stdout(out):
         code = exc.code
 model = sim_model(system_of(sys.argv[1]))
 stats = kernel._KERNELS[(model.key(), True)].specialized.stats
+# where this process compiled the kernel: does the early child's warm-up of kernel.py's
+# helpers compile any types the generated loop did not (it should compile none)?
+helpers = (kernel._level, kernel._disturbance, kernel._sines, kernel._rotate)
+typed = [len(f.signatures) for f in helpers]
+background._compile_helpers()
 print(json.dumps({"code": code, "early": len(background.EARLY),
+                  "helper_types": typed, "more": [len(f.signatures) for f in helpers],
                   "handed": background.STARTED == [model.key()],
                   "kind": kernel.kernel_kind(model), "hits": sum(stats.cache_hits.values()),
                   "misses": sum(stats.cache_misses.values()),
@@ -207,7 +213,8 @@ def test_a_first_run_compiles_the_kernel_in_a_child_started_before_the_spec_is_p
     engine loads that kernel (numba's counters: a cache hit, no compile). A child that
     fails leaves the run to compile the kernel itself (a miss, no hit), and both runs
     give the same verdicts and metrics, bit for bit (the same generated source and
-    options)."""
+    options). Where the run compiled the kernel itself, the child's early compile of
+    kernel.py's helpers adds no signature to the one each got from the generated loop."""
     spec = tmp_path / "first.yaml"
     spec.write_text(SPEC.format(a="0.1313") + "checks:\n  structure: {}\n  montecarlo: "
                     "{samples: 6, horizon: 2.0}\n")
@@ -218,6 +225,8 @@ def test_a_first_run_compiles_the_kernel_in_a_child_started_before_the_spec_is_p
         assert run["kind"] == "specialized"
     assert (early["hits"], early["misses"]) == (1, 0)  # loaded: the child compiled it
     assert (alone["hits"], alone["misses"]) == (0, 1)  # compiled by the run itself
+    # the child's early compile of kernel.py's helpers is of the loop's own types
+    assert alone["helper_types"] == alone["more"] == [1, 1, 1, 1]
     assert early["checks"] == alone["checks"]
 
 
