@@ -18,13 +18,14 @@ import numpy as np
 import pytest
 
 from nlverify.falsify.cases import random_cases
-from nlverify.model.build import build_system, build_template, instantiate
+from nlverify.model.build import build_system
 from nlverify.sim import compiled_model
 from nlverify.sim.compiled_model import sim_model
 from nlverify.sim.disturbances import constant
 from nlverify.sim.engine import SimulationSettings, simulate_batch
 from nlverify.spec.load import load_spec_file, load_spec_text
 from tests.conftest import SPECS
+from tests.test_sweep_one_kernel import _systems as runtime_system
 
 
 @pytest.fixture(scope="module")
@@ -57,17 +58,8 @@ def test_model_key_is_printed_once_per_group(example11, monkeypatch) -> None:
 
 
 def test_a_runtime_view_is_one_model_per_system() -> None:
-    template = build_template(load_spec_text("""nlverify: 1
-name: offset
-parameters: {a: 0.0}
-plant:
-  states: {x: 0.5}
-  inputs: [u]
-  outputs: {y: x}
-  dynamics: {x: "-x + a + u"}
-controller: {map: "0"}
-""", "offset.yaml"))
-    one, two = (instantiate(template, {"a": v}, runtime=["a"]) for v in (0.25, 1 / 3))
+    # x' = -x + a + u with a a runtime value
+    one, two = (runtime_system({"a": v}, ["a"])[1] for v in (0.25, 1 / 3))
     model = sim_model(one)
     assert sim_model(one) is model and model.p_nominal.tolist() == [0.25]
     other = sim_model(two)
