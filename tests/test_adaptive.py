@@ -261,8 +261,8 @@ REPORT_RUNS = {  # spec: (f, f', f'', θ, γ, r)
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(REPORT_RUNS))
-def test_report_runs_against_solve_ivp(run_cli, name):
-    from tests.conftest import SPECS
+def test_report_runs_against_solve_ivp(name):
+    from tests.conftest import SPECS, catalog_check
 
     f, df, d2f, theta, gamma, r = REPORT_RUNS[name]
     T, dt = 10.0, 2.5e-4  # the spec's horizon and step: the engine takes its peaks there
@@ -281,7 +281,8 @@ def test_report_runs_against_solve_ivp(run_cli, name):
     A, B, C, D = _ss(CN, CD)
     u = (C @ Z[3:6]).reshape(-1) + D * (r - x1) - np.sum(W * p, axis=0)
     window = t >= 0.9 * T - 1e-12
-    _, results = checked(run_cli, str(SPECS / f"{name}.yaml"))
+    # the session's one run of the spec as written (test_catalog_golden compares it too)
+    results = {r["target"]: r for r in catalog_check(SPECS / f"{name}.yaml")["results"]}
     m = results["adaptive"]["metrics"]
     truth = np.array([theta, theta**2, theta**3])
     np.testing.assert_allclose(m["peak_error"], np.max(np.abs(y - r)), rtol=1e-5)

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.conftest import ROOT
+from tests.conftest import ROOT, catalog_check
 
 SPEC = """nlverify: 1
 name: cubic
@@ -314,19 +314,21 @@ def _catalog_entries() -> list[dict]:
 
 
 def _bare(entry: dict) -> bool:
-    """An entry that runs a spec's own checks with its own options and expectations (just
-    a ``path``): exactly what tests/test_catalog_golden.py runs and compares, verdicts
-    included, to its goldens; the others carry options, grids, scenarios or expectations
-    of the campaign's own."""
-    return set(entry) == {"path"}
+    """An entry that runs a spec's own checks (all, or those it lists) with the spec's own
+    options and expectations (just a ``path`` and maybe ``checks``): what
+    tests/test_catalog_golden.py runs and compares, verdicts included, to its goldens; the
+    others carry options, grids, scenarios or expectations of the campaign's own."""
+    return set(entry) <= {"path", "checks"}
 
 
-def test_report_catalog_plain_entries_hold_their_verdicts_on_the_goldens() -> None:
-    """The bare entries' cases, judged by the campaign's own judge on the golden results:
-    test_catalog_golden keeps the engine's results equal to those (verdicts exactly), so
-    together they hold the campaign's verdicts without running these specs a second time.
+@pytest.mark.slow
+def test_report_catalog_bare_entries_hold_their_verdicts() -> None:
+    """The bare entries' cases, judged by the campaign's own judge on this session's run of
+    each spec as written (tests/conftest.py catalog_check: the run test_catalog_golden
+    compares to its goldens, so the two share it instead of running these specs twice).
     Their units are deterministic but for example15's sampled search (same verdicts, seen
-    on a full campaign run); .github/workflows/campaign.yml runs the whole file."""
+    on a full campaign run, whose seeds differ); .github/workflows/campaign.yml runs the
+    whole file. Only the results of the checks a case runs are judged."""
     from nlverify.campaign.judge import judge_case
     from nlverify.campaign.model import load_campaign_file
     from nlverify.campaign.plan import plan_campaign
@@ -337,14 +339,12 @@ def test_report_catalog_plain_entries_hold_their_verdicts_on_the_goldens() -> No
     cases = [c for c in plan.cases if _bare(entries[c.entry])]
     assert len(cases) >= sum(map(_bare, entries))  # a glob gives one case per spec
     for case in cases:
-        golden = json.loads((ROOT / "tests" / "golden" / "catalog" /
-                             f"{case.spec_name}.json").read_text())
         checks = {u.work.check for u in case.units}
-        # without evidence: the goldens leave out its wall times, and judging needs none
-        results = [CheckResult.from_json({k: v for k, v in r.items() if k != "evidence"})
-                   for r in golden if r["check"] in checks]
+        results = [CheckResult.from_json(r)
+                   for r in catalog_check(Path(case.spec_file))["results"]
+                   if r["check"] in checks]
         assert results, case.id
-        outcome = judge_case(case, [("golden", results)], [], [], 0.0)
+        outcome = judge_case(case, [("session", results)], [], [], 0.0)
         assert outcome.status == "passed", (case.id, outcome.problems())
 
 
@@ -352,7 +352,7 @@ def test_report_catalog_plain_entries_hold_their_verdicts_on_the_goldens() -> No
 def test_report_catalog_campaign_holds_every_expected_verdict(run_cli, tmp_path: Path
                                                               ) -> None:
     """The entries of the catalog campaign with options, grids or expectations of their own,
-    run as a campaign (the bare ones are judged above on the goldens)."""
+    run as a campaign (the bare ones are judged above on the session's runs)."""
     own = [e for e in _catalog_entries() if not _bare(e)]
     assert own
     text = yaml.safe_load(CATALOG.read_text())
