@@ -4,7 +4,8 @@ Every timing is one new Python process running the command (``python -c "from
 nlverify.cli import main; main()" ...``) from the checkout's root, with that checkout first
 on ``PYTHONPATH``, so the code timed is the checkout's whatever is installed. A warm row
 is run once untimed first (caches filled); the cold row starts each run with an empty
-``NLVERIFY_CACHE_DIR`` and an empty numba cache. Each row reports the median wall time of
+``NLVERIFY_CACHE_DIR`` and an empty numba cache (Python's bytecode is written and kept,
+as an installed package has it). Each row reports the median wall time of
 ``--runs`` runs, the median CPU time of the process (user + system, all its threads: less
 sensitive than the wall time to other processes on a shared machine, and above it when
 the command computes on several threads), and the load average (1 min) before and after.
@@ -88,6 +89,10 @@ class Checkout:
         env["NLVERIFY_CACHE_DIR"] = str(cache / "nlverify")
         env["NUMBA_CACHE_DIR"] = str(cache / "numba")
         env.pop("NLVERIFY_DB", None)
+        # An installed package has its bytecode (pip compiles it at install time): a shell
+        # that forbids writing it would time compiling ~100 modules from source on every
+        # run (about 0.5 s) instead of the command.
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
         return env
 
 
