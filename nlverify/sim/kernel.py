@@ -57,10 +57,19 @@ RESYNC = 64  # steps between exact evaluations of the sines
 SPECIALIZE_WORK = 30_000_000
 SPECIALIZE_AFTER = 5.0
 _GENERIC_SECONDS: dict[str, float] = {}
-# Plant steps (trajectories x steps) a thread must have to pay for starting it: a thread
-# costs 1-15 ms to start and join (the more, the busier the machine); 10^6 steps take
-# 0.07 s on the specialized kernel and 0.4 s on the generic one.
-MIN_THREAD_WORK = 1_000_000
+# Plant steps (trajectories x steps) a thread must have to pay for starting it. Measured
+# on the 2-core machine at load 2.9 (benchmarks/disturbance_kernel.py --threads, example11,
+# wall time, 1 thread / 2 threads): a constant w (27 ns a step) 0.92 at 4e4 steps, 1.25 at
+# 8e4, 1.49 at 1.6e5, 1.77 at 6.4e5; a sinusoid (50 ns) 1.06 at 2e4, 1.53 at 8e4; noise
+# (250 ns) 1.30 at 2e4: starting and joining the threads costs some 0.3 ms. 10^5 a thread
+# (2 threads from 2e5 steps, where the cheapest step gains 1.5x) leaves room for the lane
+# kernel's cheaper steps and a busier machine (at load 5, 2 threads lost 10-15 % at 3e5-6e5
+# steps: the other sessions held the second core).
+MIN_THREAD_WORK = 100_000
+# The same for the lane kernel (some 3x cheaper a step): at load 3.3, 2 threads ran its
+# constant-w chunks 0.84x at 1.3e6 plant steps and 0.94x at 5.1e6 (example11), so it
+# keeps the threshold set before under heavy load.
+MIN_LANE_THREAD_WORK = 1_000_000
 # Seconds the generic kernel's own compile takes on a fresh installation (8-15 s of CPU):
 # while it is not compiled, new models go to their specialized kernels until this
 # process has spent as long compiling them (ski rental again).
@@ -426,12 +435,14 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
 
 
 def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int, work: int,
-             granule: int = 1) -> None:
+             granule: int = 1, per_thread: int | None = None) -> None:
     """A kernel over threads: it releases the GIL, and threads share the trajectories in
     blocks (a multiple of ``granule``: the lane kernel's block) so that a thread whose
     trajectories escape early takes more of them. ``work`` (plant steps, trajectories x
-    steps) gives each thread at least MIN_THREAD_WORK: a small batch runs on this one."""
-    workers = min(THREADS, n, max(1, work // MIN_THREAD_WORK))
+    steps) gives each thread at least ``per_thread`` (default MIN_THREAD_WORK): a small
+    batch runs on this one."""
+    per_thread = MIN_THREAD_WORK if per_thread is None else per_thread
+    workers = min(THREADS, n, max(1, work // per_thread))
     if workers <= 1:
         kernel(*head, 0, n, *args)
         return
@@ -461,12 +472,13 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
             metrics.sup_error, metrics.final_error, metrics.final_state,
             metrics.escape_time, trace, grid.stride)
     run, granule = (_kernel if compiled.specialized is None else compiled.specialized), 1
+    per_thread = MIN_THREAD_WORK
     lane_kernel = _lane_kernel(compiled, model, n * grid.steps) if (
         lanes and compiled.specialized is not None
         and _lanes.applies(d, n, traces, min(THREADS, n))) else None
     if lane_kernel is not None:
-        run, granule = lane_kernel, _lanes.LANES
-    _threads(run, head, args, n, n * grid.steps, granule)
+        run, granule, per_thread = lane_kernel, _lanes.LANES, MIN_LANE_THREAD_WORK
+    _threads(run, head, args, n, n * grid.steps, granule, per_thread)
     metrics.finish()
     if not traces:
         return metrics, None
