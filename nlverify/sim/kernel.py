@@ -58,14 +58,12 @@ SPECIALIZE_WORK = 30_000_000
 SPECIALIZE_AFTER = 5.0
 _GENERIC_SECONDS: dict[str, float] = {}
 # Plant steps (trajectories x steps) a thread must have to pay for starting it. Measured
-# on the 2-core machine at load 2.9 (benchmarks/disturbance_kernel.py --threads, example11,
-# wall time, 1 thread / 2 threads): a constant w (27 ns a step) 0.92 at 4e4 steps, 1.25 at
-# 8e4, 1.49 at 1.6e5, 1.77 at 6.4e5; a sinusoid (50 ns) 1.06 at 2e4, 1.53 at 8e4; noise
-# (250 ns) 1.30 at 2e4: starting and joining the threads costs some 0.3 ms. 10^5 a thread
-# (2 threads from 2e5 steps, where the cheapest step gains 1.5x) leaves room for the lane
-# kernel's cheaper steps and a busier machine (at load 5, 2 threads lost 10-15 % at 3e5-6e5
-# steps: the other sessions held the second core).
-MIN_THREAD_WORK = 100_000
+# on the 2-core machine (benchmarks/disturbance_kernel.py --threads, example11, wall time,
+# 1 thread / 2 threads), a constant w (27 ns a step): at load 2.9 1.25 at 8e4 steps, 1.49
+# at 1.6e5, 1.63 at 3.2e5; at load 1.4 0.86 at 1.6e5, 1.18 at 3.2e5, 1.25 at 6.4e5 (a
+# sinusoid, 50 ns, and noise, 250 ns, pay from 4e4-8e4). So 2 threads from 3e5 steps; a
+# busier machine loses (at load 5, 0.85-0.9x at 3e5-6e5: others held the second core).
+MIN_THREAD_WORK = 150_000
 # The same for the lane kernel (some 3x cheaper a step): at load 3.3, 2 threads ran its
 # constant-w chunks 0.84x at 1.3e6 plant steps and 0.94x at 5.1e6 (example11), so it
 # keeps the threshold set before under heavy load.
