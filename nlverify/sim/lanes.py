@@ -42,7 +42,7 @@ LANES = 4
 # The model's functions are inlined by numba into the lane loops: LLVM's inliner leaves a
 # large one (a nine-state controller's RK4 step) a call, which returns its tuple through
 # memory and keeps the loop from being vectorized.
-_INLINED = "@numba.njit(cache=True, error_model='numpy', inline='always')\n"
+_INLINED = "@numba.njit(error_model='numpy', inline='always')\n"  # cached in ``kernel``
 
 
 class _Rows:

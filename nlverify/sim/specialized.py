@@ -15,8 +15,9 @@ text: symbols become tuple elements (``_X[0]``), numbers are printed by sympy. T
 module lives in a user cache directory (``$NLVERIFY_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/nlverify``, else ``~/.cache/nlverify``), named by a hash of its source
 under a folder named by numba's version and this package's kernel sources, and numba
-caches its machine code next to it (``cache=True``): a second run of the same model
-compiles nothing.
+caches the machine code of its entry point ``kernel`` next to it (``cache=True``; the
+cached code holds every function it calls, so those are not cached on their own): a
+second run of the same model compiles nothing.
 """
 
 from __future__ import annotations
@@ -64,8 +65,10 @@ def _printer() -> PythonCodePrinter:
                               "allow_unknown_functions": False})
 
 
-_JIT = "@numba.njit(cache=True, error_model='numpy')\n"
-_INLINE = "@numba.njit(cache=True, error_model='numpy', inline='always')\n"
+# The model's functions are compiled only into ``kernel`` (whose cache holds them): a
+# cache entry of their own is never read, and writing it costs ~0.4 s of a cold compile.
+_JIT = "@numba.njit(error_model='numpy')\n"
+_INLINE = "@numba.njit(error_model='numpy', inline='always')\n"
 
 
 def _float(code: str, expr: sp.Expr) -> str:
@@ -169,7 +172,7 @@ def helpers_source(model: SimModel) -> str:
 
 
 def loop_source(model: SimModel) -> str:
-    """``trajectory(...)``: one trajectory of the generic kernel's loop
+    """``kernel(...)``: the generic kernel's loop over trajectories
     (:func:`nlverify.sim.kernel._kernel`) written out for this model.
 
     The sizes, the mode and the controller's step are known here, so the states, the
@@ -301,10 +304,10 @@ def loop_source(model: SimModel) -> str:
             "        rs[i, j] = math.sin(math.pi * frequency[k, i, j] * h)",
             "for sample in range(samples):", *_indent(sample)]
     body += output_stores(model, lambda name, i: name if i is None else f"{name}[{i}]")
-    return _function("trajectory(period, k, x0, P, offset, decay, rate, amplitude, "
-                     "frequency, phase, levels, hold, h, samples, substeps, transient, "
-                     "threshold, sup_state, sup_y, sup_u, sup_error, final_error, "
-                     "final_state, escape, trace, stride)", body)
+    # The body is the entry point's loop over k itself: as a function of its own, numba
+    # optimized the loop twice (alone, then inlined into ``kernel``), ~0.9 s of a cold
+    # compile; the body has no return, so each trajectory runs as it did.
+    return KERNEL_HEAD + "    for k in range(lo, hi):\n" + "\n".join(_indent(body, 2)) + "\n"
 
 
 def output_stores(model: SimModel, value: Callable[[str, int | None], str]) -> list[str]:
@@ -331,11 +334,6 @@ def kernel(layout, period, fast_index, ctrl_index, lo, hi, x0, P, offset, decay,
            amplitude, frequency, phase, levels, hold, h, samples, substeps, transient,
            threshold, sup_state, sup_y, sup_u, sup_error, final_error, final_state, escape,
            trace, stride):
-"""
-_KERNEL = KERNEL_HEAD + """    for k in range(lo, hi):
-        trajectory(period, k, x0, P, offset, decay, rate, amplitude, frequency, phase,
-                   levels, hold, h, samples, substeps, transient, threshold, sup_state,
-                   sup_y, sup_u, sup_error, final_error, final_state, escape, trace, stride)
 """
 _NAMES = {"rhs": "rhs", "signals": "sig", "measure": "measure", "control_rhs": "c_rhs",
           "control_out": "c_out"}
@@ -396,8 +394,7 @@ def disturbance_source(model: SimModel) -> str:
 
 
 def _module_source(model: SimModel) -> str:
-    return "\n\n".join([*model_parts(model), disturbance_source(model), loop_source(model),
-                        _KERNEL])
+    return "\n\n".join([*model_parts(model), disturbance_source(model), loop_source(model)])
 
 
 def _version() -> str:
