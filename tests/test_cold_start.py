@@ -249,16 +249,10 @@ def test_the_fresh_installation_test_reads_the_kernel_cache_of_specialized(
         assert background._compiled_anything()
 
 
-@pytest.mark.parametrize("args", [("--only", "structure", "--no-store"),
-                                  ("--db", "/proc/no/runs.db")])
-def test_a_child_started_early_is_stopped_when_the_run_does_not_simulate(
-        run_cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        args: tuple[str, ...]) -> None:
-    """On a fresh installation a run that simulates nothing (--only structure), or that
-    stops before its checks (a --db that cannot be written), stops the child started
-    early (here a stand-in that would sleep for a minute) and leaves no child behind."""
-    path = _spec(tmp_path, "0.3301")
-    path.write_text(path.read_text() + "checks:\n  structure: {}\n  montecarlo: {}\n")
+def _sleeping_children(monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+                       ) -> list[subprocess.Popen[bytes]]:
+    """Stand-ins for the compiling child (each would sleep for a minute), on a fresh
+    installation's empty kernel cache: the list of those started."""
     children: list[subprocess.Popen[bytes]] = []
 
     def sleeping(argv: list[str], stdin: int = subprocess.DEVNULL) -> subprocess.Popen[bytes]:
@@ -269,7 +263,34 @@ def test_a_child_started_early_is_stopped_when_the_run_does_not_simulate(
 
     monkeypatch.setattr(background, "_spawn", sleeping)
     monkeypatch.setenv("NLVERIFY_CACHE_DIR", str(tmp_path / "fresh"))
+    return children
+
+
+@pytest.mark.parametrize(("checks", "args"), [("structure", ("--no-store",)),
+                                              ("montecarlo", ("--db", "/proc/no/runs.db"))])
+def test_a_child_started_early_is_stopped_when_the_run_does_not_simulate(
+        run_cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, checks: str,
+        args: tuple[str, ...]) -> None:
+    """On a fresh installation a run whose checks simulate nothing (the spec asks for the
+    structure check only), or that stops before its checks (a --db that cannot be
+    written), stops the child started early and leaves no child behind."""
+    path = _spec(tmp_path, "0.3301")
+    path.write_text(path.read_text() + f"checks:\n  {checks}: {{}}\n")
+    children = _sleeping_children(monkeypatch, tmp_path)
     code, _, err = run_cli("check", str(path), *args)
     assert len(children) == 1 and children[0].poll() is not None  # stopped, reaped
     assert not background.started_early() and not background._RUNNING
-    assert code in (0, 1) if args[0] == "--only" else code >= 2, err
+    assert code in (0, 1) if checks == "structure" else code >= 2, err
+
+
+@pytest.mark.parametrize("command", [("check", "--only", "structure"), ("certify",)])
+def test_one_check_that_does_not_simulate_starts_no_child(
+        run_cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        command: tuple[str, ...]) -> None:
+    """A command that runs one check which never simulates (--only structure, certify:
+    the lyapunov check) costs no compiling child even on a fresh installation."""
+    path = _spec(tmp_path, "0.3301")
+    path.write_text(path.read_text() + "checks:\n  structure: {}\n  montecarlo: {}\n")
+    children = _sleeping_children(monkeypatch, tmp_path)
+    code, _, err = run_cli(*command, str(path), "--no-store")
+    assert not children and code in (0, 1), err

@@ -7,6 +7,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from nlverify.checks.registry import get_check
 from nlverify.errors import StoreError, UsageError
 from nlverify.pipeline import CheckRun, prepare, run_prepared, store_run
 from nlverify.progress import Progress, no_progress
@@ -74,7 +75,9 @@ def check_spec(path: str, *, db_path: str, command: str, only: str | None = None
     a bad spec, an exception inside a check or an interrupt leave the database as it was.
     """
     # A first run ever: a child starts compiling the simulation kernel while this prepares
-    background.start_early()
+    # (not for one check that never simulates, as certify and lambda run)
+    if only is None or getattr(get_check(only), "simulates", False):
+        background.start_early()
     try:
         prepared = prepare(path, overrides, only, only_options)
         if seed is not None:
