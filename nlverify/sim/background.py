@@ -38,6 +38,8 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from nlverify.sim.cache_location import cache_dir
+
 if TYPE_CHECKING:  # sympy and numba (a second and more): start_early runs before them
     from nlverify.model.system import System
     from nlverify.sim.compiled_model import SimModel
@@ -115,15 +117,10 @@ def stop_early() -> None:
 
 
 def _compiled_anything() -> bool:
-    """Whether the kernel cache holds a generated module of any version, read as
-    :func:`nlverify.sim.specialized.cache_dir` names it (importing that module would
-    import numba and sympy first: a second)."""
-    if os.environ.get("NLVERIFY_CACHE_DIR"):
-        folder = Path(os.environ["NLVERIFY_CACHE_DIR"])
-    else:
-        folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nlverify"
+    """Whether the kernel cache holds a generated module of any version (a directory
+    listing: importing the kernel modules would import numba and sympy first)."""
     try:
-        return any((folder / "kernels").glob("*/*.py"))
+        return any((cache_dir() / "kernels").glob("*/*.py"))
     except OSError:
         return True
 

@@ -39,6 +39,7 @@ from sympy.printing.codeprinter import PrintMethodNotImplementedError
 from sympy.printing.pycode import PythonCodePrinter
 
 from nlverify.model.system import T
+from nlverify.sim.cache_location import cache_dir
 from nlverify.sim.compiled_model import Group, SimModel
 from nlverify.sim.scalar import _as_float
 
@@ -50,14 +51,6 @@ _ON_DISK: dict[str, bool] = {}
 
 class Unprintable(Exception):
     """A model expression the Python code printer cannot write for numba."""
-
-
-def cache_dir() -> Path:
-    """Where generated kernels are kept (outside the installed package)."""
-    if os.environ.get("NLVERIFY_CACHE_DIR"):
-        return Path(os.environ["NLVERIFY_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "nlverify"
 
 
 def _printer() -> PythonCodePrinter:
