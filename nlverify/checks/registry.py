@@ -66,10 +66,11 @@ def register(check: Check) -> Check:
 
 
 def load_all() -> dict[str, Check]:
-    """Every registered check, by name, in registration order."""
+    """Every registered check, by name, in :func:`check_names` order (not the order the
+    modules happened to be imported in, which the commands run before decides)."""
     for name in CHECK_MODULES:
         get_check(name)
-    return dict(_CHECKS)
+    return {name: _CHECKS[name] for name in check_names()}
 
 
 def check_names() -> list[str]:
