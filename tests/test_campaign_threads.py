@@ -13,9 +13,12 @@ import pytest
 
 from nlverify.campaign.cost import estimated_cost, longest_first
 from nlverify.campaign.plan import PlannedUnit
+from nlverify.campaign import threads
 from nlverify.campaign.threads import (
     LIBRARY_THREADS,
+    CoreShare,
     cores,
+    running_share,
     unit_threads,
     use_threads,
     worker_environment,
@@ -41,24 +44,30 @@ checks:
 """
 
 
-def test_two_pool_workers_store_the_serial_metrics_bit_for_bit(run_cli, tmp_path: Path
-                                                               ) -> None:
+def test_two_pool_workers_store_the_serial_metrics_bit_for_bit(
+        run_cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from nlverify.store.campaigns import recorded_seconds, unit_rows
     from nlverify.store.db import Store
 
     (tmp_path / "damped.yaml").write_text(SPEC)
     path = tmp_path / "camp.yaml"
     path.write_text("nlverify: 1\ncampaign: threads\nseed: 3\nspecs:\n  - path: damped.yaml\n"
-                    "    grid: {axes: {montecarlo.horizon: [1.0, 2.0]}}\n")
+                    "    grid: {axes: {montecarlo.horizon: [1.0, 2.0, 3.0]}}\n")
+    # on 4 cores, as the campaign process sees them: 2 threads each while both workers
+    # have units (the first to finish takes the third), all 4 for the last unit
+    monkeypatch.setattr(threads, "cores", lambda: 4)
+    shares: list[int] = []
+    monkeypatch.setattr(CoreShare, "set", lambda self, n: shares.append(n))
     runs = {}
     for name, flags in (("serial", ["--executor", "serial"]),
                         ("pool2", ["--executor", "local", "--workers", "2"])):
         db = tmp_path / f"{name}.db"
         code, out, err = run_cli("campaign", str(path), "--db", str(db), "--json", *flags)
         assert code == 0, err
-        assert json.loads(out)["summary"]["passed"] == 2
+        assert json.loads(out)["summary"]["passed"] == 3
         runs[name] = stored(db)
-    assert len(runs["serial"]) == 2
+    assert shares == [2, 4, 4]  # after the first, second and last unit finished
+    assert len(runs["serial"]) == 3
     assert runs["pool2"] == runs["serial"]  # the stored text, digit for digit
     store = Store.open(str(tmp_path / "serial.db"))
     try:
@@ -104,6 +113,59 @@ def test_each_parallel_unit_gets_its_share_of_the_cores(monkeypatch: pytest.Monk
     assert kernel.THREADS == 1
     use_threads(None)
     assert kernel.THREADS == 1
+
+
+def test_units_left_running_take_the_cores_of_idle_workers(monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    monkeypatch.setattr(threads, "cores", lambda: 8)
+    # 3 workers: 2 threads each while all have units, then 4, then all 8
+    assert [running_share(3, left) for left in (9, 3, 2, 1, 0)] == [2, 2, 4, 8, 8]
+    monkeypatch.setattr(threads, "cores", lambda: 2)
+    assert [running_share(5, left) for left in (9, 2, 1)] == [1, 1, 2]  # at least one
+
+
+def _follow(path: str) -> int:
+    from nlverify.sim import kernel
+
+    threads.use_threads(1, path)
+    return kernel.engine_threads()
+
+
+def _engine_threads() -> int:
+    from nlverify.sim import kernel
+
+    return kernel.engine_threads()
+
+
+def test_a_worker_reads_the_share_its_campaign_sets_before_each_batch(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from nlverify.sim import kernel
+
+    share = CoreShare.create(1)
+    try:
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(1) as pool:
+            assert pool.apply(_follow, (share.path,)) == 1
+            share.set(3)  # a unit finished: the one still running takes its cores
+            assert pool.apply(_engine_threads) == 3
+    finally:
+        share.close()
+    assert not Path(share.path).exists()
+    # the kernel's batches split by the share read when each batch starts
+    calls: list[tuple[int, int]] = []
+
+    def batch(lo: int, hi: int) -> None:
+        calls.append((lo, hi))
+
+    monkeypatch.setattr(kernel, "_SHARE", None)  # restored afterwards
+    for read, ranges in ((lambda: 1, [(0, 64)]), (lambda: 2, [(k, k + 8) for k in
+                                                             range(0, 64, 8)])):
+        kernel.follow_share(read)
+        calls.clear()
+        kernel._threads(batch, (), (), 64, 64 * kernel.MIN_THREAD_WORK)
+        assert sorted(calls) == ranges
+    kernel.follow_share(None)
+    assert kernel.engine_threads() == kernel.THREADS
 
 
 def _environment(names: tuple[str, ...]) -> list[str | None]:

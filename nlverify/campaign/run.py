@@ -15,14 +15,16 @@ import functools
 import multiprocessing
 import os
 import time
-from collections.abc import Callable, Generator, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING, Literal
 
 from nlverify.campaign.cost import longest_first
 from nlverify.campaign.plan import Case, PlannedUnit
 from nlverify.campaign.stopping import worker_started
 from nlverify.campaign.threads import (
+    CoreShare,
     library_environment,
+    running_share,
     unit_threads,
     use_threads,
     worker_environment,
@@ -74,13 +76,16 @@ def no_progress(state: ProgressState) -> None:
     """The default progress callback: does nothing."""
 
 
-def compute(unit: PlannedUnit, threads: int | None = None) -> UnitOutcome:
-    """Run one unit in a worker on ``threads`` compute threads (None: every core); an
-    exception becomes the unit's error, not a crash, and a check that does not apply to
-    the design is skipped with the reason."""
+def compute(unit: PlannedUnit, threads: int | None = None, share: str | None = None
+            ) -> UnitOutcome:
+    """Run one unit in a worker on ``threads`` compute threads (None: every core), or
+    on the campaign's share of the cores as it changes (``share``, a
+    :class:`~nlverify.campaign.threads.CoreShare`'s path); an exception becomes the
+    unit's error, not a crash, and a check that does not apply to the design is skipped
+    with the reason."""
     from nlverify.units import run_unit  # the model stack: imported in the worker
 
-    use_threads(threads)
+    use_threads(threads, share)
     started, clock = now(), time.perf_counter()
     results: list[CheckResult] = []
     error = skipped = None
@@ -121,21 +126,45 @@ def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
     if kind == "serial":
         for unit in units:
             yield compute(unit)
-    elif kind == "local":
-        # spawn, not fork: workers start clean (no copy of the parent's threads or state),
-        # and with the environment as it is when they start.
-        context = multiprocessing.get_context("spawn")
-        with worker_environment(threads):
-            pool = context.Pool(running, initializer=worker_started, initargs=(os.getpid(),))
-        with pool:
-            yield from pool.imap_unordered(functools.partial(compute, threads=threads),
-                                           units, chunksize=1)
-    else:
-        yield from _dask(units, workers, scheduler, threads)
+        return
+    # Workers on this machine follow the share of the cores as units finish.
+    share = CoreShare.create(threads) if threads is not None and scheduler is None else None
+    path = None if share is None else share.path
+    try:
+        if kind == "local":
+            # spawn, not fork: workers start clean (no copy of the parent's threads or
+            # state), and with the environment as it is when they start.
+            context = multiprocessing.get_context("spawn")
+            with worker_environment(threads):
+                pool = context.Pool(running, initializer=worker_started,
+                                    initargs=(os.getpid(),))
+            with pool:
+                yield from _sharing(pool.imap_unordered(
+                    functools.partial(compute, threads=threads, share=path), units,
+                    chunksize=1), share, running, len(units))
+        else:
+            outcomes = _dask(units, workers, scheduler, threads, path)
+            try:
+                yield from _sharing(outcomes, share, running, len(units))
+            finally:
+                outcomes.close()  # cancels the futures and shuts the cluster down
+    finally:
+        if share is not None:
+            share.close()
+
+
+def _sharing(outcomes: Iterator[UnitOutcome], share: CoreShare | None, workers: int,
+             total: int) -> Generator[UnitOutcome, None, None]:
+    """The outcomes as they come; each finished unit raises the share of the cores of
+    the units still running once fewer are left than workers."""
+    for done, outcome in enumerate(outcomes, 1):
+        if share is not None:
+            share.set(running_share(workers, total - done))
+        yield outcome
 
 
 def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None,
-          threads: int | None) -> Generator[UnitOutcome, None, None]:
+          threads: int | None, share: str | None) -> Generator[UnitOutcome, None, None]:
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -148,7 +177,8 @@ def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None,
     client = Client(cluster if cluster is not None else scheduler)
     # One submission each, earliest first: the scheduler hands queued tasks out by
     # priority, so the units start in the order given (client.map's keys would not keep it).
-    futures = [client.submit(compute, unit, threads, pure=False, priority=len(units) - i)
+    futures = [client.submit(compute, unit, threads, share, pure=False,
+                             priority=len(units) - i)
                for i, unit in enumerate(units)]
     try:
         for future in as_completed(futures):

@@ -7,14 +7,19 @@ the solvers' Rust thread pool start their own pools, one thread a core each. Two
 workers on two cores would run four compute threads (more with BLAS), so each unit would
 take longer than it would alone. Units that run one at a time (serial, one worker) keep
 every core; units that run side by side get the cores divided among them, at least one
-each. The results do not depend on the thread count: every trajectory is integrated on
-its own.
+each. As units finish and workers run out of units, the units still running take the
+freed cores (:class:`CoreShare`: the campaign process sets the share, the workers read it
+before every kernel batch). The results do not depend on the thread count: every
+trajectory is integrated on its own.
 """
 
 from __future__ import annotations
 
 import contextlib
+import mmap
 import os
+import struct
+import tempfile
 from collections.abc import Iterator
 from typing import Literal
 
@@ -47,6 +52,59 @@ def unit_threads(kind: Literal["serial", "local", "dask"], workers: int,
     return max(1, cores() // workers)
 
 
+def running_share(workers: int, unfinished: int) -> int:
+    """The engine threads of each unit when ``unfinished`` units are left on ``workers``
+    workers of this machine: they all run once fewer are left than workers."""
+    return max(1, cores() // max(1, min(workers, unfinished)))
+
+
+class CoreShare:
+    """The engine threads each running unit of a campaign may use now: eight bytes in a
+    file that the campaign process writes and its workers on this machine map read-only
+    and read before every kernel batch (:func:`nlverify.sim.kernel.follow_share`), so
+    that a unit left running alone at the end of a campaign runs on every core."""
+
+    _FORMAT = "<q"
+
+    def __init__(self, path: str, view: mmap.mmap, owner: bool) -> None:
+        self.path = path
+        self._view = view
+        self._owner = owner
+
+    @classmethod
+    def create(cls, threads: int) -> CoreShare:
+        """A new share holding ``threads`` (the campaign process's side)."""
+        fd, path = tempfile.mkstemp(prefix="nlverify-cores-")
+        try:
+            os.write(fd, struct.pack(cls._FORMAT, threads))
+            view = mmap.mmap(fd, struct.calcsize(cls._FORMAT))
+        finally:
+            os.close(fd)
+        return cls(path, view, owner=True)
+
+    @classmethod
+    def open(cls, path: str) -> CoreShare:
+        """The share at ``path``, read-only (a worker's side)."""
+        with open(path, "rb") as fh:
+            view = mmap.mmap(fh.fileno(), struct.calcsize(cls._FORMAT),
+                             access=mmap.ACCESS_READ)
+        return cls(path, view, owner=False)
+
+    def set(self, threads: int) -> None:
+        struct.pack_into(self._FORMAT, self._view, 0, threads)
+
+    def read(self) -> int:
+        return int(struct.unpack_from(self._FORMAT, self._view)[0])
+
+    def close(self) -> None:
+        """Unmap it; the campaign process also removes the file (workers keep their
+        mapping)."""
+        self._view.close()
+        if self._owner:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+
+
 def library_environment(threads: int) -> dict[str, str]:
     """The environment that holds BLAS, OpenMP and numba to ``threads`` threads."""
     return dict.fromkeys(LIBRARY_THREADS, str(threads))
@@ -72,15 +130,25 @@ def worker_environment(threads: int | None) -> Iterator[None]:
                 os.environ[name] = value
 
 
-def use_threads(threads: int | None) -> None:
+_FOLLOWED: list[CoreShare] = []  # the share a worker's kernels read (one at most)
+
+
+def use_threads(threads: int | None, share: str | None = None) -> None:
     """In a worker, before a unit runs: the engine's kernels use ``threads`` threads
-    (None: unchanged)."""
-    if threads is None:
+    (None: unchanged), or follow the campaign's :class:`CoreShare` at ``share``."""
+    if threads is None and share is None:
         return
     from nlverify.sim import kernel
 
-    kernel.THREADS = threads
+    while _FOLLOWED:
+        _FOLLOWED.pop().close()
+    if share is None:
+        kernel.follow_share(None)
+        kernel.THREADS = threads
+        return
+    _FOLLOWED.append(CoreShare.open(share))
+    kernel.follow_share(_FOLLOWED[-1].read)
 
 
-__all__ = ["LIBRARY_THREADS", "cores", "library_environment", "unit_threads", "use_threads",
-           "worker_environment"]
+__all__ = ["LIBRARY_THREADS", "CoreShare", "cores", "library_environment", "running_share",
+           "unit_threads", "use_threads", "worker_environment"]

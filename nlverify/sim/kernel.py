@@ -45,6 +45,9 @@ from nlverify.sim.vectorized import Trace
 COMPILE_SECONDS: dict[str, float] = {}
 THREADS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
     os.cpu_count() or 1)
+# A campaign worker's share of the cores as its campaign changes it (follow_share): read
+# before every batch, so a unit left running alone takes the cores of finished workers.
+_SHARE: Callable[[], int] | None = None
 _KERNELS: dict[tuple[str, bool], _Compiled | None] = {}
 _STEP_CODE = {"rk4": 0, "euler": 1, "map": 2}
 RESYNC = 64  # steps between exact evaluations of the sines
@@ -432,6 +435,20 @@ def _record(trace: np.ndarray, k: int, row: int, xs: np.ndarray, xc: np.ndarray,
         trace[k, row, n + i] = s[i]
 
 
+def engine_threads() -> int:
+    """The threads a batch may run on now: :data:`THREADS`, or in a campaign's worker
+    the share of the cores its campaign gives each running unit at this moment."""
+    return THREADS if _SHARE is None else max(1, _SHARE())
+
+
+def follow_share(read: Callable[[], int] | None) -> None:
+    """Take the thread count of every later batch from ``read`` (a campaign's share of
+    the cores, :class:`nlverify.campaign.threads.CoreShare`); None: :data:`THREADS`.
+    The results do not depend on it: every trajectory is integrated on its own."""
+    global _SHARE
+    _SHARE = read
+
+
 def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int, work: int,
              granule: int = 1, per_thread: int | None = None) -> None:
     """A kernel over threads: it releases the GIL, and threads share the trajectories in
@@ -440,7 +457,7 @@ def _threads(kernel: Any, head: tuple[Any, ...], args: tuple[Any, ...], n: int, 
     steps) gives each thread at least ``per_thread`` (default MIN_THREAD_WORK): a small
     batch runs on this one."""
     per_thread = MIN_THREAD_WORK if per_thread is None else per_thread
-    workers = min(THREADS, n, max(1, work // per_thread))
+    workers = min(engine_threads(), n, max(1, work // per_thread))
     if workers <= 1:
         kernel(*head, 0, n, *args)
         return
@@ -473,7 +490,7 @@ def _call(compiled: _Compiled, model: SimModel, disturbance: DisturbanceBatch,
     per_thread = MIN_THREAD_WORK
     lane_kernel = _lane_kernel(compiled, model, n * grid.steps) if (
         lanes and compiled.specialized is not None
-        and _lanes.applies(d, n, traces, min(THREADS, n))) else None
+        and _lanes.applies(d, n, traces, min(engine_threads(), n))) else None
     if lane_kernel is not None:
         run, granule, per_thread = lane_kernel, _lanes.LANES, MIN_LANE_THREAD_WORK
     _threads(run, head, args, n, n * grid.steps, granule, per_thread)
@@ -611,7 +628,7 @@ def _lane_kernel(compiled: _Compiled, model: SimModel, work: int,
             # numba compiles on the first call: here, on a one-step chunk of full blocks
             from nlverify.sim.disturbances import draw
 
-            n = _lanes.LANES * THREADS
+            n = _lanes.LANES * engine_threads()
             zeros = draw("zero", n, np.zeros(len(model.w)), seed=0)
             _call(compiled, model, zeros, np.tile(model.x0, (n, 1)),
                   np.tile(model.p_nominal, (n, 1)), Grid(1e-3, 1, 1, 0.0, 1e6, 1), False)
