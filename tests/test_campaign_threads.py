@@ -100,6 +100,25 @@ def test_units_are_handed_out_longest_first() -> None:
     assert estimated_cost("structure", options, 2) == 0.0
 
 
+def test_a_worker_takes_the_next_unit_of_the_model_it_has_built() -> None:
+    from nlverify.campaign.run import Handout
+
+    def unit(key: str, spec: str, overrides: tuple[tuple[str, float], ...] = ()
+             ) -> PlannedUnit:
+        return PlannedUnit(key, spec, 0, WorkUnit(spec, "", "", overrides, "montecarlo", {}, 0))
+
+    units = [unit("a1", "A"), unit("b1", "B"), unit("a2", "A"), unit("a3", "A", (("k", 2.0),)),
+             unit("c1", "C"), unit("b2", "B")]
+    handout = Handout(units)
+    taken = [handout.take(), handout.take()]  # two workers start on the longest two
+    taken.append(handout.take(taken[0]))  # A's next unit, where A is built
+    taken.append(handout.take(taken[2]))  # no unit of A left as written: the longest left
+    taken.append(handout.take(taken[1]))  # B's
+    taken.append(handout.take(taken[3]))
+    assert [u.key for u in taken if u is not None] == ["a1", "b1", "a2", "a3", "b2", "c1"]
+    assert handout.take(taken[-1]) is None and handout.take() is None
+
+
 def test_each_parallel_unit_gets_its_share_of_the_cores(monkeypatch: pytest.MonkeyPatch
                                                         ) -> None:
     from nlverify.sim import kernel

@@ -11,11 +11,11 @@ and units that run side by side share the cores (:mod:`~nlverify.campaign.thread
 from __future__ import annotations
 
 import dataclasses
-import functools
 import multiprocessing
 import os
+import queue
 import time
-from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping, Sequence
 from typing import TYPE_CHECKING, Literal
 
 from nlverify.campaign.cost import longest_first
@@ -114,7 +114,9 @@ def _not_applicable(work: WorkUnit) -> str | None:
 def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
             scheduler: str | None = None) -> Generator[UnitOutcome, None, None]:
     """The units' outcomes in the order they finish (serial: in order); handed out in
-    the order given, each on its share of the cores (:func:`unit_threads`).
+    the order given, except that a worker of this machine that finishes a unit takes the
+    next unit of the same model when one is left (:class:`Handout`), each on its share of
+    the cores (:func:`unit_threads`, raised as workers run out of units).
 
     Closing the iterator (or an exception in the consumer) stops the executor: the pool
     is terminated, Dask futures cancelled and a LocalCluster shut down.
@@ -127,58 +129,129 @@ def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
         for unit in units:
             yield compute(unit)
         return
-    # Workers on this machine follow the share of the cores as units finish.
-    share = CoreShare.create(threads) if threads is not None and scheduler is None else None
-    path = None if share is None else share.path
+    if scheduler is not None:
+        yield from _remote(units, scheduler, threads)
+        return
+    share = CoreShare.create(threads) if threads is not None else None
     try:
         if kind == "local":
-            # spawn, not fork: workers start clean (no copy of the parent's threads or
-            # state), and with the environment as it is when they start.
-            context = multiprocessing.get_context("spawn")
-            with worker_environment(threads):
-                pool = context.Pool(running, initializer=worker_started,
-                                    initargs=(os.getpid(),))
-            with pool:
-                yield from _sharing(pool.imap_unordered(
-                    functools.partial(compute, threads=threads, share=path), units,
-                    chunksize=1), share, running, len(units))
+            yield from _pool(units, running, threads, share)
         else:
-            outcomes = _dask(units, workers, scheduler, threads, path)
-            try:
-                yield from _sharing(outcomes, share, running, len(units))
-            finally:
-                outcomes.close()  # cancels the futures and shuts the cluster down
+            yield from _local_cluster(units, running, threads, share)
     finally:
         if share is not None:
             share.close()
 
 
-def _sharing(outcomes: Iterator[UnitOutcome], share: CoreShare | None, workers: int,
-             total: int) -> Generator[UnitOutcome, None, None]:
-    """The outcomes as they come; each finished unit raises the share of the cores of
-    the units still running once fewer are left than workers."""
-    for done, outcome in enumerate(outcomes, 1):
+class Handout:
+    """Which unit a worker takes next: the longest left (the order given), unless a unit
+    of the model it has just run is left; then that one, since the model is built and
+    its kernels are loaded in that worker's process (a case's units then build its
+    model once, not once in every worker)."""
+
+    def __init__(self, units: Sequence[PlannedUnit]) -> None:
+        self._left = list(units)
+
+    def take(self, after: PlannedUnit | None = None) -> PlannedUnit | None:
+        """The next unit for the worker that has just run ``after`` (None: a worker that
+        has run none); None when every unit is handed out."""
+        if not self._left:
+            return None
+        if after is not None:
+            model = _model(after)
+            for k, unit in enumerate(self._left):
+                if _model(unit) == model:
+                    return self._left.pop(k)
+        return self._left.pop(0)
+
+
+def _model(unit: PlannedUnit) -> tuple[str, tuple[tuple[str, object], ...]]:
+    """What the unit's System is built from (:func:`nlverify.units.built_system`)."""
+    return unit.work.spec_text, tuple(unit.work.overrides)
+
+
+def _handed_out(units: Sequence[PlannedUnit], running: int,
+                submit: Callable[[PlannedUnit], None], finished: Callable[[], UnitOutcome],
+                share: CoreShare | None) -> Generator[UnitOutcome, None, None]:
+    """The outcomes of ``running`` workers of this machine as they finish, each worker
+    handed one unit at a time by :class:`Handout`, so that the one unit in flight is
+    taken by the one worker left idle (the one that has just finished); the share of
+    the cores is raised as workers run out of units."""
+    handout = Handout(units)
+    by_key = {u.key: u for u in units}
+    for _ in range(running):
+        first = handout.take()
+        assert first is not None  # running <= len(units)
+        submit(first)
+    for done in range(1, len(units) + 1):
+        outcome = finished()
+        following = handout.take(by_key[outcome.key])
+        if following is not None:
+            submit(following)
         if share is not None:
-            share.set(running_share(workers, total - done))
+            share.set(running_share(running, len(units) - done))
         yield outcome
 
 
-def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None,
-          threads: int | None, share: str | None) -> Generator[UnitOutcome, None, None]:
+def _pool(units: Sequence[PlannedUnit], running: int, threads: int | None,
+          share: CoreShare | None) -> Generator[UnitOutcome, None, None]:
+    # spawn, not fork: workers start clean (no copy of the parent's threads or state),
+    # and with the environment as it is when they start.
+    context = multiprocessing.get_context("spawn")
+    with worker_environment(threads):
+        pool = context.Pool(running, initializer=worker_started, initargs=(os.getpid(),))
+    done: queue.SimpleQueue[UnitOutcome | BaseException] = queue.SimpleQueue()
+    path = None if share is None else share.path
+
+    def submit(unit: PlannedUnit) -> None:
+        pool.apply_async(compute, (unit, threads, path), callback=done.put,
+                         error_callback=done.put)
+
+    def finished() -> UnitOutcome:
+        outcome = done.get()
+        if isinstance(outcome, BaseException):
+            raise outcome  # compute reports a unit's own errors: this is the pool's
+        return outcome
+
+    with pool:
+        yield from _handed_out(units, running, submit, finished, share)
+
+
+def _local_cluster(units: Sequence[PlannedUnit], running: int, threads: int | None,
+                   share: CoreShare | None) -> Generator[UnitOutcome, None, None]:
     import logging
 
     from distributed import Client, LocalCluster, as_completed
 
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR,
-                               env=library_environment(threads) if threads else None)
-    client = Client(cluster if cluster is not None else scheduler)
-    # One submission each, earliest first: the scheduler hands queued tasks out by
-    # priority, so the units start in the order given (client.map's keys would not keep it).
-    futures = [client.submit(compute, unit, threads, share, pure=False,
-                             priority=len(units) - i)
+    cluster = LocalCluster(n_workers=running, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR,
+                           env=library_environment(threads) if threads else None)
+    client = Client(cluster)
+    done = as_completed()
+    futures = []
+    path = None if share is None else share.path
+
+    def submit(unit: PlannedUnit) -> None:
+        futures.append(client.submit(compute, unit, threads, path, pure=False))
+        done.add(futures[-1])
+
+    try:
+        yield from _handed_out(units, running, submit, lambda: next(done).result(), share)
+    finally:
+        client.cancel(futures)
+        client.close()
+        cluster.close()
+
+
+def _remote(units: Sequence[PlannedUnit], scheduler: str, threads: int | None
+            ) -> Generator[UnitOutcome, None, None]:
+    from distributed import Client, as_completed
+
+    client = Client(scheduler)
+    # Every unit submitted at once, earliest first: the scheduler hands queued tasks out
+    # by priority to however many workers it has, so the units start in the order given
+    # (client.map's keys would not keep it).
+    futures = [client.submit(compute, unit, threads, pure=False, priority=len(units) - i)
                for i, unit in enumerate(units)]
     try:
         for future in as_completed(futures):
@@ -186,8 +259,6 @@ def _dask(units: Sequence[PlannedUnit], workers: int, scheduler: str | None,
     finally:
         client.cancel(futures)
         client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def unit_outcome(results: list[CheckResult], expect: Mapping[str, Verdict], check: str

@@ -142,12 +142,12 @@ def use_threads(threads: int | None, share: str | None = None) -> None:
 
     while _FOLLOWED:
         _FOLLOWED.pop().close()
-    if share is None:
+    if share is not None:
+        _FOLLOWED.append(CoreShare.open(share))
+        kernel.follow_share(_FOLLOWED[-1].read)
+    elif threads is not None:
         kernel.follow_share(None)
         kernel.THREADS = threads
-        return
-    _FOLLOWED.append(CoreShare.open(share))
-    kernel.follow_share(_FOLLOWED[-1].read)
 
 
 __all__ = ["LIBRARY_THREADS", "CoreShare", "cores", "library_environment", "running_share",
