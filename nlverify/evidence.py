@@ -76,7 +76,7 @@ JSONDict = Annotated[dict[str, Any], BeforeValidator(jsonable)]
 class Evidence(BaseModel):
     """Base of every evidence kind."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", defer_build=True)
     kind: str
 
     def to_json(self) -> dict[str, Any]:
@@ -120,7 +120,7 @@ class GrowthTableData(BaseModel):
     """ω(δ, R): ``omega[i][j]`` for ``deltas[i]`` and ``radii[j]`` (null where values
     overflowed); ``exponents[i]`` the fitted growth exponent p of row i."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", defer_build=True)
     radii: list[float]
     deltas: list[float]
     omega: list[list[float | None]]
@@ -218,7 +218,7 @@ class KeptSignal(BaseModel):
     """The disturbance of a kept case: its family's parameters (as ``replay`` reads them;
     a replayed batch also records its channel count)."""
 
-    model_config = ConfigDict(frozen=True, extra="allow")
+    model_config = ConfigDict(frozen=True, extra="allow", defer_build=True)
     params: JSONDict
 
 
@@ -227,7 +227,7 @@ class KeptMetrics(BaseModel):
     (NaN where a metric does not apply: no escape, no tracking window); a case stored by
     an earlier version has fewer of them."""
 
-    model_config = ConfigDict(frozen=True, extra="allow")
+    model_config = ConfigDict(frozen=True, extra="allow", defer_build=True)
     sup_state: Number = math.nan
     final_error: Number = math.nan
     sup_error: Number = math.nan
@@ -249,7 +249,7 @@ class KeptCase(BaseModel):
     Stored with exactly the fields it was made with (:meth:`record`), so that a case of an
     earlier version reads and writes back unchanged."""
 
-    model_config = ConfigDict(frozen=True, extra="allow")
+    model_config = ConfigDict(frozen=True, extra="allow", defer_build=True)
     stage: str
     family: str
     index: int
@@ -310,7 +310,7 @@ class BisectionEvidence(CaseEvidence):
 class SweepPoint(BaseModel):
     """One grid value of a sweep and the verdict of the search there."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", defer_build=True)
     value: float
     verdict: str
     summary: str
@@ -388,7 +388,7 @@ NO_EVIDENCE = NoteEvidence()
 class LambdaIteration(BaseModel):
     """One iterate of the λ program's convex–concave procedure (the first is the start)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", defer_build=True)
     lam: list[float]
     objective: Number
     status: str
@@ -399,7 +399,7 @@ class LambdaIteration(BaseModel):
 class LambdaCheckpoint(BaseModel):
     """‖η₁‖_t against γ‖η₂(λ*)‖_t and the largest γ‖η₂(λ)‖_t any admissible λ reaches."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", defer_build=True)
     t: Number
     eta1_norm: Number
     gamma_eta2_norm: Number
