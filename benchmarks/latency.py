@@ -57,8 +57,10 @@ def _check(extra: Sequence[str] = ()) -> Callable[[Path], list[str]]:
 
 
 ROWS = (
-    Row("validate", "`nlverify validate specs/example11.yaml`",
+    Row("validate", "`nlverify validate specs/example11.yaml`, validated before",
         lambda scratch: ["validate", "specs/example11.yaml"]),
+    Row("validate-new", "`nlverify validate specs/example11.yaml`, first time (empty caches)",
+        lambda scratch: ["validate", "specs/example11.yaml"], warm=False),
     Row("check", "`nlverify check specs/example11.yaml`, warm", _check()),
     Row("montecarlo", "`nlverify check specs/example11.yaml --only montecarlo`, warm",
         _check(["--only", "montecarlo"])),

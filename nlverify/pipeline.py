@@ -152,7 +152,13 @@ def prepare(path: str, overrides: Sequence[tuple[str, Value]] = (),
     SpecError, UsageError
         For anything wrong in the spec, the overrides or the arguments.
     """
-    loaded = load_spec_file(path)
+    return prepare_loaded(load_spec_file(path), overrides, only, only_options)
+
+
+def prepare_loaded(loaded: LoadedSpec, overrides: Sequence[tuple[str, Value]] = (),
+                   only: str | None = None, only_options: Mapping[str, Any] | None = None
+                   ) -> Prepared:
+    """:func:`prepare` of a spec already loaded."""
     # Imported only now, so that a spec refused by the loader is answered before the
     # numerical stack (scipy, sympy: about two seconds) is even imported.
     from nlverify.spec.overrides import apply_overrides

@@ -45,7 +45,8 @@ class Validated:
 
 
 def validate_specs(paths: Sequence[str]) -> Validated:
-    """Validate every file given (one bad file does not stop the others).
+    """Validate every file given (one bad file does not stop the others); a spec found
+    valid under this code before is not built again (:mod:`nlverify.spec.validated`).
 
     Raises
     ------
@@ -53,18 +54,23 @@ def validate_specs(paths: Sequence[str]) -> Validated:
         The error of the one file given when it is invalid (as every command reports
         one), and any error other than a bad spec.
     """
-    from nlverify.pipeline import prepare
+    from nlverify.pipeline import prepare_loaded
+    from nlverify.spec import validated
+    from nlverify.spec.load import load_spec_file
 
     out = []
     for path in paths:
         try:
-            prepared = prepare(path)
+            loaded = load_spec_file(path)
+            if not validated.seen(loaded):  # else valid under this code before: no rebuild
+                prepare_loaded(loaded)
+                validated.remember(loaded)
         except NlverifyError as exc:
             if exc.exit_code != 2:
                 raise
             out.append(Validation(path, error=exc))
             continue
-        out.append(Validation(path, prepared.loaded.spec.name, prepared.loaded.hash))
+        out.append(Validation(path, loaded.spec.name, loaded.hash))
     if len(out) == 1 and out[0].error is not None:
         raise out[0].error
     return Validated(out)
