@@ -22,6 +22,10 @@ from nlverify.spec.sets import parse_sets
 def validate(specs: tuple[str, ...], as_json: bool) -> None:
     """Validate spec files (YAML, schema, expressions, model) without running checks.
 
+    A spec found valid before, with the same content under the same nlverify and
+    libraries, is answered without building its model again (a memo kept in
+    $NLVERIFY_CACHE_DIR, else ~/.cache/nlverify).
+
     \b
     Example:
       nlverify validate specs/*.yaml
