@@ -24,7 +24,7 @@ def validate(specs: tuple[str, ...], as_json: bool) -> None:
 
     A spec found valid before, with the same content under the same nlverify and
     libraries, is answered without building its model again (a memo kept in
-    $NLVERIFY_CACHE_DIR, else ~/.cache/nlverify).
+    $NLVERIFY_CACHE_DIR, else $XDG_CACHE_HOME/nlverify or ~/.cache/nlverify).
 
     \b
     Example:
