@@ -29,8 +29,10 @@ UNUSED_BY_RESULTS = ("sympy", "scipy", "numba", "cvxpy", "matplotlib", "control"
                      "nlverify.spec.models", "yaml")  # the spec's models: pydantic schemas
 
 
-def imported_by(*args: str) -> set[str]:
-    """The top modules and the scipy subpackages imported by ``nlverify ARGS``."""
+def imported_by(*args: str, cache: Path | None = None) -> set[str]:
+    """The top modules and the scipy subpackages imported by ``nlverify ARGS`` (with
+    ``cache`` as its cache directory: validate answers a spec it validated before from a
+    memo there, without building it)."""
     program = ("import json, sys\n"
                "from nlverify.cli import main\n"
                "try:\n    main(sys.argv[1:])\n"
@@ -38,6 +40,8 @@ def imported_by(*args: str) -> set[str]:
                "print(json.dumps(sorted(sys.modules)))\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
         "PYTHONPATH", "")])}
+    if cache is not None:
+        env["NLVERIFY_CACHE_DIR"] = str(cache)
     done = subprocess.run([sys.executable, "-c", program, *args], cwd=ROOT, env=env,
                           capture_output=True, text=True, check=True, timeout=120)
     return set(json.loads(done.stdout.splitlines()[-1]))
@@ -54,8 +58,9 @@ def spec_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def validate_modules(spec_file: Path) -> set[str]:
-    return imported_by("validate", str(spec_file))
+def validate_modules(spec_file: Path, tmp_path_factory: pytest.TempPathFactory) -> set[str]:
+    # an empty cache: the spec is validated in full (each xdist worker runs this fixture)
+    return imported_by("validate", str(spec_file), cache=tmp_path_factory.mktemp("cache"))
 
 
 def test_validate_imports_no_simulation_solver_or_plotting(validate_modules: set[str]

@@ -35,7 +35,7 @@ def _validate_in_a_new_process(spec: Path) -> tuple[int, str, bool]:
                "except SystemExit as exc:\n    code = exc.code\n"
                "print(json.dumps([code, 'sympy' in sys.modules]))\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
-        "PYTHONPATH", "")])}
+        "PYTHONPATH", "")]), "COLUMNS": "500"}  # the path on one line
     done = subprocess.run([sys.executable, "-c", program, "validate", str(spec)], cwd=ROOT,
                           env=env, capture_output=True, text=True, check=True, timeout=120)
     *out, last = done.stdout.splitlines()
