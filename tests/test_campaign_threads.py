@@ -161,6 +161,7 @@ def test_a_worker_reads_the_share_its_campaign_sets_before_each_batch(
     from nlverify.sim import kernel
 
     share = CoreShare.create(1)
+    assert share is not None
     try:
         context = multiprocessing.get_context("spawn")
         with context.Pool(1) as pool:
@@ -185,6 +186,22 @@ def test_a_worker_reads_the_share_its_campaign_sets_before_each_batch(
         assert sorted(calls) == ranges
     kernel.follow_share(None)
     assert kernel.engine_threads() == kernel.THREADS
+
+
+def test_without_a_share_the_workers_keep_their_fixed_threads(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from nlverify.sim import kernel
+
+    def no_temp(*args: object, **kwargs: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(threads.tempfile, "mkstemp", no_temp)
+        assert CoreShare.create(2) is None  # the campaign runs without one
+    monkeypatch.setattr(kernel, "THREADS", kernel.THREADS)  # restored afterwards
+    monkeypatch.setattr(kernel, "_SHARE", None)
+    threads.use_threads(1, str(tmp_path / "gone"))  # a share that cannot be read
+    assert kernel.engine_threads() == 1 and kernel._SHARE is None
 
 
 def _environment(names: tuple[str, ...]) -> list[str | None]:

@@ -132,7 +132,7 @@ def execute(units: Sequence[PlannedUnit], kind: ExecutorKind, workers: int,
     if scheduler is not None:
         yield from _remote(units, scheduler, threads)
         return
-    share = CoreShare.create(threads) if threads is not None else None
+    share = CoreShare.create(threads) if threads is not None else None  # None: no temp dir
     try:
         if kind == "local":
             yield from _pool(units, running, threads, share)

@@ -72,12 +72,19 @@ class CoreShare:
         self._owner = owner
 
     @classmethod
-    def create(cls, threads: int) -> CoreShare:
-        """A new share holding ``threads`` (the campaign process's side)."""
-        fd, path = tempfile.mkstemp(prefix="nlverify-cores-")
+    def create(cls, threads: int) -> CoreShare | None:
+        """A new share holding ``threads`` (the campaign process's side); None where no
+        temporary file can be made (the workers then keep ``threads`` throughout)."""
+        try:
+            fd, path = tempfile.mkstemp(prefix="nlverify-cores-")
+        except OSError:
+            return None
         try:
             os.write(fd, struct.pack(cls._FORMAT, threads))
             view = mmap.mmap(fd, struct.calcsize(cls._FORMAT))
+        except OSError:
+            os.unlink(path)
+            return None
         finally:
             os.close(fd)
         return cls(path, view, owner=True)
@@ -142,11 +149,13 @@ def use_threads(threads: int | None, share: str | None = None) -> None:
 
     while _FOLLOWED:
         _FOLLOWED.pop().close()
+    kernel.follow_share(None)
     if share is not None:
-        _FOLLOWED.append(CoreShare.open(share))
-        kernel.follow_share(_FOLLOWED[-1].read)
-    elif threads is not None:
-        kernel.follow_share(None)
+        with contextlib.suppress(OSError):  # unreadable: the fixed count below
+            _FOLLOWED.append(CoreShare.open(share))
+            kernel.follow_share(_FOLLOWED[-1].read)
+            return
+    if threads is not None:
         kernel.THREADS = threads
 
 
