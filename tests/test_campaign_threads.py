@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from nlverify.campaign import threads
 from nlverify.campaign.cost import estimated_cost, longest_first
 from nlverify.campaign.plan import PlannedUnit
-from nlverify.campaign import threads
 from nlverify.campaign.threads import (
     LIBRARY_THREADS,
     CoreShare,
