@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from nlverify.spec import validated
+from nlverify.app import validated
 from tests.conftest import example11_spec
 
 ROOT = Path(__file__).resolve().parent.parent

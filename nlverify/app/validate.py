@@ -46,7 +46,7 @@ class Validated:
 
 def validate_specs(paths: Sequence[str]) -> Validated:
     """Validate every file given (one bad file does not stop the others); a spec found
-    valid under this code before is not built again (:mod:`nlverify.spec.validated`).
+    valid under this code before is not built again (:mod:`nlverify.app.validated`).
 
     Raises
     ------
@@ -54,8 +54,8 @@ def validate_specs(paths: Sequence[str]) -> Validated:
         The error of the one file given when it is invalid (as every command reports
         one), and any error other than a bad spec.
     """
+    from nlverify.app import validated
     from nlverify.pipeline import prepare_loaded
-    from nlverify.spec import validated
     from nlverify.spec.load import load_spec_file
 
     out = []
