@@ -5,7 +5,9 @@ Executors: ``serial`` (this process), ``local`` (a pool of spawned worker proces
 only compute (:func:`compute`); every finished unit comes back here and is committed in
 one transaction before the next is taken, so an interrupt or a kill loses at most the
 units still running. Units are handed out longest first (:mod:`~nlverify.campaign.cost`),
-and units that run side by side share the cores (:mod:`~nlverify.campaign.threads`).
+a worker of this machine taking the next unit of the model it has just run when one is
+left (:class:`Handout`), and units that run side by side share the cores, the units still
+running taking those of idle workers (:mod:`~nlverify.campaign.threads`).
 """
 
 from __future__ import annotations
