@@ -141,6 +141,30 @@ def run_cli(db_path: Path, capsys: pytest.CaptureFixture[str]) -> Callable[..., 
     return invoke
 
 
+def in_a_fresh_process(*args: str, env: dict[str, str] | None = None
+                       ) -> tuple[int, str, set[str]]:
+    """``nlverify ARGS`` in a new interpreter with this checkout first on the path (an
+    import made by an earlier test would hide one here): its exit code, its output, and
+    the modules it imported. ``env`` is added to the environment."""
+    import os
+    import subprocess
+    import sys
+
+    program = ("import json, sys\n"
+               "from nlverify.cli import main\n"
+               "code = 0\n"
+               "try:\n    main(sys.argv[1:])\n"
+               "except SystemExit as exc:\n    code = exc.code or 0\n"
+               "print(json.dumps([code, sorted(sys.modules)]))\n")
+    environment = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), os.environ.get("PYTHONPATH", "")]), **(env or {})}
+    done = subprocess.run([sys.executable, "-c", program, *args], cwd=ROOT, env=environment,
+                          capture_output=True, text=True, check=True, timeout=120)
+    *out, last = done.stdout.splitlines()
+    code, modules = json.loads(last)
+    return code, "\n".join(out), set(modules)
+
+
 def example11_spec(name: str, *, header: str = "", u2_bound: str = "1.0",
                    checks: str = "[structure]", tail: str = "") -> str:
     """The report's Example 11 (undo of F = (.)^2 with C_P = 1) as spec text.

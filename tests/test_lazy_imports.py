@@ -8,15 +8,11 @@ a module on the command's path makes the test fail.
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import example11_spec
+from tests.conftest import example11_spec, in_a_fresh_process
 
 ROOT = Path(__file__).resolve().parent.parent
 # scipy.signal alone is 1.5 s (it imports scipy.stats, interpolate and optimize); numba
@@ -30,21 +26,11 @@ UNUSED_BY_RESULTS = ("sympy", "scipy", "numba", "cvxpy", "matplotlib", "control"
 
 
 def imported_by(*args: str, cache: Path | None = None) -> set[str]:
-    """The top modules and the scipy subpackages imported by ``nlverify ARGS`` (with
-    ``cache`` as its cache directory: validate answers a spec it validated before from a
-    memo there, without building it)."""
-    program = ("import json, sys\n"
-               "from nlverify.cli import main\n"
-               "try:\n    main(sys.argv[1:])\n"
-               "except SystemExit:\n    pass\n"
-               "print(json.dumps(sorted(sys.modules)))\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
-        "PYTHONPATH", "")])}
-    if cache is not None:
-        env["NLVERIFY_CACHE_DIR"] = str(cache)
-    done = subprocess.run([sys.executable, "-c", program, *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, check=True, timeout=120)
-    return set(json.loads(done.stdout.splitlines()[-1]))
+    """The modules imported by ``nlverify ARGS`` in a fresh interpreter (with ``cache`` as
+    its cache directory: validate answers a spec it validated before from a memo there,
+    without building it)."""
+    env = None if cache is None else {"NLVERIFY_CACHE_DIR": str(cache)}
+    return in_a_fresh_process(*args, env=env)[2]
 
 
 @pytest.fixture(scope="module")

@@ -3,16 +3,13 @@ memo without building the model; anything else is validated in full, every time.
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from nlverify.app import validated
-from tests.conftest import example11_spec
+from tests.conftest import example11_spec, in_a_fresh_process
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = example11_spec("twice", checks="[structure, incremental, montecarlo]")
@@ -29,18 +26,9 @@ def memo_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 def _validate_in_a_new_process(spec: Path) -> tuple[int, str, bool]:
     """validate's exit code and output, and whether it imported sympy (built a model)."""
-    program = ("import json, sys\n"
-               "from nlverify.cli import main\n"
-               "try:\n    main(sys.argv[1:])\n"
-               "except SystemExit as exc:\n    code = exc.code\n"
-               "print(json.dumps([code, 'sympy' in sys.modules]))\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get(
-        "PYTHONPATH", "")]), "COLUMNS": "500"}  # the path on one line
-    done = subprocess.run([sys.executable, "-c", program, "validate", str(spec)], cwd=ROOT,
-                          env=env, capture_output=True, text=True, check=True, timeout=120)
-    *out, last = done.stdout.splitlines()
-    code, built = json.loads(last)
-    return code, "\n".join(out), built
+    code, out, modules = in_a_fresh_process("validate", str(spec),
+                                            env={"COLUMNS": "500"})  # the path on one line
+    return code, out, "sympy" in modules
 
 
 def test_a_spec_valid_before_is_answered_without_building_its_model(
